@@ -1,0 +1,29 @@
+# Compact latent guidance z_inf sent by the infrastructure over V2X (paper §3.2).
+# Its serialized size is what the communication cost (bits per second) counts.
+
+# stamp: time the guidance was published (s); frame_id: infrastructure_lidar
+# (the latent is not spatial, the frame names the producer).
+std_msgs/Header header
+# Monotonic sequence number of the guidance stream (count).
+uint32 sequence
+# Sensor stamp of the infrastructure frame the guidance describes (s).
+time source_stamp
+# Fingerprint of the producing model (architecture, weights, HLA config); the
+# receiver rejects guidance whose fingerprint it was not trained with.
+string model_fingerprint
+# Indices of the transformer layers HLA aggregated (0-based layer index).
+uint16[] layer_indices
+# Number of latent values carried (count).
+uint32 dim
+# Payload encoding.
+uint8 ENCODING_FLOAT32=0
+uint8 ENCODING_FLOAT16=1
+uint8 ENCODING_INT8=2
+uint8 encoding
+# Dequantisation scale for ENCODING_INT8: value = scale * int8 (unitless); 1 otherwise.
+float32 scale
+# Little-endian latent values, dim elements in the given encoding (bytes).
+uint8[] payload
+# Integrity tag over sequence, source_stamp, fingerprint, layers, dim, encoding,
+# scale and payload (CRC-32, unitless); the receiver drops mismatches.
+uint32 integrity_tag

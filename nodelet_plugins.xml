@@ -1,0 +1,2 @@
+<library path="lib/libdh_vlm_ros">
+</library>
