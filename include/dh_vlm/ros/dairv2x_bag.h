@@ -1,0 +1,109 @@
+// DAIR-V2X / V2X-Seq-SPD -> rosbag conversion (the library behind `dairv2x_to_bag`, reused by
+// the rostest): point clouds at their own sensor times, optional camera images, the tf tree of
+// DESIGN.md §3 on /tf and /tf_static, ground-truth boxes, the ego's future path and the
+// driving command.
+//
+// Where the system_error_offset goes. The devkits define the corrected infrastructure ->
+// vehicle LiDAR transform T_i2v; the tf tree must reproduce it in a lookup
+// vehicle_lidar <- infrastructure_lidar through `world`:
+//  - V2X-Seq-SPD adds [dx, dy, 0] in the VEHICLE LiDAR frame: T_i2v = D * T_w2v * T_i2w. A
+//    static world -> infrastructure_lidar cannot carry that once the ego turns (the world-frame
+//    image of D rotates with the ego, error 2|d| sin(dpsi/2)), so the correction is put on the
+//    per-frame world -> vehicle_novatel edge: the ego pose is shifted by -d in its own LiDAR
+//    frame, and world -> infrastructure_lidar stays the static virtuallidar_to_world. Every
+//    lookup at a vehicle frame's time then equals the devkit's T_i2v exactly.
+//  - DAIR-V2X-C adds [dx, dy, 0] to the infrastructure LiDAR -> world translation (world
+//    frame): that is what world -> infrastructure_lidar carries, per cooperative frame on /tf
+//    (the frames of DAIR-V2X-C come from many intersections, so it is not static).
+#pragma once
+
+#include "dh_vlm/data/alignment.h"
+#include "dh_vlm/data/dair_v2x_c.h"
+#include "dh_vlm/data/spd_dataset.h"
+
+#include <ros/time.h>
+
+#include <Eigen/Geometry>
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace dh_vlm
+{
+namespace rosglue
+{
+enum class DatasetFormat
+{
+  kSpd,  // V2X-Seq-SPD ("spd")
+  kDairV2xC  // DAIR-V2X-C ("dair-v2x-c")
+};
+
+// "spd" or "dair-v2x-c"; throws dh_vlm::Error("", "--format", ...) otherwise.
+DatasetFormat parseDatasetFormat(const std::string& text);
+
+struct BagWriterOptions
+{
+  bool images = false;  // also write /vehicle|infrastructure/camera/image_raw
+  // A frame whose files fail to load is left out and counted instead of aborting.
+  bool skip_missing = false;
+  // Called after each written frame (vehicle or infrastructure) with (done, total).
+  std::function<void(std::size_t, std::size_t)> progress;
+};
+
+struct TopicStats
+{
+  std::size_t messages = 0;
+  std::uint64_t bytes = 0;  // serialized message bytes
+};
+
+struct BagSummary
+{
+  std::string bag_path;
+  std::string sequence_id;  // empty for DAIR-V2X-C
+  std::size_t vehicle_frames = 0;  // written
+  std::size_t infrastructure_frames = 0;
+  std::size_t cooperative_frames = 0;  // vehicle frames with a cooperative pair
+  std::size_t skipped_frames = 0;  // left out by skip_missing while writing
+  std::vector<std::string> skip_reasons;
+  std::vector<std::string> warnings;
+  ros::Time start;  // first and last message time
+  ros::Time end;
+  std::map<std::string, TopicStats> topics;
+  std::uint64_t file_bytes = 0;  // size of the bag file
+
+  double durationSeconds() const
+  {
+    return (end - start).toSec();
+  }
+};
+
+// The world -> vehicle_novatel edge (novatel pose in world) that makes the tf chain
+// vehicle_lidar <- world <- infrastructure_lidar equal to the SPD devkit's corrected T_i2v,
+// given the static world -> infrastructure_lidar = virtuallidar_to_world:
+//   N' = N * L * Translation(-d) * L^-1   (N = novatel_to_world, L = lidar_to_novatel).
+Eigen::Isometry3d spdCorrectedNovatelToWorld(const Eigen::Isometry3d& novatel_to_world,
+                                             const Eigen::Isometry3d& lidar_to_novatel,
+                                             const data::SystemErrorOffset& offset);
+
+// The offset that applies to each vehicle frame of a sequence (same order as
+// sequence.vehicle_frames): the frame's own cooperative pair, else the pair nearest in time,
+// else zero (a sequence without pairs).
+std::vector<data::SystemErrorOffset> spdOffsetsPerVehicleFrame(const data::SpdDataset& dataset,
+                                                               const data::SpdSequence& sequence);
+
+// Writes one SPD sequence into bag_path (overwritten). Throws dh_vlm::Error on bad input
+// unless options.skip_missing, which skips and counts the frame instead.
+BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::string& sequence_id,
+                               const std::string& bag_path, const BagWriterOptions& options);
+
+// Writes every cooperative frame of a DAIR-V2X-C root, in vehicle-time order, into one bag.
+// Timestamps come from vehicle-side/ and infrastructure-side/data_info.json
+// (pointcloud_timestamp, image_timestamp) of the frames' ids.
+BagSummary writeDairV2xCBag(const data::DairV2xCDataset& dataset, const std::string& bag_path,
+                            const BagWriterOptions& options);
+
+}  // namespace rosglue
+}  // namespace dh_vlm

@@ -1,0 +1,611 @@
+// DAIR-V2X / V2X-Seq-SPD -> rosbag writer (see include/dh_vlm/ros/dairv2x_bag.h for the tf
+// tree and where the system_error_offset goes).
+#include "dh_vlm/ros/dairv2x_bag.h"
+
+#include "dh_vlm/common/error.h"
+#include "dh_vlm/data/planning_labels.h"
+#include "dh_vlm/ros/conversions.h"
+#include "dh_vlm/ros/names.h"
+
+#include <nlohmann/json.hpp>
+#include <ros/serialization.h>
+#include <rosbag/bag.h>
+#include <tf2_msgs/TFMessage.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <optional>
+#include <sstream>
+
+namespace dh_vlm
+{
+namespace rosglue
+{
+namespace
+{
+// Two calibrations count as the same when they differ by less than this (m, rad).
+constexpr double kSameTranslation = 1e-3;
+constexpr double kSameRotation = 1e-4;
+
+bool sameTransform(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
+{
+  const Eigen::Isometry3d d = a.inverse() * b;
+  return d.translation().norm() < kSameTranslation && Eigen::AngleAxisd(d.rotation()).angle() < kSameRotation;
+}
+
+// Records messages into a bag and keeps the per-topic statistics and time range.
+class BagRecorder
+{
+public:
+  BagRecorder(const std::string& path, BagSummary& summary) : summary_(summary)
+  {
+    const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+    if (!parent.empty())
+    {
+      std::filesystem::create_directories(parent);
+    }
+    try
+    {
+      bag_.open(path, rosbag::bagmode::Write);
+    }
+    catch (const rosbag::BagException& e)
+    {
+      throw Error(path, "", std::string("cannot open the bag for writing: ") + e.what());
+    }
+    summary_.bag_path = path;
+  }
+
+  template <class M>
+  void write(const std::string& topic, const ros::Time& time, const M& msg, bool latched = false)
+  {
+    if (latched)
+    {
+      // rosbag play re-publishes a topic latched when its connection header says so; that is
+      // what /tf_static needs for listeners that start after the first message.
+      auto header = boost::make_shared<ros::M_string>();
+      (*header)["callerid"] = "/dairv2x_to_bag";
+      (*header)["latching"] = "1";
+      (*header)["type"] = ros::message_traits::datatype(msg);
+      (*header)["md5sum"] = ros::message_traits::md5sum(msg);
+      (*header)["message_definition"] = ros::message_traits::definition(msg);
+      bag_.write(topic, time, msg, header);
+    }
+    else
+    {
+      bag_.write(topic, time, msg);
+    }
+    TopicStats& stats = summary_.topics[topic];
+    ++stats.messages;
+    stats.bytes += ros::serialization::serializationLength(msg);
+    if (summary_.start.isZero() || time < summary_.start)
+    {
+      summary_.start = time;
+    }
+    if (time > summary_.end)
+    {
+      summary_.end = time;
+    }
+  }
+
+  void close()
+  {
+    bag_.close();
+    summary_.file_bytes = std::filesystem::file_size(summary_.bag_path);
+  }
+
+private:
+  rosbag::Bag bag_;
+  BagSummary& summary_;
+};
+
+std_msgs::Header makeHeader(const ros::Time& stamp, const std::string& frame)
+{
+  std_msgs::Header header;
+  header.stamp = stamp;
+  header.frame_id = frame;
+  return header;
+}
+
+// Runs `load` for one frame; with skip_missing a dh_vlm::Error skips the frame (false), else
+// it propagates.
+template <class F>
+bool tryFrame(const BagWriterOptions& options, BagSummary& summary, const std::string& what, F&& load)
+{
+  try
+  {
+    load();
+    return true;
+  }
+  catch (const Error& e)
+  {
+    if (!options.skip_missing)
+    {
+      throw;
+    }
+    ++summary.skipped_frames;
+    summary.skip_reasons.push_back(what + ": " + e.what());
+    return false;
+  }
+}
+
+tf2_msgs::TFMessage tfMessage(std::vector<geometry_msgs::TransformStamped> transforms)
+{
+  tf2_msgs::TFMessage msg;
+  msg.transforms = std::move(transforms);
+  return msg;
+}
+
+}  // namespace
+
+DatasetFormat parseDatasetFormat(const std::string& text)
+{
+  if (text == "spd")
+  {
+    return DatasetFormat::kSpd;
+  }
+  if (text == "dair-v2x-c")
+  {
+    return DatasetFormat::kDairV2xC;
+  }
+  throw Error("", "--format", "unknown format '" + text + "' (expected spd or dair-v2x-c)");
+}
+
+Eigen::Isometry3d spdCorrectedNovatelToWorld(const Eigen::Isometry3d& novatel_to_world,
+                                             const Eigen::Isometry3d& lidar_to_novatel,
+                                             const data::SystemErrorOffset& offset)
+{
+  const Eigen::Isometry3d shift(Eigen::Translation3d(-offset.delta_x, -offset.delta_y, 0.0));
+  return novatel_to_world * lidar_to_novatel * shift * lidar_to_novatel.inverse();
+}
+
+std::vector<data::SystemErrorOffset> spdOffsetsPerVehicleFrame(const data::SpdDataset& dataset,
+                                                               const data::SpdSequence& sequence)
+{
+  const std::size_t n = sequence.vehicle_frames.size();
+  std::vector<std::optional<data::SystemErrorOffset>> own(n);
+  std::vector<std::int64_t> times(n);
+  for (std::size_t i = 0; i < n; ++i)
+  {
+    const data::SpdVehicleFrame& frame = dataset.vehicleFrames()[sequence.vehicle_frames[i]];
+    times[i] = frame.pointcloud_timestamp_us;
+    if (const data::SpdCooperativePair* pair = dataset.pairOfVehicleFrame(frame.frame_id))
+    {
+      own[i] = pair->system_error_offset;
+    }
+  }
+  std::vector<data::SystemErrorOffset> result(n);
+  for (std::size_t i = 0; i < n; ++i)
+  {
+    if (own[i])
+    {
+      result[i] = *own[i];
+      continue;
+    }
+    std::int64_t best = std::numeric_limits<std::int64_t>::max();
+    for (std::size_t j = 0; j < n; ++j)
+    {
+      const std::int64_t gap = std::llabs(times[j] - times[i]);
+      if (own[j] && gap < best)
+      {
+        best = gap;
+        result[i] = *own[j];
+      }
+    }
+  }
+  return result;
+}
+
+BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::string& sequence_id,
+                               const std::string& bag_path, const BagWriterOptions& options)
+{
+  const data::SpdSequence& sequence = dataset.sequence(sequence_id);
+  BagSummary summary;
+  summary.sequence_id = sequence_id;
+  const std::size_t total = sequence.vehicle_frames.size() + sequence.infrastructure_frames.size();
+  std::size_t done = 0;
+  auto progress = [&]() {
+    ++done;
+    if (options.progress)
+    {
+      options.progress(done, total);
+    }
+  };
+
+  // Calibration and poses first: the static transforms and the ego futures need them all.
+  const std::size_t nv = sequence.vehicle_frames.size();
+  std::vector<std::optional<data::VehicleCalib>> vehicle_calib(nv);
+  for (std::size_t i = 0; i < nv; ++i)
+  {
+    const data::SpdVehicleFrame& frame = dataset.vehicleFrames()[sequence.vehicle_frames[i]];
+    tryFrame(options, summary, "vehicle frame " + frame.frame_id,
+             [&]() { vehicle_calib[i] = dataset.loadVehicleCalib(frame); });
+  }
+  std::vector<data::TimedPose> poses;
+  std::vector<std::size_t> pose_index(nv, 0);  // vehicle frame -> index into poses
+  for (std::size_t i = 0; i < nv; ++i)
+  {
+    if (vehicle_calib[i])
+    {
+      pose_index[i] = poses.size();
+      data::TimedPose pose;
+      pose.timestamp_us = dataset.vehicleFrames()[sequence.vehicle_frames[i]].pointcloud_timestamp_us;
+      pose.lidar_to_world = vehicle_calib[i]->lidarToWorld();
+      poses.push_back(pose);
+    }
+  }
+  const std::vector<data::SystemErrorOffset> offsets = spdOffsetsPerVehicleFrame(dataset, sequence);
+
+  const std::size_t ni = sequence.infrastructure_frames.size();
+  std::vector<std::optional<data::InfraCalib>> infra_calib(ni);
+  for (std::size_t i = 0; i < ni; ++i)
+  {
+    const data::SpdInfraFrame& frame = dataset.infrastructureFrames()[sequence.infrastructure_frames[i]];
+    tryFrame(options, summary, "infrastructure frame " + frame.frame_id,
+             [&]() { infra_calib[i] = dataset.loadInfrastructureCalib(frame); });
+  }
+
+  const auto first_vehicle = std::find_if(vehicle_calib.begin(), vehicle_calib.end(),
+                                          [](const auto& c) { return c.has_value(); });
+  const auto first_infra =
+      std::find_if(infra_calib.begin(), infra_calib.end(), [](const auto& c) { return c.has_value(); });
+  if (first_vehicle == vehicle_calib.end())
+  {
+    throw Error(dataset.root(), "sequence " + sequence_id, "no vehicle frame with readable calibration");
+  }
+
+  BagRecorder bag(bag_path, summary);
+
+  // Earliest sensor time of the sequence: the static transforms are stamped with it.
+  std::int64_t t0 = std::numeric_limits<std::int64_t>::max();
+  for (std::size_t i : sequence.vehicle_frames)
+  {
+    t0 = std::min(t0, dataset.vehicleFrames()[i].pointcloud_timestamp_us);
+  }
+  for (std::size_t i : sequence.infrastructure_frames)
+  {
+    t0 = std::min(t0, dataset.infrastructureFrames()[i].pointcloud_timestamp_us);
+  }
+  const ros::Time static_stamp = timeFromMicroseconds(t0);
+
+  const Eigen::Isometry3d lidar_to_novatel = (*first_vehicle)->lidar_to_novatel;
+  std::vector<geometry_msgs::TransformStamped> statics;
+  statics.push_back(toTransformStamped(lidar_to_novatel, static_stamp, kVehicleNovatelFrame, kVehicleLidarFrame));
+  if (first_infra != infra_calib.end())
+  {
+    statics.push_back(toTransformStamped((*first_infra)->virtuallidar_to_world, static_stamp, kWorldFrame,
+                                         kInfrastructureLidarFrame));
+    if (options.images && (*first_infra)->virtuallidar_to_camera)
+    {
+      statics.push_back(toTransformStamped((*first_infra)->virtuallidar_to_camera->inverse(), static_stamp,
+                                           kInfrastructureLidarFrame, kInfrastructureCameraFrame));
+    }
+  }
+  else
+  {
+    summary.warnings.push_back("sequence " + sequence_id + " has no infrastructure calibration: no " +
+                               std::string(kInfrastructureLidarFrame) + " frame");
+  }
+  if (options.images && (*first_vehicle)->lidar_to_camera)
+  {
+    statics.push_back(toTransformStamped((*first_vehicle)->lidar_to_camera->inverse(), static_stamp,
+                                         kVehicleLidarFrame, kVehicleCameraFrame));
+  }
+  bag.write(kTfStaticTopic, static_stamp, tfMessage(statics), true);
+
+  for (std::size_t i = 0; i < nv; ++i)
+  {
+    if (vehicle_calib[i] && !sameTransform(vehicle_calib[i]->lidar_to_novatel, lidar_to_novatel))
+    {
+      summary.warnings.push_back("lidar_to_novatel of vehicle frame " +
+                                 dataset.vehicleFrames()[sequence.vehicle_frames[i]].frame_id +
+                                 " differs from the sequence's first; the first is used (static)");
+      break;
+    }
+  }
+  for (std::size_t i = 0; i < ni && first_infra != infra_calib.end(); ++i)
+  {
+    if (infra_calib[i] && !sameTransform(infra_calib[i]->virtuallidar_to_world, (*first_infra)->virtuallidar_to_world))
+    {
+      summary.warnings.push_back("virtuallidar_to_world of infrastructure frame " +
+                                 dataset.infrastructureFrames()[sequence.infrastructure_frames[i]].frame_id +
+                                 " differs from the sequence's first; the first is used (static)");
+      break;
+    }
+  }
+
+  // Vehicle frames.
+  for (std::size_t i = 0; i < nv; ++i)
+  {
+    const data::SpdVehicleFrame& frame = dataset.vehicleFrames()[sequence.vehicle_frames[i]];
+    if (!vehicle_calib[i])
+    {
+      progress();
+      continue;
+    }
+    const ros::Time stamp = timeFromMicroseconds(frame.pointcloud_timestamp_us);
+    data::PointCloud cloud;
+    std::vector<data::Label> labels;
+    cv::Mat image;
+    const data::SpdCooperativePair* pair = dataset.pairOfVehicleFrame(frame.frame_id);
+    const bool ok = tryFrame(options, summary, "vehicle frame " + frame.frame_id, [&]() {
+      cloud = dataset.loadVehicleCloud(frame);
+      // Cooperative labels are the cooperative ground truth (vehicle LiDAR frame, vehicle
+      // time); frames without a pair fall back to the vehicle side's own LiDAR labels.
+      labels = pair != nullptr ? dataset.loadCooperativeLabels(*pair) : dataset.loadVehicleLidarLabels(frame);
+      if (options.images)
+      {
+        image = dataset.loadVehicleImage(frame);
+      }
+    });
+    if (!ok)
+    {
+      progress();
+      continue;
+    }
+    const Eigen::Isometry3d novatel_to_world =
+        spdCorrectedNovatelToWorld(vehicle_calib[i]->novatel_to_world, lidar_to_novatel, offsets[i]);
+    bag.write(kTfTopic, stamp,
+              tfMessage({ toTransformStamped(novatel_to_world, stamp, kWorldFrame, kVehicleNovatelFrame) }));
+    bag.write(kVehiclePointsTopic, stamp, toPointCloud2(cloud, makeHeader(stamp, kVehicleLidarFrame)));
+    bag.write(kGroundTruthObjectsTopic, stamp, toBoxMarkers(labels, makeHeader(stamp, kVehicleLidarFrame)));
+
+    const data::EgoFuture future = data::computeEgoFuture(poses, pose_index[i]);
+    const double speed = data::egoSpeed(poses, pose_index[i]);
+    bag.write(kVehicleCommandTopic, stamp,
+              toDrivingCommandMsg(future.command, speed, makeHeader(stamp, kVehicleLidarFrame)));
+    bag.write(kGroundTruthEgoFutureTopic, stamp, toPath(future, makeHeader(stamp, kVehicleLidarFrame)));
+    if (!image.empty())
+    {
+      const ros::Time image_stamp = timeFromMicroseconds(frame.image_timestamp_us);
+      bag.write(kVehicleImageTopic, image_stamp, toImageMsg(image, makeHeader(image_stamp, kVehicleCameraFrame)));
+    }
+    ++summary.vehicle_frames;
+    if (pair != nullptr)
+    {
+      ++summary.cooperative_frames;
+    }
+    progress();
+  }
+
+  // Infrastructure frames, at their own times (asynchronous to the vehicle's, as recorded).
+  for (std::size_t i = 0; i < ni; ++i)
+  {
+    const data::SpdInfraFrame& frame = dataset.infrastructureFrames()[sequence.infrastructure_frames[i]];
+    if (!infra_calib[i])
+    {
+      progress();
+      continue;
+    }
+    const ros::Time stamp = timeFromMicroseconds(frame.pointcloud_timestamp_us);
+    data::PointCloud cloud;
+    cv::Mat image;
+    const bool ok = tryFrame(options, summary, "infrastructure frame " + frame.frame_id, [&]() {
+      cloud = dataset.loadInfrastructureCloud(frame);
+      if (options.images)
+      {
+        image = dataset.loadInfrastructureImage(frame);
+      }
+    });
+    if (!ok)
+    {
+      progress();
+      continue;
+    }
+    bag.write(kInfrastructurePointsTopic, stamp, toPointCloud2(cloud, makeHeader(stamp, kInfrastructureLidarFrame)));
+    if (!image.empty())
+    {
+      const ros::Time image_stamp = timeFromMicroseconds(frame.image_timestamp_us);
+      bag.write(kInfrastructureImageTopic, image_stamp,
+                toImageMsg(image, makeHeader(image_stamp, kInfrastructureCameraFrame)));
+    }
+    ++summary.infrastructure_frames;
+    progress();
+  }
+  bag.close();
+  return summary;
+}
+
+namespace
+{
+// frame_id -> {pointcloud_timestamp, image_timestamp} (us) of one side's data_info.json of
+// DAIR-V2X-C. The core reader of DAIR-V2X-C does not expose them; the bag needs them.
+struct SideTimes
+{
+  std::int64_t pointcloud_us = 0;
+  std::int64_t image_us = 0;
+};
+
+std::int64_t parseMicroseconds(const nlohmann::json& value, const std::string& file, const std::string& field)
+{
+  try
+  {
+    if (value.is_string())
+    {
+      std::size_t used = 0;
+      const std::string text = value.get<std::string>();
+      const long long v = std::stoll(text, &used);
+      if (used != text.size())
+      {
+        throw std::invalid_argument(text);
+      }
+      return v;
+    }
+    if (value.is_number())
+    {
+      return value.get<std::int64_t>();
+    }
+  }
+  catch (const std::exception&)
+  {
+  }
+  throw Error(file, field, "not a timestamp in microseconds: " + value.dump());
+}
+
+std::map<std::string, SideTimes> readSideTimes(const std::string& root, const std::string& side)
+{
+  const std::string path = (std::filesystem::path(root) / side / "data_info.json").string();
+  std::ifstream in(path);
+  if (!in)
+  {
+    throw Error(path, "", "cannot open (needed for the frame timestamps)");
+  }
+  nlohmann::json records;
+  try
+  {
+    in >> records;
+  }
+  catch (const nlohmann::json::exception& e)
+  {
+    throw Error(path, "", std::string("malformed JSON: ") + e.what());
+  }
+  if (!records.is_array())
+  {
+    throw Error(path, "", "expected a JSON list of records");
+  }
+  std::map<std::string, SideTimes> times;
+  for (std::size_t i = 0; i < records.size(); ++i)
+  {
+    const nlohmann::json& r = records[i];
+    const std::string at = "[" + std::to_string(i) + "].";
+    std::string frame_id;
+    if (r.contains("frame_id") && r["frame_id"].is_string())
+    {
+      frame_id = r["frame_id"].get<std::string>();
+    }
+    else if (r.contains("pointcloud_path") && r["pointcloud_path"].is_string())
+    {
+      frame_id = std::filesystem::path(r["pointcloud_path"].get<std::string>()).stem().string();
+    }
+    else
+    {
+      throw Error(path, at + "frame_id", "missing (and no pointcloud_path to take it from)");
+    }
+    if (!r.contains("pointcloud_timestamp"))
+    {
+      throw Error(path, at + "pointcloud_timestamp", "missing");
+    }
+    SideTimes t;
+    t.pointcloud_us = parseMicroseconds(r["pointcloud_timestamp"], path, at + "pointcloud_timestamp");
+    t.image_us = r.contains("image_timestamp") ? parseMicroseconds(r["image_timestamp"], path, at + "image_timestamp")
+                                                : t.pointcloud_us;
+    times[frame_id] = t;
+  }
+  return times;
+}
+
+const SideTimes& lookupTimes(const std::map<std::string, SideTimes>& times, const std::string& root,
+                             const std::string& side, const std::string& frame_id)
+{
+  const auto it = times.find(frame_id);
+  if (it == times.end())
+  {
+    throw Error((std::filesystem::path(root) / side / "data_info.json").string(), "frame_id",
+                "no record for frame " + frame_id);
+  }
+  return it->second;
+}
+
+}  // namespace
+
+BagSummary writeDairV2xCBag(const data::DairV2xCDataset& dataset, const std::string& bag_path,
+                            const BagWriterOptions& options)
+{
+  BagSummary summary;
+  const auto vehicle_times = readSideTimes(dataset.root(), "vehicle-side");
+  const auto infra_times = readSideTimes(dataset.root(), "infrastructure-side");
+
+  struct Item
+  {
+    const data::DairV2xCFrame* frame;
+    SideTimes vehicle;
+    SideTimes infra;
+  };
+  std::vector<Item> items;
+  for (const data::DairV2xCFrame& frame : dataset.frames())
+  {
+    Item item{ &frame, {}, {} };
+    const bool ok = tryFrame(options, summary, "cooperative frame " + frame.vehicle_frame, [&]() {
+      item.vehicle = lookupTimes(vehicle_times, dataset.root(), "vehicle-side", frame.vehicle_frame);
+      item.infra = lookupTimes(infra_times, dataset.root(), "infrastructure-side", frame.infrastructure_frame);
+    });
+    if (ok)
+    {
+      items.push_back(item);
+    }
+  }
+  std::stable_sort(items.begin(), items.end(),
+                   [](const Item& a, const Item& b) { return a.vehicle.pointcloud_us < b.vehicle.pointcloud_us; });
+
+  BagRecorder bag(bag_path, summary);
+  const std::size_t total = items.size();
+  std::size_t done = 0;
+  for (const Item& item : items)
+  {
+    const data::DairV2xCFrame& frame = *item.frame;
+    data::VehicleCalib calib;
+    Eigen::Isometry3d infra_to_world = Eigen::Isometry3d::Identity();
+    data::PointCloud vehicle_cloud;
+    data::PointCloud infra_cloud;
+    std::vector<data::Label> labels;
+    cv::Mat vehicle_image;
+    cv::Mat infra_image;
+    const bool ok = tryFrame(options, summary, "cooperative frame " + frame.vehicle_frame, [&]() {
+      calib = dataset.loadVehicleCalib(frame);
+      infra_to_world = dataset.infraLidarToWorld(frame);
+      vehicle_cloud = dataset.loadVehicleCloud(frame);
+      infra_cloud = dataset.loadInfrastructureCloud(frame);
+      labels = dataset.loadCooperativeLabels(frame);
+      if (options.images)
+      {
+        vehicle_image = dataset.loadVehicleImage(frame);
+        infra_image = dataset.loadInfrastructureImage(frame);
+      }
+    });
+    if (ok)
+    {
+      const ros::Time tv = timeFromMicroseconds(item.vehicle.pointcloud_us);
+      const ros::Time ti = timeFromMicroseconds(item.infra.pointcloud_us);
+      // Every edge is dynamic here: consecutive DAIR-V2X-C frames may come from different
+      // intersections (and vehicles), so nothing is static over the bag.
+      bag.write(kTfTopic, tv,
+                tfMessage({ toTransformStamped(calib.novatel_to_world, tv, kWorldFrame, kVehicleNovatelFrame),
+                            toTransformStamped(calib.lidar_to_novatel, tv, kVehicleNovatelFrame, kVehicleLidarFrame) }));
+      bag.write(kTfTopic, ti,
+                tfMessage({ toTransformStamped(infra_to_world, ti, kWorldFrame, kInfrastructureLidarFrame) }));
+      bag.write(kVehiclePointsTopic, tv, toPointCloud2(vehicle_cloud, makeHeader(tv, kVehicleLidarFrame)));
+      bag.write(kInfrastructurePointsTopic, ti, toPointCloud2(infra_cloud, makeHeader(ti, kInfrastructureLidarFrame)));
+      // label_world boxes are in world coordinates.
+      bag.write(kGroundTruthObjectsTopic, tv, toBoxMarkers(labels, makeHeader(tv, kWorldFrame)));
+      if (!vehicle_image.empty())
+      {
+        const ros::Time t = timeFromMicroseconds(item.vehicle.image_us);
+        bag.write(kVehicleImageTopic, t, toImageMsg(vehicle_image, makeHeader(t, kVehicleCameraFrame)));
+      }
+      if (!infra_image.empty())
+      {
+        const ros::Time t = timeFromMicroseconds(item.infra.image_us);
+        bag.write(kInfrastructureImageTopic, t, toImageMsg(infra_image, makeHeader(t, kInfrastructureCameraFrame)));
+      }
+      ++summary.vehicle_frames;
+      ++summary.infrastructure_frames;
+      ++summary.cooperative_frames;
+    }
+    ++done;
+    if (options.progress)
+    {
+      options.progress(done, total);
+    }
+  }
+  if (summary.topics.empty())
+  {
+    throw Error(dataset.root(), "cooperative/data_info.json", "no frame could be written");
+  }
+  bag.close();
+  return summary;
+}
+
+}  // namespace rosglue
+}  // namespace dh_vlm

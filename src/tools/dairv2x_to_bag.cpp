@@ -1,0 +1,305 @@
+// dairv2x_to_bag: converts V2X-Seq-SPD sequences or a DAIR-V2X-C root into rosbags (point
+// clouds, optional images, tf tree, ground-truth boxes, ego future path, driving command).
+// The conversion itself lives in dh_vlm_ros (dh_vlm/ros/dairv2x_bag.h); this file is the
+// command line, the progress bar and the closing summary.
+#include "dh_vlm/common/error.h"
+#include "dh_vlm/ros/dairv2x_bag.h"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+#include <string>
+#include <vector>
+
+namespace
+{
+using dh_vlm::Error;
+using dh_vlm::rosglue::BagSummary;
+
+const char* kUsage =
+    "usage: dairv2x_to_bag --root DIR --format spd|dair-v2x-c [--sequence ID ... | --all] --out BAG\n"
+    "                      [--images] [--skip-missing]\n"
+    "  --root DIR        data set root (V2X-Seq-SPD: vehicle-side/, infrastructure-side/, cooperative/;\n"
+    "                    DAIR-V2X-C: the cooperative-vehicle-infrastructure folder)\n"
+    "  --format F        spd (V2X-Seq-SPD) or dair-v2x-c\n"
+    "  --sequence ID     SPD sequence to convert (repeatable)\n"
+    "  --all             every sequence (SPD) / every cooperative frame (DAIR-V2X-C)\n"
+    "  --out BAG         output bag; with several SPD sequences a directory receiving ID.bag each\n"
+    "  --images          also write the camera images\n"
+    "  --skip-missing    leave out (and count) frames whose files are missing or unreadable\n";
+
+struct Arguments
+{
+  std::string root;
+  std::string format;
+  std::vector<std::string> sequences;
+  bool all = false;
+  std::string out;
+  bool images = false;
+  bool skip_missing = false;
+};
+
+Arguments parseArguments(int argc, char** argv)
+{
+  Arguments args;
+  for (int i = 1; i < argc; ++i)
+  {
+    const std::string a = argv[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc)
+      {
+        throw Error("", a, "needs a value");
+      }
+      return argv[++i];
+    };
+    if (a == "--root")
+    {
+      args.root = value();
+    }
+    else if (a == "--format")
+    {
+      args.format = value();
+    }
+    else if (a == "--sequence")
+    {
+      args.sequences.push_back(value());
+    }
+    else if (a == "--all")
+    {
+      args.all = true;
+    }
+    else if (a == "--out")
+    {
+      args.out = value();
+    }
+    else if (a == "--images")
+    {
+      args.images = true;
+    }
+    else if (a == "--skip-missing")
+    {
+      args.skip_missing = true;
+    }
+    else if (a == "--help" || a == "-h")
+    {
+      std::cout << kUsage;
+      std::exit(0);
+    }
+    else
+    {
+      throw Error("", a, "unknown argument");
+    }
+  }
+  if (args.root.empty())
+  {
+    throw Error("", "--root", "required");
+  }
+  if (args.format.empty())
+  {
+    throw Error("", "--format", "required (spd or dair-v2x-c)");
+  }
+  if (args.out.empty())
+  {
+    throw Error("", "--out", "required");
+  }
+  if (args.all && !args.sequences.empty())
+  {
+    throw Error("", "--sequence", "give either --sequence or --all, not both");
+  }
+  return args;
+}
+
+// A one-line progress bar on stderr, redrawn in place on a terminal and printed every 10% when
+// stderr is a file.
+class ProgressBar
+{
+public:
+  explicit ProgressBar(std::string label) : label_(std::move(label)), tty_(isatty(STDERR_FILENO) != 0)
+  {
+    start_ = std::chrono::steady_clock::now();
+  }
+
+  void update(std::size_t done, std::size_t total)
+  {
+    const int percent = total == 0 ? 100 : static_cast<int>(100 * done / total);
+    if (!tty_ && percent / 10 == last_decile_ && done != total)
+    {
+      return;
+    }
+    last_decile_ = percent / 10;
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    constexpr int kWidth = 30;
+    const int filled = percent * kWidth / 100;
+    std::fprintf(stderr, "%s%s [%s%s] %3d%% %zu/%zu frames %.1f frames/s%s", tty_ ? "\r" : "", label_.c_str(),
+                 std::string(filled, '#').c_str(), std::string(kWidth - filled, '.').c_str(), percent, done, total,
+                 elapsed > 0 ? done / elapsed : 0.0, tty_ ? "" : "\n");
+    if (tty_ && done == total)
+    {
+      std::fputc('\n', stderr);
+    }
+    std::fflush(stderr);
+  }
+
+private:
+  std::string label_;
+  bool tty_;
+  int last_decile_ = -1;
+  std::chrono::steady_clock::time_point start_;
+};
+
+std::string humanBytes(std::uint64_t bytes)
+{
+  char text[32];
+  if (bytes >= (1ull << 30))
+  {
+    std::snprintf(text, sizeof(text), "%.2f GiB", bytes / double(1ull << 30));
+  }
+  else if (bytes >= (1ull << 20))
+  {
+    std::snprintf(text, sizeof(text), "%.2f MiB", bytes / double(1ull << 20));
+  }
+  else if (bytes >= 1024)
+  {
+    std::snprintf(text, sizeof(text), "%.1f KiB", bytes / 1024.0);
+  }
+  else
+  {
+    std::snprintf(text, sizeof(text), "%llu B", static_cast<unsigned long long>(bytes));
+  }
+  return text;
+}
+
+void printSummary(const BagSummary& s)
+{
+  std::printf("bag %s%s\n", s.bag_path.c_str(), s.sequence_id.empty() ? "" : (" (sequence " + s.sequence_id + ")").c_str());
+  std::printf("  frames: %zu vehicle, %zu infrastructure, %zu cooperative; %zu skipped\n", s.vehicle_frames,
+              s.infrastructure_frames, s.cooperative_frames, s.skipped_frames);
+  std::printf("  duration: %.3f s (%.6f .. %.6f)\n", s.durationSeconds(), s.start.toSec(), s.end.toSec());
+  std::printf("  %-36s %10s %12s\n", "topic", "messages", "bytes");
+  std::uint64_t total = 0;
+  for (const auto& [topic, stats] : s.topics)
+  {
+    std::printf("  %-36s %10zu %12s\n", topic.c_str(), stats.messages, humanBytes(stats.bytes).c_str());
+    total += stats.bytes;
+  }
+  std::printf("  messages %s, file %s\n", humanBytes(total).c_str(), humanBytes(s.file_bytes).c_str());
+  for (const std::string& r : s.skip_reasons)
+  {
+    std::printf("  skipped %s\n", r.c_str());
+  }
+  for (const std::string& w : s.warnings)
+  {
+    std::printf("  warning: %s\n", w.c_str());
+  }
+}
+
+int run(int argc, char** argv)
+{
+  const Arguments args = parseArguments(argc, argv);
+  const auto format = dh_vlm::rosglue::parseDatasetFormat(args.format);
+  if (!std::filesystem::is_directory(args.root))
+  {
+    throw Error(args.root, "--root", "not a directory");
+  }
+  dh_vlm::data::DatasetOptions dataset_options;
+  dataset_options.skip_missing = args.skip_missing;
+  dh_vlm::rosglue::BagWriterOptions options;
+  options.images = args.images;
+  options.skip_missing = args.skip_missing;
+
+  const auto wall_start = std::chrono::steady_clock::now();
+  std::vector<BagSummary> summaries;
+  std::size_t dataset_skipped = 0;
+  std::vector<std::string> dataset_reasons;
+  if (format == dh_vlm::rosglue::DatasetFormat::kSpd)
+  {
+    if (!args.all && args.sequences.empty())
+    {
+      throw Error("", "--sequence", "give --sequence ID (repeatable) or --all");
+    }
+    const dh_vlm::data::SpdDataset dataset(args.root, dataset_options);
+    dataset_skipped = dataset.skipped().count();
+    dataset_reasons = dataset.skipped().reasons;
+    const std::vector<std::string> ids = args.all ? dataset.sequenceIds() : args.sequences;
+    if (ids.empty())
+    {
+      throw Error(args.root, "vehicle-side/data_info.json", "no sequence in the data set");
+    }
+    const bool one_file = ids.size() == 1;
+    const std::filesystem::path out(args.out);
+    if (!one_file && out.extension() == ".bag")
+    {
+      throw Error("", "--out", "names one bag file, but " + std::to_string(ids.size()) +
+                                   " sequences are converted: give a directory (one ID.bag per sequence)");
+    }
+    for (const std::string& id : ids)
+    {
+      const std::string path = one_file && out.extension() == ".bag" ? out.string() : (out / (id + ".bag")).string();
+      ProgressBar bar("sequence " + id);
+      options.progress = [&bar](std::size_t done, std::size_t total) { bar.update(done, total); };
+      summaries.push_back(dh_vlm::rosglue::writeSpdSequenceBag(dataset, id, path, options));
+    }
+  }
+  else
+  {
+    if (!args.sequences.empty())
+    {
+      throw Error("", "--sequence", "DAIR-V2X-C has no sequences; use --all (one bag of every cooperative frame)");
+    }
+    const dh_vlm::data::DairV2xCDataset dataset(args.root, dataset_options);
+    dataset_skipped = dataset.skipped().count();
+    dataset_reasons = dataset.skipped().reasons;
+    const std::filesystem::path out(args.out);
+    const std::string path = out.extension() == ".bag" ? out.string() : (out / "dair_v2x_c.bag").string();
+    ProgressBar bar("dair-v2x-c");
+    options.progress = [&bar](std::size_t done, std::size_t total) { bar.update(done, total); };
+    summaries.push_back(dh_vlm::rosglue::writeDairV2xCBag(dataset, path, options));
+  }
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+
+  std::size_t frames = 0;
+  for (const BagSummary& s : summaries)
+  {
+    printSummary(s);
+    frames += s.vehicle_frames + s.infrastructure_frames;
+  }
+  if (dataset_skipped > 0)
+  {
+    std::printf("skipped while reading the data set: %zu frames\n", dataset_skipped);
+    for (const std::string& r : dataset_reasons)
+    {
+      std::printf("  %s\n", r.c_str());
+    }
+  }
+  std::printf("converted %zu bag(s), %zu frames in %.2f s (%.0f frames/min)\n", summaries.size(), frames, wall,
+              wall > 0 ? 60.0 * frames / wall : 0.0);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv)
+{
+  try
+  {
+    return run(argc, argv);
+  }
+  catch (const dh_vlm::Error& e)
+  {
+    std::fprintf(stderr, "dairv2x_to_bag: error: %s\n", e.what());
+    if (std::string(e.what()).find("--") != std::string::npos && e.file().empty())
+    {
+      std::fprintf(stderr, "%s", kUsage);
+    }
+    return 2;
+  }
+  catch (const std::exception& e)
+  {
+    std::fprintf(stderr, "dairv2x_to_bag: error: %s\n", e.what());
+    return 1;
+  }
+}
