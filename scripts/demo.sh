@@ -36,7 +36,7 @@ if [ ! -f "$stamp" ] ||
 fi
 set +u
 # shellcheck disable=SC1091
-source "$root/install/setup.bash"
+source "$root/install/setup.sh"
 set -u
 
 out=$root/out/demo

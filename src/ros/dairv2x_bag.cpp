@@ -271,12 +271,41 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
   const ros::Time static_stamp = timeFromMicroseconds(t0);
 
   const Eigen::Isometry3d lidar_to_novatel = (*first_vehicle)->lidar_to_novatel;
+  for (std::size_t i = 0; i < nv; ++i)
+  {
+    if (vehicle_calib[i] && !sameTransform(vehicle_calib[i]->lidar_to_novatel, lidar_to_novatel))
+    {
+      summary.warnings.push_back("lidar_to_novatel of vehicle frame " +
+                                 dataset.vehicleFrames()[sequence.vehicle_frames[i]].frame_id +
+                                 " differs from the sequence's first; the first is used (static)");
+      break;
+    }
+  }
+  // The roadside LiDAR does not move, so its calibration is normally one value per sequence:
+  // then world -> infrastructure_lidar is static. Should it vary, each infrastructure sweep gets
+  // its own calibration on /tf at its time (what the devkit pairs use).
+  summary.infrastructure_pose_static = true;
+  for (std::size_t i = 0; i < ni && first_infra != infra_calib.end(); ++i)
+  {
+    if (infra_calib[i] && !sameTransform(infra_calib[i]->virtuallidar_to_world, (*first_infra)->virtuallidar_to_world))
+    {
+      summary.infrastructure_pose_static = false;
+      summary.warnings.push_back("virtuallidar_to_world varies within sequence " + sequence_id + " (frame " +
+                                 dataset.infrastructureFrames()[sequence.infrastructure_frames[i]].frame_id +
+                                 "): world -> " + kInfrastructureLidarFrame + " written per sweep on /tf");
+      break;
+    }
+  }
+
   std::vector<geometry_msgs::TransformStamped> statics;
   statics.push_back(toTransformStamped(lidar_to_novatel, static_stamp, kVehicleNovatelFrame, kVehicleLidarFrame));
   if (first_infra != infra_calib.end())
   {
-    statics.push_back(toTransformStamped((*first_infra)->virtuallidar_to_world, static_stamp, kWorldFrame,
-                                         kInfrastructureLidarFrame));
+    if (summary.infrastructure_pose_static)
+    {
+      statics.push_back(toTransformStamped((*first_infra)->virtuallidar_to_world, static_stamp, kWorldFrame,
+                                           kInfrastructureLidarFrame));
+    }
     if (options.images && (*first_infra)->virtuallidar_to_camera)
     {
       statics.push_back(toTransformStamped((*first_infra)->virtuallidar_to_camera->inverse(), static_stamp,
@@ -294,27 +323,6 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
                                          kVehicleLidarFrame, kVehicleCameraFrame));
   }
   bag.write(kTfStaticTopic, static_stamp, tfMessage(statics), true);
-
-  for (std::size_t i = 0; i < nv; ++i)
-  {
-    if (vehicle_calib[i] && !sameTransform(vehicle_calib[i]->lidar_to_novatel, lidar_to_novatel))
-    {
-      summary.warnings.push_back("lidar_to_novatel of vehicle frame " +
-                                 dataset.vehicleFrames()[sequence.vehicle_frames[i]].frame_id +
-                                 " differs from the sequence's first; the first is used (static)");
-      break;
-    }
-  }
-  for (std::size_t i = 0; i < ni && first_infra != infra_calib.end(); ++i)
-  {
-    if (infra_calib[i] && !sameTransform(infra_calib[i]->virtuallidar_to_world, (*first_infra)->virtuallidar_to_world))
-    {
-      summary.warnings.push_back("virtuallidar_to_world of infrastructure frame " +
-                                 dataset.infrastructureFrames()[sequence.infrastructure_frames[i]].frame_id +
-                                 " differs from the sequence's first; the first is used (static)");
-      break;
-    }
-  }
 
   // Vehicle frames.
   for (std::size_t i = 0; i < nv; ++i)
@@ -393,6 +401,12 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
     {
       progress();
       continue;
+    }
+    if (!summary.infrastructure_pose_static)
+    {
+      bag.write(kTfTopic, stamp,
+                tfMessage({ toTransformStamped(infra_calib[i]->virtuallidar_to_world, stamp, kWorldFrame,
+                                               kInfrastructureLidarFrame) }));
     }
     bag.write(kInfrastructurePointsTopic, stamp, toPointCloud2(cloud, makeHeader(stamp, kInfrastructureLidarFrame)));
     if (!image.empty())

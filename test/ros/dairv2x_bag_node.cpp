@@ -19,7 +19,6 @@
 #include <nav_msgs/Path.h>
 #include <ros/ros.h>
 #include <rosbag/bag.h>
-#include <rosbag/player.h>
 #include <rosbag/view.h>
 #include <sensor_msgs/PointCloud2.h>
 #include <tf2/buffer_core.h>
@@ -33,8 +32,8 @@
 
 #include <atomic>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -122,6 +121,23 @@ void fillBuffer(const std::string& bag_path, tf2::BufferCore& buffer)
   }
 }
 
+// Whether virtuallidar_to_world is one value (1 mm, 1e-4 rad) over the sequence, computed here
+// from the calibration files.
+bool infrastructurePoseIsConstant(const data::SpdDataset& ds, const data::SpdSequence& seq)
+{
+  const Eigen::Isometry3d first =
+      ds.loadInfrastructureCalib(ds.infrastructureFrames()[seq.infrastructure_frames.front()]).virtuallidar_to_world;
+  for (std::size_t i : seq.infrastructure_frames)
+  {
+    const Eigen::Isometry3d d = first.inverse() * ds.loadInfrastructureCalib(ds.infrastructureFrames()[i]).virtuallidar_to_world;
+    if (d.translation().norm() >= 1e-3 || Eigen::AngleAxisd(d.rotation()).angle() >= 1e-4)
+    {
+      return false;
+    }
+  }
+  return true;
+}
+
 std::int64_t vehicleTime(const data::SpdDataset& ds, const data::SpdCooperativePair& pair)
 {
   return ds.vehicleFrame(pair.vehicle_frame).pointcloud_timestamp_us;
@@ -140,10 +156,14 @@ TEST(DairV2xBag, TopicCountsMatchTheDataSet)
   ASSERT_EQ(nv, static_cast<std::size_t>(kFrames));
   ASSERT_GT(ni, 0u);
 
+  // One /tf message per vehicle sweep (world -> vehicle_novatel), plus one per
+  // infrastructure sweep when the roadside calibration varies within the sequence.
+  const bool infra_static = infrastructurePoseIsConstant(*f.dataset, seq);
+  EXPECT_EQ(f.summary.infrastructure_pose_static, infra_static);
   const auto counts = countTopics(f.bag_path);
   const std::map<std::string, std::size_t> expected = {
     { rosglue::kVehiclePointsTopic, nv },       { rosglue::kInfrastructurePointsTopic, ni },
-    { rosglue::kTfTopic, nv },                  { rosglue::kTfStaticTopic, 1 },
+    { rosglue::kTfTopic, nv + (infra_static ? 0 : ni) }, { rosglue::kTfStaticTopic, 1 },
     { rosglue::kVehicleCommandTopic, nv },      { rosglue::kGroundTruthObjectsTopic, nv },
     { rosglue::kGroundTruthEgoFutureTopic, nv },
   };
@@ -189,11 +209,14 @@ TEST(DairV2xBag, TfLookupEqualsDevkitCorrectedTransformAtEveryPair)
                                                 ti, rosglue::kWorldFrame);
     expectSameTransform(expected, rosglue::fromTransformMsg(stamped.transform), 1e-6, 1e-8,
                         "pair " + pair.vehicle_frame + "/" + pair.infrastructure_frame);
-    // Same result at a single time (infrastructure_lidar is static).
-    const auto same_time =
-        buffer.lookupTransform(rosglue::kVehicleLidarFrame, rosglue::kInfrastructureLidarFrame, tv);
-    expectSameTransform(expected, rosglue::fromTransformMsg(same_time.transform), 1e-6, 1e-8,
-                        "pair " + pair.vehicle_frame + " at the vehicle time");
+    if (f.summary.infrastructure_pose_static)
+    {
+      // Same result at a single time when infrastructure_lidar is static.
+      const auto same_time =
+          buffer.lookupTransform(rosglue::kVehicleLidarFrame, rosglue::kInfrastructureLidarFrame, tv);
+      expectSameTransform(expected, rosglue::fromTransformMsg(same_time.transform), 1e-6, 1e-8,
+                          "pair " + pair.vehicle_frame + " at the vehicle time");
+    }
 
     const data::VehicleCalib calib = f.dataset->loadVehicleCalib(f.dataset->vehicleFrame(pair.vehicle_frame));
     const Eigen::Vector3d d(pair.system_error_offset.delta_x, pair.system_error_offset.delta_y, 0.0);
@@ -307,17 +330,14 @@ TEST(DairV2xBag, MissingFramesAreSkippedAndCountedOrNamed)
 {
   Fixture& f = Fixture::get();
   const data::SpdSequence& seq = f.dataset->sequence(f.sequence_id);
-  // Damage one vehicle point cloud after the data set was read: the writer hits it.
+  // Truncate one vehicle point cloud after the data set was read: the writer hits it.
   const fs::path broken = f.dir / "broken";
   fs::remove_all(broken);
   fs::copy(f.dir / "spd", broken, fs::copy_options::recursive);
   const data::SpdDataset dataset(broken.string());
   const data::SpdVehicleFrame& victim = dataset.vehicleFrames()[seq.vehicle_frames[3]];
   const std::string cloud_path = dataset.resolve("vehicle-side", victim.pointcloud_path);
-  {
-    std::ofstream out(cloud_path, std::ios::trunc);
-    out << "not a pcd";
-  }
+  fs::resize_file(cloud_path, fs::file_size(cloud_path) / 2);
   rosglue::BagWriterOptions strict;
   try
   {
@@ -366,15 +386,11 @@ TEST(DairV2xBag, PlaybackDeliversEveryMessageAndTheTfTree)
   ros::AsyncSpinner spinner(2);
   spinner.start();
 
-  rosbag::PlayerOptions options;
-  options.bags.push_back(f.bag_path);
-  options.quiet = true;
-  options.bag_time = true;  // --clock
-  options.time_scale = 4.0;
-  options.wait_for_subscribers = true;
-  options.advertise_sleep = ros::WallDuration(0.5);
-  rosbag::Player player(options);
-  player.publish();
+  // The real `rosbag play`, as play_dairv2x.launch starts it (in-process rosbag::Player would
+  // call ros::shutdown() on this node when it ends).
+  const std::string command = "rosbag play --quiet --clock --rate=4 --delay=0.5 --wait-for-subscribers '" +
+                              f.bag_path + "' __name:=dairv2x_bag_player";
+  EXPECT_EQ(std::system(command.c_str()), 0) << command;
   // Let the last messages arrive.
   const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(5.0);
   const auto expected = countTopics(f.bag_path);

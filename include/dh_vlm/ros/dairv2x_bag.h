@@ -10,8 +10,10 @@
 //    static world -> infrastructure_lidar cannot carry that once the ego turns (the world-frame
 //    image of D rotates with the ego, error 2|d| sin(dpsi/2)), so the correction is put on the
 //    per-frame world -> vehicle_novatel edge: the ego pose is shifted by -d in its own LiDAR
-//    frame, and world -> infrastructure_lidar stays the static virtuallidar_to_world. Every
-//    lookup at a vehicle frame's time then equals the devkit's T_i2v exactly.
+//    frame, and world -> infrastructure_lidar stays virtuallidar_to_world (static when it is
+//    one value over the sequence, as for a fixed roadside LiDAR; else per sweep on /tf). The
+//    lookup (vehicle_lidar at the vehicle sweep time) <- (infrastructure_lidar at the paired
+//    infrastructure sweep time) then equals the devkit's T_i2v of that pair exactly.
 //  - DAIR-V2X-C adds [dx, dy, 0] to the infrastructure LiDAR -> world translation (world
 //    frame): that is what world -> infrastructure_lidar carries, per cooperative frame on /tf
 //    (the frames of DAIR-V2X-C come from many intersections, so it is not static).
@@ -67,6 +69,9 @@ struct BagSummary
   std::size_t infrastructure_frames = 0;
   std::size_t cooperative_frames = 0;  // vehicle frames with a cooperative pair
   std::size_t skipped_frames = 0;  // left out by skip_missing while writing
+  // SPD: world -> infrastructure_lidar on /tf_static (true) or per sweep on /tf (false, when
+  // virtuallidar_to_world varies within the sequence).
+  bool infrastructure_pose_static = true;
   std::vector<std::string> skip_reasons;
   std::vector<std::string> warnings;
   ros::Time start;  // first and last message time
