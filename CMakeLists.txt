@@ -114,6 +114,8 @@ if(CATKIN_ENABLE_TESTING)
 
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/launch)
     find_package(roslaunch REQUIRED)
-    roslaunch_add_file_check(launch USE_TEST_DEPENDENCIES)
+    # Launch files may declare required args (play_dairv2x.launch: bag); give them values so
+    # that the check resolves every substitution instead of stopping at the first unset arg.
+    roslaunch_add_file_check(launch USE_TEST_DEPENDENCIES bag:=check.bag)
   endif()
 endif()

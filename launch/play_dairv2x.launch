@@ -12,10 +12,13 @@
   <arg name="rviz" default="true" doc="start rviz"/>
   <arg name="rviz_config" default="$(find dh_vlm)/rviz/dh_vlm.rviz"/>
 
+  <arg name="loop_flag" value="--loop" if="$(arg loop)"/>
+  <arg name="loop_flag" value="" unless="$(arg loop)"/>
+
   <param name="/use_sim_time" value="true"/>
 
   <node pkg="rosbag" type="play" name="player" output="screen"
-        args="--clock --quiet --rate=$(arg rate) --start=$(arg start) $(eval '--loop' if loop else '') $(arg bag)"/>
+        args="--clock --quiet --rate=$(arg rate) --start=$(arg start) $(arg loop_flag) $(arg bag)"/>
 
   <!-- Closing rviz ends the launch (the player keeps the last frame otherwise). -->
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" required="true" args="-d $(arg rviz_config)"/>
