@@ -28,11 +28,14 @@ for arg in "$@"; do
 done
 
 # ---------------------------------------------------------------- build when missing or stale
-stamp=install/dh_vlm/share/dh_vlm/package.xml
-if [ ! -f "$stamp" ] ||
-  [ -n "$(find CMakeLists.txt package.xml include src msg launch rviz -newer "$stamp" -print -quit 2>/dev/null)" ]; then
+# The stamp is touched after each successful setup here; colcon leaves unchanged install files
+# with their old times, so they cannot tell whether the sources moved on.
+stamp=install/.dh_vlm_demo_stamp
+if [ ! -f install/setup.sh ] || [ ! -f "$stamp" ] ||
+  [ -n "$(find CMakeLists.txt package.xml include src msg launch rviz scripts -newer "$stamp" -print -quit 2>/dev/null)" ]; then
   echo "demo: install/ is missing or older than the sources: running scripts/setup.sh"
   "$root/scripts/setup.sh"
+  touch "$stamp"
 fi
 set +u
 # shellcheck disable=SC1091
