@@ -108,7 +108,7 @@ xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
     stop
     exit 1
   fi
-  sleep 6
+  sleep 4
   import -window root "$shot"
   rc=$?
   stop
