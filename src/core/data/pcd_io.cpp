@@ -96,6 +96,17 @@ const PCLPointField* requireField(const pcl::PCLPointCloud2& cloud, const std::s
   return f;
 }
 
+// PCL reads a header cut short as a valid cloud of zero points, so the DATA line is required.
+void checkHeaderComplete(const std::string& path)
+{
+  std::ifstream in(path, std::ios::binary);
+  std::string line;
+  for (int i = 0; i < 64 && std::getline(in, line); ++i)
+    if (line.rfind("DATA ", 0) == 0)
+      return;
+  throw Error(path, "DATA", "no DATA line: header truncated or not a PCD file");
+}
+
 // PCL does not reliably reject a body that ends early, so the expected size is checked here.
 void checkBodySize(const std::string& path, const pcl::PCLPointCloud2& header, int data_type, unsigned int data_idx)
 {
@@ -146,6 +157,7 @@ PointCloud readPcd(const std::string& path)
 {
   if (!detail::fileExists(path))
     throw Error(path, "", "file not found");
+  checkHeaderComplete(path);
   pcl::PCDReader reader;
   pcl::PCLPointCloud2 header;
   Eigen::Vector4f origin;
