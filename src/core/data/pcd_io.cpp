@@ -211,7 +211,7 @@ void writePcd(const std::string& path, const PointCloud& cloud, PcdLayout layout
 {
   cloud.checkConsistent(path);
   const bool vehicle = layout == PcdLayout::kVehicle;
-  if (vehicle && !cloud.hasTimestamp())
+  if (vehicle && !cloud.hasTimestamp() && cloud.size() > 0)
     throw Error(path, "timestamp", "the vehicle layout needs a per-point timestamp");
 
   pcl::PCLPointCloud2 pc;
@@ -244,7 +244,7 @@ void writePcd(const std::string& path, const PointCloud& cloud, PcdLayout layout
       const float v = std::round(std::clamp(cloud.intensity[i], 0.0f, 255.0f));
       const std::uint8_t u = static_cast<std::uint8_t>(v);
       std::memcpy(p + 12, &u, 1);
-      std::memcpy(p + 13, &cloud.timestamp[i], 8);
+      std::memcpy(p + 13, &cloud.timestamp[i], 8);  // non-empty: checked above
     }
     else
     {
