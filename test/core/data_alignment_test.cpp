@@ -25,7 +25,7 @@ Eigen::Isometry3d pose(double x, double y, double z, double yaw_deg)
 const Eigen::Isometry3d kInfra = pose(10, 0, 3, 90);
 const Eigen::Isometry3d kLidarToNovatel = pose(1, 0, 0, 0);
 const Eigen::Isometry3d kNovatelToWorld = pose(0, 5, 0, 90);
-const SystemErrorOffset kOffset{ 0.5, -0.25 };
+const SystemErrorOffset kOffset{0.5, -0.25};
 }  // namespace
 
 TEST(DataAlignment, VehicleLidarToWorldChain)
@@ -69,12 +69,27 @@ TEST(DataAlignment, InfraToVehicleDairV2xCAddsOffsetInWorldFrame)
   EXPECT_TRUE(t.linear().isApprox(Eigen::Matrix3d::Identity()));
 }
 
+TEST(DataAlignment, CorrectedInfraPoseReproducesBothConventionsThroughTheWorld)
+{
+  const Eigen::Isometry3d veh = vehicleLidarToWorld(kLidarToNovatel, kNovatelToWorld);
+  for (OffsetConvention c : {OffsetConvention::kSpd, OffsetConvention::kDairV2xC})
+  {
+    const Eigen::Isometry3d corrected = correctedInfraLidarToWorld(kInfra, veh, kOffset, c);
+    EXPECT_TRUE((veh.inverse() * corrected)
+                    .isApprox(infraLidarToVehicleLidar(kInfra, kLidarToNovatel, kNovatelToWorld, kOffset, c), 1e-12));
+  }
+  // SPD: the vehicle-frame offset (0.5, -0.25) is world (0.25, 0.5) for a vehicle heading +y, so
+  // the infra point (1,0,0) moves from (10, 1, 3) to (10.25, 1.5, 3).
+  EXPECT_TRUE((correctedInfraLidarToWorld(kInfra, veh, kOffset, OffsetConvention::kSpd) * Eigen::Vector3d(1, 0, 0))
+                  .isApprox(Eigen::Vector3d(10.25, 1.5, 3)));
+}
+
 TEST(DataAlignment, TransformCloudAndBox)
 {
   PointCloud c;
-  c.points = { { 1, 0, 0 }, { 0, 2, 0 } };
-  c.intensity = { 5, 6 };
-  c.timestamp = { 1.0, 2.0 };
+  c.points = {{1, 0, 0}, {0, 2, 0}};
+  c.intensity = {5, 6};
+  c.timestamp = {1.0, 2.0};
   const PointCloud out = transformCloud(c, kInfra);
   EXPECT_TRUE(out.points[0].isApprox(Eigen::Vector3f(10, 1, 3)));
   EXPECT_TRUE(out.points[1].isApprox(Eigen::Vector3f(8, 0, 3)));
@@ -113,7 +128,7 @@ std::vector<TimedPose> straightNorth()
 {
   std::vector<TimedPose> poses;
   for (int i = 0; i <= 30; ++i)
-    poses.push_back({ 1000000LL + 100000LL * i, pose(5, 0.2 * i, 0, 90) });
+    poses.push_back({1000000LL + 100000LL * i, pose(5, 0.2 * i, 0, 90)});
   return poses;
 }
 }  // namespace
@@ -157,7 +172,7 @@ TEST(DataPlanningLabels, NearestFrameInTimeWithJitterAndGaps)
     const double t = 0.1 * i + (i > 0 ? 0.02 : 0.0);
     if (i >= 9 && i <= 11)
       continue;
-    poses.push_back({ static_cast<std::int64_t>(std::llround(t * 1e6)), pose(4 * t, 0.5 * t * t, 0, 0) });
+    poses.push_back({static_cast<std::int64_t>(std::llround(t * 1e6)), pose(4 * t, 0.5 * t * t, 0, 0)});
   }
   const EgoFuture f = computeEgoFuture(poses, 0);
   // Step 1 (0.5 s) -> the frame at 0.52 s: (2.08, 0.1352).
@@ -180,7 +195,7 @@ TEST(DataPlanningLabels, RotatedCurrentFrameAndHeading)
 {
   // Current pose at (10, 10) heading 180 deg; future pose at (8, 11) heading 90 deg.
   // In the current frame: d = (-2, 1) rotated by -180 deg -> (2, -1); heading 90 - 180 = -90 deg.
-  std::vector<TimedPose> poses = { { 0, pose(10, 10, 0, 180) }, { 500000, pose(8, 11, 0, 90) } };
+  std::vector<TimedPose> poses = {{0, pose(10, 10, 0, 180)}, {500000, pose(8, 11, 0, 90)}};
   const EgoFuture f = computeEgoFuture(poses, 0);
   EXPECT_EQ(f.numValid(), 1);
   EXPECT_NEAR(f.xy[0].x(), 2.0, 1e-12);
@@ -193,13 +208,13 @@ TEST(DataPlanningLabels, RotatedCurrentFrameAndHeading)
 
 TEST(DataPlanningLabels, CommandUsesLastValidWaypointAndNamesMatchMessage)
 {
-  const std::vector<Eigen::Vector2d> xy = { { 1, 0 }, { 2, 3 }, { 3, -5 } };
-  EXPECT_EQ(commandFromFuture(xy, { 1, 1, 0 }), DrivingCommand::kLeft);
-  EXPECT_EQ(commandFromFuture(xy, { 1, 1, 1 }), DrivingCommand::kRight);
-  EXPECT_EQ(commandFromFuture(xy, { 0, 0, 0 }), DrivingCommand::kStraight);
+  const std::vector<Eigen::Vector2d> xy = {{1, 0}, {2, 3}, {3, -5}};
+  EXPECT_EQ(commandFromFuture(xy, {1, 1, 0}), DrivingCommand::kLeft);
+  EXPECT_EQ(commandFromFuture(xy, {1, 1, 1}), DrivingCommand::kRight);
+  EXPECT_EQ(commandFromFuture(xy, {0, 0, 0}), DrivingCommand::kStraight);
   EXPECT_EQ(static_cast<int>(DrivingCommand::kLeft), 0);
   EXPECT_EQ(static_cast<int>(DrivingCommand::kStraight), 1);
   EXPECT_EQ(static_cast<int>(DrivingCommand::kRight), 2);
   EXPECT_EQ(drivingCommandName(DrivingCommand::kRight), "RIGHT");
-  dh_vlm_test::expectError([] { computeEgoFuture({}, 0); }, { "current" });
+  dh_vlm_test::expectError([] { computeEgoFuture({}, 0); }, {"current"});
 }

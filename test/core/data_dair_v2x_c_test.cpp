@@ -47,22 +47,22 @@ void writeDataset(const ScratchDir& dir)
      "system_error_offset": {"delta_x": "0", "delta_y": "0"}}
   ])");
   PointCloud v;
-  v.points = { { 1, 2, 3 }, { 4, 5, 6 } };
-  v.intensity = { 10, 20 };
-  v.timestamp = { 1.5, 1.6 };
+  v.points = {{1, 2, 3}, {4, 5, 6}};
+  v.intensity = {10, 20};
+  v.timestamp = {1.5, 1.6};
   PointCloud i = v;
   i.timestamp.clear();
-  i.intensity = { 0.5f, 0.25f };
-  for (const char* f : { "015344", "015345" })
+  i.intensity = {0.5f, 0.25f};
+  for (const char* f : {"015344", "015345"})
     writePcd(dir.file(std::string("vehicle-side/velodyne/") + f + ".pcd"), v, PcdLayout::kVehicle);
-  for (const char* f : { "000009", "000010" })
+  for (const char* f : {"000009", "000010"})
     writePcd(dir.file(std::string("infrastructure-side/velodyne/") + f + ".pcd"), i, PcdLayout::kInfrastructure);
   const cv::Mat img(8, 16, CV_8UC3, cv::Scalar(0, 0, 0));
   fs::create_directories(dir.file("vehicle-side/image"));
   fs::create_directories(dir.file("infrastructure-side/image"));
   cv::imwrite(dir.file("vehicle-side/image/015344.jpg"), img);
   cv::imwrite(dir.file("infrastructure-side/image/000009.jpg"), img);
-  for (const char* f : { "015344", "015345" })
+  for (const char* f : {"015344", "015345"})
   {
     writeTransform(dir.file(std::string("vehicle-side/calib/lidar_to_novatel/") + f + ".json"), pose(1, 0, 0, 0), true);
     writeTransform(dir.file(std::string("vehicle-side/calib/novatel_to_world/") + f + ".json"), pose(0, 5, 0, 90));
@@ -100,8 +100,8 @@ TEST(DataDairV2xC, ReadsRecordsCloudsLabelsAndImages)
   {
     const PointCloud v = ds.loadVehicleCloud(f);
     EXPECT_EQ(v.size(), 2u);
-    EXPECT_EQ(v.timestamp, (std::vector<double>{ 1.5, 1.6 }));
-    EXPECT_EQ(ds.loadInfrastructureCloud(f).intensity, (std::vector<float>{ 0.5f, 0.25f }));
+    EXPECT_EQ(v.timestamp, (std::vector<double>{1.5, 1.6}));
+    EXPECT_EQ(ds.loadInfrastructureCloud(f).intensity, (std::vector<float>{0.5f, 0.25f}));
   }
   EXPECT_EQ(ds.loadVehicleImage(a).cols, 16);
   EXPECT_EQ(ds.loadInfrastructureImage(a).rows, 8);
@@ -136,7 +136,8 @@ TEST(DataDairV2xC, OffsetGoesIntoTheWorldTranslationAndMatchesLidarI2v)
   EXPECT_TRUE(file->isApprox(i2v, 1e-12));
   EXPECT_FALSE(ds.loadLidarI2v(ds.frames()[1]).has_value());
   // Zero offset: plain chain, (1,0,0) -> (-5,-10,3).
-  EXPECT_TRUE((ds.infraToVehicleLidar(ds.frames()[1]) * Eigen::Vector3d(1, 0, 0)).isApprox(Eigen::Vector3d(-5, -10, 3)));
+  EXPECT_TRUE(
+      (ds.infraToVehicleLidar(ds.frames()[1]) * Eigen::Vector3d(1, 0, 0)).isApprox(Eigen::Vector3d(-5, -10, 3)));
 }
 
 TEST(DataDairV2xC, MissingFilesThrowOrAreSkippedAndCounted)
@@ -145,7 +146,7 @@ TEST(DataDairV2xC, MissingFilesThrowOrAreSkippedAndCounted)
   writeDataset(dir);
   const std::string calib = dir.file("vehicle-side/calib/novatel_to_world/015345.json");
   fs::remove(calib);
-  expectError([&] { DairV2xCDataset ds(dir.str()); }, { calib, "cooperative/data_info.json", "[1]", "not found" });
+  expectError([&] { DairV2xCDataset ds(dir.str()); }, {calib, "cooperative/data_info.json", "[1]", "not found"});
   DatasetOptions skip;
   skip.skip_missing = true;
   const DairV2xCDataset ds(dir.str(), skip);
@@ -156,7 +157,7 @@ TEST(DataDairV2xC, MissingFilesThrowOrAreSkippedAndCounted)
 
   writeText(dir.file("cooperative/data_info.json"), R"([{"vehicle_pointcloud_path": "a.pcd"}])");
   expectError([&] { DairV2xCDataset d(dir.str(), skip); },
-              { dir.file("cooperative/data_info.json"), "[0].infrastructure_pointcloud_path", "missing" });
+              {dir.file("cooperative/data_info.json"), "[0].infrastructure_pointcloud_path", "missing"});
   writeText(dir.file("cooperative/data_info.json"), "[{");
-  expectError([&] { DairV2xCDataset d(dir.str()); }, { dir.file("cooperative/data_info.json"), "malformed JSON" });
+  expectError([&] { DairV2xCDataset d(dir.str()); }, {dir.file("cooperative/data_info.json"), "malformed JSON"});
 }

@@ -52,7 +52,7 @@ TEST(DataCalib, TransformRoundTrip)
   t.linear() = (Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(-0.1, Eigen::Vector3d::UnitX()))
                    .toRotationMatrix();
   t.translation() = Eigen::Vector3d(123456.789, -98765.4321, 12.5);
-  for (bool nested : { false, true })
+  for (bool nested : {false, true})
   {
     const std::string path = dir.file(nested ? "n.json" : "f.json");
     writeTransform(path, t, nested);
@@ -67,26 +67,26 @@ TEST(DataCalib, WrongShapesAndMissingFieldsNameFileAndField)
   ScratchDir dir;
   const std::string path = dir.file("bad.json");
   writeText(path, R"({"transform": {"rotation": [[1,0,0],[0,1,0]], "translation": [[0],[0],[0]]}})");
-  expectError([&] { readLidarToNovatel(path); }, { path, "transform.rotation", "expected 3x3", "2 rows" });
+  expectError([&] { readLidarToNovatel(path); }, {path, "transform.rotation", "expected 3x3", "2 rows"});
   writeText(path, R"({"rotation": [[1,0,0],[0,1],[0,0,1]], "translation": [[0],[0],[0]]})");
-  expectError([&] { readTransform(path); }, { path, "rotation[1]", "expected 3x3" });
+  expectError([&] { readTransform(path); }, {path, "rotation[1]", "expected 3x3"});
   writeText(path, R"({"rotation": [[1,0,0],[0,1,0],[0,0,1]], "translation": [[0],[0]]})");
-  expectError([&] { readTransform(path); }, { path, "translation", "expected 3x1" });
+  expectError([&] { readTransform(path); }, {path, "translation", "expected 3x1"});
   writeText(path, R"({"rotation": [[1,0,0],[0,1,0],[0,0,1]], "translation": [[0],["abc"],[0]]})");
-  expectError([&] { readTransform(path); }, { path, "translation[1][0]", "expected a number" });
+  expectError([&] { readTransform(path); }, {path, "translation[1][0]", "expected a number"});
   writeText(path, R"({"rotation": [[1,0,0],[0,1,0],[0,0,1]]})");
-  expectError([&] { readTransform(path); }, { path, "translation", "missing" });
+  expectError([&] { readTransform(path); }, {path, "translation", "missing"});
   // lidar_to_novatel without the "transform" level.
   writeText(path, R"({"rotation": [[1,0,0],[0,1,0],[0,0,1]], "translation": [[0],[0],[0]]})");
-  expectError([&] { readLidarToNovatel(path); }, { path, "transform", "missing" });
+  expectError([&] { readLidarToNovatel(path); }, {path, "transform", "missing"});
 }
 
 TEST(DataCalib, MissingFileAndMalformedJson)
 {
   ScratchDir dir;
-  expectError([&] { readTransform(dir.file("nope.json")); }, { dir.file("nope.json"), "file not found" });
+  expectError([&] { readTransform(dir.file("nope.json")); }, {dir.file("nope.json"), "file not found"});
   writeText(dir.file("m.json"), R"({"rotation": [[1,0,0],)");
-  expectError([&] { readTransform(dir.file("m.json")); }, { dir.file("m.json"), "malformed JSON" });
+  expectError([&] { readTransform(dir.file("m.json")); }, {dir.file("m.json"), "malformed JSON"});
 }
 
 TEST(DataCalib, CameraIntrinsicFromCamKOrP)
@@ -97,14 +97,14 @@ TEST(DataCalib, CameraIntrinsicFromCamKOrP)
   const CameraIntrinsic k = readCameraIntrinsic(dir.file("k.json"));
   EXPECT_DOUBLE_EQ(k.K(1, 1), 1001.0);
   EXPECT_DOUBLE_EQ(k.K(0, 2), 960.0);
-  EXPECT_EQ(k.D, (std::vector<double>{ -0.1, 0.01, 0, 0, 0 }));
+  EXPECT_EQ(k.D, (std::vector<double>{-0.1, 0.01, 0, 0, 0}));
   EXPECT_EQ(k.width, 1920);
   EXPECT_EQ(k.height, 1080);
   writeText(dir.file("p.json"), R"({"P": [[800, 0, 320, 5], [0, 810, 240, 6], [0, 0, 1, 0]]})");
   const CameraIntrinsic p = readCameraIntrinsic(dir.file("p.json"));
   EXPECT_TRUE(p.K.isApprox((Eigen::Matrix3d() << 800, 0, 320, 0, 810, 240, 0, 0, 1).finished()));
   writeText(dir.file("x.json"), R"({"cam_K": [1, 0, 0, 0, 1, 0, 0, 0]})");
-  expectError([&] { readCameraIntrinsic(dir.file("x.json")); }, { dir.file("x.json"), "cam_K", "8 values" });
+  expectError([&] { readCameraIntrinsic(dir.file("x.json")); }, {dir.file("x.json"), "cam_K", "8 values"});
   writeCameraIntrinsic(dir.file("w.json"), k);
   const CameraIntrinsic back = readCameraIntrinsic(dir.file("w.json"));
   EXPECT_TRUE(back.K.isApprox(k.K));
@@ -183,7 +183,7 @@ TEST(DataLabels, RoundTripKeepsEveryField)
   a.truncated_state = 2;
   a.occluded_state = 1;
   a.alpha = 0.75;
-  a.box_2d = { 1, 2, 3, 4 };
+  a.box_2d = {1, 2, 3, 4};
   a.box.center = Eigen::Vector3d(1.25, -3.5, 0.5);
   a.box.l = 11.0;
   a.box.w = 2.5;
@@ -193,10 +193,9 @@ TEST(DataLabels, RoundTripKeepsEveryField)
   b.type = ObjectClass::kCyclist;
   b.type_name = "cyclist";
   b.has_cooperative = true;
-  b.cooperative = { "coop", 1626155123800000, 1626155123830000, "000001", "000002", "5", "6", "vt", "it" };
-  b.world_8_points = { { 1, 2, 3 }, { 4, 5, 6 }, { 7, 8, 9 }, { 1, 1, 1 }, { 2, 2, 2 }, { 3, 3, 3 }, { 4, 4, 4 },
-                       { 5, 5, 5 } };
-  writeLabels(dir.file("l.json"), { a, b });
+  b.cooperative = {"coop", 1626155123800000, 1626155123830000, "000001", "000002", "5", "6", "vt", "it"};
+  b.world_8_points = {{1, 2, 3}, {4, 5, 6}, {7, 8, 9}, {1, 1, 1}, {2, 2, 2}, {3, 3, 3}, {4, 4, 4}, {5, 5, 5}};
+  writeLabels(dir.file("l.json"), {a, b});
   const auto back = readLabels(dir.file("l.json"));
   ASSERT_EQ(back.size(), 2u);
   EXPECT_EQ(back[0].type_name, "Bus");
@@ -239,20 +238,22 @@ TEST(DataLabels, ErrorsNameFileAndField)
   const std::string path = dir.file("l.json");
   writeText(path, R"([{"type": "Car", "3d_dimensions": {"h": 1, "w": 1}, "3d_location": {"x": 0, "y": 0, "z": 0},
                        "rotation": 0}])");
-  expectError([&] { readLabels(path); }, { path, "[0].3d_dimensions.l", "missing" });
-  writeText(path, R"([{"type": "Car", "3d_dimensions": {"h": 1, "w": 1, "l": 1}, "3d_location": {"x": 0, "y": 0, "z": 0},
+  expectError([&] { readLabels(path); }, {path, "[0].3d_dimensions.l", "missing"});
+  writeText(path,
+            R"([{"type": "Car", "3d_dimensions": {"h": 1, "w": 1, "l": 1}, "3d_location": {"x": 0, "y": 0, "z": 0},
                        "rotation": 0},
                       {"type": "Car", "3d_dimensions": {"h": 1, "w": 1, "l": 1}, "3d_location": {"x": "1,5", "y": 0, "z": 0},
                        "rotation": 0}])");
-  expectError([&] { readLabels(path); }, { path, "[1].3d_location.x", "expected a number" });
+  expectError([&] { readLabels(path); }, {path, "[1].3d_location.x", "expected a number"});
   writeText(path, R"({"type": "Car"})");
-  expectError([&] { readLabels(path); }, { path, "expected a JSON list" });
+  expectError([&] { readLabels(path); }, {path, "expected a JSON list"});
   writeText(path, R"([{"type": "Car", )");
-  expectError([&] { readLabels(path); }, { path, "malformed JSON" });
-  expectError([&] { readLabels(dir.file("none.json")); }, { dir.file("none.json"), "file not found" });
-  writeText(path, R"([{"type": "Car", "3d_dimensions": {"h": 1, "w": 1, "l": 1}, "3d_location": {"x": 0, "y": 0, "z": 0},
+  expectError([&] { readLabels(path); }, {path, "malformed JSON"});
+  expectError([&] { readLabels(dir.file("none.json")); }, {dir.file("none.json"), "file not found"});
+  writeText(path,
+            R"([{"type": "Car", "3d_dimensions": {"h": 1, "w": 1, "l": 1}, "3d_location": {"x": 0, "y": 0, "z": 0},
                        "rotation": 0, "world_8_points": [[0, 0, 0], [1, 1, 1]]}])");
-  expectError([&] { readLabels(path); }, { path, "[0].world_8_points", "expected 8x3" });
+  expectError([&] { readLabels(path); }, {path, "[0].world_8_points", "expected 8x3"});
 }
 
 TEST(DataHdMap, HandcraftedMapWithStringPoints)
@@ -284,7 +285,7 @@ TEST(DataHdMap, HandcraftedMapWithStringPoints)
   EXPECT_EQ(lane->centerline[0], Eigen::Vector2d(10.5, 20.25));
   EXPECT_EQ(lane->left_boundary[1], Eigen::Vector2d(11.0, 21.0));
   EXPECT_EQ(lane->right_boundary[0], Eigen::Vector2d(12.0, -30.0));
-  EXPECT_EQ(lane->predecessors, std::vector<std::string>{ "lane_1" });
+  EXPECT_EQ(lane->predecessors, std::vector<std::string>{"lane_1"});
   EXPECT_EQ(lane->l_neighbor_id, "");
   EXPECT_EQ(lane->r_neighbor_id, "lane_3");
   ASSERT_EQ(map.junctions.size(), 1u);
@@ -305,14 +306,14 @@ TEST(DataHdMap, RoundTripAndErrors)
   lane.lane_type = "LEFT_TURN_WAITING_ZONE";
   lane.turn_direction = "LEFT";
   lane.is_intersection = true;
-  lane.centerline = { { 1.0 / 3.0, 123456.789 }, { -0.1, 2.0 } };
-  lane.left_boundary = { { 0.0, 0.0 } };
-  lane.right_boundary = { { 1.0, 1.0 } };
-  lane.successors = { "L2" };
+  lane.centerline = {{1.0 / 3.0, 123456.789}, {-0.1, 2.0}};
+  lane.left_boundary = {{0.0, 0.0}};
+  lane.right_boundary = {{1.0, 1.0}};
+  lane.successors = {"L2"};
   lane.l_neighbor_id = "L0";
   map.lanes.push_back(lane);
-  map.junctions.push_back({ "J", { { 0, 0 }, { 1, 0 }, { 1, 1 } } });
-  map.stop_lines.push_back({ "S", { { 0, 0 }, { 1, 0 } } });
+  map.junctions.push_back({"J", {{0, 0}, {1, 0}, {1, 1}}});
+  map.stop_lines.push_back({"S", {{0, 0}, {1, 0}}});
   const std::string path = dir.file("loc.json");
   writeHdMap(path, map);
   EXPECT_NE(dh_vlm_test::readText(path).find("\"(0, 0)\""), std::string::npos);
@@ -329,13 +330,13 @@ TEST(DataHdMap, RoundTripAndErrors)
   EXPECT_EQ(back.stop_lines[0].points, map.stop_lines[0].points);
 
   writeText(path, R"J({"LANE": {"a": {"centerline": ["(1, 2)", "(3; 4)"]}}})J");
-  expectError([&] { readHdMap(path); }, { path, "LANE.a.centerline[1]", "(3; 4)" });
+  expectError([&] { readHdMap(path); }, {path, "LANE.a.centerline[1]", "(3; 4)"});
   writeText(path, R"J({"JUNCTION": {"j": {"points": []}}})J");
-  expectError([&] { readHdMap(path); }, { path, "JUNCTION.j.polygon", "missing" });
+  expectError([&] { readHdMap(path); }, {path, "JUNCTION.j.polygon", "missing"});
   writeText(path, R"J({"LANE": [1, 2]})J");
-  expectError([&] { readHdMap(path); }, { path, "LANE" });
+  expectError([&] { readHdMap(path); }, {path, "LANE"});
   EXPECT_EQ(parseMapPoint("(1.5, -2)", "f", "p"), Eigen::Vector2d(1.5, -2.0));
   EXPECT_EQ(parseMapPoint("(1.5, -2, 7)", "f", "p"), Eigen::Vector2d(1.5, -2.0));
-  expectError([] { parseMapPoint("(1.5)", "f.json", "LANE.x"); }, { "f.json", "LANE.x" });
-  expectError([] { parseMapPoint("(1, 2, 3, 4)", "f.json", "LANE.x"); }, { "f.json", "LANE.x" });
+  expectError([] { parseMapPoint("(1.5)", "f.json", "LANE.x"); }, {"f.json", "LANE.x"});
+  expectError([] { parseMapPoint("(1, 2, 3, 4)", "f.json", "LANE.x"); }, {"f.json", "LANE.x"});
 }

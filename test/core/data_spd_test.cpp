@@ -62,13 +62,13 @@ SpdCameraData camera(std::int64_t stamp)
   cam.image = cv::Mat(36, 64, CV_8UC3, cv::Scalar(10, 120, 230));
   cam.image_timestamp_us = stamp;
   cam.intrinsic.K << 50, 0, 32, 0, 51, 18, 0, 0, 1;
-  cam.intrinsic.D = { 0.1, 0, 0, 0, 0 };
+  cam.intrinsic.D = {0.1, 0, 0, 0, 0};
   cam.intrinsic.width = 64;
   cam.intrinsic.height = 36;
   cam.lidar_to_camera = pose(0.1, 0.2, 0.3, 0.4);
   Label l = box("7", ObjectClass::kPedestrian, 3, 4);
-  l.box_2d = { 1, 2, 30, 20 };
-  cam.labels = { l };
+  l.box_2d = {1, 2, 30, 20};
+  cam.labels = {l};
   return cam;
 }
 
@@ -90,13 +90,13 @@ Written writeSmall(const std::string& root)
   {
     writer.beginSequence(formatSequenceId(seq + 3), seq == 0 ? "locA" : "locB");
     const std::int64_t base = 1626155123000000LL + 10000000LL * seq;
-    const std::int64_t order[2] = { 100000, 0 };
+    const std::int64_t order[2] = {100000, 0};
     for (int k = 0; k < 2; ++k)
     {
       SpdVehicleFrameData v;
       v.pointcloud_timestamp_us = base + order[k];
       v.cloud = cloud(5 + k, (base + order[k]) * 1e-6, true);
-      v.lidar_labels = { box("1", ObjectClass::kCar, 10 + k, 2), box("2", ObjectClass::kTruck, -5, 1) };
+      v.lidar_labels = {box("1", ObjectClass::kCar, 10 + k, 2), box("2", ObjectClass::kTruck, -5, 1)};
       v.lidar_to_novatel = pose(1.2, 0, 1.5, 0.01);
       v.novatel_to_world = pose(100 + k, 50, 0.4, 0.2 * k);
       if (k == 0)
@@ -107,7 +107,7 @@ Written writeSmall(const std::string& root)
       SpdInfraFrameData i;
       i.pointcloud_timestamp_us = base + order[k] + 30000;
       i.cloud = cloud(4, 0, false);
-      i.lidar_labels = { box("1", ObjectClass::kCar, 20, -3) };
+      i.lidar_labels = {box("1", ObjectClass::kCar, 20, -3)};
       i.virtuallidar_to_world = pose(110, 40, 6, 2.3);
       i.camera_ip = "10.0.0." + std::to_string(k);
       i.camera_id = "cam" + std::to_string(k);
@@ -120,12 +120,12 @@ Written writeSmall(const std::string& root)
       SpdCooperativePairData p;
       p.vehicle_frame = v.frame_id;
       p.infrastructure_frame = i.frame_id;
-      p.system_error_offset = { -0.7 + k, -0.14 };
+      p.system_error_offset = {-0.7 + k, -0.14};
       Label c = box("1", ObjectClass::kCar, 10, 2);
       c.has_cooperative = true;
-      c.cooperative = { "coop", v.pointcloud_timestamp_us, i.pointcloud_timestamp_us, v.frame_id, i.frame_id, "1", "1",
-                        "vt", "it" };
-      p.labels = { c };
+      c.cooperative = {
+          "coop", v.pointcloud_timestamp_us, i.pointcloud_timestamp_us, v.frame_id, i.frame_id, "1", "1", "vt", "it"};
+      p.labels = {c};
       writer.addCooperativePair(p);
       w.pairs.push_back(p);
     }
@@ -134,13 +134,13 @@ Written writeSmall(const std::string& root)
   MapLane lane;
   lane.id = "L";
   lane.lane_type = "CITY_DRIVING";
-  lane.centerline = { { 0, 0 }, { 10, 0 } };
+  lane.centerline = {{0, 0}, {10, 0}};
   w.map.location = "locA";
-  w.map.lanes = { lane };
+  w.map.lanes = {lane};
   writer.writeMap(w.map);
-  w.split.cooperative_split.train = { "0003" };
-  w.split.cooperative_split.val = { "0004" };
-  w.split.vehicle_split.test = { "0004" };
+  w.split.cooperative_split.train = {"0003"};
+  w.split.cooperative_split.val = {"0004"};
+  w.split.vehicle_split.test = {"0004"};
   writer.setSplit(w.split);
   writer.finish();
   return w;
@@ -181,7 +181,7 @@ TEST(DataSpd, WriterReaderRoundTrip)
   ASSERT_EQ(ds.vehicleFrames().size(), 4u);
   ASSERT_EQ(ds.infrastructureFrames().size(), 4u);
   ASSERT_EQ(ds.cooperativePairs().size(), 4u);
-  EXPECT_EQ(ds.sequenceIds(), (std::vector<std::string>{ "0003", "0004" }));
+  EXPECT_EQ(ds.sequenceIds(), (std::vector<std::string>{"0003", "0004"}));
 
   for (std::size_t n = 0; n < w.veh.size(); ++n)
   {
@@ -317,18 +317,18 @@ TEST(DataSpd, MissingOrMalformedDataInfoNamesTheFile)
 {
   ScratchDir dir;
   writeSmall(dir.str());
-  expectError([&] { SpdDataset(dir.file("nowhere")); }, { dir.file("nowhere"), "not found" });
+  expectError([&] { SpdDataset(dir.file("nowhere")); }, {dir.file("nowhere"), "not found"});
   const std::string info = dir.file("infrastructure-side/data_info.json");
   fs::remove(info);
-  expectError([&] { SpdDataset ds(dir.str()); }, { info, "file not found" });
+  expectError([&] { SpdDataset ds(dir.str()); }, {info, "file not found"});
   dh_vlm_test::writeText(info, "[{\"frame_id\": \"000000\",");
-  expectError([&] { SpdDataset ds(dir.str()); }, { info, "malformed JSON" });
+  expectError([&] { SpdDataset ds(dir.str()); }, {info, "malformed JSON"});
   dh_vlm_test::writeText(info, R"([{"frame_id": "000000", "sequence_id": "0003"}])");
-  expectError([&] { SpdDataset ds(dir.str()); }, { info, "[0].pointcloud_timestamp", "missing" });
+  expectError([&] { SpdDataset ds(dir.str()); }, {info, "[0].pointcloud_timestamp", "missing"});
   // skip_missing does not hide a broken data_info.json: that is not a missing frame.
   DatasetOptions skip;
   skip.skip_missing = true;
-  expectError([&] { SpdDataset ds(dir.str(), skip); }, { info, "[0].pointcloud_timestamp" });
+  expectError([&] { SpdDataset ds(dir.str(), skip); }, {info, "[0].pointcloud_timestamp"});
 }
 
 TEST(DataSpd, MissingFrameFileThrowsOrIsSkippedAndCounted)
@@ -337,7 +337,8 @@ TEST(DataSpd, MissingFrameFileThrowsOrIsSkippedAndCounted)
   writeSmall(dir.str());
   const std::string pcd = dir.file("vehicle-side/velodyne/000002.pcd");
   fs::remove(pcd);
-  expectError([&] { SpdDataset ds(dir.str()); }, { pcd, "vehicle-side/data_info.json", "[2].pointcloud_path", "not found" });
+  expectError([&] { SpdDataset ds(dir.str()); },
+              {pcd, "vehicle-side/data_info.json", "[2].pointcloud_path", "not found"});
   DatasetOptions skip;
   skip.skip_missing = true;
   const SpdDataset ds(dir.str(), skip);
@@ -367,13 +368,13 @@ TEST(DataSpd, BadCalibrationAtLoadTimeNamesFileAndField)
   const std::string calib = dir.file("vehicle-side/calib/lidar_to_novatel/000001.json");
   dh_vlm_test::writeText(calib, R"({"transform": {"rotation": [[1, 0], [0, 1]], "translation": [[0], [0], [0]]}})");
   const SpdDataset ds(dir.str());
-  expectError([&] { ds.loadVehicleCalib(ds.vehicleFrame("000001")); }, { calib, "transform.rotation", "3x3" });
-  expectError([&] { ds.vehiclePoses("0003"); }, { calib, "transform.rotation" });
+  expectError([&] { ds.loadVehicleCalib(ds.vehicleFrame("000001")); }, {calib, "transform.rotation", "3x3"});
+  expectError([&] { ds.vehiclePoses("0003"); }, {calib, "transform.rotation"});
   const std::string pcd = dir.file("infrastructure-side/velodyne/000000.pcd");
   fs::resize_file(pcd, 200);
-  expectError([&] { ds.loadInfrastructureCloud(ds.infrastructureFrame("000000")); }, { pcd, "DATA" });
-  expectError([&] { ds.sequence("0099"); }, { "sequence_id", "0099" });
-  expectError([&] { ds.vehicleFrame("123456"); }, { "frame_id", "123456" });
+  expectError([&] { ds.loadInfrastructureCloud(ds.infrastructureFrame("000000")); }, {pcd, "DATA"});
+  expectError([&] { ds.sequence("0099"); }, {"sequence_id", "0099"});
+  expectError([&] { ds.vehicleFrame("123456"); }, {"frame_id", "123456"});
 }
 
 TEST(DataSpd, WriterRejectsMisuse)
@@ -381,11 +382,11 @@ TEST(DataSpd, WriterRejectsMisuse)
   ScratchDir dir;
   SpdWriter writer(dir.str());
   SpdVehicleFrameData v;
-  expectError([&] { writer.addVehicleFrame(v); }, { "sequence_id" });
+  expectError([&] { writer.addVehicleFrame(v); }, {"sequence_id"});
   writer.beginSequence("0000", "x");
   v.frame_id = "000001";
   writer.addVehicleFrame(v);
-  expectError([&] { writer.addVehicleFrame(v); }, { "frame_id", "duplicate" });
+  expectError([&] { writer.addVehicleFrame(v); }, {"frame_id", "duplicate"});
   // Automatic ids skip the one taken explicitly.
   v.frame_id.clear();
   EXPECT_EQ(writer.addVehicleFrame(v), "000000");
@@ -393,7 +394,7 @@ TEST(DataSpd, WriterRejectsMisuse)
   SpdCooperativePairData p;
   p.vehicle_frame = "000001";
   p.infrastructure_frame = "000009";
-  expectError([&] { writer.addCooperativePair(p); }, { "infrastructure_frame", "000009" });
+  expectError([&] { writer.addCooperativePair(p); }, {"infrastructure_frame", "000009"});
   writer.finish();
   // Frames without cameras read back with empty image paths.
   const SpdDataset ds(dir.str());
@@ -437,7 +438,8 @@ TEST(DataSpdExample, WritesAConsistentCooperativeSequence)
     // SPD i2v transform lands on its vehicle box; without the offset it misses by |offset|.
     const auto veh_labels = ds.loadVehicleLidarLabels(v);
     const auto inf_labels = ds.loadInfrastructureLidarLabels(i);
-    const auto find = [](const std::vector<Label>& ls) {
+    const auto find = [](const std::vector<Label>& ls)
+    {
       for (const auto& l : ls)
         if (l.track_id == "2")
           return l;
@@ -449,10 +451,21 @@ TEST(DataSpdExample, WritesAConsistentCooperativeSequence)
     const Eigen::Isometry3d i2v = ds.infraToVehicleLidar(p);
     EXPECT_LT((i2v * li.box.center - lv.box.center).norm(), 1e-6) << "frame " << k;
     const VehicleCalib vc = ds.loadVehicleCalib(v);
-    const Eigen::Isometry3d raw = infraLidarToVehicleLidar(ds.loadInfrastructureCalib(i).virtuallidar_to_world,
-                                                           vc.lidar_to_novatel, vc.novatel_to_world,
-                                                           SystemErrorOffset{}, OffsetConvention::kSpd);
+    const Eigen::Isometry3d raw =
+        infraLidarToVehicleLidar(ds.loadInfrastructureCalib(i).virtuallidar_to_world, vc.lidar_to_novatel,
+                                 vc.novatel_to_world, SystemErrorOffset{}, OffsetConvention::kSpd);
     EXPECT_NEAR((raw * li.box.center - lv.box.center).norm(), std::hypot(0.3, 0.2), 1e-6);
+    // Through the world frame (as tf2 does): the corrected infrastructure pose is the same
+    // static pole pose in every frame.
+    const Eigen::Isometry3d corrected =
+        correctedInfraLidarToWorld(ds.loadInfrastructureCalib(i).virtuallidar_to_world, vc.lidarToWorld(),
+                                   p.system_error_offset, OffsetConvention::kSpd);
+    // The example's pole: 6 m high at (110, 40), looking north-west (135 deg).
+    EXPECT_LT((corrected.translation() - Eigen::Vector3d(110, 40, 6)).norm(), 1e-9) << "frame " << k;
+    EXPECT_TRUE(
+        corrected.linear().isApprox(Eigen::AngleAxisd(0.75 * M_PI, Eigen::Vector3d::UnitZ()).toRotationMatrix(), 1e-9))
+        << "frame " << k;
+    EXPECT_TRUE((vc.lidarToWorld().inverse() * corrected).isApprox(i2v, 1e-9));
 
     // Vehicle points carry per-point times inside the 100 ms sweep ending at the frame time.
     const PointCloud cloud = ds.loadVehicleCloud(v);
@@ -511,5 +524,5 @@ TEST(DataSpdExample, ImagesAndDeterminism)
   const auto calib = ds.loadVehicleCalib(ds.vehicleFrames()[0]);
   ASSERT_TRUE(calib.camera_intrinsic.has_value());
   EXPECT_EQ(calib.camera_intrinsic->width, 320);
-  expectError([&] { writeExampleSpd(a.file("z"), 0); }, { "frames" });
+  expectError([&] { writeExampleSpd(a.file("z"), 0); }, {"frames"});
 }

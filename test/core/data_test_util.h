@@ -21,7 +21,7 @@ class ScratchDir
 public:
   ScratchDir()
   {
-    static std::atomic<int> counter{ 0 };
+    static std::atomic<int> counter{0};
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
     const std::string name = info != nullptr ? std::string(info->test_suite_name()) + "_" + info->name() : "data";
     path_ = std::filesystem::temp_directory_path() /

@@ -17,7 +17,7 @@ namespace data
 {
 enum class OffsetConvention
 {
-  kSpd,  // V2X-Seq-SPD
+  kSpd,      // V2X-Seq-SPD
   kDairV2xC  // DAIR-V2X-C
 };
 
@@ -35,6 +35,16 @@ Eigen::Isometry3d infraLidarToVehicleLidar(const Eigen::Isometry3d& virtuallidar
                                            const Eigen::Isometry3d& lidar_to_novatel,
                                            const Eigen::Isometry3d& novatel_to_world, const SystemErrorOffset& offset,
                                            OffsetConvention convention);
+
+// The infrastructure lidar -> world pose that, chained through the world frame with the vehicle
+// pose, reproduces infraLidarToVehicleLidar exactly:
+//   vehicle_lidar_to_world^-1 * result == infraLidarToVehicleLidar(...).
+// For tf2 (one world frame shared by both agents): SPD's vehicle-frame offset becomes
+// vehicle_lidar_to_world * Translation(delta_x, delta_y, 0) * vehicle_lidar_to_world^-1 *
+// virtuallidar_to_world; DAIR-V2X-C's is infraLidarToWorld(..., kDairV2xC).
+Eigen::Isometry3d correctedInfraLidarToWorld(const Eigen::Isometry3d& virtuallidar_to_world,
+                                             const Eigen::Isometry3d& vehicle_lidar_to_world,
+                                             const SystemErrorOffset& offset, OffsetConvention convention);
 
 // Applies a transform to every point of a cloud (intensity and timestamp unchanged).
 PointCloud transformCloud(const PointCloud& cloud, const Eigen::Isometry3d& transform);

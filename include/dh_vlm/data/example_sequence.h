@@ -15,13 +15,13 @@ namespace data
 {
 struct ExampleSpdOptions
 {
-  int frames = 40;  // vehicle frames (10 Hz), >= 1
+  int frames = 40;           // vehicle frames (10 Hz), >= 1
   bool with_images = false;  // small 320x180 JPEGs with camera calibration
-  unsigned seed = 7;  // point sampling
+  unsigned seed = 7;         // point sampling
   // Offset written into every cooperative pair. Each infrastructure frame's virtuallidar_to_world
   // is written perturbed so that the SPD convention (offset added to the i2v translation)
   // recovers the true infrastructure -> vehicle transform.
-  SystemErrorOffset system_error_offset{ 0.3, -0.2 };
+  SystemErrorOffset system_error_offset{0.3, -0.2};
 };
 
 // Writes the example data set into dir (created). Returns the sequence id ("0000").

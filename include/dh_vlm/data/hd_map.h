@@ -15,7 +15,7 @@ namespace data
 struct MapLane
 {
   std::string id;
-  std::string lane_type;  // CITY_DRIVING, BIKING, LEFT_TURN_WAITING_ZONE, ...
+  std::string lane_type;       // CITY_DRIVING, BIKING, LEFT_TURN_WAITING_ZONE, ...
   std::string turn_direction;  // NO_TURN, LEFT, RIGHT, U_TURN (empty when absent)
   bool is_intersection = false;
   bool has_traffic_control = false;
@@ -37,9 +37,9 @@ struct MapPolygon
 
 struct HdMap
 {
-  std::string location;  // file stem
-  std::vector<MapLane> lanes;  // "LANE"
-  std::vector<MapPolygon> junctions;  // "JUNCTION", key "polygon"
+  std::string location;                // file stem
+  std::vector<MapLane> lanes;          // "LANE"
+  std::vector<MapPolygon> junctions;   // "JUNCTION", key "polygon"
   std::vector<MapPolygon> crosswalks;  // "CROSSWALK", key "polygon"
   std::vector<MapPolygon> stop_lines;  // "STOPLINE", key "centerline"
 

@@ -34,6 +34,17 @@ Eigen::Isometry3d infraLidarToVehicleLidar(const Eigen::Isometry3d& virtuallidar
   return out;
 }
 
+Eigen::Isometry3d correctedInfraLidarToWorld(const Eigen::Isometry3d& virtuallidar_to_world,
+                                             const Eigen::Isometry3d& vehicle_lidar_to_world,
+                                             const SystemErrorOffset& offset, OffsetConvention convention)
+{
+  if (convention == OffsetConvention::kDairV2xC)
+    return infraLidarToWorld(virtuallidar_to_world, offset, convention);
+  Eigen::Isometry3d shift = Eigen::Isometry3d::Identity();
+  shift.translation() = Eigen::Vector3d(offset.delta_x, offset.delta_y, 0.0);
+  return vehicle_lidar_to_world * shift * vehicle_lidar_to_world.inverse() * virtuallidar_to_world;
+}
+
 PointCloud transformCloud(const PointCloud& cloud, const Eigen::Isometry3d& transform)
 {
   PointCloud out = cloud;

@@ -14,8 +14,8 @@ namespace
 {
 Eigen::Isometry3d parseTransform(const Json& j, const std::string& path, const std::string& parent)
 {
-  const Eigen::MatrixXd r = detail::toMatrix(detail::member(j, "rotation", path, parent), 3, 3, path,
-                                             detail::joinField(parent, "rotation"));
+  const Eigen::MatrixXd r =
+      detail::toMatrix(detail::member(j, "rotation", path, parent), 3, 3, path, detail::joinField(parent, "rotation"));
   const Eigen::MatrixXd t = detail::toMatrix(detail::member(j, "translation", path, parent), 3, 1, path,
                                              detail::joinField(parent, "translation"));
   Eigen::Isometry3d out = Eigen::Isometry3d::Identity();
@@ -50,11 +50,11 @@ TransformCalib readTransformCalib(const std::string& path, bool nested)
     {
       const Json& dx = detail::member(e, "delta_x", path, "relative_error");
       const Json& dy = detail::member(e, "delta_y", path, "relative_error");
-      const bool blank = (dx.is_string() && dx.get<std::string>().empty()) ||
-                         (dy.is_string() && dy.get<std::string>().empty());
+      const bool blank =
+          (dx.is_string() && dx.get<std::string>().empty()) || (dy.is_string() && dy.get<std::string>().empty());
       if (!blank)
-        out.relative_error = SystemErrorOffset{ detail::toNumber(dx, path, "relative_error.delta_x"),
-                                                detail::toNumber(dy, path, "relative_error.delta_y") };
+        out.relative_error = SystemErrorOffset{detail::toNumber(dx, path, "relative_error.delta_x"),
+                                               detail::toNumber(dy, path, "relative_error.delta_y")};
     }
   }
   return out;

@@ -36,7 +36,7 @@ cv::Mat readImage(const std::string& path, const std::string& field)
 }  // namespace
 
 DairV2xCDataset::DairV2xCDataset(const std::string& root, const DatasetOptions& options)
-  : root_(root), options_(options)
+    : root_(root), options_(options)
 {
   if (!fs::is_directory(root_))
     throw Error(root_, "", "data set folder not found");
@@ -67,18 +67,18 @@ DairV2xCDataset::DairV2xCDataset(const std::string& root, const DatasetOptions& 
       }
     }
     const std::pair<std::string, std::string> files[] = {
-      { resolve(kVehicleSide, f.vehicle_pointcloud_path), p + ".vehicle_pointcloud_path" },
-      { resolve(kInfraSide, f.infrastructure_pointcloud_path), p + ".infrastructure_pointcloud_path" },
-      { resolve(kCooperative, f.cooperative_label_path), p + ".cooperative_label_path" },
-      { f.vehicle_image_path.empty() ? "" : resolve(kVehicleSide, f.vehicle_image_path), p + ".vehicle_image_path" },
-      { f.infrastructure_image_path.empty() ? "" : resolve(kInfraSide, f.infrastructure_image_path),
-        p + ".infrastructure_image_path" },
-      { (fs::path(root_) / kVehicleSide / "calib/lidar_to_novatel" / (f.vehicle_frame + ".json")).string(),
-        p + ".vehicle_pointcloud_path (calib/lidar_to_novatel)" },
-      { (fs::path(root_) / kVehicleSide / "calib/novatel_to_world" / (f.vehicle_frame + ".json")).string(),
-        p + ".vehicle_pointcloud_path (calib/novatel_to_world)" },
-      { (fs::path(root_) / kInfraSide / "calib/virtuallidar_to_world" / (f.infrastructure_frame + ".json")).string(),
-        p + ".infrastructure_pointcloud_path (calib/virtuallidar_to_world)" },
+        {resolve(kVehicleSide, f.vehicle_pointcloud_path), p + ".vehicle_pointcloud_path"},
+        {resolve(kInfraSide, f.infrastructure_pointcloud_path), p + ".infrastructure_pointcloud_path"},
+        {resolve(kCooperative, f.cooperative_label_path), p + ".cooperative_label_path"},
+        {f.vehicle_image_path.empty() ? "" : resolve(kVehicleSide, f.vehicle_image_path), p + ".vehicle_image_path"},
+        {f.infrastructure_image_path.empty() ? "" : resolve(kInfraSide, f.infrastructure_image_path),
+         p + ".infrastructure_image_path"},
+        {(fs::path(root_) / kVehicleSide / "calib/lidar_to_novatel" / (f.vehicle_frame + ".json")).string(),
+         p + ".vehicle_pointcloud_path (calib/lidar_to_novatel)"},
+        {(fs::path(root_) / kVehicleSide / "calib/novatel_to_world" / (f.vehicle_frame + ".json")).string(),
+         p + ".vehicle_pointcloud_path (calib/novatel_to_world)"},
+        {(fs::path(root_) / kInfraSide / "calib/virtuallidar_to_world" / (f.infrastructure_frame + ".json")).string(),
+         p + ".infrastructure_pointcloud_path (calib/virtuallidar_to_world)"},
     };
     bool ok = true;
     for (const auto& [file, field] : files)
@@ -121,16 +121,16 @@ PointCloud DairV2xCDataset::loadInfrastructureCloud(const DairV2xCFrame& frame) 
 
 cv::Mat DairV2xCDataset::loadVehicleImage(const DairV2xCFrame& frame) const
 {
-  return frame.vehicle_image_path.empty() ?
-             cv::Mat() :
-             readImage(resolve(kVehicleSide, frame.vehicle_image_path), "vehicle_image_path");
+  return frame.vehicle_image_path.empty()
+             ? cv::Mat()
+             : readImage(resolve(kVehicleSide, frame.vehicle_image_path), "vehicle_image_path");
 }
 
 cv::Mat DairV2xCDataset::loadInfrastructureImage(const DairV2xCFrame& frame) const
 {
-  return frame.infrastructure_image_path.empty() ?
-             cv::Mat() :
-             readImage(resolve(kInfraSide, frame.infrastructure_image_path), "infrastructure_image_path");
+  return frame.infrastructure_image_path.empty()
+             ? cv::Mat()
+             : readImage(resolve(kInfraSide, frame.infrastructure_image_path), "infrastructure_image_path");
 }
 
 std::vector<Label> DairV2xCDataset::loadCooperativeLabels(const DairV2xCFrame& frame) const

@@ -83,12 +83,12 @@ struct Agent
 std::vector<Agent> agents()
 {
   return {
-    { "1", ObjectClass::kCar, kCenter + Eigen::Vector2d(40.0, kLaneHalf), Eigen::Vector2d(-5.0, 0.0), M_PI, 4.5, 1.8,
-      1.5 },
-    { "2", ObjectClass::kCar, kCenter + Eigen::Vector2d(-kLaneHalf, 14.0), Eigen::Vector2d::Zero(), -M_PI / 2.0, 4.6,
-      1.9, 1.6 },
-    { "3", ObjectClass::kPedestrian, kCenter + Eigen::Vector2d(8.5, -6.0), Eigen::Vector2d(0.0, 1.0), M_PI / 2.0, 0.6,
-      0.6, 1.7 },
+      {"1", ObjectClass::kCar, kCenter + Eigen::Vector2d(40.0, kLaneHalf), Eigen::Vector2d(-5.0, 0.0), M_PI, 4.5, 1.8,
+       1.5},
+      {"2", ObjectClass::kCar, kCenter + Eigen::Vector2d(-kLaneHalf, 14.0), Eigen::Vector2d::Zero(), -M_PI / 2.0, 4.6,
+       1.9, 1.6},
+      {"3", ObjectClass::kPedestrian, kCenter + Eigen::Vector2d(8.5, -6.0), Eigen::Vector2d(0.0, 1.0), M_PI / 2.0, 0.6,
+       0.6, 1.7},
   };
 }
 
@@ -106,13 +106,14 @@ Box3d agentBoxWorld(const Agent& a, double t_s)
 
 // Points on the ground disk around the sensor and on the visible-ish faces (sides and top) of
 // each box, all in the sensor frame. Per-point times spread over the 100 ms sweep ending at t.
-PointCloud sampleCloud(const Eigen::Isometry3d& sensor_to_world, const std::vector<Box3d>& world_boxes,
-                       double t_end_s, bool with_time, std::mt19937& rng)
+PointCloud sampleCloud(const Eigen::Isometry3d& sensor_to_world, const std::vector<Box3d>& world_boxes, double t_end_s,
+                       bool with_time, std::mt19937& rng)
 {
   std::uniform_real_distribution<double> u(0.0, 1.0);
   PointCloud cloud;
   const Eigen::Isometry3d world_to_sensor = sensor_to_world.inverse();
-  const auto add = [&](const Eigen::Vector3d& world, float intensity) {
+  const auto add = [&](const Eigen::Vector3d& world, float intensity)
+  {
     const Eigen::Vector3d p = world_to_sensor * world;
     if (p.head<2>().norm() > kRange)
       return;
@@ -150,7 +151,8 @@ PointCloud sampleCloud(const Eigen::Isometry3d& sensor_to_world, const std::vect
         y = (face == 2 ? 0.5 : -0.5) * b.w;
       else
         z = 0.5 * b.h;
-      add(b.center + Eigen::Vector3d(c * x - s * y, s * x + c * y, z), static_cast<float>(std::floor(80.0 + 120.0 * u(rng))));
+      add(b.center + Eigen::Vector3d(c * x - s * y, s * x + c * y, z),
+          static_cast<float>(std::floor(80.0 + 120.0 * u(rng))));
     }
   }
   return cloud;
@@ -169,7 +171,7 @@ CameraIntrinsic exampleIntrinsic()
 {
   CameraIntrinsic k;
   k.K << 200.0, 0.0, 160.0, 0.0, 200.0, 90.0, 0.0, 0.0, 1.0;
-  k.D = { 0.0, 0.0, 0.0, 0.0, 0.0 };
+  k.D = {0.0, 0.0, 0.0, 0.0, 0.0};
   k.width = 320;
   k.height = 180;
   return k;
@@ -213,7 +215,7 @@ SpdCameraData makeCamera(const std::vector<Label>& lidar_labels, std::int64_t st
     if (xmax <= xmin || ymax <= ymin)
       continue;
     Label c = l;
-    c.box_2d = { xmin, ymin, xmax, ymax };
+    c.box_2d = {xmin, ymin, xmax, ymax};
     cam.labels.push_back(c);
     cv::rectangle(cam.image, cv::Point(static_cast<int>(xmin), static_cast<int>(ymin)),
                   cv::Point(static_cast<int>(xmax), static_cast<int>(ymax)), cv::Scalar(40, 40, 200), cv::FILLED);
@@ -235,8 +237,7 @@ std::vector<Eigen::Vector2d> offsetLine(const std::vector<Eigen::Vector2d>& pts,
   std::vector<Eigen::Vector2d> out;
   for (std::size_t i = 0; i < pts.size(); ++i)
   {
-    const Eigen::Vector2d dir =
-        (pts[std::min(i + 1, pts.size() - 1)] - pts[i == 0 ? 0 : i - 1]).normalized();
+    const Eigen::Vector2d dir = (pts[std::min(i + 1, pts.size() - 1)] - pts[i == 0 ? 0 : i - 1]).normalized();
     out.push_back(pts[i] + d * Eigen::Vector2d(-dir.y(), dir.x()));
   }
   return out;
@@ -274,7 +275,8 @@ HdMap exampleMap()
   map.lanes.push_back(lane("NB_out", line(c + Eigen::Vector2d(h, j), c + Eigen::Vector2d(h, e)), false, "NO_TURN"));
   map.lanes.push_back(lane("SB_in", line(c + Eigen::Vector2d(-h, e), c + Eigen::Vector2d(-h, j)), false, "NO_TURN"));
   map.lanes.push_back(lane("SB_out", line(c + Eigen::Vector2d(-h, -j), c + Eigen::Vector2d(-h, -e)), false, "NO_TURN"));
-  map.lanes.push_back(lane("EB_straight", line(c + Eigen::Vector2d(-j, -h), c + Eigen::Vector2d(j, -h)), true, "NO_TURN"));
+  map.lanes.push_back(
+      lane("EB_straight", line(c + Eigen::Vector2d(-j, -h), c + Eigen::Vector2d(j, -h)), true, "NO_TURN"));
   std::vector<Eigen::Vector2d> arc;
   const Eigen::Vector2d arc_center = c + Eigen::Vector2d(-j, j);
   for (int i = 0; i <= 8; ++i)
@@ -283,7 +285,8 @@ HdMap exampleMap()
     arc.push_back(arc_center + kTurnRadius * Eigen::Vector2d(std::sin(a), -std::cos(a)));
   }
   map.lanes.push_back(lane("EB_left", arc, true, "LEFT"));
-  const auto link = [&map](const std::string& from, const std::string& to) {
+  const auto link = [&map](const std::string& from, const std::string& to)
+  {
     for (auto& l : map.lanes)
     {
       if (l.id == from)
@@ -304,17 +307,21 @@ HdMap exampleMap()
     if (l.id == "WB_in")
       l.l_neighbor_id = "EB_out";
   }
-  const auto rect = [&c](const std::string& id, double x0, double y0, double x1, double y1) {
-    return MapPolygon{ id, { c + Eigen::Vector2d(x0, y0), c + Eigen::Vector2d(x1, y0), c + Eigen::Vector2d(x1, y1),
-                             c + Eigen::Vector2d(x0, y1) } };
+  const auto rect = [&c](const std::string& id, double x0, double y0, double x1, double y1)
+  {
+    return MapPolygon{id,
+                      {c + Eigen::Vector2d(x0, y0), c + Eigen::Vector2d(x1, y0), c + Eigen::Vector2d(x1, y1),
+                       c + Eigen::Vector2d(x0, y1)}};
   };
   map.junctions.push_back(rect("J0", -j, -j, j, j));
   map.crosswalks.push_back(rect("CW_east", j + 0.5, -j, j + 3.5, j));
   map.crosswalks.push_back(rect("CW_west", -j - 3.5, -j, -j - 0.5, j));
   map.crosswalks.push_back(rect("CW_north", -j, j + 0.5, j, j + 3.5));
   map.crosswalks.push_back(rect("CW_south", -j, -j - 3.5, j, -j - 0.5));
-  map.stop_lines.push_back(MapPolygon{ "SL_EB", { c + Eigen::Vector2d(-j - 4.0, -2 * h), c + Eigen::Vector2d(-j - 4.0, 0.0) } });
-  map.stop_lines.push_back(MapPolygon{ "SL_SB", { c + Eigen::Vector2d(0.0, j + 4.0), c + Eigen::Vector2d(-2 * h, j + 4.0) } });
+  map.stop_lines.push_back(
+      MapPolygon{"SL_EB", {c + Eigen::Vector2d(-j - 4.0, -2 * h), c + Eigen::Vector2d(-j - 4.0, 0.0)}});
+  map.stop_lines.push_back(
+      MapPolygon{"SL_SB", {c + Eigen::Vector2d(0.0, j + 4.0), c + Eigen::Vector2d(-2 * h, j + 4.0)}});
   return map;
 }
 
@@ -439,10 +446,10 @@ std::string writeExampleSpd(const std::string& dir, const ExampleSpdOptions& opt
   // A single sequence serves every part of the split so that each tool finds data.
   SpdSplit split;
   for (SpdSplitPart* part :
-       { &split.batch_split, &split.vehicle_split, &split.infrastructure_split, &split.cooperative_split })
+       {&split.batch_split, &split.vehicle_split, &split.infrastructure_split, &split.cooperative_split})
   {
-    part->train = { sequence_id };
-    part->val = { sequence_id };
+    part->train = {sequence_id};
+    part->val = {sequence_id};
   }
   writer.setSplit(split);
   writer.finish();

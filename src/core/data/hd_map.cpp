@@ -102,8 +102,8 @@ std::vector<MapPolygon> parsePolygons(const Json& j, const std::string& key, con
     const std::string parent = key + "." + it.key();
     MapPolygon p;
     p.id = it.key();
-    p.points = parsePoints(detail::member(it.value(), point_key, path, parent), path,
-                           detail::joinField(parent, point_key));
+    p.points =
+        parsePoints(detail::member(it.value(), point_key, path, parent), path, detail::joinField(parent, point_key));
     out.push_back(std::move(p));
   }
   return out;
@@ -178,9 +178,10 @@ HdMap readHdMap(const std::string& path)
       lane.turn_direction = detail::optionalStringAt(e, "turn_direction", path, parent);
       lane.is_intersection = parseBool(e, "is_intersection", path, parent);
       lane.has_traffic_control = parseBool(e, "has_traffic_control", path, parent);
-      for (const auto& [key, dst] : { std::pair<const char*, std::vector<Eigen::Vector2d>*>{ "centerline", &lane.centerline },
-                                      { "left_boundary", &lane.left_boundary },
-                                      { "right_boundary", &lane.right_boundary } })
+      for (const auto& [key, dst] :
+           {std::pair<const char*, std::vector<Eigen::Vector2d>*>{"centerline", &lane.centerline},
+            {"left_boundary", &lane.left_boundary},
+            {"right_boundary", &lane.right_boundary}})
         if (detail::hasMember(e, key))
           *dst = parsePoints(e.at(key), path, detail::joinField(parent, key));
       if (lane.centerline.empty() && lane.left_boundary.empty() && lane.right_boundary.empty())
@@ -220,10 +221,11 @@ void writeHdMap(const std::string& path, const HdMap& map)
     lanes[lane.id] = e;
   }
   j["LANE"] = lanes;
-  const auto polygons = [](const std::vector<MapPolygon>& list, const char* key) {
+  const auto polygons = [](const std::vector<MapPolygon>& list, const char* key)
+  {
     Json s = Json::object();
     for (const MapPolygon& p : list)
-      s[p.id] = { { key, pointsToJson(p.points) } };
+      s[p.id] = {{key, pointsToJson(p.points)}};
     return s;
   };
   j["JUNCTION"] = polygons(map.junctions, "polygon");

@@ -170,8 +170,8 @@ std::string stringAt(const Json& j, const std::string& key, const std::string& f
   return toString(member(j, key, file, parent), file, joinField(parent, key));
 }
 
-std::string optionalStringAt(const Json& j, const std::string& key, const std::string& file,
-                             const std::string& parent, const std::string& fallback)
+std::string optionalStringAt(const Json& j, const std::string& key, const std::string& file, const std::string& parent,
+                             const std::string& fallback)
 {
   if (!hasMember(j, key))
     return fallback;
@@ -193,9 +193,9 @@ Eigen::MatrixXd toMatrix(const Json& v, int rows, int cols, const std::string& f
     {
       const Json& row = v[r];
       if (!row.is_array() || static_cast<int>(row.size()) != cols)
-        throw Error(file, indexField(field, r),
-                    want + ", row has " + (row.is_array() ? std::to_string(row.size()) : std::string("no")) +
-                        " columns");
+        throw Error(
+            file, indexField(field, r),
+            want + ", row has " + (row.is_array() ? std::to_string(row.size()) : std::string("no")) + " columns");
       for (int c = 0; c < cols; ++c)
         m(r, c) = toNumber(row[c], file, indexField(indexField(field, r), c));
     }

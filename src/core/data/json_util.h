@@ -44,8 +44,8 @@ std::int64_t toTimestampUs(const Json& v, const std::string& file, const std::st
 double numberAt(const Json& j, const std::string& key, const std::string& file, const std::string& parent);
 std::string stringAt(const Json& j, const std::string& key, const std::string& file, const std::string& parent);
 // Absent or null members give `fallback`.
-std::string optionalStringAt(const Json& j, const std::string& key, const std::string& file,
-                             const std::string& parent, const std::string& fallback = "");
+std::string optionalStringAt(const Json& j, const std::string& key, const std::string& file, const std::string& parent,
+                             const std::string& fallback = "");
 
 // rows x cols matrix from a nested list ([[..],[..]]) or a flat list of rows*cols values
 // (row-major). A 3x1 vector also accepts [x, y, z]. Throws Error(file, field, "expected RxC ...").

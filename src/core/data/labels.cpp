@@ -126,16 +126,15 @@ void writeLabels(const std::string& path, const std::vector<Label>& labels)
     o["truncated_state"] = l.truncated_state;
     o["occluded_state"] = l.occluded_state;
     o["alpha"] = l.alpha;
-    o["2d_box"] = { { "xmin", l.box_2d.xmin }, { "ymin", l.box_2d.ymin }, { "xmax", l.box_2d.xmax },
-                    { "ymax", l.box_2d.ymax } };
-    o["3d_dimensions"] = { { "h", l.box.h }, { "w", l.box.w }, { "l", l.box.l } };
-    o["3d_location"] = { { "x", l.box.center.x() }, { "y", l.box.center.y() }, { "z", l.box.center.z() } };
+    o["2d_box"] = {{"xmin", l.box_2d.xmin}, {"ymin", l.box_2d.ymin}, {"xmax", l.box_2d.xmax}, {"ymax", l.box_2d.ymax}};
+    o["3d_dimensions"] = {{"h", l.box.h}, {"w", l.box.w}, {"l", l.box.l}};
+    o["3d_location"] = {{"x", l.box.center.x()}, {"y", l.box.center.y()}, {"z", l.box.center.z()}};
     o["rotation"] = l.box.yaw;
     if (!l.world_8_points.empty())
     {
       Json pts = Json::array();
       for (const auto& p : l.world_8_points)
-        pts.push_back({ p.x(), p.y(), p.z() });
+        pts.push_back({p.x(), p.y(), p.z()});
       o["world_8_points"] = pts;
     }
     if (l.has_cooperative)

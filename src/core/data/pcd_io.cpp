@@ -119,8 +119,9 @@ void checkBodySize(const std::string& path, const pcl::PCLPointCloud2& header, i
   {
     const std::uint64_t need = data_idx + points * header.point_step;
     if (file_size < need)
-      throw Error(path, "DATA", "truncated binary body: " + std::to_string(file_size) + " bytes, need " +
-                                    std::to_string(need) + " for " + std::to_string(points) + " points");
+      throw Error(path, "DATA",
+                  "truncated binary body: " + std::to_string(file_size) + " bytes, need " + std::to_string(need) +
+                      " for " + std::to_string(points) + " points");
   }
   else if (data_type == 2)
   {
@@ -128,17 +129,19 @@ void checkBodySize(const std::string& path, const pcl::PCLPointCloud2& header, i
       throw Error(path, "DATA", "truncated binary_compressed body: no size header");
     std::ifstream in(path, std::ios::binary);
     in.seekg(data_idx);
-    std::uint32_t sizes[2] = { 0, 0 };
+    std::uint32_t sizes[2] = {0, 0};
     in.read(reinterpret_cast<char*>(sizes), sizeof(sizes));
     if (!in)
       throw Error(path, "DATA", "cannot read binary_compressed size header");
     const std::uint64_t need = data_idx + 8ULL + sizes[0];
     if (file_size < need)
-      throw Error(path, "DATA", "truncated binary_compressed body: " + std::to_string(file_size) + " bytes, need " +
-                                    std::to_string(need));
+      throw Error(
+          path, "DATA",
+          "truncated binary_compressed body: " + std::to_string(file_size) + " bytes, need " + std::to_string(need));
     if (sizes[1] != points * header.point_step)
-      throw Error(path, "DATA", "binary_compressed body holds " + std::to_string(sizes[1]) + " bytes, header says " +
-                                    std::to_string(points * header.point_step));
+      throw Error(path, "DATA",
+                  "binary_compressed body holds " + std::to_string(sizes[1]) + " bytes, header says " +
+                      std::to_string(points * header.point_step));
   }
 }
 

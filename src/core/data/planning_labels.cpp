@@ -26,7 +26,7 @@ std::string drivingCommandName(DrivingCommand command)
 
 int EgoFuture::numValid() const
 {
-  return static_cast<int>(std::count(valid.begin(), valid.end(), std::uint8_t{ 1 }));
+  return static_cast<int>(std::count(valid.begin(), valid.end(), std::uint8_t{1}));
 }
 
 DrivingCommand commandFromFuture(const std::vector<Eigen::Vector2d>& xy, const std::vector<std::uint8_t>& valid,
@@ -49,8 +49,9 @@ DrivingCommand commandFromFuture(const std::vector<Eigen::Vector2d>& xy, const s
 EgoFuture computeEgoFuture(const std::vector<TimedPose>& poses, std::size_t current, const EgoFutureOptions& options)
 {
   if (current >= poses.size())
-    throw Error("", "current", "frame index " + std::to_string(current) + " outside a sequence of " +
-                                   std::to_string(poses.size()) + " poses");
+    throw Error(
+        "", "current",
+        "frame index " + std::to_string(current) + " outside a sequence of " + std::to_string(poses.size()) + " poses");
   const int n = std::max(0, options.num_steps);
   EgoFuture out;
   out.xy.assign(n, Eigen::Vector2d::Zero());
@@ -68,7 +69,7 @@ EgoFuture computeEgoFuture(const std::vector<TimedPose>& poses, std::size_t curr
                                [](const TimedPose& p, std::int64_t t) { return p.timestamp_us < t; });
     const TimedPose* best = nullptr;
     double best_gap = 0.0;
-    for (auto cand : { it, it == later_begin ? poses.end() : it - 1 })
+    for (auto cand : {it, it == later_begin ? poses.end() : it - 1})
     {
       if (cand == poses.end())
         continue;

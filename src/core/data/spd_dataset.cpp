@@ -32,9 +32,9 @@ SpdSplitPart parseSplitPart(const Json& j, const std::string& key, const std::st
   if (!detail::hasMember(j, key))
     return part;
   const Json& p = j.at(key);
-  for (const auto& [name, dst] : { std::pair<const char*, std::vector<std::string>*>{ "train", &part.train },
-                                   { "val", &part.val },
-                                   { "test", &part.test } })
+  for (const auto& [name, dst] : {std::pair<const char*, std::vector<std::string>*>{"train", &part.train},
+                                  {"val", &part.val},
+                                  {"test", &part.test}})
   {
     if (!detail::hasMember(p, name))
       continue;
@@ -50,7 +50,7 @@ SpdSplitPart parseSplitPart(const Json& j, const std::string& key, const std::st
 
 Json splitPartToJson(const SpdSplitPart& part)
 {
-  return { { "train", part.train }, { "val", part.val }, { "test", part.test } };
+  return {{"train", part.train}, {"val", part.val}, {"test", part.test}};
 }
 
 std::string infoFile(const std::string& side)
@@ -84,10 +84,10 @@ SpdSplit readSpdSplit(const std::string& path)
 
 void writeSpdSplit(const std::string& path, const SpdSplit& split)
 {
-  const Json j = { { "batch_split", splitPartToJson(split.batch_split) },
-                   { "vehicle_split", splitPartToJson(split.vehicle_split) },
-                   { "infrastructure_split", splitPartToJson(split.infrastructure_split) },
-                   { "cooperative_split", splitPartToJson(split.cooperative_split) } };
+  const Json j = {{"batch_split", splitPartToJson(split.batch_split)},
+                  {"vehicle_split", splitPartToJson(split.vehicle_split)},
+                  {"infrastructure_split", splitPartToJson(split.infrastructure_split)},
+                  {"cooperative_split", splitPartToJson(split.cooperative_split)}};
   detail::writeJsonFile(path, j);
 }
 
@@ -168,14 +168,14 @@ void SpdDataset::readVehicleInfo()
 
     bool ok = true;
     for (const auto& [field, value] :
-         { std::pair<const char*, const std::string*>{ "pointcloud_path", &f.pointcloud_path },
-           { "calib_lidar_to_novatel_path", &f.calib_lidar_to_novatel_path },
-           { "calib_novatel_to_world_path", &f.calib_novatel_to_world_path },
-           { "label_lidar_std_path", &f.label_lidar_std_path },
-           { "image_path", &f.image_path },
-           { "calib_camera_intrinsic_path", &f.calib_camera_intrinsic_path },
-           { "calib_lidar_to_camera_path", &f.calib_lidar_to_camera_path },
-           { "label_camera_std_path", &f.label_camera_std_path } })
+         {std::pair<const char*, const std::string*>{"pointcloud_path", &f.pointcloud_path},
+          {"calib_lidar_to_novatel_path", &f.calib_lidar_to_novatel_path},
+          {"calib_novatel_to_world_path", &f.calib_novatel_to_world_path},
+          {"label_lidar_std_path", &f.label_lidar_std_path},
+          {"image_path", &f.image_path},
+          {"calib_camera_intrinsic_path", &f.calib_camera_intrinsic_path},
+          {"calib_lidar_to_camera_path", &f.calib_lidar_to_camera_path},
+          {"label_camera_std_path", &f.label_camera_std_path}})
       ok = ok && checkFile(kVehicleSide, *value, file, p + "." + field, f.frame_id);
     if (!ok)
       continue;
@@ -221,8 +221,8 @@ void SpdDataset::readInfraInfo()
       for (std::size_t k = 0; k < splits.size(); ++k)
       {
         const std::string sp = detail::indexField(fs_field, k);
-        f.valid_frames_splits.push_back(
-            { detail::stringAt(splits[k], "start_frame_id", path, sp), detail::stringAt(splits[k], "end_frame_id", path, sp) });
+        f.valid_frames_splits.push_back({detail::stringAt(splits[k], "start_frame_id", path, sp),
+                                         detail::stringAt(splits[k], "end_frame_id", path, sp)});
       }
     }
     if (detail::hasMember(r, "num_frames"))
@@ -232,13 +232,13 @@ void SpdDataset::readInfraInfo()
 
     bool ok = true;
     for (const auto& [field, value] :
-         { std::pair<const char*, const std::string*>{ "pointcloud_path", &f.pointcloud_path },
-           { "calib_virtuallidar_to_world_path", &f.calib_virtuallidar_to_world_path },
-           { "label_lidar_std_path", &f.label_lidar_std_path },
-           { "image_path", &f.image_path },
-           { "calib_camera_intrinsic_path", &f.calib_camera_intrinsic_path },
-           { "calib_virtuallidar_to_camera_path", &f.calib_virtuallidar_to_camera_path },
-           { "label_camera_std_path", &f.label_camera_std_path } })
+         {std::pair<const char*, const std::string*>{"pointcloud_path", &f.pointcloud_path},
+          {"calib_virtuallidar_to_world_path", &f.calib_virtuallidar_to_world_path},
+          {"label_lidar_std_path", &f.label_lidar_std_path},
+          {"image_path", &f.image_path},
+          {"calib_camera_intrinsic_path", &f.calib_camera_intrinsic_path},
+          {"calib_virtuallidar_to_camera_path", &f.calib_virtuallidar_to_camera_path},
+          {"label_camera_std_path", &f.label_camera_std_path}})
       ok = ok && checkFile(kInfraSide, *value, file, p + "." + field, f.frame_id);
     if (!ok)
       continue;
@@ -273,8 +273,9 @@ void SpdDataset::readCooperativeInfo()
         c.system_error_offset.delta_y = detail::numberAt(o, "delta_y", path, op);
       }
     }
-    const auto refer = [&](const std::map<std::string, std::size_t>& index, const std::string& id,
-                           const std::string& field) {
+    const auto refer =
+        [&](const std::map<std::string, std::size_t>& index, const std::string& id, const std::string& field)
+    {
       if (index.count(id) != 0)
         return true;
       if (!options_.skip_missing)
@@ -308,9 +309,10 @@ void SpdDataset::buildSequences()
   }
   for (auto& [id, s] : sequences_)
   {
-    std::stable_sort(s.vehicle_frames.begin(), s.vehicle_frames.end(), [this](std::size_t a, std::size_t b) {
-      return vehicle_frames_[a].pointcloud_timestamp_us < vehicle_frames_[b].pointcloud_timestamp_us;
-    });
+    std::stable_sort(s.vehicle_frames.begin(), s.vehicle_frames.end(),
+                     [this](std::size_t a, std::size_t b) {
+                       return vehicle_frames_[a].pointcloud_timestamp_us < vehicle_frames_[b].pointcloud_timestamp_us;
+                     });
     std::set<std::string> infra_sequences;
     for (std::size_t v : s.vehicle_frames)
     {
@@ -319,9 +321,9 @@ void SpdDataset::buildSequences()
         continue;
       s.cooperative_pairs.push_back(it->second);
       const SpdCooperativePair& pair = pairs_[it->second];
-      infra_sequences.insert(pair.infrastructure_sequence.empty() ?
-                                 infra_frames_[infra_index_.at(pair.infrastructure_frame)].sequence_id :
-                                 pair.infrastructure_sequence);
+      infra_sequences.insert(pair.infrastructure_sequence.empty()
+                                 ? infra_frames_[infra_index_.at(pair.infrastructure_frame)].sequence_id
+                                 : pair.infrastructure_sequence);
     }
     if (infra_sequences.empty())
       infra_sequences.insert(id);
@@ -329,9 +331,8 @@ void SpdDataset::buildSequences()
       if (infra_sequences.count(infra_frames_[k].sequence_id) != 0)
         s.infrastructure_frames.push_back(k);
     std::stable_sort(s.infrastructure_frames.begin(), s.infrastructure_frames.end(),
-                     [this](std::size_t a, std::size_t b) {
-                       return infra_frames_[a].pointcloud_timestamp_us < infra_frames_[b].pointcloud_timestamp_us;
-                     });
+                     [this](std::size_t a, std::size_t b)
+                     { return infra_frames_[a].pointcloud_timestamp_us < infra_frames_[b].pointcloud_timestamp_us; });
   }
 }
 
@@ -385,26 +386,26 @@ PointCloud SpdDataset::loadInfrastructureCloud(const SpdInfraFrame& frame) const
 
 std::vector<Label> SpdDataset::loadVehicleLidarLabels(const SpdVehicleFrame& frame) const
 {
-  return frame.label_lidar_std_path.empty() ? std::vector<Label>() :
-                                              readLabels(resolve(kVehicleSide, frame.label_lidar_std_path));
+  return frame.label_lidar_std_path.empty() ? std::vector<Label>()
+                                            : readLabels(resolve(kVehicleSide, frame.label_lidar_std_path));
 }
 
 std::vector<Label> SpdDataset::loadVehicleCameraLabels(const SpdVehicleFrame& frame) const
 {
-  return frame.label_camera_std_path.empty() ? std::vector<Label>() :
-                                               readLabels(resolve(kVehicleSide, frame.label_camera_std_path));
+  return frame.label_camera_std_path.empty() ? std::vector<Label>()
+                                             : readLabels(resolve(kVehicleSide, frame.label_camera_std_path));
 }
 
 std::vector<Label> SpdDataset::loadInfrastructureLidarLabels(const SpdInfraFrame& frame) const
 {
-  return frame.label_lidar_std_path.empty() ? std::vector<Label>() :
-                                              readLabels(resolve(kInfraSide, frame.label_lidar_std_path));
+  return frame.label_lidar_std_path.empty() ? std::vector<Label>()
+                                            : readLabels(resolve(kInfraSide, frame.label_lidar_std_path));
 }
 
 std::vector<Label> SpdDataset::loadInfrastructureCameraLabels(const SpdInfraFrame& frame) const
 {
-  return frame.label_camera_std_path.empty() ? std::vector<Label>() :
-                                               readLabels(resolve(kInfraSide, frame.label_camera_std_path));
+  return frame.label_camera_std_path.empty() ? std::vector<Label>()
+                                             : readLabels(resolve(kInfraSide, frame.label_camera_std_path));
 }
 
 std::vector<Label> SpdDataset::loadCooperativeLabels(const SpdCooperativePair& pair) const
@@ -491,7 +492,7 @@ std::vector<TimedPose> SpdDataset::vehiclePoses(const std::string& sequence_id) 
   {
     const SpdVehicleFrame& f = vehicle_frames_[idx];
     const VehicleCalib c = loadVehicleCalib(f);
-    out.push_back({ f.pointcloud_timestamp_us, c.lidarToWorld() });
+    out.push_back({f.pointcloud_timestamp_us, c.lidarToWorld()});
   }
   return out;
 }

@@ -68,7 +68,7 @@ bool inRange(const std::vector<Frame>& records, std::size_t begin, const std::st
 
 SpdWriter::SpdWriter(const std::string& root) : root_(root)
 {
-  for (const char* side : { kVehicleSide, kInfraSide, kCooperative })
+  for (const char* side : {kVehicleSide, kInfraSide, kCooperative})
   {
     std::error_code ec;
     fs::create_directories(fs::path(root_) / side, ec);
@@ -200,13 +200,14 @@ void SpdWriter::endSequence()
 {
   if (!in_sequence_)
     return;
-  const auto span = [](auto& records, std::size_t begin) {
+  const auto span = [](auto& records, std::size_t begin)
+  {
     std::vector<std::size_t> order;
     for (std::size_t i = begin; i < records.size(); ++i)
       order.push_back(i);
-    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
-      return records[a].pointcloud_timestamp_us < records[b].pointcloud_timestamp_us;
-    });
+    std::stable_sort(order.begin(), order.end(),
+                     [&](std::size_t a, std::size_t b)
+                     { return records[a].pointcloud_timestamp_us < records[b].pointcloud_timestamp_us; });
     return order;
   };
   const auto veh = span(vehicle_records_, sequence_vehicle_begin_);
@@ -219,8 +220,8 @@ void SpdWriter::endSequence()
   const auto inf = span(infra_records_, sequence_infra_begin_);
   for (std::size_t i : inf)
   {
-    infra_records_[i].valid_frames_splits = { { infra_records_[inf.front()].frame_id,
-                                                infra_records_[inf.back()].frame_id } };
+    infra_records_[i].valid_frames_splits = {
+        {infra_records_[inf.front()].frame_id, infra_records_[inf.back()].frame_id}};
     infra_records_[i].num_frames = static_cast<int>(inf.size());
   }
   in_sequence_ = false;
@@ -246,54 +247,54 @@ void SpdWriter::finish()
   const auto ts = [](std::int64_t us) { return std::to_string(us); };
   Json veh = Json::array();
   for (const auto& r : vehicle_records_)
-    veh.push_back({ { "image_path", r.image_path },
-                    { "pointcloud_path", r.pointcloud_path },
-                    { "calib_camera_intrinsic_path", r.calib_camera_intrinsic_path },
-                    { "calib_lidar_to_camera_path", r.calib_lidar_to_camera_path },
-                    { "calib_lidar_to_novatel_path", r.calib_lidar_to_novatel_path },
-                    { "calib_novatel_to_world_path", r.calib_novatel_to_world_path },
-                    { "label_camera_std_path", r.label_camera_std_path },
-                    { "label_lidar_std_path", r.label_lidar_std_path },
-                    { "intersection_loc", r.intersection_loc },
-                    { "image_timestamp", ts(r.image_timestamp_us) },
-                    { "pointcloud_timestamp", ts(r.pointcloud_timestamp_us) },
-                    { "frame_id", r.frame_id },
-                    { "start_frame_id", r.start_frame_id },
-                    { "end_frame_id", r.end_frame_id },
-                    { "num_frames", r.num_frames },
-                    { "sequence_id", r.sequence_id } });
+    veh.push_back({{"image_path", r.image_path},
+                   {"pointcloud_path", r.pointcloud_path},
+                   {"calib_camera_intrinsic_path", r.calib_camera_intrinsic_path},
+                   {"calib_lidar_to_camera_path", r.calib_lidar_to_camera_path},
+                   {"calib_lidar_to_novatel_path", r.calib_lidar_to_novatel_path},
+                   {"calib_novatel_to_world_path", r.calib_novatel_to_world_path},
+                   {"label_camera_std_path", r.label_camera_std_path},
+                   {"label_lidar_std_path", r.label_lidar_std_path},
+                   {"intersection_loc", r.intersection_loc},
+                   {"image_timestamp", ts(r.image_timestamp_us)},
+                   {"pointcloud_timestamp", ts(r.pointcloud_timestamp_us)},
+                   {"frame_id", r.frame_id},
+                   {"start_frame_id", r.start_frame_id},
+                   {"end_frame_id", r.end_frame_id},
+                   {"num_frames", r.num_frames},
+                   {"sequence_id", r.sequence_id}});
   Json inf = Json::array();
   for (const auto& r : infra_records_)
   {
     Json splits = Json::array();
     for (const auto& s : r.valid_frames_splits)
-      splits.push_back({ { "start_frame_id", s.start_frame_id }, { "end_frame_id", s.end_frame_id } });
-    inf.push_back({ { "image_path", r.image_path },
-                    { "pointcloud_path", r.pointcloud_path },
-                    { "calib_camera_intrinsic_path", r.calib_camera_intrinsic_path },
-                    { "calib_virtuallidar_to_camera_path", r.calib_virtuallidar_to_camera_path },
-                    { "calib_virtuallidar_to_world_path", r.calib_virtuallidar_to_world_path },
-                    { "label_camera_std_path", r.label_camera_std_path },
-                    { "label_lidar_std_path", r.label_lidar_std_path },
-                    { "intersection_loc", r.intersection_loc },
-                    { "camera_ip", r.camera_ip },
-                    { "camera_id", r.camera_id },
-                    { "lidar_id", r.lidar_id },
-                    { "image_timestamp", ts(r.image_timestamp_us) },
-                    { "pointcloud_timestamp", ts(r.pointcloud_timestamp_us) },
-                    { "frame_id", r.frame_id },
-                    { "valid_frames_splits", splits },
-                    { "num_frames", r.num_frames },
-                    { "sequence_id", r.sequence_id } });
+      splits.push_back({{"start_frame_id", s.start_frame_id}, {"end_frame_id", s.end_frame_id}});
+    inf.push_back({{"image_path", r.image_path},
+                   {"pointcloud_path", r.pointcloud_path},
+                   {"calib_camera_intrinsic_path", r.calib_camera_intrinsic_path},
+                   {"calib_virtuallidar_to_camera_path", r.calib_virtuallidar_to_camera_path},
+                   {"calib_virtuallidar_to_world_path", r.calib_virtuallidar_to_world_path},
+                   {"label_camera_std_path", r.label_camera_std_path},
+                   {"label_lidar_std_path", r.label_lidar_std_path},
+                   {"intersection_loc", r.intersection_loc},
+                   {"camera_ip", r.camera_ip},
+                   {"camera_id", r.camera_id},
+                   {"lidar_id", r.lidar_id},
+                   {"image_timestamp", ts(r.image_timestamp_us)},
+                   {"pointcloud_timestamp", ts(r.pointcloud_timestamp_us)},
+                   {"frame_id", r.frame_id},
+                   {"valid_frames_splits", splits},
+                   {"num_frames", r.num_frames},
+                   {"sequence_id", r.sequence_id}});
   }
   Json coop = Json::array();
   for (const auto& r : pair_records_)
-    coop.push_back({ { "vehicle_frame", r.vehicle_frame },
-                     { "infrastructure_frame", r.infrastructure_frame },
-                     { "vehicle_sequence", r.vehicle_sequence },
-                     { "infrastructure_sequence", r.infrastructure_sequence },
-                     { "system_error_offset",
-                       { { "delta_x", r.system_error_offset.delta_x }, { "delta_y", r.system_error_offset.delta_y } } } });
+    coop.push_back({{"vehicle_frame", r.vehicle_frame},
+                    {"infrastructure_frame", r.infrastructure_frame},
+                    {"vehicle_sequence", r.vehicle_sequence},
+                    {"infrastructure_sequence", r.infrastructure_sequence},
+                    {"system_error_offset",
+                     {{"delta_x", r.system_error_offset.delta_x}, {"delta_y", r.system_error_offset.delta_y}}}});
   detail::writeJsonFile((fs::path(root_) / kVehicleSide / "data_info.json").string(), veh);
   detail::writeJsonFile((fs::path(root_) / kInfraSide / "data_info.json").string(), inf);
   detail::writeJsonFile((fs::path(root_) / kCooperative / "data_info.json").string(), coop);

@@ -20,16 +20,16 @@ struct ClassName
   const char* name;
 };
 constexpr ClassName kClassNames[] = {
-  { ObjectClass::kCar, "Car" },
-  { ObjectClass::kTruck, "Truck" },
-  { ObjectClass::kVan, "Van" },
-  { ObjectClass::kBus, "Bus" },
-  { ObjectClass::kPedestrian, "Pedestrian" },
-  { ObjectClass::kCyclist, "Cyclist" },
-  { ObjectClass::kTricyclist, "Tricyclist" },
-  { ObjectClass::kMotorcyclist, "Motorcyclist" },
-  { ObjectClass::kBarrowlist, "Barrowlist" },
-  { ObjectClass::kTrafficCone, "TrafficCone" },
+    {ObjectClass::kCar, "Car"},
+    {ObjectClass::kTruck, "Truck"},
+    {ObjectClass::kVan, "Van"},
+    {ObjectClass::kBus, "Bus"},
+    {ObjectClass::kPedestrian, "Pedestrian"},
+    {ObjectClass::kCyclist, "Cyclist"},
+    {ObjectClass::kTricyclist, "Tricyclist"},
+    {ObjectClass::kMotorcyclist, "Motorcyclist"},
+    {ObjectClass::kBarrowlist, "Barrowlist"},
+    {ObjectClass::kTrafficCone, "TrafficCone"},
 };
 
 std::string lower(const std::string& s)
@@ -54,8 +54,7 @@ ObjectClass parseObjectClass(const std::string& name)
 {
   std::string key = lower(name);
   // Tolerate surrounding spaces and the "Traffic_cone" / "traffic cone" spellings.
-  key.erase(std::remove_if(key.begin(), key.end(), [](char c) { return c == ' ' || c == '_' || c == '-'; }),
-            key.end());
+  key.erase(std::remove_if(key.begin(), key.end(), [](char c) { return c == ' ' || c == '_' || c == '-'; }), key.end());
   for (const auto& entry : kClassNames)
     if (lower(entry.name) == key)
       return entry.cls;
@@ -77,8 +76,8 @@ std::array<Eigen::Vector3d, 8> boxCorners(const Box3d& box)
   const double hl = box.l / 2.0;
   const double hw = box.w / 2.0;
   const double hh = box.h / 2.0;
-  const double xs[4] = { hl, -hl, -hl, hl };
-  const double ys[4] = { hw, hw, -hw, -hw };
+  const double xs[4] = {hl, -hl, -hl, hl};
+  const double ys[4] = {hw, hw, -hw, -hw};
   std::array<Eigen::Vector3d, 8> out;
   for (int level = 0; level < 2; ++level)
   {
