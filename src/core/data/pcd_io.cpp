@@ -96,6 +96,17 @@ const PCLPointField* requireField(const pcl::PCLPointCloud2& cloud, const std::s
   return f;
 }
 
+// PCL reads a header cut short as a valid cloud of zero points, so the DATA line is required.
+void checkHeaderComplete(const std::string& path)
+{
+  std::ifstream in(path, std::ios::binary);
+  std::string line;
+  for (int i = 0; i < 64 && std::getline(in, line); ++i)
+    if (line.rfind("DATA ", 0) == 0)
+      return;
+  throw Error(path, "DATA", "no DATA line: header truncated or not a PCD file");
+}
+
 // PCL does not reliably reject a body that ends early, so the expected size is checked here.
 void checkBodySize(const std::string& path, const pcl::PCLPointCloud2& header, int data_type, unsigned int data_idx)
 {
@@ -108,8 +119,9 @@ void checkBodySize(const std::string& path, const pcl::PCLPointCloud2& header, i
   {
     const std::uint64_t need = data_idx + points * header.point_step;
     if (file_size < need)
-      throw Error(path, "DATA", "truncated binary body: " + std::to_string(file_size) + " bytes, need " +
-                                    std::to_string(need) + " for " + std::to_string(points) + " points");
+      throw Error(path, "DATA",
+                  "truncated binary body: " + std::to_string(file_size) + " bytes, need " + std::to_string(need) +
+                      " for " + std::to_string(points) + " points");
   }
   else if (data_type == 2)
   {
@@ -117,17 +129,19 @@ void checkBodySize(const std::string& path, const pcl::PCLPointCloud2& header, i
       throw Error(path, "DATA", "truncated binary_compressed body: no size header");
     std::ifstream in(path, std::ios::binary);
     in.seekg(data_idx);
-    std::uint32_t sizes[2] = { 0, 0 };
+    std::uint32_t sizes[2] = {0, 0};
     in.read(reinterpret_cast<char*>(sizes), sizeof(sizes));
     if (!in)
       throw Error(path, "DATA", "cannot read binary_compressed size header");
     const std::uint64_t need = data_idx + 8ULL + sizes[0];
     if (file_size < need)
-      throw Error(path, "DATA", "truncated binary_compressed body: " + std::to_string(file_size) + " bytes, need " +
-                                    std::to_string(need));
+      throw Error(
+          path, "DATA",
+          "truncated binary_compressed body: " + std::to_string(file_size) + " bytes, need " + std::to_string(need));
     if (sizes[1] != points * header.point_step)
-      throw Error(path, "DATA", "binary_compressed body holds " + std::to_string(sizes[1]) + " bytes, header says " +
-                                    std::to_string(points * header.point_step));
+      throw Error(path, "DATA",
+                  "binary_compressed body holds " + std::to_string(sizes[1]) + " bytes, header says " +
+                      std::to_string(points * header.point_step));
   }
 }
 
@@ -146,6 +160,7 @@ PointCloud readPcd(const std::string& path)
 {
   if (!detail::fileExists(path))
     throw Error(path, "", "file not found");
+  checkHeaderComplete(path);
   pcl::PCDReader reader;
   pcl::PCLPointCloud2 header;
   Eigen::Vector4f origin;
@@ -199,7 +214,7 @@ void writePcd(const std::string& path, const PointCloud& cloud, PcdLayout layout
 {
   cloud.checkConsistent(path);
   const bool vehicle = layout == PcdLayout::kVehicle;
-  if (vehicle && !cloud.hasTimestamp())
+  if (vehicle && !cloud.hasTimestamp() && cloud.size() > 0)
     throw Error(path, "timestamp", "the vehicle layout needs a per-point timestamp");
 
   pcl::PCLPointCloud2 pc;
@@ -232,7 +247,7 @@ void writePcd(const std::string& path, const PointCloud& cloud, PcdLayout layout
       const float v = std::round(std::clamp(cloud.intensity[i], 0.0f, 255.0f));
       const std::uint8_t u = static_cast<std::uint8_t>(v);
       std::memcpy(p + 12, &u, 1);
-      std::memcpy(p + 13, &cloud.timestamp[i], 8);
+      std::memcpy(p + 13, &cloud.timestamp[i], 8);  // non-empty: checked above
     }
     else
     {
