@@ -17,7 +17,7 @@ namespace rosglue
 {
 namespace
 {
-constexpr std::size_t kXyziStep = 16;  // four float32
+constexpr std::size_t kXyziStep = 16;   // four float32
 constexpr std::size_t kXyzitStep = 24;  // four float32 + one float64
 
 sensor_msgs::PointField makeField(const std::string& name, std::uint32_t offset, std::uint8_t datatype)
@@ -122,8 +122,8 @@ sensor_msgs::PointCloud2 toPointCloud2(const data::PointCloud& cloud, const std_
 data::PointCloud fromPointCloud2(const sensor_msgs::PointCloud2& msg)
 {
   const std::string context = "PointCloud2 on frame '" + msg.header.frame_id + "'";
-  const sensor_msgs::PointField* axes[3] = { findField(msg, "x"), findField(msg, "y"), findField(msg, "z") };
-  const char* names[3] = { "x", "y", "z" };
+  const sensor_msgs::PointField* axes[3] = {findField(msg, "x"), findField(msg, "y"), findField(msg, "z")};
+  const char* names[3] = {"x", "y", "z"};
   for (int a = 0; a < 3; ++a)
   {
     if (axes[a] == nullptr || axes[a]->datatype != sensor_msgs::PointField::FLOAT32)
@@ -148,8 +148,8 @@ data::PointCloud fromPointCloud2(const sensor_msgs::PointCloud2& msg)
   const std::size_t n = static_cast<std::size_t>(msg.width) * msg.height;
   if (msg.data.size() < n * msg.point_step)
   {
-    throw Error(context, "data", "holds " + std::to_string(msg.data.size()) + " bytes, expected " +
-                                     std::to_string(n * msg.point_step));
+    throw Error(context, "data",
+                "holds " + std::to_string(msg.data.size()) + " bytes, expected " + std::to_string(n * msg.point_step));
   }
   data::PointCloud cloud;
   cloud.points.resize(n);
@@ -205,7 +205,8 @@ std_msgs::ColorRGBA classColor(data::ObjectClass cls, float alpha)
 {
   std_msgs::ColorRGBA c;
   c.a = alpha;
-  auto set = [&c](float r, float g, float b) {
+  auto set = [&c](float r, float g, float b)
+  {
     c.r = r;
     c.g = g;
     c.b = b;
@@ -258,8 +259,8 @@ visualization_msgs::MarkerArray toBoxMarkers(const std::vector<data::Label>& lab
   array.markers.push_back(clear);
 
   // Edges of boxCorners(): bottom ring 0-3, top ring 4-7, verticals.
-  static const int kEdges[12][2] = { { 0, 1 }, { 1, 2 }, { 2, 3 }, { 3, 0 }, { 4, 5 }, { 5, 6 },
-                                     { 6, 7 }, { 7, 4 }, { 0, 4 }, { 1, 5 }, { 2, 6 }, { 3, 7 } };
+  static const int kEdges[12][2] = {{0, 1}, {1, 2}, {2, 3}, {3, 0}, {4, 5}, {5, 6},
+                                    {6, 7}, {7, 4}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
   for (std::size_t i = 0; i < labels.size(); ++i)
   {
     const data::Label& label = labels[i];

@@ -7,10 +7,10 @@
 #include "dh_vlm/ros/conversions.h"
 #include "dh_vlm/ros/names.h"
 
-#include <nlohmann/json.hpp>
 #include <ros/serialization.h>
 #include <rosbag/bag.h>
 #include <tf2_msgs/TFMessage.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -206,7 +206,8 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
   summary.sequence_id = sequence_id;
   const std::size_t total = sequence.vehicle_frames.size() + sequence.infrastructure_frames.size();
   std::size_t done = 0;
-  auto progress = [&]() {
+  auto progress = [&]()
+  {
     ++done;
     if (options.progress)
     {
@@ -247,8 +248,8 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
              [&]() { infra_calib[i] = dataset.loadInfrastructureCalib(frame); });
   }
 
-  const auto first_vehicle = std::find_if(vehicle_calib.begin(), vehicle_calib.end(),
-                                          [](const auto& c) { return c.has_value(); });
+  const auto first_vehicle =
+      std::find_if(vehicle_calib.begin(), vehicle_calib.end(), [](const auto& c) { return c.has_value(); });
   const auto first_infra =
       std::find_if(infra_calib.begin(), infra_calib.end(), [](const auto& c) { return c.has_value(); });
   if (first_vehicle == vehicle_calib.end())
@@ -319,8 +320,8 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
   }
   if (options.images && (*first_vehicle)->lidar_to_camera)
   {
-    statics.push_back(toTransformStamped((*first_vehicle)->lidar_to_camera->inverse(), static_stamp,
-                                         kVehicleLidarFrame, kVehicleCameraFrame));
+    statics.push_back(toTransformStamped((*first_vehicle)->lidar_to_camera->inverse(), static_stamp, kVehicleLidarFrame,
+                                         kVehicleCameraFrame));
   }
   bag.write(kTfStaticTopic, static_stamp, tfMessage(statics), true);
 
@@ -338,16 +339,19 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
     std::vector<data::Label> labels;
     cv::Mat image;
     const data::SpdCooperativePair* pair = dataset.pairOfVehicleFrame(frame.frame_id);
-    const bool ok = tryFrame(options, summary, "vehicle frame " + frame.frame_id, [&]() {
-      cloud = dataset.loadVehicleCloud(frame);
-      // Cooperative labels are the cooperative ground truth (vehicle LiDAR frame, vehicle
-      // time); frames without a pair fall back to the vehicle side's own LiDAR labels.
-      labels = pair != nullptr ? dataset.loadCooperativeLabels(*pair) : dataset.loadVehicleLidarLabels(frame);
-      if (options.images)
-      {
-        image = dataset.loadVehicleImage(frame);
-      }
-    });
+    const bool ok = tryFrame(options, summary, "vehicle frame " + frame.frame_id,
+                             [&]()
+                             {
+                               cloud = dataset.loadVehicleCloud(frame);
+                               // Cooperative labels are the cooperative ground truth (vehicle LiDAR frame, vehicle
+                               // time); frames without a pair fall back to the vehicle side's own LiDAR labels.
+                               labels = pair != nullptr ? dataset.loadCooperativeLabels(*pair)
+                                                        : dataset.loadVehicleLidarLabels(frame);
+                               if (options.images)
+                               {
+                                 image = dataset.loadVehicleImage(frame);
+                               }
+                             });
     if (!ok)
     {
       progress();
@@ -356,7 +360,7 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
     const Eigen::Isometry3d novatel_to_world =
         spdCorrectedNovatelToWorld(vehicle_calib[i]->novatel_to_world, lidar_to_novatel, offsets[i]);
     bag.write(kTfTopic, stamp,
-              tfMessage({ toTransformStamped(novatel_to_world, stamp, kWorldFrame, kVehicleNovatelFrame) }));
+              tfMessage({toTransformStamped(novatel_to_world, stamp, kWorldFrame, kVehicleNovatelFrame)}));
     bag.write(kVehiclePointsTopic, stamp, toPointCloud2(cloud, makeHeader(stamp, kVehicleLidarFrame)));
     bag.write(kGroundTruthObjectsTopic, stamp, toBoxMarkers(labels, makeHeader(stamp, kVehicleLidarFrame)));
 
@@ -390,13 +394,15 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
     const ros::Time stamp = timeFromMicroseconds(frame.pointcloud_timestamp_us);
     data::PointCloud cloud;
     cv::Mat image;
-    const bool ok = tryFrame(options, summary, "infrastructure frame " + frame.frame_id, [&]() {
-      cloud = dataset.loadInfrastructureCloud(frame);
-      if (options.images)
-      {
-        image = dataset.loadInfrastructureImage(frame);
-      }
-    });
+    const bool ok = tryFrame(options, summary, "infrastructure frame " + frame.frame_id,
+                             [&]()
+                             {
+                               cloud = dataset.loadInfrastructureCloud(frame);
+                               if (options.images)
+                               {
+                                 image = dataset.loadInfrastructureImage(frame);
+                               }
+                             });
     if (!ok)
     {
       progress();
@@ -405,8 +411,8 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
     if (!summary.infrastructure_pose_static)
     {
       bag.write(kTfTopic, stamp,
-                tfMessage({ toTransformStamped(infra_calib[i]->virtuallidar_to_world, stamp, kWorldFrame,
-                                               kInfrastructureLidarFrame) }));
+                tfMessage({toTransformStamped(infra_calib[i]->virtuallidar_to_world, stamp, kWorldFrame,
+                                              kInfrastructureLidarFrame)}));
     }
     bag.write(kInfrastructurePointsTopic, stamp, toPointCloud2(cloud, makeHeader(stamp, kInfrastructureLidarFrame)));
     if (!image.empty())
@@ -504,7 +510,7 @@ std::map<std::string, SideTimes> readSideTimes(const std::string& root, const st
     SideTimes t;
     t.pointcloud_us = parseMicroseconds(r["pointcloud_timestamp"], path, at + "pointcloud_timestamp");
     t.image_us = r.contains("image_timestamp") ? parseMicroseconds(r["image_timestamp"], path, at + "image_timestamp")
-                                                : t.pointcloud_us;
+                                               : t.pointcloud_us;
     times[frame_id] = t;
   }
   return times;
@@ -540,11 +546,14 @@ BagSummary writeDairV2xCBag(const data::DairV2xCDataset& dataset, const std::str
   std::vector<Item> items;
   for (const data::DairV2xCFrame& frame : dataset.frames())
   {
-    Item item{ &frame, {}, {} };
-    const bool ok = tryFrame(options, summary, "cooperative frame " + frame.vehicle_frame, [&]() {
-      item.vehicle = lookupTimes(vehicle_times, dataset.root(), "vehicle-side", frame.vehicle_frame);
-      item.infra = lookupTimes(infra_times, dataset.root(), "infrastructure-side", frame.infrastructure_frame);
-    });
+    Item item{&frame, {}, {}};
+    const bool ok = tryFrame(
+        options, summary, "cooperative frame " + frame.vehicle_frame,
+        [&]()
+        {
+          item.vehicle = lookupTimes(vehicle_times, dataset.root(), "vehicle-side", frame.vehicle_frame);
+          item.infra = lookupTimes(infra_times, dataset.root(), "infrastructure-side", frame.infrastructure_frame);
+        });
     if (ok)
     {
       items.push_back(item);
@@ -566,18 +575,20 @@ BagSummary writeDairV2xCBag(const data::DairV2xCDataset& dataset, const std::str
     std::vector<data::Label> labels;
     cv::Mat vehicle_image;
     cv::Mat infra_image;
-    const bool ok = tryFrame(options, summary, "cooperative frame " + frame.vehicle_frame, [&]() {
-      calib = dataset.loadVehicleCalib(frame);
-      infra_to_world = dataset.infraLidarToWorld(frame);
-      vehicle_cloud = dataset.loadVehicleCloud(frame);
-      infra_cloud = dataset.loadInfrastructureCloud(frame);
-      labels = dataset.loadCooperativeLabels(frame);
-      if (options.images)
-      {
-        vehicle_image = dataset.loadVehicleImage(frame);
-        infra_image = dataset.loadInfrastructureImage(frame);
-      }
-    });
+    const bool ok = tryFrame(options, summary, "cooperative frame " + frame.vehicle_frame,
+                             [&]()
+                             {
+                               calib = dataset.loadVehicleCalib(frame);
+                               infra_to_world = dataset.infraLidarToWorld(frame);
+                               vehicle_cloud = dataset.loadVehicleCloud(frame);
+                               infra_cloud = dataset.loadInfrastructureCloud(frame);
+                               labels = dataset.loadCooperativeLabels(frame);
+                               if (options.images)
+                               {
+                                 vehicle_image = dataset.loadVehicleImage(frame);
+                                 infra_image = dataset.loadInfrastructureImage(frame);
+                               }
+                             });
     if (ok)
     {
       const ros::Time tv = timeFromMicroseconds(item.vehicle.pointcloud_us);
@@ -585,10 +596,10 @@ BagSummary writeDairV2xCBag(const data::DairV2xCDataset& dataset, const std::str
       // Every edge is dynamic here: consecutive DAIR-V2X-C frames may come from different
       // intersections (and vehicles), so nothing is static over the bag.
       bag.write(kTfTopic, tv,
-                tfMessage({ toTransformStamped(calib.novatel_to_world, tv, kWorldFrame, kVehicleNovatelFrame),
-                            toTransformStamped(calib.lidar_to_novatel, tv, kVehicleNovatelFrame, kVehicleLidarFrame) }));
+                tfMessage({toTransformStamped(calib.novatel_to_world, tv, kWorldFrame, kVehicleNovatelFrame),
+                           toTransformStamped(calib.lidar_to_novatel, tv, kVehicleNovatelFrame, kVehicleLidarFrame)}));
       bag.write(kTfTopic, ti,
-                tfMessage({ toTransformStamped(infra_to_world, ti, kWorldFrame, kInfrastructureLidarFrame) }));
+                tfMessage({toTransformStamped(infra_to_world, ti, kWorldFrame, kInfrastructureLidarFrame)}));
       bag.write(kVehiclePointsTopic, tv, toPointCloud2(vehicle_cloud, makeHeader(tv, kVehicleLidarFrame)));
       bag.write(kInfrastructurePointsTopic, ti, toPointCloud2(infra_cloud, makeHeader(ti, kInfrastructureLidarFrame)));
       // label_world boxes are in world coordinates.

@@ -49,7 +49,8 @@ Arguments parseArguments(int argc, char** argv)
   for (int i = 1; i < argc; ++i)
   {
     const std::string a = argv[i];
-    auto value = [&]() -> std::string {
+    auto value = [&]() -> std::string
+    {
       if (i + 1 >= argc)
       {
         throw Error("", a, "needs a value");
@@ -175,7 +176,8 @@ std::string humanBytes(std::uint64_t bytes)
 
 void printSummary(const BagSummary& s)
 {
-  std::printf("bag %s%s\n", s.bag_path.c_str(), s.sequence_id.empty() ? "" : (" (sequence " + s.sequence_id + ")").c_str());
+  std::printf("bag %s%s\n", s.bag_path.c_str(),
+              s.sequence_id.empty() ? "" : (" (sequence " + s.sequence_id + ")").c_str());
   std::printf("  frames: %zu vehicle, %zu infrastructure, %zu cooperative; %zu skipped\n", s.vehicle_frames,
               s.infrastructure_frames, s.cooperative_frames, s.skipped_frames);
   std::printf("  duration: %.3f s (%.6f .. %.6f)\n", s.durationSeconds(), s.start.toSec(), s.end.toSec());
@@ -233,8 +235,9 @@ int run(int argc, char** argv)
     const std::filesystem::path out(args.out);
     if (!one_file && out.extension() == ".bag")
     {
-      throw Error("", "--out", "names one bag file, but " + std::to_string(ids.size()) +
-                                   " sequences are converted: give a directory (one ID.bag per sequence)");
+      throw Error("", "--out",
+                  "names one bag file, but " + std::to_string(ids.size()) +
+                      " sequences are converted: give a directory (one ID.bag per sequence)");
     }
     for (const std::string& id : ids)
     {

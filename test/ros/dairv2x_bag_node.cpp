@@ -7,7 +7,11 @@
 //     the .test file) and checks what live subscribers and a tf2_ros listener receive.
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/data/alignment.h"
+#include "dh_vlm/data/calib.h"
+#include "dh_vlm/data/dair_v2x_c.h"
 #include "dh_vlm/data/example_sequence.h"
+#include "dh_vlm/data/labels.h"
+#include "dh_vlm/data/pcd_io.h"
 #include "dh_vlm/data/planning_labels.h"
 #include "dh_vlm/data/spd_dataset.h"
 #include "dh_vlm/ros/conversions.h"
@@ -30,15 +34,17 @@
 
 #include <Eigen/Geometry>
 
+#include <unistd.h>
 #include <atomic>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <string>
-#include <unistd.h>
 
 namespace
 {
@@ -108,7 +114,7 @@ std::map<std::string, std::size_t> countTopics(const std::string& bag_path)
 void fillBuffer(const std::string& bag_path, tf2::BufferCore& buffer)
 {
   rosbag::Bag bag(bag_path, rosbag::bagmode::Read);
-  rosbag::View view(bag, rosbag::TopicQuery(std::vector<std::string>{ rosglue::kTfTopic, rosglue::kTfStaticTopic }));
+  rosbag::View view(bag, rosbag::TopicQuery(std::vector<std::string>{rosglue::kTfTopic, rosglue::kTfStaticTopic}));
   for (const rosbag::MessageInstance& m : view)
   {
     const auto msg = m.instantiate<tf2_msgs::TFMessage>();
@@ -129,7 +135,8 @@ bool infrastructurePoseIsConstant(const data::SpdDataset& ds, const data::SpdSeq
       ds.loadInfrastructureCalib(ds.infrastructureFrames()[seq.infrastructure_frames.front()]).virtuallidar_to_world;
   for (std::size_t i : seq.infrastructure_frames)
   {
-    const Eigen::Isometry3d d = first.inverse() * ds.loadInfrastructureCalib(ds.infrastructureFrames()[i]).virtuallidar_to_world;
+    const Eigen::Isometry3d d =
+        first.inverse() * ds.loadInfrastructureCalib(ds.infrastructureFrames()[i]).virtuallidar_to_world;
     if (d.translation().norm() >= 1e-3 || Eigen::AngleAxisd(d.rotation()).angle() >= 1e-4)
     {
       return false;
@@ -162,10 +169,13 @@ TEST(DairV2xBag, TopicCountsMatchTheDataSet)
   EXPECT_EQ(f.summary.infrastructure_pose_static, infra_static);
   const auto counts = countTopics(f.bag_path);
   const std::map<std::string, std::size_t> expected = {
-    { rosglue::kVehiclePointsTopic, nv },       { rosglue::kInfrastructurePointsTopic, ni },
-    { rosglue::kTfTopic, nv + (infra_static ? 0 : ni) }, { rosglue::kTfStaticTopic, 1 },
-    { rosglue::kVehicleCommandTopic, nv },      { rosglue::kGroundTruthObjectsTopic, nv },
-    { rosglue::kGroundTruthEgoFutureTopic, nv },
+      {rosglue::kVehiclePointsTopic, nv},
+      {rosglue::kInfrastructurePointsTopic, ni},
+      {rosglue::kTfTopic, nv + (infra_static ? 0 : ni)},
+      {rosglue::kTfStaticTopic, 1},
+      {rosglue::kVehicleCommandTopic, nv},
+      {rosglue::kGroundTruthObjectsTopic, nv},
+      {rosglue::kGroundTruthEgoFutureTopic, nv},
   };
   EXPECT_EQ(counts, expected);
   // The converter's own summary agrees with what is in the file.
@@ -205,8 +215,8 @@ TEST(DairV2xBag, TfLookupEqualsDevkitCorrectedTransformAtEveryPair)
     const ros::Time tv = rosglue::timeFromMicroseconds(vehicleTime(*f.dataset, pair));
     const ros::Time ti = rosglue::timeFromMicroseconds(infraTime(*f.dataset, pair));
     // Time travel: target at the vehicle sweep time, source at the infrastructure sweep time.
-    const auto stamped = buffer.lookupTransform(rosglue::kVehicleLidarFrame, tv, rosglue::kInfrastructureLidarFrame,
-                                                ti, rosglue::kWorldFrame);
+    const auto stamped = buffer.lookupTransform(rosglue::kVehicleLidarFrame, tv, rosglue::kInfrastructureLidarFrame, ti,
+                                                rosglue::kWorldFrame);
     expectSameTransform(expected, rosglue::fromTransformMsg(stamped.transform), 1e-6, 1e-8,
                         "pair " + pair.vehicle_frame + "/" + pair.infrastructure_frame);
     if (f.summary.infrastructure_pose_static)
@@ -260,7 +270,7 @@ TEST(DairV2xBag, MessagesCarryTheDataSetContent)
       {
         names.push_back(field.name);
       }
-      EXPECT_EQ(names, (std::vector<std::string>{ "x", "y", "z", "intensity", "timestamp" }));
+      EXPECT_EQ(names, (std::vector<std::string>{"x", "y", "z", "intensity", "timestamp"}));
       const data::PointCloud expected = f.dataset->loadVehicleCloud(v0);
       const data::PointCloud actual = rosglue::fromPointCloud2(*msg);
       ASSERT_EQ(actual.size(), expected.size());
@@ -360,6 +370,219 @@ TEST(DairV2xBag, MissingFramesAreSkippedAndCountedOrNamed)
             seq.vehicle_frames.size() - 1);
 }
 
+Eigen::Isometry3d pose(double x, double y, double yaw)
+{
+  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+  t.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  t.translation() = Eigen::Vector3d(x, y, 0.5);
+  return t;
+}
+
+void writeText(const fs::path& path, const std::string& text)
+{
+  fs::create_directories(path.parent_path());
+  std::ofstream(path) << text;
+}
+
+// A two-frame DAIR-V2X-C root written here: two intersections (different roadside poses),
+// nonzero offsets, side data_info.json files with the timestamps.
+fs::path writeDairV2xC(const fs::path& root)
+{
+  fs::remove_all(root);
+  writeText(root / "cooperative/data_info.json", R"([
+    {"infrastructure_pointcloud_path": "infrastructure-side/velodyne/000009.pcd",
+     "vehicle_pointcloud_path": "vehicle-side/velodyne/015344.pcd",
+     "cooperative_label_path": "cooperative/label_world/015344.json",
+     "system_error_offset": {"delta_x": 0.5, "delta_y": -0.25}},
+    {"infrastructure_pointcloud_path": "infrastructure-side/velodyne/000020.pcd",
+     "vehicle_pointcloud_path": "vehicle-side/velodyne/015300.pcd",
+     "cooperative_label_path": "cooperative/label_world/015300.json",
+     "system_error_offset": {"delta_x": -0.3, "delta_y": 0.7}}
+  ])");
+  // 015300 is recorded before 015344: the bag must come out in vehicle-time order.
+  writeText(root / "vehicle-side/data_info.json", R"([
+    {"frame_id": "015344", "pointcloud_timestamp": "1626155200100000", "image_timestamp": "1626155200090000"},
+    {"frame_id": "015300", "pointcloud_timestamp": "1626155100100000", "image_timestamp": "1626155100090000"}])");
+  writeText(root / "infrastructure-side/data_info.json", R"([
+    {"frame_id": "000009", "pointcloud_timestamp": "1626155200130000", "image_timestamp": "1626155200120000"},
+    {"frame_id": "000020", "pointcloud_timestamp": "1626155100160000", "image_timestamp": "1626155100150000"}])");
+  data::PointCloud v;
+  v.points = {{1, 2, 0}, {4, 5, 1}};
+  v.intensity = {10, 20};
+  v.timestamp = {1.5, 1.6};
+  data::PointCloud i = v;
+  i.timestamp.clear();
+  data::Label box;
+  box.type = data::ObjectClass::kCar;
+  box.track_id = "7";
+  box.box.center = Eigen::Vector3d(30, 40, 1);
+  box.box.l = 4;
+  box.box.w = 2;
+  box.box.h = 1.5;
+  for (const std::string f : {"015344", "015300"})
+  {
+    data::writePcd((root / ("vehicle-side/velodyne/" + f + ".pcd")).string(), v, data::PcdLayout::kVehicle);
+    data::writeTransform((root / ("vehicle-side/calib/lidar_to_novatel/" + f + ".json")).string(), pose(1.0, 0.0, 0.01),
+                         true);
+    data::writeTransform((root / ("vehicle-side/calib/novatel_to_world/" + f + ".json")).string(),
+                         f == "015344" ? pose(20.0, 30.0, 1.2) : pose(-50.0, 10.0, -0.4));
+    data::writeLabels((root / ("cooperative/label_world/" + f + ".json")).string(), {box});
+  }
+  for (const std::string f : {"000009", "000020"})
+  {
+    data::writePcd((root / ("infrastructure-side/velodyne/" + f + ".pcd")).string(), i,
+                   data::PcdLayout::kInfrastructure);
+    data::writeTransform((root / ("infrastructure-side/calib/virtuallidar_to_world/" + f + ".json")).string(),
+                         f == "000009" ? pose(35.0, 25.0, 2.0) : pose(-40.0, 0.0, 0.3));
+  }
+  return root;
+}
+
+TEST(DairV2xBag, DairV2xCFramesInTimeOrderWithWorldFrameOffset)
+{
+  Fixture& f = Fixture::get();
+  const fs::path root = writeDairV2xC(f.dir / "dair_v2x_c");
+  const data::DairV2xCDataset dataset(root.string());
+  ASSERT_EQ(dataset.frames().size(), 2u);
+  const std::string bag_path = (f.dir / "c.bag").string();
+  const rosglue::BagSummary s = rosglue::writeDairV2xCBag(dataset, bag_path, rosglue::BagWriterOptions());
+  EXPECT_EQ(s.cooperative_frames, 2u);
+  const std::map<std::string, std::size_t> expected = {{rosglue::kVehiclePointsTopic, 2},
+                                                       {rosglue::kInfrastructurePointsTopic, 2},
+                                                       {rosglue::kTfTopic, 4},
+                                                       {rosglue::kGroundTruthObjectsTopic, 2}};
+  EXPECT_EQ(countTopics(bag_path), expected);
+
+  // Vehicle clouds in time order: 015300 first.
+  {
+    rosbag::Bag bag(bag_path, rosbag::bagmode::Read);
+    std::vector<ros::Time> stamps;
+    for (const rosbag::MessageInstance& m :
+         rosbag::View(bag, rosbag::TopicQuery(std::string(rosglue::kVehiclePointsTopic))))
+    {
+      stamps.push_back(m.getTime());
+    }
+    ASSERT_EQ(stamps.size(), 2u);
+    EXPECT_EQ(stamps[0], rosglue::timeFromMicroseconds(1626155100100000));
+    EXPECT_EQ(stamps[1], rosglue::timeFromMicroseconds(1626155200100000));
+  }
+
+  tf2::BufferCore buffer(ros::Duration(3600.0));
+  fillBuffer(bag_path, buffer);
+  const std::map<std::string, std::pair<std::int64_t, std::int64_t>> times = {
+      {"015344", {1626155200100000, 1626155200130000}}, {"015300", {1626155100100000, 1626155100160000}}};
+  for (const data::DairV2xCFrame& frame : dataset.frames())
+  {
+    const auto& [tv, ti] = times.at(frame.vehicle_frame);
+    const auto t = buffer.lookupTransform(rosglue::kVehicleLidarFrame, rosglue::timeFromMicroseconds(tv),
+                                          rosglue::kInfrastructureLidarFrame, rosglue::timeFromMicroseconds(ti),
+                                          rosglue::kWorldFrame);
+    expectSameTransform(dataset.infraToVehicleLidar(frame), rosglue::fromTransformMsg(t.transform), 1e-6, 1e-8,
+                        "DAIR-V2X-C frame " + frame.vehicle_frame);
+    // The offset is a world-frame shift of the roadside pose (DAIR-V2X-C convention).
+    const auto w = buffer.lookupTransform(rosglue::kWorldFrame, rosglue::kInfrastructureLidarFrame,
+                                          rosglue::timeFromMicroseconds(ti));
+    const Eigen::Isometry3d raw = data::readTransform(
+        (root / ("infrastructure-side/calib/virtuallidar_to_world/" + frame.infrastructure_frame + ".json")).string());
+    const Eigen::Vector3d shift = rosglue::fromTransformMsg(w.transform).translation() - raw.translation();
+    EXPECT_NEAR(shift.x(), frame.system_error_offset.delta_x, 1e-9);
+    EXPECT_NEAR(shift.y(), frame.system_error_offset.delta_y, 1e-9);
+    EXPECT_NEAR(shift.z(), 0.0, 1e-9);
+  }
+
+  // A frame without a timestamp record is named (file and frame), or skipped on request.
+  writeText(root / "infrastructure-side/data_info.json",
+            R"([{"frame_id": "000009", "pointcloud_timestamp": "1626155200130000"}])");
+  try
+  {
+    rosglue::writeDairV2xCBag(dataset, bag_path, rosglue::BagWriterOptions());
+    ADD_FAILURE() << "a frame without timestamps must fail";
+  }
+  catch (const dh_vlm::Error& e)
+  {
+    EXPECT_NE(std::string(e.what()).find("infrastructure-side/data_info.json"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("000020"), std::string::npos) << e.what();
+  }
+  rosglue::BagWriterOptions lenient;
+  lenient.skip_missing = true;
+  const rosglue::BagSummary skipped = rosglue::writeDairV2xCBag(dataset, bag_path, lenient);
+  EXPECT_EQ(skipped.skipped_frames, 1u);
+  EXPECT_EQ(skipped.cooperative_frames, 1u);
+}
+
+TEST(Conversions, PointCloudRoundTripAndBadFields)
+{
+  data::PointCloud cloud;
+  cloud.points = {{1.5f, -2.0f, 0.25f}, {100.0f, 0.0f, -3.0f}};
+  cloud.intensity = {0.5f, 255.0f};
+  std_msgs::Header header;
+  header.frame_id = "infrastructure_lidar";
+  sensor_msgs::PointCloud2 msg = rosglue::toPointCloud2(cloud, header);
+  EXPECT_EQ(msg.point_step, 16u);
+  EXPECT_EQ(msg.data.size(), 32u);
+  // Hand-checked layout: the second point's x (100.0f) at byte offset 16.
+  float x1 = 0.0f;
+  std::memcpy(&x1, msg.data.data() + 16, sizeof(float));
+  EXPECT_EQ(x1, 100.0f);
+  const data::PointCloud back = rosglue::fromPointCloud2(msg);
+  EXPECT_EQ(back.points, cloud.points);
+  EXPECT_EQ(back.intensity, cloud.intensity);
+  EXPECT_FALSE(back.hasTimestamp());
+
+  msg.fields[1].name = "v";
+  try
+  {
+    rosglue::fromPointCloud2(msg);
+    ADD_FAILURE() << "a cloud without y must be rejected";
+  }
+  catch (const dh_vlm::Error& e)
+  {
+    EXPECT_NE(std::string(e.what()).find("fields.y"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Conversions, TimeAndTransformAndBoxEdges)
+{
+  const ros::Time t = rosglue::timeFromMicroseconds(1626155123800001);
+  EXPECT_EQ(t.sec, 1626155123u);
+  EXPECT_EQ(t.nsec, 800001000u);
+  EXPECT_EQ(rosglue::microsecondsFromTime(t), 1626155123800001);
+
+  const Eigen::Isometry3d a = pose(3.0, -4.0, 0.7);
+  const auto stamped = rosglue::toTransformStamped(a, t, "world", "vehicle_novatel");
+  EXPECT_EQ(stamped.header.frame_id, "world");
+  EXPECT_EQ(stamped.child_frame_id, "vehicle_novatel");
+  EXPECT_DOUBLE_EQ(stamped.transform.translation.x, 3.0);
+  EXPECT_NEAR(stamped.transform.rotation.z, std::sin(0.35), 1e-12);
+  EXPECT_TRUE(rosglue::fromTransformMsg(stamped.transform).isApprox(a, 1e-12));
+
+  // A 4 x 2 x 1.5 box at yaw 90 deg: its edges span 2 m in x and 4 m in y.
+  data::Label label;
+  label.type = data::ObjectClass::kPedestrian;
+  label.box.center = Eigen::Vector3d(10, 0, 1);
+  label.box.l = 4;
+  label.box.w = 2;
+  label.box.h = 1.5;
+  label.box.yaw = M_PI / 2;
+  std_msgs::Header header;
+  const auto markers = rosglue::toBoxMarkers({label}, header);
+  ASSERT_EQ(markers.markers.size(), 4u);
+  const auto& edges = markers.markers[2];
+  ASSERT_EQ(edges.points.size(), 24u);
+  double xmin = 1e9, xmax = -1e9, ymin = 1e9, ymax = -1e9;
+  for (const auto& p : edges.points)
+  {
+    xmin = std::min(xmin, p.x);
+    xmax = std::max(xmax, p.x);
+    ymin = std::min(ymin, p.y);
+    ymax = std::max(ymax, p.y);
+  }
+  EXPECT_NEAR(xmax - xmin, 2.0, 1e-9);
+  EXPECT_NEAR(ymax - ymin, 4.0, 1e-9);
+  EXPECT_NEAR(xmin, 9.0, 1e-9);
+  EXPECT_EQ(markers.markers[3].text, "Pedestrian");
+}
+
 // Live playback through rosbag's player on simulated time.
 TEST(DairV2xBag, PlaybackDeliversEveryMessageAndTheTfTree)
 {
@@ -370,16 +593,18 @@ TEST(DairV2xBag, PlaybackDeliversEveryMessageAndTheTfTree)
   std::mutex mutex;
   std::map<std::string, std::size_t> received;
   std::vector<ros::Subscriber> subscribers;
-  for (const char* topic : { rosglue::kVehiclePointsTopic, rosglue::kInfrastructurePointsTopic,
-                             rosglue::kVehicleCommandTopic, rosglue::kGroundTruthObjectsTopic,
-                             rosglue::kGroundTruthEgoFutureTopic, rosglue::kTfTopic, rosglue::kTfStaticTopic })
+  for (const char* topic : {rosglue::kVehiclePointsTopic, rosglue::kInfrastructurePointsTopic,
+                            rosglue::kVehicleCommandTopic, rosglue::kGroundTruthObjectsTopic,
+                            rosglue::kGroundTruthEgoFutureTopic, rosglue::kTfTopic, rosglue::kTfStaticTopic})
   {
     const std::string name = topic;
-    subscribers.push_back(nh.subscribe<topic_tools::ShapeShifter>(
-        name, 1000, [&mutex, &received, name](const topic_tools::ShapeShifter::ConstPtr&) {
-          std::lock_guard<std::mutex> lock(mutex);
-          ++received[name];
-        }));
+    subscribers.push_back(
+        nh.subscribe<topic_tools::ShapeShifter>(name, 1000,
+                                                [&mutex, &received, name](const topic_tools::ShapeShifter::ConstPtr&)
+                                                {
+                                                  std::lock_guard<std::mutex> lock(mutex);
+                                                  ++received[name];
+                                                }));
   }
   tf2_ros::Buffer buffer(ros::Duration(60.0));
   tf2_ros::TransformListener listener(buffer);
@@ -388,8 +613,8 @@ TEST(DairV2xBag, PlaybackDeliversEveryMessageAndTheTfTree)
 
   // The real `rosbag play`, as play_dairv2x.launch starts it (in-process rosbag::Player would
   // call ros::shutdown() on this node when it ends).
-  const std::string command = "rosbag play --quiet --clock --rate=4 --delay=0.5 --wait-for-subscribers '" +
-                              f.bag_path + "' __name:=dairv2x_bag_player";
+  const std::string command = "rosbag play --quiet --clock --rate=4 --delay=0.5 --wait-for-subscribers '" + f.bag_path +
+                              "' __name:=dairv2x_bag_player";
   EXPECT_EQ(std::system(command.c_str()), 0) << command;
   // Let the last messages arrive.
   const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(5.0);
@@ -419,8 +644,8 @@ TEST(DairV2xBag, PlaybackDeliversEveryMessageAndTheTfTree)
     const ros::Time tv = rosglue::timeFromMicroseconds(vehicleTime(*f.dataset, pair));
     const ros::Time ti = rosglue::timeFromMicroseconds(infraTime(*f.dataset, pair));
     geometry_msgs::TransformStamped t;
-    ASSERT_NO_THROW(t = buffer.lookupTransform(rosglue::kVehicleLidarFrame, tv, rosglue::kInfrastructureLidarFrame,
-                                               ti, rosglue::kWorldFrame))
+    ASSERT_NO_THROW(t = buffer.lookupTransform(rosglue::kVehicleLidarFrame, tv, rosglue::kInfrastructureLidarFrame, ti,
+                                               rosglue::kWorldFrame))
         << "pair " << pair.vehicle_frame;
     expectSameTransform(f.dataset->infraToVehicleLidar(pair), rosglue::fromTransformMsg(t.transform), 1e-6, 1e-8,
                         "live pair " + pair.vehicle_frame);

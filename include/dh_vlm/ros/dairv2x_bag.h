@@ -39,7 +39,7 @@ namespace rosglue
 {
 enum class DatasetFormat
 {
-  kSpd,  // V2X-Seq-SPD ("spd")
+  kSpd,      // V2X-Seq-SPD ("spd")
   kDairV2xC  // DAIR-V2X-C ("dair-v2x-c")
 };
 
@@ -64,11 +64,11 @@ struct TopicStats
 struct BagSummary
 {
   std::string bag_path;
-  std::string sequence_id;  // empty for DAIR-V2X-C
+  std::string sequence_id;         // empty for DAIR-V2X-C
   std::size_t vehicle_frames = 0;  // written
   std::size_t infrastructure_frames = 0;
   std::size_t cooperative_frames = 0;  // vehicle frames with a cooperative pair
-  std::size_t skipped_frames = 0;  // left out by skip_missing while writing
+  std::size_t skipped_frames = 0;      // left out by skip_missing while writing
   // SPD: world -> infrastructure_lidar on /tf_static (true) or per sweep on /tf (false, when
   // virtuallidar_to_world varies within the sequence).
   bool infrastructure_pose_static = true;
