@@ -81,6 +81,26 @@ TEST(DataCalib, WrongShapesAndMissingFieldsNameFileAndField)
   expectError([&] { readLidarToNovatel(path); }, {path, "transform", "missing"});
 }
 
+TEST(DataCalib, OrthonormalizedGivesTheNearestRotation)
+{
+  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+  const Eigen::Matrix3d r = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  // A rotation scaled by 1.001 along its first column and slightly skewed, as real files are.
+  Eigen::Matrix3d skew = r;
+  skew.col(0) *= 1.001;
+  skew(0, 1) += 1e-4;
+  t.linear() = skew;
+  t.translation() = Eigen::Vector3d(4, 5, 6);
+  const Eigen::Isometry3d o = orthonormalized(t);
+  EXPECT_TRUE((o.linear() * o.linear().transpose()).isApprox(Eigen::Matrix3d::Identity(), 1e-12));
+  EXPECT_NEAR(o.linear().determinant(), 1.0, 1e-12);
+  EXPECT_LT((o.linear() - r).norm(), 2e-3);
+  EXPECT_EQ(o.translation(), t.translation());
+  // An exact rotation is unchanged.
+  t.linear() = r;
+  EXPECT_TRUE(orthonormalized(t).linear().isApprox(r, 1e-12));
+}
+
 TEST(DataCalib, MissingFileAndMalformedJson)
 {
   ScratchDir dir;

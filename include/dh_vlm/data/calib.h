@@ -45,6 +45,12 @@ Eigen::Isometry3d readLidarToNovatel(const std::string& path);
 // Writes the inverse of readTransform (translation as [[x],[y],[z]]). Creates parent dirs.
 void writeTransform(const std::string& path, const Eigen::Isometry3d& transform, bool nested = false);
 
+// The transforms are returned exactly as stored. Real virtuallidar_to_world rotations are not
+// quite orthonormal (UniV2X orthonormalises them before making quaternions); this returns the
+// nearest proper rotation (polar decomposition, via SVD) with the translation unchanged. Use it
+// before converting to quaternions (tf2) or inverting with Isometry3d::inverse().
+Eigen::Isometry3d orthonormalized(const Eigen::Isometry3d& transform);
+
 CameraIntrinsic readCameraIntrinsic(const std::string& path);
 void writeCameraIntrinsic(const std::string& path, const CameraIntrinsic& intrinsic);
 

@@ -40,9 +40,9 @@ struct EgoFutureOptions
   // the nearest frame is at most 0.05 s away, so 0.1 s tolerates jitter without borrowing a
   // neighbouring step's frame.
   double tolerance_s = 0.1;
-  // Driving command rule (UniAD/UniV2X style, on the lateral offset of the last valid waypoint;
-  // LiDAR frame: x forward, y left): y >= threshold -> LEFT, y <= -threshold -> RIGHT,
-  // otherwise (or no valid waypoint) STRAIGHT.
+  // Driving command rule, as UniV2X's SPDTraj.get_sdc_planning_label: on the lateral offset y of
+  // the last valid waypoint (LiDAR frame: x forward, y left), y >= threshold -> LEFT,
+  // y <= -threshold -> RIGHT, otherwise (or no valid waypoint) STRAIGHT.
   double command_lateral_threshold_m = 2.0;
 };
 

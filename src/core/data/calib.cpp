@@ -4,6 +4,8 @@
 #include "dh_vlm/common/error.h"
 #include "json_util.h"
 
+#include <Eigen/SVD>
+
 namespace dh_vlm
 {
 namespace data
@@ -80,6 +82,17 @@ void writeTransform(const std::string& path, const Eigen::Isometry3d& transform,
     j = outer;
   }
   detail::writeJsonFile(path, j);
+}
+
+Eigen::Isometry3d orthonormalized(const Eigen::Isometry3d& transform)
+{
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(transform.linear(), Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+  // A reflection (det < 0) is turned into the nearest rotation by flipping the weakest axis.
+  d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0 ? -1.0 : 1.0;
+  Eigen::Isometry3d out = transform;
+  out.linear() = svd.matrixU() * d * svd.matrixV().transpose();
+  return out;
 }
 
 CameraIntrinsic readCameraIntrinsic(const std::string& path)
