@@ -503,7 +503,13 @@ TEST(DataSpdExample, WritesAConsistentCooperativeSequence)
   ScratchDir longer;
   writeExampleSpd(longer.str(), 60);
   const SpdDataset ds60(longer.str());
-  EXPECT_EQ(computeEgoFuture(ds60.vehiclePoses("0000"), 0).command, DrivingCommand::kLeft);
+  const auto futures = ds60.egoFutures("0000");
+  ASSERT_EQ(futures.size(), 60u);
+  EXPECT_EQ(futures[0].command, DrivingCommand::kLeft);
+  EXPECT_EQ(futures[0].numValid(), 10);
+  // 0.5 s before the end only one step remains.
+  EXPECT_EQ(futures[54].numValid(), 1);
+  EXPECT_EQ(futures[0].xy, computeEgoFuture(ds60.vehiclePoses("0000"), 0).xy);
 }
 
 TEST(DataSpdExample, ImagesAndDeterminism)

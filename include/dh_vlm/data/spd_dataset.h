@@ -208,6 +208,10 @@ public:
   Eigen::Isometry3d infraToVehicleLidar(const SpdCooperativePair& pair) const;
   // Vehicle LiDAR poses of one sequence in frame order (reads the calibration files).
   std::vector<TimedPose> vehiclePoses(const std::string& sequence_id) const;
+  // Ego planning labels of every vehicle frame of a sequence, ordered like
+  // sequence(sequence_id).vehicle_frames (computeEgoFuture on vehiclePoses).
+  std::vector<EgoFuture> egoFutures(const std::string& sequence_id,
+                                    const EgoFutureOptions& options = EgoFutureOptions()) const;
 
 private:
   void readVehicleInfo();

@@ -497,5 +497,15 @@ std::vector<TimedPose> SpdDataset::vehiclePoses(const std::string& sequence_id) 
   return out;
 }
 
+std::vector<EgoFuture> SpdDataset::egoFutures(const std::string& sequence_id, const EgoFutureOptions& options) const
+{
+  const std::vector<TimedPose> poses = vehiclePoses(sequence_id);
+  std::vector<EgoFuture> out;
+  out.reserve(poses.size());
+  for (std::size_t i = 0; i < poses.size(); ++i)
+    out.push_back(computeEgoFuture(poses, i, options));
+  return out;
+}
+
 }  // namespace data
 }  // namespace dh_vlm
