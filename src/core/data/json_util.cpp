@@ -3,6 +3,7 @@
 
 #include "dh_vlm/common/error.h"
 
+#include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
