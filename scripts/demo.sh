@@ -81,7 +81,9 @@ shot=$out/rviz.png
 rm -f "$shot"
 
 export bag shot port
-xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
+# Software GL under Xvfb has been seen to crash rviz at start-up once in a while: one retry.
+headless_run() {
+  xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
   set -u
   roslaunch -p "$port" dh_vlm play_dairv2x.launch bag:="$bag" loop:=true rate:=0.5 > "$ROS_HOME/roslaunch.out" 2>&1 &
   launch=$!
@@ -114,5 +116,10 @@ xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
   stop
   exit $rc
 '
+}
+if ! headless_run; then
+  echo "demo: retrying once" >&2
+  headless_run
+fi
 echo "demo: bag:        $bag"
 echo "demo: screenshot: $shot"
