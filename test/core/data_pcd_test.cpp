@@ -189,4 +189,7 @@ TEST(DataPcd, MissingFileAndMissingCoordinate)
                          "COUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\n"
                          "POINTS 1\nDATA ascii\n1 2 3\n");
   expectError([&] { readPcd(dir.file("noz.pcd")); }, {dir.file("noz.pcd"), "FIELDS", "\"z\""});
+  // A text file that is not a PCD but happens to hold a DATA line (PCL used to crash on it).
+  dh_vlm_test::writeText(dir.file("text.pcd"), "hello, not a point cloud\nDATA ascii\n1 2 3\n");
+  expectError([&] { readPcd(dir.file("text.pcd")); }, {dir.file("text.pcd"), "FIELDS"});
 }

@@ -171,6 +171,13 @@ PointCloud readPcd(const std::string& path)
   unsigned int data_idx = 0;
   if (reader.readHeader(path, header, origin, orientation, version, data_type, data_idx) < 0)
     throw Error(path, "header", "not a readable PCD header");
+  // PCL's body reader dereferences the field list unchecked, so a text file with a DATA line
+  // but no FIELDS (or no x/y/z) would crash it: reject those before reading the body.
+  if (header.fields.empty() || header.point_step == 0)
+    throw Error(path, "FIELDS", "no point fields declared: not a PCD file");
+  requireField(header, "x", path);
+  requireField(header, "y", path);
+  requireField(header, "z", path);
   checkBodySize(path, header, data_type, data_idx);
 
   pcl::PCLPointCloud2 cloud;
