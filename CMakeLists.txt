@@ -44,6 +44,10 @@ target_compile_options(dh_vlm_core PRIVATE ${DH_VLM_WARNINGS})
 target_link_libraries(dh_vlm_core PUBLIC
   ${TORCH_LIBRARIES} ${PCL_LIBRARIES} ${OpenCV_LIBS} nlohmann_json::nlohmann_json ${PCRE2_LIBRARIES})
 set_target_properties(dh_vlm_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# ICU: NFC normalization for the tokenizer (Qwen2's tokenizer.json asks for NFC).
+pkg_check_modules(ICU REQUIRED icu-uc)
+target_include_directories(dh_vlm_core SYSTEM PRIVATE ${ICU_INCLUDE_DIRS})
+target_link_libraries(dh_vlm_core PRIVATE ${ICU_LIBRARIES})
 
 # ---------------------------------------------------------------- ROS glue + nodelets
 file(GLOB_RECURSE DH_VLM_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)

@@ -34,6 +34,7 @@
   <depend>libopencv-dev</depend>
   <depend>nlohmann-json-dev</depend>
   <depend>libpcre2-dev</depend>
+  <depend>libicu-dev</depend>
   <!-- libtorch (Debian libtorch-dev) has no rosdep key; scripts/setup.sh installs it. -->
 
   <build_depend>message_generation</build_depend>
