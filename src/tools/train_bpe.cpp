@@ -1,0 +1,151 @@
+// train_bpe: trains a byte-level BPE tokenizer on text files and writes a Hugging Face
+// tokenizer.json (Qwen2 schema), then reloads it and checks that the corpus round trips.
+//
+//   train_bpe --corpus a.txt b.txt --vocab-size 4096 --out tokenizer.json
+//             [--special TOKEN]... [--no-default-specials] [--min-frequency N] [--no-nfc]
+#include <chrono>
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "dh_vlm/common/error.h"
+#include "dh_vlm/nn/bpe_trainer.h"
+#include "dh_vlm/nn/tokenizer.h"
+#include "dh_vlm/nn/tokenizer_text.h"
+
+namespace
+{
+void usage(std::ostream& out)
+{
+  out << "usage: train_bpe --corpus FILE... --vocab-size N --out tokenizer.json\n"
+         "                 [--special TOKEN]... [--no-default-specials] [--min-frequency N] [--no-nfc]\n"
+         "Default special tokens: <|endoftext|> <|im_start|> <|im_end|> (ids after the merges).\n";
+}
+
+double secondsSince(std::chrono::steady_clock::time_point start)
+{
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+long long parseInteger(const std::string& flag, const std::string& value)
+{
+  char* end = nullptr;
+  const long long v = std::strtoll(value.c_str(), &end, 10);
+  if (value.empty() || *end != '\0')
+    throw dh_vlm::Error("", flag, "expected an integer, got '" + value + "'");
+  return v;
+}
+}  // namespace
+
+int main(int argc, char** argv)
+{
+  std::vector<std::string> corpus;
+  std::vector<std::string> extra_specials;
+  std::string out_path;
+  dh_vlm::nn::BpeTrainerOptions options;
+  bool default_specials = true;
+  bool have_vocab_size = false;
+  try
+  {
+    for (int i = 1; i < argc; ++i)
+    {
+      const std::string arg = argv[i];
+      auto value = [&]() -> std::string
+      {
+        if (i + 1 >= argc)
+          throw dh_vlm::Error("", arg, "missing value");
+        return argv[++i];
+      };
+      if (arg == "--corpus")
+      {
+        while (i + 1 < argc && std::string(argv[i + 1]).rfind("--", 0) != 0)
+          corpus.push_back(argv[++i]);
+      }
+      else if (arg == "--vocab-size")
+      {
+        options.vocab_size = static_cast<int32_t>(parseInteger(arg, value()));
+        have_vocab_size = true;
+      }
+      else if (arg == "--out")
+        out_path = value();
+      else if (arg == "--special")
+        extra_specials.push_back(value());
+      else if (arg == "--no-default-specials")
+        default_specials = false;
+      else if (arg == "--min-frequency")
+        options.min_frequency = parseInteger(arg, value());
+      else if (arg == "--no-nfc")
+        options.nfc = false;
+      else if (arg == "--help" || arg == "-h")
+      {
+        usage(std::cout);
+        return 0;
+      }
+      else
+        throw dh_vlm::Error("", arg, "unknown option");
+    }
+    if (corpus.empty() || out_path.empty() || !have_vocab_size)
+    {
+      usage(std::cerr);
+      return 2;
+    }
+    if (!default_specials)
+      options.special_tokens.clear();
+    options.special_tokens.insert(options.special_tokens.end(), extra_specials.begin(), extra_specials.end());
+
+    const auto start = std::chrono::steady_clock::now();
+    dh_vlm::nn::BpeTrainer trainer(options);
+    std::size_t corpus_bytes = 0;
+    for (const std::string& path : corpus)
+    {
+      std::ifstream in(path, std::ios::binary | std::ios::ate);
+      if (in)
+        corpus_bytes += static_cast<std::size_t>(in.tellg());
+      trainer.addFile(path);
+    }
+    const double count_s = secondsSince(start);
+    const auto train_start = std::chrono::steady_clock::now();
+    const dh_vlm::nn::BpeModel model = trainer.train();
+    const double train_s = secondsSince(train_start);
+    dh_vlm::nn::writeTokenizerJson(model, out_path);
+    std::cout << "train_bpe: " << corpus.size() << " file(s), " << corpus_bytes << " bytes, " << trainer.totalWords()
+              << " words (" << trainer.distinctWords() << " distinct) counted in " << count_s << " s\n"
+              << "train_bpe: " << model.merges.size() << " merges in " << train_s << " s; vocabulary "
+              << model.vocab.size() + model.special_tokens.size() << " (256 bytes + " << model.vocab.size() - 256
+              << " merged + " << model.special_tokens.size() << " special)\n";
+    if (static_cast<int64_t>(model.vocab.size() + model.special_tokens.size()) < options.vocab_size)
+      std::cout << "train_bpe: stopped below --vocab-size " << options.vocab_size << ": no pair occurs --min-frequency "
+                << options.min_frequency << " times any more\n";
+
+    // Reload what was written and round trip the corpus through it.
+    const dh_vlm::nn::Tokenizer tokenizer = dh_vlm::nn::Tokenizer::fromFile(out_path);
+    std::size_t tokens = 0;
+    double encode_s = 0.0;
+    for (const std::string& path : corpus)
+    {
+      std::ifstream in(path, std::ios::binary);
+      std::ostringstream text;
+      text << in.rdbuf();
+      const auto encode_start = std::chrono::steady_clock::now();
+      const std::vector<int32_t> ids = tokenizer.encode(text.str());
+      encode_s += secondsSince(encode_start);
+      tokens += ids.size();
+      const std::string back = tokenizer.decode(ids);
+      const std::string expected = options.nfc ? dh_vlm::nn::nfcNormalize(text.str()) : text.str();
+      if (back != expected)
+        throw dh_vlm::Error(path, "", "round trip through " + out_path + " changed the text");
+    }
+    std::cout << "train_bpe: wrote " << out_path << "; corpus is " << tokens << " tokens ("
+              << (tokens ? static_cast<double>(corpus_bytes) / tokens : 0.0) << " bytes/token), encoded at "
+              << (encode_s > 0 ? corpus_bytes / encode_s / 1e6 : 0.0) << " MB/s, round trip ok\n";
+  }
+  catch (const std::exception& e)
+  {
+    std::cerr << "train_bpe: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}
