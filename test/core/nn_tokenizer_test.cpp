@@ -11,6 +11,7 @@
 #include <map>
 #include <random>
 #include <set>
+#include <thread>
 
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/nn/tokenizer.h"
@@ -386,6 +387,35 @@ TEST(Tokenizer, RandomBytesRoundTrip)
     const std::string one(1, static_cast<char>(b));
     EXPECT_EQ(raw.decode(raw.encode(one)), one);
   }
+}
+
+TEST(Tokenizer, ConcurrentEncodeMatchesSerial)
+{
+  // encode is const and shares a word cache; threads must see the same results as one thread.
+  const Tokenizer tok = load(handcraftedDoc(false, false));
+  std::mt19937 rng(11);
+  std::vector<std::string> texts;
+  for (int i = 0; i < 400; ++i)
+    texts.push_back(randomText(rng));
+  std::vector<Ids> serial;
+  for (const auto& t : texts)
+    serial.push_back(tok.encode(t));
+  const Tokenizer fresh = load(handcraftedDoc(false, false), "fresh.json");
+  std::vector<std::vector<Ids>> results(4);
+  std::vector<std::thread> threads;
+  for (int k = 0; k < 4; ++k)
+    threads.emplace_back(
+        [&, k]
+        {
+          for (int rep = 0; rep < 5; ++rep)
+            for (const auto& t : texts)
+              results[k].push_back(fresh.encode(t));
+        });
+  for (auto& th : threads)
+    th.join();
+  for (int k = 0; k < 4; ++k)
+    for (std::size_t i = 0; i < results[k].size(); ++i)
+      ASSERT_EQ(results[k][i], serial[i % texts.size()]);
 }
 
 TEST(Tokenizer, LongRunsEncode)
