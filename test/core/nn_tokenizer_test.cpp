@@ -506,6 +506,18 @@ TEST(Tokenizer, HeapMergeMatchesNaiveLoop)
   }
 }
 
+TEST(Tokenizer, IgnoreMergesTakesWholeWordsFromVocab)
+{
+  // "lll" is in the vocabulary but no merge builds it: only ignore_merges finds it.
+  Json doc = handcraftedDoc(false, false);
+  doc["model"]["vocab"]["lll"] = 268;
+  EXPECT_EQ(load(doc, "merges.json").encode("lll"), (Ids{256, asciiId('l')}));
+  doc["model"]["ignore_merges"] = true;
+  const Tokenizer tok = load(doc, "ignore.json");
+  EXPECT_EQ(tok.encode("lll"), (Ids{268}));
+  EXPECT_EQ(tok.encode("hello llll"), (Ids{262, tok.tokenToId("\xC4\xA0"), 256, 256}));
+}
+
 TEST(Tokenizer, Gpt2StyleByteLevelRegex)
 {
   Json doc = handcraftedDoc(false, false);
