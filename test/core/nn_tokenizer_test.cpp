@@ -540,6 +540,9 @@ TEST(ChatTemplate, QwenFormat)
             "<|im_start|>assistant\nYes.<|im_end|>\n");
   EXPECT_EQ(applyChatTemplate({{"user", "Hi"}}, false, ""), "<|im_start|>user\nHi<|im_end|>\n");
   EXPECT_EQ(applyChatTemplate({}, true), "<|im_start|>assistant\n");
+  EXPECT_EQ(applyChatTemplate({{"user", "Hi"}}, false, dh_vlm::nn::kQwen25DefaultSystemPrompt),
+            "<|im_start|>system\nYou are Qwen, created by Alibaba Cloud. You are a helpful assistant.<|im_end|>\n"
+            "<|im_start|>user\nHi<|im_end|>\n");
 
   const Tokenizer tok = load(handcraftedDoc(false, false));
   const Ids ids = tok.encode(applyChatTemplate({{"user", "hello"}}, true, ""));

@@ -73,6 +73,8 @@ struct ChatMessage
 // System prompt that Qwen2-Instruct's chat template inserts when the first message is not a
 // system message.
 extern const char* const kQwen2DefaultSystemPrompt;
+// The one Qwen2.5-Instruct's template inserts instead (pass it as default_system for those models).
+extern const char* const kQwen25DefaultSystemPrompt;
 
 // Qwen (ChatML) chat template: "<|im_start|>ROLE\nCONTENT<|im_end|>\n" per message, a
 // "<|im_start|>system\nDEFAULT<|im_end|>\n" first when the first message is not a system one

@@ -20,6 +20,7 @@ namespace dh_vlm
 namespace nn
 {
 const char* const kQwen2DefaultSystemPrompt = "You are a helpful assistant.";
+const char* const kQwen25DefaultSystemPrompt = "You are Qwen, created by Alibaba Cloud. You are a helpful assistant.";
 
 namespace
 {
