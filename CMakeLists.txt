@@ -20,6 +20,7 @@ find_package(Torch REQUIRED)
 find_package(PCL REQUIRED COMPONENTS common io)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(nlohmann_json REQUIRED)
+find_package(yaml-cpp REQUIRED)
 find_package(Eigen3 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(PCRE2 REQUIRED libpcre2-8)
@@ -42,7 +43,7 @@ target_include_directories(dh_vlm_core SYSTEM PUBLIC
 target_compile_definitions(dh_vlm_core PUBLIC ${PCL_DEFINITIONS})
 target_compile_options(dh_vlm_core PRIVATE ${DH_VLM_WARNINGS})
 target_link_libraries(dh_vlm_core PUBLIC
-  ${TORCH_LIBRARIES} ${PCL_LIBRARIES} ${OpenCV_LIBS} nlohmann_json::nlohmann_json ${PCRE2_LIBRARIES})
+  ${TORCH_LIBRARIES} ${PCL_LIBRARIES} ${OpenCV_LIBS} nlohmann_json::nlohmann_json ${PCRE2_LIBRARIES} yaml-cpp)
 set_target_properties(dh_vlm_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 # ---------------------------------------------------------------- ROS glue + nodelets

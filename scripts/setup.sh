@@ -14,7 +14,7 @@ packages=(
   librosbag-dev python3-rosbag python3-rostest python3-roslaunch rosbash
   ros-message-generation ros-message-runtime ros-visualization-msgs ros-nav-msgs
   libpcl-dev libpcl-ros-dev libopencv-dev libcv-bridge-dev libeigen3-dev
-  libtorch-dev libopenblas0-pthread nlohmann-json3-dev libpcre2-dev
+  libtorch-dev libopenblas0-pthread nlohmann-json3-dev libpcre2-dev libyaml-cpp-dev
   libgtest-dev googletest
   xvfb xauth imagemagick
 )

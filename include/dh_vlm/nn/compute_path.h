@@ -1,0 +1,73 @@
+// Compute-path selection for the decoder's linear layers: weights may be stored in
+// F32/F16/BF16 and multiplied in fp32 or bf16; for each weight shape the fastest kernel is
+// chosen at load time by timing the candidates on that weight, separately for one-row
+// (decode) and many-row (prefill) inputs. BF16 compute falls back to fp32 where the CPU
+// lacks BF16 instructions.
+#pragma once
+
+#include <map>
+#include <string>
+#include <tuple>
+
+#include <torch/torch.h>
+
+namespace dh_vlm
+{
+namespace nn
+{
+enum class Kernel
+{
+  Linear,  // torch::linear (OpenBLAS sgemm for fp32; oneDNN inside ATen for bf16)
+  Mv,      // torch::mv, one row only (a plain GEMV beats GEMM on one row)
+  Onednn,  // torch::mkldnn_linear on the dense weight (oneDNN fp32/bf16 GEMM)
+};
+const char* kernelName(Kernel k);
+
+struct ComputeOptions
+{
+  torch::ScalarType storage = torch::kFloat32;  // weight storage
+  torch::ScalarType compute = torch::kFloat32;  // matrix-multiply precision (F32 or BF16)
+  bool measure = true;                          // time candidates; otherwise Linear everywhere
+  int threads = 2;                              // torch intra-op threads
+};
+// "f32" | "f16" | "bf16" -> scalar type; throws naming the field otherwise.
+torch::ScalarType parseDtype(const std::string& name, const std::string& field);
+std::string dtypeName(torch::ScalarType t);
+// True when the CPU reports AVX512-BF16 or AMX-BF16 (/proc/cpuinfo flags).
+bool cpuHasBf16();
+
+struct KernelChoice
+{
+  torch::ScalarType compute = torch::kFloat32;
+  Kernel decode = Kernel::Linear;   // one input row
+  Kernel prefill = Kernel::Linear;  // several rows
+  double decode_gflops = 0.0;
+  double prefill_gflops = 0.0;
+};
+
+// One linear map y = x W^T (+ b). W is [out, in] in storage dtype; b is fp32.
+// With grad mode on, it is plain torch::linear (trainable); otherwise the chosen kernel.
+torch::Tensor applyLinear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,
+                          const KernelChoice& choice);
+
+// Chooses kernels per (out, in) shape, caching the result so that equal shapes are timed once.
+class KernelSelector
+{
+public:
+  explicit KernelSelector(const ComputeOptions& options);
+  KernelChoice choose(const torch::Tensor& weight, const torch::Tensor& bias);
+  // One line per timed shape, for logs and the benchmark.
+  std::string report() const;
+  const ComputeOptions& options() const
+  {
+    return options_;
+  }
+
+private:
+  ComputeOptions options_;
+  torch::ScalarType compute_;
+  std::map<std::tuple<int64_t, int64_t>, KernelChoice> cache_;
+};
+
+}  // namespace nn
+}  // namespace dh_vlm

@@ -1,0 +1,151 @@
+// Qwen2-architecture decoder (Qwen2ForCausalLM) on libtorch: Hugging Face tensor names, any
+// mix of token and embedding segments as input with explicit positions, taps of the residual
+// stream after chosen layers (HLA), a KV cache for prefix reuse (IDLE's second pass), logits
+// only where requested, 16-bit weight storage, and autograd training with padding masks and
+// freezable parameter groups.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "dh_vlm/nn/compute_path.h"
+#include "dh_vlm/nn/kv_cache.h"
+#include "dh_vlm/nn/model_config.h"
+
+namespace dh_vlm
+{
+namespace nn
+{
+// A run of input tokens: either token ids or continuous embeddings [n, hidden] (perception
+// tokens, an injected latent). Empty positions continue from the previous segment (or the
+// cache); otherwise one explicit position per token.
+struct Segment
+{
+  std::vector<int64_t> tokens;
+  torch::Tensor embeddings;
+  std::vector<int64_t> positions;
+
+  static Segment fromTokens(std::vector<int64_t> ids, std::vector<int64_t> positions = {});
+  static Segment fromEmbeddings(torch::Tensor embeddings, std::vector<int64_t> positions = {});
+  int64_t size() const;
+};
+
+enum class LogitsMode
+{
+  None,  // no vocabulary projection
+  Last,  // last input position of each batch row
+  All,   // every input position
+};
+
+struct ForwardOptions
+{
+  std::vector<int64_t> taps;  // layer indices 0..L-1 whose output residual stream to return
+  LogitsMode logits = LogitsMode::Last;
+};
+
+struct ForwardOutput
+{
+  torch::Tensor hidden;                   // final RMSNorm output [B, T, hidden]
+  torch::Tensor logits;                   // [B, T or 1, vocab] (undefined for LogitsMode::None)
+  std::map<int64_t, torch::Tensor> taps;  // layer -> residual stream after it [B, T, hidden]
+};
+
+struct WeightSpec
+{
+  std::string name;
+  std::vector<int64_t> shape;
+};
+
+class Qwen2Model : public torch::nn::Module
+{
+public:
+  // Weights are allocated (zero) in `storage` (matrices; norms and biases stay fp32).
+  explicit Qwen2Model(const ModelConfig& config, torch::ScalarType storage = torch::kFloat32);
+
+  // Reads the config (HF folder or our YAML naming `weights`), loads weights, prepares.
+  static std::shared_ptr<Qwen2Model> fromPretrained(const std::string& path, const ComputeOptions& options);
+
+  const ModelConfig& config() const
+  {
+    return config_;
+  }
+  // Every weight, once, with its expected shape (HF names; lm_head.weight only if untied).
+  const std::vector<WeightSpec>& weightSpecs() const
+  {
+    return specs_;
+  }
+  // Loads a .safetensors file or HF folder (sharded or not). Missing, unexpected and
+  // wrongly shaped tensors are errors naming the file, the tensor and both shapes. A tied
+  // model accepts (and ignores) a stored lm_head.weight, as Hugging Face does.
+  void loadWeights(const std::string& path);
+  // Writes a Hugging Face Qwen2 folder: config.json + model.safetensors (sharded above
+  // max_shard_bytes) in the storage dtype.
+  void save(const std::string& folder, uint64_t max_shard_bytes = 4ull << 30) const;
+  // Seeded N(0, std) weights generated directly in the storage dtype; norm weights 1 + N(0, norm_std).
+  void initRandom(uint64_t seed, double std = 0.02, double norm_std = 0.0);
+  // Converts matrix storage to options.storage and picks kernels per shape (timed).
+  void prepare(const ComputeOptions& options);
+  std::string kernelReport() const
+  {
+    return kernel_report_;
+  }
+  torch::ScalarType storage() const
+  {
+    return storage_;
+  }
+  torch::ScalarType compute() const
+  {
+    return compute_;
+  }
+
+  // Token embeddings (fp32) of ids of any shape; ids outside the vocabulary are an error.
+  torch::Tensor embed(const torch::Tensor& ids) const;
+  KvCache newCache(int64_t batch = 1) const;
+
+  // Batch-1 inference on segments; with a cache, attends to its entries and appends the
+  // new tokens to it.
+  ForwardOutput forward(const std::vector<Segment>& segments, KvCache* cache = nullptr,
+                        const ForwardOptions& options = {});
+  // Batched core: embeds [B, T, hidden] fp32, positions [B, T] int64, valid [B, T] bool
+  // (undefined: all valid). Differentiable when grad mode is on (no cache then).
+  ForwardOutput forwardEmbeddings(const torch::Tensor& embeds, const torch::Tensor& positions,
+                                  const torch::Tensor& valid, KvCache* cache, const ForwardOptions& options);
+  // Vocabulary projection of final-norm states [..., hidden] -> [..., vocab].
+  torch::Tensor projectLogits(const torch::Tensor& hidden) const;
+
+  // Parameter groups by regular expression on HF names (e.g. "model\\.layers\\.(0|1)\\..*",
+  // ".*norm.*"): the matching weights, and freezing / unfreezing them. Returns the count.
+  std::vector<std::pair<std::string, torch::Tensor>> namedWeights(const std::string& regex) const;
+  int64_t setTrainable(const std::string& regex, bool trainable);
+  std::vector<torch::Tensor> trainableParameters() const;
+
+private:
+  struct Layer
+  {
+    torch::Tensor q_w, q_b, k_w, k_b, v_w, v_b, o_w, gate_w, up_w, down_w, in_norm, post_norm;
+    KernelChoice q, k, v, o, gate, up, down;
+  };
+  torch::Tensor declare(const std::string& name, std::vector<int64_t> shape, torch::ScalarType type);
+
+  ModelConfig config_;
+  torch::ScalarType storage_;
+  torch::ScalarType compute_ = torch::kFloat32;
+  std::vector<WeightSpec> specs_;
+  std::map<std::string, torch::Tensor> weights_;  // HF name -> parameter
+  std::map<std::string, std::shared_ptr<torch::nn::Module>> modules_;
+  torch::Tensor embed_w_, norm_w_, lm_head_w_;
+  KernelChoice lm_head_;
+  std::vector<Layer> layers_;
+  std::string kernel_report_;
+};
+
+// Mean next-token cross-entropy of logits [B, T, V] against targets [B, T]; positions with
+// valid == false (undefined: all valid) are left out.
+torch::Tensor causalLmLoss(const torch::Tensor& logits, const torch::Tensor& targets, const torch::Tensor& valid);
+
+}  // namespace nn
+}  // namespace dh_vlm

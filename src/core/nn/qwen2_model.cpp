@@ -1,0 +1,408 @@
+// Qwen2 decoder: weight declaration and loading, forward pass with cache and taps, training helpers.
+#include "dh_vlm/nn/qwen2_model.h"
+
+#include <filesystem>
+#include <regex>
+#include <sstream>
+
+#include "dh_vlm/common/error.h"
+#include "dh_vlm/nn/ops.h"
+#include "dh_vlm/nn/safetensors.h"
+
+namespace dh_vlm
+{
+namespace nn
+{
+namespace fs = std::filesystem;
+
+namespace
+{
+std::string shapeString(const std::vector<int64_t>& s)
+{
+  std::ostringstream os;
+  os << "[";
+  for (size_t i = 0; i < s.size(); ++i)
+    os << (i ? ", " : "") << s[i];
+  os << "]";
+  return os.str();
+}
+}  // namespace
+
+Segment Segment::fromTokens(std::vector<int64_t> ids, std::vector<int64_t> positions)
+{
+  Segment s;
+  s.tokens = std::move(ids);
+  s.positions = std::move(positions);
+  return s;
+}
+
+Segment Segment::fromEmbeddings(torch::Tensor embeddings, std::vector<int64_t> positions)
+{
+  Segment s;
+  s.embeddings = std::move(embeddings);
+  s.positions = std::move(positions);
+  return s;
+}
+
+int64_t Segment::size() const
+{
+  return embeddings.defined() ? embeddings.size(0) : static_cast<int64_t>(tokens.size());
+}
+
+torch::Tensor Qwen2Model::declare(const std::string& name, std::vector<int64_t> shape, torch::ScalarType type)
+{
+  // Walk/create the module chain so that named_parameters() yields the HF dotted name.
+  std::vector<std::string> parts;
+  std::stringstream ss(name);
+  for (std::string p; std::getline(ss, p, '.');)
+    parts.push_back(p);
+  torch::nn::Module* parent = this;
+  std::string prefix;
+  for (size_t i = 0; i + 1 < parts.size(); ++i)
+  {
+    prefix += (i ? "." : "") + parts[i];
+    auto it = modules_.find(prefix);
+    if (it == modules_.end())
+    {
+      auto m = std::make_shared<torch::nn::Module>();
+      parent->register_module(parts[i], m);
+      it = modules_.emplace(prefix, m).first;
+    }
+    parent = it->second.get();
+  }
+  torch::Tensor t = parent->register_parameter(parts.back(), torch::zeros(shape, torch::TensorOptions().dtype(type)),
+                                               /*requires_grad=*/type == torch::kFloat32);
+  specs_.push_back({name, shape});
+  weights_[name] = t;
+  return t;
+}
+
+Qwen2Model::Qwen2Model(const ModelConfig& config, torch::ScalarType storage) : config_(config), storage_(storage)
+{
+  config_.validate("model config");
+  const int64_t h = config_.hidden_size, d = config_.headDim();
+  const int64_t qd = config_.num_attention_heads * d, kvd = config_.num_key_value_heads * d;
+  const int64_t inter = config_.intermediate_size;
+  const auto f32 = torch::kFloat32;
+  embed_w_ = declare("model.embed_tokens.weight", {config_.vocab_size, h}, storage);
+  for (int64_t i = 0; i < config_.num_hidden_layers; ++i)
+  {
+    const std::string p = "model.layers." + std::to_string(i) + ".";
+    Layer l;
+    l.q_w = declare(p + "self_attn.q_proj.weight", {qd, h}, storage);
+    l.q_b = declare(p + "self_attn.q_proj.bias", {qd}, f32);
+    l.k_w = declare(p + "self_attn.k_proj.weight", {kvd, h}, storage);
+    l.k_b = declare(p + "self_attn.k_proj.bias", {kvd}, f32);
+    l.v_w = declare(p + "self_attn.v_proj.weight", {kvd, h}, storage);
+    l.v_b = declare(p + "self_attn.v_proj.bias", {kvd}, f32);
+    l.o_w = declare(p + "self_attn.o_proj.weight", {h, qd}, storage);
+    l.gate_w = declare(p + "mlp.gate_proj.weight", {inter, h}, storage);
+    l.up_w = declare(p + "mlp.up_proj.weight", {inter, h}, storage);
+    l.down_w = declare(p + "mlp.down_proj.weight", {h, inter}, storage);
+    l.in_norm = declare(p + "input_layernorm.weight", {h}, f32);
+    l.post_norm = declare(p + "post_attention_layernorm.weight", {h}, f32);
+    layers_.push_back(l);
+  }
+  norm_w_ = declare("model.norm.weight", {h}, f32);
+  lm_head_w_ = config_.tie_word_embeddings ? embed_w_ : declare("lm_head.weight", {config_.vocab_size, h}, storage);
+  {
+    torch::NoGradGuard no_grad;
+    for (auto& l : layers_)
+    {
+      l.in_norm.fill_(1.0);
+      l.post_norm.fill_(1.0);
+    }
+    norm_w_.fill_(1.0);
+  }
+}
+
+std::shared_ptr<Qwen2Model> Qwen2Model::fromPretrained(const std::string& path, const ComputeOptions& options)
+{
+  const ModelConfig config = loadModelConfig(path);
+  std::string weights = config.weights;
+  if (weights.empty())
+    weights = fs::is_directory(path) ? path : fs::path(path).parent_path().string();
+  auto model = std::make_shared<Qwen2Model>(config, options.storage);
+  model->loadWeights(weights);
+  model->prepare(options);
+  return model;
+}
+
+void Qwen2Model::loadWeights(const std::string& path)
+{
+  const SafetensorsReader reader(path);
+  for (const std::string& name : reader.names())
+  {
+    if (weights_.count(name))
+      continue;
+    if (name == "lm_head.weight" && config_.tie_word_embeddings)
+      continue;
+    throw Error(reader.file(name), name,
+                "unexpected tensor of shape " + shapeString(reader.entry(name).shape) + " (not a Qwen2 weight of this config)");
+  }
+  for (const WeightSpec& spec : specs_)
+  {
+    if (!reader.contains(spec.name))
+      throw Error(fs::is_directory(path) ? path : reader.file(spec.name), spec.name,
+                  "missing tensor (expected shape " + shapeString(spec.shape) + ")");
+    const auto& e = reader.entry(spec.name);
+    if (e.shape != spec.shape)
+      throw Error(reader.file(spec.name), spec.name,
+                  "shape " + shapeString(e.shape) + " in file, expected " + shapeString(spec.shape));
+  }
+  torch::NoGradGuard no_grad;
+  for (const WeightSpec& spec : specs_)
+    weights_.at(spec.name).copy_(reader.tensor(spec.name));
+}
+
+void Qwen2Model::save(const std::string& folder, uint64_t max_shard_bytes) const
+{
+  fs::create_directories(folder);
+  saveHfConfig(config_, (fs::path(folder) / "config.json").string());
+  std::map<std::string, torch::Tensor> tensors;
+  for (const auto& [name, t] : weights_)
+    tensors[name] = t.detach();
+  saveSafetensorsFolder(folder, tensors, max_shard_bytes);
+}
+
+void Qwen2Model::initRandom(uint64_t seed, double std, double norm_std)
+{
+  torch::NoGradGuard no_grad;
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(seed);
+  for (const WeightSpec& spec : specs_)
+  {
+    torch::Tensor t = weights_.at(spec.name);
+    const bool is_norm = spec.name.find("norm") != std::string::npos;
+    if (is_norm)
+    {
+      if (norm_std > 0)
+        t.normal_(1.0, norm_std, gen);
+      else
+        t.fill_(1.0);
+    }
+    else
+    {
+      t.normal_(0.0, std, gen);
+    }
+  }
+}
+
+void Qwen2Model::prepare(const ComputeOptions& options)
+{
+  torch::set_num_threads(options.threads);
+  {
+    torch::NoGradGuard no_grad;
+    if (options.storage != storage_)
+    {
+      for (const WeightSpec& spec : specs_)
+      {
+        torch::Tensor t = weights_.at(spec.name);
+        if (t.dim() == 2)
+          t.set_data(t.to(options.storage));
+      }
+      storage_ = options.storage;
+    }
+  }
+  KernelSelector selector(options);
+  for (auto& l : layers_)
+  {
+    l.q = selector.choose(l.q_w, l.q_b);
+    l.k = selector.choose(l.k_w, l.k_b);
+    l.v = selector.choose(l.v_w, l.v_b);
+    l.o = selector.choose(l.o_w, torch::Tensor());
+    l.gate = selector.choose(l.gate_w, torch::Tensor());
+    l.up = selector.choose(l.up_w, torch::Tensor());
+    l.down = selector.choose(l.down_w, torch::Tensor());
+  }
+  lm_head_ = selector.choose(lm_head_w_, torch::Tensor());
+  compute_ = lm_head_.compute;
+  kernel_report_ = selector.report();
+}
+
+torch::Tensor Qwen2Model::embed(const torch::Tensor& ids) const
+{
+  if (ids.numel() > 0)
+  {
+    const int64_t lo = ids.min().item<int64_t>(), hi = ids.max().item<int64_t>();
+    if (lo < 0 || hi >= config_.vocab_size)
+      throw Error("", "tokens",
+                  "token id " + std::to_string(lo < 0 ? lo : hi) + " outside the vocabulary [0, " +
+                      std::to_string(config_.vocab_size) + ")");
+  }
+  auto shape = ids.sizes().vec();
+  shape.push_back(config_.hidden_size);
+  return embed_w_.index_select(0, ids.reshape({-1}).to(torch::kInt64)).to(torch::kFloat32).view(shape);
+}
+
+KvCache Qwen2Model::newCache(int64_t batch) const
+{
+  return KvCache(config_.num_hidden_layers, batch, config_.num_key_value_heads, config_.headDim());
+}
+
+ForwardOutput Qwen2Model::forward(const std::vector<Segment>& segments, KvCache* cache, const ForwardOptions& options)
+{
+  std::vector<torch::Tensor> parts;
+  std::vector<int64_t> positions;
+  int64_t next = cache != nullptr ? cache->nextPosition() : 0;
+  for (size_t si = 0; si < segments.size(); ++si)
+  {
+    const Segment& s = segments[si];
+    const std::string field = "segments[" + std::to_string(si) + "]";
+    if (s.embeddings.defined())
+    {
+      if (!s.tokens.empty())
+        throw Error("", field, "holds both token ids and embeddings");
+      if (s.embeddings.dim() != 2 || s.embeddings.size(1) != config_.hidden_size)
+        throw Error("", field,
+                    "embeddings must be [n, " + std::to_string(config_.hidden_size) + "], got " +
+                        shapeString(s.embeddings.sizes().vec()));
+      parts.push_back(s.embeddings.to(torch::kFloat32));
+    }
+    else
+    {
+      parts.push_back(embed(torch::tensor(s.tokens, torch::kInt64)));
+    }
+    const int64_t n = s.size();
+    if (!s.positions.empty())
+    {
+      if (static_cast<int64_t>(s.positions.size()) != n)
+        throw Error("", field + ".positions",
+                    std::to_string(s.positions.size()) + " positions for " + std::to_string(n) + " tokens");
+      positions.insert(positions.end(), s.positions.begin(), s.positions.end());
+      if (n > 0)
+        next = s.positions.back() + 1;
+    }
+    else
+    {
+      for (int64_t i = 0; i < n; ++i)
+        positions.push_back(next++);
+    }
+  }
+  if (positions.empty())
+    throw Error("", "segments", "no input tokens");
+  const torch::Tensor embeds = torch::cat(parts, 0).unsqueeze(0);
+  const torch::Tensor pos = torch::tensor(positions, torch::kInt64).unsqueeze(0);
+  return forwardEmbeddings(embeds, pos, torch::Tensor(), cache, options);
+}
+
+ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const torch::Tensor& positions,
+                                            const torch::Tensor& valid_in, KvCache* cache,
+                                            const ForwardOptions& options)
+{
+  const int64_t b = embeds.size(0), t = embeds.size(1);
+  const int64_t nh = config_.num_attention_heads, nkv = config_.num_key_value_heads, d = config_.headDim();
+  const int64_t nl = config_.num_hidden_layers;
+  for (int64_t tap : options.taps)
+    if (tap < 0 || tap >= nl)
+      throw Error("", "taps", "layer " + std::to_string(tap) + " outside [0, " + std::to_string(nl) + ")");
+  if (positions.size(0) != b || positions.size(1) != t)
+    throw Error("", "positions", "shape must match the embeddings' [B, T]");
+  const torch::Tensor valid = valid_in.defined() ? valid_in.to(torch::kBool) : torch::ones({b, t}, torch::kBool);
+  if (cache != nullptr)
+  {
+    if (torch::GradMode::is_enabled())
+      throw Error("", "kv_cache", "the cache is for inference; disable grad mode (torch::NoGradGuard)");
+    if (cache->layers() != nl)
+      throw Error("", "kv_cache", "cache has " + std::to_string(cache->layers()) + " layers, model " + std::to_string(nl));
+    cache->reserve(t);
+    cache->writePositions(positions, valid);
+  }
+  const torch::Tensor key_pos = cache != nullptr ? cache->positions(t) : positions;
+  const torch::Tensor key_valid = cache != nullptr ? cache->valid(t) : valid;
+  const torch::Tensor allowed = attentionMask(positions, key_pos, key_valid);
+  const auto [cos, sin] = ropeTables(positions, d, config_.rope_theta);
+  const double eps = config_.rms_norm_eps;
+
+  ForwardOutput out;
+  torch::Tensor x = embeds;
+  for (int64_t li = 0; li < nl; ++li)
+  {
+    const Layer& l = layers_[li];
+    const torch::Tensor hn = rmsNorm(x, l.in_norm, eps);
+    torch::Tensor q = applyLinear(hn, l.q_w, l.q_b, l.q).view({b, t, nh, d}).transpose(1, 2);
+    torch::Tensor k = applyLinear(hn, l.k_w, l.k_b, l.k).view({b, t, nkv, d}).transpose(1, 2);
+    torch::Tensor v = applyLinear(hn, l.v_w, l.v_b, l.v).view({b, t, nkv, d}).transpose(1, 2);
+    q = applyRope(q, cos, sin);
+    k = applyRope(k, cos, sin);
+    if (cache != nullptr)
+    {
+      cache->write(li, k, v);
+      k = cache->keys(li, t);
+      v = cache->values(li, t);
+    }
+    const torch::Tensor attn = groupedAttention(q, k, v, allowed).transpose(1, 2).reshape({b, t, nh * d});
+    x = x + applyLinear(attn, l.o_w, torch::Tensor(), l.o);
+    const torch::Tensor hp = rmsNorm(x, l.post_norm, eps);
+    const torch::Tensor act =
+        swiglu(applyLinear(hp, l.gate_w, torch::Tensor(), l.gate), applyLinear(hp, l.up_w, torch::Tensor(), l.up));
+    x = x + applyLinear(act, l.down_w, torch::Tensor(), l.down);
+    if (std::find(options.taps.begin(), options.taps.end(), li) != options.taps.end())
+      out.taps[li] = x;
+  }
+  if (cache != nullptr)
+    cache->commit(t);
+  out.hidden = rmsNorm(x, norm_w_, eps);
+  if (options.logits == LogitsMode::All)
+    out.logits = projectLogits(out.hidden);
+  else if (options.logits == LogitsMode::Last)
+    out.logits = projectLogits(out.hidden.narrow(1, t - 1, 1));
+  return out;
+}
+
+torch::Tensor Qwen2Model::projectLogits(const torch::Tensor& hidden) const
+{
+  return applyLinear(hidden, lm_head_w_, torch::Tensor(), lm_head_);
+}
+
+std::vector<std::pair<std::string, torch::Tensor>> Qwen2Model::namedWeights(const std::string& regex) const
+{
+  std::regex re;
+  try
+  {
+    re = std::regex(regex);
+  }
+  catch (const std::regex_error& e)
+  {
+    throw Error("", "parameter group", "invalid regular expression '" + regex + "': " + e.what());
+  }
+  std::vector<std::pair<std::string, torch::Tensor>> out;
+  for (const auto& [name, t] : weights_)
+    if (std::regex_match(name, re))
+      out.emplace_back(name, t);
+  return out;
+}
+
+int64_t Qwen2Model::setTrainable(const std::string& regex, bool trainable)
+{
+  auto group = namedWeights(regex);
+  for (auto& [name, t] : group)
+  {
+    if (trainable && t.scalar_type() != torch::kFloat32)
+      throw Error("", name, "16-bit stored weights cannot be trained; prepare with f32 storage");
+    t.set_requires_grad(trainable);
+  }
+  return static_cast<int64_t>(group.size());
+}
+
+std::vector<torch::Tensor> Qwen2Model::trainableParameters() const
+{
+  std::vector<torch::Tensor> out;
+  for (const auto& [name, t] : weights_)
+    if (t.requires_grad())
+      out.push_back(t);
+  return out;
+}
+
+torch::Tensor causalLmLoss(const torch::Tensor& logits, const torch::Tensor& targets, const torch::Tensor& valid)
+{
+  const int64_t v = logits.size(-1);
+  const torch::Tensor lp = torch::log_softmax(logits.reshape({-1, v}), -1);
+  const torch::Tensor nll = -lp.gather(1, targets.reshape({-1, 1}).to(torch::kInt64)).squeeze(1);
+  if (!valid.defined())
+    return nll.mean();
+  const torch::Tensor m = valid.reshape({-1}).to(torch::kFloat32);
+  return (nll * m).sum() / m.sum().clamp_min(1.0);
+}
+
+}  // namespace nn
+}  // namespace dh_vlm
