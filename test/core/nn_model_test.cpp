@@ -1,0 +1,412 @@
+// Qwen2Model behaviour on a seeded tiny random model: KV-cache decoding equals one full
+// forward, prefix reuse equals recompute, embedding injection equals token input, taps equal
+// the residual stream, padded batches equal single rows, save/load round trips, weight
+// errors, training under autograd with frozen groups, and generation.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "dh_vlm/common/error.h"
+#include "dh_vlm/nn/generation.h"
+#include "dh_vlm/nn/ops.h"
+#include "dh_vlm/nn/qwen2_model.h"
+#include "dh_vlm/nn/safetensors.h"
+
+using namespace dh_vlm::nn;
+namespace fs = std::filesystem;
+
+namespace
+{
+ModelConfig tinyConfig(int64_t layers = 3, bool tied = true)
+{
+  ModelConfig c;
+  c.hidden_size = 64;
+  c.num_hidden_layers = layers;
+  c.num_attention_heads = 4;
+  c.num_key_value_heads = 2;
+  c.intermediate_size = 96;
+  c.vocab_size = 300;
+  c.rope_theta = 1e6;
+  c.tie_word_embeddings = tied;
+  return c;
+}
+
+std::shared_ptr<Qwen2Model> tinyModel(int64_t layers = 3, bool tied = true)
+{
+  auto m = std::make_shared<Qwen2Model>(tinyConfig(layers, tied));
+  m->initRandom(7, 0.08, 0.1);
+  ComputeOptions o;
+  o.measure = false;
+  m->prepare(o);
+  return m;
+}
+
+double maxDiff(const torch::Tensor& a, const torch::Tensor& b)
+{
+  return (a - b).abs().max().item<double>();
+}
+
+const std::vector<int64_t> kTokens = {5, 17, 200, 3, 99, 42, 7, 7, 250, 1, 64, 128};
+
+fs::path tempDir(const std::string& name)
+{
+  const fs::path p = fs::temp_directory_path() / ("dh_vlm_nn_model_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  return p;
+}
+
+std::string errorOf(const std::function<void()>& f)
+{
+  try
+  {
+    f();
+  }
+  catch (const dh_vlm::Error& e)
+  {
+    return e.what();
+  }
+  return "";
+}
+}  // namespace
+
+TEST(NnModel, IncrementalDecodingEqualsFullForward)
+{
+  torch::NoGradGuard ng;
+  auto m = tinyModel();
+  ForwardOptions all;
+  all.logits = LogitsMode::All;
+  const auto full = m->forward({Segment::fromTokens(kTokens)}, nullptr, all);
+  KvCache cache = m->newCache();
+  const std::vector<int64_t> prompt(kTokens.begin(), kTokens.begin() + 5);
+  auto out = m->forward({Segment::fromTokens(prompt)}, &cache, all);
+  double diff = maxDiff(out.logits[0], full.logits[0].narrow(0, 0, 5));
+  for (size_t i = 5; i < kTokens.size(); ++i)
+  {
+    out = m->forward({Segment::fromTokens({kTokens[i]})}, &cache, all);
+    diff = std::max(diff, maxDiff(out.logits[0][0], full.logits[0][static_cast<int64_t>(i)]));
+  }
+  EXPECT_EQ(cache.length(), static_cast<int64_t>(kTokens.size()));
+  std::cout << "[ cache ] incremental vs full forward, max |diff| of logits " << diff << "\n";
+  EXPECT_LT(diff, 1e-4);
+}
+
+TEST(NnModel, PrefixReuseEqualsRecompute)
+{
+  torch::NoGradGuard ng;
+  auto m = tinyModel();
+  torch::manual_seed(11);
+  const torch::Tensor perception = torch::randn({3, 64});
+  const torch::Tensor latent = torch::randn({1, 64});
+  const std::vector<Segment> prefix = {Segment::fromTokens({4, 8, 15}), Segment::fromEmbeddings(perception),
+                                       Segment::fromTokens({16, 23})};
+  const std::vector<Segment> second = {Segment::fromEmbeddings(latent), Segment::fromTokens({42, 43, 44, 45})};
+  ForwardOptions fo;
+  fo.logits = LogitsMode::All;
+  fo.taps = {1};
+  std::vector<Segment> whole = prefix;
+  whole.insert(whole.end(), second.begin(), second.end());
+  const auto ref = m->forward(whole, nullptr, fo);
+
+  KvCache cache = m->newCache();
+  m->forward(prefix, &cache, fo);  // pass 1
+  ASSERT_EQ(cache.length(), 8);
+  // Two second passes from the same prefix: one on a copy, one after truncating.
+  KvCache copy = cache.copy();
+  const auto p2 = m->forward(second, &copy, fo);
+  m->forward({Segment::fromTokens({9, 9, 9})}, &cache, fo);  // something else first
+  cache.truncate(8);
+  const auto p3 = m->forward(second, &cache, fo);
+  const double d2 = maxDiff(p2.logits[0], ref.logits[0].narrow(0, 8, 5));
+  const double d3 = maxDiff(p3.logits[0], ref.logits[0].narrow(0, 8, 5));
+  const double dt = maxDiff(p2.taps.at(1)[0], ref.taps.at(1)[0].narrow(0, 8, 5));
+  std::cout << "[ prefix ] reuse vs recompute, max |diff| logits " << d2 << " / after truncate " << d3 << ", tap " << dt
+            << "\n";
+  EXPECT_LT(d2, 1e-4);
+  EXPECT_LT(d3, 1e-4);
+  EXPECT_LT(dt, 1e-4);
+  EXPECT_EQ(copy.length(), 13);
+  EXPECT_THROW(cache.truncate(99), dh_vlm::Error);
+}
+
+TEST(NnModel, InjectedEmbeddingEqualsToken)
+{
+  torch::NoGradGuard ng;
+  auto m = tinyModel();
+  const torch::Tensor e = m->embed(torch::tensor({200}, torch::kInt64));
+  const auto a = m->forward({Segment::fromTokens({5, 17, 200, 3})});
+  const auto b = m->forward({Segment::fromTokens({5, 17}), Segment::fromEmbeddings(e), Segment::fromTokens({3})});
+  EXPECT_LT(maxDiff(a.logits, b.logits), 1e-6);
+  EXPECT_LT(maxDiff(a.hidden, b.hidden), 1e-6);
+}
+
+TEST(NnModel, ExplicitPositionsShiftInvariance)
+{
+  torch::NoGradGuard ng;
+  auto m = tinyModel();
+  ForwardOptions all;
+  all.logits = LogitsMode::All;
+  const auto a = m->forward({Segment::fromTokens({5, 17, 200, 3})}, nullptr, all);
+  // Default positions are 0..3: stating them changes nothing; a common shift changes only
+  // rounding (RoPE attention depends on relative positions).
+  const auto b = m->forward({Segment::fromTokens({5, 17}, {0, 1}), Segment::fromTokens({200, 3}, {2, 3})}, nullptr, all);
+  const auto c = m->forward({Segment::fromTokens({5, 17, 200, 3}, {100, 101, 102, 103})}, nullptr, all);
+  const auto d = m->forward({Segment::fromTokens({5, 17, 200, 3}, {0, 1, 2, 5})}, nullptr, all);
+  EXPECT_LT(maxDiff(a.logits, b.logits), 1e-6);
+  EXPECT_LT(maxDiff(a.logits, c.logits), 1e-3);
+  EXPECT_GT(maxDiff(a.logits[0][3], d.logits[0][3]), 1e-3);  // a gap does change the last token
+}
+
+TEST(NnModel, TapsEqualResidualStreamOfTruncatedModel)
+{
+  torch::NoGradGuard ng;
+  auto m = tinyModel(3);
+  ForwardOptions fo;
+  fo.taps = {0, 1, 2};
+  fo.logits = LogitsMode::None;
+  const auto out = m->forward({Segment::fromTokens(kTokens)}, nullptr, fo);
+  EXPECT_FALSE(out.logits.defined());
+  const torch::Tensor norm_w = m->namedWeights("model\\.norm\\.weight").at(0).second;
+  // Last tap, normed, is the final hidden state.
+  EXPECT_LT(maxDiff(rmsNorm(out.taps.at(2), norm_w, 1e-6), out.hidden), 1e-6);
+  // Tap after layer i = final stream of the same weights cut to i + 1 layers.
+  for (int64_t keep : {1, 2})
+  {
+    auto cut = std::make_shared<Qwen2Model>(tinyConfig(keep));
+    for (auto& [name, t] : cut->namedWeights(".*"))
+      t.copy_(m->namedWeights(name.c_str()).at(0).second);  // HF names are literal regexes here (dots match)
+    ComputeOptions o;
+    o.measure = false;
+    cut->prepare(o);
+    ForwardOptions plain;
+    plain.logits = LogitsMode::None;
+    const auto r = cut->forward({Segment::fromTokens(kTokens)}, nullptr, plain);
+    EXPECT_LT(maxDiff(rmsNorm(out.taps.at(keep - 1), norm_w, 1e-6), r.hidden), 1e-6) << keep;
+  }
+}
+
+TEST(NnModel, PaddedBatchEqualsSingleRows)
+{
+  torch::NoGradGuard ng;
+  auto m = tinyModel();
+  ForwardOptions all;
+  all.logits = LogitsMode::All;
+  const std::vector<int64_t> a = {5, 17, 200, 3, 99}, b = {42, 7, 250};
+  const auto ra = m->forward({Segment::fromTokens(a)}, nullptr, all);
+  const auto rb = m->forward({Segment::fromTokens(b)}, nullptr, all);
+  // Row 0 full; row 1 right-padded with token 0 at masked positions.
+  const torch::Tensor ids = torch::tensor({5, 17, 200, 3, 99, 42, 7, 250, 0, 0}, torch::kInt64).view({2, 5});
+  const torch::Tensor valid = torch::tensor({1, 1, 1, 1, 1, 1, 1, 1, 0, 0}).to(torch::kBool).view({2, 5});
+  const torch::Tensor pos = torch::arange(5, torch::kInt64).repeat({2, 1});
+  const auto batch = m->forwardEmbeddings(m->embed(ids), pos, valid, nullptr, all);
+  EXPECT_LT(maxDiff(batch.logits[0], ra.logits[0]), 1e-5);
+  EXPECT_LT(maxDiff(batch.logits[1].narrow(0, 0, 3), rb.logits[0]), 1e-5);
+  // Left padding with positions starting at the first real token.
+  const torch::Tensor lids = torch::tensor({0, 0, 42, 7, 250}, torch::kInt64).view({1, 5});
+  const torch::Tensor lvalid = torch::tensor({0, 0, 1, 1, 1}).to(torch::kBool).view({1, 5});
+  const torch::Tensor lpos = torch::tensor({0, 0, 0, 1, 2}, torch::kInt64).view({1, 5});
+  const auto left = m->forwardEmbeddings(m->embed(lids), lpos, lvalid, nullptr, all);
+  EXPECT_LT(maxDiff(left.logits[0].narrow(0, 2, 3), rb.logits[0]), 1e-5);
+  EXPECT_TRUE(torch::isfinite(left.logits).all().item<bool>());
+}
+
+TEST(NnModel, SaveLoadRoundTripTiedUntiedSharded)
+{
+  torch::NoGradGuard ng;
+  for (bool tied : {true, false})
+  {
+    auto m = tinyModel(2, tied);
+    const fs::path dir = tempDir(tied ? "tied" : "untied");
+    m->save(dir.string(), tied ? (4ull << 30) : 60000);  // untied: sharded folder
+    EXPECT_EQ(fs::exists(dir / "model.safetensors.index.json"), !tied);
+    ComputeOptions o;
+    o.measure = false;
+    auto r = Qwen2Model::fromPretrained(dir.string(), o);
+    EXPECT_EQ(r->config().tie_word_embeddings, tied);
+    const auto a = m->forward({Segment::fromTokens(kTokens)});
+    const auto b = r->forward({Segment::fromTokens(kTokens)});
+    EXPECT_TRUE(torch::equal(a.logits, b.logits)) << tied;
+    EXPECT_EQ(SafetensorsReader(dir.string()).contains("lm_head.weight"), !tied);
+    fs::remove_all(dir);
+  }
+}
+
+TEST(NnModel, WeightErrorsNameTensorAndShapes)
+{
+  torch::NoGradGuard ng;
+  auto m = tinyModel(1);
+  const fs::path dir = tempDir("errors");
+  fs::create_directories(dir);
+  std::map<std::string, torch::Tensor> w;
+  for (auto& [name, t] : m->namedWeights(".*"))
+    w[name] = t;
+  auto load = [&](const std::map<std::string, torch::Tensor>& tensors) {
+    saveSafetensors((dir / "model.safetensors").string(), tensors);
+    return errorOf([&] { Qwen2Model(tinyConfig(1)).loadWeights(dir.string()); });
+  };
+  auto missing = w;
+  missing.erase("model.layers.0.mlp.up_proj.weight");
+  const std::string e1 = load(missing);
+  EXPECT_NE(e1.find("model.layers.0.mlp.up_proj.weight: missing tensor (expected shape [96, 64])"), std::string::npos)
+      << e1;
+  auto extra = w;
+  extra["model.layers.0.self_attn.o_proj.bias"] = torch::zeros({64});
+  const std::string e2 = load(extra);
+  EXPECT_NE(e2.find("model.layers.0.self_attn.o_proj.bias: unexpected tensor of shape [64]"), std::string::npos) << e2;
+  EXPECT_NE(e2.find("model.safetensors"), std::string::npos) << e2;
+  auto shape = w;
+  shape["model.layers.0.self_attn.k_proj.weight"] = torch::zeros({64, 64});
+  const std::string e3 = load(shape);
+  EXPECT_NE(e3.find("model.layers.0.self_attn.k_proj.weight: shape [64, 64] in file, expected [32, 64]"),
+            std::string::npos)
+      << e3;
+  // A tied model accepts a stored lm_head.weight (HF writes one at times).
+  auto with_head = w;
+  with_head["lm_head.weight"] = w["model.embed_tokens.weight"];
+  EXPECT_EQ(load(with_head), "");
+  fs::remove_all(dir);
+}
+
+TEST(NnModel, InputErrors)
+{
+  torch::NoGradGuard ng;
+  auto m = tinyModel(1);
+  EXPECT_NE(errorOf([&] { m->forward({Segment::fromTokens({1, 300})}); }).find("tokens: token id 300 outside"),
+            std::string::npos);
+  EXPECT_NE(errorOf([&] { m->forward({Segment::fromEmbeddings(torch::zeros({2, 63}))}); })
+                .find("segments[0]: embeddings must be [n, 64], got [2, 63]"),
+            std::string::npos);
+  EXPECT_NE(errorOf([&] { m->forward({Segment::fromTokens({1, 2}, {0})}); }).find("segments[0].positions"),
+            std::string::npos);
+  ForwardOptions fo;
+  fo.taps = {1};
+  EXPECT_NE(errorOf([&] { m->forward({Segment::fromTokens({1})}, nullptr, fo); }).find("taps: layer 1 outside [0, 1)"),
+            std::string::npos);
+  EXPECT_NE(errorOf([&] { m->forward({}); }).find("no input tokens"), std::string::npos);
+  EXPECT_NE(errorOf([&] { m->namedWeights("(("); }).find("invalid regular expression"), std::string::npos);
+}
+
+TEST(NnModel, TrainingWithFrozenGroupsAndPadding)
+{
+  auto m = tinyModel(2);
+  EXPECT_GT(m->setTrainable(".*", false), 0);
+  const int64_t n = m->setTrainable("model\\.layers\\.1\\..*", true);
+  EXPECT_EQ(n, 12);  // q/k/v weights and biases, o, gate, up, down, two norms
+  const auto params = m->trainableParameters();
+  EXPECT_EQ(static_cast<int64_t>(params.size()), n);
+  const torch::Tensor frozen_before = m->namedWeights("model\\.layers\\.0\\.mlp\\.up_proj\\.weight")[0].second.clone();
+  const torch::Tensor trained_before = m->namedWeights("model\\.layers\\.1\\.mlp\\.up_proj\\.weight")[0].second.clone();
+
+  // Two sequences (the second right-padded), next-token targets.
+  const torch::Tensor ids = torch::tensor({5, 17, 200, 3, 99, 42, 7, 250, 0, 0}, torch::kInt64).view({2, 5});
+  const torch::Tensor valid = torch::tensor({1, 1, 1, 1, 1, 1, 1, 1, 0, 0}).to(torch::kBool).view({2, 5});
+  const torch::Tensor pos = torch::arange(5, torch::kInt64).repeat({2, 1});
+  const torch::Tensor inputs = ids.narrow(1, 0, 4), targets = ids.narrow(1, 1, 4);
+  const torch::Tensor target_valid = valid.narrow(1, 1, 4);
+  torch::optim::Adam opt(params, torch::optim::AdamOptions(1e-2));
+  ForwardOptions all;
+  all.logits = LogitsMode::All;
+  double first = 0.0, last = 0.0;
+  for (int step = 0; step < 30; ++step)
+  {
+    opt.zero_grad();
+    const auto out = m->forwardEmbeddings(m->embed(inputs), pos.narrow(1, 0, 4), valid.narrow(1, 0, 4), nullptr, all);
+    const torch::Tensor loss = causalLmLoss(out.logits, targets, target_valid);
+    loss.backward();
+    opt.step();
+    if (step == 0)
+      first = loss.item<double>();
+    last = loss.item<double>();
+  }
+  std::cout << "[ train ] loss " << first << " -> " << last << " after 30 Adam steps on layer 1 only\n";
+  EXPECT_LT(last, 0.5 * first);
+  EXPECT_TRUE(torch::equal(m->namedWeights("model\\.layers\\.0\\.mlp\\.up_proj\\.weight")[0].second, frozen_before));
+  EXPECT_FALSE(torch::equal(m->namedWeights("model\\.layers\\.1\\.mlp\\.up_proj\\.weight")[0].second, trained_before));
+}
+
+TEST(NnModel, LossMatchesDefinition)
+{
+  const torch::Tensor logits = torch::tensor({1.0f, 2.0f, 0.5f, 0.0f, -1.0f, 3.0f}).view({1, 2, 3});
+  const torch::Tensor targets = torch::tensor({1, 2}, torch::kInt64).view({1, 2});
+  auto nll = [](std::vector<double> l, int t) {
+    double s = 0;
+    for (double v : l)
+      s += std::exp(v);
+    return -(l[t] - std::log(s));
+  };
+  const double both = 0.5 * (nll({1, 2, 0.5}, 1) + nll({0, -1, 3}, 2));
+  EXPECT_NEAR(causalLmLoss(logits, targets, torch::Tensor()).item<double>(), both, 1e-6);
+  const torch::Tensor only_first = torch::tensor({true, false}).view({1, 2});
+  EXPECT_NEAR(causalLmLoss(logits, targets, only_first).item<double>(), nll({1, 2, 0.5}, 1), 1e-6);
+}
+
+TEST(NnModel, GreedyGenerationEqualsArgmaxOfRecompute)
+{
+  torch::NoGradGuard ng;
+  auto m = tinyModel();
+  GenerationOptions g;
+  g.max_new_tokens = 6;
+  std::vector<int64_t> seen;
+  KvCache cache = m->newCache();
+  const auto r = generate(*m, {Segment::fromTokens({5, 17, 200})}, cache, g, [&](int64_t t, int64_t) {
+    seen.push_back(t);
+    return true;
+  });
+  std::vector<int64_t> seq = {5, 17, 200}, ref;
+  for (int i = 0; i < 6; ++i)
+  {
+    const int64_t next = m->forward({Segment::fromTokens(seq)}).logits[0][0].argmax().item<int64_t>();
+    ref.push_back(next);
+    seq.push_back(next);
+  }
+  EXPECT_EQ(r.tokens, ref);
+  EXPECT_EQ(seen, ref);
+  EXPECT_FALSE(r.stopped);
+  EXPECT_EQ(cache.length(), 3 + 5);
+
+  // Stop token: ends right after emitting it.
+  GenerationOptions s = g;
+  s.stop_tokens = {ref[2]};
+  KvCache c2 = m->newCache();
+  const auto rs = generate(*m, {Segment::fromTokens({5, 17, 200})}, c2, s);
+  EXPECT_TRUE(rs.stopped);
+  const auto first_stop = std::find(ref.begin(), ref.end(), ref[2]);
+  EXPECT_EQ(rs.tokens, std::vector<int64_t>(ref.begin(), first_stop + 1));
+  // Callback returning false stops after the first token.
+  KvCache c3 = m->newCache();
+  const auto rc = generate(*m, {Segment::fromTokens({5})}, c3, g, [](int64_t, int64_t) { return false; });
+  EXPECT_EQ(rc.tokens.size(), 1u);
+}
+
+TEST(NnModel, SeededSamplingIsReproducibleAndTopPNarrows)
+{
+  torch::NoGradGuard ng;
+  auto m = tinyModel();
+  GenerationOptions g;
+  g.max_new_tokens = 8;
+  g.temperature = 1.5;
+  g.seed = 123;
+  auto run = [&](const GenerationOptions& o) {
+    KvCache c = m->newCache();
+    return generate(*m, {Segment::fromTokens({5, 17})}, c, o).tokens;
+  };
+  EXPECT_EQ(run(g), run(g));
+  GenerationOptions other = g;
+  other.seed = 124;
+  GenerationOptions greedy = g;
+  greedy.temperature = 0.0;
+  GenerationOptions nucleus = g;
+  nucleus.top_p = 1e-6;  // keeps the single most likely token
+  EXPECT_EQ(run(nucleus), run(greedy));
+  EXPECT_NE(run(g), run(other));  // 8 draws at T=1.5 over 300 tokens: equal with negligible odds
+
+  // sampleToken against the distribution: with top_p = 0.5 over p = (0.4, 0.3, 0.2, 0.1)
+  // only the first two tokens may be drawn (cumulative 0.4 < 0.5, then 0.7).
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(5);
+  const torch::Tensor logits = torch::log(torch::tensor({0.2f, 0.4f, 0.1f, 0.3f}));
+  int counts[4] = {0, 0, 0, 0};
+  for (int i = 0; i < 400; ++i)
+    ++counts[sampleToken(logits, 1.0, 0.5, gen)];
+  EXPECT_EQ(counts[0] + counts[2], 0);
+  EXPECT_GT(counts[1], counts[3]);  // 4:3 odds over 400 draws
+  EXPECT_GT(counts[3], 100);
+}

@@ -1,0 +1,140 @@
+// Decoder operations against hand-computed cases and plain loop references.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "dh_vlm/nn/ops.h"
+
+using namespace dh_vlm::nn;
+
+TEST(NnOps, RmsNormHandComputed)
+{
+  const torch::Tensor x = torch::tensor({1.0f, 2.0f, 3.0f, 4.0f}).view({1, 4});
+  const torch::Tensor w = torch::tensor({1.0f, 1.0f, 2.0f, 0.5f});
+  const torch::Tensor y = rmsNorm(x, w, 0.0);
+  const double inv = 1.0 / std::sqrt(30.0 / 4.0);  // mean of squares = 7.5
+  const double expect[4] = {1 * inv, 2 * inv, 6 * inv, 2 * inv};
+  for (int i = 0; i < 4; ++i)
+    EXPECT_NEAR(y[0][i].item<double>(), expect[i], 1e-6);
+  // eps enters under the square root.
+  const torch::Tensor z = rmsNorm(torch::zeros({1, 4}) + 1.0, torch::ones({4}), 3.0);
+  EXPECT_NEAR(z[0][0].item<double>(), 1.0 / std::sqrt(1.0 + 3.0), 1e-6);
+}
+
+TEST(NnOps, RopeHandComputed)
+{
+  // head_dim 4, theta 10000: frequencies 1 and 0.01; pairs (0, 2) and (1, 3) rotate.
+  const int64_t p = 3;
+  const torch::Tensor pos = torch::tensor({p}, torch::kInt64).view({1, 1});
+  const auto [c, s] = ropeTables(pos, 4, 10000.0);
+  const torch::Tensor x = torch::tensor({0.5f, -1.0f, 2.0f, 0.25f}).view({1, 1, 1, 4});
+  const torch::Tensor y = applyRope(x, c, s).view({4});
+  const double a = p * 1.0, b = p * 0.01;
+  EXPECT_NEAR(y[0].item<double>(), 0.5 * std::cos(a) - 2.0 * std::sin(a), 1e-6);
+  EXPECT_NEAR(y[2].item<double>(), 2.0 * std::cos(a) + 0.5 * std::sin(a), 1e-6);
+  EXPECT_NEAR(y[1].item<double>(), -1.0 * std::cos(b) - 0.25 * std::sin(b), 1e-6);
+  EXPECT_NEAR(y[3].item<double>(), 0.25 * std::cos(b) + -1.0 * std::sin(b), 1e-6);
+}
+
+TEST(NnOps, RopeDotProductDependsOnRelativePositionOnly)
+{
+  torch::manual_seed(1);
+  const torch::Tensor q = torch::randn({1, 1, 1, 16}), k = torch::randn({1, 1, 1, 16});
+  auto rotated_dot = [&](int64_t m, int64_t n) {
+    const auto [cm, sm] = ropeTables(torch::tensor({m}, torch::kInt64).view({1, 1}), 16, 1e6);
+    const auto [cn, sn] = ropeTables(torch::tensor({n}, torch::kInt64).view({1, 1}), 16, 1e6);
+    return (applyRope(q, cm, sm) * applyRope(k, cn, sn)).sum().item<double>();
+  };
+  EXPECT_NEAR(rotated_dot(10, 3), rotated_dot(1007, 1000), 1e-4);
+  EXPECT_GT(std::abs(rotated_dot(10, 3) - rotated_dot(10, 9)), 1e-3);  // and it does depend on it
+}
+
+TEST(NnOps, MaskFromPositionsAndValidity)
+{
+  const torch::Tensor qp = torch::tensor({2, 3}, torch::kInt64).view({1, 2});
+  const torch::Tensor kp = torch::tensor({0, 1, 2, 3}, torch::kInt64).view({1, 4});
+  const torch::Tensor kv = torch::tensor({true, false, true, true}).view({1, 4});
+  const torch::Tensor m = attentionMask(qp, kp, kv);
+  const bool expect[2][4] = {{true, false, true, false}, {true, false, true, true}};
+  for (int t = 0; t < 2; ++t)
+    for (int s = 0; s < 4; ++s)
+      EXPECT_EQ(m[0][t][s].item<bool>(), expect[t][s]) << t << "," << s;
+}
+
+namespace
+{
+// Loop reference: per batch, head and query, softmax over the allowed keys.
+torch::Tensor referenceAttention(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v,
+                                 const torch::Tensor& allowed)
+{
+  const int64_t b = q.size(0), h = q.size(1), t = q.size(2), d = q.size(3), s = k.size(2);
+  torch::Tensor out = torch::zeros_like(q);
+  for (int64_t bi = 0; bi < b; ++bi)
+    for (int64_t hi = 0; hi < h; ++hi)
+      for (int64_t ti = 0; ti < t; ++ti)
+      {
+        std::vector<double> w(static_cast<size_t>(s), 0.0);
+        double mx = -1e300, sum = 0.0;
+        for (int64_t si = 0; si < s; ++si)
+          if (allowed[bi][ti][si].item<bool>())
+          {
+            w[si] = (q[bi][hi][ti] * k[bi][hi][si]).sum().item<double>() / std::sqrt(static_cast<double>(d));
+            mx = std::max(mx, w[si]);
+          }
+        for (int64_t si = 0; si < s; ++si)
+          if (allowed[bi][ti][si].item<bool>())
+          {
+            w[si] = std::exp(w[si] - mx);
+            sum += w[si];
+          }
+        for (int64_t si = 0; si < s; ++si)
+          if (allowed[bi][ti][si].item<bool>())
+            out[bi][hi][ti] += v[bi][hi][si] * static_cast<float>(w[si] / sum);
+      }
+  return out;
+}
+}  // namespace
+
+TEST(NnOps, AttentionMatchesLoopReference)
+{
+  torch::manual_seed(2);
+  const torch::Tensor q = torch::randn({2, 3, 4, 8}), k = torch::randn({2, 3, 6, 8}), v = torch::randn({2, 3, 6, 8});
+  const torch::Tensor qp = torch::tensor({2, 3, 4, 5, 0, 1, 2, 3}, torch::kInt64).view({2, 4});
+  const torch::Tensor kp = torch::arange(6, torch::kInt64).repeat({2, 1});
+  const torch::Tensor kv = torch::tensor({1, 1, 1, 1, 1, 1, 1, 0, 1, 1, 1, 1}).to(torch::kBool).view({2, 6});
+  const torch::Tensor allowed = attentionMask(qp, kp, kv);
+  const double diff = (groupedAttention(q, k, v, allowed) - referenceAttention(q, k, v, allowed)).abs().max().item<double>();
+  EXPECT_LT(diff, 1e-5);
+}
+
+TEST(NnOps, GqaEqualsMultiHeadWithRepeatedKv)
+{
+  torch::manual_seed(3);
+  const int64_t h = 6, hkv = 2;
+  const torch::Tensor q = torch::randn({1, h, 5, 8}), k = torch::randn({1, hkv, 5, 8}), v = torch::randn({1, hkv, 5, 8});
+  const torch::Tensor pos = torch::arange(5, torch::kInt64).view({1, 5});
+  const torch::Tensor allowed = attentionMask(pos, pos, torch::Tensor());
+  // Head h reads K/V head h / 3: repeat each K/V head 3 times along the head axis.
+  const torch::Tensor kr = k.repeat_interleave(h / hkv, 1), vr = v.repeat_interleave(h / hkv, 1);
+  const torch::Tensor gqa = groupedAttention(q, k, v, allowed);
+  EXPECT_LT((gqa - groupedAttention(q, kr, vr, allowed)).abs().max().item<double>(), 1e-6);
+  EXPECT_LT((gqa - referenceAttention(q, kr, vr, allowed)).abs().max().item<double>(), 1e-5);
+}
+
+TEST(NnOps, RowWithoutVisibleKeyStaysFinite)
+{
+  const torch::Tensor q = torch::randn({1, 1, 1, 4}), k = torch::randn({1, 1, 2, 4}), v = torch::randn({1, 1, 2, 4});
+  const torch::Tensor allowed = torch::zeros({1, 1, 2}, torch::kBool);
+  EXPECT_TRUE(torch::isfinite(groupedAttention(q, k, v, allowed)).all().item<bool>());
+}
+
+TEST(NnOps, SwigluDefinition)
+{
+  const torch::Tensor g = torch::tensor({-2.0f, 0.0f, 1.5f}), u = torch::tensor({3.0f, 4.0f, -1.0f});
+  const torch::Tensor y = swiglu(g, u);
+  for (int i = 0; i < 3; ++i)
+  {
+    const double gi = g[i].item<double>();
+    EXPECT_NEAR(y[i].item<double>(), gi / (1.0 + std::exp(-gi)) * u[i].item<double>(), 1e-6);
+  }
+}
