@@ -2,13 +2,16 @@
 // seeded tiny Qwen2 folder: logits, per-layer residual streams and the final norm.
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <fstream>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "dh_vlm/common/error.h"
 #include "dh_vlm/nn/qwen2_model.h"
+#include "dh_vlm/nn/tensor_dump.h"
 
 namespace
 {
@@ -97,4 +100,24 @@ TEST(NnGolden, Bf16ComputeStaysClose)
   o.storage = torch::kBFloat16;
   o.compute = torch::kBFloat16;
   checkGolden(o, 1e-1, 1e-1);
+}
+
+TEST(NnGolden, DumpFolderReproducesGoldenFiles)
+{
+  // The path llm_forward takes: forward, write a dump folder, read it back.
+  const Golden g = readIndex();
+  dh_vlm::nn::ComputeOptions o;
+  o.measure = false;
+  auto model = dh_vlm::nn::Qwen2Model::fromPretrained(kDir, o);
+  const std::string out = (std::filesystem::temp_directory_path() / ("dh_vlm_dump_" + std::to_string(::getpid()))).string();
+  dh_vlm::nn::writeTensorDump(out, g.tokens, dh_vlm::nn::forwardForDump(*model, g.tokens, {1, 3}));
+  for (const std::string name : {"logits", "l_out_1", "l_out_3", "result_norm"})
+  {
+    const torch::Tensor mine = dh_vlm::nn::readTensorDump(out, name);
+    const torch::Tensor ref = dh_vlm::nn::readTensorDump(kDir, name);
+    EXPECT_EQ(mine.sizes(), ref.sizes()) << name;
+    EXPECT_LT(maxAbsDiff(mine, ref), 1e-3) << name;
+  }
+  EXPECT_THROW(dh_vlm::nn::readTensorDump(out, "l_out_0"), dh_vlm::Error);  // not requested
+  std::filesystem::remove_all(out);
 }

@@ -1,0 +1,153 @@
+// llm_forward: one forward pass of a Qwen2 model for inspection. Writes the logits at every
+// position, the final-norm states and the chosen layers' residual streams as raw float32
+// files with an index.json of shapes (the layout of test/data/golden/qwen2-tiny).
+//
+//   rosrun dh_vlm llm_forward --model DIR|CONFIG.yaml --tokens 5,17,200 [--layers 0,3,7]
+//                             [--dump OUTDIR] [--dtype f32|bf16] [--storage f32|f16|bf16]
+#include <iostream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "dh_vlm/common/error.h"
+#include "dh_vlm/nn/compute_path.h"
+#include "dh_vlm/nn/qwen2_model.h"
+#include "dh_vlm/nn/tensor_dump.h"
+
+namespace
+{
+struct Option
+{
+  std::string name;
+  std::string help;
+  std::string value;
+  bool given = false;
+};
+
+// Options by name; adding one is a line in main().
+class Args
+{
+public:
+  void add(const std::string& name, const std::string& help, const std::string& fallback = "")
+  {
+    options_[name] = {name, help, fallback, false};
+    order_.push_back(name);
+  }
+  void parse(int argc, char** argv)
+  {
+    for (int i = 1; i < argc; ++i)
+    {
+      const std::string a = argv[i];
+      if (a == "-h" || a == "--help")
+        throw std::invalid_argument("");
+      if (a.rfind("--", 0) != 0 || !options_.count(a.substr(2)))
+        throw std::invalid_argument("unknown argument " + a);
+      if (i + 1 >= argc)
+        throw std::invalid_argument(a + " needs a value");
+      Option& o = options_[a.substr(2)];
+      o.value = argv[++i];
+      o.given = true;
+    }
+  }
+  const std::string& get(const std::string& name) const
+  {
+    return options_.at(name).value;
+  }
+  bool given(const std::string& name) const
+  {
+    return options_.at(name).given;
+  }
+  std::string usage(const std::string& program) const
+  {
+    std::ostringstream os;
+    os << "usage: " << program << " [options]\n";
+    for (const auto& n : order_)
+      os << "  --" << n << "  " << options_.at(n).help << "\n";
+    return os.str();
+  }
+
+private:
+  std::map<std::string, Option> options_;
+  std::vector<std::string> order_;
+};
+
+std::vector<int64_t> parseList(const std::string& text, const std::string& field)
+{
+  std::vector<int64_t> out;
+  std::stringstream ss(text);
+  for (std::string item; std::getline(ss, item, ',');)
+  {
+    if (item.empty())
+      continue;
+    try
+    {
+      size_t used = 0;
+      out.push_back(std::stoll(item, &used));
+      if (used != item.size())
+        throw std::invalid_argument(item);
+    }
+    catch (const std::exception&)
+    {
+      throw dh_vlm::Error("", field, "'" + item + "' is not an integer");
+    }
+  }
+  return out;
+}
+}  // namespace
+
+int main(int argc, char** argv)
+{
+  Args args;
+  args.add("model", "Hugging Face folder (config.json + safetensors) or config/models YAML naming weights");
+  args.add("tokens", "comma-separated token ids, e.g. 5,17,200");
+  args.add("layers", "comma-separated decoder layers whose output residual stream to dump", "");
+  args.add("dump", "output folder for logits.f32, result_norm.f32, l_out_{i}.f32 and index.json", "");
+  args.add("dtype", "compute precision: f32 or bf16", "f32");
+  args.add("storage", "weight storage: f32, f16 or bf16 (default: bf16 for --dtype bf16, else f32)", "");
+  args.add("threads", "torch threads", "2");
+  try
+  {
+    args.parse(argc, argv);
+  }
+  catch (const std::invalid_argument& e)
+  {
+    if (e.what()[0] != '\0')
+      std::cerr << "llm_forward: " << e.what() << "\n";
+    std::cerr << args.usage("llm_forward");
+    return e.what()[0] == '\0' ? 0 : 2;
+  }
+  try
+  {
+    if (!args.given("model"))
+      throw dh_vlm::Error("", "--model", "required");
+    const std::vector<int64_t> tokens = parseList(args.get("tokens"), "--tokens");
+    if (tokens.empty())
+      throw dh_vlm::Error("", "--tokens", "required (at least one token id)");
+    const std::vector<int64_t> layers = parseList(args.get("layers"), "--layers");
+    dh_vlm::nn::ComputeOptions options;
+    options.compute = dh_vlm::nn::parseDtype(args.get("dtype"), "--dtype");
+    options.storage = args.get("storage").empty() ? options.compute
+                                                   : dh_vlm::nn::parseDtype(args.get("storage"), "--storage");
+    options.threads = static_cast<int>(parseList(args.get("threads"), "--threads").at(0));
+    auto model = dh_vlm::nn::Qwen2Model::fromPretrained(args.get("model"), options);
+    const auto dump = dh_vlm::nn::forwardForDump(*model, tokens, layers);
+    const torch::Tensor last = dump.at("logits")[-1];
+    const auto top = last.topk(std::min<int64_t>(5, last.size(0)));
+    std::cout << "llm_forward: " << tokens.size() << " tokens, vocab " << last.size(0) << ", next-token top-5:";
+    for (int64_t i = 0; i < std::get<0>(top).size(0); ++i)
+      std::cout << " " << std::get<1>(top)[i].item<int64_t>() << " (" << std::get<0>(top)[i].item<float>() << ")";
+    std::cout << "\n";
+    if (!args.get("dump").empty())
+    {
+      dh_vlm::nn::writeTensorDump(args.get("dump"), tokens, dump);
+      std::cout << "llm_forward: wrote " << dump.size() << " tensors to " << args.get("dump") << "\n";
+    }
+  }
+  catch (const std::exception& e)
+  {
+    std::cerr << "llm_forward: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}
