@@ -13,6 +13,7 @@
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/nn/compute_path.h"
 #include "dh_vlm/nn/qwen2_model.h"
+#include "dh_vlm/nn/runtime.h"
 #include "dh_vlm/nn/tensor_dump.h"
 
 namespace
@@ -98,6 +99,7 @@ std::vector<int64_t> parseList(const std::string& text, const std::string& field
 
 int main(int argc, char** argv)
 {
+  dh_vlm::nn::ensurePassiveOpenMp(argv);
   Args args;
   args.add("model", "Hugging Face folder (config.json + safetensors) or config/models YAML naming weights");
   args.add("tokens", "comma-separated token ids, e.g. 5,17,200");

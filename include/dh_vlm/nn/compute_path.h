@@ -20,6 +20,7 @@ enum class Kernel
   Linear,  // torch::linear (OpenBLAS sgemm for fp32; oneDNN inside ATen for bf16)
   Mv,      // torch::mv, one row only (a plain GEMV beats GEMM on one row)
   Onednn,  // torch::mkldnn_linear on the dense weight (oneDNN fp32/bf16 GEMM)
+  Bf16Dot,  // our AVX512-BF16 GEMV (vdpbf16ps), one row of bf16 compute on bf16 weights
 };
 const char* kernelName(Kernel k);
 
@@ -29,6 +30,7 @@ struct ComputeOptions
   torch::ScalarType compute = torch::kFloat32;  // matrix-multiply precision (F32 or BF16)
   bool measure = true;                          // time candidates; otherwise Linear everywhere
   int threads = 2;                              // torch intra-op threads
+  bool allow_bf16 = true;                       // false: behave as on a CPU without BF16
 };
 // "f32" | "f16" | "bf16" -> scalar type; throws naming the field otherwise.
 torch::ScalarType parseDtype(const std::string& name, const std::string& field);

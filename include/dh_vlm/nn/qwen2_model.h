@@ -93,6 +93,11 @@ public:
   {
     return kernel_report_;
   }
+  // Highest many-row GEMM rate timed by prepare() (0 when not timed).
+  double gemmPeakGflops() const
+  {
+    return gemm_peak_gflops_;
+  }
   torch::ScalarType storage() const
   {
     return storage_;
@@ -141,6 +146,7 @@ private:
   KernelChoice lm_head_;
   std::vector<Layer> layers_;
   std::string kernel_report_;
+  double gemm_peak_gflops_ = 0.0;
 };
 
 // Mean next-token cross-entropy of logits [B, T, V] against targets [B, T]; positions with

@@ -1,7 +1,10 @@
 // Kernel candidates and their load-time timing.
 #include "dh_vlm/nn/compute_path.h"
 
+#include <immintrin.h>
+
 #include <chrono>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
@@ -21,6 +24,8 @@ const char* kernelName(Kernel k)
       return "mv";
     case Kernel::Onednn:
       return "onednn";
+    case Kernel::Bf16Dot:
+      return "bf16dot";
   }
   return "?";
 }
@@ -53,24 +58,108 @@ std::string dtypeName(torch::ScalarType t)
 
 bool cpuHasBf16()
 {
-  std::ifstream in("/proc/cpuinfo");
-  std::string line;
-  while (std::getline(in, line))
-  {
-    if (line.rfind("flags", 0) != 0)
-      continue;
-    std::istringstream words(line);
-    std::string w;
-    while (words >> w)
-      if (w == "avx512_bf16" || w == "amx_bf16")
-        return true;
+  static const bool has = [] {
+    std::ifstream in("/proc/cpuinfo");
+    std::string line;
+    while (std::getline(in, line))
+    {
+      if (line.rfind("flags", 0) != 0)
+        continue;
+      std::istringstream words(line);
+      std::string w;
+      while (words >> w)
+        if (w == "avx512_bf16" || w == "amx_bf16")
+          return true;
+      return false;
+    }
     return false;
-  }
-  return false;
+  }();
+  return has;
 }
 
 namespace
 {
+// Horizontal sum through memory (GCC 12 warns falsely inside _mm512_reduce_add_ps).
+__attribute__((target("avx512f"))) float hsum(__m512 v)
+{
+  float lanes[16];
+  _mm512_storeu_ps(lanes, v);
+  float s = 0.0f;
+  for (float l : lanes)
+    s += l;
+  return s;
+}
+
+// y[r] = dot(w[r, :], x) for rows [r0, r1) of a bf16 matrix [n, k] and a bf16 vector, fp32
+// accumulation. Compiled for AVX512-BF16 only; called only where cpuHasBf16() holds. Four
+// rows per step share each load of x; the loop is bound by reading the weights.
+__attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotRows(const uint16_t* w, const uint16_t* x,
+                                                                         float* y, int64_t k, int64_t r0,
+                                                                         int64_t r1)
+{
+  auto tail = [&](const uint16_t* row, int64_t from) {
+    float s = 0.0f;
+    for (int64_t i = from; i < k; ++i)
+    {
+      const uint32_t a = static_cast<uint32_t>(row[i]) << 16, b = static_cast<uint32_t>(x[i]) << 16;
+      float fa, fb;
+      std::memcpy(&fa, &a, 4);
+      std::memcpy(&fb, &b, 4);
+      s += fa * fb;
+    }
+    return s;
+  };
+  const int64_t full = k / 32 * 32;
+  int64_t r = r0;
+  for (; r + 4 <= r1; r += 4)
+  {
+    const uint16_t* p0 = w + r * k;
+    const uint16_t* p1 = p0 + k;
+    const uint16_t* p2 = p1 + k;
+    const uint16_t* p3 = p2 + k;
+    __m512 a0 = _mm512_setzero_ps(), a1 = _mm512_setzero_ps(), a2 = _mm512_setzero_ps(), a3 = _mm512_setzero_ps();
+    for (int64_t i = 0; i < full; i += 32)
+    {
+      const __m512bh xv = (__m512bh)_mm512_loadu_si512(x + i);
+      a0 = _mm512_dpbf16_ps(a0, (__m512bh)_mm512_loadu_si512(p0 + i), xv);
+      a1 = _mm512_dpbf16_ps(a1, (__m512bh)_mm512_loadu_si512(p1 + i), xv);
+      a2 = _mm512_dpbf16_ps(a2, (__m512bh)_mm512_loadu_si512(p2 + i), xv);
+      a3 = _mm512_dpbf16_ps(a3, (__m512bh)_mm512_loadu_si512(p3 + i), xv);
+    }
+    y[r] = hsum(a0) + tail(p0, full);
+    y[r + 1] = hsum(a1) + tail(p1, full);
+    y[r + 2] = hsum(a2) + tail(p2, full);
+    y[r + 3] = hsum(a3) + tail(p3, full);
+  }
+  for (; r < r1; ++r)
+  {
+    const uint16_t* p = w + r * k;
+    __m512 a = _mm512_setzero_ps();
+    for (int64_t i = 0; i < full; i += 32)
+      a = _mm512_dpbf16_ps(a, (__m512bh)_mm512_loadu_si512(p + i), (__m512bh)_mm512_loadu_si512(x + i));
+    y[r] = hsum(a) + tail(p, full);
+  }
+}
+
+torch::Tensor bf16Gemv(const torch::Tensor& x_row, const torch::Tensor& w, const torch::Tensor& b)
+{
+  if (!cpuHasBf16() || w.scalar_type() != torch::kBFloat16 || !w.is_contiguous())
+    throw c10::Error({__func__, __FILE__, __LINE__}, "bf16dot needs a contiguous bf16 weight and AVX512-BF16");
+  const int64_t n = w.size(0), k = w.size(1);
+  const torch::Tensor xb = x_row.reshape({k}).to(torch::kBFloat16).contiguous();
+  torch::Tensor y = torch::empty({n}, torch::kFloat32);
+  const auto* wp = reinterpret_cast<const uint16_t*>(w.data_ptr<at::BFloat16>());
+  const auto* xp = reinterpret_cast<const uint16_t*>(xb.data_ptr<at::BFloat16>());
+  float* yp = y.data_ptr<float>();
+  // Rows split across the intra-op threads in blocks of 64 (a multiple of the 4-row step).
+  at::parallel_for(0, (n + 63) / 64, 1, [&](int64_t b0, int64_t b1) {
+    bf16DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
+  });
+  if (b.defined())
+    y += b.to(torch::kFloat32);
+  return y.unsqueeze(0);
+}
+
 torch::Tensor runKernel(Kernel kernel, const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
 {
   switch (kernel)
@@ -87,6 +176,8 @@ torch::Tensor runKernel(Kernel kernel, const torch::Tensor& x2, const torch::Ten
       const c10::optional<torch::Tensor> bias = b.defined() ? c10::optional<torch::Tensor>(b) : c10::nullopt;
       return torch::mkldnn_linear(x2.contiguous().to_mkldnn(), w, bias).to_dense();
     }
+    case Kernel::Bf16Dot:
+      return bf16Gemv(x2, w, b);
     case Kernel::Linear:
     default:
       return torch::linear(x2, w, b);
@@ -113,9 +204,10 @@ torch::Tensor applyLinear(const torch::Tensor& x, const torch::Tensor& weight, c
   if (x2.scalar_type() != choice.compute)
     x2 = x2.to(choice.compute);
   Kernel k = rows == 1 ? choice.decode : choice.prefill;
-  if (k == Kernel::Mv && rows != 1)
+  if ((k == Kernel::Mv || k == Kernel::Bf16Dot) && rows != 1)
     k = Kernel::Linear;
-  torch::Tensor y = runKernel(k, x2, w, b);
+  // The dot kernel adds the fp32 bias itself (no rounding of the bias to bf16).
+  torch::Tensor y = runKernel(k, x2, w, k == Kernel::Bf16Dot ? bias : b);
   if (y.scalar_type() != torch::kFloat32)
     y = y.to(torch::kFloat32);
   auto shape = lead;
@@ -127,7 +219,7 @@ KernelSelector::KernelSelector(const ComputeOptions& options) : options_(options
 {
   if (compute_ != torch::kFloat32 && compute_ != torch::kBFloat16)
     throw Error("", "compute", "compute dtype must be f32 or bf16, got " + dtypeName(compute_));
-  if (compute_ == torch::kBFloat16 && !cpuHasBf16())
+  if (compute_ == torch::kBFloat16 && !(cpuHasBf16() && options.allow_bf16))
     compute_ = torch::kFloat32;  // no BF16 instructions: bf16 GEMM would be emulated and slow
 }
 
@@ -148,21 +240,27 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
   // cost seconds at load time, and prompts request logits for a few rows only.
   const bool huge = out * in > 32 * 1000 * 1000;
   const int64_t many = huge ? 8 : 128;
-  auto time_kernel = [&](Kernel k, int64_t rows) {
-    const torch::Tensor x = torch::randn({rows, in});
+  // Seconds per call of kernel k on `rows` rows: best of 3 batches of repetitions, so that
+  // a burst of load from other processes does not decide the choice.
+  auto time_kernel = [&](Kernel k, int64_t rows, const torch::Tensor& x) {
     KernelChoice c = choice;
     c.decode = c.prefill = k;
-    applyLinear(x, weight, bias, c);  // warm-up (first oneDNN call creates its primitive)
+    applyLinear(x, weight, bias, c);  // warm-up (the first oneDNN call creates its primitive)
     const double flop = 2.0 * static_cast<double>(rows * in * out);
-    // Enough repetitions for ~20 ms of work, at least 2.
-    int reps = std::max(2, static_cast<int>(std::min(50.0, 2e-2 / (flop / 50e9))));
-    const auto t0 = Clock::now();
-    for (int r = 0; r < reps; ++r)
-      applyLinear(x, weight, bias, c);
-    const double s = std::chrono::duration<double>(Clock::now() - t0).count() / reps;
-    return flop / s / 1e9;
+    // Enough repetitions for ~10 ms of work, at least 2.
+    const int reps = std::max(2, static_cast<int>(std::min(30.0, 1e-2 / (flop / 50e9))));
+    double best_s = 1e30;
+    for (int trial = 0; trial < 3; ++trial)
+    {
+      const auto t0 = Clock::now();
+      for (int r = 0; r < reps; ++r)
+        applyLinear(x, weight, bias, c);
+      best_s = std::min(best_s, std::chrono::duration<double>(Clock::now() - t0).count() / reps);
+    }
+    return flop / best_s / 1e9;
   };
   auto best = [&](std::initializer_list<Kernel> ks, int64_t rows, double* gflops) {
+    const torch::Tensor x = torch::randn({rows, in});
     Kernel b = *ks.begin();
     double g = -1.0;
     for (Kernel k : ks)
@@ -170,7 +268,7 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
       double v = -1.0;
       try
       {
-        v = time_kernel(k, rows);
+        v = time_kernel(k, rows, x);
       }
       catch (const c10::Error&)
       {
@@ -185,7 +283,10 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
     *gflops = g;
     return b;
   };
-  choice.decode = best({Kernel::Mv, Kernel::Linear, Kernel::Onednn}, 1, &choice.decode_gflops);
+  if (compute_ == torch::kBFloat16)
+    choice.decode = best({Kernel::Bf16Dot, Kernel::Mv, Kernel::Linear, Kernel::Onednn}, 1, &choice.decode_gflops);
+  else
+    choice.decode = best({Kernel::Mv, Kernel::Linear, Kernel::Onednn}, 1, &choice.decode_gflops);
   choice.prefill = best({Kernel::Linear, Kernel::Onednn}, many, &choice.prefill_gflops);
   cache_[key] = choice;
   return choice;

@@ -216,6 +216,10 @@ void Qwen2Model::prepare(const ComputeOptions& options)
   }
   lm_head_ = selector.choose(lm_head_w_, torch::Tensor());
   compute_ = lm_head_.compute;
+  gemm_peak_gflops_ = 0.0;
+  for (const auto& l : layers_)
+    for (const KernelChoice* c : {&l.q, &l.k, &l.v, &l.o, &l.gate, &l.up, &l.down})
+      gemm_peak_gflops_ = std::max(gemm_peak_gflops_, c->prefill_gflops);
   kernel_report_ = selector.report();
 }
 

@@ -1,0 +1,241 @@
+// bench_llm: speed of the Qwen2 engine on random weights of real shapes (seeded, generated
+// in the storage dtype), so that no download is needed. Prints one JSON line: prefill and
+// decode tokens/s, the second pass with prefix reuse (1 injected embedding + 10 planning
+// tokens after a 128-token prefix) against a full recompute, effective GFLOPS beside the
+// fastest GEMM rate timed at load, and peak RSS.
+//
+//   rosrun dh_vlm bench_llm --arch tiny|qwen2.5-0.5b|qwen2.5-7b|CONFIG.yaml --random-weights
+//                           --dtype f32|bf16 --prompt-tokens N --gen-tokens M --json
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "dh_vlm/common/error.h"
+#include "dh_vlm/nn/compute_path.h"
+#include "dh_vlm/nn/qwen2_model.h"
+#include "dh_vlm/nn/runtime.h"
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+namespace
+{
+double seconds(Clock::time_point t0)
+{
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+double peakRssMb()
+{
+  struct rusage u;
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
+}
+
+// config/models/<arch>.yaml: $DH_VLM_CONFIG_DIR, the install share folder, or the source
+// tree above the executable (devel builds).
+std::string findArchConfig(const std::string& arch)
+{
+  if (fs::exists(arch) && fs::is_regular_file(arch))
+    return arch;
+  const std::string file = arch + ".yaml";
+  std::vector<fs::path> dirs;
+  if (const char* env = std::getenv("DH_VLM_CONFIG_DIR"))
+    dirs.emplace_back(env);
+  const fs::path exe = fs::read_symlink("/proc/self/exe");
+  for (fs::path p = exe.parent_path(); !p.empty() && p != p.root_path(); p = p.parent_path())
+  {
+    dirs.push_back(p / "config" / "models");
+    dirs.push_back(p / "share" / "dh_vlm" / "config" / "models");
+  }
+  for (const auto& d : dirs)
+    if (fs::exists(d / file))
+      return (d / file).string();
+  throw dh_vlm::Error("", "--arch", "no config/models/" + file + " found (set DH_VLM_CONFIG_DIR)");
+}
+
+std::vector<int64_t> randomTokens(int64_t n, int64_t vocab, uint64_t seed)
+{
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(seed);
+  const torch::Tensor t = torch::randint(vocab, {n}, gen, torch::kInt64);
+  return std::vector<int64_t>(t.data_ptr<int64_t>(), t.data_ptr<int64_t>() + n);
+}
+
+// Useful FLOPs of a causal forward of n new tokens after `past` cached ones, with logits
+// for `logit_rows` rows.
+double forwardFlops(const dh_vlm::nn::ModelConfig& c, int64_t n, int64_t past, int64_t logit_rows)
+{
+  const double h = static_cast<double>(c.hidden_size);
+  const double kv = static_cast<double>(c.num_key_value_heads * c.headDim());
+  const double per_token = 2.0 * (h * h * 2 + 2 * h * kv + 3 * h * static_cast<double>(c.intermediate_size));
+  double attn_pairs = 0.0;  // (query, visible key) pairs
+  for (int64_t i = 0; i < n; ++i)
+    attn_pairs += static_cast<double>(past + i + 1);
+  const double attn = 4.0 * h * attn_pairs;  // QK^T and PV over all heads
+  return static_cast<double>(c.num_hidden_layers) * (per_token * static_cast<double>(n) + attn) +
+         2.0 * h * static_cast<double>(c.vocab_size) * static_cast<double>(logit_rows);
+}
+
+std::string argValue(int argc, char** argv, const std::string& name, const std::string& fallback)
+{
+  for (int i = 1; i + 1 < argc; ++i)
+    if (argv[i] == name)
+      return argv[i + 1];
+  return fallback;
+}
+
+bool hasFlag(int argc, char** argv, const std::string& name)
+{
+  for (int i = 1; i < argc; ++i)
+    if (argv[i] == name)
+      return true;
+  return false;
+}
+
+const char* kUsage =
+    "usage: bench_llm --arch tiny|qwen2.5-0.5b|qwen2.5-7b|CONFIG.yaml (--random-weights | --model DIR)\n"
+    "                 [--dtype f32|bf16] [--storage f32|f16|bf16] [--prompt-tokens 128] [--gen-tokens 32]\n"
+    "                 [--threads 2] [--seed 1] [--no-measure] [--json] [--kernels]\n";
+}  // namespace
+
+int main(int argc, char** argv)
+{
+  dh_vlm::nn::ensurePassiveOpenMp(argv);
+  if (hasFlag(argc, argv, "--help") || hasFlag(argc, argv, "-h"))
+  {
+    std::cout << kUsage;
+    return 0;
+  }
+  try
+  {
+    namespace nn = dh_vlm::nn;
+    const std::string arch = argValue(argc, argv, "--arch", "");
+    const std::string model_dir = argValue(argc, argv, "--model", "");
+    if (arch.empty() && model_dir.empty())
+      throw dh_vlm::Error("", "--arch", "required (or --model DIR)");
+    if (!model_dir.empty() == hasFlag(argc, argv, "--random-weights"))
+      throw dh_vlm::Error("", "--random-weights", "give exactly one of --random-weights and --model DIR");
+    const int64_t prompt_tokens = std::stoll(argValue(argc, argv, "--prompt-tokens", "128"));
+    const int64_t gen_tokens = std::stoll(argValue(argc, argv, "--gen-tokens", "32"));
+    const uint64_t seed = std::stoull(argValue(argc, argv, "--seed", "1"));
+    const bool json = hasFlag(argc, argv, "--json");
+    nn::ComputeOptions options;
+    options.compute = nn::parseDtype(argValue(argc, argv, "--dtype", "f32"), "--dtype");
+    const std::string storage = argValue(argc, argv, "--storage", "");
+    options.storage = storage.empty() ? options.compute : nn::parseDtype(storage, "--storage");
+    options.threads = std::stoi(argValue(argc, argv, "--threads", "2"));
+    options.measure = !hasFlag(argc, argv, "--no-measure");
+    if (prompt_tokens < 1 || gen_tokens < 0)
+      throw dh_vlm::Error("", "--prompt-tokens", "needs at least one prompt token");
+    torch::set_num_threads(options.threads);
+    torch::NoGradGuard no_grad;
+
+    const auto t_load = Clock::now();
+    std::shared_ptr<nn::Qwen2Model> model;
+    if (!model_dir.empty())
+    {
+      model = nn::Qwen2Model::fromPretrained(model_dir, options);
+    }
+    else
+    {
+      const nn::ModelConfig config = nn::loadModelConfig(findArchConfig(arch));
+      model = std::make_shared<nn::Qwen2Model>(config, options.storage);
+      model->initRandom(seed);
+      model->prepare(options);
+    }
+    const double load_s = seconds(t_load);
+    const nn::ModelConfig& c = model->config();
+    const auto prompt = randomTokens(prompt_tokens, c.vocab_size, seed + 1);
+    nn::ForwardOptions last;
+    last.logits = nn::LogitsMode::Last;
+
+    // Prefill (best of 3 for small models; the first run also warms oneDNN primitives).
+    const int reps = c.parameterCount() > 2000000000 ? 1 : 3;
+    double prefill_s = 1e30;
+    nn::KvCache cache;
+    for (int r = 0; r < reps; ++r)
+    {
+      cache = model->newCache();
+      const auto t0 = Clock::now();
+      model->forward({nn::Segment::fromTokens(prompt)}, &cache, last);
+      prefill_s = std::min(prefill_s, seconds(t0));
+    }
+    // Decode: greedy continuation of the prompt, one token per forward.
+    double decode_s = 0.0;
+    {
+      nn::ForwardOutput out = model->forward({nn::Segment::fromTokens({prompt.back()})}, &cache, last);
+      const auto t0 = Clock::now();
+      for (int64_t i = 0; i < gen_tokens; ++i)
+        out = model->forward({nn::Segment::fromTokens({out.logits[0][0].argmax().item<int64_t>()})}, &cache, last);
+      decode_s = seconds(t0);
+    }
+    // Second pass (IDLE): 128-token prefix cached by pass 1, then 1 injected embedding +
+    // 10 planning tokens; against recomputing all 139 tokens.
+    const int64_t prefix_n = 128, plan_n = 10;
+    const auto prefix = randomTokens(prefix_n, c.vocab_size, seed + 2);
+    const auto plan = randomTokens(plan_n, c.vocab_size, seed + 3);
+    auto gen = at::make_generator<at::CPUGeneratorImpl>(seed + 4);
+    const torch::Tensor latent = torch::randn({1, c.hidden_size}, gen) * 0.02;
+    nn::KvCache pass1 = model->newCache();
+    model->forward({nn::Segment::fromTokens(prefix)}, &pass1, last);
+    double pass2_s = 1e30, recompute_s = 1e30;
+    for (int r = 0; r < reps; ++r)
+    {
+      pass1.truncate(prefix_n);
+      auto t0 = Clock::now();
+      model->forward({nn::Segment::fromEmbeddings(latent), nn::Segment::fromTokens(plan)}, &pass1, last);
+      pass2_s = std::min(pass2_s, seconds(t0));
+      t0 = Clock::now();
+      model->forward({nn::Segment::fromTokens(prefix), nn::Segment::fromEmbeddings(latent), nn::Segment::fromTokens(plan)},
+                     nullptr, last);
+      recompute_s = std::min(recompute_s, seconds(t0));
+    }
+
+    nlohmann::json j;
+    j["arch"] = c.name;
+    j["params"] = c.parameterCount();
+    j["dtype"] = nn::dtypeName(model->compute());
+    j["storage"] = nn::dtypeName(model->storage());
+    j["cpu_bf16"] = nn::cpuHasBf16();
+    j["threads"] = options.threads;
+    j["prompt_tokens"] = prompt_tokens;
+    j["gen_tokens"] = gen_tokens;
+    j["load_s"] = load_s;
+    j["prefill_tps"] = static_cast<double>(prompt_tokens) / prefill_s;
+    j["decode_tps"] = gen_tokens > 0 ? static_cast<double>(gen_tokens) / decode_s : 0.0;
+    j["pass2_ms"] = pass2_s * 1e3;
+    j["recompute_ms"] = recompute_s * 1e3;
+    j["pass2_ratio"] = pass2_s / recompute_s;
+    j["gflops"] = forwardFlops(c, prompt_tokens, 0, 1) / prefill_s / 1e9;
+    j["decode_gflops"] =
+        gen_tokens > 0 ? forwardFlops(c, 1, prompt_tokens + gen_tokens / 2, 1) * gen_tokens / decode_s / 1e9 : 0.0;
+    j["gemm_peak_gflops"] = model->gemmPeakGflops();
+    j["peak_rss_mb"] = peakRssMb();
+    if (json)
+    {
+      std::cout << j.dump() << std::endl;
+    }
+    else
+    {
+      std::cout << j.dump(2) << std::endl;
+    }
+    if (hasFlag(argc, argv, "--kernels"))
+      std::cerr << model->kernelReport();
+  }
+  catch (const std::exception& e)
+  {
+    std::cerr << "bench_llm: " << e.what() << "\n" << kUsage;
+    return 1;
+  }
+  return 0;
+}
