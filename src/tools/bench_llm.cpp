@@ -186,18 +186,21 @@ int main(int argc, char** argv)
     const auto plan = randomTokens(plan_n, c.vocab_size, seed + 3);
     auto gen = at::make_generator<at::CPUGeneratorImpl>(seed + 4);
     const torch::Tensor latent = torch::randn({1, c.hidden_size}, gen) * 0.02;
+    // The second pass feeds the planner with hidden states: no vocabulary projection.
+    nn::ForwardOptions states;
+    states.logits = nn::LogitsMode::None;
     nn::KvCache pass1 = model->newCache();
-    model->forward({nn::Segment::fromTokens(prefix)}, &pass1, last);
+    model->forward({nn::Segment::fromTokens(prefix)}, &pass1, states);
     double pass2_s = 1e30, recompute_s = 1e30;
     for (int r = 0; r < reps; ++r)
     {
       pass1.truncate(prefix_n);
       auto t0 = Clock::now();
-      model->forward({nn::Segment::fromEmbeddings(latent), nn::Segment::fromTokens(plan)}, &pass1, last);
+      model->forward({nn::Segment::fromEmbeddings(latent), nn::Segment::fromTokens(plan)}, &pass1, states);
       pass2_s = std::min(pass2_s, seconds(t0));
       t0 = Clock::now();
       model->forward({nn::Segment::fromTokens(prefix), nn::Segment::fromEmbeddings(latent), nn::Segment::fromTokens(plan)},
-                     nullptr, last);
+                     nullptr, states);
       recompute_s = std::min(recompute_s, seconds(t0));
     }
 

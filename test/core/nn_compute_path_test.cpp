@@ -29,14 +29,16 @@ TEST(NnComputePath, EveryKernelMatchesReference)
   torch::manual_seed(5);
   const torch::Tensor w = torch::randn({kN, kK}), b = torch::randn({kN});
   const torch::Tensor wb = w.to(torch::kBFloat16), wh = w.to(torch::kFloat16);
-  for (int64_t rows : {1, 7})
+  for (int64_t rows : {1, 7, 40})  // decode, few-row tiles (edge tiles), GEMM
   {
     const torch::Tensor x = torch::randn({rows, kK});
     const torch::Tensor ref = reference(x, w, b);
-    for (Kernel k : {Kernel::Linear, Kernel::Mv, Kernel::Onednn})
+    for (Kernel k : {Kernel::Linear, Kernel::Mv, Kernel::Onednn, Kernel::F32Dot})
     {
       KernelChoice c;
-      c.decode = c.prefill = k;
+      c.decode = c.small = c.prefill = k;
+      if (k == Kernel::F32Dot && !__builtin_cpu_supports("avx512f"))
+        continue;
       EXPECT_LT(relErr(applyLinear(x, w, b, c), ref), 1e-5) << kernelName(k) << " rows " << rows;
       // 16-bit storage converted for fp32 compute: exact products of the rounded weights.
       EXPECT_LT(relErr(applyLinear(x, wh, b, c), reference(x, wh, b)), 1e-5) << kernelName(k);
@@ -51,10 +53,10 @@ TEST(NnComputePath, EveryKernelMatchesReference)
     {
       KernelChoice c;
       c.compute = torch::kBFloat16;
-      c.decode = c.prefill = k;
-      // Linear/oneDNN round bias and output to bf16 (rel. 2^-8); the dot kernel (one row only)
+      c.decode = c.small = c.prefill = k;
+      // Linear/oneDNN round bias and output to bf16 (rel. 2^-8); the dot kernel (up to 32 rows)
       // keeps fp32 sums and bias.
-      const double tol = k == Kernel::Bf16Dot && rows == 1 ? 1e-5 : 1e-2;
+      const double tol = k == Kernel::Bf16Dot && rows <= KernelChoice::kSmallRows ? 1e-5 : 1e-2;
       EXPECT_LT(relErr(applyLinear(x, wb, b, c), ref_b), tol) << kernelName(k) << " rows " << rows;
     }
   }

@@ -1,7 +1,7 @@
 // Compute-path selection for the decoder's linear layers: weights may be stored in
 // F32/F16/BF16 and multiplied in fp32 or bf16; for each weight shape the fastest kernel is
 // chosen at load time by timing the candidates on that weight, separately for one-row
-// (decode) and many-row (prefill) inputs. BF16 compute falls back to fp32 where the CPU
+// (decode), few-row (second pass) and many-row (prefill) inputs. BF16 compute falls back to fp32 where the CPU
 // lacks BF16 instructions.
 #pragma once
 
@@ -20,7 +20,8 @@ enum class Kernel
   Linear,  // torch::linear (OpenBLAS sgemm for fp32; oneDNN inside ATen for bf16)
   Mv,      // torch::mv, one row only (a plain GEMV beats GEMM on one row)
   Onednn,  // torch::mkldnn_linear on the dense weight (oneDNN fp32/bf16 GEMM)
-  Bf16Dot,  // our AVX512-BF16 GEMV (vdpbf16ps), one row of bf16 compute on bf16 weights
+  Bf16Dot,  // our AVX512-BF16 dot kernel (vdpbf16ps), up to kSmallRows rows, bf16 weights
+  F32Dot,   // our AVX512F dot kernel, up to kSmallRows rows, fp32 weights
 };
 const char* kernelName(Kernel k);
 
@@ -42,9 +43,12 @@ struct KernelChoice
 {
   torch::ScalarType compute = torch::kFloat32;
   Kernel decode = Kernel::Linear;   // one input row
-  Kernel prefill = Kernel::Linear;  // several rows
+  Kernel small = Kernel::Linear;    // 2..kSmallRows rows (a second pass, a short segment)
+  Kernel prefill = Kernel::Linear;  // more rows
   double decode_gflops = 0.0;
+  double small_gflops = 0.0;
   double prefill_gflops = 0.0;
+  static constexpr int64_t kSmallRows = 32;
 };
 
 // One linear map y = x W^T (+ b). W is [out, in] in storage dtype; b is fp32.

@@ -26,6 +26,8 @@ const char* kernelName(Kernel k)
       return "onednn";
     case Kernel::Bf16Dot:
       return "bf16dot";
+    case Kernel::F32Dot:
+      return "f32dot";
   }
   return "?";
 }
@@ -141,23 +143,200 @@ __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotRows(const ui
   }
 }
 
-torch::Tensor bf16Gemv(const torch::Tensor& x_row, const torch::Tensor& w, const torch::Tensor& b)
+// fp32 counterpart of bf16DotRows: y[r] = dot(w[r, :], x) with AVX512F FMAs.
+__attribute__((target("avx512f"))) void f32DotRows(const float* w, const float* x, float* y, int64_t k, int64_t r0,
+                                                   int64_t r1)
 {
-  if (!cpuHasBf16() || w.scalar_type() != torch::kBFloat16 || !w.is_contiguous())
-    throw c10::Error({__func__, __FILE__, __LINE__}, "bf16dot needs a contiguous bf16 weight and AVX512-BF16");
-  const int64_t n = w.size(0), k = w.size(1);
-  const torch::Tensor xb = x_row.reshape({k}).to(torch::kBFloat16).contiguous();
-  torch::Tensor y = torch::empty({n}, torch::kFloat32);
-  const auto* wp = reinterpret_cast<const uint16_t*>(w.data_ptr<at::BFloat16>());
-  const auto* xp = reinterpret_cast<const uint16_t*>(xb.data_ptr<at::BFloat16>());
+  const int64_t full = k / 16 * 16;
+  auto tail = [&](const float* row) {
+    float s = 0.0f;
+    for (int64_t i = full; i < k; ++i)
+      s += row[i] * x[i];
+    return s;
+  };
+  int64_t r = r0;
+  for (; r + 4 <= r1; r += 4)
+  {
+    const float* p0 = w + r * k;
+    const float* p1 = p0 + k;
+    const float* p2 = p1 + k;
+    const float* p3 = p2 + k;
+    __m512 a0 = _mm512_setzero_ps(), a1 = _mm512_setzero_ps(), a2 = _mm512_setzero_ps(), a3 = _mm512_setzero_ps();
+    for (int64_t i = 0; i < full; i += 16)
+    {
+      const __m512 xv = _mm512_loadu_ps(x + i);
+      a0 = _mm512_fmadd_ps(_mm512_loadu_ps(p0 + i), xv, a0);
+      a1 = _mm512_fmadd_ps(_mm512_loadu_ps(p1 + i), xv, a1);
+      a2 = _mm512_fmadd_ps(_mm512_loadu_ps(p2 + i), xv, a2);
+      a3 = _mm512_fmadd_ps(_mm512_loadu_ps(p3 + i), xv, a3);
+    }
+    y[r] = hsum(a0) + tail(p0);
+    y[r + 1] = hsum(a1) + tail(p1);
+    y[r + 2] = hsum(a2) + tail(p2);
+    y[r + 3] = hsum(a3) + tail(p3);
+  }
+  for (; r < r1; ++r)
+  {
+    const float* p = w + r * k;
+    __m512 a = _mm512_setzero_ps();
+    for (int64_t i = 0; i < full; i += 16)
+      a = _mm512_fmadd_ps(_mm512_loadu_ps(p + i), _mm512_loadu_ps(x + i), a);
+    y[r] = hsum(a) + tail(p);
+  }
+}
+
+// Few-row GEMM y[m, n] = x[m, k] w[n, k]^T for m <= 32, weights streamed once: tiles of 4
+// weight rows x 4 input rows (16 accumulators). Edge tiles repeat the last valid row and
+// drop the duplicate results, which keeps the loops fixed-size (registers, no spills).
+__attribute__((target("avx512f"))) void f32DotTiles(const float* w, const float* x, float* y, int64_t k, int64_t m,
+                                                    int64_t n, int64_t r0, int64_t r1)
+{
+  const int64_t full = k / 16 * 16;
+  for (int64_t r = r0; r < r1; r += 4)
+  {
+    const float* p[4];
+    for (int rr = 0; rr < 4; ++rr)
+      p[rr] = w + std::min(r + rr, r1 - 1) * k;
+    for (int64_t xi = 0; xi < m; xi += 4)
+    {
+      const float* q[4];
+      for (int j = 0; j < 4; ++j)
+        q[j] = x + std::min(xi + j, m - 1) * k;
+      __m512 acc[4][4];
+#pragma GCC unroll 4
+      for (int rr = 0; rr < 4; ++rr)
+#pragma GCC unroll 4
+        for (int j = 0; j < 4; ++j)
+          acc[rr][j] = _mm512_setzero_ps();
+      for (int64_t i = 0; i < full; i += 16)
+      {
+        __m512 wv[4];
+#pragma GCC unroll 4
+        for (int rr = 0; rr < 4; ++rr)
+          wv[rr] = _mm512_loadu_ps(p[rr] + i);
+#pragma GCC unroll 4
+        for (int j = 0; j < 4; ++j)
+        {
+          const __m512 xv = _mm512_loadu_ps(q[j] + i);
+#pragma GCC unroll 4
+          for (int rr = 0; rr < 4; ++rr)
+            acc[rr][j] = _mm512_fmadd_ps(wv[rr], xv, acc[rr][j]);
+        }
+      }
+      for (int rr = 0; rr < 4 && r + rr < r1; ++rr)
+        for (int j = 0; j < 4 && xi + j < m; ++j)
+        {
+          float s = hsum(acc[rr][j]);
+          for (int64_t i = full; i < k; ++i)
+            s += p[rr][i] * q[j][i];
+          y[(xi + j) * n + r + rr] = s;
+        }
+    }
+  }
+}
+
+// bf16 counterpart of f32DotTiles (vdpbf16ps, fp32 accumulation).
+__attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotTiles(const uint16_t* w, const uint16_t* x,
+                                                                          float* y, int64_t k, int64_t m,
+                                                                          int64_t n, int64_t r0, int64_t r1)
+{
+  auto f = [](uint16_t v) {
+    const uint32_t u = static_cast<uint32_t>(v) << 16;
+    float out;
+    std::memcpy(&out, &u, 4);
+    return out;
+  };
+  const int64_t full = k / 32 * 32;
+  for (int64_t r = r0; r < r1; r += 4)
+  {
+    const uint16_t* p[4];
+    for (int rr = 0; rr < 4; ++rr)
+      p[rr] = w + std::min(r + rr, r1 - 1) * k;
+    for (int64_t xi = 0; xi < m; xi += 4)
+    {
+      const uint16_t* q[4];
+      for (int j = 0; j < 4; ++j)
+        q[j] = x + std::min(xi + j, m - 1) * k;
+      __m512 acc[4][4];
+#pragma GCC unroll 4
+      for (int rr = 0; rr < 4; ++rr)
+#pragma GCC unroll 4
+        for (int j = 0; j < 4; ++j)
+          acc[rr][j] = _mm512_setzero_ps();
+      for (int64_t i = 0; i < full; i += 32)
+      {
+        __m512bh wv[4];
+#pragma GCC unroll 4
+        for (int rr = 0; rr < 4; ++rr)
+          wv[rr] = (__m512bh)_mm512_loadu_si512(p[rr] + i);
+#pragma GCC unroll 4
+        for (int j = 0; j < 4; ++j)
+        {
+          const __m512bh xv = (__m512bh)_mm512_loadu_si512(q[j] + i);
+#pragma GCC unroll 4
+          for (int rr = 0; rr < 4; ++rr)
+            acc[rr][j] = _mm512_dpbf16_ps(acc[rr][j], wv[rr], xv);
+        }
+      }
+      for (int rr = 0; rr < 4 && r + rr < r1; ++rr)
+        for (int j = 0; j < 4 && xi + j < m; ++j)
+        {
+          float s = hsum(acc[rr][j]);
+          for (int64_t i = full; i < k; ++i)
+            s += f(p[rr][i]) * f(q[j][i]);
+          y[(xi + j) * n + r + rr] = s;
+        }
+    }
+  }
+}
+
+bool cpuHasAvx512()
+{
+  static const bool has = __builtin_cpu_supports("avx512f");
+  return has;
+}
+
+torch::Tensor f32Gemv(const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
+{
+  if (!cpuHasAvx512() || w.scalar_type() != torch::kFloat32 || !w.is_contiguous())
+    throw c10::Error({__func__, __FILE__, __LINE__}, "f32dot needs a contiguous fp32 weight and AVX512F");
+  const int64_t n = w.size(0), k = w.size(1), m = x2.size(0);
+  const torch::Tensor xf = x2.to(torch::kFloat32).contiguous();
+  torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
+  const float* wp = w.data_ptr<float>();
+  const float* xp = xf.data_ptr<float>();
   float* yp = y.data_ptr<float>();
   // Rows split across the intra-op threads in blocks of 64 (a multiple of the 4-row step).
   at::parallel_for(0, (n + 63) / 64, 1, [&](int64_t b0, int64_t b1) {
-    bf16DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
+    if (m == 1)
+      f32DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
+    else
+      f32DotTiles(wp, xp, yp, k, m, n, b0 * 64, std::min(n, b1 * 64));
   });
   if (b.defined())
     y += b.to(torch::kFloat32);
-  return y.unsqueeze(0);
+  return y;
+}
+
+torch::Tensor bf16Gemv(const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
+{
+  if (!cpuHasBf16() || w.scalar_type() != torch::kBFloat16 || !w.is_contiguous())
+    throw c10::Error({__func__, __FILE__, __LINE__}, "bf16dot needs a contiguous bf16 weight and AVX512-BF16");
+  const int64_t n = w.size(0), k = w.size(1), m = x2.size(0);
+  const torch::Tensor xb = x2.to(torch::kBFloat16).contiguous();
+  torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
+  const auto* wp = reinterpret_cast<const uint16_t*>(w.data_ptr<at::BFloat16>());
+  const auto* xp = reinterpret_cast<const uint16_t*>(xb.data_ptr<at::BFloat16>());
+  float* yp = y.data_ptr<float>();
+  at::parallel_for(0, (n + 63) / 64, 1, [&](int64_t b0, int64_t b1) {
+    if (m == 1)
+      bf16DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
+    else
+      bf16DotTiles(wp, xp, yp, k, m, n, b0 * 64, std::min(n, b1 * 64));
+  });
+  if (b.defined())
+    y += b.to(torch::kFloat32);
+  return y;
 }
 
 torch::Tensor runKernel(Kernel kernel, const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
@@ -178,6 +357,8 @@ torch::Tensor runKernel(Kernel kernel, const torch::Tensor& x2, const torch::Ten
     }
     case Kernel::Bf16Dot:
       return bf16Gemv(x2, w, b);
+    case Kernel::F32Dot:
+      return f32Gemv(x2, w, b);
     case Kernel::Linear:
     default:
       return torch::linear(x2, w, b);
@@ -203,11 +384,13 @@ torch::Tensor applyLinear(const torch::Tensor& x, const torch::Tensor& weight, c
   torch::Tensor b = bias.defined() && bias.scalar_type() != choice.compute ? bias.to(choice.compute) : bias;
   if (x2.scalar_type() != choice.compute)
     x2 = x2.to(choice.compute);
-  Kernel k = rows == 1 ? choice.decode : choice.prefill;
-  if ((k == Kernel::Mv || k == Kernel::Bf16Dot) && rows != 1)
+  Kernel k = rows == 1 ? choice.decode : rows <= KernelChoice::kSmallRows ? choice.small : choice.prefill;
+  if (k == Kernel::Mv && rows != 1)
     k = Kernel::Linear;
-  // The dot kernel adds the fp32 bias itself (no rounding of the bias to bf16).
-  torch::Tensor y = runKernel(k, x2, w, k == Kernel::Bf16Dot ? bias : b);
+  if ((k == Kernel::Bf16Dot || k == Kernel::F32Dot) && rows > KernelChoice::kSmallRows)
+    k = Kernel::Linear;
+  // The dot kernels add the fp32 bias themselves (no rounding of the bias to bf16).
+  torch::Tensor y = runKernel(k, x2, w, k == Kernel::Bf16Dot || k == Kernel::F32Dot ? bias : b);
   if (y.scalar_type() != torch::kFloat32)
     y = y.to(torch::kFloat32);
   auto shape = lead;
@@ -244,7 +427,7 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
   // a burst of load from other processes does not decide the choice.
   auto time_kernel = [&](Kernel k, int64_t rows, const torch::Tensor& x) {
     KernelChoice c = choice;
-    c.decode = c.prefill = k;
+    c.decode = c.small = c.prefill = k;
     applyLinear(x, weight, bias, c);  // warm-up (the first oneDNN call creates its primitive)
     const double flop = 2.0 * static_cast<double>(rows * in * out);
     // Enough repetitions for ~10 ms of work, at least 2.
@@ -286,7 +469,11 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
   if (compute_ == torch::kBFloat16)
     choice.decode = best({Kernel::Bf16Dot, Kernel::Mv, Kernel::Linear, Kernel::Onednn}, 1, &choice.decode_gflops);
   else
-    choice.decode = best({Kernel::Mv, Kernel::Linear, Kernel::Onednn}, 1, &choice.decode_gflops);
+    choice.decode = best({Kernel::F32Dot, Kernel::Mv, Kernel::Linear, Kernel::Onednn}, 1, &choice.decode_gflops);
+  if (compute_ == torch::kBFloat16)
+    choice.small = best({Kernel::Bf16Dot, Kernel::Linear, Kernel::Onednn}, 16, &choice.small_gflops);
+  else
+    choice.small = best({Kernel::F32Dot, Kernel::Linear, Kernel::Onednn}, 16, &choice.small_gflops);
   choice.prefill = best({Kernel::Linear, Kernel::Onednn}, many, &choice.prefill_gflops);
   cache_[key] = choice;
   return choice;
@@ -297,7 +484,8 @@ std::string KernelSelector::report() const
   std::ostringstream os;
   for (const auto& [key, c] : cache_)
     os << std::get<0>(key) << "x" << std::get<1>(key) << " " << dtypeName(c.compute) << ": decode "
-       << kernelName(c.decode) << " (" << static_cast<int>(c.decode_gflops) << " GFLOPS), prefill "
+       << kernelName(c.decode) << " (" << static_cast<int>(c.decode_gflops) << " GFLOPS), 16 rows "
+       << kernelName(c.small) << " (" << static_cast<int>(c.small_gflops) << " GFLOPS), prefill "
        << kernelName(c.prefill) << " (" << static_cast<int>(c.prefill_gflops) << " GFLOPS)\n";
   return os.str();
 }

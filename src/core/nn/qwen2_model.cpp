@@ -1,6 +1,8 @@
 // Qwen2 decoder: weight declaration and loading, forward pass with cache and taps, training helpers.
 #include "dh_vlm/nn/qwen2_model.h"
 
+#include <malloc.h>
+
 #include <filesystem>
 #include <regex>
 #include <sstream>
@@ -190,6 +192,11 @@ void Qwen2Model::initRandom(uint64_t seed, double std, double norm_std)
 void Qwen2Model::prepare(const ComputeOptions& options)
 {
   torch::set_num_threads(options.threads);
+  // Activations of a forward pass are MB-sized: by default glibc serves each from a fresh
+  // mmap and unmaps it on free, so every pass paid page faults (~8 % of a profile). Keep
+  // blocks below 256 MB on the heap and do not trim it back eagerly.
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
   {
     torch::NoGradGuard no_grad;
     if (options.storage != storage_)
