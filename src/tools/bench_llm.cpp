@@ -199,8 +199,9 @@ int main(int argc, char** argv)
       model->forward({nn::Segment::fromEmbeddings(latent), nn::Segment::fromTokens(plan)}, &pass1, states);
       pass2_s = std::min(pass2_s, seconds(t0));
       t0 = Clock::now();
-      model->forward({nn::Segment::fromTokens(prefix), nn::Segment::fromEmbeddings(latent), nn::Segment::fromTokens(plan)},
-                     nullptr, states);
+      model->forward(
+          {nn::Segment::fromTokens(prefix), nn::Segment::fromEmbeddings(latent), nn::Segment::fromTokens(plan)},
+          nullptr, states);
       recompute_s = std::min(recompute_s, seconds(t0));
     }
 

@@ -129,8 +129,8 @@ int main(int argc, char** argv)
     const std::vector<int64_t> layers = parseList(args.get("layers"), "--layers");
     dh_vlm::nn::ComputeOptions options;
     options.compute = dh_vlm::nn::parseDtype(args.get("dtype"), "--dtype");
-    options.storage = args.get("storage").empty() ? options.compute
-                                                   : dh_vlm::nn::parseDtype(args.get("storage"), "--storage");
+    options.storage =
+        args.get("storage").empty() ? options.compute : dh_vlm::nn::parseDtype(args.get("storage"), "--storage");
     options.threads = static_cast<int>(parseList(args.get("threads"), "--threads").at(0));
     auto model = dh_vlm::nn::Qwen2Model::fromPretrained(args.get("model"), options);
     const auto dump = dh_vlm::nn::forwardForDump(*model, tokens, layers);

@@ -81,8 +81,9 @@ TEST(NnConfig, RoundTripThroughHfJson)
 
 TEST(NnConfig, YamlWeightsResolveRelativeToFile)
 {
-  const fs::path p = writeTemp("w.yaml", "hidden_size: 8\nnum_hidden_layers: 1\nnum_attention_heads: 2\n"
-                                         "intermediate_size: 16\nvocab_size: 10\nweights: sub/dir\n");
+  const fs::path p = writeTemp("w.yaml",
+                               "hidden_size: 8\nnum_hidden_layers: 1\nnum_attention_heads: 2\n"
+                               "intermediate_size: 16\nvocab_size: 10\nweights: sub/dir\n");
   EXPECT_EQ(loadYamlConfig(p.string()).weights, (p.parent_path() / "sub/dir").string());
   fs::remove(p);
 }
@@ -93,8 +94,9 @@ TEST(NnConfig, ErrorsNameFileAndField)
   EXPECT_NE(errorOf(missing.string()).find("m.json: num_attention_heads: missing"), std::string::npos);
   const fs::path type = writeTemp("t.yaml", "hidden_size: eight\n");
   EXPECT_NE(errorOf(type.string()).find("t.yaml: hidden_size: wrong type"), std::string::npos);
-  const fs::path heads = writeTemp("h.yaml", "hidden_size: 16\nnum_hidden_layers: 1\nnum_attention_heads: 4\n"
-                                             "num_key_value_heads: 3\nintermediate_size: 16\nvocab_size: 10\n");
+  const fs::path heads = writeTemp("h.yaml",
+                                   "hidden_size: 16\nnum_hidden_layers: 1\nnum_attention_heads: 4\n"
+                                   "num_key_value_heads: 3\nintermediate_size: 16\nvocab_size: 10\n");
   EXPECT_NE(errorOf(heads.string()).find("h.yaml: num_key_value_heads:"), std::string::npos);
   const fs::path neg = writeTemp("n.json", R"({"hidden_size": -8, "num_hidden_layers": 1, "num_attention_heads": 2,
                                                "intermediate_size": 4, "vocab_size": 5})");

@@ -109,7 +109,8 @@ TEST(NnGolden, DumpFolderReproducesGoldenFiles)
   dh_vlm::nn::ComputeOptions o;
   o.measure = false;
   auto model = dh_vlm::nn::Qwen2Model::fromPretrained(kDir, o);
-  const std::string out = (std::filesystem::temp_directory_path() / ("dh_vlm_dump_" + std::to_string(::getpid()))).string();
+  const std::string out =
+      (std::filesystem::temp_directory_path() / ("dh_vlm_dump_" + std::to_string(::getpid()))).string();
   dh_vlm::nn::writeTensorDump(out, g.tokens, dh_vlm::nn::forwardForDump(*model, g.tokens, {1, 3}));
   for (const std::string name : {"logits", "l_out_1", "l_out_3", "result_norm"})
   {

@@ -148,7 +148,8 @@ TEST(NnModel, ExplicitPositionsShiftInvariance)
   const auto a = m->forward({Segment::fromTokens({5, 17, 200, 3})}, nullptr, all);
   // Default positions are 0..3: stating them changes nothing; a common shift changes only
   // rounding (RoPE attention depends on relative positions).
-  const auto b = m->forward({Segment::fromTokens({5, 17}, {0, 1}), Segment::fromTokens({200, 3}, {2, 3})}, nullptr, all);
+  const auto b =
+      m->forward({Segment::fromTokens({5, 17}, {0, 1}), Segment::fromTokens({200, 3}, {2, 3})}, nullptr, all);
   const auto c = m->forward({Segment::fromTokens({5, 17, 200, 3}, {100, 101, 102, 103})}, nullptr, all);
   const auto d = m->forward({Segment::fromTokens({5, 17, 200, 3}, {0, 1, 2, 5})}, nullptr, all);
   EXPECT_LT(maxDiff(a.logits, b.logits), 1e-6);
@@ -239,7 +240,8 @@ TEST(NnModel, WeightErrorsNameTensorAndShapes)
   std::map<std::string, torch::Tensor> w;
   for (auto& [name, t] : m->namedWeights(".*"))
     w[name] = t;
-  auto load = [&](const std::map<std::string, torch::Tensor>& tensors) {
+  auto load = [&](const std::map<std::string, torch::Tensor>& tensors)
+  {
     saveSafetensors((dir / "model.safetensors").string(), tensors);
     return errorOf([&] { Qwen2Model(tinyConfig(1)).loadWeights(dir.string()); });
   };
@@ -270,12 +272,23 @@ TEST(NnModel, InputErrors)
 {
   torch::NoGradGuard ng;
   auto m = tinyModel(1);
-  EXPECT_NE(errorOf([&] { m->forward({Segment::fromTokens({1, 300})}); }).find("tokens: token id 300 outside"),
+  EXPECT_NE(errorOf(
+                [&] {
+                  m->forward({Segment::fromTokens({1, 300})});
+                })
+                .find("tokens: token id 300 outside"),
             std::string::npos);
-  EXPECT_NE(errorOf([&] { m->forward({Segment::fromEmbeddings(torch::zeros({2, 63}))}); })
+  EXPECT_NE(errorOf(
+                [&] {
+                  m->forward({Segment::fromEmbeddings(torch::zeros({2, 63}))});
+                })
                 .find("segments[0]: embeddings must be [n, 64], got [2, 63]"),
             std::string::npos);
-  EXPECT_NE(errorOf([&] { m->forward({Segment::fromTokens({1, 2}, {0})}); }).find("segments[0].positions"),
+  EXPECT_NE(errorOf(
+                [&] {
+                  m->forward({Segment::fromTokens({1, 2}, {0})});
+                })
+                .find("segments[0].positions"),
             std::string::npos);
   ForwardOptions fo;
   fo.taps = {1};
@@ -327,7 +340,8 @@ TEST(NnModel, LossMatchesDefinition)
 {
   const torch::Tensor logits = torch::tensor({1.0f, 2.0f, 0.5f, 0.0f, -1.0f, 3.0f}).view({1, 2, 3});
   const torch::Tensor targets = torch::tensor({1, 2}, torch::kInt64).view({1, 2});
-  auto nll = [](std::vector<double> l, int t) {
+  auto nll = [](std::vector<double> l, int t)
+  {
     double s = 0;
     for (double v : l)
       s += std::exp(v);
@@ -347,10 +361,12 @@ TEST(NnModel, GreedyGenerationEqualsArgmaxOfRecompute)
   g.max_new_tokens = 6;
   std::vector<int64_t> seen;
   KvCache cache = m->newCache();
-  const auto r = generate(*m, {Segment::fromTokens({5, 17, 200})}, cache, g, [&](int64_t t, int64_t) {
-    seen.push_back(t);
-    return true;
-  });
+  const auto r = generate(*m, {Segment::fromTokens({5, 17, 200})}, cache, g,
+                          [&](int64_t t, int64_t)
+                          {
+                            seen.push_back(t);
+                            return true;
+                          });
   std::vector<int64_t> seq = {5, 17, 200}, ref;
   for (int i = 0; i < 6; ++i)
   {
@@ -385,7 +401,8 @@ TEST(NnModel, SeededSamplingIsReproducibleAndTopPNarrows)
   g.max_new_tokens = 8;
   g.temperature = 1.5;
   g.seed = 123;
-  auto run = [&](const GenerationOptions& o) {
+  auto run = [&](const GenerationOptions& o)
+  {
     KvCache c = m->newCache();
     return generate(*m, {Segment::fromTokens({5, 17})}, c, o).tokens;
   };

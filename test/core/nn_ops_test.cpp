@@ -40,7 +40,8 @@ TEST(NnOps, RopeDotProductDependsOnRelativePositionOnly)
 {
   torch::manual_seed(1);
   const torch::Tensor q = torch::randn({1, 1, 1, 16}), k = torch::randn({1, 1, 1, 16});
-  auto rotated_dot = [&](int64_t m, int64_t n) {
+  auto rotated_dot = [&](int64_t m, int64_t n)
+  {
     const auto [cm, sm] = ropeTables(torch::tensor({m}, torch::kInt64).view({1, 1}), 16, 1e6);
     const auto [cn, sn] = ropeTables(torch::tensor({n}, torch::kInt64).view({1, 1}), 16, 1e6);
     return (applyRope(q, cm, sm) * applyRope(k, cn, sn)).sum().item<double>();
@@ -103,7 +104,8 @@ TEST(NnOps, AttentionMatchesLoopReference)
   const torch::Tensor kp = torch::arange(6, torch::kInt64).repeat({2, 1});
   const torch::Tensor kv = torch::tensor({1, 1, 1, 1, 1, 1, 1, 0, 1, 1, 1, 1}).to(torch::kBool).view({2, 6});
   const torch::Tensor allowed = attentionMask(qp, kp, kv);
-  const double diff = (groupedAttention(q, k, v, allowed) - referenceAttention(q, k, v, allowed)).abs().max().item<double>();
+  const double diff =
+      (groupedAttention(q, k, v, allowed) - referenceAttention(q, k, v, allowed)).abs().max().item<double>();
   EXPECT_LT(diff, 1e-5);
 }
 
@@ -111,7 +113,8 @@ TEST(NnOps, GqaEqualsMultiHeadWithRepeatedKv)
 {
   torch::manual_seed(3);
   const int64_t h = 6, hkv = 2;
-  const torch::Tensor q = torch::randn({1, h, 5, 8}), k = torch::randn({1, hkv, 5, 8}), v = torch::randn({1, hkv, 5, 8});
+  const torch::Tensor q = torch::randn({1, h, 5, 8}), k = torch::randn({1, hkv, 5, 8}),
+                      v = torch::randn({1, hkv, 5, 8});
   const torch::Tensor pos = torch::arange(5, torch::kInt64).view({1, 5});
   const torch::Tensor allowed = attentionMask(pos, pos, torch::Tensor());
   // Head h reads K/V head h / 3: repeat each K/V head 3 times along the head axis.

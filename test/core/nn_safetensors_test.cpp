@@ -56,10 +56,11 @@ TEST(NnSafetensors, ReadsHandBuiltFile)
   data[9] = 0x3f;
   data[10] = 0x00;
   data[11] = 0x40;
-  writeRaw(dir / "a.safetensors",
-           R"({"a":{"dtype":"F32","shape":[2,1],"data_offsets":[0,8]},"b":{"dtype":"BF16","shape":[1],"data_offsets":[8,10]},)"
-           R"("c":{"dtype":"F16","shape":[],"data_offsets":[10,12]},"__metadata__":{"format":"pt"}})",
-           data);
+  writeRaw(
+      dir / "a.safetensors",
+      R"({"a":{"dtype":"F32","shape":[2,1],"data_offsets":[0,8]},"b":{"dtype":"BF16","shape":[1],"data_offsets":[8,10]},)"
+      R"("c":{"dtype":"F16","shape":[],"data_offsets":[10,12]},"__metadata__":{"format":"pt"}})",
+      data);
   SafetensorsFile file((dir / "a.safetensors").string());
   EXPECT_EQ(file.entries().size(), 3u);
   EXPECT_EQ(file.metadata().at("format"), "pt");
@@ -105,7 +106,7 @@ TEST(NnSafetensors, ShardedFolderRoundTrip)
   std::map<std::string, torch::Tensor> t;
   for (int i = 0; i < 5; ++i)
     t["w" + std::to_string(i)] = torch::full({100}, static_cast<float>(i));  // 400 bytes each
-  saveSafetensorsFolder(dir.string(), t, 900);                              // 2 per shard -> 3 shards
+  saveSafetensorsFolder(dir.string(), t, 900);                               // 2 per shard -> 3 shards
   EXPECT_TRUE(fs::exists(dir / "model.safetensors.index.json"));
   EXPECT_TRUE(fs::exists(dir / "model-00003-of-00003.safetensors"));
   EXPECT_FALSE(fs::exists(dir / "model.safetensors"));
@@ -132,7 +133,9 @@ TEST(NnSafetensors, ErrorsNameFileAndTensor)
 
   EXPECT_NE(open(dir / "absent.safetensors").find("cannot open"), std::string::npos);
 
-  { std::ofstream(dir / "short.safetensors") << "abc"; }
+  {
+    std::ofstream(dir / "short.safetensors") << "abc";
+  }
   EXPECT_NE(open(dir / "short.safetensors").find("shorter than"), std::string::npos);
 
   writeRaw(dir / "json.safetensors", "{not json", eight);
@@ -158,8 +161,9 @@ TEST(NnSafetensors, ErrorsNameFileAndTensor)
   EXPECT_NE(open(dir / "range.safetensors").find("r: data_offsets out of the data block"), std::string::npos);
 
   writeRaw(dir / "ok.safetensors", R"({"a":{"dtype":"F32","shape":[2],"data_offsets":[0,8]}})", eight);
-  EXPECT_NE(errorOf([&] { SafetensorsFile((dir / "ok.safetensors").string()).tensor("zz"); }).find("zz: no such tensor"),
-            std::string::npos);
+  EXPECT_NE(
+      errorOf([&] { SafetensorsFile((dir / "ok.safetensors").string()).tensor("zz"); }).find("zz: no such tensor"),
+      std::string::npos);
 
   const fs::path empty = dir / "empty_folder";
   fs::create_directories(empty);
@@ -169,7 +173,10 @@ TEST(NnSafetensors, ErrorsNameFileAndTensor)
   const fs::path bad_index = dir / "bad_index";
   fs::create_directories(bad_index);
   fs::copy_file(dir / "ok.safetensors", bad_index / "s1.safetensors");
-  { std::ofstream(bad_index / "model.safetensors.index.json") << R"({"weight_map":{"a":"s1.safetensors","b":"s1.safetensors"}})"; }
+  {
+    std::ofstream(bad_index / "model.safetensors.index.json")
+        << R"({"weight_map":{"a":"s1.safetensors","b":"s1.safetensors"}})";
+  }
   EXPECT_NE(errorOf([&] { SafetensorsReader r(bad_index.string()); }).find("b: index names shard s1.safetensors"),
             std::string::npos);
   fs::remove_all(dir);

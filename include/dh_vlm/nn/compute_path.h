@@ -17,9 +17,9 @@ namespace nn
 {
 enum class Kernel
 {
-  Linear,  // torch::linear (OpenBLAS sgemm for fp32; oneDNN inside ATen for bf16)
-  Mv,      // torch::mv, one row only (a plain GEMV beats GEMM on one row)
-  Onednn,  // torch::mkldnn_linear on the dense weight (oneDNN fp32/bf16 GEMM)
+  Linear,   // torch::linear (OpenBLAS sgemm for fp32; oneDNN inside ATen for bf16)
+  Mv,       // torch::mv, one row only (a plain GEMV beats GEMM on one row)
+  Onednn,   // torch::mkldnn_linear on the dense weight (oneDNN fp32/bf16 GEMM)
   Bf16Dot,  // our AVX512-BF16 dot kernel (vdpbf16ps), up to kSmallRows rows, bf16 weights
   F32Dot,   // our AVX512F dot kernel, up to kSmallRows rows, fp32 weights
 };

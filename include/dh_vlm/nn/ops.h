@@ -14,8 +14,7 @@ torch::Tensor rmsNorm(const torch::Tensor& x, const torch::Tensor& weight, doubl
 
 // cos and sin tables [B, T, head_dim] for integer positions [B, T]:
 // angle(p, i) = p * theta^(-2 (i mod head_dim/2) / head_dim), the two halves repeated.
-std::pair<torch::Tensor, torch::Tensor> ropeTables(const torch::Tensor& positions, int64_t head_dim,
-                                                   double theta);
+std::pair<torch::Tensor, torch::Tensor> ropeTables(const torch::Tensor& positions, int64_t head_dim, double theta);
 // (-x2, x1) for x = (x1, x2) split at the middle of the last dim.
 torch::Tensor rotateHalf(const torch::Tensor& x);
 // x [B, H, T, D] rotated: x * cos + rotateHalf(x) * sin, tables [B, T, D].

@@ -74,12 +74,10 @@ void saveSafetensors(const std::string& path, const std::map<std::string, torch:
 // Writes a folder of shards model-0000i-of-0000n.safetensors of at most max_shard_bytes each
 // (a tensor larger than that gets its own shard) plus model.safetensors.index.json; with one
 // shard only, writes model.safetensors and no index.
-void saveSafetensorsFolder(const std::string& folder,
-                           const std::map<std::string, torch::Tensor>& tensors,
+void saveSafetensorsFolder(const std::string& folder, const std::map<std::string, torch::Tensor>& tensors,
                            uint64_t max_shard_bytes);
 
-torch::ScalarType safetensorsDtype(const std::string& dtype, const std::string& file,
-                                   const std::string& tensor);
+torch::ScalarType safetensorsDtype(const std::string& dtype, const std::string& file, const std::string& tensor);
 std::string safetensorsDtypeName(torch::ScalarType type);
 
 }  // namespace nn

@@ -60,7 +60,8 @@ std::string dtypeName(torch::ScalarType t)
 
 bool cpuHasBf16()
 {
-  static const bool has = [] {
+  static const bool has = []
+  {
     std::ifstream in("/proc/cpuinfo");
     std::string line;
     while (std::getline(in, line))
@@ -95,11 +96,11 @@ __attribute__((target("avx512f"))) float hsum(__m512 v)
 // y[r] = dot(w[r, :], x) for rows [r0, r1) of a bf16 matrix [n, k] and a bf16 vector, fp32
 // accumulation. Compiled for AVX512-BF16 only; called only where cpuHasBf16() holds. Four
 // rows per step share each load of x; the loop is bound by reading the weights.
-__attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotRows(const uint16_t* w, const uint16_t* x,
-                                                                         float* y, int64_t k, int64_t r0,
-                                                                         int64_t r1)
+__attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotRows(const uint16_t* w, const uint16_t* x, float* y,
+                                                                        int64_t k, int64_t r0, int64_t r1)
 {
-  auto tail = [&](const uint16_t* row, int64_t from) {
+  auto tail = [&](const uint16_t* row, int64_t from)
+  {
     float s = 0.0f;
     for (int64_t i = from; i < k; ++i)
     {
@@ -148,7 +149,8 @@ __attribute__((target("avx512f"))) void f32DotRows(const float* w, const float* 
                                                    int64_t r1)
 {
   const int64_t full = k / 16 * 16;
-  auto tail = [&](const float* row) {
+  auto tail = [&](const float* row)
+  {
     float s = 0.0f;
     for (int64_t i = full; i < k; ++i)
       s += row[i] * x[i];
@@ -236,11 +238,12 @@ __attribute__((target("avx512f"))) void f32DotTiles(const float* w, const float*
 }
 
 // bf16 counterpart of f32DotTiles (vdpbf16ps, fp32 accumulation).
-__attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotTiles(const uint16_t* w, const uint16_t* x,
-                                                                          float* y, int64_t k, int64_t m,
-                                                                          int64_t n, int64_t r0, int64_t r1)
+__attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotTiles(const uint16_t* w, const uint16_t* x, float* y,
+                                                                         int64_t k, int64_t m, int64_t n, int64_t r0,
+                                                                         int64_t r1)
 {
-  auto f = [](uint16_t v) {
+  auto f = [](uint16_t v)
+  {
     const uint32_t u = static_cast<uint32_t>(v) << 16;
     float out;
     std::memcpy(&out, &u, 4);
@@ -307,12 +310,14 @@ torch::Tensor f32Gemv(const torch::Tensor& x2, const torch::Tensor& w, const tor
   const float* xp = xf.data_ptr<float>();
   float* yp = y.data_ptr<float>();
   // Rows split across the intra-op threads in blocks of 64 (a multiple of the 4-row step).
-  at::parallel_for(0, (n + 63) / 64, 1, [&](int64_t b0, int64_t b1) {
-    if (m == 1)
-      f32DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
-    else
-      f32DotTiles(wp, xp, yp, k, m, n, b0 * 64, std::min(n, b1 * 64));
-  });
+  at::parallel_for(0, (n + 63) / 64, 1,
+                   [&](int64_t b0, int64_t b1)
+                   {
+                     if (m == 1)
+                       f32DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
+                     else
+                       f32DotTiles(wp, xp, yp, k, m, n, b0 * 64, std::min(n, b1 * 64));
+                   });
   if (b.defined())
     y += b.to(torch::kFloat32);
   return y;
@@ -328,12 +333,14 @@ torch::Tensor bf16Gemv(const torch::Tensor& x2, const torch::Tensor& w, const to
   const auto* wp = reinterpret_cast<const uint16_t*>(w.data_ptr<at::BFloat16>());
   const auto* xp = reinterpret_cast<const uint16_t*>(xb.data_ptr<at::BFloat16>());
   float* yp = y.data_ptr<float>();
-  at::parallel_for(0, (n + 63) / 64, 1, [&](int64_t b0, int64_t b1) {
-    if (m == 1)
-      bf16DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
-    else
-      bf16DotTiles(wp, xp, yp, k, m, n, b0 * 64, std::min(n, b1 * 64));
-  });
+  at::parallel_for(0, (n + 63) / 64, 1,
+                   [&](int64_t b0, int64_t b1)
+                   {
+                     if (m == 1)
+                       bf16DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
+                     else
+                       bf16DotTiles(wp, xp, yp, k, m, n, b0 * 64, std::min(n, b1 * 64));
+                   });
   if (b.defined())
     y += b.to(torch::kFloat32);
   return y;
@@ -425,7 +432,8 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
   const int64_t many = huge ? 8 : 128;
   // Seconds per call of kernel k on `rows` rows: best of 3 batches of repetitions, so that
   // a burst of load from other processes does not decide the choice.
-  auto time_kernel = [&](Kernel k, int64_t rows, const torch::Tensor& x) {
+  auto time_kernel = [&](Kernel k, int64_t rows, const torch::Tensor& x)
+  {
     KernelChoice c = choice;
     c.decode = c.small = c.prefill = k;
     applyLinear(x, weight, bias, c);  // warm-up (the first oneDNN call creates its primitive)
@@ -442,12 +450,18 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
     }
     return flop / best_s / 1e9;
   };
-  auto best = [&](std::initializer_list<Kernel> ks, int64_t rows, double* gflops) {
+  auto best = [&](std::initializer_list<Kernel> ks, int64_t rows, double* gflops)
+  {
     const torch::Tensor x = torch::randn({rows, in});
     Kernel b = *ks.begin();
     double g = -1.0;
     for (Kernel k : ks)
     {
+      // oneDNN reorders a dense weight into its blocked layout on every call: for the
+      // vocabulary projection that is a transient copy of hundreds of MB (peak RSS), and
+      // it never won there.
+      if (huge && k == Kernel::Onednn)
+        continue;
       double v = -1.0;
       try
       {

@@ -41,8 +41,7 @@ GenerationResult generate(Qwen2Model& model, const std::vector<Segment>& prompt,
     const int64_t token = sampleToken(out.logits, options.temperature, options.top_p, gen);
     result.tokens.push_back(token);
     const bool go_on = callback ? callback(token, i) : true;
-    if (std::find(options.stop_tokens.begin(), options.stop_tokens.end(), token) != options.stop_tokens.end() ||
-        !go_on)
+    if (std::find(options.stop_tokens.begin(), options.stop_tokens.end(), token) != options.stop_tokens.end() || !go_on)
     {
       result.stopped = true;
       break;

@@ -33,7 +33,8 @@ void KvCache::reserve(int64_t new_tokens)
   if (need <= capacity_)
     return;
   const int64_t cap = std::max<int64_t>(need, std::max<int64_t>(64, capacity_ * 2));
-  auto grow = [&](torch::Tensor& t, int64_t dim) {
+  auto grow = [&](torch::Tensor& t, int64_t dim)
+  {
     auto sizes = t.sizes().vec();
     sizes[dim] = cap;
     torch::Tensor n = torch::zeros(sizes, t.options());
@@ -92,8 +93,8 @@ torch::Tensor KvCache::valid(int64_t pending) const
 void KvCache::truncate(int64_t n)
 {
   if (n < 0 || n > length_)
-    throw Error("", "kv_cache", "cannot truncate a cache of " + std::to_string(length_) + " entries to " +
-                                    std::to_string(n));
+    throw Error("", "kv_cache",
+                "cannot truncate a cache of " + std::to_string(length_) + " entries to " + std::to_string(n));
   length_ = n;
 }
 

@@ -4,8 +4,8 @@
 #include <filesystem>
 #include <fstream>
 
-#include <nlohmann/json.hpp>
 #include <yaml-cpp/yaml.h>
+#include <nlohmann/json.hpp>
 
 #include "dh_vlm/common/error.h"
 
@@ -19,13 +19,14 @@ int64_t ModelConfig::parameterCount() const
 {
   const int64_t h = hidden_size, kv = num_key_value_heads * headDim();
   const int64_t per_layer = h * h + h + 2 * (kv * h + kv) + h * h  // q, k, v (+bias), o
-                            + 3 * h * intermediate_size + 2 * h;    // mlp, two norms
+                            + 3 * h * intermediate_size + 2 * h;   // mlp, two norms
   return vocab_size * h * (tie_word_embeddings ? 1 : 2) + num_hidden_layers * per_layer + h;
 }
 
 void ModelConfig::validate(const std::string& source) const
 {
-  auto positive = [&](int64_t v, const char* field) {
+  auto positive = [&](int64_t v, const char* field)
+  {
     if (v <= 0)
       throw Error(source, field, "must be a positive integer, got " + std::to_string(v));
   };
@@ -37,9 +38,9 @@ void ModelConfig::validate(const std::string& source) const
   positive(vocab_size, "vocab_size");
   positive(max_position_embeddings, "max_position_embeddings");
   if (hidden_size % num_attention_heads != 0)
-    throw Error(source, "num_attention_heads",
-                "hidden_size " + std::to_string(hidden_size) + " is not a multiple of " +
-                    std::to_string(num_attention_heads));
+    throw Error(
+        source, "num_attention_heads",
+        "hidden_size " + std::to_string(hidden_size) + " is not a multiple of " + std::to_string(num_attention_heads));
   if (headDim() % 2 != 0)
     throw Error(source, "num_attention_heads", "head dimension must be even for rotary embeddings");
   if (num_attention_heads % num_key_value_heads != 0)
@@ -55,8 +56,7 @@ void ModelConfig::validate(const std::string& source) const
 namespace
 {
 template <typename T>
-T jsonField(const nlohmann::json& j, const std::string& source, const char* field, bool required,
-            T fallback)
+T jsonField(const nlohmann::json& j, const std::string& source, const char* field, bool required, T fallback)
 {
   auto it = j.find(field);
   if (it == j.end() || it->is_null())
@@ -76,8 +76,7 @@ T jsonField(const nlohmann::json& j, const std::string& source, const char* fiel
 }
 
 template <typename T>
-T yamlField(const YAML::Node& n, const std::string& source, const char* field, bool required,
-            T fallback)
+T yamlField(const YAML::Node& n, const std::string& source, const char* field, bool required, T fallback)
 {
   const YAML::Node v = n[field];
   if (!v || v.IsNull())
@@ -121,8 +120,7 @@ ModelConfig loadHfConfig(const std::string& path)
   c.hidden_size = jsonField<int64_t>(j, file, "hidden_size", true, 0);
   c.num_hidden_layers = jsonField<int64_t>(j, file, "num_hidden_layers", true, 0);
   c.num_attention_heads = jsonField<int64_t>(j, file, "num_attention_heads", true, 0);
-  c.num_key_value_heads =
-      jsonField<int64_t>(j, file, "num_key_value_heads", false, c.num_attention_heads);
+  c.num_key_value_heads = jsonField<int64_t>(j, file, "num_key_value_heads", false, c.num_attention_heads);
   c.intermediate_size = jsonField<int64_t>(j, file, "intermediate_size", true, 0);
   c.vocab_size = jsonField<int64_t>(j, file, "vocab_size", true, 0);
   c.rope_theta = jsonField<double>(j, file, "rope_theta", false, 10000.0);
@@ -155,8 +153,7 @@ ModelConfig loadYamlConfig(const std::string& path)
   c.hidden_size = yamlField<int64_t>(n, path, "hidden_size", true, 0);
   c.num_hidden_layers = yamlField<int64_t>(n, path, "num_hidden_layers", true, 0);
   c.num_attention_heads = yamlField<int64_t>(n, path, "num_attention_heads", true, 0);
-  c.num_key_value_heads =
-      yamlField<int64_t>(n, path, "num_key_value_heads", false, c.num_attention_heads);
+  c.num_key_value_heads = yamlField<int64_t>(n, path, "num_key_value_heads", false, c.num_attention_heads);
   c.intermediate_size = yamlField<int64_t>(n, path, "intermediate_size", true, 0);
   c.vocab_size = yamlField<int64_t>(n, path, "vocab_size", true, 0);
   c.rope_theta = yamlField<double>(n, path, "rope_theta", false, 10000.0);

@@ -12,8 +12,7 @@ torch::Tensor rmsNorm(const torch::Tensor& x, const torch::Tensor& weight, doubl
   return xf * inv * weight.to(torch::kFloat32);
 }
 
-std::pair<torch::Tensor, torch::Tensor> ropeTables(const torch::Tensor& positions, int64_t head_dim,
-                                                   double theta)
+std::pair<torch::Tensor, torch::Tensor> ropeTables(const torch::Tensor& positions, int64_t head_dim, double theta)
 {
   // Angles in double: positions up to 32k times frequencies near 1 keep full float precision.
   const int64_t half = head_dim / 2;

@@ -139,8 +139,9 @@ void Qwen2Model::loadWeights(const std::string& path)
       continue;
     if (name == "lm_head.weight" && config_.tie_word_embeddings)
       continue;
-    throw Error(reader.file(name), name,
-                "unexpected tensor of shape " + shapeString(reader.entry(name).shape) + " (not a Qwen2 weight of this config)");
+    throw Error(
+        reader.file(name), name,
+        "unexpected tensor of shape " + shapeString(reader.entry(name).shape) + " (not a Qwen2 weight of this config)");
   }
   for (const WeightSpec& spec : specs_)
   {
@@ -314,7 +315,8 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
     if (torch::GradMode::is_enabled())
       throw Error("", "kv_cache", "the cache is for inference; disable grad mode (torch::NoGradGuard)");
     if (cache->layers() != nl)
-      throw Error("", "kv_cache", "cache has " + std::to_string(cache->layers()) + " layers, model " + std::to_string(nl));
+      throw Error("", "kv_cache",
+                  "cache has " + std::to_string(cache->layers()) + " layers, model " + std::to_string(nl));
     cache->reserve(t);
     cache->writePositions(positions, valid);
   }

@@ -31,8 +31,7 @@ struct SafetensorsFile::Mapping
   }
 };
 
-torch::ScalarType safetensorsDtype(const std::string& dtype, const std::string& file,
-                                   const std::string& tensor)
+torch::ScalarType safetensorsDtype(const std::string& dtype, const std::string& file, const std::string& tensor)
 {
   if (dtype == "F32")
     return torch::kFloat32;
@@ -54,8 +53,7 @@ std::string safetensorsDtypeName(torch::ScalarType type)
     case torch::kBFloat16:
       return "BF16";
     default:
-      throw Error("", "", std::string("safetensors: unsupported tensor type ") +
-                              c10::toString(type));
+      throw Error("", "", std::string("safetensors: unsupported tensor type ") + c10::toString(type));
   }
 }
 
@@ -95,8 +93,8 @@ SafetensorsFile::SafetensorsFile(const std::string& path) : path_(path), mapping
   for (int i = 7; i >= 0; --i)
     header_len = (header_len << 8) | bytes[i];
   if (header_len > size - 8)
-    throw Error(path, "header", "header length " + std::to_string(header_len) +
-                                    " exceeds the file size " + std::to_string(size));
+    throw Error(path, "header",
+                "header length " + std::to_string(header_len) + " exceeds the file size " + std::to_string(size));
   nlohmann::json header;
   try
   {
@@ -144,9 +142,9 @@ SafetensorsFile::SafetensorsFile(const std::string& path) : path_(path), mapping
     if (e.end < e.begin || e.end > data_size)
       throw Error(path, it.key(), "data_offsets out of the data block");
     if (e.end - e.begin != count * elementSize(e.dtype))
-      throw Error(path, it.key(), "byte range " + std::to_string(e.end - e.begin) +
-                                      " does not match shape and dtype (" +
-                                      std::to_string(count * elementSize(e.dtype)) + " bytes)");
+      throw Error(path, it.key(),
+                  "byte range " + std::to_string(e.end - e.begin) + " does not match shape and dtype (" +
+                      std::to_string(count * elementSize(e.dtype)) + " bytes)");
     e.begin += 8 + header_len;
     e.end += 8 + header_len;
     entries_[it.key()] = e;
