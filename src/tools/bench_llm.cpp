@@ -105,7 +105,8 @@ bool hasFlag(int argc, char** argv, const std::string& name)
 const char* kUsage =
     "usage: bench_llm --arch tiny|qwen2.5-0.5b|qwen2.5-7b|CONFIG.yaml (--random-weights | --model DIR)\n"
     "                 [--dtype f32|bf16] [--storage f32|f16|bf16] [--prompt-tokens 128] [--gen-tokens 32]\n"
-    "                 [--threads 2] [--seed 1] [--no-measure] [--json] [--kernels]\n";
+    "                 [--threads 2] [--seed 1] [--repeat R] [--no-measure] [--json] [--kernels]\n"
+    "  --repeat: timed repetitions of prefill and second pass, best kept (default 3; 1 above 2B params)\n";
 }  // namespace
 
 int main(int argc, char** argv)
@@ -160,7 +161,7 @@ int main(int argc, char** argv)
     last.logits = nn::LogitsMode::Last;
 
     // Prefill (best of 3 for small models; the first run also warms oneDNN primitives).
-    const int reps = c.parameterCount() > 2000000000 ? 1 : 3;
+    const int reps = std::stoi(argValue(argc, argv, "--repeat", c.parameterCount() > 2000000000 ? "1" : "3"));
     double prefill_s = 1e30;
     nn::KvCache cache;
     for (int r = 0; r < reps; ++r)
