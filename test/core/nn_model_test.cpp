@@ -427,3 +427,30 @@ TEST(NnModel, SeededSamplingIsReproducibleAndTopPNarrows)
   EXPECT_GT(counts[1], counts[3]);  // 4:3 odds over 400 draws
   EXPECT_GT(counts[3], 100);
 }
+
+TEST(NnModel, TrainingPathEqualsStackedInferencePath)
+{
+  // prepare() stacks q/k/v and gate/up for inference; with grad mode on, the forward uses
+  // the per-name parameters (views of those stacks). Both must agree.
+  auto m = tinyModel();
+  ForwardOptions all;
+  all.logits = LogitsMode::All;
+  torch::Tensor inference;
+  {
+    torch::NoGradGuard ng;
+    inference = m->forward({Segment::fromTokens(kTokens)}, nullptr, all).logits;
+  }
+  const torch::Tensor training = m->forward({Segment::fromTokens(kTokens)}, nullptr, all).logits;
+  EXPECT_TRUE(training.requires_grad());
+  EXPECT_LT(maxDiff(training.detach(), inference), 1e-5);
+  // A weight update through the per-name parameter is seen by the stacked path.
+  {
+    torch::NoGradGuard ng;
+    m->namedWeights("model\\.layers\\.0\\.self_attn\\.k_proj\\.weight")[0].second.mul_(0.5);
+    const torch::Tensor after = m->forward({Segment::fromTokens(kTokens)}, nullptr, all).logits;
+    EXPECT_GT(maxDiff(after, inference), 1e-4);
+  }
+  const torch::Tensor after_training_path = m->forward({Segment::fromTokens(kTokens)}, nullptr, all).logits.detach();
+  torch::NoGradGuard ng;
+  EXPECT_LT(maxDiff(after_training_path, m->forward({Segment::fromTokens(kTokens)}, nullptr, all).logits), 1e-5);
+}

@@ -133,6 +133,10 @@ private:
   {
     torch::Tensor q_w, q_b, k_w, k_b, v_w, v_b, o_w, gate_w, up_w, down_w, in_norm, post_norm;
     KernelChoice q, k, v, o, gate, up, down;
+    // Set by prepare(): q/k/v and gate/up stacked into one matrix each (the parameters
+    // above become views into them), so that inference runs 4 GEMMs per layer, not 7.
+    torch::Tensor qkv_w, qkv_b, gate_up_w;
+    KernelChoice qkv, gate_up;
   };
   torch::Tensor declare(const std::string& name, std::vector<int64_t> shape, torch::ScalarType type);
 

@@ -212,21 +212,43 @@ void Qwen2Model::prepare(const ComputeOptions& options)
     }
   }
   KernelSelector selector(options);
+  {
+    torch::NoGradGuard no_grad;
+    // Stack q/k/v and gate/up; the separate parameters become views of the stacks, so
+    // loading, saving and training still see one tensor per HF name, with no extra memory.
+    auto stack = [](std::initializer_list<torch::Tensor*> parts) {
+      std::vector<torch::Tensor> list;
+      for (torch::Tensor* p : parts)
+        list.push_back(p->detach());
+      torch::Tensor fused = torch::cat(list, 0);
+      int64_t offset = 0;
+      for (torch::Tensor* p : parts)
+      {
+        const int64_t n = p->size(0);
+        p->set_data(fused.narrow(0, offset, n));
+        offset += n;
+      }
+      return fused;
+    };
+    for (auto& l : layers_)
+    {
+      l.qkv_w = stack({&l.q_w, &l.k_w, &l.v_w});
+      l.qkv_b = stack({&l.q_b, &l.k_b, &l.v_b});
+      l.gate_up_w = stack({&l.gate_w, &l.up_w});
+    }
+  }
   for (auto& l : layers_)
   {
-    l.q = selector.choose(l.q_w, l.q_b);
-    l.k = selector.choose(l.k_w, l.k_b);
-    l.v = selector.choose(l.v_w, l.v_b);
+    l.qkv = selector.choose(l.qkv_w, l.qkv_b);
     l.o = selector.choose(l.o_w, torch::Tensor());
-    l.gate = selector.choose(l.gate_w, torch::Tensor());
-    l.up = selector.choose(l.up_w, torch::Tensor());
+    l.gate_up = selector.choose(l.gate_up_w, torch::Tensor());
     l.down = selector.choose(l.down_w, torch::Tensor());
   }
   lm_head_ = selector.choose(lm_head_w_, torch::Tensor());
   compute_ = lm_head_.compute;
   gemm_peak_gflops_ = 0.0;
   for (const auto& l : layers_)
-    for (const KernelChoice* c : {&l.q, &l.k, &l.v, &l.o, &l.gate, &l.up, &l.down})
+    for (const KernelChoice* c : {&l.qkv, &l.o, &l.gate_up, &l.down})
       gemm_peak_gflops_ = std::max(gemm_peak_gflops_, c->prefill_gflops);
   kernel_report_ = selector.report();
 }
@@ -332,9 +354,23 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
   {
     const Layer& l = layers_[li];
     const torch::Tensor hn = rmsNorm(x, l.in_norm, eps);
-    torch::Tensor q = applyLinear(hn, l.q_w, l.q_b, l.q).view({b, t, nh, d}).transpose(1, 2);
-    torch::Tensor k = applyLinear(hn, l.k_w, l.k_b, l.k).view({b, t, nkv, d}).transpose(1, 2);
-    torch::Tensor v = applyLinear(hn, l.v_w, l.v_b, l.v).view({b, t, nkv, d}).transpose(1, 2);
+    // Stacked matrices when prepared and not training (the stacks are not the leaves
+    // autograd tracks); the per-name parameters otherwise.
+    const bool fused = l.qkv_w.defined() && !torch::GradMode::is_enabled();
+    torch::Tensor q, k, v;
+    if (fused)
+    {
+      const torch::Tensor qkv = applyLinear(hn, l.qkv_w, l.qkv_b, l.qkv);
+      q = qkv.narrow(2, 0, nh * d).reshape({b, t, nh, d}).transpose(1, 2);
+      k = qkv.narrow(2, nh * d, nkv * d).reshape({b, t, nkv, d}).transpose(1, 2);
+      v = qkv.narrow(2, (nh + nkv) * d, nkv * d).reshape({b, t, nkv, d}).transpose(1, 2);
+    }
+    else
+    {
+      q = applyLinear(hn, l.q_w, l.q_b, l.q).view({b, t, nh, d}).transpose(1, 2);
+      k = applyLinear(hn, l.k_w, l.k_b, l.k).view({b, t, nkv, d}).transpose(1, 2);
+      v = applyLinear(hn, l.v_w, l.v_b, l.v).view({b, t, nkv, d}).transpose(1, 2);
+    }
     q = applyRope(q, cos, sin);
     k = applyRope(k, cos, sin);
     if (cache != nullptr)
@@ -346,8 +382,17 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
     const torch::Tensor attn = groupedAttention(q, k, v, allowed).transpose(1, 2).reshape({b, t, nh * d});
     x = x + applyLinear(attn, l.o_w, torch::Tensor(), l.o);
     const torch::Tensor hp = rmsNorm(x, l.post_norm, eps);
-    const torch::Tensor act =
-        swiglu(applyLinear(hp, l.gate_w, torch::Tensor(), l.gate), applyLinear(hp, l.up_w, torch::Tensor(), l.up));
+    torch::Tensor act;
+    if (fused)
+    {
+      const torch::Tensor gu = applyLinear(hp, l.gate_up_w, torch::Tensor(), l.gate_up);
+      const int64_t inter = config_.intermediate_size;
+      act = swiglu(gu.narrow(2, 0, inter), gu.narrow(2, inter, inter));
+    }
+    else
+    {
+      act = swiglu(applyLinear(hp, l.gate_w, torch::Tensor(), l.gate), applyLinear(hp, l.up_w, torch::Tensor(), l.up));
+    }
     x = x + applyLinear(act, l.down_w, torch::Tensor(), l.down);
     if (std::find(options.taps.begin(), options.taps.end(), li) != options.taps.end())
       out.taps[li] = x;
