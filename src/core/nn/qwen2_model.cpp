@@ -216,7 +216,8 @@ void Qwen2Model::prepare(const ComputeOptions& options)
     torch::NoGradGuard no_grad;
     // Stack q/k/v and gate/up; the separate parameters become views of the stacks, so
     // loading, saving and training still see one tensor per HF name, with no extra memory.
-    auto stack = [](std::initializer_list<torch::Tensor*> parts) {
+    auto stack = [](std::initializer_list<torch::Tensor*> parts)
+    {
       std::vector<torch::Tensor> list;
       for (torch::Tensor* p : parts)
         list.push_back(p->detach());
