@@ -1,0 +1,508 @@
+// Kernel candidates and their load-time timing.
+#include "dh_vlm/nn/compute_path.h"
+
+#include <immintrin.h>
+
+#include <chrono>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "dh_vlm/common/error.h"
+
+namespace dh_vlm
+{
+namespace nn
+{
+const char* kernelName(Kernel k)
+{
+  switch (k)
+  {
+    case Kernel::Linear:
+      return "linear";
+    case Kernel::Mv:
+      return "mv";
+    case Kernel::Onednn:
+      return "onednn";
+    case Kernel::Bf16Dot:
+      return "bf16dot";
+    case Kernel::F32Dot:
+      return "f32dot";
+  }
+  return "?";
+}
+
+torch::ScalarType parseDtype(const std::string& name, const std::string& field)
+{
+  if (name == "f32" || name == "float32" || name == "F32")
+    return torch::kFloat32;
+  if (name == "f16" || name == "float16" || name == "F16")
+    return torch::kFloat16;
+  if (name == "bf16" || name == "bfloat16" || name == "BF16")
+    return torch::kBFloat16;
+  throw Error("", field, "unknown dtype '" + name + "' (f32, f16 or bf16)");
+}
+
+std::string dtypeName(torch::ScalarType t)
+{
+  switch (t)
+  {
+    case torch::kFloat32:
+      return "f32";
+    case torch::kFloat16:
+      return "f16";
+    case torch::kBFloat16:
+      return "bf16";
+    default:
+      return c10::toString(t);
+  }
+}
+
+bool cpuHasBf16()
+{
+  static const bool has = []
+  {
+    std::ifstream in("/proc/cpuinfo");
+    std::string line;
+    while (std::getline(in, line))
+    {
+      if (line.rfind("flags", 0) != 0)
+        continue;
+      std::istringstream words(line);
+      std::string w;
+      while (words >> w)
+        if (w == "avx512_bf16" || w == "amx_bf16")
+          return true;
+      return false;
+    }
+    return false;
+  }();
+  return has;
+}
+
+namespace
+{
+// Horizontal sum through memory (GCC 12 warns falsely inside _mm512_reduce_add_ps).
+__attribute__((target("avx512f"))) float hsum(__m512 v)
+{
+  float lanes[16];
+  _mm512_storeu_ps(lanes, v);
+  float s = 0.0f;
+  for (float l : lanes)
+    s += l;
+  return s;
+}
+
+// y[r] = dot(w[r, :], x) for rows [r0, r1) of a bf16 matrix [n, k] and a bf16 vector, fp32
+// accumulation. Compiled for AVX512-BF16 only; called only where cpuHasBf16() holds. Four
+// rows per step share each load of x; the loop is bound by reading the weights.
+__attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotRows(const uint16_t* w, const uint16_t* x, float* y,
+                                                                        int64_t k, int64_t r0, int64_t r1)
+{
+  auto tail = [&](const uint16_t* row, int64_t from)
+  {
+    float s = 0.0f;
+    for (int64_t i = from; i < k; ++i)
+    {
+      const uint32_t a = static_cast<uint32_t>(row[i]) << 16, b = static_cast<uint32_t>(x[i]) << 16;
+      float fa, fb;
+      std::memcpy(&fa, &a, 4);
+      std::memcpy(&fb, &b, 4);
+      s += fa * fb;
+    }
+    return s;
+  };
+  const int64_t full = k / 32 * 32;
+  int64_t r = r0;
+  for (; r + 4 <= r1; r += 4)
+  {
+    const uint16_t* p0 = w + r * k;
+    const uint16_t* p1 = p0 + k;
+    const uint16_t* p2 = p1 + k;
+    const uint16_t* p3 = p2 + k;
+    __m512 a0 = _mm512_setzero_ps(), a1 = _mm512_setzero_ps(), a2 = _mm512_setzero_ps(), a3 = _mm512_setzero_ps();
+    for (int64_t i = 0; i < full; i += 32)
+    {
+      const __m512bh xv = (__m512bh)_mm512_loadu_si512(x + i);
+      a0 = _mm512_dpbf16_ps(a0, (__m512bh)_mm512_loadu_si512(p0 + i), xv);
+      a1 = _mm512_dpbf16_ps(a1, (__m512bh)_mm512_loadu_si512(p1 + i), xv);
+      a2 = _mm512_dpbf16_ps(a2, (__m512bh)_mm512_loadu_si512(p2 + i), xv);
+      a3 = _mm512_dpbf16_ps(a3, (__m512bh)_mm512_loadu_si512(p3 + i), xv);
+    }
+    y[r] = hsum(a0) + tail(p0, full);
+    y[r + 1] = hsum(a1) + tail(p1, full);
+    y[r + 2] = hsum(a2) + tail(p2, full);
+    y[r + 3] = hsum(a3) + tail(p3, full);
+  }
+  for (; r < r1; ++r)
+  {
+    const uint16_t* p = w + r * k;
+    __m512 a = _mm512_setzero_ps();
+    for (int64_t i = 0; i < full; i += 32)
+      a = _mm512_dpbf16_ps(a, (__m512bh)_mm512_loadu_si512(p + i), (__m512bh)_mm512_loadu_si512(x + i));
+    y[r] = hsum(a) + tail(p, full);
+  }
+}
+
+// fp32 counterpart of bf16DotRows: y[r] = dot(w[r, :], x) with AVX512F FMAs.
+__attribute__((target("avx512f"))) void f32DotRows(const float* w, const float* x, float* y, int64_t k, int64_t r0,
+                                                   int64_t r1)
+{
+  const int64_t full = k / 16 * 16;
+  auto tail = [&](const float* row)
+  {
+    float s = 0.0f;
+    for (int64_t i = full; i < k; ++i)
+      s += row[i] * x[i];
+    return s;
+  };
+  int64_t r = r0;
+  for (; r + 4 <= r1; r += 4)
+  {
+    const float* p0 = w + r * k;
+    const float* p1 = p0 + k;
+    const float* p2 = p1 + k;
+    const float* p3 = p2 + k;
+    __m512 a0 = _mm512_setzero_ps(), a1 = _mm512_setzero_ps(), a2 = _mm512_setzero_ps(), a3 = _mm512_setzero_ps();
+    for (int64_t i = 0; i < full; i += 16)
+    {
+      const __m512 xv = _mm512_loadu_ps(x + i);
+      a0 = _mm512_fmadd_ps(_mm512_loadu_ps(p0 + i), xv, a0);
+      a1 = _mm512_fmadd_ps(_mm512_loadu_ps(p1 + i), xv, a1);
+      a2 = _mm512_fmadd_ps(_mm512_loadu_ps(p2 + i), xv, a2);
+      a3 = _mm512_fmadd_ps(_mm512_loadu_ps(p3 + i), xv, a3);
+    }
+    y[r] = hsum(a0) + tail(p0);
+    y[r + 1] = hsum(a1) + tail(p1);
+    y[r + 2] = hsum(a2) + tail(p2);
+    y[r + 3] = hsum(a3) + tail(p3);
+  }
+  for (; r < r1; ++r)
+  {
+    const float* p = w + r * k;
+    __m512 a = _mm512_setzero_ps();
+    for (int64_t i = 0; i < full; i += 16)
+      a = _mm512_fmadd_ps(_mm512_loadu_ps(p + i), _mm512_loadu_ps(x + i), a);
+    y[r] = hsum(a) + tail(p);
+  }
+}
+
+// Few-row GEMM y[m, n] = x[m, k] w[n, k]^T for m <= 32, weights streamed once: tiles of 4
+// weight rows x 4 input rows (16 accumulators). Edge tiles repeat the last valid row and
+// drop the duplicate results, which keeps the loops fixed-size (registers, no spills).
+__attribute__((target("avx512f"))) void f32DotTiles(const float* w, const float* x, float* y, int64_t k, int64_t m,
+                                                    int64_t n, int64_t r0, int64_t r1)
+{
+  const int64_t full = k / 16 * 16;
+  for (int64_t r = r0; r < r1; r += 4)
+  {
+    const float* p[4];
+    for (int rr = 0; rr < 4; ++rr)
+      p[rr] = w + std::min(r + rr, r1 - 1) * k;
+    for (int64_t xi = 0; xi < m; xi += 4)
+    {
+      const float* q[4];
+      for (int j = 0; j < 4; ++j)
+        q[j] = x + std::min(xi + j, m - 1) * k;
+      __m512 acc[4][4];
+#pragma GCC unroll 4
+      for (int rr = 0; rr < 4; ++rr)
+#pragma GCC unroll 4
+        for (int j = 0; j < 4; ++j)
+          acc[rr][j] = _mm512_setzero_ps();
+      for (int64_t i = 0; i < full; i += 16)
+      {
+        __m512 wv[4];
+#pragma GCC unroll 4
+        for (int rr = 0; rr < 4; ++rr)
+          wv[rr] = _mm512_loadu_ps(p[rr] + i);
+#pragma GCC unroll 4
+        for (int j = 0; j < 4; ++j)
+        {
+          const __m512 xv = _mm512_loadu_ps(q[j] + i);
+#pragma GCC unroll 4
+          for (int rr = 0; rr < 4; ++rr)
+            acc[rr][j] = _mm512_fmadd_ps(wv[rr], xv, acc[rr][j]);
+        }
+      }
+      for (int rr = 0; rr < 4 && r + rr < r1; ++rr)
+        for (int j = 0; j < 4 && xi + j < m; ++j)
+        {
+          float s = hsum(acc[rr][j]);
+          for (int64_t i = full; i < k; ++i)
+            s += p[rr][i] * q[j][i];
+          y[(xi + j) * n + r + rr] = s;
+        }
+    }
+  }
+}
+
+// bf16 counterpart of f32DotTiles (vdpbf16ps, fp32 accumulation).
+__attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotTiles(const uint16_t* w, const uint16_t* x, float* y,
+                                                                         int64_t k, int64_t m, int64_t n, int64_t r0,
+                                                                         int64_t r1)
+{
+  auto f = [](uint16_t v)
+  {
+    const uint32_t u = static_cast<uint32_t>(v) << 16;
+    float out;
+    std::memcpy(&out, &u, 4);
+    return out;
+  };
+  const int64_t full = k / 32 * 32;
+  for (int64_t r = r0; r < r1; r += 4)
+  {
+    const uint16_t* p[4];
+    for (int rr = 0; rr < 4; ++rr)
+      p[rr] = w + std::min(r + rr, r1 - 1) * k;
+    for (int64_t xi = 0; xi < m; xi += 4)
+    {
+      const uint16_t* q[4];
+      for (int j = 0; j < 4; ++j)
+        q[j] = x + std::min(xi + j, m - 1) * k;
+      __m512 acc[4][4];
+#pragma GCC unroll 4
+      for (int rr = 0; rr < 4; ++rr)
+#pragma GCC unroll 4
+        for (int j = 0; j < 4; ++j)
+          acc[rr][j] = _mm512_setzero_ps();
+      for (int64_t i = 0; i < full; i += 32)
+      {
+        __m512bh wv[4];
+#pragma GCC unroll 4
+        for (int rr = 0; rr < 4; ++rr)
+          wv[rr] = (__m512bh)_mm512_loadu_si512(p[rr] + i);
+#pragma GCC unroll 4
+        for (int j = 0; j < 4; ++j)
+        {
+          const __m512bh xv = (__m512bh)_mm512_loadu_si512(q[j] + i);
+#pragma GCC unroll 4
+          for (int rr = 0; rr < 4; ++rr)
+            acc[rr][j] = _mm512_dpbf16_ps(acc[rr][j], wv[rr], xv);
+        }
+      }
+      for (int rr = 0; rr < 4 && r + rr < r1; ++rr)
+        for (int j = 0; j < 4 && xi + j < m; ++j)
+        {
+          float s = hsum(acc[rr][j]);
+          for (int64_t i = full; i < k; ++i)
+            s += f(p[rr][i]) * f(q[j][i]);
+          y[(xi + j) * n + r + rr] = s;
+        }
+    }
+  }
+}
+
+bool cpuHasAvx512()
+{
+  static const bool has = __builtin_cpu_supports("avx512f");
+  return has;
+}
+
+torch::Tensor f32Gemv(const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
+{
+  if (!cpuHasAvx512() || w.scalar_type() != torch::kFloat32 || !w.is_contiguous())
+    throw c10::Error({__func__, __FILE__, __LINE__}, "f32dot needs a contiguous fp32 weight and AVX512F");
+  const int64_t n = w.size(0), k = w.size(1), m = x2.size(0);
+  const torch::Tensor xf = x2.to(torch::kFloat32).contiguous();
+  torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
+  const float* wp = w.data_ptr<float>();
+  const float* xp = xf.data_ptr<float>();
+  float* yp = y.data_ptr<float>();
+  // Rows split across the intra-op threads in blocks of 64 (a multiple of the 4-row step).
+  at::parallel_for(0, (n + 63) / 64, 1,
+                   [&](int64_t b0, int64_t b1)
+                   {
+                     if (m == 1)
+                       f32DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
+                     else
+                       f32DotTiles(wp, xp, yp, k, m, n, b0 * 64, std::min(n, b1 * 64));
+                   });
+  if (b.defined())
+    y += b.to(torch::kFloat32);
+  return y;
+}
+
+torch::Tensor bf16Gemv(const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
+{
+  if (!cpuHasBf16() || w.scalar_type() != torch::kBFloat16 || !w.is_contiguous())
+    throw c10::Error({__func__, __FILE__, __LINE__}, "bf16dot needs a contiguous bf16 weight and AVX512-BF16");
+  const int64_t n = w.size(0), k = w.size(1), m = x2.size(0);
+  const torch::Tensor xb = x2.to(torch::kBFloat16).contiguous();
+  torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
+  const auto* wp = reinterpret_cast<const uint16_t*>(w.data_ptr<at::BFloat16>());
+  const auto* xp = reinterpret_cast<const uint16_t*>(xb.data_ptr<at::BFloat16>());
+  float* yp = y.data_ptr<float>();
+  at::parallel_for(0, (n + 63) / 64, 1,
+                   [&](int64_t b0, int64_t b1)
+                   {
+                     if (m == 1)
+                       bf16DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
+                     else
+                       bf16DotTiles(wp, xp, yp, k, m, n, b0 * 64, std::min(n, b1 * 64));
+                   });
+  if (b.defined())
+    y += b.to(torch::kFloat32);
+  return y;
+}
+
+torch::Tensor runKernel(Kernel kernel, const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
+{
+  switch (kernel)
+  {
+    case Kernel::Mv:
+    {
+      torch::Tensor y = torch::mv(w, x2.select(0, 0));
+      if (b.defined())
+        y = y + b;
+      return y.unsqueeze(0);
+    }
+    case Kernel::Onednn:
+    {
+      const c10::optional<torch::Tensor> bias = b.defined() ? c10::optional<torch::Tensor>(b) : c10::nullopt;
+      return torch::mkldnn_linear(x2.contiguous().to_mkldnn(), w, bias).to_dense();
+    }
+    case Kernel::Bf16Dot:
+      return bf16Gemv(x2, w, b);
+    case Kernel::F32Dot:
+      return f32Gemv(x2, w, b);
+    case Kernel::Linear:
+    default:
+      return torch::linear(x2, w, b);
+  }
+}
+}  // namespace
+
+torch::Tensor applyLinear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,
+                          const KernelChoice& choice)
+{
+  if (torch::GradMode::is_enabled())
+  {
+    const torch::Tensor w = weight.scalar_type() == torch::kFloat32 ? weight : weight.to(torch::kFloat32);
+    return torch::linear(x, w, bias);
+  }
+  const int64_t in = weight.size(1), out = weight.size(0);
+  const auto lead = x.sizes().slice(0, x.dim() - 1).vec();
+  torch::Tensor x2 = x.reshape({-1, in});
+  const int64_t rows = x2.size(0);
+  // Per-call conversion of 16-bit storage to the compute type (one layer at a time, so only
+  // one layer's fp32 copy exists at once).
+  torch::Tensor w = weight.scalar_type() == choice.compute ? weight : weight.to(choice.compute);
+  torch::Tensor b = bias.defined() && bias.scalar_type() != choice.compute ? bias.to(choice.compute) : bias;
+  if (x2.scalar_type() != choice.compute)
+    x2 = x2.to(choice.compute);
+  Kernel k = rows == 1 ? choice.decode : rows <= KernelChoice::kSmallRows ? choice.small : choice.prefill;
+  if (k == Kernel::Mv && rows != 1)
+    k = Kernel::Linear;
+  if ((k == Kernel::Bf16Dot || k == Kernel::F32Dot) && rows > KernelChoice::kSmallRows)
+    k = Kernel::Linear;
+  // The dot kernels add the fp32 bias themselves (no rounding of the bias to bf16).
+  torch::Tensor y = runKernel(k, x2, w, k == Kernel::Bf16Dot || k == Kernel::F32Dot ? bias : b);
+  if (y.scalar_type() != torch::kFloat32)
+    y = y.to(torch::kFloat32);
+  auto shape = lead;
+  shape.push_back(out);
+  return y.view(shape);
+}
+
+KernelSelector::KernelSelector(const ComputeOptions& options) : options_(options), compute_(options.compute)
+{
+  if (compute_ != torch::kFloat32 && compute_ != torch::kBFloat16)
+    throw Error("", "compute", "compute dtype must be f32 or bf16, got " + dtypeName(compute_));
+  if (compute_ == torch::kBFloat16 && !(cpuHasBf16() && options.allow_bf16))
+    compute_ = torch::kFloat32;  // no BF16 instructions: bf16 GEMM would be emulated and slow
+}
+
+KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Tensor& bias)
+{
+  KernelChoice choice;
+  choice.compute = compute_;
+  if (!options_.measure)
+    return choice;
+  const int64_t out = weight.size(0), in = weight.size(1);
+  const auto key = std::make_tuple(out, in);
+  auto it = cache_.find(key);
+  if (it != cache_.end())
+    return it->second;
+  torch::NoGradGuard no_grad;
+  using Clock = std::chrono::steady_clock;
+  // Large heads (the vocabulary projection) are timed on fewer rows: at 128 rows they would
+  // cost seconds at load time, and prompts request logits for a few rows only.
+  const bool huge = out * in > 32 * 1000 * 1000;
+  const int64_t many = huge ? 8 : 128;
+  // Seconds per call of kernel k on `rows` rows: best of 3 batches of repetitions, so that
+  // a burst of load from other processes does not decide the choice.
+  auto time_kernel = [&](Kernel k, int64_t rows, const torch::Tensor& x)
+  {
+    KernelChoice c = choice;
+    c.decode = c.small = c.prefill = k;
+    applyLinear(x, weight, bias, c);  // warm-up (the first oneDNN call creates its primitive)
+    const double flop = 2.0 * static_cast<double>(rows * in * out);
+    // Enough repetitions for ~10 ms of work, at least 2.
+    const int reps = std::max(2, static_cast<int>(std::min(30.0, 1e-2 / (flop / 50e9))));
+    double best_s = 1e30;
+    for (int trial = 0; trial < 3; ++trial)
+    {
+      const auto t0 = Clock::now();
+      for (int r = 0; r < reps; ++r)
+        applyLinear(x, weight, bias, c);
+      best_s = std::min(best_s, std::chrono::duration<double>(Clock::now() - t0).count() / reps);
+    }
+    return flop / best_s / 1e9;
+  };
+  auto best = [&](std::initializer_list<Kernel> ks, int64_t rows, double* gflops)
+  {
+    const torch::Tensor x = torch::randn({rows, in});
+    Kernel b = *ks.begin();
+    double g = -1.0;
+    for (Kernel k : ks)
+    {
+      // oneDNN reorders a dense weight into its blocked layout on every call: for the
+      // vocabulary projection that is a transient copy of hundreds of MB (peak RSS), and
+      // it never won there.
+      if (huge && k == Kernel::Onednn)
+        continue;
+      double v = -1.0;
+      try
+      {
+        v = time_kernel(k, rows, x);
+      }
+      catch (const c10::Error&)
+      {
+        continue;  // kernel unavailable for this dtype/shape in this libtorch build
+      }
+      if (v > g)
+      {
+        g = v;
+        b = k;
+      }
+    }
+    *gflops = g;
+    return b;
+  };
+  if (compute_ == torch::kBFloat16)
+    choice.decode = best({Kernel::Bf16Dot, Kernel::Mv, Kernel::Linear, Kernel::Onednn}, 1, &choice.decode_gflops);
+  else
+    choice.decode = best({Kernel::F32Dot, Kernel::Mv, Kernel::Linear, Kernel::Onednn}, 1, &choice.decode_gflops);
+  if (compute_ == torch::kBFloat16)
+    choice.small = best({Kernel::Bf16Dot, Kernel::Linear, Kernel::Onednn}, 16, &choice.small_gflops);
+  else
+    choice.small = best({Kernel::F32Dot, Kernel::Linear, Kernel::Onednn}, 16, &choice.small_gflops);
+  choice.prefill = best({Kernel::Linear, Kernel::Onednn}, many, &choice.prefill_gflops);
+  cache_[key] = choice;
+  return choice;
+}
+
+std::string KernelSelector::report() const
+{
+  std::ostringstream os;
+  for (const auto& [key, c] : cache_)
+    os << std::get<0>(key) << "x" << std::get<1>(key) << " " << dtypeName(c.compute) << ": decode "
+       << kernelName(c.decode) << " (" << static_cast<int>(c.decode_gflops) << " GFLOPS), 16 rows "
+       << kernelName(c.small) << " (" << static_cast<int>(c.small_gflops) << " GFLOPS), prefill "
+       << kernelName(c.prefill) << " (" << static_cast<int>(c.prefill_gflops) << " GFLOPS)\n";
+  return os.str();
+}
+
+}  // namespace nn
+}  // namespace dh_vlm
