@@ -1,0 +1,423 @@
+// Scenario families: placement of the ego, the conflict agents and background traffic.
+#include "dh_vlm/sim/scenario.h"
+
+#include "dh_vlm/common/error.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace dh_vlm
+{
+namespace sim
+{
+namespace
+{
+constexpr int kEgoArm = 3;
+
+// Vehicle on a route whose front is dist_to_stop before the stop line (negative: past it).
+Agent vehicleOnRoute(const Intersection& w, AgentKind kind, int arm, int lane, Maneuver m, double dist_to_stop,
+                     double v, Rng& rng)
+{
+  Agent a;
+  sampleSize(kind, rng, a);
+  a.route = w.route(arm, lane, m);
+  a.path = a.route.path;
+  a.s = a.route.stop_s - dist_to_stop - a.l / 2.0;
+  a.v = v;
+  return a;
+}
+
+Agent pedestrian(const Intersection& w, int arm, int dir, double start, double offset, Rng& rng)
+{
+  Agent a;
+  sampleSize(AgentKind::kPedestrian, rng, a);
+  a.path = w.crosswalks()[arm].walk[dir];
+  a.s = a.l / 2.0 + offset;
+  a.start_time = start;
+  a.intensity = static_cast<float>(rng.uniform(20.0, 70.0));
+  return a;
+}
+
+// A parked car on the kerb side of an arm (outside the lanes), dist from the centre.
+Agent parkedCar(const Intersection& w, int arm, bool incoming_side, double dist, Rng& rng)
+{
+  Agent a;
+  sampleSize(rng.chance(0.8) ? AgentKind::kCar : AgentKind::kVan, rng, a);
+  const Eigen::Vector2d d = Intersection::armDirection(arm);
+  const Eigen::Vector2d left(-d.y(), d.x());
+  const double lateral = w.halfWidth() + 0.15 + a.w / 2.0;
+  const Eigen::Vector2d c = d * dist + (incoming_side ? left : -left) * lateral;
+  const Eigen::Vector2d heading = incoming_side ? -d : d;
+  a.path = Path2({c - heading * 5.0, c + heading * 5.0});
+  a.s = 5.0;
+  a.stalled = true;
+  a.v_desired = 0.0;
+  return a;
+}
+
+// A stalled vehicle standing in an outgoing lane, its centre dist from the junction centre.
+Agent stalledInLane(const Intersection& w, int arm, int lane, double dist, Rng& rng)
+{
+  Agent a;
+  sampleSize(rng.chance(0.7) ? AgentKind::kCar : AgentKind::kVan, rng, a);
+  const Eigen::Vector2d c = w.outgoingPoint(arm, lane, dist);
+  const Eigen::Vector2d heading = Intersection::armDirection(arm);
+  a.path = Path2({c - heading * 5.0, c + heading * 5.0});
+  a.s = 5.0;
+  a.stalled = true;
+  a.v_desired = 0.0;
+  return a;
+}
+
+AgentKind randomVehicleKind(Rng& rng, bool allow_cyclist)
+{
+  const double u = rng.uniform();
+  if (u < 0.62)
+  {
+    return AgentKind::kCar;
+  }
+  if (u < 0.77)
+  {
+    return AgentKind::kVan;
+  }
+  if (u < 0.85)
+  {
+    return AgentKind::kTruck;
+  }
+  if (u < 0.92 || !allow_cyclist)
+  {
+    return AgentKind::kBus;
+  }
+  return AgentKind::kCyclist;
+}
+
+Maneuver randomManeuver(Rng& rng)
+{
+  const double u = rng.uniform();
+  return u < 0.25 ? Maneuver::kLeft : (u < 0.75 ? Maneuver::kStraight : Maneuver::kRight);
+}
+
+// Speed from which a vehicle can still stop comfortably before a line dist ahead.
+double stoppableSpeed(double wanted, double dist)
+{
+  return std::min(wanted, std::sqrt(2.0 * 2.0 * std::max(0.0, dist - 1.0)));
+}
+
+Agent makeEgo(const Intersection& w, int lane, Maneuver m, double dist_to_stop, double v, Rng& rng)
+{
+  Agent ego = vehicleOnRoute(w, AgentKind::kCar, kEgoArm, lane, m, dist_to_stop, v, rng);
+  ego.l = 4.7;
+  ego.w = 1.9;
+  ego.h = 1.6;
+  ego.is_ego = true;
+  ego.v_desired = rng.uniform(9.0, 10.5);
+  return ego;
+}
+
+std::unique_ptr<Scenario> makeBase(ScenarioFamily family, IntersectionConfig wc, TrafficConfig tc, Rng& rng)
+{
+  auto sc = std::make_unique<Scenario>();
+  sc->family = family;
+  for (auto& b : wc.corner_buildings)
+  {
+    b = rng.chance(0.85);
+  }
+  wc.walls = rng.integer(0, 3);
+  sc->world = std::make_unique<Intersection>(wc, rng);
+  tc.signalised = wc.signalised;
+  sc->traffic = std::make_unique<TrafficSim>(*sc->world, tc);
+  return sc;
+}
+
+// Cross traffic waiting at red on arms 0 and 2, pedestrians on their crosswalks, parked cars.
+void addBackground(Scenario& sc, Rng& rng, int queue_max, int pedestrians)
+{
+  const Intersection& w = *sc.world;
+  TrafficSim& t = *sc.traffic;
+  for (int arm : {0, 2})
+  {
+    for (int lane = 0; lane < w.config().lanes; ++lane)
+    {
+      double d = 0.6;
+      const int n = rng.integer(0, queue_max);
+      for (int k = 0; k < n; ++k)
+      {
+        Maneuver m = lane == 0 ? Maneuver::kLeft : Maneuver::kStraight;
+        if (lane == w.config().lanes - 1 && rng.chance(0.4))
+        {
+          m = Maneuver::kRight;
+        }
+        if (!rng.chance(0.5) && lane == 0)
+        {
+          m = Maneuver::kStraight;
+        }
+        Agent a = vehicleOnRoute(w, randomVehicleKind(rng, false), arm, lane, m, d, 0.0, rng);
+        t.addAgent(a);
+        d += a.l + rng.uniform(2.5, 4.0);
+      }
+    }
+  }
+  for (int k = 0; k < pedestrians; ++k)
+  {
+    const int arm = rng.chance(0.5) ? 0 : 2;
+    t.addAgent(pedestrian(w, arm, rng.integer(0, 1), rng.uniform(0.0, 6.0), rng.uniform(0.0, 1.5), rng));
+  }
+  const int parked = rng.integer(1, 3);
+  for (int k = 0; k < parked; ++k)
+  {
+    t.addAgent(parkedCar(w, rng.integer(0, 3), rng.chance(0.5), w.stopDistance() + rng.uniform(15.0, 70.0), rng));
+  }
+}
+
+std::unique_ptr<Scenario> occludedPedestrian(Rng& rng)
+{
+  IntersectionConfig wc;
+  wc.lanes = 2;
+  wc.signalised = true;
+  TrafficConfig tc;
+  tc.green = rng.uniform(20.0, 26.0);
+  auto sc = makeBase(ScenarioFamily::kOccludedPedestrian, wc, tc, rng);
+  const Intersection& w = *sc->world;
+  TrafficSim& t = *sc->traffic;
+  sc->pole_corner = 0;
+  sc->ego = t.addAgent(makeEgo(w, 0, rng.chance(0.7) ? Maneuver::kStraight : Maneuver::kLeft,
+                               rng.uniform(24.0, 34.0), rng.uniform(6.5, 8.0), rng));
+  // A bus (or truck) halted at the stop line of the next lane, about to turn right.
+  Agent big = vehicleOnRoute(w, rng.chance(0.65) ? AgentKind::kBus : AgentKind::kTruck, kEgoArm, 1, Maneuver::kRight,
+                             0.9, 0.0, rng);
+  big.start_time = rng.uniform(9.0, 14.0);
+  t.addAgent(big);
+  // The pedestrian steps off the kerb on the bus side (walk line 1 runs from +x to -x on arm 3).
+  sc->key_agent = t.addAgent(pedestrian(w, kEgoArm, 1, rng.uniform(0.0, 0.8), rng.uniform(0.0, 0.6), rng));
+  addBackground(*sc, rng, 2, rng.integer(1, 3));
+  sc->spawn_rate = 0.02;
+  return sc;
+}
+
+std::unique_ptr<Scenario> unprotectedLeft(Rng& rng)
+{
+  IntersectionConfig wc;
+  wc.lanes = 2;
+  wc.signalised = true;
+  TrafficConfig tc;
+  tc.green = rng.uniform(24.0, 30.0);
+  auto sc = makeBase(ScenarioFamily::kUnprotectedLeft, wc, tc, rng);
+  const Intersection& w = *sc->world;
+  TrafficSim& t = *sc->traffic;
+  sc->pole_corner = 3;
+  const double ego_d = rng.uniform(14.0, 24.0);
+  const double ego_v = rng.uniform(5.0, 6.5);
+  sc->ego = t.addAgent(makeEgo(w, 0, Maneuver::kLeft, ego_d, ego_v, rng));
+  // Oncoming left-turning truck waiting at its stop line.
+  Agent truck = vehicleOnRoute(w, rng.chance(0.7) ? AgentKind::kTruck : AgentKind::kBus, 1, 0, Maneuver::kLeft, 0.9,
+                               0.0, rng);
+  truck.start_time = rng.uniform(10.0, 14.0);
+  t.addAgent(truck);
+  // Oncoming straight cars in the outer lane, hidden behind the truck while far.
+  const double v = rng.uniform(10.5, 12.5);
+  Agent car = vehicleOnRoute(w, AgentKind::kCar, 1, 1, Maneuver::kStraight, rng.uniform(50.0, 62.0), v, rng);
+  car.v_desired = v;
+  sc->key_agent = t.addAgent(car);
+  if (rng.chance(0.7))
+  {
+    Agent second = vehicleOnRoute(w, randomVehicleKind(rng, false), 1, 1, Maneuver::kStraight,
+                                  t.agents()[sc->key_agent].route.stop_s - t.agents()[sc->key_agent].front() +
+                                      rng.uniform(14.0, 22.0),
+                                  v, rng);
+    second.v_desired = v;
+    if (second.s > second.l)
+    {
+      t.addAgent(second);
+    }
+  }
+  addBackground(*sc, rng, 2, rng.integer(0, 2));
+  sc->spawn_rate = 0.02;
+  return sc;
+}
+
+std::unique_ptr<Scenario> stalledVehicle(Rng& rng)
+{
+  IntersectionConfig wc;
+  wc.lanes = rng.chance(0.5) ? 1 : 2;
+  wc.signalised = true;
+  TrafficConfig tc;
+  tc.green = rng.uniform(24.0, 30.0);
+  auto sc = makeBase(ScenarioFamily::kStalledVehicle, wc, tc, rng);
+  const Intersection& w = *sc->world;
+  TrafficSim& t = *sc->traffic;
+  sc->pole_corner = 2;
+  const double ego_d = rng.uniform(32.0, 42.0);
+  const double v = rng.uniform(7.0, 8.5);
+  sc->ego = t.addAgent(makeEgo(w, 0, Maneuver::kStraight, ego_d, v, rng));
+  // The large vehicle ahead turns off (left from the inner lane, right on a one-lane road).
+  const Maneuver turn = wc.lanes == 1 ? Maneuver::kRight : Maneuver::kLeft;
+  Agent big = vehicleOnRoute(w, rng.chance(0.6) ? AgentKind::kTruck : AgentKind::kBus, kEgoArm, 0, turn, 0.0, v, rng);
+  // Same incoming lane, so arc lengths agree up to the stop line: the rear is a gap ahead of
+  // the ego's front.
+  big.s = (t.agents()[sc->ego].route.stop_s - ego_d) + rng.uniform(9.0, 13.0) + big.l / 2.0;
+  big.v_desired = v;
+  t.addAgent(big);
+  sc->key_agent = t.addAgent(stalledInLane(w, 1, 0, w.stopDistance() + rng.uniform(16.0, 26.0), rng));
+  addBackground(*sc, rng, 2, rng.integer(0, 2));
+  sc->spawn_rate = 0.0;
+  return sc;
+}
+
+std::unique_ptr<Scenario> dense(Rng& rng)
+{
+  IntersectionConfig wc;
+  wc.lanes = rng.integer(2, 3);
+  wc.signalised = rng.chance(0.7);
+  TrafficConfig tc;
+  tc.green = rng.uniform(14.0, 22.0);
+  tc.offset = rng.uniform(0.0, 40.0);
+  auto sc = makeBase(ScenarioFamily::kDense, wc, tc, rng);
+  const Intersection& w = *sc->world;
+  TrafficSim& t = *sc->traffic;
+  sc->pole_corner = rng.integer(0, 3);
+  const Maneuver ego_m = randomManeuver(rng);
+  const auto ego_lanes = w.lanesFor(ego_m);
+  const int ego_lane = ego_lanes[rng.integer(0, static_cast<int>(ego_lanes.size()) - 1)];
+  const double ego_d = rng.uniform(15.0, 40.0);
+  const bool ego_green = !wc.signalised || t.signal(kEgoArm, 0.0) == SignalState::kGreen;
+  const double ego_v = ego_green ? rng.uniform(6.0, 9.0) : stoppableSpeed(rng.uniform(6.0, 9.0), ego_d);
+  sc->ego = t.addAgent(makeEgo(w, ego_lane, ego_m, ego_d, ego_v, rng));
+  for (int arm = 0; arm < 4; ++arm)
+  {
+    const bool green = !wc.signalised || t.signal(arm, 0.0) == SignalState::kGreen;
+    for (int lane = 0; lane < wc.lanes; ++lane)
+    {
+      double d = rng.uniform(0.6, 10.0);
+      const int n = rng.integer(1, 3);
+      for (int k = 0; k < n; ++k)
+      {
+        Maneuver m = Maneuver::kStraight;
+        if (lane == 0 && rng.chance(0.4))
+        {
+          m = Maneuver::kLeft;
+        }
+        else if (lane == wc.lanes - 1 && rng.chance(0.4))
+        {
+          m = Maneuver::kRight;
+        }
+        const bool outer = lane == wc.lanes - 1;
+        Agent a = vehicleOnRoute(w, randomVehicleKind(rng, outer), arm, lane, m, d, 0.0, rng);
+        a.v = green ? a.v_desired * rng.uniform(0.5, 0.8) : stoppableSpeed(a.v_desired * 0.7, d);
+        if (!wc.signalised)
+        {
+          a.v = stoppableSpeed(a.v_desired * 0.7, d);
+        }
+        t.addAgent(a);
+        d += a.l + rng.uniform(6.0, 22.0);
+      }
+      // Vehicles that already crossed, on the outgoing lanes.
+      if (rng.chance(0.6))
+      {
+        Agent a = vehicleOnRoute(w, randomVehicleKind(rng, false), (arm + 2) % 4, lane, Maneuver::kStraight, 0.0, 0.0,
+                                 rng);
+        a.s = a.route.exit_s + rng.uniform(8.0, 50.0);
+        a.v = a.v_desired * 0.8;
+        a.entered = true;
+        t.addAgent(a);
+      }
+    }
+  }
+  const int peds = rng.integer(4, 9);
+  for (int k = 0; k < peds; ++k)
+  {
+    t.addAgent(pedestrian(w, rng.integer(0, 3), rng.integer(0, 1), rng.uniform(0.0, 10.0), rng.uniform(0.0, 2.0), rng));
+  }
+  const int parked = rng.integer(1, 4);
+  for (int k = 0; k < parked; ++k)
+  {
+    t.addAgent(parkedCar(w, rng.integer(0, 3), rng.chance(0.5), w.stopDistance() + rng.uniform(15.0, 70.0), rng));
+  }
+  sc->spawn_rate = 0.12;
+  return sc;
+}
+}  // namespace
+
+const char* scenarioName(ScenarioFamily family)
+{
+  switch (family)
+  {
+    case ScenarioFamily::kOccludedPedestrian:
+      return "occluded_pedestrian";
+    case ScenarioFamily::kUnprotectedLeft:
+      return "unprotected_left";
+    case ScenarioFamily::kStalledVehicle:
+      return "stalled_vehicle";
+    case ScenarioFamily::kDense:
+      return "dense";
+  }
+  return "dense";
+}
+
+ScenarioFamily parseScenarioFamily(const std::string& name)
+{
+  for (ScenarioFamily f : {ScenarioFamily::kOccludedPedestrian, ScenarioFamily::kUnprotectedLeft,
+                           ScenarioFamily::kStalledVehicle, ScenarioFamily::kDense})
+  {
+    if (name == scenarioName(f))
+    {
+      return f;
+    }
+  }
+  throw Error("", "--scenario",
+              "unknown scenario '" + name + "' (mix, occluded_pedestrian, unprotected_left, stalled_vehicle, dense)");
+}
+
+std::unique_ptr<Scenario> buildScenario(ScenarioFamily family, Rng& rng)
+{
+  switch (family)
+  {
+    case ScenarioFamily::kOccludedPedestrian:
+      return occludedPedestrian(rng);
+    case ScenarioFamily::kUnprotectedLeft:
+      return unprotectedLeft(rng);
+    case ScenarioFamily::kStalledVehicle:
+      return stalledVehicle(rng);
+    case ScenarioFamily::kDense:
+      return dense(rng);
+  }
+  return dense(rng);
+}
+
+void Scenario::spawn(Rng& rng)
+{
+  if (spawn_rate <= 0.0)
+  {
+    return;
+  }
+  const double p = spawn_rate * traffic->config().dt;
+  for (int arm = 0; arm < 4; ++arm)
+  {
+    // One draw per arm and step keeps the stream independent of the traffic state.
+    const double u = rng.uniform();
+    const Maneuver m = randomManeuver(rng);
+    const auto lanes = world->lanesFor(m);
+    const int lane = lanes[rng.integer(0, static_cast<int>(lanes.size()) - 1)];
+    const AgentKind kind = randomVehicleKind(rng, lane == world->config().lanes - 1);
+    Agent a;
+    sampleSize(kind, rng, a);
+    if (u >= p)
+    {
+      continue;
+    }
+    a.route = world->route(arm, lane, m);
+    a.path = a.route.path;
+    a.s = a.l / 2.0 + 0.5;
+    a.v = a.v_desired * 0.8;
+    // Enter only with a clear stretch ahead, so that nobody has to brake hard at once.
+    Rect2 clear = traffic->footprint(a);
+    clear.center = a.path.pointAt(a.s + 12.0);
+    clear.l = a.l + 24.0;
+    if (traffic->isFree(clear, 0.5))
+    {
+      traffic->addAgent(a);
+    }
+  }
+}
+
+}  // namespace sim
+}  // namespace dh_vlm
