@@ -5,8 +5,8 @@
 //  - occluded_pedestrian: a pedestrian crosses in front of a bus or truck halted in the next lane;
 //  - unprotected_left: the ego turns left on green while an oncoming left-turning truck hides
 //    oncoming straight cars;
-//  - stalled_vehicle: a broken-down car blocks the ego's lane past the junction, hidden behind a
-//    truck that turns off ahead of the ego;
+//  - stalled_vehicle: a broken-down car blocks the ego's lane before the junction, hidden behind
+//    the truck or bus queued behind it;
 //  - dense: busy signalised or all-way-stop traffic with spawning flows, pedestrians, cyclists.
 #pragma once
 

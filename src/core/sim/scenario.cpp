@@ -55,20 +55,6 @@ Agent parkedCar(const Intersection& w, int arm, bool incoming_side, double dist,
   return a;
 }
 
-// A stalled vehicle standing in an outgoing lane, its centre dist from the junction centre.
-Agent stalledInLane(const Intersection& w, int arm, int lane, double dist, Rng& rng)
-{
-  Agent a;
-  sampleSize(rng.chance(0.7) ? AgentKind::kCar : AgentKind::kVan, rng, a);
-  const Eigen::Vector2d c = w.outgoingPoint(arm, lane, dist);
-  const Eigen::Vector2d heading = Intersection::armDirection(arm);
-  a.path = Path2({c - heading * 5.0, c + heading * 5.0});
-  a.s = 5.0;
-  a.stalled = true;
-  a.v_desired = 0.0;
-  return a;
-}
-
 AgentKind randomVehicleKind(Rng& rng, bool allow_cyclist)
 {
   const double u = rng.uniform();
@@ -111,6 +97,11 @@ Agent makeEgo(const Intersection& w, int lane, Maneuver m, double dist_to_stop, 
   ego.h = 1.6;
   ego.is_ego = true;
   ego.v_desired = rng.uniform(9.0, 10.5);
+  // The ego never leaves the scene: its path runs on 300 m past the end of the exit arm.
+  std::vector<Eigen::Vector2d> pts = ego.path.points();
+  const double end = ego.path.length();
+  pts.push_back(ego.path.pointAt(end) + ego.path.tangentAt(end) * 300.0);
+  ego.path = Path2(pts);
   return ego;
 }
 
@@ -208,9 +199,9 @@ std::unique_ptr<Scenario> unprotectedLeft(Rng& rng)
   const double ego_d = rng.uniform(14.0, 24.0);
   const double ego_v = rng.uniform(5.0, 6.5);
   sc->ego = t.addAgent(makeEgo(w, 0, Maneuver::kLeft, ego_d, ego_v, rng));
-  // Oncoming left-turning truck waiting at its stop line.
-  Agent truck = vehicleOnRoute(w, rng.chance(0.7) ? AgentKind::kTruck : AgentKind::kBus, 1, 0, Maneuver::kLeft, 0.9,
-                               0.0, rng);
+  // Oncoming left-turning truck waiting a few metres into the junction (left-turn waiting zone).
+  Agent truck = vehicleOnRoute(w, rng.chance(0.7) ? AgentKind::kTruck : AgentKind::kBus, 1, 0, Maneuver::kLeft,
+                               -rng.uniform(2.0, 4.0), 0.0, rng);
   truck.start_time = rng.uniform(10.0, 14.0);
   t.addAgent(truck);
   // Oncoming straight cars in the outer lane, hidden behind the truck while far.
@@ -238,26 +229,30 @@ std::unique_ptr<Scenario> unprotectedLeft(Rng& rng)
 std::unique_ptr<Scenario> stalledVehicle(Rng& rng)
 {
   IntersectionConfig wc;
-  wc.lanes = rng.chance(0.5) ? 1 : 2;
+  wc.lanes = rng.chance(0.3) ? 1 : 2;
   wc.signalised = true;
   TrafficConfig tc;
   tc.green = rng.uniform(24.0, 30.0);
   auto sc = makeBase(ScenarioFamily::kStalledVehicle, wc, tc, rng);
   const Intersection& w = *sc->world;
   TrafficSim& t = *sc->traffic;
-  sc->pole_corner = 2;
-  const double ego_d = rng.uniform(32.0, 42.0);
+  sc->pole_corner = 0;
+  // A broken-down car blocks the ego's lane before the junction ...
+  Agent stalled = vehicleOnRoute(w, rng.chance(0.7) ? AgentKind::kCar : AgentKind::kVan, kEgoArm, 0,
+                                 Maneuver::kStraight, rng.uniform(6.0, 18.0), 0.0, rng);
+  stalled.stalled = true;
+  stalled.v_desired = 0.0;
+  const double stalled_rear = stalled.s - stalled.l / 2.0;
+  // ... and a truck or bus already queued behind it hides it from the approaching ego.
+  Agent big = vehicleOnRoute(w, rng.chance(0.6) ? AgentKind::kTruck : AgentKind::kBus, kEgoArm, 0, Maneuver::kStraight,
+                             0.0, 0.0, rng);
+  big.s = stalled_rear - rng.uniform(2.2, 3.5) - big.l / 2.0;
   const double v = rng.uniform(7.0, 8.5);
-  sc->ego = t.addAgent(makeEgo(w, 0, Maneuver::kStraight, ego_d, v, rng));
-  // The large vehicle ahead turns off (left from the inner lane, right on a one-lane road).
-  const Maneuver turn = wc.lanes == 1 ? Maneuver::kRight : Maneuver::kLeft;
-  Agent big = vehicleOnRoute(w, rng.chance(0.6) ? AgentKind::kTruck : AgentKind::kBus, kEgoArm, 0, turn, 0.0, v, rng);
-  // Same incoming lane, so arc lengths agree up to the stop line: the rear is a gap ahead of
-  // the ego's front.
-  big.s = (t.agents()[sc->ego].route.stop_s - ego_d) + rng.uniform(9.0, 13.0) + big.l / 2.0;
-  big.v_desired = v;
+  Agent ego = makeEgo(w, 0, Maneuver::kStraight, 0.0, v, rng);
+  ego.s = big.s - big.l / 2.0 - rng.uniform(28.0, 40.0) - ego.l / 2.0;
+  sc->ego = t.addAgent(ego);
   t.addAgent(big);
-  sc->key_agent = t.addAgent(stalledInLane(w, 1, 0, w.stopDistance() + rng.uniform(16.0, 26.0), rng));
+  sc->key_agent = t.addAgent(stalled);
   addBackground(*sc, rng, 2, rng.integer(0, 2));
   sc->spawn_rate = 0.0;
   return sc;
@@ -274,7 +269,8 @@ std::unique_ptr<Scenario> dense(Rng& rng)
   auto sc = makeBase(ScenarioFamily::kDense, wc, tc, rng);
   const Intersection& w = *sc->world;
   TrafficSim& t = *sc->traffic;
-  sc->pole_corner = rng.integer(0, 3);
+  // The roadside unit watches the ego's approach from one of the two far corners.
+  sc->pole_corner = rng.integer(0, 1);
   const Maneuver ego_m = randomManeuver(rng);
   const auto ego_lanes = w.lanesFor(ego_m);
   const int ego_lane = ego_lanes[rng.integer(0, static_cast<int>(ego_lanes.size()) - 1)];
