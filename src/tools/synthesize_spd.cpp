@@ -37,7 +37,8 @@ int main(int argc, char** argv)
     for (int i = 1; i < argc; ++i)
     {
       const std::string arg = argv[i];
-      auto value = [&]() -> std::string {
+      auto value = [&]() -> std::string
+      {
         if (i + 1 >= argc)
         {
           throw dh_vlm::Error("", arg, "missing value");
@@ -89,7 +90,8 @@ int main(int argc, char** argv)
     const auto stats = dh_vlm::sim::synthesizeSpd(options);
     for (const auto& s : stats.per_sequence)
     {
-      std::fprintf(stderr, "sequence %s %-20s frames %d  agents/frame %.1f  labels veh %.1f inf %.1f  cooperation %.0f%%\n",
+      std::fprintf(stderr,
+                   "sequence %s %-20s frames %d  agents/frame %.1f  labels veh %.1f inf %.1f  cooperation %.0f%%\n",
                    s.sequence_id.c_str(), s.scenario.c_str(), s.frames, s.agents_per_frame, s.vehicle_labels_per_frame,
                    s.infra_labels_per_frame, 100.0 * s.cooperation_frames / std::max(1, s.frames));
     }

@@ -30,8 +30,8 @@ struct LidarConfig
   double pitch_down = 0.0;
   double min_range = 1.0;
   double max_range = 100.0;
-  double range_noise = 0.02;  // sigma (m)
-  double dropout = 0.02;  // base probability; grows linearly to 3x at max_range
+  double range_noise = 0.02;    // sigma (m)
+  double dropout = 0.02;        // base probability; grows linearly to 3x at max_range
   double sweep_duration = 0.1;  // s, spread of the per-point timestamps
 };
 
@@ -51,8 +51,8 @@ struct ScanResult
 {
   // Points in the sensor's output frame; timestamp filled when with_time is set.
   data::PointCloud cloud;
-  std::vector<int> returns;  // per box: points kept in the cloud
-  std::vector<int> visible_rays;  // per box: rays whose first hit was the box (before drop-out)
+  std::vector<int> returns;         // per box: points kept in the cloud
+  std::vector<int> visible_rays;    // per box: rays whose first hit was the box (before drop-out)
   std::vector<int> potential_rays;  // per box: rays crossing the box within range, ignoring others
   int rays = 0;
 };
@@ -68,8 +68,8 @@ public:
   }
   // sensor_to_world: pose of the output frame. with_time: write per-point times
   // time_center_s + (column fraction - 0.5) * sweep_duration.
-  ScanResult scan(const Eigen::Isometry3d& sensor_to_world, const std::vector<RayBox>& boxes, Rng& rng,
-                  bool with_time, double time_center_s) const;
+  ScanResult scan(const Eigen::Isometry3d& sensor_to_world, const std::vector<RayBox>& boxes, Rng& rng, bool with_time,
+                  double time_center_s) const;
 
   // Analytic ray/box entry distance (slab method) in the world frame; false when the ray misses
   // or the box lies behind. Exposed for tests.

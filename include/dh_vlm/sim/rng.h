@@ -13,9 +13,7 @@ namespace sim
 class Rng
 {
 public:
-  explicit Rng(std::uint64_t seed) : engine_(seed)
-  {
-  }
+  explicit Rng(std::uint64_t seed) : engine_(seed) {}
 
   // Raw 64 random bits (std::mt19937_64 is specified exactly by the standard).
   std::uint64_t bits()

@@ -42,12 +42,12 @@ struct TruthObject
 {
   int agent = -1;
   data::ObjectClass type = data::ObjectClass::kUnknown;
-  data::Box3d box_world;  // world frame, at the vehicle point-cloud time
-  data::Box3d box_vehicle;  // vehicle LiDAR frame, same time
-  int vehicle_returns = 0;  // points in the vehicle cloud
-  int infra_returns = 0;  // points in the paired infrastructure cloud
+  data::Box3d box_world;     // world frame, at the vehicle point-cloud time
+  data::Box3d box_vehicle;   // vehicle LiDAR frame, same time
+  int vehicle_returns = 0;   // points in the vehicle cloud
+  int infra_returns = 0;     // points in the paired infrastructure cloud
   bool in_corridor = false;  // enters the ego's 5 s future corridor
-  bool is_key = false;  // the agent of the family's conflict
+  bool is_key = false;       // the agent of the family's conflict
 };
 
 struct FrameTruth
@@ -57,7 +57,7 @@ struct FrameTruth
   data::Box3d ego_world;
   double ego_speed = 0.0;
   std::vector<TruthObject> objects;  // every active agent except the ego
-  bool cooperation = false;  // an in-corridor agent hidden from the vehicle, seen by the roadside
+  bool cooperation = false;          // an in-corridor agent hidden from the vehicle, seen by the roadside
 };
 
 struct SequenceStats
@@ -71,8 +71,8 @@ struct SequenceStats
   double infra_labels_per_frame = 0.0;
   int cooperation_frames = 0;
   int key_conflict_frames = 0;  // key agent in the corridor, hidden from the vehicle, seen by the roadside
-  int corridor_frames = 0;  // some agent in the corridor
-  int guard_stops = 0;  // moves refused by the overlap guard (all agents)
+  int corridor_frames = 0;      // some agent in the corridor
+  int guard_stops = 0;          // moves refused by the overlap guard (all agents)
   int ego_guard_stops = 0;
   double ego_min_speed = 0.0;
   std::vector<FrameTruth> truth;  // with keep_truth

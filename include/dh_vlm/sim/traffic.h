@@ -41,21 +41,22 @@ struct Agent
   double h = 1.5;
   bool is_ego = false;
   Path2 path;
-  Route route;  // vehicles only (route.connector < 0 for pedestrians and parked vehicles)
+  Route route;     // vehicles only (route.connector < 0 for pedestrians and parked vehicles)
   double s = 0.0;  // arc length of the footprint centre on path
   double v = 0.0;
   double v_desired = 10.0;
   double start_time = 0.0;  // stays put before this time (waiting pedestrians, holding vehicles)
-  bool stalled = false;  // never moves (parked or broken down)
+  bool stalled = false;     // never moves (parked or broken down)
   bool active = true;
   // Right-of-way bookkeeping.
-  bool entered = false;  // front past the stop line
+  bool entered = false;    // front past the stop line
   bool committed = false;  // too close to stop: counts as occupying the junction
   bool permitted = false;
   double stop_arrival = -1.0;  // all-way stop: time it came to rest at the line
-  bool blocked = false;  // pedestrians: waited last step
-  int guard_stops = 0;  // moves refused by the overlap guard
-  float intensity = 80.0f;  // mean LiDAR return intensity of its surface
+  bool blocked = false;        // pedestrians: waited last step
+  double kerb_s = 0.0;         // pedestrians: arc length of the kerb; gap acceptance happens before it
+  int guard_stops = 0;         // moves refused by the overlap guard
+  float intensity = 80.0f;     // mean LiDAR return intensity of its surface
 
   bool isVehicle() const
   {
@@ -79,7 +80,7 @@ struct TrafficConfig
   double yellow = 3.0;
   double all_red = 2.0;
   double offset = 0.0;
-  double gap_time = 4.5;  // unprotected left: oncoming time gap accepted by ordinary drivers
+  double gap_time = 4.5;      // unprotected left: oncoming time gap accepted by ordinary drivers
   double ego_gap_time = 6.0;  // ... by the expert ego
 };
 

@@ -56,7 +56,7 @@ struct Route
   Maneuver maneuver = Maneuver::kStraight;
   int arm_to = 0;
   int lane_to = 0;
-  int connector = -1;  // index of the junction connector (conflict table)
+  int connector = -1;   // index of the junction connector (conflict table)
   double stop_s = 0.0;  // arc length of the stop line
   double exit_s = 0.0;  // arc length where the connector meets the outgoing lane
 };
@@ -68,6 +68,8 @@ struct Crosswalk
   // Two walk lines in opposite directions (index 0 walks towards +lateral), each from one
   // sidewalk to the other.
   std::array<Path2, 2> walk;
+  // Arc length on a walk line where it leaves the sidewalk.
+  double kerb_s = 2.5;
 };
 
 class Intersection

@@ -194,8 +194,8 @@ double segmentDistance(const Eigen::Vector2d& a0, const Eigen::Vector2d& a1, con
   {
     return 0.0;
   }
-  return std::min({pointSegmentDistance(a0, b0, b1), pointSegmentDistance(a1, b0, b1),
-                   pointSegmentDistance(b0, a0, a1), pointSegmentDistance(b1, a0, a1)});
+  return std::min({pointSegmentDistance(a0, b0, b1), pointSegmentDistance(a1, b0, b1), pointSegmentDistance(b0, a0, a1),
+                   pointSegmentDistance(b1, a0, a1)});
 }
 
 double wrapAngle(double a)

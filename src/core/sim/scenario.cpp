@@ -32,6 +32,7 @@ Agent pedestrian(const Intersection& w, int arm, int dir, double start, double o
   Agent a;
   sampleSize(AgentKind::kPedestrian, rng, a);
   a.path = w.crosswalks()[arm].walk[dir];
+  a.kerb_s = w.crosswalks()[arm].kerb_s;
   a.s = a.l / 2.0 + offset;
   a.start_time = start;
   a.intensity = static_cast<float>(rng.uniform(20.0, 70.0));
@@ -171,8 +172,8 @@ std::unique_ptr<Scenario> occludedPedestrian(Rng& rng)
   const Intersection& w = *sc->world;
   TrafficSim& t = *sc->traffic;
   sc->pole_corner = 0;
-  sc->ego = t.addAgent(makeEgo(w, 0, rng.chance(0.7) ? Maneuver::kStraight : Maneuver::kLeft,
-                               rng.uniform(24.0, 34.0), rng.uniform(6.5, 8.0), rng));
+  sc->ego = t.addAgent(makeEgo(w, 0, rng.chance(0.7) ? Maneuver::kStraight : Maneuver::kLeft, rng.uniform(24.0, 34.0),
+                               rng.uniform(6.5, 8.0), rng));
   // A bus (or truck) halted at the stop line of the next lane, about to turn right.
   Agent big = vehicleOnRoute(w, rng.chance(0.65) ? AgentKind::kBus : AgentKind::kTruck, kEgoArm, 1, Maneuver::kRight,
                              0.9, 0.0, rng);
@@ -211,10 +212,9 @@ std::unique_ptr<Scenario> unprotectedLeft(Rng& rng)
   sc->key_agent = t.addAgent(car);
   if (rng.chance(0.7))
   {
-    Agent second = vehicleOnRoute(w, randomVehicleKind(rng, false), 1, 1, Maneuver::kStraight,
-                                  t.agents()[sc->key_agent].route.stop_s - t.agents()[sc->key_agent].front() +
-                                      rng.uniform(14.0, 22.0),
-                                  v, rng);
+    Agent second = vehicleOnRoute(
+        w, randomVehicleKind(rng, false), 1, 1, Maneuver::kStraight,
+        t.agents()[sc->key_agent].route.stop_s - t.agents()[sc->key_agent].front() + rng.uniform(14.0, 22.0), v, rng);
     second.v_desired = v;
     if (second.s > second.l)
     {
@@ -309,8 +309,8 @@ std::unique_ptr<Scenario> dense(Rng& rng)
       // Vehicles that already crossed, on the outgoing lanes.
       if (rng.chance(0.6))
       {
-        Agent a = vehicleOnRoute(w, randomVehicleKind(rng, false), (arm + 2) % 4, lane, Maneuver::kStraight, 0.0, 0.0,
-                                 rng);
+        Agent a =
+            vehicleOnRoute(w, randomVehicleKind(rng, false), (arm + 2) % 4, lane, Maneuver::kStraight, 0.0, 0.0, rng);
         a.s = a.route.exit_s + rng.uniform(8.0, 50.0);
         a.v = a.v_desired * 0.8;
         a.entered = true;

@@ -23,7 +23,7 @@ namespace sim
 namespace
 {
 constexpr double kFramePeriod = 0.1;
-constexpr double kHorizon = 5.0;  // s, ego future corridor
+constexpr double kHorizon = 5.0;           // s, ego future corridor
 constexpr double kCorridorMinSpeed = 6.0;  // m/s
 constexpr std::int64_t kEpochUs = 1626155000000000LL;
 
@@ -63,9 +63,7 @@ Eigen::Isometry3d planarPose(double x, double y, double z, double yaw)
 class History
 {
 public:
-  explicit History(double dt) : dt_(dt)
-  {
-  }
+  explicit History(double dt) : dt_(dt) {}
   void record(const TrafficSim& sim)
   {
     std::vector<AgentPose> row;
@@ -140,9 +138,9 @@ struct SideFrame
   std::string frame_id;
   std::int64_t timestamp_us = 0;
   double t = 0.0;
-  std::map<int, int> returns;  // agent -> points
+  std::map<int, int> returns;    // agent -> points
   std::map<int, bool> labelled;  // agent -> labelled on this side
-  std::vector<int> active;  // active agents at this time
+  std::vector<int> active;       // active agents at this time
 };
 
 struct ScanJob
@@ -305,7 +303,8 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
       hist.record(traffic);
       ego_s.push_back(traffic.agents()[sc->ego].s);
     }
-    auto egoSAt = [&](double t) {
+    auto egoSAt = [&](double t)
+    {
       const double u = std::max(0.0, t / dt);
       std::size_t n = std::min(static_cast<std::size_t>(std::floor(u)), ego_s.size() - 2);
       const double a = std::clamp(u - static_cast<double>(n), 0.0, 1.0);
@@ -335,7 +334,8 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
     if (o.images)
     {
       const data::HdMap local_map = world.toHdMap(location, Eigen::Isometry2d::Identity());
-      auto lift = [](const std::vector<Eigen::Vector2d>& pts, bool closed) {
+      auto lift = [](const std::vector<Eigen::Vector2d>& pts, bool closed)
+      {
         Polyline3 out;
         for (const auto& p : pts)
         {
@@ -453,6 +453,7 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
       is.timestamp_us = i_us;
       const Eigen::Isometry3d local_to_vlidar = vlidar_local.inverse();
       const LidarConfig& ic = inf_lidar.config();
+      const Eigen::Matrix3d untilt = Eigen::AngleAxisd(-ic.pitch_down, Eigen::Vector3d::UnitY()).toRotationMatrix();
       for (std::size_t b = 0; b < ijob.boxes.size(); ++b)
       {
         const int id = ijob.agent_of_box[b];
@@ -467,14 +468,16 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
         if (seen)
         {
           const data::Box3d box = data::transformBox(ijob.boxes[b].box, local_to_vlidar);
-          data::Label l = makeLabel(agents[id], box, trackId(1, id),
-                                    token(seq_seed, static_cast<std::uint64_t>(k) * 2 + 1, static_cast<std::uint64_t>(id)));
+          data::Label l =
+              makeLabel(agents[id], box, trackId(1, id),
+                        token(seq_seed, static_cast<std::uint64_t>(k) * 2 + 1, static_cast<std::uint64_t>(id)));
           l.occluded_state = occludedState(ijob.result.visible_rays[b], ijob.result.potential_rays[b]);
           // Truncated when part of the box lies outside the horizontal field of view.
           int inside = 0;
           for (const auto& c : data::boxCorners(box))
           {
-            const double az = std::atan2(c.y(), c.x());
+            const Eigen::Vector3d d = untilt * c;
+            const double az = std::atan2(d.y(), d.x());
             inside += (az >= ic.azimuth_min && az <= ic.azimuth_max) ? 1 : 0;
           }
           l.truncated_state = inside == 8 ? 0 : 1;
@@ -498,7 +501,8 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
       int j = 0;
       for (int c = 1; c < o.frames; ++c)
       {
-        if (std::llabs(inf_frames[c].timestamp_us - vs.timestamp_us) < std::llabs(inf_frames[j].timestamp_us - vs.timestamp_us))
+        if (std::llabs(inf_frames[c].timestamp_us - vs.timestamp_us) <
+            std::llabs(inf_frames[j].timestamp_us - vs.timestamp_us))
         {
           j = c;
         }
@@ -589,8 +593,9 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
         {
           continue;
         }
-        data::Label l = makeLabel(a, data::transformBox(box_local, local_to_lidar), trackId(2, id),
-                                  token(seq_seed, 0xC0000000ULL + static_cast<std::uint64_t>(k), static_cast<std::uint64_t>(id)));
+        data::Label l =
+            makeLabel(a, data::transformBox(box_local, local_to_lidar), trackId(2, id),
+                      token(seq_seed, 0xC0000000ULL + static_cast<std::uint64_t>(k), static_cast<std::uint64_t>(id)));
         l.has_cooperative = true;
         auto& c = l.cooperative;
         c.from_side = veh_seen && inf_seen ? "coop" : (veh_seen ? "veh" : "inf");
@@ -600,7 +605,8 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
         c.inf_frame_id = is.frame_id;
         c.veh_track_id = veh_seen ? trackId(0, id) : "-1";
         c.inf_track_id = inf_seen ? trackId(1, id) : "-1";
-        c.veh_token = veh_seen ? token(seq_seed, static_cast<std::uint64_t>(k) * 2, static_cast<std::uint64_t>(id)) : "-1";
+        c.veh_token =
+            veh_seen ? token(seq_seed, static_cast<std::uint64_t>(k) * 2, static_cast<std::uint64_t>(id)) : "-1";
         c.inf_token =
             inf_seen ? token(seq_seed, static_cast<std::uint64_t>(j) * 2 + 1, static_cast<std::uint64_t>(id)) : "-1";
         pair.labels.push_back(l);
@@ -634,8 +640,10 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
     std::swap(ids[i], ids[master.integer(0, i)]);
   }
   const std::size_t n = ids.size();
-  const std::size_t n_test = n >= 3 ? std::max<std::size_t>(1, static_cast<std::size_t>(std::llround(n * 28.0 / 95.0))) : 0;
-  const std::size_t n_val = n >= 2 ? std::max<std::size_t>(1, static_cast<std::size_t>(std::llround(n * 21.0 / 95.0))) : 0;
+  const std::size_t n_test =
+      n >= 3 ? std::max<std::size_t>(1, static_cast<std::size_t>(std::llround(n * 28.0 / 95.0))) : 0;
+  const std::size_t n_val =
+      n >= 2 ? std::max<std::size_t>(1, static_cast<std::size_t>(std::llround(n * 21.0 / 95.0))) : 0;
   const std::size_t n_train = n - n_val - n_test;
   data::SpdSplitPart part;
   part.train = splitPart(ids, 0, n_train);

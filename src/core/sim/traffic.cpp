@@ -11,9 +11,9 @@ namespace sim
 {
 namespace
 {
-constexpr double kMinGap = 2.0;  // IDM s0 (m)
-constexpr double kStopLineGap = 0.8;  // vehicles stop this far before their stop line
-constexpr double kCommitDecel = 3.0;  // a vehicle that would need more to stop is committed
+constexpr double kMinGap = 2.0;        // IDM s0 (m)
+constexpr double kStopLineGap = 0.8;   // vehicles stop this far before their stop line
+constexpr double kCommitDecel = 3.0;   // a vehicle that would need more to stop is committed
 constexpr double kLateralAccel = 2.0;  // curve speed limit (m/s^2)
 
 double pointSegmentDistance(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const Eigen::Vector2d& b)
@@ -110,9 +110,7 @@ void sampleSize(AgentKind kind, Rng& rng, Agent& a)
   a.intensity = static_cast<float>(rng.uniform(30.0, 140.0));
 }
 
-TrafficSim::TrafficSim(const Intersection& world, const TrafficConfig& config) : world_(world), config_(config)
-{
-}
+TrafficSim::TrafficSim(const Intersection& world, const TrafficConfig& config) : world_(world), config_(config) {}
 
 Rect2 TrafficSim::footprint(const Agent& a) const
 {
@@ -272,14 +270,15 @@ void TrafficSim::updateRightOfWay()
       candidates.push_back(a.id);
     }
   }
-  std::sort(candidates.begin(), candidates.end(), [&](int x, int y) {
-    const double dx = agents_[x].route.stop_s - agents_[x].front();
-    const double dy = agents_[y].route.stop_s - agents_[y].front();
-    return dx != dy ? dx < dy : x < y;
-  });
-  auto sameLane = [](const Agent& x, const Agent& y) {
-    return x.route.arm_from == y.route.arm_from && x.route.lane_from == y.route.lane_from;
-  };
+  std::sort(candidates.begin(), candidates.end(),
+            [&](int x, int y)
+            {
+              const double dx = agents_[x].route.stop_s - agents_[x].front();
+              const double dy = agents_[y].route.stop_s - agents_[y].front();
+              return dx != dy ? dx < dy : x < y;
+            });
+  auto sameLane = [](const Agent& x, const Agent& y)
+  { return x.route.arm_from == y.route.arm_from && x.route.lane_from == y.route.lane_from; };
   for (int id : candidates)
   {
     Agent& a = agents_[id];
@@ -412,12 +411,14 @@ double TrafficSim::pedestrianAccel(Agent& a, const std::vector<Obstacle>& obstac
     double gap = 0.0;
     double vl = 0.0;
     bool blocked = scanAhead(a, obstacles, 1.5, 0.3, gap, vl);
-    // Gap acceptance: do not step into the path of a vehicle that could not stop for it.
+    // Gap acceptance at the kerb: do not step into the path of a vehicle that could not stop
+    // for it. Once on the road a pedestrian keeps walking (vehicles yield to it).
     const Eigen::Vector2d p0 = a.path.pointAt(a.s);
     const Eigen::Vector2d p1 = a.path.pointAt(a.s + 3.0);
+    const bool at_kerb = a.front() < a.kerb_s + 0.3;
     for (const auto& v : agents_)
     {
-      if (blocked)
+      if (blocked || !at_kerb)
       {
         break;
       }
@@ -449,7 +450,7 @@ void TrafficSim::step()
   const double dt = config_.dt;
   updateRightOfWay();
   // Obstacles: every active agent as it is now, plus where walking pedestrians will be in the
-  // next 3 s (vehicles yield to those, pedestrians ignore them).
+  // next 4 s (vehicles yield to those, pedestrians ignore them).
   std::vector<Obstacle> vehicle_view;
   std::vector<Obstacle> pedestrian_view;
   for (const auto& b : agents_)
@@ -471,7 +472,7 @@ void TrafficSim::step()
                          b.s < b.path.length() - b.l / 2.0 - 0.05;
     if (walking)
     {
-      for (double tau = 0.5; tau <= 3.01; tau += 0.5)
+      for (double tau = 0.5; tau <= 4.01; tau += 0.5)
       {
         const double sp = std::min(b.s + b.v_desired * tau, b.path.length() - b.l / 2.0);
         Obstacle pr = o;

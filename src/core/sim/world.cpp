@@ -273,7 +273,8 @@ Route Intersection::route(int arm_from, int lane_from, Maneuver m) const
   r.connector = connectorIndex(arm_from, lane_from, m);
   const double stop = stopDistance();
   const double far = config_.arm_length;
-  std::vector<Eigen::Vector2d> pts = line(incomingPoint(arm_from, lane_from, far), incomingPoint(arm_from, lane_from, stop));
+  std::vector<Eigen::Vector2d> pts =
+      line(incomingPoint(arm_from, lane_from, far), incomingPoint(arm_from, lane_from, stop));
   r.stop_s = far - stop;
   const auto& conn = connectors_[r.connector].points;
   pts.insert(pts.end(), conn.begin() + 1, conn.end());
@@ -314,7 +315,8 @@ data::HdMap Intersection::toHdMap(const std::string& location, const Eigen::Isom
   const double half_lane = config_.lane_width / 2.0;
   char id[64];
   auto addLane = [&](const std::string& lane_id, const std::vector<Eigen::Vector2d>& centre, bool junction,
-                     const std::string& turn) {
+                     const std::string& turn)
+  {
     data::MapLane lane;
     lane.id = lane_id;
     lane.lane_type = "CITY_DRIVING";
@@ -346,7 +348,8 @@ data::HdMap Intersection::toHdMap(const std::string& location, const Eigen::Isom
   for (const auto& c : connectors_)
   {
     const int to = exitArm(c.arm, c.maneuver);
-    const int lane_to = c.maneuver == Maneuver::kStraight ? c.lane : (c.maneuver == Maneuver::kLeft ? 0 : config_.lanes - 1);
+    const int lane_to =
+        c.maneuver == Maneuver::kStraight ? c.lane : (c.maneuver == Maneuver::kLeft ? 0 : config_.lanes - 1);
     std::snprintf(id, sizeof(id), "conn_%d_%d_%s", c.arm, c.lane, maneuverName(c.maneuver));
     const char* turn = c.maneuver == Maneuver::kLeft ? "LEFT" : (c.maneuver == Maneuver::kRight ? "RIGHT" : "NO_TURN");
     const int k = addLane(id, c.points, true, turn);
@@ -378,8 +381,8 @@ data::HdMap Intersection::toHdMap(const std::string& location, const Eigen::Isom
   // Junction: octagon bounded by the four stop lines.
   data::MapPolygon junction;
   junction.id = "junction_0";
-  junction.points = toWorld({{stop, -w}, {stop, w}, {w, stop}, {-w, stop}, {-stop, w}, {-stop, -w}, {-w, -stop}, {w, -stop}},
-                            local_to_world);
+  junction.points = toWorld(
+      {{stop, -w}, {stop, w}, {w, stop}, {-w, stop}, {-stop, w}, {-stop, -w}, {-w, -stop}, {w, -stop}}, local_to_world);
   map.junctions.push_back(junction);
   for (const auto& cw : crosswalks_)
   {
