@@ -4,6 +4,8 @@
 #include "dh_vlm/common/error.h"
 #include "json_util.h"
 
+#include <Eigen/SVD>
+
 namespace dh_vlm
 {
 namespace data
@@ -14,8 +16,8 @@ namespace
 {
 Eigen::Isometry3d parseTransform(const Json& j, const std::string& path, const std::string& parent)
 {
-  const Eigen::MatrixXd r = detail::toMatrix(detail::member(j, "rotation", path, parent), 3, 3, path,
-                                             detail::joinField(parent, "rotation"));
+  const Eigen::MatrixXd r =
+      detail::toMatrix(detail::member(j, "rotation", path, parent), 3, 3, path, detail::joinField(parent, "rotation"));
   const Eigen::MatrixXd t = detail::toMatrix(detail::member(j, "translation", path, parent), 3, 1, path,
                                              detail::joinField(parent, "translation"));
   Eigen::Isometry3d out = Eigen::Isometry3d::Identity();
@@ -50,11 +52,11 @@ TransformCalib readTransformCalib(const std::string& path, bool nested)
     {
       const Json& dx = detail::member(e, "delta_x", path, "relative_error");
       const Json& dy = detail::member(e, "delta_y", path, "relative_error");
-      const bool blank = (dx.is_string() && dx.get<std::string>().empty()) ||
-                         (dy.is_string() && dy.get<std::string>().empty());
+      const bool blank =
+          (dx.is_string() && dx.get<std::string>().empty()) || (dy.is_string() && dy.get<std::string>().empty());
       if (!blank)
-        out.relative_error = SystemErrorOffset{ detail::toNumber(dx, path, "relative_error.delta_x"),
-                                                detail::toNumber(dy, path, "relative_error.delta_y") };
+        out.relative_error = SystemErrorOffset{detail::toNumber(dx, path, "relative_error.delta_x"),
+                                               detail::toNumber(dy, path, "relative_error.delta_y")};
     }
   }
   return out;
@@ -80,6 +82,17 @@ void writeTransform(const std::string& path, const Eigen::Isometry3d& transform,
     j = outer;
   }
   detail::writeJsonFile(path, j);
+}
+
+Eigen::Isometry3d orthonormalized(const Eigen::Isometry3d& transform)
+{
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(transform.linear(), Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+  // A reflection (det < 0) is turned into the nearest rotation by flipping the weakest axis.
+  d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0 ? -1.0 : 1.0;
+  Eigen::Isometry3d out = transform;
+  out.linear() = svd.matrixU() * d * svd.matrixV().transpose();
+  return out;
 }
 
 CameraIntrinsic readCameraIntrinsic(const std::string& path)
