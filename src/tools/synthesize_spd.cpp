@@ -14,7 +14,7 @@ void usage()
 {
   std::cerr << "usage: synthesize_spd --out DIR [--sequences N] [--frames F] [--seed S]\n"
                "                      [--scenario mix|occluded_pedestrian|unprotected_left|stalled_vehicle|dense]\n"
-               "                      [--images] [--min-points K] [--single-thread]\n";
+               "                      [--lanes L] [--images] [--min-points K] [--single-thread]\n";
 }
 
 long parseInt(const std::string& flag, const std::string& value)
@@ -64,6 +64,10 @@ int main(int argc, char** argv)
       else if (arg == "--scenario")
       {
         options.scenario = value();
+      }
+      else if (arg == "--lanes")
+      {
+        options.lanes = static_cast<int>(parseInt(arg, value()));
       }
       else if (arg == "--images")
       {

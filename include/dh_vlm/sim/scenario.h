@@ -49,7 +49,9 @@ struct Scenario
   void spawn(Rng& rng);
 };
 
-std::unique_ptr<Scenario> buildScenario(ScenarioFamily family, Rng& rng);
+// lanes > 0 overrides the family's lanes per approach (occluded_pedestrian and unprotected_left
+// need at least 2 and use max(2, lanes)); 0 keeps the family's own choice.
+std::unique_ptr<Scenario> buildScenario(ScenarioFamily family, Rng& rng, int lanes = 0);
 
 }  // namespace sim
 }  // namespace dh_vlm

@@ -26,6 +26,8 @@ struct SynthesisOptions
   // "mix" (families in turn: occluded_pedestrian, unprotected_left, stalled_vehicle, dense) or
   // one family name.
   std::string scenario = "mix";
+  // Lanes per approach for every sequence (0: each family's own choice, see scenario.h).
+  int lanes = 0;
   bool images = false;
   int image_width = 1920;
   int image_height = 1080;

@@ -161,10 +161,10 @@ void addBackground(Scenario& sc, Rng& rng, int queue_max, int pedestrians)
   }
 }
 
-std::unique_ptr<Scenario> occludedPedestrian(Rng& rng)
+std::unique_ptr<Scenario> occludedPedestrian(Rng& rng, int lanes)
 {
   IntersectionConfig wc;
-  wc.lanes = 2;
+  wc.lanes = lanes > 0 ? std::max(2, lanes) : 2;
   wc.signalised = true;
   TrafficConfig tc;
   tc.green = rng.uniform(20.0, 26.0);
@@ -175,8 +175,8 @@ std::unique_ptr<Scenario> occludedPedestrian(Rng& rng)
   sc->ego = t.addAgent(makeEgo(w, 0, rng.chance(0.7) ? Maneuver::kStraight : Maneuver::kLeft, rng.uniform(24.0, 34.0),
                                rng.uniform(6.5, 8.0), rng));
   // A bus (or truck) halted at the stop line of the next lane, about to turn right.
-  Agent big = vehicleOnRoute(w, rng.chance(0.65) ? AgentKind::kBus : AgentKind::kTruck, kEgoArm, 1, Maneuver::kRight,
-                             0.9, 0.0, rng);
+  Agent big = vehicleOnRoute(w, rng.chance(0.65) ? AgentKind::kBus : AgentKind::kTruck, kEgoArm, 1,
+                             w.config().lanes == 2 ? Maneuver::kRight : Maneuver::kStraight, 0.9, 0.0, rng);
   big.start_time = rng.uniform(9.0, 14.0);
   t.addAgent(big);
   // The pedestrian steps off the kerb on the bus side (walk line 1 runs from +x to -x on arm 3).
@@ -186,10 +186,10 @@ std::unique_ptr<Scenario> occludedPedestrian(Rng& rng)
   return sc;
 }
 
-std::unique_ptr<Scenario> unprotectedLeft(Rng& rng)
+std::unique_ptr<Scenario> unprotectedLeft(Rng& rng, int lanes)
 {
   IntersectionConfig wc;
-  wc.lanes = 2;
+  wc.lanes = lanes > 0 ? std::max(2, lanes) : 2;
   wc.signalised = true;
   TrafficConfig tc;
   tc.green = rng.uniform(24.0, 30.0);
@@ -226,10 +226,14 @@ std::unique_ptr<Scenario> unprotectedLeft(Rng& rng)
   return sc;
 }
 
-std::unique_ptr<Scenario> stalledVehicle(Rng& rng)
+std::unique_ptr<Scenario> stalledVehicle(Rng& rng, int lanes)
 {
   IntersectionConfig wc;
   wc.lanes = rng.chance(0.3) ? 1 : 2;
+  if (lanes > 0)
+  {
+    wc.lanes = lanes;
+  }
   wc.signalised = true;
   TrafficConfig tc;
   tc.green = rng.uniform(24.0, 30.0);
@@ -258,10 +262,14 @@ std::unique_ptr<Scenario> stalledVehicle(Rng& rng)
   return sc;
 }
 
-std::unique_ptr<Scenario> dense(Rng& rng)
+std::unique_ptr<Scenario> dense(Rng& rng, int lanes)
 {
   IntersectionConfig wc;
   wc.lanes = rng.integer(2, 3);
+  if (lanes > 0)
+  {
+    wc.lanes = lanes;
+  }
   wc.signalised = rng.chance(0.7);
   TrafficConfig tc;
   tc.green = rng.uniform(14.0, 22.0);
@@ -363,20 +371,20 @@ ScenarioFamily parseScenarioFamily(const std::string& name)
               "unknown scenario '" + name + "' (mix, occluded_pedestrian, unprotected_left, stalled_vehicle, dense)");
 }
 
-std::unique_ptr<Scenario> buildScenario(ScenarioFamily family, Rng& rng)
+std::unique_ptr<Scenario> buildScenario(ScenarioFamily family, Rng& rng, int lanes)
 {
   switch (family)
   {
     case ScenarioFamily::kOccludedPedestrian:
-      return occludedPedestrian(rng);
+      return occludedPedestrian(rng, lanes);
     case ScenarioFamily::kUnprotectedLeft:
-      return unprotectedLeft(rng);
+      return unprotectedLeft(rng, lanes);
     case ScenarioFamily::kStalledVehicle:
-      return stalledVehicle(rng);
+      return stalledVehicle(rng, lanes);
     case ScenarioFamily::kDense:
-      return dense(rng);
+      return dense(rng, lanes);
   }
-  return dense(rng);
+  return dense(rng, lanes);
 }
 
 void Scenario::spawn(Rng& rng)

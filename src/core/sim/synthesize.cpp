@@ -223,6 +223,10 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
   {
     throw Error("", "--frames", "must be at least 1");
   }
+  if (o.lanes < 0 || o.lanes > 4)
+  {
+    throw Error("", "--lanes", "must be 0 (family default) or 1..4");
+  }
   if (o.min_points < 1)
   {
     throw Error("", "min_points", "must be at least 1");
@@ -247,7 +251,7 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
     const std::uint64_t seq_seed = master.split();
     Rng rng(seq_seed);
     const ScenarioFamily family = mix ? order[seq % 4] : single;
-    auto sc = buildScenario(family, rng);
+    auto sc = buildScenario(family, rng, o.lanes);
     TrafficSim& traffic = *sc->traffic;
     const Intersection& world = *sc->world;
     const std::string sequence_id = data::formatSequenceId(seq);
