@@ -98,6 +98,10 @@ int main(int argc, char** argv)
                    "sequence %s %-20s frames %d  agents/frame %.1f  labels veh %.1f inf %.1f  cooperation %.0f%%\n",
                    s.sequence_id.c_str(), s.scenario.c_str(), s.frames, s.agents_per_frame, s.vehicle_labels_per_frame,
                    s.infra_labels_per_frame, 100.0 * s.cooperation_frames / std::max(1, s.frames));
+      for (const auto& g : s.guard_events)
+      {
+        std::fprintf(stderr, "  overlap guard: %s\n", g.c_str());
+      }
     }
     std::fprintf(stderr, "total: %d frames, %.1f agents/frame, cooperation value %.1f%%, %.2f frames/s\n", stats.frames,
                  stats.agents_per_frame, 100.0 * stats.cooperation_value, stats.frames_per_second);

@@ -56,6 +56,9 @@ TEST(SimWorld, ConflictTable)
   EXPECT_FALSE(w.conflict(south_straight, w.route(3, 1, Maneuver::kStraight)));                 // parallel lane
   EXPECT_TRUE(w.conflict(w.route(3, 0, Maneuver::kLeft), w.route(1, 1, Maneuver::kStraight)));  // unprotected left
   EXPECT_FALSE(w.conflict(w.route(3, 1, Maneuver::kRight), w.route(1, 0, Maneuver::kStraight)));
+  EXPECT_FALSE(w.conflict(w.route(3, 0, Maneuver::kLeft), w.route(1, 0, Maneuver::kLeft)));  // opposing lefts
+  // Turning into adjacent exit lanes of the same arm conflicts (long vehicles swing out).
+  EXPECT_TRUE(w.conflict(w.route(3, 1, Maneuver::kRight), w.route(1, 0, Maneuver::kLeft)));
   // The table is symmetric.
   EXPECT_EQ(w.conflict(w.route(0, 0, Maneuver::kLeft), south_straight),
             w.conflict(south_straight, w.route(0, 0, Maneuver::kLeft)));

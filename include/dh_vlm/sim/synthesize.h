@@ -76,6 +76,8 @@ struct SequenceStats
   int corridor_frames = 0;      // some agent in the corridor
   int guard_stops = 0;          // moves refused by the overlap guard (all agents)
   int ego_guard_stops = 0;
+  // One line per refused move ("t=3.25 s Car 4 would overlap Pedestrian 7").
+  std::vector<std::string> guard_events;
   double ego_min_speed = 0.0;
   std::vector<FrameTruth> truth;  // with keep_truth
 };

@@ -137,6 +137,17 @@ public:
   AgentPose pose(const Agent& agent) const;
   // Sum of guard_stops over all agents.
   int guardStops() const;
+  // Each refused move: time, the agent and the agent it would have overlapped.
+  struct GuardEvent
+  {
+    double time = 0.0;
+    int agent = -1;
+    int other = -1;
+  };
+  const std::vector<GuardEvent>& guardEvents() const
+  {
+    return guard_events_;
+  }
 
 private:
   struct Obstacle
@@ -160,6 +171,7 @@ private:
   const Intersection& world_;
   TrafficConfig config_;
   std::vector<Agent> agents_;
+  std::vector<GuardEvent> guard_events_;
   double time_ = 0.0;
 };
 

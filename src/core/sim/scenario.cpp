@@ -152,12 +152,19 @@ void addBackground(Scenario& sc, Rng& rng, int queue_max, int pedestrians)
   for (int k = 0; k < pedestrians; ++k)
   {
     const int arm = rng.chance(0.5) ? 0 : 2;
-    t.addAgent(pedestrian(w, arm, rng.integer(0, 1), rng.uniform(0.0, 6.0), rng.uniform(0.0, 1.5), rng));
+    // One draw per statement: the order of argument evaluation is unspecified in C++.
+    const int dir = rng.integer(0, 1);
+    const double start = rng.uniform(0.0, 6.0);
+    const double offset = rng.uniform(0.0, 1.5);
+    t.addAgent(pedestrian(w, arm, dir, start, offset, rng));
   }
   const int parked = rng.integer(1, 3);
   for (int k = 0; k < parked; ++k)
   {
-    t.addAgent(parkedCar(w, rng.integer(0, 3), rng.chance(0.5), w.stopDistance() + rng.uniform(15.0, 70.0), rng));
+    const int arm = rng.integer(0, 3);
+    const bool incoming = rng.chance(0.5);
+    const double dist = w.stopDistance() + rng.uniform(15.0, 70.0);
+    t.addAgent(parkedCar(w, arm, incoming, dist, rng));
   }
 }
 
@@ -172,15 +179,19 @@ std::unique_ptr<Scenario> occludedPedestrian(Rng& rng, int lanes)
   const Intersection& w = *sc->world;
   TrafficSim& t = *sc->traffic;
   sc->pole_corner = 0;
-  sc->ego = t.addAgent(makeEgo(w, 0, rng.chance(0.7) ? Maneuver::kStraight : Maneuver::kLeft, rng.uniform(24.0, 34.0),
-                               rng.uniform(6.5, 8.0), rng));
+  const Maneuver ego_m = rng.chance(0.7) ? Maneuver::kStraight : Maneuver::kLeft;
+  const double ego_d = rng.uniform(24.0, 34.0);
+  const double ego_v = rng.uniform(6.5, 8.0);
+  sc->ego = t.addAgent(makeEgo(w, 0, ego_m, ego_d, ego_v, rng));
   // A bus (or truck) halted at the stop line of the next lane, about to turn right.
   Agent big = vehicleOnRoute(w, rng.chance(0.65) ? AgentKind::kBus : AgentKind::kTruck, kEgoArm, 1,
                              w.config().lanes == 2 ? Maneuver::kRight : Maneuver::kStraight, 0.9, 0.0, rng);
   big.start_time = rng.uniform(9.0, 14.0);
   t.addAgent(big);
   // The pedestrian steps off the kerb on the bus side (walk line 1 runs from +x to -x on arm 3).
-  sc->key_agent = t.addAgent(pedestrian(w, kEgoArm, 1, rng.uniform(0.0, 0.8), rng.uniform(0.0, 0.6), rng));
+  const double ped_start = rng.uniform(0.0, 0.8);
+  const double ped_offset = rng.uniform(0.0, 0.6);
+  sc->key_agent = t.addAgent(pedestrian(w, kEgoArm, 1, ped_start, ped_offset, rng));
   addBackground(*sc, rng, 2, rng.integer(1, 3));
   sc->spawn_rate = 0.02;
   return sc;
@@ -212,9 +223,10 @@ std::unique_ptr<Scenario> unprotectedLeft(Rng& rng, int lanes)
   sc->key_agent = t.addAgent(car);
   if (rng.chance(0.7))
   {
-    Agent second = vehicleOnRoute(
-        w, randomVehicleKind(rng, false), 1, 1, Maneuver::kStraight,
-        t.agents()[sc->key_agent].route.stop_s - t.agents()[sc->key_agent].front() + rng.uniform(14.0, 22.0), v, rng);
+    const AgentKind kind = randomVehicleKind(rng, false);
+    const double gap = rng.uniform(14.0, 22.0);
+    const Agent& key = t.agents()[sc->key_agent];
+    Agent second = vehicleOnRoute(w, kind, 1, 1, Maneuver::kStraight, key.route.stop_s - key.front() + gap, v, rng);
     second.v_desired = v;
     if (second.s > second.l)
     {
@@ -329,12 +341,19 @@ std::unique_ptr<Scenario> dense(Rng& rng, int lanes)
   const int peds = rng.integer(4, 9);
   for (int k = 0; k < peds; ++k)
   {
-    t.addAgent(pedestrian(w, rng.integer(0, 3), rng.integer(0, 1), rng.uniform(0.0, 10.0), rng.uniform(0.0, 2.0), rng));
+    const int arm = rng.integer(0, 3);
+    const int dir = rng.integer(0, 1);
+    const double start = rng.uniform(0.0, 10.0);
+    const double offset = rng.uniform(0.0, 2.0);
+    t.addAgent(pedestrian(w, arm, dir, start, offset, rng));
   }
   const int parked = rng.integer(1, 4);
   for (int k = 0; k < parked; ++k)
   {
-    t.addAgent(parkedCar(w, rng.integer(0, 3), rng.chance(0.5), w.stopDistance() + rng.uniform(15.0, 70.0), rng));
+    const int arm = rng.integer(0, 3);
+    const bool incoming = rng.chance(0.5);
+    const double dist = w.stopDistance() + rng.uniform(15.0, 70.0);
+    t.addAgent(parkedCar(w, arm, incoming, dist, rng));
   }
   sc->spawn_rate = 0.12;
   return sc;

@@ -262,14 +262,19 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
 
     // World placement of the local frame.
     const double world_yaw = rng.uniform(-M_PI, M_PI);
-    const Eigen::Vector2d world_origin(rng.uniform(-3000.0, 3000.0), rng.uniform(-3000.0, 3000.0));
+    // One draw per statement: the order of argument evaluation is unspecified in C++.
+    const double origin_x = rng.uniform(-3000.0, 3000.0);
+    const double origin_y = rng.uniform(-3000.0, 3000.0);
+    const Eigen::Vector2d world_origin(origin_x, origin_y);
     const Eigen::Isometry3d local_to_world = planarPose(world_origin.x(), world_origin.y(), 0.0, world_yaw);
     Eigen::Isometry2d local_to_world_2d = Eigen::Isometry2d::Identity();
     local_to_world_2d.translate(world_origin);
     local_to_world_2d.rotate(world_yaw);
 
     // Sensors: roof LiDAR (yaw-only mounting, so that the SPD offset stays planar) and the pole.
-    Eigen::Isometry3d lidar_to_novatel = planarPose(rng.uniform(0.2, 0.5), 0.0, 1.95, rng.uniform(-0.01, 0.01));
+    const double lidar_x = rng.uniform(0.2, 0.5);
+    const double lidar_yaw = rng.uniform(-0.01, 0.01);
+    const Eigen::Isometry3d lidar_to_novatel = planarPose(lidar_x, 0.0, 1.95, lidar_yaw);
     const Eigen::Vector2d pole = world.cornerPole(sc->pole_corner);
     const double pole_yaw = std::atan2(-pole.y(), -pole.x()) + rng.uniform(-0.08, 0.08);
     Eigen::Isometry3d vlidar_local = planarPose(pole.x(), pole.y(), rng.uniform(5.7, 6.3), pole_yaw);
@@ -277,7 +282,9 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
     vlidar_local.rotate(Eigen::AngleAxisd(rng.uniform(-0.006, 0.006), Eigen::Vector3d::UnitX()));
     const Eigen::Isometry3d vlidar_world = local_to_world * vlidar_local;
     // Calibration error of the roadside pose (world frame), corrected by system_error_offset.
-    const Eigen::Vector3d calib_error(rng.normal(0.0, 0.35), rng.normal(0.0, 0.35), 0.0);
+    const double error_x = rng.normal(0.0, 0.35);
+    const double error_y = rng.normal(0.0, 0.35);
+    const Eigen::Vector3d calib_error(error_x, error_y, 0.0);
     Eigen::Isometry3d vlidar_world_written = vlidar_world;
     vlidar_world_written.translation() += calib_error;
 
@@ -327,6 +334,17 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
       ss.guard_stops += a.guard_stops;
     }
     ss.ego_guard_stops = ego.guard_stops;
+    for (const auto& g : traffic.guardEvents())
+    {
+      char line[200];
+      const Agent& a = agents[g.agent];
+      const Agent& b = agents[g.other];
+      std::snprintf(line, sizeof(line), "t=%.2f s %s %d (arm %d %s) would overlap %s %d (arm %d %s)", g.time,
+                    agentKindName(a.kind), g.agent, a.route.arm_from,
+                    a.route.connector >= 0 ? maneuverName(a.route.maneuver) : "-", agentKindName(b.kind), g.other,
+                    b.route.arm_from, b.route.connector >= 0 ? maneuverName(b.route.maneuver) : "-");
+      ss.guard_events.push_back(line);
+    }
 
     writer.beginSequence(sequence_id, location);
     writer.writeMap(world.toHdMap(location, local_to_world_2d));

@@ -114,13 +114,22 @@ TrafficSim::TrafficSim(const Intersection& world, const TrafficConfig& config) :
 
 Rect2 TrafficSim::footprint(const Agent& a) const
 {
-  return Rect2{a.path.pointAt(a.s), a.path.headingAt(a.s), a.l, a.w};
+  // Front and rear axle region both on the path: the body lies along the chord, so long
+  // vehicles cut the inside of a turn (off-tracking) instead of swinging their ends out.
+  const Eigen::Vector2d front = a.path.pointAt(a.s + 0.4 * a.l);
+  const Eigen::Vector2d rear = a.path.pointAt(a.s - 0.4 * a.l);
+  const Eigen::Vector2d d = front - rear;
+  if (d.squaredNorm() < 1e-12)
+  {
+    return Rect2{a.path.pointAt(a.s), a.path.headingAt(a.s), a.l, a.w};
+  }
+  return Rect2{0.5 * (front + rear), std::atan2(d.y(), d.x()), a.l, a.w};
 }
 
 AgentPose TrafficSim::pose(const Agent& a) const
 {
-  const Eigen::Vector2d p = a.path.pointAt(a.s);
-  return AgentPose{a.active, p.x(), p.y(), a.path.headingAt(a.s), a.v};
+  const Rect2 r = footprint(a);
+  return AgentPose{a.active, r.center.x(), r.center.y(), r.yaw, a.v};
 }
 
 bool TrafficSim::isFree(const Rect2& r, double margin) const
@@ -514,20 +523,21 @@ void TrafficSim::step()
     const double old_s = a.s;
     a.s += ds;
     const Rect2 mine = footprint(a);
-    bool clash = false;
+    int clash = -1;
     for (const auto& b : agents_)
     {
       if (b.id != a.id && b.active && rectsOverlap(mine, footprint(b), 0.0))
       {
-        clash = true;
+        clash = b.id;
         break;
       }
     }
-    if (clash)
+    if (clash >= 0)
     {
       a.s = old_s;
       a.v = 0.0;
       ++a.guard_stops;
+      guard_events_.push_back(GuardEvent{time_, a.id, clash});
       continue;
     }
     a.v = v_new;

@@ -168,8 +168,9 @@ Intersection::Intersection(const IntersectionConfig& config, Rng& rng) : config_
     {
       const Connector& a = connectors_[i];
       const Connector& b = connectors_[j];
-      // Vehicles from the same lane queue behind each other (car-following handles them).
-      if (a.arm == b.arm && a.lane == b.lane)
+      // Movements from the same approach start parallel and diverge (left turns from the
+      // inner lane, right turns from the outer one); car-following handles same-lane queues.
+      if (a.arm == b.arm)
       {
         continue;
       }
@@ -181,7 +182,10 @@ Intersection::Intersection(const IntersectionConfig& config, Rng& rng) : config_
           best = std::min(best, (p - q).squaredNorm());
         }
       }
-      const bool c = std::sqrt(best) < wide + 0.6;
+      // On a turn a 12 m bus swings up to ~1 m beyond its centre line, so pairs with a turn
+      // need another metre of clearance (adjacent exit lanes, 3.5 m apart, then conflict).
+      const bool turning = a.maneuver != Maneuver::kStraight || b.maneuver != Maneuver::kStraight;
+      const bool c = std::sqrt(best) < wide + (turning ? 1.6 : 0.6);
       conflicts_[i][j] = c;
       conflicts_[j][i] = c;
     }
