@@ -134,6 +134,8 @@ public:
   }
   SignalState signal(int arm, double t) const;
   Rect2 footprint(const Agent& agent) const;
+  // Footprint with the agent's centre at arc length s of its path.
+  Rect2 footprintAt(const Agent& agent, double s) const;
   AgentPose pose(const Agent& agent) const;
   // Sum of guard_stops over all agents.
   int guardStops() const;

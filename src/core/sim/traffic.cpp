@@ -114,14 +114,19 @@ TrafficSim::TrafficSim(const Intersection& world, const TrafficConfig& config) :
 
 Rect2 TrafficSim::footprint(const Agent& a) const
 {
+  return footprintAt(a, a.s);
+}
+
+Rect2 TrafficSim::footprintAt(const Agent& a, double s) const
+{
   // Front and rear axle region both on the path: the body lies along the chord, so long
   // vehicles cut the inside of a turn (off-tracking) instead of swinging their ends out.
-  const Eigen::Vector2d front = a.path.pointAt(a.s + 0.4 * a.l);
-  const Eigen::Vector2d rear = a.path.pointAt(a.s - 0.4 * a.l);
+  const Eigen::Vector2d front = a.path.pointAt(s + 0.4 * a.l);
+  const Eigen::Vector2d rear = a.path.pointAt(s - 0.4 * a.l);
   const Eigen::Vector2d d = front - rear;
   if (d.squaredNorm() < 1e-12)
   {
-    return Rect2{a.path.pointAt(a.s), a.path.headingAt(a.s), a.l, a.w};
+    return Rect2{a.path.pointAt(s), a.path.headingAt(s), a.l, a.w};
   }
   return Rect2{0.5 * (front + rear), std::atan2(d.y(), d.x()), a.l, a.w};
 }
@@ -228,6 +233,9 @@ bool TrafficSim::scanAhead(const Agent& a, const std::vector<Obstacle>& obstacle
     return false;
   }
   const double limit = a.w / 2.0 + margin;
+  // Beyond `limit` from the centre line only the body's cut of a turn can still reach an
+  // obstacle; those candidates get the exact footprint test.
+  const double broad = limit + 0.25 * a.l;
   const double f = a.front();
   for (double d = 0.0; d <= look; d += 0.5)
   {
@@ -239,7 +247,10 @@ bool TrafficSim::scanAhead(const Agent& a, const std::vector<Obstacle>& obstacle
       const double ly = std::fabs(-o->sn * q.x() + o->c * q.y()) - o->rect.w / 2.0;
       const double ox = std::max(lx, 0.0);
       const double oy = std::max(ly, 0.0);
-      if (ox * ox + oy * oy < limit * limit)
+      const double dist2 = ox * ox + oy * oy;
+      const bool hit = dist2 < limit * limit || (a.isVehicle() && dist2 < broad * broad &&
+                                                 rectsOverlap(footprintAt(a, a.s + d), o->rect, margin));
+      if (hit)
       {
         gap = d;
         leader_speed = std::max(0.0, o->velocity.dot(a.path.tangentAt(f + d)));
