@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The dh_vlm demo on shipped defaults: builds if needed, writes a small DAIR-V2X-format
-# (V2X-Seq-SPD) sequence, converts it to a bag with dairv2x_to_bag and plays it in rviz
+# The dh_vlm demo on shipped defaults: builds if needed, generates a synthetic V2X-Seq-SPD
+# sequence (synthesize_spd: a pedestrian steps out behind a bus that hides it from the
+# vehicle), converts it to a bag with dairv2x_to_bag and plays it in rviz
 # (play_dairv2x.launch). Everything lands in out/demo/.
 #
 #   scripts/demo.sh              interactive: rviz opens, the bag loops; close rviz to end
@@ -17,7 +18,7 @@ for arg in "$@"; do
   case "$arg" in
     --headless) headless=1 ;;
     -h | --help)
-      sed -n '2,9p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
+      sed -n '2,10p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
       exit 0
       ;;
     *)
@@ -47,9 +48,10 @@ mkdir -p "$out"
 export ROS_HOME=$out/ros_home # roslaunch logs stay with the demo
 
 # ---------------------------------------------------------------- data -> bag
-echo "demo: writing a $frames-frame V2X-Seq-SPD example into $out/spd"
+echo "demo: generating a $frames-frame synthetic V2X-Seq-SPD sequence into $out/spd"
 rm -rf "$out/spd" "$out/bags"
-rosrun dh_vlm write_example_spd --out "$out/spd" --frames "$frames"
+rosrun dh_vlm synthesize_spd --out "$out/spd" --sequences 1 --frames "$frames" --seed 7 \
+  --scenario occluded_pedestrian
 echo "demo: converting it to a bag"
 rosrun dh_vlm dairv2x_to_bag --root "$out/spd" --format spd --all --out "$out/bags"
 bag=$(find "$out/bags" -name '*.bag' | sort | head -n 1)

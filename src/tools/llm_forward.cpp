@@ -4,6 +4,8 @@
 //
 //   rosrun dh_vlm llm_forward --model DIR|CONFIG.yaml --tokens 5,17,200 [--layers 0,3,7]
 //                             [--dump OUTDIR] [--dtype f32|bf16] [--storage f32|f16|bf16]
+//   rosrun dh_vlm llm_forward --model DIR --prompt "Turn left?" [--chat] [--tokenizer FILE]
+#include <filesystem>
 #include <iostream>
 #include <map>
 #include <sstream>
@@ -12,9 +14,11 @@
 
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/nn/compute_path.h"
+#include "dh_vlm/nn/model_config.h"
 #include "dh_vlm/nn/qwen2_model.h"
 #include "dh_vlm/nn/runtime.h"
 #include "dh_vlm/nn/tensor_dump.h"
+#include "dh_vlm/nn/tokenizer.h"
 
 namespace
 {
@@ -95,6 +99,19 @@ std::vector<int64_t> parseList(const std::string& text, const std::string& field
   }
   return out;
 }
+
+// The tokenizer a model folder ships beside its weights: DIR/tokenizer.json for a HF folder,
+// WEIGHTS/tokenizer.json for a YAML config that names a weights folder.
+std::string defaultTokenizerPath(const std::string& model)
+{
+  namespace fs = std::filesystem;
+  if (fs::is_directory(model))
+    return (fs::path(model) / "tokenizer.json").string();
+  const dh_vlm::nn::ModelConfig config = dh_vlm::nn::loadModelConfig(model);
+  if (config.weights.empty())
+    throw dh_vlm::Error(model, "weights", "names no weights folder; pass --tokenizer FILE with --prompt");
+  return (fs::path(config.weights) / "tokenizer.json").string();
+}
 }  // namespace
 
 int main(int argc, char** argv)
@@ -103,6 +120,9 @@ int main(int argc, char** argv)
   Args args;
   args.add("model", "Hugging Face folder (config.json + safetensors) or config/models YAML naming weights");
   args.add("tokens", "comma-separated token ids, e.g. 5,17,200");
+  args.add("prompt", "text to tokenize instead of --tokens", "");
+  args.add("tokenizer", "tokenizer.json for --prompt (default: the one in the model folder)", "");
+  args.add("chat", "1: wrap --prompt as a user turn of the Qwen chat template with generation prompt", "0");
   args.add("layers", "comma-separated decoder layers whose output residual stream to dump", "");
   args.add("dump", "output folder for logits.f32, result_norm.f32, l_out_{i}.f32 and index.json", "");
   args.add("dtype", "compute precision: f32 or bf16", "f32");
@@ -123,9 +143,32 @@ int main(int argc, char** argv)
   {
     if (!args.given("model"))
       throw dh_vlm::Error("", "--model", "required");
-    const std::vector<int64_t> tokens = parseList(args.get("tokens"), "--tokens");
+    if (args.given("tokens") && args.given("prompt"))
+      throw dh_vlm::Error("", "--prompt", "give either --tokens or --prompt, not both");
+    std::vector<int64_t> tokens;
+    if (args.given("prompt"))
+    {
+      const std::string path =
+          args.given("tokenizer") ? args.get("tokenizer") : defaultTokenizerPath(args.get("model"));
+      const auto tokenizer = dh_vlm::nn::Tokenizer::fromFile(path);
+      std::string text = args.get("prompt");
+      if (args.get("chat") == "1")
+        text = dh_vlm::nn::applyChatTemplate({{"user", text}}, true);
+      else if (args.get("chat") != "0")
+        throw dh_vlm::Error("", "--chat", "must be 0 or 1, got '" + args.get("chat") + "'");
+      for (const int32_t id : tokenizer.encode(text))
+        tokens.push_back(id);
+      std::cout << "llm_forward: prompt is " << tokens.size() << " tokens:";
+      for (const int64_t id : tokens)
+        std::cout << " " << id;
+      std::cout << "\n";
+    }
+    else
+    {
+      tokens = parseList(args.get("tokens"), "--tokens");
+    }
     if (tokens.empty())
-      throw dh_vlm::Error("", "--tokens", "required (at least one token id)");
+      throw dh_vlm::Error("", "--tokens", "required (at least one token id, or --prompt TEXT)");
     const std::vector<int64_t> layers = parseList(args.get("layers"), "--layers");
     dh_vlm::nn::ComputeOptions options;
     options.compute = dh_vlm::nn::parseDtype(args.get("dtype"), "--dtype");
