@@ -21,6 +21,9 @@ find_package(PCL REQUIRED COMPONENTS common io)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(nlohmann_json REQUIRED)
 find_package(yaml-cpp REQUIRED)
+# at::parallel_for is a header template whose OpenMP pragma only takes effect in code built
+# with OpenMP: without it every kernel of ours that splits work across threads runs on one.
+find_package(OpenMP REQUIRED)
 find_package(Eigen3 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(PCRE2 REQUIRED libpcre2-8)
@@ -43,7 +46,7 @@ target_include_directories(dh_vlm_core SYSTEM PUBLIC
 target_compile_definitions(dh_vlm_core PUBLIC ${PCL_DEFINITIONS})
 target_compile_options(dh_vlm_core PRIVATE ${DH_VLM_WARNINGS})
 target_link_libraries(dh_vlm_core PUBLIC
-  ${TORCH_LIBRARIES} ${PCL_LIBRARIES} ${OpenCV_LIBS} nlohmann_json::nlohmann_json ${PCRE2_LIBRARIES} yaml-cpp)
+  ${TORCH_LIBRARIES} ${PCL_LIBRARIES} ${OpenCV_LIBS} nlohmann_json::nlohmann_json ${PCRE2_LIBRARIES} yaml-cpp OpenMP::OpenMP_CXX)
 set_target_properties(dh_vlm_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 # ICU: NFC normalization for the tokenizer (Qwen2's tokenizer.json asks for NFC).
 pkg_check_modules(ICU REQUIRED icu-uc)
