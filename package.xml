@@ -35,6 +35,7 @@
   <depend>nlohmann-json-dev</depend>
   <depend>libpcre2-dev</depend>
   <depend>libicu-dev</depend>
+  <depend>yaml-cpp</depend>
   <!-- libtorch (Debian libtorch-dev) has no rosdep key; scripts/setup.sh installs it. -->
 
   <build_depend>message_generation</build_depend>
