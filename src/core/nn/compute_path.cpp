@@ -197,8 +197,12 @@ __attribute__((target("avx512f"))) void f32DotTiles(const float* w, const float*
   for (int64_t r = r0; r < r1; r += 4)
   {
     const float* p[4];
+    const float* next[4];
     for (int rr = 0; rr < 4; ++rr)
+    {
       p[rr] = w + std::min(r + rr, r1 - 1) * k;
+      next[rr] = w + std::min(r + 4 + rr, r1 - 1) * k;
+    }
     for (int64_t xi = 0; xi < m; xi += 4)
     {
       const float* q[4];
@@ -212,6 +216,12 @@ __attribute__((target("avx512f"))) void f32DotTiles(const float* w, const float*
           acc[rr][j] = _mm512_setzero_ps();
       for (int64_t i = 0; i < full; i += 16)
       {
+        // The first pass over the input rows pulls this block from memory; asking for the
+        // next block meanwhile lets the later, cache-bound passes overlap with that fetch
+        // (measured 1.2-1.8x on 11 rows with weights not in cache).
+        if (xi == 0)
+          for (int rr = 0; rr < 4; ++rr)
+            _mm_prefetch(reinterpret_cast<const char*>(next[rr] + i), _MM_HINT_T0);
         __m512 wv[4];
 #pragma GCC unroll 4
         for (int rr = 0; rr < 4; ++rr)
@@ -253,8 +263,12 @@ __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotTiles(const u
   for (int64_t r = r0; r < r1; r += 4)
   {
     const uint16_t* p[4];
+    const uint16_t* next[4];
     for (int rr = 0; rr < 4; ++rr)
+    {
       p[rr] = w + std::min(r + rr, r1 - 1) * k;
+      next[rr] = w + std::min(r + 4 + rr, r1 - 1) * k;
+    }
     for (int64_t xi = 0; xi < m; xi += 4)
     {
       const uint16_t* q[4];
@@ -268,6 +282,9 @@ __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotTiles(const u
           acc[rr][j] = _mm512_setzero_ps();
       for (int64_t i = 0; i < full; i += 32)
       {
+        if (xi == 0)  // next block on its way during the first pass, as in f32DotTiles
+          for (int rr = 0; rr < 4; ++rr)
+            _mm_prefetch(reinterpret_cast<const char*>(next[rr] + i), _MM_HINT_T0);
         __m512bh wv[4];
 #pragma GCC unroll 4
         for (int rr = 0; rr < 4; ++rr)
