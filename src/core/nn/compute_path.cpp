@@ -82,15 +82,17 @@ bool cpuHasBf16()
 
 namespace
 {
-// Horizontal sum through memory (GCC 12 warns falsely inside _mm512_reduce_add_ps).
-__attribute__((target("avx512f"))) float hsum(__m512 v)
+// GCC 12 reports the undefined operands inside the AVX-512 extract/shuffle intrinsics as
+// maybe-uninitialized wherever they are inlined (GCC bug 105593); that warning is off for the
+// kernels below only.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
+// Horizontal sum. A sum through memory instead made the few-row kernels about 20 % slower at
+// k = 896 (16 reductions per tile against 56 FMA steps).
+__attribute__((target("avx512f"), always_inline)) inline float hsum(__m512 v)
 {
-  float lanes[16];
-  _mm512_storeu_ps(lanes, v);
-  float s = 0.0f;
-  for (float l : lanes)
-    s += l;
-  return s;
+  return _mm512_reduce_add_ps(v);
 }
 
 // y[r] = dot(w[r, :], x) for rows [r0, r1) of a bf16 matrix [n, k] and a bf16 vector, fp32
@@ -309,6 +311,8 @@ __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotTiles(const u
     }
   }
 }
+
+#pragma GCC diagnostic pop
 
 bool cpuHasAvx512()
 {
