@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
@@ -86,6 +87,19 @@ double forwardFlops(const dh_vlm::nn::ModelConfig& c, int64_t n, int64_t past, i
          2.0 * h * static_cast<double>(c.vocab_size) * static_cast<double>(logit_rows);
 }
 
+// Resident set now (MB), from /proc/self/statm.
+double rssMb()
+{
+  long pages_total = 0, pages_resident = 0;
+  if (FILE* f = std::fopen("/proc/self/statm", "r"))
+  {
+    if (std::fscanf(f, "%ld %ld", &pages_total, &pages_resident) != 2)
+      pages_resident = 0;
+    std::fclose(f);
+  }
+  return static_cast<double>(pages_resident) * static_cast<double>(sysconf(_SC_PAGESIZE)) / (1024.0 * 1024.0);
+}
+
 std::string argValue(int argc, char** argv, const std::string& name, const std::string& fallback)
 {
   for (int i = 1; i + 1 < argc; ++i)
@@ -105,8 +119,9 @@ bool hasFlag(int argc, char** argv, const std::string& name)
 const char* kUsage =
     "usage: bench_llm --arch tiny|qwen2.5-0.5b|qwen2.5-7b|CONFIG.yaml (--random-weights | --model DIR)\n"
     "                 [--dtype f32|bf16] [--storage f32|f16|bf16] [--prompt-tokens 128] [--gen-tokens 32]\n"
-    "                 [--threads 2] [--seed 1] [--repeat R] [--no-measure] [--json] [--kernels]\n"
-    "  --repeat: timed repetitions of prefill and second pass, best kept (default 3; 1 above 2B params)\n";
+    "                 [--threads 2] [--seed 1] [--repeat R] [--no-measure] [--no-packed] [--json] [--kernels]\n"
+    "  --repeat: timed repetitions of prefill and second pass, best kept (default 3; 1 above 2B params)\n"
+    "  --no-packed: row-major kernels only (no packed-panel GEMM), for comparison\n";
 }  // namespace
 
 int main(int argc, char** argv)
@@ -136,6 +151,8 @@ int main(int argc, char** argv)
     options.storage = storage.empty() ? options.compute : nn::parseDtype(storage, "--storage");
     options.threads = std::stoi(argValue(argc, argv, "--threads", "2"));
     options.measure = !hasFlag(argc, argv, "--no-measure");
+    if (hasFlag(argc, argv, "--no-packed"))
+      options.packing = nn::Packing::Never;
     if (prompt_tokens < 1 || gen_tokens < 0)
       throw dh_vlm::Error("", "--prompt-tokens", "needs at least one prompt token");
     torch::set_num_threads(options.threads);
@@ -155,6 +172,7 @@ int main(int argc, char** argv)
       model->prepare(options);
     }
     const double load_s = seconds(t_load);
+    const double loaded_rss_mb = rssMb(), loaded_peak_mb = peakRssMb();
     const nn::ModelConfig& c = model->config();
     const auto prompt = randomTokens(prompt_tokens, c.vocab_size, seed + 1);
     nn::ForwardOptions last;
@@ -226,6 +244,8 @@ int main(int argc, char** argv)
         gen_tokens > 0 ? forwardFlops(c, 1, prompt_tokens + gen_tokens / 2, 1) * gen_tokens / decode_s / 1e9 : 0.0;
     j["gemm_peak_gflops"] = model->gemmPeakGflops();
     j["peak_rss_mb"] = peakRssMb();
+    j["loaded_rss_mb"] = loaded_rss_mb;
+    j["load_peak_rss_mb"] = loaded_peak_mb;
     if (json)
     {
       std::cout << j.dump() << std::endl;

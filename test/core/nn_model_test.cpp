@@ -454,3 +454,54 @@ TEST(NnModel, TrainingPathEqualsStackedInferencePath)
   torch::NoGradGuard ng;
   EXPECT_LT(maxDiff(after_training_path, m->forward({Segment::fromTokens(kTokens)}, nullptr, all).logits), 1e-5);
 }
+
+TEST(NnModel, PackedWeightsEqualRowMajorAndUnpackExactly)
+{
+  // prepare() with packing replaces the layer matrices by packed panels; the forward with a
+  // cache and taps must match the row-major model, and any access by name restores the
+  // exact row-major weights (saving, training).
+  for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
+  {
+    if (!packedAvailable(type))
+      continue;
+    auto plain = std::make_shared<Qwen2Model>(tinyConfig());
+    auto packed = std::make_shared<Qwen2Model>(tinyConfig());
+    plain->initRandom(7, 0.08, 0.1);
+    packed->initRandom(7, 0.08, 0.1);
+    ComputeOptions o;
+    o.measure = false;
+    o.storage = o.compute = type;
+    o.packing = Packing::Never;
+    plain->prepare(o);
+    o.packing = Packing::Always;
+    packed->prepare(o);
+    ASSERT_EQ(packed->packedMatrices(), 4 * 3);
+    EXPECT_EQ(plain->packedMatrices(), 0);
+    torch::NoGradGuard ng;
+    ForwardOptions opt;
+    opt.taps = {0, 2};
+    opt.logits = LogitsMode::All;
+    // Prefix reuse through the cache: the first 8 tokens, then the rest.
+    const std::vector<int64_t> head(kTokens.begin(), kTokens.begin() + 8), tail(kTokens.begin() + 8, kTokens.end());
+    KvCache ca = plain->newCache(), cb = packed->newCache();
+    plain->forward({Segment::fromTokens(head)}, &ca, opt);
+    packed->forward({Segment::fromTokens(head)}, &cb, opt);
+    const ForwardOutput a = plain->forward({Segment::fromTokens(tail)}, &ca, opt);
+    const ForwardOutput b = packed->forward({Segment::fromTokens(tail)}, &cb, opt);
+    // fp32 sums in another order; bf16: both paths round x to bf16 per matrix (row-major
+    // Linear also rounds its outputs, hence the looser bound).
+    const double tol = type == torch::kFloat32 ? 1e-4 : 5e-2;
+    EXPECT_LT(maxDiff(a.logits, b.logits), tol) << dtypeName(type);
+    EXPECT_LT(maxDiff(a.taps.at(2), b.taps.at(2)), tol) << dtypeName(type);
+    // By-name access unpacks: the weights are bit-identical to the never-packed model's.
+    const auto wa = plain->namedWeights(".*"), wb = packed->namedWeights(".*");
+    EXPECT_EQ(packed->packedMatrices(), 0);
+    ASSERT_EQ(wa.size(), wb.size());
+    for (size_t i = 0; i < wa.size(); ++i)
+      EXPECT_TRUE(torch::equal(wa[i].second, wb[i].second)) << wa[i].first;
+    // After unpacking, inference runs the row-major kernels and gives the plain results.
+    const ForwardOutput c = packed->forward({Segment::fromTokens(kTokens)}, nullptr, opt);
+    const ForwardOutput d = plain->forward({Segment::fromTokens(kTokens)}, nullptr, opt);
+    EXPECT_LT(maxDiff(c.logits, d.logits), 1e-6) << dtypeName(type);
+  }
+}

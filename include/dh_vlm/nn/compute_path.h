@@ -11,6 +11,8 @@
 
 #include <torch/torch.h>
 
+#include "dh_vlm/nn/packed_gemm.h"
+
 namespace dh_vlm
 {
 namespace nn
@@ -25,6 +27,14 @@ enum class Kernel
 };
 const char* kernelName(Kernel k);
 
+// Whether layer matrices are packed for the packed-panel GEMM (packed_gemm.h).
+enum class Packing
+{
+  Timed,   // where timing shows it faster than the row-major kernels (needs measure)
+  Always,  // wherever the CPU and dtype allow it (tests, reproducible runs)
+  Never,   // row-major kernels only
+};
+
 struct ComputeOptions
 {
   torch::ScalarType storage = torch::kFloat32;  // weight storage
@@ -32,6 +42,7 @@ struct ComputeOptions
   bool measure = true;                          // time candidates; otherwise Linear everywhere
   int threads = 2;                              // torch intra-op threads
   bool allow_bf16 = true;                       // false: behave as on a CPU without BF16
+  Packing packing = Packing::Timed;
 };
 // "f32" | "f16" | "bf16" -> scalar type; throws naming the field otherwise.
 torch::ScalarType parseDtype(const std::string& name, const std::string& field);
@@ -48,13 +59,19 @@ struct KernelChoice
   double decode_gflops = 0.0;
   double small_gflops = 0.0;
   double prefill_gflops = 0.0;
+  // The packed-panel GEMM replaces the row-major weight in memory, so it is all or nothing
+  // for a matrix: chosen when its speed-up over the best row-major kernel, geometric mean
+  // over the three row counts, is above 1. The row-major choices above stay for unpacking.
+  bool packed = false;
+  double packed_gflops[3] = {0.0, 0.0, 0.0};  // decode, small, prefill (0: not timed)
   static constexpr int64_t kSmallRows = 32;
 };
 
 // One linear map y = x W^T (+ b). W is [out, in] in storage dtype; b is fp32.
-// With grad mode on, it is plain torch::linear (trainable); otherwise the chosen kernel.
+// With grad mode on, it is plain torch::linear (trainable); otherwise the chosen kernel, or
+// the packed-panel GEMM on `packed` where that is given and packed (inference only).
 torch::Tensor applyLinear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,
-                          const KernelChoice& choice);
+                          const KernelChoice& choice, const PackedMatrix* packed = nullptr);
 
 // Chooses kernels per (out, in) shape, caching the result so that equal shapes are timed once.
 class KernelSelector

@@ -87,7 +87,9 @@ public:
   void save(const std::string& folder, uint64_t max_shard_bytes = 4ull << 30) const;
   // Seeded N(0, std) weights generated directly in the storage dtype; norm weights 1 + N(0, norm_std).
   void initRandom(uint64_t seed, double std = 0.02, double norm_std = 0.0);
-  // Converts matrix storage to options.storage and picks kernels per shape (timed).
+  // Converts matrix storage to options.storage and picks kernels per shape (timed); packs
+  // the matrices where the packed-panel GEMM is fastest (their row-major form is then
+  // released until a method that needs it by name unpacks it).
   void prepare(const ComputeOptions& options);
   std::string kernelReport() const
   {
@@ -98,6 +100,8 @@ public:
   {
     return gemm_peak_gflops_;
   }
+  // Number of layer matrices held in packed form (0 .. 4 per layer).
+  int64_t packedMatrices() const;
   torch::ScalarType storage() const
   {
     return storage_;
@@ -137,8 +141,15 @@ private:
     // above become views into them), so that inference runs 4 GEMMs per layer, not 7.
     torch::Tensor qkv_w, qkv_b, gate_up_w;
     KernelChoice qkv, gate_up;
+    // Set by prepare() where the packed-panel GEMM won: the stacks in packed form, with the
+    // row-major parameters released (unpackWeights() restores them).
+    PackedMatrix qkv_p, o_p, gate_up_p, down_p;
   };
   torch::Tensor declare(const std::string& name, std::vector<int64_t> shape, torch::ScalarType type);
+  // Restores row-major weights from packed panels (exact) where prepare() packed them; every
+  // method that reads or writes the weights by name calls it first, so packing stays an
+  // inference detail. Inference afterwards uses the row-major kernels until prepare().
+  void unpackWeights() const;
 
   ModelConfig config_;
   torch::ScalarType storage_;
@@ -148,7 +159,8 @@ private:
   std::map<std::string, std::shared_ptr<torch::nn::Module>> modules_;
   torch::Tensor embed_w_, norm_w_, lm_head_w_;
   KernelChoice lm_head_;
-  std::vector<Layer> layers_;
+  mutable std::vector<Layer> layers_;  // mutable: unpackWeights() from const accessors
+  mutable bool packed_ = false;
   std::string kernel_report_;
   double gemm_peak_gflops_ = 0.0;
 };

@@ -4,6 +4,7 @@
 #include <immintrin.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -395,8 +396,18 @@ torch::Tensor runKernel(Kernel kernel, const torch::Tensor& x2, const torch::Ten
 }  // namespace
 
 torch::Tensor applyLinear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,
-                          const KernelChoice& choice)
+                          const KernelChoice& choice, const PackedMatrix* packed)
 {
+  if (packed != nullptr && packed->defined())
+  {
+    if (torch::GradMode::is_enabled())
+      throw Error("", "applyLinear", "packed weights are for inference; unpack them to train");
+    const auto lead = x.sizes().slice(0, x.dim() - 1).vec();
+    torch::Tensor y = packedLinear(x.reshape({-1, packed->k}), *packed, bias);
+    auto shape = lead;
+    shape.push_back(packed->n);
+    return y.view(shape);
+  }
   if (torch::GradMode::is_enabled())
   {
     const torch::Tensor w = weight.scalar_type() == torch::kFloat32 ? weight : weight.to(torch::kFloat32);
@@ -438,18 +449,25 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
 {
   KernelChoice choice;
   choice.compute = compute_;
-  if (!options_.measure)
-    return choice;
   const int64_t out = weight.size(0), in = weight.size(1);
+  // Large heads (the vocabulary projection) are timed on fewer rows: at 128 rows they would
+  // cost seconds at load time, and prompts request logits for a few rows only.
+  const bool huge = out * in > 32 * 1000 * 1000;
+  // Not for the huge vocabulary head: a second copy of it would cost hundreds of MB while
+  // it is timed, and it shares its storage with the embedding.
+  const bool can_pack =
+      options_.packing != Packing::Never && !huge && weight.scalar_type() == compute_ && packedAvailable(compute_);
+  if (!options_.measure)
+  {
+    choice.packed = can_pack && options_.packing == Packing::Always;
+    return choice;
+  }
   const auto key = std::make_tuple(out, in);
   auto it = cache_.find(key);
   if (it != cache_.end())
     return it->second;
   torch::NoGradGuard no_grad;
   using Clock = std::chrono::steady_clock;
-  // Large heads (the vocabulary projection) are timed on fewer rows: at 128 rows they would
-  // cost seconds at load time, and prompts request logits for a few rows only.
-  const bool huge = out * in > 32 * 1000 * 1000;
   const int64_t many = huge ? 8 : 128;
   // Seconds per call of kernel k on `rows` rows: best of 3 batches of repetitions, so that
   // a burst of load from other processes does not decide the choice.
@@ -510,6 +528,33 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
   else
     choice.small = best({Kernel::F32Dot, Kernel::Linear, Kernel::Onednn}, 16, &choice.small_gflops);
   choice.prefill = best({Kernel::Linear, Kernel::Onednn}, many, &choice.prefill_gflops);
+  // The packed GEMM runs on a packed copy of this weight (transient: the caller packs the
+  // real one if it wins).
+  if (can_pack)
+  {
+    const PackedMatrix packed = packWeight(weight);
+    const int64_t rows[3] = {1, 16, many};
+    double log_speedup = 0.0;
+    const double other[3] = {choice.decode_gflops, choice.small_gflops, choice.prefill_gflops};
+    for (int i = 0; i < 3; ++i)
+    {
+      const torch::Tensor x = torch::randn({rows[i], in});
+      packedLinear(x, packed, bias);  // warm-up
+      const double flop = 2.0 * static_cast<double>(rows[i] * in * out);
+      const int reps = std::max(2, static_cast<int>(std::min(30.0, 1e-2 / (flop / 50e9))));
+      double best_s = 1e30;
+      for (int trial = 0; trial < 3; ++trial)
+      {
+        const auto t0 = Clock::now();
+        for (int r = 0; r < reps; ++r)
+          packedLinear(x, packed, bias);
+        best_s = std::min(best_s, std::chrono::duration<double>(Clock::now() - t0).count() / reps);
+      }
+      choice.packed_gflops[i] = flop / best_s / 1e9;
+      log_speedup += std::log(choice.packed_gflops[i] / std::max(other[i], 1e-9));
+    }
+    choice.packed = options_.packing == Packing::Always || log_speedup > 0.0;
+  }
   cache_[key] = choice;
   return choice;
 }
@@ -518,10 +563,16 @@ std::string KernelSelector::report() const
 {
   std::ostringstream os;
   for (const auto& [key, c] : cache_)
+  {
     os << std::get<0>(key) << "x" << std::get<1>(key) << " " << dtypeName(c.compute) << ": decode "
        << kernelName(c.decode) << " (" << static_cast<int>(c.decode_gflops) << " GFLOPS), 16 rows "
        << kernelName(c.small) << " (" << static_cast<int>(c.small_gflops) << " GFLOPS), prefill "
-       << kernelName(c.prefill) << " (" << static_cast<int>(c.prefill_gflops) << " GFLOPS)\n";
+       << kernelName(c.prefill) << " (" << static_cast<int>(c.prefill_gflops) << " GFLOPS)";
+    if (c.packed_gflops[0] > 0.0)
+      os << "; packed " << static_cast<int>(c.packed_gflops[0]) << " / " << static_cast<int>(c.packed_gflops[1])
+         << " / " << static_cast<int>(c.packed_gflops[2]) << " GFLOPS" << (c.packed ? " (chosen)" : " (not chosen)");
+    os << "\n";
+  }
   return os.str();
 }
 

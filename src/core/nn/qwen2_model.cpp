@@ -9,6 +9,7 @@
 
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/nn/ops.h"
+#include "dh_vlm/nn/packed_gemm.h"
 #include "dh_vlm/nn/safetensors.h"
 
 namespace dh_vlm
@@ -132,6 +133,7 @@ std::shared_ptr<Qwen2Model> Qwen2Model::fromPretrained(const std::string& path, 
 
 void Qwen2Model::loadWeights(const std::string& path)
 {
+  unpackWeights();
   const SafetensorsReader reader(path);
   for (const std::string& name : reader.names())
   {
@@ -160,6 +162,7 @@ void Qwen2Model::loadWeights(const std::string& path)
 
 void Qwen2Model::save(const std::string& folder, uint64_t max_shard_bytes) const
 {
+  unpackWeights();
   fs::create_directories(folder);
   saveHfConfig(config_, (fs::path(folder) / "config.json").string());
   std::map<std::string, torch::Tensor> tensors;
@@ -170,6 +173,7 @@ void Qwen2Model::save(const std::string& folder, uint64_t max_shard_bytes) const
 
 void Qwen2Model::initRandom(uint64_t seed, double std, double norm_std)
 {
+  unpackWeights();
   torch::NoGradGuard no_grad;
   auto gen = at::make_generator<at::CPUGeneratorImpl>(seed);
   for (const WeightSpec& spec : specs_)
@@ -190,14 +194,57 @@ void Qwen2Model::initRandom(uint64_t seed, double std, double norm_std)
   }
 }
 
+void Qwen2Model::unpackWeights() const
+{
+  if (!packed_)
+    return;
+  torch::NoGradGuard no_grad;
+  // Views of the restored stack become the per-name parameters again, as after stacking.
+  auto restore =
+      [](PackedMatrix& p, torch::Tensor& stack, std::initializer_list<std::pair<torch::Tensor*, int64_t>> parts)
+  {
+    if (!p.defined())
+      return;
+    stack = unpackWeight(p);
+    int64_t offset = 0;
+    for (const auto& [part, rows] : parts)
+    {
+      part->set_data(stack.narrow(0, offset, rows));
+      offset += rows;
+    }
+    p = PackedMatrix();
+  };
+  const int64_t q = config_.num_attention_heads * config_.headDim(),
+                kv = config_.num_key_value_heads * config_.headDim();
+  const int64_t h = config_.hidden_size, inter = config_.intermediate_size;
+  for (auto& l : layers_)
+  {
+    restore(l.qkv_p, l.qkv_w, {{&l.q_w, q}, {&l.k_w, kv}, {&l.v_w, kv}});
+    torch::Tensor o, down;  // single matrices: the parameter is the whole restored tensor
+    restore(l.o_p, o, {{&l.o_w, h}});
+    restore(l.gate_up_p, l.gate_up_w, {{&l.gate_w, inter}, {&l.up_w, inter}});
+    restore(l.down_p, down, {{&l.down_w, h}});
+  }
+  packed_ = false;
+}
+
+int64_t Qwen2Model::packedMatrices() const
+{
+  int64_t n = 0;
+  for (const auto& l : layers_)
+    for (const PackedMatrix* p : {&l.qkv_p, &l.o_p, &l.gate_up_p, &l.down_p})
+      n += p->defined() ? 1 : 0;
+  return n;
+}
+
 void Qwen2Model::prepare(const ComputeOptions& options)
 {
+  unpackWeights();
   torch::set_num_threads(options.threads);
-  // Activations of a forward pass are MB-sized: by default glibc serves each from a fresh
-  // mmap and unmaps it on free, so every pass paid page faults (~8 % of a profile). Keep
-  // blocks below 256 MB on the heap and do not trim it back eagerly.
-  mallopt(M_MMAP_THRESHOLD, 256 << 20);
-  mallopt(M_TRIM_THRESHOLD, 512 << 20);
+  // While weights are restacked and packed, each matrix-sized block comes from its own
+  // mmap and goes back to the system when freed: on the heap, the freed row-major copies
+  // were not reused by the packed ones and the peak RSS grew by 1 GB (0.5B, f32).
+  mallopt(M_MMAP_THRESHOLD, 1 << 20);
   {
     torch::NoGradGuard no_grad;
     if (options.storage != storage_)
@@ -238,6 +285,24 @@ void Qwen2Model::prepare(const ComputeOptions& options)
       l.gate_up_w = stack({&l.gate_w, &l.up_w});
     }
   }
+  // Packing replaces the row-major matrix (released right after, so at most one extra
+  // matrix exists at a time); the per-name parameters become empty until unpackWeights().
+  auto pack = [&](const KernelChoice& c, torch::Tensor& stack, std::initializer_list<torch::Tensor*> parts)
+  {
+    if (!c.packed || stack.scalar_type() != c.compute)
+      return PackedMatrix();
+    PackedMatrix p = packWeight(stack);
+    torch::NoGradGuard no_grad;
+    for (torch::Tensor* part : parts)
+      part->set_data(torch::empty({0}, stack.options()));
+    stack = torch::Tensor();
+    packed_ = true;
+    return p;
+  };
+  // Kernels are timed with the heap settings of inference (a fresh mmap per activation
+  // would add page faults to every timed call).
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
   for (auto& l : layers_)
   {
     l.qkv = selector.choose(l.qkv_w, l.qkv_b);
@@ -246,12 +311,27 @@ void Qwen2Model::prepare(const ComputeOptions& options)
     l.down = selector.choose(l.down_w, torch::Tensor());
   }
   lm_head_ = selector.choose(lm_head_w_, torch::Tensor());
+  mallopt(M_MMAP_THRESHOLD, 1 << 20);
+  for (auto& l : layers_)
+  {
+    torch::Tensor o = l.o_w, down = l.down_w;
+    l.qkv_p = pack(l.qkv, l.qkv_w, {&l.q_w, &l.k_w, &l.v_w});
+    l.o_p = pack(l.o, o, {&l.o_w});
+    l.gate_up_p = pack(l.gate_up, l.gate_up_w, {&l.gate_w, &l.up_w});
+    l.down_p = pack(l.down, down, {&l.down_w});
+  }
   compute_ = lm_head_.compute;
   gemm_peak_gflops_ = 0.0;
   for (const auto& l : layers_)
     for (const KernelChoice* c : {&l.qkv, &l.o, &l.gate_up, &l.down})
-      gemm_peak_gflops_ = std::max(gemm_peak_gflops_, c->prefill_gflops);
+      gemm_peak_gflops_ = std::max({gemm_peak_gflops_, c->prefill_gflops, c->packed_gflops[2]});
   kernel_report_ = selector.report();
+  // Activations of a forward pass are MB-sized: by default glibc serves each from a fresh
+  // mmap and unmaps it on free, so every pass paid page faults (~8 % of a profile). From
+  // here on, keep blocks below 256 MB on the heap and do not trim it back eagerly.
+  malloc_trim(0);
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
 }
 
 torch::Tensor Qwen2Model::embed(const torch::Tensor& ids) const
@@ -332,6 +412,8 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
       throw Error("", "taps", "layer " + std::to_string(tap) + " outside [0, " + std::to_string(nl) + ")");
   if (positions.size(0) != b || positions.size(1) != t)
     throw Error("", "positions", "shape must match the embeddings' [B, T]");
+  if (torch::GradMode::is_enabled())
+    unpackWeights();  // autograd needs the row-major parameters
   const torch::Tensor valid = valid_in.defined() ? valid_in.to(torch::kBool) : torch::ones({b, t}, torch::kBool);
   if (cache != nullptr)
   {
@@ -357,11 +439,11 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
     const torch::Tensor hn = rmsNorm(x, l.in_norm, eps);
     // Stacked matrices when prepared and not training (the stacks are not the leaves
     // autograd tracks); the per-name parameters otherwise.
-    const bool fused = l.qkv_w.defined() && !torch::GradMode::is_enabled();
+    const bool fused = (l.qkv_w.defined() || l.qkv_p.defined()) && !torch::GradMode::is_enabled();
     torch::Tensor q, k, v;
     if (fused)
     {
-      const torch::Tensor qkv = applyLinear(hn, l.qkv_w, l.qkv_b, l.qkv);
+      const torch::Tensor qkv = applyLinear(hn, l.qkv_w, l.qkv_b, l.qkv, &l.qkv_p);
       q = qkv.narrow(2, 0, nh * d).reshape({b, t, nh, d}).transpose(1, 2);
       k = qkv.narrow(2, nh * d, nkv * d).reshape({b, t, nkv, d}).transpose(1, 2);
       v = qkv.narrow(2, (nh + nkv) * d, nkv * d).reshape({b, t, nkv, d}).transpose(1, 2);
@@ -381,12 +463,12 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
       v = cache->values(li, t);
     }
     const torch::Tensor attn = groupedAttention(q, k, v, allowed).transpose(1, 2).reshape({b, t, nh * d});
-    x = x + applyLinear(attn, l.o_w, torch::Tensor(), l.o);
+    x = x + applyLinear(attn, l.o_w, torch::Tensor(), l.o, &l.o_p);
     const torch::Tensor hp = rmsNorm(x, l.post_norm, eps);
     torch::Tensor act;
     if (fused)
     {
-      const torch::Tensor gu = applyLinear(hp, l.gate_up_w, torch::Tensor(), l.gate_up);
+      const torch::Tensor gu = applyLinear(hp, l.gate_up_w, torch::Tensor(), l.gate_up, &l.gate_up_p);
       const int64_t inter = config_.intermediate_size;
       act = swiglu(gu.narrow(2, 0, inter), gu.narrow(2, inter, inter));
     }
@@ -394,7 +476,7 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
     {
       act = swiglu(applyLinear(hp, l.gate_w, torch::Tensor(), l.gate), applyLinear(hp, l.up_w, torch::Tensor(), l.up));
     }
-    x = x + applyLinear(act, l.down_w, torch::Tensor(), l.down);
+    x = x + applyLinear(act, l.down_w, torch::Tensor(), l.down, &l.down_p);
     if (std::find(options.taps.begin(), options.taps.end(), li) != options.taps.end())
       out.taps[li] = x;
   }
@@ -424,6 +506,7 @@ std::vector<std::pair<std::string, torch::Tensor>> Qwen2Model::namedWeights(cons
   {
     throw Error("", "parameter group", "invalid regular expression '" + regex + "': " + e.what());
   }
+  unpackWeights();
   std::vector<std::pair<std::string, torch::Tensor>> out;
   for (const auto& [name, t] : weights_)
     if (std::regex_match(name, re))
@@ -445,6 +528,7 @@ int64_t Qwen2Model::setTrainable(const std::string& regex, bool trainable)
 
 std::vector<torch::Tensor> Qwen2Model::trainableParameters() const
 {
+  unpackWeights();
   std::vector<torch::Tensor> out;
   for (const auto& [name, t] : weights_)
     if (t.requires_grad())

@@ -1,0 +1,45 @@
+// Packed-panel GEMM for inference: y[m, n] = x[m, k] W[n, k]^T (+ b) with W rearranged once,
+// at load time, into panels of 32 output columns, so that every input row count (one decoded
+// token, an 11-token second pass, a 128-token prefill) runs one register-blocked AVX-512
+// kernel that streams the weights linearly. fp32 panels use FMA; bf16 panels hold (k, k+1)
+// pairs for vdpbf16ps with fp32 accumulation. The packed form replaces the row-major one in
+// memory (unpackWeight restores it exactly), so it costs no extra RAM.
+#pragma once
+
+#include <torch/torch.h>
+
+namespace dh_vlm
+{
+namespace nn
+{
+struct PackedMatrix
+{
+  // f32: [panels, k, 32]; bf16: [panels, kp / 2, 64] with kp = k rounded up to even and,
+  // per k pair, the 32 columns' (w[n, 2i], w[n, 2i + 1]) interleaved. Columns past n are 0.
+  torch::Tensor data;
+  int64_t n = 0;  // output features (rows of W)
+  int64_t k = 0;  // input features
+  bool defined() const
+  {
+    return data.defined();
+  }
+  torch::ScalarType type() const
+  {
+    return data.scalar_type();
+  }
+};
+
+static constexpr int64_t kPanelWidth = 32;
+
+// True where the packed kernels can run for `type` (f32: AVX512F; bf16: AVX512-BF16).
+bool packedAvailable(torch::ScalarType type);
+// W [n, k] (f32 or bf16, any strides) -> packed in the same dtype.
+PackedMatrix packWeight(const torch::Tensor& w);
+// Exact inverse of packWeight: [n, k] contiguous in the packed dtype.
+torch::Tensor unpackWeight(const PackedMatrix& p);
+// x [m, k] (any float dtype; converted to the panel dtype) -> y [m, n] fp32; bias fp32 [n]
+// or undefined. Runs on the torch intra-op threads, split by panels.
+torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const torch::Tensor& bias);
+
+}  // namespace nn
+}  // namespace dh_vlm

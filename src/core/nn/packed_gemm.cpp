@@ -1,0 +1,306 @@
+// Packed-panel GEMM kernels (see packed_gemm.h). The micro-kernel keeps an MR x 32 block of
+// outputs in 2 * MR zmm accumulators and, per k step, loads 32 weights (one panel row) once
+// and broadcasts one input value per row: with MR = 12 that is 24 independent FMA chains,
+// enough to cover the FMA latency on both pipes, while the weights are read exactly once per
+// 12 input rows. The weight panels are contiguous, so one thread's share of a matrix is a
+// single linear stream (the decode and second-pass case, bound by memory bandwidth), helped
+// along by a software prefetch a few KiB ahead.
+#include "dh_vlm/nn/packed_gemm.h"
+
+#include <immintrin.h>
+
+#include <array>
+#include <cstring>
+
+#include "dh_vlm/common/error.h"
+#include "dh_vlm/nn/compute_path.h"
+
+namespace dh_vlm
+{
+namespace nn
+{
+namespace
+{
+constexpr int kMaxRows = 12;  // MR: 24 accumulators + 2 weight registers of the 32
+// k extent of one block: a 32-column panel block of 64 KiB (f32 512 x 32 x 4 B, bf16
+// 1024 x 32 x 2 B) stays in L2 while all row blocks of a prefill pass over it.
+constexpr int64_t kBlockF32 = 512;
+constexpr int64_t kBlockPairs = 512;
+constexpr int64_t kPrefetchBytes = 4096;
+
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC bug 105593, as in compute_path.cpp
+
+// c[r, 0:32] (+)= sum_kk a[r, kk] * b[kk, 0:32] for r < MR; `first` starts from the bias (or 0)
+// instead of c. Masks cut the columns past n in the last panel.
+template <int MR>
+__attribute__((target("avx512f"))) void f32Micro(const float* a, int64_t lda, const float* b, int64_t kc, float* c,
+                                                 int64_t ldc, const float* bias, bool first, __mmask16 m0, __mmask16 m1)
+{
+  __m512 acc0[MR], acc1[MR];
+#pragma GCC unroll 12
+  for (int r = 0; r < MR; ++r)
+  {
+    if (!first)
+    {
+      acc0[r] = _mm512_maskz_loadu_ps(m0, c + r * ldc);
+      acc1[r] = _mm512_maskz_loadu_ps(m1, c + r * ldc + 16);
+    }
+    else if (bias != nullptr)
+    {
+      acc0[r] = _mm512_maskz_loadu_ps(m0, bias);
+      acc1[r] = _mm512_maskz_loadu_ps(m1, bias + 16);
+    }
+    else
+    {
+      acc0[r] = _mm512_setzero_ps();
+      acc1[r] = _mm512_setzero_ps();
+    }
+  }
+  for (int64_t kk = 0; kk < kc; ++kk)
+  {
+    // Few-row calls are bound by the weight stream: asking for the panel 4 KiB ahead keeps
+    // more lines in flight than the hardware prefetcher alone (11 rows: 1.8 -> 1.4 ms per
+    // layer of the 0.5B shape in f32, 0.94 -> 0.81 ms in bf16).
+    _mm_prefetch(reinterpret_cast<const char*>(b + kk * kPanelWidth) + kPrefetchBytes, _MM_HINT_T0);
+    _mm_prefetch(reinterpret_cast<const char*>(b + kk * kPanelWidth) + kPrefetchBytes + 64, _MM_HINT_T0);
+    const __m512 b0 = _mm512_loadu_ps(b + kk * kPanelWidth);
+    const __m512 b1 = _mm512_loadu_ps(b + kk * kPanelWidth + 16);
+#pragma GCC unroll 12
+    for (int r = 0; r < MR; ++r)
+    {
+      const __m512 av = _mm512_set1_ps(a[r * lda + kk]);
+      acc0[r] = _mm512_fmadd_ps(av, b0, acc0[r]);
+      acc1[r] = _mm512_fmadd_ps(av, b1, acc1[r]);
+    }
+  }
+#pragma GCC unroll 12
+  for (int r = 0; r < MR; ++r)
+  {
+    _mm512_mask_storeu_ps(c + r * ldc, m0, acc0[r]);
+    _mm512_mask_storeu_ps(c + r * ldc + 16, m1, acc1[r]);
+  }
+}
+
+// bf16 counterpart: per k pair, one 32-bit broadcast of (a[r, 2i], a[r, 2i + 1]) against the
+// panel's interleaved pairs; vdpbf16ps adds both products to the fp32 accumulator.
+template <int MR>
+__attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16Micro(const uint16_t* a, int64_t lda, const uint16_t* b,
+                                                                      int64_t kc2, float* c, int64_t ldc,
+                                                                      const float* bias, bool first, __mmask16 m0,
+                                                                      __mmask16 m1)
+{
+  __m512 acc0[MR], acc1[MR];
+#pragma GCC unroll 12
+  for (int r = 0; r < MR; ++r)
+  {
+    if (!first)
+    {
+      acc0[r] = _mm512_maskz_loadu_ps(m0, c + r * ldc);
+      acc1[r] = _mm512_maskz_loadu_ps(m1, c + r * ldc + 16);
+    }
+    else if (bias != nullptr)
+    {
+      acc0[r] = _mm512_maskz_loadu_ps(m0, bias);
+      acc1[r] = _mm512_maskz_loadu_ps(m1, bias + 16);
+    }
+    else
+    {
+      acc0[r] = _mm512_setzero_ps();
+      acc1[r] = _mm512_setzero_ps();
+    }
+  }
+  for (int64_t kp = 0; kp < kc2; ++kp)
+  {
+    _mm_prefetch(reinterpret_cast<const char*>(b + kp * 2 * kPanelWidth) + kPrefetchBytes, _MM_HINT_T0);
+    _mm_prefetch(reinterpret_cast<const char*>(b + kp * 2 * kPanelWidth) + kPrefetchBytes + 64, _MM_HINT_T0);
+    const __m512bh b0 = (__m512bh)_mm512_loadu_si512(b + kp * 2 * kPanelWidth);
+    const __m512bh b1 = (__m512bh)_mm512_loadu_si512(b + kp * 2 * kPanelWidth + kPanelWidth);
+#pragma GCC unroll 12
+    for (int r = 0; r < MR; ++r)
+    {
+      int32_t pair;
+      std::memcpy(&pair, a + r * lda + 2 * kp, sizeof(pair));
+      const __m512bh av = (__m512bh)_mm512_set1_epi32(pair);
+      acc0[r] = _mm512_dpbf16_ps(acc0[r], av, b0);
+      acc1[r] = _mm512_dpbf16_ps(acc1[r], av, b1);
+    }
+  }
+#pragma GCC unroll 12
+  for (int r = 0; r < MR; ++r)
+  {
+    _mm512_mask_storeu_ps(c + r * ldc, m0, acc0[r]);
+    _mm512_mask_storeu_ps(c + r * ldc + 16, m1, acc1[r]);
+  }
+}
+
+#pragma GCC diagnostic pop
+
+using F32Fn = void (*)(const float*, int64_t, const float*, int64_t, float*, int64_t, const float*, bool, __mmask16,
+                       __mmask16);
+using Bf16Fn = void (*)(const uint16_t*, int64_t, const uint16_t*, int64_t, float*, int64_t, const float*, bool,
+                        __mmask16, __mmask16);
+
+template <typename Fn, template <int> class Pick, size_t... I>
+constexpr std::array<Fn, sizeof...(I)> table(std::index_sequence<I...>)
+{
+  return {Pick<static_cast<int>(I) + 1>::fn...};
+}
+template <int MR>
+struct PickF32
+{
+  static constexpr F32Fn fn = &f32Micro<MR>;
+};
+template <int MR>
+struct PickBf16
+{
+  static constexpr Bf16Fn fn = &bf16Micro<MR>;
+};
+constexpr auto kF32 = table<F32Fn, PickF32>(std::make_index_sequence<kMaxRows>());
+constexpr auto kBf16 = table<Bf16Fn, PickBf16>(std::make_index_sequence<kMaxRows>());
+
+// Masks for the two 16-column halves of panel p (columns past n off).
+std::pair<__mmask16, __mmask16> panelMasks(int64_t p, int64_t n)
+{
+  const int64_t valid = std::min<int64_t>(kPanelWidth, n - p * kPanelWidth);
+  auto mask = [](int64_t bits) { return static_cast<__mmask16>(bits >= 16 ? 0xFFFF : (1u << bits) - 1u); };
+  return {mask(valid), mask(std::max<int64_t>(0, valid - 16))};
+}
+}  // namespace
+
+bool packedAvailable(torch::ScalarType type)
+{
+  if (type == torch::kFloat32)
+    return __builtin_cpu_supports("avx512f");
+  if (type == torch::kBFloat16)
+    return cpuHasBf16() && __builtin_cpu_supports("avx512f");
+  return false;
+}
+
+PackedMatrix packWeight(const torch::Tensor& w)
+{
+  if (w.dim() != 2)
+    throw Error("", "packWeight", "weight must be 2-D, got " + std::to_string(w.dim()) + " dims");
+  const torch::ScalarType type = w.scalar_type();
+  if (type != torch::kFloat32 && type != torch::kBFloat16)
+    throw Error("", "packWeight", "packed weights are f32 or bf16, got " + dtypeName(type));
+  torch::NoGradGuard no_grad;
+  const int64_t n = w.size(0), k = w.size(1);
+  const int64_t panels = (n + kPanelWidth - 1) / kPanelWidth;
+  const int64_t kp = type == torch::kBFloat16 ? (k + 1) / 2 * 2 : k;
+  // Zero rows up to a whole number of panels (and a zero column for odd k in bf16).
+  torch::Tensor padded = torch::constant_pad_nd(w.detach(), {0, kp - k, 0, panels * kPanelWidth - n}, 0.0);
+  PackedMatrix p;
+  p.n = n;
+  p.k = k;
+  if (type == torch::kFloat32)
+    p.data = padded.view({panels, kPanelWidth, k}).transpose(1, 2).contiguous();  // [P, k, 32]
+  else
+    p.data = padded.view({panels, kPanelWidth, kp / 2, 2})
+                 .permute({0, 2, 1, 3})
+                 .contiguous()
+                 .view({panels, kp / 2, 2 * kPanelWidth});  // [P, kp/2, 64]
+  return p;
+}
+
+torch::Tensor unpackWeight(const PackedMatrix& p)
+{
+  if (!p.defined())
+    throw Error("", "unpackWeight", "matrix is not packed");
+  torch::NoGradGuard no_grad;
+  const int64_t panels = p.data.size(0);
+  torch::Tensor rows;
+  if (p.type() == torch::kFloat32)
+    rows = p.data.transpose(1, 2).reshape({panels * kPanelWidth, p.k});
+  else
+    rows = p.data.view({panels, p.data.size(1), kPanelWidth, 2})
+               .permute({0, 2, 1, 3})
+               .reshape({panels * kPanelWidth, p.data.size(1) * 2})
+               .narrow(1, 0, p.k);
+  return rows.narrow(0, 0, p.n).contiguous();
+}
+
+torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const torch::Tensor& bias)
+{
+  if (!w.defined())
+    throw Error("", "packedLinear", "matrix is not packed");
+  if (!packedAvailable(w.type()))
+    throw c10::Error({__func__, __FILE__, __LINE__}, "packed " + dtypeName(w.type()) + " kernels need AVX-512");
+  if (x.dim() != 2 || x.size(1) != w.k)
+    throw Error("", "packedLinear", "input must be [m, " + std::to_string(w.k) + "], got " + c10::str(x.sizes()));
+  const int64_t m = x.size(0), n = w.n, k = w.k;
+  const int64_t panels = w.data.size(0);
+  torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
+  if (m == 0)
+    return y;
+  torch::Tensor bf;
+  if (bias.defined())
+  {
+    if (bias.numel() != n)
+      throw Error("", "packedLinear", "bias has " + std::to_string(bias.numel()) + " values for " + std::to_string(n));
+    // Padded to whole panels so that the masked bias loads of the last panel stay in bounds.
+    bf = torch::constant_pad_nd(bias.to(torch::kFloat32).reshape({n}), {0, panels * kPanelWidth - n}, 0.0);
+  }
+  const float* bias_p = bf.defined() ? bf.data_ptr<float>() : nullptr;
+  float* yp = y.data_ptr<float>();
+  if (w.type() == torch::kFloat32)
+  {
+    const torch::Tensor xa = x.to(torch::kFloat32).contiguous();
+    const float* ap = xa.data_ptr<float>();
+    const float* bp = w.data.data_ptr<float>();
+    at::parallel_for(0, panels, 1,
+                     [&](int64_t p0, int64_t p1)
+                     {
+                       for (int64_t p = p0; p < p1; ++p)
+                       {
+                         const auto [m0, m1] = panelMasks(p, n);
+                         const float* panel = bp + p * k * kPanelWidth;
+                         for (int64_t k0 = 0; k0 < k; k0 += kBlockF32)
+                         {
+                           const int64_t kc = std::min(kBlockF32, k - k0);
+                           for (int64_t r0 = 0; r0 < m; r0 += kMaxRows)
+                           {
+                             const int64_t mr = std::min<int64_t>(kMaxRows, m - r0);
+                             kF32[mr - 1](ap + r0 * k + k0, k, panel + k0 * kPanelWidth, kc,
+                                          yp + r0 * n + p * kPanelWidth, n,
+                                          bias_p != nullptr ? bias_p + p * kPanelWidth : nullptr, k0 == 0, m0, m1);
+                           }
+                         }
+                       }
+                     });
+  }
+  else
+  {
+    const int64_t pairs = w.data.size(1);
+    torch::Tensor xa = x.to(torch::kBFloat16).contiguous();
+    if (pairs * 2 != k)
+      xa = torch::constant_pad_nd(xa, {0, 1}, 0.0);
+    const auto* ap = reinterpret_cast<const uint16_t*>(xa.data_ptr<at::BFloat16>());
+    const auto* bp = reinterpret_cast<const uint16_t*>(w.data.data_ptr<at::BFloat16>());
+    const int64_t lda = pairs * 2;
+    at::parallel_for(0, panels, 1,
+                     [&](int64_t p0, int64_t p1)
+                     {
+                       for (int64_t p = p0; p < p1; ++p)
+                       {
+                         const auto [m0, m1] = panelMasks(p, n);
+                         const uint16_t* panel = bp + p * pairs * 2 * kPanelWidth;
+                         for (int64_t q0 = 0; q0 < pairs; q0 += kBlockPairs)
+                         {
+                           const int64_t kc2 = std::min(kBlockPairs, pairs - q0);
+                           for (int64_t r0 = 0; r0 < m; r0 += kMaxRows)
+                           {
+                             const int64_t mr = std::min<int64_t>(kMaxRows, m - r0);
+                             kBf16[mr - 1](ap + r0 * lda + 2 * q0, lda, panel + q0 * 2 * kPanelWidth, kc2,
+                                           yp + r0 * n + p * kPanelWidth, n,
+                                           bias_p != nullptr ? bias_p + p * kPanelWidth : nullptr, q0 == 0, m0, m1);
+                           }
+                         }
+                       }
+                     });
+  }
+  return y;
+}
+
+}  // namespace nn
+}  // namespace dh_vlm

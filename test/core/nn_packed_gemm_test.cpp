@@ -1,0 +1,171 @@
+// The packed-panel GEMM against a float64 matmul of the same (rounded) operands, over the
+// shapes that exercise its edges (row-block tails, partial last panel, odd k for bf16 pairs,
+// k spanning several blocks), the exact pack/unpack round trip, and its error paths.
+#include <gtest/gtest.h>
+
+#include "dh_vlm/common/error.h"
+#include "dh_vlm/nn/compute_path.h"
+#include "dh_vlm/nn/packed_gemm.h"
+
+using namespace dh_vlm::nn;
+
+namespace
+{
+torch::Tensor reference(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b)
+{
+  torch::Tensor y = torch::matmul(x.to(torch::kFloat64), w.to(torch::kFloat64).t());
+  return b.defined() ? y + b.to(torch::kFloat64) : y;
+}
+
+// Max |y - ref| relative to the largest sum |b| + sum_i |x_i| |w_i| (the scale of rounding).
+double relErr(const torch::Tensor& y, const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b,
+              const torch::Tensor& ref)
+{
+  torch::Tensor mag = torch::matmul(x.to(torch::kFloat64).abs(), w.to(torch::kFloat64).abs().t());
+  if (b.defined())
+    mag = mag + b.to(torch::kFloat64).abs();
+  return (y.to(torch::kFloat64) - ref).abs().max().item<double>() / (mag.max().item<double>() + 1e-30);
+}
+}  // namespace
+
+TEST(NnPackedGemm, MatchesReferenceOverEdgeShapes)
+{
+  torch::NoGradGuard ng;
+  torch::manual_seed(11);
+  for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
+  {
+    if (!packedAvailable(type))
+    {
+      std::cout << "[ SKIPPED  ] packed " << dtypeName(type) << ": CPU lacks the instructions\n";
+      continue;
+    }
+    // k = 1100 spans three f32 blocks (512) and two bf16 blocks (1024 values); 7 and 33 are
+    // odd (a padded pair); n = 33 and 100 leave a partial last panel, 31 a single one.
+    for (int64_t k : {1, 7, 33, 1100})
+      for (int64_t n : {1, 31, 32, 33, 100})
+        for (int64_t m : {1, 5, 12, 13, 40})
+        {
+          const torch::Tensor w = torch::randn({n, k}).to(type);
+          const torch::Tensor x = torch::randn({m, k});
+          const torch::Tensor b = torch::randn({n});
+          const PackedMatrix p = packWeight(w);
+          // bf16 panels multiply x rounded to bf16, with fp32 sums and an fp32 bias.
+          const torch::Tensor xr = type == torch::kBFloat16 ? x.to(torch::kBFloat16) : x;
+          for (bool with_bias : {false, true})
+          {
+            const torch::Tensor bias = with_bias ? b : torch::Tensor();
+            const torch::Tensor y = packedLinear(x, p, bias);
+            ASSERT_EQ(y.sizes(), torch::IntArrayRef({m, n}));
+            EXPECT_EQ(y.scalar_type(), torch::kFloat32);
+            EXPECT_LT(relErr(y, xr, w, bias, reference(xr, w, bias)), 2e-6)
+                << dtypeName(type) << " m " << m << " n " << n << " k " << k << " bias " << with_bias;
+          }
+        }
+  }
+}
+
+TEST(NnPackedGemm, UnpackIsExactInverse)
+{
+  torch::NoGradGuard ng;
+  for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
+    for (auto [n, k] : {std::pair<int64_t, int64_t>{1, 1}, {33, 7}, {64, 896}, {100, 33}})
+    {
+      const torch::Tensor w = torch::randn({n, k}).to(type);
+      const PackedMatrix p = packWeight(w);
+      EXPECT_EQ(p.n, n);
+      EXPECT_EQ(p.k, k);
+      EXPECT_EQ(p.data.size(0), (n + kPanelWidth - 1) / kPanelWidth);
+      const torch::Tensor back = unpackWeight(p);
+      EXPECT_EQ(back.scalar_type(), type);
+      EXPECT_TRUE(torch::equal(back, w)) << dtypeName(type) << " " << n << "x" << k;
+      // A non-contiguous source (a transposed view) packs by value, not by memory layout.
+      const torch::Tensor wt = w.t().contiguous().t();
+      EXPECT_TRUE(torch::equal(unpackWeight(packWeight(wt)), w));
+    }
+}
+
+TEST(NnPackedGemm, PanelLayoutByHand)
+{
+  // W [2, 3] f32: one panel [k = 3, 32] whose column j holds row j of W (zero past n).
+  const torch::Tensor w = torch::tensor({1.0f, 2.0f, 3.0f, 4.0f, 5.0f, 6.0f}).view({2, 3});
+  const PackedMatrix p = packWeight(w);
+  ASSERT_EQ(p.data.sizes(), torch::IntArrayRef({1, 3, 32}));
+  EXPECT_FLOAT_EQ(p.data[0][0][0].item<float>(), 1.0f);
+  EXPECT_FLOAT_EQ(p.data[0][0][1].item<float>(), 4.0f);
+  EXPECT_FLOAT_EQ(p.data[0][2][1].item<float>(), 6.0f);
+  EXPECT_FLOAT_EQ(p.data[0][1][2].item<float>(), 0.0f);
+  // bf16: pairs (k = 0, 1) and (k = 2, padded 0) interleaved per column.
+  const PackedMatrix pb = packWeight(w.to(torch::kBFloat16));
+  ASSERT_EQ(pb.data.sizes(), torch::IntArrayRef({1, 2, 64}));
+  const torch::Tensor d = pb.data.to(torch::kFloat32);
+  EXPECT_FLOAT_EQ(d[0][0][0].item<float>(), 1.0f);
+  EXPECT_FLOAT_EQ(d[0][0][1].item<float>(), 2.0f);
+  EXPECT_FLOAT_EQ(d[0][0][2].item<float>(), 4.0f);
+  EXPECT_FLOAT_EQ(d[0][0][3].item<float>(), 5.0f);
+  EXPECT_FLOAT_EQ(d[0][1][2].item<float>(), 6.0f);
+  EXPECT_FLOAT_EQ(d[0][1][3].item<float>(), 0.0f);
+  if (packedAvailable(torch::kFloat32))
+  {
+    // [1, 1, 1] . (1, 2, 3) = 6 and . (4, 5, 6) = 15, bias (0.5, -1).
+    const torch::Tensor y = packedLinear(torch::ones({1, 3}), p, torch::tensor({0.5f, -1.0f}));
+    EXPECT_FLOAT_EQ(y[0][0].item<float>(), 6.5f);
+    EXPECT_FLOAT_EQ(y[0][1].item<float>(), 14.0f);
+  }
+}
+
+TEST(NnPackedGemm, ErrorsNameTheProblem)
+{
+  auto message = [](auto&& f)
+  {
+    try
+    {
+      f();
+    }
+    catch (const std::exception& e)
+    {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message([] { packWeight(torch::zeros({4})); }).find("2-D"), std::string::npos);
+  EXPECT_NE(message([] { packWeight(torch::zeros({4, 4}, torch::kFloat16)); }).find("f16"), std::string::npos);
+  EXPECT_NE(message([] { unpackWeight(PackedMatrix()); }).find("not packed"), std::string::npos);
+  if (!packedAvailable(torch::kFloat32))
+    return;
+  const PackedMatrix p = packWeight(torch::zeros({8, 5}));
+  EXPECT_NE(message([&] { packedLinear(torch::zeros({2, 6}), p, torch::Tensor()); }).find("[m, 5]"), std::string::npos);
+  EXPECT_NE(message(
+                [&] {
+                  packedLinear(torch::zeros({2, 5}), p, torch::zeros({7}));
+                })
+                .find("bias has 7"),
+            std::string::npos);
+}
+
+TEST(NnPackedGemm, SelectorPacksOnRequestOnly)
+{
+  torch::NoGradGuard ng;
+  const torch::Tensor w = torch::randn({64, 48});
+  ComputeOptions o;
+  o.measure = false;
+  o.packing = Packing::Always;
+  EXPECT_EQ(KernelSelector(o).choose(w, torch::Tensor()).packed, packedAvailable(torch::kFloat32));
+  o.packing = Packing::Never;
+  EXPECT_FALSE(KernelSelector(o).choose(w, torch::Tensor()).packed);
+  o.packing = Packing::Timed;  // timing needs measure: without it, never
+  EXPECT_FALSE(KernelSelector(o).choose(w, torch::Tensor()).packed);
+  // A weight stored in another dtype than the compute one is not packed.
+  o.packing = Packing::Always;
+  EXPECT_FALSE(KernelSelector(o).choose(w.to(torch::kFloat16), torch::Tensor()).packed);
+  // Timed: the report lists the packed rates beside the row-major ones.
+  if (packedAvailable(torch::kFloat32))
+  {
+    o.measure = true;
+    o.packing = Packing::Timed;
+    KernelSelector s(o);
+    const KernelChoice c = s.choose(w, torch::Tensor());
+    EXPECT_GT(c.packed_gflops[0], 0.0);
+    EXPECT_GT(c.packed_gflops[2], 0.0);
+    EXPECT_NE(s.report().find("packed"), std::string::npos);
+  }
+}
