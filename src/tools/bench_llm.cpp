@@ -126,7 +126,7 @@ const char* kUsage =
 
 int main(int argc, char** argv)
 {
-  dh_vlm::nn::ensurePassiveOpenMp(argv);
+  dh_vlm::nn::configureCpuThreads(argv);
   if (hasFlag(argc, argv, "--help") || hasFlag(argc, argv, "-h"))
   {
     std::cout << kUsage;

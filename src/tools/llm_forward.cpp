@@ -116,7 +116,7 @@ std::string defaultTokenizerPath(const std::string& model)
 
 int main(int argc, char** argv)
 {
-  dh_vlm::nn::ensurePassiveOpenMp(argv);
+  dh_vlm::nn::configureCpuThreads(argv);
   Args args;
   args.add("model", "Hugging Face folder (config.json + safetensors) or config/models YAML naming weights");
   args.add("tokens", "comma-separated token ids, e.g. 5,17,200");

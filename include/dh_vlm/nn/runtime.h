@@ -5,17 +5,17 @@ namespace dh_vlm
 {
 namespace nn
 {
-// libtorch runs element-wise ops and oneDNN on OpenMP threads, while fp32 GEMMs run on
-// OpenBLAS's own threads. With libgomp's default (active) wait policy, idle OpenMP workers
-// spin and take the cores OpenBLAS needs: on 2 cores that made prefill ~4x slower. The wait
-// policy is read once when libgomp loads, so a tool that finds OMP_WAIT_POLICY unset sets it
-// to PASSIVE and re-executes itself (argv unchanged). It also sets OPENBLAS_NUM_THREADS=1
-// unless given: OpenBLAS's idle worker yield-spins (a third of all samples in a perf profile
-// of prefill) and competes with the OpenMP threads; with it off, the load-time kernel timing
-// moves fp32 GEMMs to oneDNN, which runs on the OpenMP threads (measured: prefill +10 %,
-// decode +20 % on the 0.5B shape). OPENBLAS_CORETYPE is left alone.
-// Returns only if no re-exec happened.
-void ensurePassiveOpenMp(char** argv);
-
+// Our kernels and libtorch's element-wise ops run on OpenMP threads; OpenBLAS (attention
+// products) would start its own pool, whose idle workers yield-spin and take the cores the
+// OpenMP threads need (on 2 cores, a third of all samples in a perf profile of prefill). The
+// pool size is read once when OpenBLAS loads, so a tool that finds OPENBLAS_NUM_THREADS
+// unset sets it to 1 and re-executes itself (argv unchanged); OpenBLAS then runs inside the
+// calling thread. OMP_WAIT_POLICY is left at libgomp's default (spin briefly, then sleep):
+// with OpenBLAS single-threaded nothing competes with the spinning, and PASSIVE, which we
+// used before, paid a futex wake-up per parallel region (0.5B second pass: 33-41 ms
+// PASSIVE against 26-28 ms default, same machine, alternating runs). A nodelet process
+// should set OPENBLAS_NUM_THREADS=1 in its launch environment. OPENBLAS_CORETYPE is left
+// alone. Returns only if no re-exec happened.
+void configureCpuThreads(char** argv);
 }  // namespace nn
 }  // namespace dh_vlm

@@ -1,4 +1,4 @@
-// Re-exec with a passive OpenMP wait policy and single-threaded OpenBLAS (see runtime.h).
+// Re-exec with single-threaded OpenBLAS (see runtime.h).
 #include "dh_vlm/nn/runtime.h"
 
 #include <unistd.h>
@@ -9,15 +9,13 @@ namespace dh_vlm
 {
 namespace nn
 {
-void ensurePassiveOpenMp(char** argv)
+void configureCpuThreads(char** argv)
 {
-  if (std::getenv("OMP_WAIT_POLICY") != nullptr)
+  if (std::getenv("OPENBLAS_NUM_THREADS") != nullptr)
     return;
-  setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
-  setenv("OPENBLAS_NUM_THREADS", "1", 0);  // only where the caller has not chosen
+  setenv("OPENBLAS_NUM_THREADS", "1", 1);
   execv("/proc/self/exe", argv);
-  // execv failed: carry on with the default policies (slower, still correct).
+  // execv failed: carry on with OpenBLAS's own threads (slower, still correct).
 }
-
 }  // namespace nn
 }  // namespace dh_vlm
