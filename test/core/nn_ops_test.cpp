@@ -3,6 +3,7 @@
 
 #include <cmath>
 
+#include "dh_vlm/nn/fused_ops.h"
 #include "dh_vlm/nn/ops.h"
 
 using namespace dh_vlm::nn;
@@ -140,4 +141,42 @@ TEST(NnOps, SwigluDefinition)
     const double gi = g[i].item<double>();
     EXPECT_NEAR(y[i].item<double>(), gi / (1.0 + std::exp(-gi)) * u[i].item<double>(), 1e-6);
   }
+}
+
+TEST(NnOps, FusedRmsNormEqualsReference)
+{
+  torch::manual_seed(3);
+  for (int64_t rows : {1, 11, 40})
+  {
+    const torch::Tensor x = torch::randn({2, rows, 96}) * 3.0;
+    const torch::Tensor w = torch::randn({96});
+    const torch::Tensor ref = rmsNorm(x, w, 1e-6);
+    const torch::Tensor y = rmsNormFused(x, w, 1e-6);
+    ASSERT_EQ(y.sizes(), ref.sizes());
+    EXPECT_LT((y - ref).abs().max().item<double>(), 1e-5 * ref.abs().max().item<double>()) << rows;
+  }
+  // Hand case of RmsNormHandComputed, through the fused form.
+  const torch::Tensor y =
+      rmsNormFused(torch::tensor({1.0f, 2.0f, 3.0f, 4.0f}).view({1, 4}), torch::tensor({1.0f, 1.0f, 2.0f, 0.5f}), 0.0);
+  EXPECT_NEAR(y[0][2].item<double>(), 6.0 / std::sqrt(7.5), 1e-6);
+  EXPECT_THROW(rmsNormFused(torch::ones({2, 4}), torch::ones({3}), 1e-6), std::exception);
+}
+
+TEST(NnOps, FusedRopeInPlaceEqualsReference)
+{
+  torch::manual_seed(4);
+  const int64_t b = 2, t = 5, heads = 3, d = 8;
+  const torch::Tensor pos = torch::randint(0, 4000, {b, t}, torch::kInt64);
+  const auto [c, s] = ropeTables(pos, d, 1e6);
+  // A slice of a wider projection output, as in the model: the last dim is contiguous, the
+  // token stride is not heads * d.
+  const torch::Tensor buffer = torch::randn({b, t, heads * d + 7});
+  torch::Tensor x = buffer.narrow(2, 0, heads * d).view({b, t, heads, d});
+  const torch::Tensor ref = applyRope(x.transpose(1, 2), c, s).transpose(1, 2);  // reference layout [B, H, T, D]
+  const torch::Tensor untouched = buffer.narrow(2, heads * d, 7).clone();
+  ropeInPlace(x, c, s);
+  EXPECT_LT((x - ref).abs().max().item<double>(), 1e-5);
+  EXPECT_TRUE(torch::equal(buffer.narrow(2, heads * d, 7), untouched));  // nothing outside the slice
+  torch::Tensor wrong = torch::randn({b, t, heads, d}).to(torch::kFloat64);
+  EXPECT_THROW(ropeInPlace(wrong, c, s), std::exception);
 }

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "dh_vlm/common/error.h"
+#include "dh_vlm/nn/fused_ops.h"
 #include "dh_vlm/nn/ops.h"
 #include "dh_vlm/nn/packed_gemm.h"
 #include "dh_vlm/nn/safetensors.h"
@@ -432,30 +433,40 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
   const double eps = config_.rms_norm_eps;
 
   ForwardOutput out;
-  torch::Tensor x = embeds;
+  // Inference runs the fused norms and RoPE (fused_ops.h) and adds residuals in place; with
+  // grad mode on, the differentiable ops of ops.h. Both give the same values (tested).
+  const bool infer = !torch::GradMode::is_enabled();
+  auto norm = [&](const torch::Tensor& v, const torch::Tensor& w)
+  { return infer ? rmsNormFused(v, w, eps) : rmsNorm(v, w, eps); };
+  torch::Tensor x = infer ? embeds.to(torch::kFloat32).clone() : embeds;  // clone: the caller's embeds stay
   for (int64_t li = 0; li < nl; ++li)
   {
     const Layer& l = layers_[li];
-    const torch::Tensor hn = rmsNorm(x, l.in_norm, eps);
+    const torch::Tensor hn = norm(x, l.in_norm);
     // Stacked matrices when prepared and not training (the stacks are not the leaves
     // autograd tracks); the per-name parameters otherwise.
-    const bool fused = (l.qkv_w.defined() || l.qkv_p.defined()) && !torch::GradMode::is_enabled();
+    const bool fused = (l.qkv_w.defined() || l.qkv_p.defined()) && infer;
     torch::Tensor q, k, v;
     if (fused)
     {
-      const torch::Tensor qkv = applyLinear(hn, l.qkv_w, l.qkv_b, l.qkv, &l.qkv_p);
-      q = qkv.narrow(2, 0, nh * d).reshape({b, t, nh, d}).transpose(1, 2);
-      k = qkv.narrow(2, nh * d, nkv * d).reshape({b, t, nkv, d}).transpose(1, 2);
-      v = qkv.narrow(2, (nh + nkv) * d, nkv * d).reshape({b, t, nkv, d}).transpose(1, 2);
+      const torch::Tensor qkv = applyLinear(hn, l.qkv_w, l.qkv_b, l.qkv, &l.qkv_p);  // [b, t, (nh + 2 nkv) d]
+      // RoPE in place on the fresh projection output, before the head transpose.
+      torch::Tensor qv = qkv.narrow(2, 0, nh * d).view({b, t, nh, d});
+      torch::Tensor kv = qkv.narrow(2, nh * d, nkv * d).view({b, t, nkv, d});
+      ropeInPlace(qv, cos, sin);
+      ropeInPlace(kv, cos, sin);
+      q = qv.transpose(1, 2);
+      k = kv.transpose(1, 2);
+      v = qkv.narrow(2, (nh + nkv) * d, nkv * d).view({b, t, nkv, d}).transpose(1, 2);
     }
     else
     {
       q = applyLinear(hn, l.q_w, l.q_b, l.q).view({b, t, nh, d}).transpose(1, 2);
       k = applyLinear(hn, l.k_w, l.k_b, l.k).view({b, t, nkv, d}).transpose(1, 2);
       v = applyLinear(hn, l.v_w, l.v_b, l.v).view({b, t, nkv, d}).transpose(1, 2);
+      q = applyRope(q, cos, sin);
+      k = applyRope(k, cos, sin);
     }
-    q = applyRope(q, cos, sin);
-    k = applyRope(k, cos, sin);
     if (cache != nullptr)
     {
       cache->write(li, k, v);
@@ -463,8 +474,9 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
       v = cache->values(li, t);
     }
     const torch::Tensor attn = groupedAttention(q, k, v, allowed).transpose(1, 2).reshape({b, t, nh * d});
-    x = x + applyLinear(attn, l.o_w, torch::Tensor(), l.o, &l.o_p);
-    const torch::Tensor hp = rmsNorm(x, l.post_norm, eps);
+    const torch::Tensor o = applyLinear(attn, l.o_w, torch::Tensor(), l.o, &l.o_p);
+    x = infer ? x.add_(o) : x + o;
+    const torch::Tensor hp = norm(x, l.post_norm);
     torch::Tensor act;
     if (fused)
     {
@@ -476,13 +488,14 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
     {
       act = swiglu(applyLinear(hp, l.gate_w, torch::Tensor(), l.gate), applyLinear(hp, l.up_w, torch::Tensor(), l.up));
     }
-    x = x + applyLinear(act, l.down_w, torch::Tensor(), l.down, &l.down_p);
+    const torch::Tensor down = applyLinear(act, l.down_w, torch::Tensor(), l.down, &l.down_p);
+    x = infer ? x.add_(down) : x + down;
     if (std::find(options.taps.begin(), options.taps.end(), li) != options.taps.end())
-      out.taps[li] = x;
+      out.taps[li] = infer ? x.clone() : x;  // x is updated in place afterwards
   }
   if (cache != nullptr)
     cache->commit(t);
-  out.hidden = rmsNorm(x, norm_w_, eps);
+  out.hidden = norm(x, norm_w_);
   if (options.logits == LogitsMode::All)
     out.logits = projectLogits(out.hidden);
   else if (options.logits == LogitsMode::Last)
