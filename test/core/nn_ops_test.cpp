@@ -180,3 +180,29 @@ TEST(NnOps, FusedRopeInPlaceEqualsReference)
   torch::Tensor wrong = torch::randn({b, t, heads, d}).to(torch::kFloat64);
   EXPECT_THROW(ropeInPlace(wrong, c, s), std::exception);
 }
+
+TEST(NnOps, FusedAttentionEqualsReference)
+{
+  torch::manual_seed(6);
+  const int64_t b = 2, h = 6, hkv = 2, s = 23;
+  // d = 64 and 16: the AVX-512 row kernel (where the CPU has it); 12: the portable one.
+  for (int64_t d : {64, 16, 12})
+    for (int64_t t : {1, 5})
+    {
+      // q as the model holds it ([B, T, H, D] slice of a wider buffer), k/v as cache views.
+      const torch::Tensor buffer = torch::randn({b, t, h * d + 3});
+      const torch::Tensor q = buffer.narrow(2, 0, h * d).view({b, t, h, d});
+      const torch::Tensor k = torch::randn({b, hkv, s + 9, d}).narrow(2, 0, s);
+      const torch::Tensor v = torch::randn({b, hkv, s + 9, d}).narrow(2, 0, s);
+      torch::Tensor allowed = torch::rand({b, t, s}) > 0.3;
+      allowed[1][0] = torch::zeros({s}, torch::kBool);  // a row without any visible key
+      const torch::Tensor ref =
+          groupedAttention(q.transpose(1, 2), k, v, allowed).transpose(1, 2).reshape({b, t, h * d});
+      const torch::Tensor y = attentionFused(q, k, v, allowed);
+      ASSERT_EQ(y.sizes(), ref.sizes());
+      EXPECT_LT((y - ref).abs().max().item<double>(), 1e-5) << "t " << t << " d " << d;
+    }
+  EXPECT_THROW(attentionFused(torch::zeros({1, 1, 3, 4}), torch::zeros({1, 2, 5, 4}), torch::zeros({1, 2, 5, 4}),
+                              torch::ones({1, 1, 5}, torch::kBool)),
+               std::exception);  // 3 heads do not share 2 K/V heads
+}

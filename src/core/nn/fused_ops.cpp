@@ -2,7 +2,12 @@
 // the intra-op threads; the inner loops are plain C++ that the compiler vectorises.
 #include "dh_vlm/nn/fused_ops.h"
 
+#include <immintrin.h>
+
+#include <algorithm>
 #include <cmath>
+#include <limits>
+#include <vector>
 
 #include "dh_vlm/common/error.h"
 
@@ -76,6 +81,183 @@ void ropeInPlace(torch::Tensor& x, const torch::Tensor& cos_in, const torch::Ten
                        }
                      }
                    });
+}
+
+namespace
+{
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC bug 105593 (AVX-512 reductions)
+#pragma GCC diagnostic ignored "-Wuninitialized"
+
+// exp(x) for x <= 0 (scores minus their maximum), 16 lanes: 2^n * e^r with n = round(x /
+// ln 2), |r| <= ln 2 / 2, e^r by its degree-7 Taylor polynomial (truncation below 6e-9
+// relative), 2^n applied by vscalefps. Inputs below -87 flush towards 0.
+__attribute__((target("avx512f"))) inline __m512 expNonPositive(__m512 x)
+{
+  x = _mm512_max_ps(x, _mm512_set1_ps(-87.0f));
+  const __m512 n = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(1.44269504088896341f)),
+                                        _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  // r = x - n ln2 with ln2 split in a high and a low part (Cody-Waite), exact enough in fp32.
+  __m512 r = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693145751953125f), x);
+  r = _mm512_fnmadd_ps(n, _mm512_set1_ps(1.428606765330187e-06f), r);
+  __m512 p = _mm512_set1_ps(1.0f / 5040.0f);
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.0f / 720.0f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.0f / 120.0f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.0f / 24.0f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.0f / 6.0f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(0.5f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.0f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.0f));
+  return _mm512_scalef_ps(p, n);
+}
+
+// One query row against s keys (d a multiple of 16): scores, softmax, weighted sum into o.
+// visible == nullptr: every key counts with the same score (the no-visible-key case).
+__attribute__((target("avx512f"))) void attendRowAvx512(const float* q, const float* kb, int64_t ks, const float* vb,
+                                                        int64_t vs, const bool* visible, int64_t s, int64_t d,
+                                                        float scale, float* score, float* o)
+{
+  float m = -std::numeric_limits<float>::infinity();
+  for (int64_t j = 0; j < s; ++j)
+  {
+    if (visible != nullptr && !visible[j])
+    {
+      score[j] = -std::numeric_limits<float>::infinity();
+      continue;
+    }
+    if (visible == nullptr)
+    {
+      score[j] = 0.0f;
+      m = 0.0f;
+      continue;
+    }
+    const float* kj = kb + j * ks;
+    __m512 acc = _mm512_setzero_ps();
+    for (int64_t i = 0; i < d; i += 16)
+      acc = _mm512_fmadd_ps(_mm512_loadu_ps(q + i), _mm512_loadu_ps(kj + i), acc);
+    score[j] = _mm512_reduce_add_ps(acc) * scale;
+    m = std::max(m, score[j]);
+  }
+  // Probabilities, 16 at a time (masked keys: exp(-inf - m) -> max(-87) -> ~0, then zeroed).
+  __m512 sum16 = _mm512_setzero_ps();
+  const __m512 mv = _mm512_set1_ps(m);
+  for (int64_t j = 0; j < s; j += 16)
+  {
+    const __mmask16 lanes = static_cast<__mmask16>(s - j >= 16 ? 0xFFFF : (1u << (s - j)) - 1u);
+    const __m512 x = _mm512_maskz_loadu_ps(lanes, score + j);
+    const __mmask16 live =
+        _mm512_mask_cmp_ps_mask(lanes, x, _mm512_set1_ps(-std::numeric_limits<float>::infinity()), _CMP_NEQ_OQ);
+    const __m512 p = _mm512_maskz_mov_ps(live, expNonPositive(_mm512_sub_ps(x, mv)));
+    _mm512_mask_storeu_ps(score + j, lanes, p);
+    sum16 = _mm512_add_ps(sum16, p);
+  }
+  const float inv = 1.0f / _mm512_reduce_add_ps(sum16);
+  for (int64_t i = 0; i < d; i += 64)
+  {
+    // Up to 4 accumulators (64 values of the head) per pass over the keys.
+    const int64_t w = std::min<int64_t>(64, d - i);
+    __m512 a0 = _mm512_setzero_ps(), a1 = _mm512_setzero_ps(), a2 = _mm512_setzero_ps(), a3 = _mm512_setzero_ps();
+    for (int64_t j = 0; j < s; ++j)
+    {
+      if (score[j] == 0.0f)
+        continue;
+      const __m512 p = _mm512_set1_ps(score[j]);
+      const float* vj = vb + j * vs + i;
+      a0 = _mm512_fmadd_ps(p, _mm512_loadu_ps(vj), a0);
+      if (w > 16)
+        a1 = _mm512_fmadd_ps(p, _mm512_loadu_ps(vj + 16), a1);
+      if (w > 32)
+        a2 = _mm512_fmadd_ps(p, _mm512_loadu_ps(vj + 32), a2);
+      if (w > 48)
+        a3 = _mm512_fmadd_ps(p, _mm512_loadu_ps(vj + 48), a3);
+    }
+    const __m512 iv = _mm512_set1_ps(inv);
+    _mm512_storeu_ps(o + i, _mm512_mul_ps(a0, iv));
+    if (w > 16)
+      _mm512_storeu_ps(o + i + 16, _mm512_mul_ps(a1, iv));
+    if (w > 32)
+      _mm512_storeu_ps(o + i + 32, _mm512_mul_ps(a2, iv));
+    if (w > 48)
+      _mm512_storeu_ps(o + i + 48, _mm512_mul_ps(a3, iv));
+  }
+}
+#pragma GCC diagnostic pop
+
+// Portable form of attendRowAvx512 (any d; also its reference in spirit).
+void attendRowPlain(const float* q, const float* kb, int64_t ks, const float* vb, int64_t vs, const bool* visible,
+                    int64_t s, int64_t d, float scale, float* score, float* o)
+{
+  float m = -std::numeric_limits<float>::infinity();
+  for (int64_t j = 0; j < s; ++j)
+  {
+    if (visible != nullptr && !visible[j])
+      continue;
+    float dot = 0.0f;
+    for (int64_t i = 0; visible != nullptr && i < d; ++i)
+      dot += q[i] * kb[j * ks + i];
+    score[j] = dot * scale;
+    m = std::max(m, score[j]);
+  }
+  float sum = 0.0f;
+  for (int64_t i = 0; i < d; ++i)
+    o[i] = 0.0f;
+  for (int64_t j = 0; j < s; ++j)
+  {
+    if (visible != nullptr && !visible[j])
+      continue;
+    const float p = std::exp(score[j] - m);
+    sum += p;
+    for (int64_t i = 0; i < d; ++i)
+      o[i] += p * vb[j * vs + i];
+  }
+  for (int64_t i = 0; i < d; ++i)
+    o[i] /= sum;
+}
+}  // namespace
+
+torch::Tensor attentionFused(const torch::Tensor& q_in, const torch::Tensor& k_in, const torch::Tensor& v_in,
+                             const torch::Tensor& allowed_in)
+{
+  if (q_in.dim() != 4 || k_in.dim() != 4 || v_in.dim() != 4)
+    throw Error("", "attentionFused", "q must be [B, T, H, D], k and v [B, Hkv, S, D]");
+  const int64_t b = q_in.size(0), t = q_in.size(1), h = q_in.size(2), d = q_in.size(3);
+  const int64_t hkv = k_in.size(1), s = k_in.size(2);
+  if (hkv == 0 || h % hkv != 0 || k_in.size(3) != d || v_in.sizes() != k_in.sizes() || k_in.size(0) != b)
+    throw Error("", "attentionFused", "k/v shapes do not match q");
+  if (allowed_in.size(0) != b || allowed_in.size(1) != t || allowed_in.size(2) != s)
+    throw Error("", "attentionFused", "allowed must be [B, T, S]");
+  auto last_contiguous = [](const torch::Tensor& x)
+  { return x.scalar_type() == torch::kFloat32 && x.stride(3) == 1 ? x : x.to(torch::kFloat32).contiguous(); };
+  const torch::Tensor q = last_contiguous(q_in), k = last_contiguous(k_in), v = last_contiguous(v_in);
+  const torch::Tensor allowed = allowed_in.to(torch::kBool).contiguous();
+  torch::Tensor out = torch::empty({b, t, h * d}, torch::kFloat32);
+  const int64_t group = h / hkv;
+  const float scale = 1.0f / std::sqrt(static_cast<float>(d));
+  const bool avx512 = d % 16 == 0 && __builtin_cpu_supports("avx512f");
+  const float* qp = q.data_ptr<float>();
+  const float* kp = k.data_ptr<float>();
+  const float* vp = v.data_ptr<float>();
+  const bool* ap = allowed.data_ptr<bool>();
+  float* op = out.data_ptr<float>();
+  at::parallel_for(0, b * t * h, 4,
+                   [&](int64_t r0, int64_t r1)
+                   {
+                     std::vector<float> score(static_cast<size_t>(s + 16));
+                     for (int64_t r = r0; r < r1; ++r)
+                     {
+                       const int64_t bi = r / (t * h), ti = (r / h) % t, hi = r % h, kh = hi / group;
+                       const float* qv = qp + bi * q.stride(0) + ti * q.stride(1) + hi * q.stride(2);
+                       const float* kb = kp + bi * k.stride(0) + kh * k.stride(1);
+                       const float* vb = vp + bi * v.stride(0) + kh * v.stride(1);
+                       const bool* visible = ap + (bi * t + ti) * s;
+                       // No visible key: the reference's equal fill gives a uniform average.
+                       const bool any = std::any_of(visible, visible + s, [](bool x) { return x; });
+                       float* o = op + (bi * t + ti) * h * d + hi * d;
+                       (avx512 ? attendRowAvx512 : attendRowPlain)(
+                           qv, kb, k.stride(2), vb, v.stride(2), any ? visible : nullptr, s, d, scale, score.data(), o);
+                     }
+                   });
+  return out;
 }
 
 }  // namespace nn

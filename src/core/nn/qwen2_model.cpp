@@ -473,7 +473,12 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
       k = cache->keys(li, t);
       v = cache->values(li, t);
     }
-    const torch::Tensor attn = groupedAttention(q, k, v, allowed).transpose(1, 2).reshape({b, t, nh * d});
+    // Inference up to 160 query rows: one fused pass per row (measured per layer of the
+    // 0.5B shape: 12 vs 40 us at 1 row, 79 vs 146 us at 11, 1.0 vs 1.7 ms at 139, against
+    // the batched products of groupedAttention, which serve longer prompts and training).
+    const torch::Tensor attn = infer && t <= 160
+                                   ? attentionFused(q.transpose(1, 2), k, v, allowed)
+                                   : groupedAttention(q, k, v, allowed).transpose(1, 2).reshape({b, t, nh * d});
     const torch::Tensor o = applyLinear(attn, l.o_w, torch::Tensor(), l.o, &l.o_p);
     x = infer ? x.add_(o) : x + o;
     const torch::Tensor hp = norm(x, l.post_norm);
