@@ -150,6 +150,8 @@ TEST(NnPackedGemm, SelectorPacksOnRequestOnly)
   o.measure = false;
   o.packing = Packing::Always;
   EXPECT_EQ(KernelSelector(o).choose(w, torch::Tensor()).packed, packedAvailable(torch::kFloat32));
+  // The vocabulary head shares its storage with the embedding: never packed.
+  EXPECT_FALSE(KernelSelector(o).choose(w, torch::Tensor(), /*vocabulary_head=*/true).packed);
   o.packing = Packing::Never;
   EXPECT_FALSE(KernelSelector(o).choose(w, torch::Tensor()).packed);
   o.packing = Packing::Timed;  // timing needs measure: without it, never

@@ -78,7 +78,9 @@ class KernelSelector
 {
 public:
   explicit KernelSelector(const ComputeOptions& options);
-  KernelChoice choose(const torch::Tensor& weight, const torch::Tensor& bias);
+  // vocabulary_head: the (tied) vocabulary projection, timed on 8 rows (prompts ask for the
+  // logits of a few rows) and never packed (it shares its storage with the embedding).
+  KernelChoice choose(const torch::Tensor& weight, const torch::Tensor& bias, bool vocabulary_head = false);
   // One line per timed shape, for logs and the benchmark.
   std::string report() const;
   const ComputeOptions& options() const

@@ -445,16 +445,17 @@ KernelSelector::KernelSelector(const ComputeOptions& options) : options_(options
     compute_ = torch::kFloat32;  // no BF16 instructions: bf16 GEMM would be emulated and slow
 }
 
-KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Tensor& bias)
+KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Tensor& bias, bool vocabulary_head)
 {
   KernelChoice choice;
   choice.compute = compute_;
   const int64_t out = weight.size(0), in = weight.size(1);
-  // Large heads (the vocabulary projection) are timed on fewer rows: at 128 rows they would
-  // cost seconds at load time, and prompts request logits for a few rows only.
-  const bool huge = out * in > 32 * 1000 * 1000;
-  // Not for the huge vocabulary head: a second copy of it would cost hundreds of MB while
-  // it is timed, and it shares its storage with the embedding.
+  // The vocabulary projection is timed on fewer rows: at 128 rows it would cost seconds at
+  // load time, and prompts request logits for a few rows only. (A size rule instead also
+  // caught the 7B shape's MLP matrices, which then ran an untimed GEMM at 150 GFLOPS.)
+  const bool huge = vocabulary_head;
+  // Not packed: a second copy of it would cost hundreds of MB while it is timed, and it
+  // shares its storage with the embedding.
   const bool can_pack =
       options_.packing != Packing::Never && !huge && weight.scalar_type() == compute_ && packedAvailable(compute_);
   if (!options_.measure)

@@ -311,7 +311,7 @@ void Qwen2Model::prepare(const ComputeOptions& options)
     l.gate_up = selector.choose(l.gate_up_w, torch::Tensor());
     l.down = selector.choose(l.down_w, torch::Tensor());
   }
-  lm_head_ = selector.choose(lm_head_w_, torch::Tensor());
+  lm_head_ = selector.choose(lm_head_w_, torch::Tensor(), /*vocabulary_head=*/true);
   mallopt(M_MMAP_THRESHOLD, 1 << 20);
   for (auto& l : layers_)
   {
