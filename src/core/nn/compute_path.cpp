@@ -450,14 +450,10 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
   KernelChoice choice;
   choice.compute = compute_;
   const int64_t out = weight.size(0), in = weight.size(1);
-  // The vocabulary projection is timed on fewer rows: at 128 rows it would cost seconds at
-  // load time, and prompts request logits for a few rows only. (A size rule instead also
-  // caught the 7B shape's MLP matrices, which then ran an untimed GEMM at 150 GFLOPS.)
-  const bool huge = vocabulary_head;
-  // Not packed: a second copy of it would cost hundreds of MB while it is timed, and it
-  // shares its storage with the embedding.
-  const bool can_pack =
-      options_.packing != Packing::Never && !huge && weight.scalar_type() == compute_ && packedAvailable(compute_);
+  // The vocabulary projection is not packed: a second copy of it would cost hundreds of MB
+  // while it is timed, and it shares its storage with the embedding.
+  const bool can_pack = options_.packing != Packing::Never && !vocabulary_head && weight.scalar_type() == compute_ &&
+                        packedAvailable(compute_);
   if (!options_.measure)
   {
     choice.packed = can_pack && options_.packing == Packing::Always;
@@ -469,14 +465,15 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
     return it->second;
   torch::NoGradGuard no_grad;
   using Clock = std::chrono::steady_clock;
-  const int64_t many = huge ? 8 : 128;
-  // Seconds per call of kernel k on `rows` rows: best of 3 batches of repetitions, so that
-  // a burst of load from other processes does not decide the choice.
-  auto time_kernel = [&](Kernel k, int64_t rows, const torch::Tensor& x)
+  // The vocabulary projection is timed on fewer rows: at 128 rows it would cost seconds at
+  // load time, and prompts request logits for a few rows only. (A size rule instead also
+  // caught the 7B shape's MLP matrices, which then ran an untimed GEMM at 150 GFLOPS.)
+  const int64_t many = vocabulary_head ? 8 : 128;
+  // GFLOPS of call() on `rows` rows: best of 3 batches of repetitions, so that a burst of
+  // load from other processes does not decide the choice.
+  auto time_call = [&](const auto& call, int64_t rows)
   {
-    KernelChoice c = choice;
-    c.decode = c.small = c.prefill = k;
-    applyLinear(x, weight, bias, c);  // warm-up (the first oneDNN call creates its primitive)
+    call();  // warm-up (the first oneDNN call creates its primitive)
     const double flop = 2.0 * static_cast<double>(rows * in * out);
     // Enough repetitions for ~10 ms of work, at least 2.
     const int reps = std::max(2, static_cast<int>(std::min(30.0, 1e-2 / (flop / 50e9))));
@@ -485,10 +482,16 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
     {
       const auto t0 = Clock::now();
       for (int r = 0; r < reps; ++r)
-        applyLinear(x, weight, bias, c);
+        call();
       best_s = std::min(best_s, std::chrono::duration<double>(Clock::now() - t0).count() / reps);
     }
     return flop / best_s / 1e9;
+  };
+  auto time_kernel = [&](Kernel k, int64_t rows, const torch::Tensor& x)
+  {
+    KernelChoice c = choice;
+    c.decode = c.small = c.prefill = k;
+    return time_call([&] { applyLinear(x, weight, bias, c); }, rows);
   };
   auto best = [&](std::initializer_list<Kernel> ks, int64_t rows, double* gflops)
   {
@@ -500,7 +503,7 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
       // oneDNN reorders a dense weight into its blocked layout on every call: for the
       // vocabulary projection that is a transient copy of hundreds of MB (peak RSS), and
       // it never won there.
-      if (huge && k == Kernel::Onednn)
+      if (vocabulary_head && k == Kernel::Onednn)
         continue;
       double v = -1.0;
       try
@@ -540,18 +543,7 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
     for (int i = 0; i < 3; ++i)
     {
       const torch::Tensor x = torch::randn({rows[i], in});
-      packedLinear(x, packed, bias);  // warm-up
-      const double flop = 2.0 * static_cast<double>(rows[i] * in * out);
-      const int reps = std::max(2, static_cast<int>(std::min(30.0, 1e-2 / (flop / 50e9))));
-      double best_s = 1e30;
-      for (int trial = 0; trial < 3; ++trial)
-      {
-        const auto t0 = Clock::now();
-        for (int r = 0; r < reps; ++r)
-          packedLinear(x, packed, bias);
-        best_s = std::min(best_s, std::chrono::duration<double>(Clock::now() - t0).count() / reps);
-      }
-      choice.packed_gflops[i] = flop / best_s / 1e9;
+      choice.packed_gflops[i] = time_call([&] { packedLinear(x, packed, bias); }, rows[i]);
       log_speedup += std::log(choice.packed_gflops[i] / std::max(other[i], 1e-9));
     }
     choice.packed = options_.packing == Packing::Always || log_speedup > 0.0;

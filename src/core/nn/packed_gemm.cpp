@@ -32,13 +32,13 @@ constexpr int64_t kPrefetchBytes = 8192;
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC bug 105593, as in compute_path.cpp
 
-// c[r, 0:32] (+)= sum_kk a[r, kk] * b[kk, 0:32] for r < MR; `first` starts from the bias (or 0)
-// instead of c. Masks cut the columns past n in the last panel.
+// Accumulators of an MR x 32 output block: from c (a later k block), from the bias (the
+// first one) or zero; the masks cut the columns past n in the last panel.
 template <int MR>
-__attribute__((target("avx512f"))) void f32Micro(const float* a, int64_t lda, const float* b, int64_t kc, float* c,
-                                                 int64_t ldc, const float* bias, bool first, __mmask16 m0, __mmask16 m1)
+__attribute__((target("avx512f"), always_inline)) inline void loadBlock(__m512* acc0, __m512* acc1, const float* c,
+                                                                        int64_t ldc, const float* bias, bool first,
+                                                                        __mmask16 m0, __mmask16 m1)
 {
-  __m512 acc0[MR], acc1[MR];
 #pragma GCC unroll 12
   for (int r = 0; r < MR; ++r)
   {
@@ -58,6 +58,29 @@ __attribute__((target("avx512f"))) void f32Micro(const float* a, int64_t lda, co
       acc1[r] = _mm512_setzero_ps();
     }
   }
+}
+
+template <int MR>
+__attribute__((target("avx512f"), always_inline)) inline void storeBlock(const __m512* acc0, const __m512* acc1,
+                                                                         float* c, int64_t ldc, __mmask16 m0,
+                                                                         __mmask16 m1)
+{
+#pragma GCC unroll 12
+  for (int r = 0; r < MR; ++r)
+  {
+    _mm512_mask_storeu_ps(c + r * ldc, m0, acc0[r]);
+    _mm512_mask_storeu_ps(c + r * ldc + 16, m1, acc1[r]);
+  }
+}
+
+// c[r, 0:32] (+)= sum_kk a[r, kk] * b[kk, 0:32] for r < MR; `first` starts from the bias (or 0)
+// instead of c. Masks cut the columns past n in the last panel.
+template <int MR>
+__attribute__((target("avx512f"))) void f32Micro(const float* a, int64_t lda, const float* b, int64_t kc, float* c,
+                                                 int64_t ldc, const float* bias, bool first, __mmask16 m0, __mmask16 m1)
+{
+  __m512 acc0[MR], acc1[MR];
+  loadBlock<MR>(acc0, acc1, c, ldc, bias, first, m0, m1);
   for (int64_t kk = 0; kk < kc; ++kk)
   {
     // Few-row calls are bound by the weight stream: asking for the panel 8 KiB ahead keeps
@@ -76,12 +99,7 @@ __attribute__((target("avx512f"))) void f32Micro(const float* a, int64_t lda, co
       acc1[r] = _mm512_fmadd_ps(av, b1, acc1[r]);
     }
   }
-#pragma GCC unroll 12
-  for (int r = 0; r < MR; ++r)
-  {
-    _mm512_mask_storeu_ps(c + r * ldc, m0, acc0[r]);
-    _mm512_mask_storeu_ps(c + r * ldc + 16, m1, acc1[r]);
-  }
+  storeBlock<MR>(acc0, acc1, c, ldc, m0, m1);
 }
 
 // bf16 counterpart: per k pair, one 32-bit broadcast of (a[r, 2i], a[r, 2i + 1]) against the
@@ -93,25 +111,7 @@ __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16Micro(const uint
                                                                       __mmask16 m1)
 {
   __m512 acc0[MR], acc1[MR];
-#pragma GCC unroll 12
-  for (int r = 0; r < MR; ++r)
-  {
-    if (!first)
-    {
-      acc0[r] = _mm512_maskz_loadu_ps(m0, c + r * ldc);
-      acc1[r] = _mm512_maskz_loadu_ps(m1, c + r * ldc + 16);
-    }
-    else if (bias != nullptr)
-    {
-      acc0[r] = _mm512_maskz_loadu_ps(m0, bias);
-      acc1[r] = _mm512_maskz_loadu_ps(m1, bias + 16);
-    }
-    else
-    {
-      acc0[r] = _mm512_setzero_ps();
-      acc1[r] = _mm512_setzero_ps();
-    }
-  }
+  loadBlock<MR>(acc0, acc1, c, ldc, bias, first, m0, m1);
   for (int64_t kp = 0; kp < kc2; ++kp)
   {
     _mm_prefetch(reinterpret_cast<const char*>(b + kp * 2 * kPanelWidth) + kPrefetchBytes, _MM_HINT_T0);
@@ -128,12 +128,7 @@ __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16Micro(const uint
       acc1[r] = _mm512_dpbf16_ps(acc1[r], av, b1);
     }
   }
-#pragma GCC unroll 12
-  for (int r = 0; r < MR; ++r)
-  {
-    _mm512_mask_storeu_ps(c + r * ldc, m0, acc0[r]);
-    _mm512_mask_storeu_ps(c + r * ldc + 16, m1, acc1[r]);
-  }
+  storeBlock<MR>(acc0, acc1, c, ldc, m0, m1);
 }
 
 #pragma GCC diagnostic pop
