@@ -43,6 +43,9 @@ struct ComputeOptions
   int threads = 2;                              // torch intra-op threads
   bool allow_bf16 = true;                       // false: behave as on a CPU without BF16
   Packing packing = Packing::Timed;
+  // Few-row passes (up to Qwen2Model::kTeamRows tokens, batch 1, every layer matrix packed)
+  // run each forward in one thread team (false: one parallel region per op, for comparison).
+  bool team_forward = true;
 };
 // "f32" | "f16" | "bf16" -> scalar type; throws naming the field otherwise.
 torch::ScalarType parseDtype(const std::string& name, const std::string& field);

@@ -10,6 +10,23 @@ namespace dh_vlm
 {
 namespace nn
 {
+// Row kernels of the ops below, on raw fp32 memory, for callers that split the work
+// themselves (the few-row forward of qwen2_model runs a whole layer in one thread team).
+// rmsNorm of one row of h values.
+void rmsNormRow(const float* x, const float* weight, int64_t h, float eps, float* out);
+// RoPE in place on one head vector of d values (rotate-half form) with its cos/sin rows.
+void ropeRow(float* v, const float* cos, const float* sin, int64_t d);
+// Softmax attention of one query row q [d] over s keys/values (rows k_stride / v_stride
+// apart); visible [s] marks the keys it may see (none: uniform average, as the reference).
+// scratch holds s + 16 floats.
+void attendRow(const float* q, const float* k, int64_t k_stride, const float* v, int64_t v_stride, const bool* visible,
+               int64_t s, int64_t d, float scale, float* scratch, float* out);
+// silu(gate) * up over n values.
+void swigluRow(const float* gate, const float* up, int64_t n, float* out);
+
+// swiglu(gate, up) of ops.h for fp32 tensors of one shape (contiguous last dim).
+torch::Tensor swigluFused(const torch::Tensor& gate, const torch::Tensor& up);
+
 // rmsNorm(x, weight, eps) for fp32 x [..., H] (any leading shape, contiguous last dim).
 torch::Tensor rmsNormFused(const torch::Tensor& x, const torch::Tensor& weight, double eps);
 

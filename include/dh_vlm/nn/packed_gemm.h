@@ -41,5 +41,23 @@ torch::Tensor unpackWeight(const PackedMatrix& p);
 // or undefined. Runs on the torch intra-op threads, split by panels.
 torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const torch::Tensor& bias);
 
+// The building block of packedLinear for callers that split the work themselves (the
+// few-row forward runs every op of a layer in one thread team): panels [p0, p1), i.e.
+// output columns [32 p0, min(32 p1, n)), of y = a W^T + bias, or y += a W^T + bias with
+// `accumulate`, on the calling thread. a: m rows of lda values in the panel dtype, lda =
+// packedInputStride(w) columns of which the first k are the input (the rest zero); bias
+// fp32 [n] or null; y fp32 rows of ldy.
+void packedPanels(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, const float* bias, bool accumulate,
+                  float* y, int64_t ldy, int64_t p0, int64_t p1);
+inline int64_t packedPanelCount(const PackedMatrix& w)
+{
+  return w.data.size(0);
+}
+// Row length of the input packedPanels reads (bf16: k rounded up to even).
+int64_t packedInputStride(const PackedMatrix& w);
+// One input row of n <= k fp32 values in the panel dtype of w (bf16: rounded to nearest
+// even, as torch's conversion), written to out.
+void toPanelInput(const float* x, int64_t n, const PackedMatrix& w, void* out);
+
 }  // namespace nn
 }  // namespace dh_vlm

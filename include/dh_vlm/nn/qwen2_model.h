@@ -132,6 +132,9 @@ public:
   int64_t setTrainable(const std::string& regex, bool trainable);
   std::vector<torch::Tensor> trainableParameters() const;
 
+  // Longest pass that runs in one thread team (see ComputeOptions::team_forward).
+  static constexpr int64_t kTeamRows = 32;
+
 private:
   struct Layer
   {
@@ -150,6 +153,13 @@ private:
   // method that reads or writes the weights by name calls it first, so packing stays an
   // inference detail. Inference afterwards uses the row-major kernels until prepare().
   void unpackWeights() const;
+  // True where forwardEmbeddings may run its layers through layersInTeam.
+  bool teamEligible(int64_t batch, int64_t tokens) const;
+  // The decoder layers for batch 1 in one OpenMP team, in place on x [1, T, hidden] fp32
+  // (contiguous): the same arithmetic as the op-by-op loop, with the K/V of the new tokens
+  // written to the cache (reserved) or, without a cache, to a scratch buffer.
+  void layersInTeam(torch::Tensor& x, const torch::Tensor& allowed, const torch::Tensor& cos, const torch::Tensor& sin,
+                    KvCache* cache, const std::vector<int64_t>& taps, std::map<int64_t, torch::Tensor>& tap_out) const;
 
   ModelConfig config_;
   torch::ScalarType storage_;
@@ -161,6 +171,7 @@ private:
   KernelChoice lm_head_;
   mutable std::vector<Layer> layers_;  // mutable: unpackWeights() from const accessors
   mutable bool packed_ = false;
+  bool team_forward_ = true;
   std::string kernel_report_;
   double gemm_peak_gflops_ = 0.0;
 };

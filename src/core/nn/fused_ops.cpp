@@ -15,6 +15,31 @@ namespace dh_vlm
 {
 namespace nn
 {
+void rmsNormRow(const float* x, const float* weight, int64_t h, float eps, float* out)
+{
+  float ss = 0.0f;
+#pragma omp simd reduction(+ : ss)
+  for (int64_t i = 0; i < h; ++i)
+    ss += x[i] * x[i];
+  const float inv = 1.0f / std::sqrt(ss / static_cast<float>(h) + eps);
+#pragma omp simd
+  for (int64_t i = 0; i < h; ++i)
+    out[i] = x[i] * inv * weight[i];
+}
+
+void ropeRow(float* v, const float* cos, const float* sin, int64_t d)
+{
+  const int64_t half = d / 2;
+  // out = v * cos + rotate_half(v) * sin, rotate_half(v) = (-v2, v1)
+#pragma omp simd
+  for (int64_t j = 0; j < half; ++j)
+  {
+    const float a = v[j], e = v[j + half];
+    v[j] = a * cos[j] - e * sin[j];
+    v[j + half] = e * cos[j + half] + a * sin[j + half];
+  }
+}
+
 torch::Tensor rmsNormFused(const torch::Tensor& x_in, const torch::Tensor& weight, double eps)
 {
   const int64_t h = x_in.size(-1);
@@ -32,18 +57,7 @@ torch::Tensor rmsNormFused(const torch::Tensor& x_in, const torch::Tensor& weigh
                    [&](int64_t r0, int64_t r1)
                    {
                      for (int64_t r = r0; r < r1; ++r)
-                     {
-                       const float* a = xp + r * h;
-                       float* out = yp + r * h;
-                       float ss = 0.0f;
-#pragma omp simd reduction(+ : ss)
-                       for (int64_t i = 0; i < h; ++i)
-                         ss += a[i] * a[i];
-                       const float inv = 1.0f / std::sqrt(ss / static_cast<float>(h) + static_cast<float>(eps));
-#pragma omp simd
-                       for (int64_t i = 0; i < h; ++i)
-                         out[i] = a[i] * inv * wp[i];
-                     }
+                       rmsNormRow(xp + r * h, wp, h, static_cast<float>(eps), yp + r * h);
                    });
   return y;
 }
@@ -52,7 +66,7 @@ void ropeInPlace(torch::Tensor& x, const torch::Tensor& cos_in, const torch::Ten
 {
   if (x.dim() != 4 || x.scalar_type() != torch::kFloat32 || x.stride(3) != 1)
     throw Error("", "ropeInPlace", "x must be fp32 [B, T, heads, D] with a contiguous last dim");
-  const int64_t b = x.size(0), t = x.size(1), heads = x.size(2), d = x.size(3), half = d / 2;
+  const int64_t b = x.size(0), t = x.size(1), heads = x.size(2), d = x.size(3);
   if (cos_in.size(0) != b || cos_in.size(1) != t || cos_in.size(2) != d)
     throw Error("", "ropeInPlace", "tables must be [B, T, D] of x");
   const torch::Tensor c = cos_in.to(torch::kFloat32).contiguous(), s = sin_in.to(torch::kFloat32).contiguous();
@@ -68,17 +82,7 @@ void ropeInPlace(torch::Tensor& x, const torch::Tensor& cos_in, const torch::Ten
                        const float* ci = cp + i * d;
                        const float* si = sp + i * d;
                        for (int64_t hh = 0; hh < heads; ++hh)
-                       {
-                         float* v = base + bi * x.stride(0) + ti * x.stride(1) + hh * x.stride(2);
-        // out = v * cos + rotate_half(v) * sin, rotate_half(v) = (-v2, v1)
-#pragma omp simd
-                         for (int64_t j = 0; j < half; ++j)
-                         {
-                           const float a = v[j], e = v[j + half];
-                           v[j] = a * ci[j] - e * si[j];
-                           v[j + half] = e * ci[j + half] + a * si[j + half];
-                         }
-                       }
+                         ropeRow(base + bi * x.stride(0) + ti * x.stride(1) + hh * x.stride(2), ci, si, d);
                      }
                    });
 }
@@ -213,7 +217,63 @@ void attendRowPlain(const float* q, const float* kb, int64_t ks, const float* vb
   for (int64_t i = 0; i < d; ++i)
     o[i] /= sum;
 }
+
+// silu(g) * u, 16 lanes: sigmoid from exp(-|g|) (<= 1, no overflow) for either sign.
+__attribute__((target("avx512f"))) void swigluAvx512(const float* gate, const float* up, int64_t n, float* out)
+{
+  for (int64_t i = 0; i < n; i += 16)
+  {
+    const __mmask16 lanes = static_cast<__mmask16>(n - i >= 16 ? 0xFFFF : (1u << (n - i)) - 1u);
+    const __m512 g = _mm512_maskz_loadu_ps(lanes, gate + i);
+    const __m512 e = expNonPositive(_mm512_sub_ps(_mm512_setzero_ps(), _mm512_abs_ps(g)));
+    const __m512 inv = _mm512_div_ps(_mm512_set1_ps(1.0f), _mm512_add_ps(_mm512_set1_ps(1.0f), e));
+    const __mmask16 neg = _mm512_cmp_ps_mask(g, _mm512_setzero_ps(), _CMP_LT_OQ);
+    const __m512 sig = _mm512_mask_mul_ps(inv, neg, inv, e);  // g < 0: e / (1 + e)
+    _mm512_mask_storeu_ps(out + i, lanes, _mm512_mul_ps(_mm512_mul_ps(g, sig), _mm512_maskz_loadu_ps(lanes, up + i)));
+  }
+}
 }  // namespace
+
+void attendRow(const float* q, const float* k, int64_t k_stride, const float* v, int64_t v_stride, const bool* visible,
+               int64_t s, int64_t d, float scale, float* scratch, float* out)
+{
+  // No visible key: the reference's equal fill gives a uniform average.
+  const bool any = std::any_of(visible, visible + s, [](bool x) { return x; });
+  static const bool avx512 = __builtin_cpu_supports("avx512f");
+  (avx512 && d % 16 == 0 ? attendRowAvx512 : attendRowPlain)(q, k, k_stride, v, v_stride, any ? visible : nullptr, s, d,
+                                                             scale, scratch, out);
+}
+
+void swigluRow(const float* gate, const float* up, int64_t n, float* out)
+{
+  static const bool avx512 = __builtin_cpu_supports("avx512f");
+  if (avx512)
+  {
+    swigluAvx512(gate, up, n, out);
+    return;
+  }
+  for (int64_t i = 0; i < n; ++i)
+    out[i] = gate[i] / (1.0f + std::exp(-gate[i])) * up[i];
+}
+
+torch::Tensor swigluFused(const torch::Tensor& gate_in, const torch::Tensor& up_in)
+{
+  if (gate_in.sizes() != up_in.sizes())
+    throw Error("", "swigluFused", "gate and up shapes differ");
+  const torch::Tensor g = gate_in.to(torch::kFloat32).contiguous(), u = up_in.to(torch::kFloat32).contiguous();
+  torch::Tensor y = torch::empty_like(g);
+  const int64_t n = g.size(-1), rows = g.numel() / std::max<int64_t>(n, 1);
+  const float* gp = g.data_ptr<float>();
+  const float* up = u.data_ptr<float>();
+  float* yp = y.data_ptr<float>();
+  at::parallel_for(0, rows, 1,
+                   [&](int64_t r0, int64_t r1)
+                   {
+                     for (int64_t r = r0; r < r1; ++r)
+                       swigluRow(gp + r * n, up + r * n, n, yp + r * n);
+                   });
+  return y;
+}
 
 torch::Tensor attentionFused(const torch::Tensor& q_in, const torch::Tensor& k_in, const torch::Tensor& v_in,
                              const torch::Tensor& allowed_in)
@@ -233,7 +293,6 @@ torch::Tensor attentionFused(const torch::Tensor& q_in, const torch::Tensor& k_i
   torch::Tensor out = torch::empty({b, t, h * d}, torch::kFloat32);
   const int64_t group = h / hkv;
   const float scale = 1.0f / std::sqrt(static_cast<float>(d));
-  const bool avx512 = d % 16 == 0 && __builtin_cpu_supports("avx512f");
   const float* qp = q.data_ptr<float>();
   const float* kp = k.data_ptr<float>();
   const float* vp = v.data_ptr<float>();
@@ -250,11 +309,8 @@ torch::Tensor attentionFused(const torch::Tensor& q_in, const torch::Tensor& k_i
                        const float* kb = kp + bi * k.stride(0) + kh * k.stride(1);
                        const float* vb = vp + bi * v.stride(0) + kh * v.stride(1);
                        const bool* visible = ap + (bi * t + ti) * s;
-                       // No visible key: the reference's equal fill gives a uniform average.
-                       const bool any = std::any_of(visible, visible + s, [](bool x) { return x; });
                        float* o = op + (bi * t + ti) * h * d + hi * d;
-                       (avx512 ? attendRowAvx512 : attendRowPlain)(
-                           qv, kb, k.stride(2), vb, v.stride(2), any ? visible : nullptr, s, d, scale, score.data(), o);
+                       attendRow(qv, kb, k.stride(2), vb, v.stride(2), visible, s, d, scale, score.data(), o);
                      }
                    });
   return out;

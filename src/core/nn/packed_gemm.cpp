@@ -32,30 +32,28 @@ constexpr int64_t kPrefetchBytes = 8192;
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC bug 105593, as in compute_path.cpp
 
-// Accumulators of an MR x 32 output block: from c (a later k block), from the bias (the
-// first one) or zero; the masks cut the columns past n in the last panel.
+// Accumulators of an MR x 32 output block: from c (a later k block, or the first one of an
+// accumulating call), plus the bias on the first block; zero otherwise. The masks cut the
+// columns past n in the last panel (masked lanes are not read, so bias needs no padding).
 template <int MR>
 __attribute__((target("avx512f"), always_inline)) inline void loadBlock(__m512* acc0, __m512* acc1, const float* c,
-                                                                        int64_t ldc, const float* bias, bool first,
+                                                                        int64_t ldc, const float* bias, bool from_c,
                                                                         __mmask16 m0, __mmask16 m1)
 {
+  const __m512 b0 = bias != nullptr ? _mm512_maskz_loadu_ps(m0, bias) : _mm512_setzero_ps();
+  const __m512 b1 = bias != nullptr ? _mm512_maskz_loadu_ps(m1, bias + 16) : _mm512_setzero_ps();
 #pragma GCC unroll 12
   for (int r = 0; r < MR; ++r)
   {
-    if (!first)
+    if (from_c)
     {
-      acc0[r] = _mm512_maskz_loadu_ps(m0, c + r * ldc);
-      acc1[r] = _mm512_maskz_loadu_ps(m1, c + r * ldc + 16);
-    }
-    else if (bias != nullptr)
-    {
-      acc0[r] = _mm512_maskz_loadu_ps(m0, bias);
-      acc1[r] = _mm512_maskz_loadu_ps(m1, bias + 16);
+      acc0[r] = _mm512_add_ps(b0, _mm512_maskz_loadu_ps(m0, c + r * ldc));
+      acc1[r] = _mm512_add_ps(b1, _mm512_maskz_loadu_ps(m1, c + r * ldc + 16));
     }
     else
     {
-      acc0[r] = _mm512_setzero_ps();
-      acc1[r] = _mm512_setzero_ps();
+      acc0[r] = b0;
+      acc1[r] = b1;
     }
   }
 }
@@ -73,14 +71,15 @@ __attribute__((target("avx512f"), always_inline)) inline void storeBlock(const _
   }
 }
 
-// c[r, 0:32] (+)= sum_kk a[r, kk] * b[kk, 0:32] for r < MR; `first` starts from the bias (or 0)
-// instead of c. Masks cut the columns past n in the last panel.
+// c[r, 0:32] = (from_c ? c[r, 0:32] : 0) + bias + sum_kk a[r, kk] * b[kk, 0:32] for r < MR
+// (bias null after the first k block). Masks cut the columns past n in the last panel.
 template <int MR>
 __attribute__((target("avx512f"))) void f32Micro(const float* a, int64_t lda, const float* b, int64_t kc, float* c,
-                                                 int64_t ldc, const float* bias, bool first, __mmask16 m0, __mmask16 m1)
+                                                 int64_t ldc, const float* bias, bool from_c, __mmask16 m0,
+                                                 __mmask16 m1)
 {
   __m512 acc0[MR], acc1[MR];
-  loadBlock<MR>(acc0, acc1, c, ldc, bias, first, m0, m1);
+  loadBlock<MR>(acc0, acc1, c, ldc, bias, from_c, m0, m1);
   for (int64_t kk = 0; kk < kc; ++kk)
   {
     // Few-row calls are bound by the weight stream: asking for the panel 8 KiB ahead keeps
@@ -107,11 +106,11 @@ __attribute__((target("avx512f"))) void f32Micro(const float* a, int64_t lda, co
 template <int MR>
 __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16Micro(const uint16_t* a, int64_t lda, const uint16_t* b,
                                                                       int64_t kc2, float* c, int64_t ldc,
-                                                                      const float* bias, bool first, __mmask16 m0,
+                                                                      const float* bias, bool from_c, __mmask16 m0,
                                                                       __mmask16 m1)
 {
   __m512 acc0[MR], acc1[MR];
-  loadBlock<MR>(acc0, acc1, c, ldc, bias, first, m0, m1);
+  loadBlock<MR>(acc0, acc1, c, ldc, bias, from_c, m0, m1);
   for (int64_t kp = 0; kp < kc2; ++kp)
   {
     _mm_prefetch(reinterpret_cast<const char*>(b + kp * 2 * kPanelWidth) + kPrefetchBytes, _MM_HINT_T0);
@@ -245,6 +244,82 @@ torch::Tensor unpackWeight(const PackedMatrix& p)
   return rows.narrow(0, 0, p.n).contiguous();
 }
 
+void packedPanels(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, const float* bias, bool accumulate,
+                  float* y, int64_t ldy, int64_t p0, int64_t p1)
+{
+  const int64_t n = w.n, k = w.k;
+  if (w.type() == torch::kFloat32)
+  {
+    const float* ap = static_cast<const float*>(a);
+    const float* bp = w.data.data_ptr<float>();
+    for (int64_t p = p0; p < p1; ++p)
+    {
+      const auto [m0, m1] = panelMasks(p, n);
+      const float* panel = bp + p * k * kPanelWidth;
+      const float* pb = bias != nullptr ? bias + p * kPanelWidth : nullptr;
+      for (int64_t k0 = 0; k0 < k; k0 += kBlockF32)
+      {
+        const int64_t kc = std::min(kBlockF32, k - k0);
+        for (int64_t r0 = 0; r0 < m; r0 += kMaxRows)
+        {
+          const int64_t mr = std::min<int64_t>(kMaxRows, m - r0);
+          kF32[mr - 1](ap + r0 * lda + k0, lda, panel + k0 * kPanelWidth, kc, y + r0 * ldy + p * kPanelWidth, ldy,
+                       k0 == 0 ? pb : nullptr, k0 > 0 || accumulate, m0, m1);
+        }
+      }
+    }
+    return;
+  }
+  const int64_t pairs = w.data.size(1);
+  const auto* ap = static_cast<const uint16_t*>(a);
+  const auto* bp = reinterpret_cast<const uint16_t*>(w.data.data_ptr<at::BFloat16>());
+  for (int64_t p = p0; p < p1; ++p)
+  {
+    const auto [m0, m1] = panelMasks(p, n);
+    const uint16_t* panel = bp + p * pairs * 2 * kPanelWidth;
+    const float* pb = bias != nullptr ? bias + p * kPanelWidth : nullptr;
+    for (int64_t q0 = 0; q0 < pairs; q0 += kBlockPairs)
+    {
+      const int64_t kc2 = std::min(kBlockPairs, pairs - q0);
+      for (int64_t r0 = 0; r0 < m; r0 += kMaxRows)
+      {
+        const int64_t mr = std::min<int64_t>(kMaxRows, m - r0);
+        kBf16[mr - 1](ap + r0 * lda + 2 * q0, lda, panel + q0 * 2 * kPanelWidth, kc2, y + r0 * ldy + p * kPanelWidth,
+                      ldy, q0 == 0 ? pb : nullptr, q0 > 0 || accumulate, m0, m1);
+      }
+    }
+  }
+}
+
+int64_t packedInputStride(const PackedMatrix& w)
+{
+  return w.type() == torch::kBFloat16 ? w.data.size(1) * 2 : w.k;
+}
+
+namespace
+{
+__attribute__((target("avx512f,avx512bw,avx512vl,avx512bf16"))) void toBf16Avx512(const float* x, int64_t n,
+                                                                                  uint16_t* out)
+{
+  int64_t i = 0;
+  for (; i + 16 <= n; i += 16)
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + i), (__m256i)_mm512_cvtneps_pbh(_mm512_loadu_ps(x + i)));
+  if (i < n)
+  {
+    const __mmask16 lanes = static_cast<__mmask16>((1u << (n - i)) - 1u);
+    _mm256_mask_storeu_epi16(out + i, lanes, (__m256i)_mm512_cvtneps_pbh(_mm512_maskz_loadu_ps(lanes, x + i)));
+  }
+}
+}  // namespace
+
+void toPanelInput(const float* x, int64_t n, const PackedMatrix& w, void* out)
+{
+  if (w.type() == torch::kFloat32)
+    std::memcpy(out, x, static_cast<size_t>(n) * sizeof(float));
+  else
+    toBf16Avx512(x, n, static_cast<uint16_t*>(out));
+}
+
 torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const torch::Tensor& bias)
 {
   if (!w.defined())
@@ -253,8 +328,7 @@ torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const 
     throw c10::Error({__func__, __FILE__, __LINE__}, "packed " + dtypeName(w.type()) + " kernels need AVX-512");
   if (x.dim() != 2 || x.size(1) != w.k)
     throw Error("", "packedLinear", "input must be [m, " + std::to_string(w.k) + "], got " + c10::str(x.sizes()));
-  const int64_t m = x.size(0), n = w.n, k = w.k;
-  const int64_t panels = w.data.size(0);
+  const int64_t m = x.size(0), n = w.n;
   torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
   if (m == 0)
     return y;
@@ -263,66 +337,16 @@ torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const 
   {
     if (bias.numel() != n)
       throw Error("", "packedLinear", "bias has " + std::to_string(bias.numel()) + " values for " + std::to_string(n));
-    // Padded to whole panels so that the masked bias loads of the last panel stay in bounds.
-    bf = torch::constant_pad_nd(bias.to(torch::kFloat32).reshape({n}), {0, panels * kPanelWidth - n}, 0.0);
+    bf = bias.to(torch::kFloat32).reshape({n}).contiguous();
   }
+  torch::Tensor xa = x.to(w.type()).contiguous();
+  const int64_t lda = packedInputStride(w);
+  if (lda != w.k)
+    xa = torch::constant_pad_nd(xa, {0, lda - w.k}, 0.0);  // bf16, odd k: a zero pair partner
+  const void* ap = xa.data_ptr();
   const float* bias_p = bf.defined() ? bf.data_ptr<float>() : nullptr;
   float* yp = y.data_ptr<float>();
-  if (w.type() == torch::kFloat32)
-  {
-    const torch::Tensor xa = x.to(torch::kFloat32).contiguous();
-    const float* ap = xa.data_ptr<float>();
-    const float* bp = w.data.data_ptr<float>();
-    forPanels(panels,
-              [&](int64_t p0, int64_t p1)
-              {
-                for (int64_t p = p0; p < p1; ++p)
-                {
-                  const auto [m0, m1] = panelMasks(p, n);
-                  const float* panel = bp + p * k * kPanelWidth;
-                  for (int64_t k0 = 0; k0 < k; k0 += kBlockF32)
-                  {
-                    const int64_t kc = std::min(kBlockF32, k - k0);
-                    for (int64_t r0 = 0; r0 < m; r0 += kMaxRows)
-                    {
-                      const int64_t mr = std::min<int64_t>(kMaxRows, m - r0);
-                      kF32[mr - 1](ap + r0 * k + k0, k, panel + k0 * kPanelWidth, kc, yp + r0 * n + p * kPanelWidth, n,
-                                   bias_p != nullptr ? bias_p + p * kPanelWidth : nullptr, k0 == 0, m0, m1);
-                    }
-                  }
-                }
-              });
-  }
-  else
-  {
-    const int64_t pairs = w.data.size(1);
-    torch::Tensor xa = x.to(torch::kBFloat16).contiguous();
-    if (pairs * 2 != k)
-      xa = torch::constant_pad_nd(xa, {0, 1}, 0.0);
-    const auto* ap = reinterpret_cast<const uint16_t*>(xa.data_ptr<at::BFloat16>());
-    const auto* bp = reinterpret_cast<const uint16_t*>(w.data.data_ptr<at::BFloat16>());
-    const int64_t lda = pairs * 2;
-    forPanels(panels,
-              [&](int64_t p0, int64_t p1)
-              {
-                for (int64_t p = p0; p < p1; ++p)
-                {
-                  const auto [m0, m1] = panelMasks(p, n);
-                  const uint16_t* panel = bp + p * pairs * 2 * kPanelWidth;
-                  for (int64_t q0 = 0; q0 < pairs; q0 += kBlockPairs)
-                  {
-                    const int64_t kc2 = std::min(kBlockPairs, pairs - q0);
-                    for (int64_t r0 = 0; r0 < m; r0 += kMaxRows)
-                    {
-                      const int64_t mr = std::min<int64_t>(kMaxRows, m - r0);
-                      kBf16[mr - 1](ap + r0 * lda + 2 * q0, lda, panel + q0 * 2 * kPanelWidth, kc2,
-                                    yp + r0 * n + p * kPanelWidth, n,
-                                    bias_p != nullptr ? bias_p + p * kPanelWidth : nullptr, q0 == 0, m0, m1);
-                    }
-                  }
-                }
-              });
-  }
+  forPanels(w.data.size(0), [&](int64_t p0, int64_t p1) { packedPanels(ap, m, lda, w, bias_p, false, yp, n, p0, p1); });
   return y;
 }
 

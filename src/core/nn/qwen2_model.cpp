@@ -241,6 +241,7 @@ int64_t Qwen2Model::packedMatrices() const
 void Qwen2Model::prepare(const ComputeOptions& options)
 {
   unpackWeights();
+  team_forward_ = options.team_forward;
   torch::set_num_threads(options.threads);
   // While weights are restacked and packed, each matrix-sized block comes from its own
   // mmap and goes back to the system when freed: on the heap, the freed row-major copies
@@ -439,7 +440,13 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
   auto norm = [&](const torch::Tensor& v, const torch::Tensor& w)
   { return infer ? rmsNormFused(v, w, eps) : rmsNorm(v, w, eps); };
   torch::Tensor x = infer ? embeds.to(torch::kFloat32).clone() : embeds;  // clone: the caller's embeds stay
-  for (int64_t li = 0; li < nl; ++li)
+  const bool team = teamEligible(b, t);
+  if (team)
+  {
+    x = x.contiguous();
+    layersInTeam(x, allowed, cos, sin, cache, options.taps, out.taps);
+  }
+  for (int64_t li = 0; li < nl && !team; ++li)
   {
     const Layer& l = layers_[li];
     const torch::Tensor hn = norm(x, l.in_norm);
@@ -487,7 +494,7 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
     {
       const torch::Tensor gu = applyLinear(hp, l.gate_up_w, torch::Tensor(), l.gate_up, &l.gate_up_p);
       const int64_t inter = config_.intermediate_size;
-      act = swiglu(gu.narrow(2, 0, inter), gu.narrow(2, inter, inter));
+      act = swigluFused(gu.narrow(2, 0, inter), gu.narrow(2, inter, inter));
     }
     else
     {
