@@ -19,6 +19,9 @@ struct PackedMatrix
   torch::Tensor data;
   int64_t n = 0;  // output features (rows of W)
   int64_t k = 0;  // input features
+  // A gate/up pair (packGated): 2 * ceil(n / 32) panels, gate panel j at 2j and up panel j
+  // at 2j + 1, so that one thread computes both halves of 32 SwiGLU outputs at once.
+  bool gated = false;
   bool defined() const
   {
     return data.defined();
@@ -35,7 +38,9 @@ static constexpr int64_t kPanelWidth = 32;
 bool packedAvailable(torch::ScalarType type);
 // W [n, k] (f32 or bf16, any strides) -> packed in the same dtype.
 PackedMatrix packWeight(const torch::Tensor& w);
-// Exact inverse of packWeight: [n, k] contiguous in the packed dtype.
+// The stacked [gate; up] matrix [2n, k] of a SwiGLU MLP as one gated matrix of n outputs.
+PackedMatrix packGated(const torch::Tensor& gate_up);
+// Exact inverse of packWeight (of packGated: the [2n, k] stack): contiguous, packed dtype.
 torch::Tensor unpackWeight(const PackedMatrix& p);
 // x [m, k] (any float dtype; converted to the panel dtype) -> y [m, n] fp32; bias fp32 [n]
 // or undefined. Runs on the torch intra-op threads, split by panels.
@@ -49,9 +54,15 @@ torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const 
 // fp32 [n] or null; y fp32 rows of ldy.
 void packedPanels(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, const float* bias, bool accumulate,
                   float* y, int64_t ldy, int64_t p0, int64_t p1);
+// SwiGLU of a gated pair: y[m, n] = silu(x Wgate^T) * (x Wup^T), fp32, without the [m, 2n]
+// intermediate; and its panel range form (panels of the n outputs), as packedPanels.
+torch::Tensor packedGatedLinear(const torch::Tensor& x, const PackedMatrix& w);
+void packedGatedPanels(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, float* y, int64_t ldy, int64_t p0,
+                       int64_t p1);
+// Panels of the output columns (a gated pair: of its n outputs).
 inline int64_t packedPanelCount(const PackedMatrix& w)
 {
-  return w.data.size(0);
+  return w.gated ? w.data.size(0) / 2 : w.data.size(0);
 }
 // Row length of the input packedPanels reads (bf16: k rounded up to even).
 int64_t packedInputStride(const PackedMatrix& w);

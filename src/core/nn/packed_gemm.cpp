@@ -12,9 +12,11 @@
 #include <array>
 #include <atomic>
 #include <cstring>
+#include <vector>
 
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/nn/compute_path.h"
+#include "dh_vlm/nn/fused_ops.h"
 
 namespace dh_vlm
 {
@@ -155,13 +157,6 @@ struct PickBf16
 constexpr auto kF32 = table<F32Fn, PickF32>(std::make_index_sequence<kMaxRows>());
 constexpr auto kBf16 = table<Bf16Fn, PickBf16>(std::make_index_sequence<kMaxRows>());
 
-// Masks for the two 16-column halves of panel p (columns past n off).
-std::pair<__mmask16, __mmask16> panelMasks(int64_t p, int64_t n)
-{
-  const int64_t valid = std::min<int64_t>(kPanelWidth, n - p * kPanelWidth);
-  auto mask = [](int64_t bits) { return static_cast<__mmask16>(bits >= 16 ? 0xFFFF : (1u << bits) - 1u); };
-  return {mask(valid), mask(std::max<int64_t>(0, valid - 16))};
-}
 // Runs body(p0, p1) over [0, panels) on the intra-op threads, handing out chunks from a
 // shared counter instead of fixed halves, so that a core slowed by another tenant of a
 // shared host does not leave the other waiting at the barrier (in a second-pass profile
@@ -227,11 +222,41 @@ PackedMatrix packWeight(const torch::Tensor& w)
   return p;
 }
 
+PackedMatrix packGated(const torch::Tensor& gate_up)
+{
+  if (gate_up.dim() != 2 || gate_up.size(0) % 2 != 0)
+    throw Error("", "packGated", "gate/up stack must be 2-D with an even row count, got " + c10::str(gate_up.sizes()));
+  const int64_t n = gate_up.size(0) / 2;
+  const PackedMatrix g = packWeight(gate_up.narrow(0, 0, n)), u = packWeight(gate_up.narrow(0, n, n));
+  PackedMatrix p;
+  p.n = n;
+  p.k = g.k;
+  p.gated = true;
+  std::vector<int64_t> shape = g.data.sizes().vec();
+  shape[0] *= 2;
+  p.data = torch::stack({g.data, u.data}, 1).view(shape);  // gate panel j at 2j, up panel j at 2j + 1
+  return p;
+}
+
 torch::Tensor unpackWeight(const PackedMatrix& p)
 {
   if (!p.defined())
     throw Error("", "unpackWeight", "matrix is not packed");
   torch::NoGradGuard no_grad;
+  if (p.gated)
+  {
+    const int64_t pairs = p.data.size(0) / 2;
+    std::vector<int64_t> shape = p.data.sizes().vec();
+    shape[0] = pairs;
+    shape.insert(shape.begin() + 1, 2);
+    const torch::Tensor both = p.data.view(shape);
+    PackedMatrix half = p;
+    half.gated = false;
+    half.data = both.select(1, 0);
+    const torch::Tensor gate = unpackWeight(half);
+    half.data = both.select(1, 1);
+    return torch::cat({gate, unpackWeight(half)}, 0);
+  }
   const int64_t panels = p.data.size(0);
   torch::Tensor rows;
   if (p.type() == torch::kFloat32)
@@ -244,50 +269,68 @@ torch::Tensor unpackWeight(const PackedMatrix& p)
   return rows.narrow(0, 0, p.n).contiguous();
 }
 
-void packedPanels(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, const float* bias, bool accumulate,
-                  float* y, int64_t ldy, int64_t p0, int64_t p1)
+namespace
 {
-  const int64_t n = w.n, k = w.k;
+// One panel's 32 (valid: fewer in the last panel) output columns for all m rows:
+// y[:, 0:32] = (accumulate ? y : 0) + bias + a W_panel^T, k blocked.
+void runPanel(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, int64_t panel, int64_t valid,
+              const float* bias, bool accumulate, float* y, int64_t ldy)
+{
+  const int64_t k = w.k;
+  auto mask = [](int64_t bits) { return static_cast<__mmask16>(bits >= 16 ? 0xFFFF : (1u << bits) - 1u); };
+  const __mmask16 m0 = mask(valid), m1 = mask(std::max<int64_t>(0, valid - 16));
   if (w.type() == torch::kFloat32)
   {
     const float* ap = static_cast<const float*>(a);
-    const float* bp = w.data.data_ptr<float>();
-    for (int64_t p = p0; p < p1; ++p)
+    const float* b = w.data.data_ptr<float>() + panel * k * kPanelWidth;
+    for (int64_t k0 = 0; k0 < k; k0 += kBlockF32)
     {
-      const auto [m0, m1] = panelMasks(p, n);
-      const float* panel = bp + p * k * kPanelWidth;
-      const float* pb = bias != nullptr ? bias + p * kPanelWidth : nullptr;
-      for (int64_t k0 = 0; k0 < k; k0 += kBlockF32)
+      const int64_t kc = std::min(kBlockF32, k - k0);
+      for (int64_t r0 = 0; r0 < m; r0 += kMaxRows)
       {
-        const int64_t kc = std::min(kBlockF32, k - k0);
-        for (int64_t r0 = 0; r0 < m; r0 += kMaxRows)
-        {
-          const int64_t mr = std::min<int64_t>(kMaxRows, m - r0);
-          kF32[mr - 1](ap + r0 * lda + k0, lda, panel + k0 * kPanelWidth, kc, y + r0 * ldy + p * kPanelWidth, ldy,
-                       k0 == 0 ? pb : nullptr, k0 > 0 || accumulate, m0, m1);
-        }
+        const int64_t mr = std::min<int64_t>(kMaxRows, m - r0);
+        kF32[mr - 1](ap + r0 * lda + k0, lda, b + k0 * kPanelWidth, kc, y + r0 * ldy, ldy, k0 == 0 ? bias : nullptr,
+                     k0 > 0 || accumulate, m0, m1);
       }
     }
     return;
   }
   const int64_t pairs = w.data.size(1);
   const auto* ap = static_cast<const uint16_t*>(a);
-  const auto* bp = reinterpret_cast<const uint16_t*>(w.data.data_ptr<at::BFloat16>());
+  const auto* b = reinterpret_cast<const uint16_t*>(w.data.data_ptr<at::BFloat16>()) + panel * pairs * 2 * kPanelWidth;
+  for (int64_t q0 = 0; q0 < pairs; q0 += kBlockPairs)
+  {
+    const int64_t kc2 = std::min(kBlockPairs, pairs - q0);
+    for (int64_t r0 = 0; r0 < m; r0 += kMaxRows)
+    {
+      const int64_t mr = std::min<int64_t>(kMaxRows, m - r0);
+      kBf16[mr - 1](ap + r0 * lda + 2 * q0, lda, b + q0 * 2 * kPanelWidth, kc2, y + r0 * ldy, ldy,
+                    q0 == 0 ? bias : nullptr, q0 > 0 || accumulate, m0, m1);
+    }
+  }
+}
+}  // namespace
+
+void packedPanels(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, const float* bias, bool accumulate,
+                  float* y, int64_t ldy, int64_t p0, int64_t p1)
+{
+  for (int64_t p = p0; p < p1; ++p)
+    runPanel(a, m, lda, w, p, std::min<int64_t>(kPanelWidth, w.n - p * kPanelWidth),
+             bias != nullptr ? bias + p * kPanelWidth : nullptr, accumulate, y + p * kPanelWidth, ldy);
+}
+
+void packedGatedPanels(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, float* y, int64_t ldy, int64_t p0,
+                       int64_t p1)
+{
+  // The gate and up tiles of a panel pair stay in L1; only the product leaves.
+  std::vector<float> gate(static_cast<size_t>(m * kPanelWidth)), up(static_cast<size_t>(m * kPanelWidth));
   for (int64_t p = p0; p < p1; ++p)
   {
-    const auto [m0, m1] = panelMasks(p, n);
-    const uint16_t* panel = bp + p * pairs * 2 * kPanelWidth;
-    const float* pb = bias != nullptr ? bias + p * kPanelWidth : nullptr;
-    for (int64_t q0 = 0; q0 < pairs; q0 += kBlockPairs)
-    {
-      const int64_t kc2 = std::min(kBlockPairs, pairs - q0);
-      for (int64_t r0 = 0; r0 < m; r0 += kMaxRows)
-      {
-        const int64_t mr = std::min<int64_t>(kMaxRows, m - r0);
-        kBf16[mr - 1](ap + r0 * lda + 2 * q0, lda, panel + q0 * 2 * kPanelWidth, kc2, y + r0 * ldy + p * kPanelWidth,
-                      ldy, q0 == 0 ? pb : nullptr, q0 > 0 || accumulate, m0, m1);
-      }
-    }
+    const int64_t valid = std::min<int64_t>(kPanelWidth, w.n - p * kPanelWidth);
+    runPanel(a, m, lda, w, 2 * p, valid, nullptr, false, gate.data(), kPanelWidth);
+    runPanel(a, m, lda, w, 2 * p + 1, valid, nullptr, false, up.data(), kPanelWidth);
+    for (int64_t r = 0; r < m; ++r)
+      swigluRow(gate.data() + r * kPanelWidth, up.data() + r * kPanelWidth, valid, y + r * ldy + p * kPanelWidth);
   }
 }
 
@@ -328,6 +371,8 @@ torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const 
     throw c10::Error({__func__, __FILE__, __LINE__}, "packed " + dtypeName(w.type()) + " kernels need AVX-512");
   if (x.dim() != 2 || x.size(1) != w.k)
     throw Error("", "packedLinear", "input must be [m, " + std::to_string(w.k) + "], got " + c10::str(x.sizes()));
+  if (w.gated)
+    throw Error("", "packedLinear", "a gate/up pair runs through packedGatedLinear");
   const int64_t m = x.size(0), n = w.n;
   torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
   if (m == 0)
@@ -346,7 +391,30 @@ torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const 
   const void* ap = xa.data_ptr();
   const float* bias_p = bf.defined() ? bf.data_ptr<float>() : nullptr;
   float* yp = y.data_ptr<float>();
-  forPanels(w.data.size(0), [&](int64_t p0, int64_t p1) { packedPanels(ap, m, lda, w, bias_p, false, yp, n, p0, p1); });
+  forPanels(packedPanelCount(w),
+            [&](int64_t p0, int64_t p1) { packedPanels(ap, m, lda, w, bias_p, false, yp, n, p0, p1); });
+  return y;
+}
+
+torch::Tensor packedGatedLinear(const torch::Tensor& x, const PackedMatrix& w)
+{
+  if (!w.defined() || !w.gated)
+    throw Error("", "packedGatedLinear", "matrix is not a packed gate/up pair");
+  if (!packedAvailable(w.type()))
+    throw c10::Error({__func__, __FILE__, __LINE__}, "packed " + dtypeName(w.type()) + " kernels need AVX-512");
+  if (x.dim() != 2 || x.size(1) != w.k)
+    throw Error("", "packedGatedLinear", "input must be [m, " + std::to_string(w.k) + "], got " + c10::str(x.sizes()));
+  const int64_t m = x.size(0), n = w.n;
+  torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
+  if (m == 0)
+    return y;
+  torch::Tensor xa = x.to(w.type()).contiguous();
+  const int64_t lda = packedInputStride(w);
+  if (lda != w.k)
+    xa = torch::constant_pad_nd(xa, {0, lda - w.k}, 0.0);
+  const void* ap = xa.data_ptr();
+  float* yp = y.data_ptr<float>();
+  forPanels(packedPanelCount(w), [&](int64_t p0, int64_t p1) { packedGatedPanels(ap, m, lda, w, yp, n, p0, p1); });
   return y;
 }
 

@@ -289,11 +289,13 @@ void Qwen2Model::prepare(const ComputeOptions& options)
   }
   // Packing replaces the row-major matrix (released right after, so at most one extra
   // matrix exists at a time); the per-name parameters become empty until unpackWeights().
-  auto pack = [&](const KernelChoice& c, torch::Tensor& stack, std::initializer_list<torch::Tensor*> parts)
+  auto pack =
+      [&](const KernelChoice& c, torch::Tensor& stack, std::initializer_list<torch::Tensor*> parts, bool gated = false)
   {
     if (!c.packed || stack.scalar_type() != c.compute)
       return PackedMatrix();
-    PackedMatrix p = packWeight(stack);
+    // The gate/up stack as panel pairs: SwiGLU then runs in the GEMM's epilogue.
+    PackedMatrix p = gated ? packGated(stack) : packWeight(stack);
     torch::NoGradGuard no_grad;
     for (torch::Tensor* part : parts)
       part->set_data(torch::empty({0}, stack.options()));
@@ -319,7 +321,7 @@ void Qwen2Model::prepare(const ComputeOptions& options)
     torch::Tensor o = l.o_w, down = l.down_w;
     l.qkv_p = pack(l.qkv, l.qkv_w, {&l.q_w, &l.k_w, &l.v_w});
     l.o_p = pack(l.o, o, {&l.o_w});
-    l.gate_up_p = pack(l.gate_up, l.gate_up_w, {&l.gate_w, &l.up_w});
+    l.gate_up_p = pack(l.gate_up, l.gate_up_w, {&l.gate_w, &l.up_w}, /*gated=*/true);
     l.down_p = pack(l.down, down, {&l.down_w});
   }
   compute_ = lm_head_.compute;
@@ -490,9 +492,13 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
     x = infer ? x.add_(o) : x + o;
     const torch::Tensor hp = norm(x, l.post_norm);
     torch::Tensor act;
-    if (fused)
+    if (fused && l.gate_up_p.defined())
     {
-      const torch::Tensor gu = applyLinear(hp, l.gate_up_w, torch::Tensor(), l.gate_up, &l.gate_up_p);
+      act = packedGatedLinear(hp.reshape({-1, hp.size(-1)}), l.gate_up_p).view({b, t, config_.intermediate_size});
+    }
+    else if (fused)
+    {
+      const torch::Tensor gu = applyLinear(hp, l.gate_up_w, torch::Tensor(), l.gate_up);
       const int64_t inter = config_.intermediate_size;
       act = swigluFused(gu.narrow(2, 0, inter), gu.narrow(2, inter, inter));
     }

@@ -5,11 +5,12 @@
 // thread waiting 20 % of the time, and streaming the same 96 weight matrices with a region
 // per matrix reached 46-49 GB/s against 58-63 GB/s inside one region. Here both threads
 // enter one region per forward and meet at a barrier only where a step needs another
-// thread's results (6 per layer); the small inputs each GEMM needs whole (a normed row
+// thread's results (5 per layer); the small inputs each GEMM needs whole (a normed row
 // block) are computed by every thread for itself instead of once and shared.
 #include <omp.h>
 
 #include <atomic>
+#include <cstdint>
 #include <memory>
 
 #include "dh_vlm/common/error.h"
@@ -46,23 +47,67 @@ struct InputBlock
   }
 };
 
-// Panels of one GEMM handed out in chunks from a shared counter (see forPanels in
-// packed_gemm.cpp: a core slowed by another tenant does not hold the other at the barrier).
-// Chunks of a quarter of a thread's share: every chunk restarts the hardware prefetcher's
-// stream, and in alternating runs of the 96 matrices of the 0.5B shape (11 rows, bf16, one
-// region) eighths took 16.0 ms (median), quarters 15.1, halves 14.5 and whole shares 14.5.
-template <typename F>
-void sharePanels(std::atomic<int64_t>& next, int64_t panels, int threads, const F& body)
+// Panels of one GEMM split into one contiguous range per thread. Each thread works through
+// its own range from the front, a few panels per claim, so that its weight reads stay one
+// linear stream for the hardware prefetcher (in alternating runs of the 96 matrices of the
+// 0.5B shape, 11 rows, bf16, in one region: a shared counter handing out eighths of a
+// thread's share took 16.0 ms median, quarters 15.1, halves 14.5); a thread that finishes
+// early takes single panels from the back of the others' ranges, so that a core slowed by
+// another tenant of a shared host does not hold the rest at the barrier.
+class PanelRanges
 {
-  const int64_t chunk = std::max<int64_t>(1, panels / (threads * 2));
-  for (;;)
+public:
+  void reset(int64_t panels, int threads)
   {
-    const int64_t p0 = next.fetch_add(chunk);
-    if (p0 >= panels)
-      return;
-    body(p0, std::min(panels, p0 + chunk));
+    for (int i = 0; i < threads; ++i)
+      range_[i].store(pack(panels * i / threads, panels * (i + 1) / threads));
   }
-}
+  template <typename F>
+  void run(int id, int threads, const F& body)
+  {
+    for (;;)  // own range, from the front
+    {
+      uint64_t cur = range_[id].load();
+      const int64_t lo = front(cur), hi = back(cur);
+      if (lo >= hi)
+        break;
+      const int64_t take = std::min<int64_t>(kClaim, hi - lo);
+      if (range_[id].compare_exchange_weak(cur, pack(lo + take, hi)))
+        body(lo, lo + take);
+    }
+    for (int step = 1; step < threads; ++step)  // the others' ranges, from the back
+    {
+      std::atomic<uint64_t>& other = range_[(id + step) % threads];
+      for (;;)
+      {
+        uint64_t cur = other.load();
+        const int64_t lo = front(cur), hi = back(cur);
+        if (lo >= hi)
+          break;
+        if (other.compare_exchange_weak(cur, pack(lo, hi - 1)))
+          body(hi - 1, hi);
+      }
+    }
+  }
+
+  static constexpr int kMaxThreads = 64;
+
+private:
+  static constexpr int64_t kClaim = 2;
+  static uint64_t pack(int64_t lo, int64_t hi)
+  {
+    return static_cast<uint64_t>(lo) << 32 | static_cast<uint64_t>(hi);
+  }
+  static int64_t front(uint64_t v)
+  {
+    return static_cast<int64_t>(v >> 32);
+  }
+  static int64_t back(uint64_t v)
+  {
+    return static_cast<int64_t>(v & 0xFFFFFFFFu);
+  }
+  std::atomic<uint64_t> range_[kMaxThreads];
+};
 }  // namespace
 
 bool Qwen2Model::teamEligible(int64_t batch, int64_t tokens) const
@@ -86,7 +131,7 @@ void Qwen2Model::layersInTeam(torch::Tensor& x_t, const torch::Tensor& allowed_t
   const int64_t past = cache != nullptr ? cache->length() : 0, s = past + t;
   if (!x_t.is_contiguous() || x_t.scalar_type() != torch::kFloat32 || allowed_t.size(2) != s)
     throw Error("", "layersInTeam", "x must be contiguous fp32 [1, T, hidden] and the mask [1, T, past + T]");
-  const int threads = std::max(1, at::get_num_threads());
+  const int threads = std::min(PanelRanges::kMaxThreads, std::max(1, at::get_num_threads()));
   const float eps = static_cast<float>(config_.rms_norm_eps);
   const float scale = 1.0f / std::sqrt(static_cast<float>(d));
 
@@ -137,10 +182,17 @@ void Qwen2Model::layersInTeam(torch::Tensor& x_t, const torch::Tensor& allowed_t
   for (int i = 0; i < threads; ++i)
     normed.emplace_back(t, first.qkv_p);
   InputBlock attn_in(t, first.o_p), act_in(t, first.down_p);
-  std::vector<float> qkv(static_cast<size_t>(t * qkv_n)), gu(static_cast<size_t>(t * 2 * inter));
-  std::unique_ptr<std::atomic<int64_t>[]> next(new std::atomic<int64_t>[static_cast<size_t>(4 * nl)]);
-  for (int64_t i = 0; i < 4 * nl; ++i)
-    next[i].store(0);
+  std::vector<float> qkv(static_cast<size_t>(t * qkv_n)), act(static_cast<size_t>(t * inter));
+  // One set of ranges per GEMM of the pass, set before the team starts (no reset races).
+  std::vector<PanelRanges> ranges(static_cast<size_t>(4 * nl));
+  for (int64_t li = 0; li < nl; ++li)
+  {
+    const Layer& l = layers_[li];
+    ranges[4 * li].reset(packedPanelCount(l.qkv_p), threads);
+    ranges[4 * li + 1].reset(packedPanelCount(l.o_p), threads);
+    ranges[4 * li + 2].reset(packedPanelCount(l.gate_up_p), threads);
+    ranges[4 * li + 3].reset(packedPanelCount(l.down_p), threads);
+  }
   float* x = x_t.data_ptr<float>();
   const bool* mask = allowed.data_ptr<bool>();
   const float* cp = cos.data_ptr<float>();
@@ -167,13 +219,13 @@ void Qwen2Model::layersInTeam(torch::Tensor& x_t, const torch::Tensor& allowed_t
       const LayerRefs& r = refs[li];
       // q/k/v projection (+ bias).
       normRows(r.in_norm, l.qkv_p);
-      sharePanels(next[4 * li], packedPanelCount(l.qkv_p), team,
-                  [&](int64_t p0, int64_t p1)
-                  {
-                    packedPanels(own.data(), t, own.stride, l.qkv_p,
-                                 r.qkv_b.defined() ? r.qkv_b.data_ptr<float>() : nullptr, false, qkv.data(), qkv_n, p0,
-                                 p1);
-                  });
+      ranges[4 * li].run(id, team,
+                         [&](int64_t p0, int64_t p1)
+                         {
+                           packedPanels(own.data(), t, own.stride, l.qkv_p,
+                                        r.qkv_b.defined() ? r.qkv_b.data_ptr<float>() : nullptr, false, qkv.data(),
+                                        qkv_n, p0, p1);
+                         });
 #pragma omp barrier
       // Per K/V head (its owner thread): RoPE on k, K/V into the cache, then RoPE on the
       // group's queries and their attention rows, so no barrier separates the cache write
@@ -201,30 +253,27 @@ void Qwen2Model::layersInTeam(torch::Tensor& x_t, const torch::Tensor& allowed_t
       }
 #pragma omp barrier
       // Output projection added onto the residual stream.
-      sharePanels(next[4 * li + 1], packedPanelCount(l.o_p), team,
-                  [&](int64_t p0, int64_t p1)
-                  { packedPanels(attn_in.data(), t, attn_in.stride, l.o_p, nullptr, true, x, hid, p0, p1); });
+      ranges[4 * li + 1].run(id, team,
+                             [&](int64_t p0, int64_t p1) {
+                               packedPanels(attn_in.data(), t, attn_in.stride, l.o_p, nullptr, true, x, hid, p0, p1);
+                             });
 #pragma omp barrier
+      // Gate/up projection with SwiGLU in its epilogue; each thread converts the columns it
+      // produced into the down projection's input.
       normRows(r.post_norm, l.gate_up_p);
-      sharePanels(next[4 * li + 2], packedPanelCount(l.gate_up_p), team,
-                  [&](int64_t p0, int64_t p1) {
-                    packedPanels(own.data(), t, own.stride, l.gate_up_p, nullptr, false, gu.data(), 2 * inter, p0, p1);
-                  });
+      ranges[4 * li + 2].run(id, team,
+                             [&](int64_t p0, int64_t p1)
+                             {
+                               packedGatedPanels(own.data(), t, own.stride, l.gate_up_p, act.data(), inter, p0, p1);
+                               const int64_t c0 = p0 * kPanelWidth, c1 = std::min(inter, p1 * kPanelWidth);
+                               for (int64_t i = 0; i < t; ++i)
+                                 toPanelInput(act.data() + i * inter + c0, c1 - c0, l.down_p, act_in.row(i, c0));
+                             });
 #pragma omp barrier
-      // SwiGLU on this thread's share of the columns (multiples of 16).
-      {
-        const int64_t per = (inter + 16 * team - 1) / (16 * team) * 16;
-        const int64_t c0 = std::min(inter, id * per), c1 = std::min(inter, c0 + per);
-        for (int64_t i = 0; c1 > c0 && i < t; ++i)
-        {
-          swigluRow(gu.data() + i * 2 * inter + c0, gu.data() + i * 2 * inter + inter + c0, c1 - c0, row.data());
-          toPanelInput(row.data(), c1 - c0, l.down_p, act_in.row(i, c0));
-        }
-      }
-#pragma omp barrier
-      sharePanels(next[4 * li + 3], packedPanelCount(l.down_p), team,
-                  [&](int64_t p0, int64_t p1)
-                  { packedPanels(act_in.data(), t, act_in.stride, l.down_p, nullptr, true, x, hid, p0, p1); });
+      ranges[4 * li + 3].run(id, team,
+                             [&](int64_t p0, int64_t p1) {
+                               packedPanels(act_in.data(), t, act_in.stride, l.down_p, nullptr, true, x, hid, p0, p1);
+                             });
 #pragma omp barrier
       // x is next written by the following layer's output projection, two barriers on.
       if (id == 0 && is_tap[li])
