@@ -119,9 +119,11 @@ bool hasFlag(int argc, char** argv, const std::string& name)
 const char* kUsage =
     "usage: bench_llm --arch tiny|qwen2.5-0.5b|qwen2.5-7b|CONFIG.yaml (--random-weights | --model DIR)\n"
     "                 [--dtype f32|bf16] [--storage f32|f16|bf16] [--prompt-tokens 128] [--gen-tokens 32]\n"
-    "                 [--threads 2] [--seed 1] [--repeat R] [--no-measure] [--no-packed] [--json] [--kernels]\n"
+    "                 [--threads 2] [--seed 1] [--repeat R] [--no-measure] [--no-packed] [--no-team] [--json] "
+    "[--kernels]\n"
     "  --repeat: timed repetitions of prefill and second pass, best kept (default 3; 1 above 2B params)\n"
-    "  --no-packed: row-major kernels only (no packed-panel GEMM), for comparison\n";
+    "  --no-packed: row-major kernels only (no packed-panel GEMM), for comparison\n"
+    "  --no-team: few-row passes op by op (one parallel region per op), for comparison\n";
 }  // namespace
 
 int main(int argc, char** argv)
@@ -153,6 +155,8 @@ int main(int argc, char** argv)
     options.measure = !hasFlag(argc, argv, "--no-measure");
     if (hasFlag(argc, argv, "--no-packed"))
       options.packing = nn::Packing::Never;
+    if (hasFlag(argc, argv, "--no-team"))
+      options.team_forward = false;
     if (prompt_tokens < 1 || gen_tokens < 0)
       throw dh_vlm::Error("", "--prompt-tokens", "needs at least one prompt token");
     torch::set_num_threads(options.threads);
@@ -239,6 +243,7 @@ int main(int argc, char** argv)
     j["pass2_ms"] = pass2_s * 1e3;
     j["recompute_ms"] = recompute_s * 1e3;
     j["pass2_ratio"] = pass2_s / recompute_s;
+    j["team_forward"] = model->runsInTeam(1, 1 + plan_n);
     j["gflops"] = forwardFlops(c, prompt_tokens, 0, 1) / prefill_s / 1e9;
     j["decode_gflops"] =
         gen_tokens > 0 ? forwardFlops(c, 1, prompt_tokens + gen_tokens / 2, 1) * gen_tokens / decode_s / 1e9 : 0.0;

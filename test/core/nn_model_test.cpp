@@ -505,3 +505,57 @@ TEST(NnModel, PackedWeightsEqualRowMajorAndUnpackExactly)
     EXPECT_LT(maxDiff(c.logits, d.logits), 1e-6) << dtypeName(type);
   }
 }
+
+TEST(NnModel, TeamForwardEqualsOpByOp)
+{
+  // The few-row forward in one thread team (packed weights, batch 1, <= kTeamRows tokens)
+  // against the op-by-op loop on the same packed weights: a second pass after a cached
+  // prefix (embedding + tokens, with taps), one decoded token, and a pass without a cache.
+  for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
+  {
+    if (!packedAvailable(type))
+      continue;
+    std::vector<std::shared_ptr<Qwen2Model>> models;
+    for (bool team : {false, true})
+    {
+      auto m = std::make_shared<Qwen2Model>(tinyConfig());
+      m->initRandom(7, 0.08, 0.1);
+      ComputeOptions o;
+      o.measure = false;
+      o.storage = o.compute = type;
+      o.packing = Packing::Always;
+      o.team_forward = team;
+      m->prepare(o);
+      EXPECT_EQ(m->runsInTeam(1, 5), team);
+      EXPECT_FALSE(m->runsInTeam(2, 5));
+      EXPECT_FALSE(m->runsInTeam(1, Qwen2Model::kTeamRows + 1));
+      models.push_back(m);
+    }
+    torch::NoGradGuard ng;
+    torch::manual_seed(3);
+    const torch::Tensor latent = torch::randn({1, 64});
+    ForwardOptions opt;
+    opt.taps = {0, 2};
+    opt.logits = LogitsMode::All;
+    std::vector<ForwardOutput> second, decoded, uncached;
+    for (auto& m : models)
+    {
+      KvCache cache = m->newCache();
+      m->forward({Segment::fromTokens(kTokens)}, &cache, opt);
+      second.push_back(m->forward({Segment::fromEmbeddings(latent), Segment::fromTokens({3, 9, 27, 81})}, &cache, opt));
+      decoded.push_back(m->forward({Segment::fromTokens({5})}, &cache, opt));
+      EXPECT_EQ(cache.length(), static_cast<int64_t>(kTokens.size()) + 6);
+      uncached.push_back(m->forward({Segment::fromTokens({1, 2, 3, 4, 5, 6})}, nullptr, opt));
+    }
+    // fp32: the same products summed in another order (the residual is accumulated in the
+    // GEMM); bf16: such differences can flip a rounding of the GEMM inputs.
+    const double tol = type == torch::kFloat32 ? 1e-4 : 5e-2;
+    for (const auto* pair : {&second, &decoded, &uncached})
+    {
+      EXPECT_LT(maxDiff((*pair)[0].logits, (*pair)[1].logits), tol) << dtypeName(type);
+      EXPECT_LT(maxDiff((*pair)[0].hidden, (*pair)[1].hidden), tol) << dtypeName(type);
+      EXPECT_LT(maxDiff((*pair)[0].taps.at(0), (*pair)[1].taps.at(0)), tol) << dtypeName(type);
+      EXPECT_LT(maxDiff((*pair)[0].taps.at(2), (*pair)[1].taps.at(2)), tol) << dtypeName(type);
+    }
+  }
+}

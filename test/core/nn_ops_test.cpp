@@ -143,6 +143,22 @@ TEST(NnOps, SwigluDefinition)
   }
 }
 
+TEST(NnOps, FusedSwigluEqualsReference)
+{
+  // Both signs, large |g| (sigmoid saturating either way) and a row length that is not a
+  // multiple of 16 (the masked tail), against the float64 definition.
+  torch::manual_seed(4);
+  const torch::Tensor g = torch::cat({torch::randn({3, 37}) * 4.0, torch::linspace(-90.0, 90.0, 37).view({1, 37})});
+  const torch::Tensor u = torch::randn({4, 37});
+  const torch::Tensor y = swigluFused(g, u);
+  const torch::Tensor gd = g.to(torch::kFloat64);
+  const torch::Tensor ref = gd * torch::sigmoid(gd) * u.to(torch::kFloat64);
+  ASSERT_EQ(y.sizes(), g.sizes());
+  EXPECT_LT(((y.to(torch::kFloat64) - ref).abs() / (ref.abs() + 1e-6)).max().item<double>(), 1e-5);
+  EXPECT_LT((swigluFused(g, u) - swiglu(g, u)).abs().max().item<double>(), 1e-4);
+  EXPECT_THROW(swigluFused(torch::ones({2, 4}), torch::ones({2, 5})), std::exception);
+}
+
 TEST(NnOps, FusedRmsNormEqualsReference)
 {
   torch::manual_seed(3);

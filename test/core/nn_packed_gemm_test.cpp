@@ -171,3 +171,71 @@ TEST(NnPackedGemm, SelectorPacksOnRequestOnly)
     EXPECT_NE(s.report().find("packed"), std::string::npos);
   }
 }
+
+TEST(NnPackedGemm, GatedPairEqualsSwigluOfBothProducts)
+{
+  // packGated + packedGatedLinear against silu(x Wg^T) * (x Wu^T) in float64 from the same
+  // rounded operands; the [gate; up] stack comes back exactly.
+  torch::NoGradGuard ng;
+  torch::manual_seed(5);
+  for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
+  {
+    if (!packedAvailable(type))
+      continue;
+    for (int64_t k : {7, 64})
+      for (int64_t n : {5, 32, 45})
+        for (int64_t m : {1, 11, 13})
+        {
+          const torch::Tensor w = torch::randn({2 * n, k}).to(type);
+          const torch::Tensor x = torch::randn({m, k});
+          const PackedMatrix p = packGated(w);
+          EXPECT_TRUE(p.gated);
+          EXPECT_EQ(packedPanelCount(p), (n + 31) / 32);
+          EXPECT_TRUE(torch::equal(unpackWeight(p), w));
+          const torch::Tensor xr = (type == torch::kBFloat16 ? x.to(torch::kBFloat16) : x).to(torch::kFloat64);
+          const torch::Tensor g = torch::matmul(xr, w.narrow(0, 0, n).to(torch::kFloat64).t());
+          const torch::Tensor u = torch::matmul(xr, w.narrow(0, n, n).to(torch::kFloat64).t());
+          const torch::Tensor ref = g * torch::sigmoid(g) * u;
+          const torch::Tensor y = packedGatedLinear(x, p);
+          ASSERT_EQ(y.sizes(), torch::IntArrayRef({m, n}));
+          const double scale = ref.abs().max().item<double>() + 1.0;
+          EXPECT_LT((y.to(torch::kFloat64) - ref).abs().max().item<double>() / scale, 1e-5)
+              << dtypeName(type) << " m=" << m << " n=" << n << " k=" << k;
+        }
+    EXPECT_THROW(packedLinear(torch::randn({2, 7}), packGated(torch::randn({10, 7}).to(type)), torch::Tensor()),
+                 dh_vlm::Error);
+    EXPECT_THROW(packedGatedLinear(torch::randn({2, 7}), packWeight(torch::randn({10, 7}).to(type))), dh_vlm::Error);
+  }
+  EXPECT_THROW(packGated(torch::randn({5, 4})), dh_vlm::Error);
+}
+
+TEST(NnPackedGemm, PanelRangesAccumulateWithBias)
+{
+  // packedPanels over two disjoint panel ranges, accumulating onto y0 with the bias, equals
+  // y0 + x W^T + b; the input converted by toPanelInput (bf16: torch's rounding, bit-exact).
+  torch::NoGradGuard ng;
+  torch::manual_seed(6);
+  for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
+  {
+    if (!packedAvailable(type))
+      continue;
+    const int64_t m = 11, n = 100, k = 33;
+    const torch::Tensor w = torch::randn({n, k}).to(type);
+    const torch::Tensor x = torch::randn({m, k}), b = torch::randn({n}), y0 = torch::randn({m, n});
+    const PackedMatrix p = packWeight(w);
+    const int64_t lda = packedInputStride(p);
+    EXPECT_EQ(lda, type == torch::kBFloat16 ? 34 : 33);
+    torch::Tensor a = torch::zeros({m, lda}, type);
+    for (int64_t r = 0; r < m; ++r)
+      toPanelInput(x[r].data_ptr<float>(), k, p, static_cast<char*>(a.data_ptr()) + r * lda * a.element_size());
+    const torch::Tensor xr = type == torch::kBFloat16 ? x.to(torch::kBFloat16) : x;
+    EXPECT_TRUE(torch::equal(a.narrow(1, 0, k), xr));
+    torch::Tensor y = y0.clone();
+    const int64_t panels = packedPanelCount(p);
+    ASSERT_EQ(panels, 4);
+    packedPanels(a.data_ptr(), m, lda, p, b.data_ptr<float>(), true, y.data_ptr<float>(), n, 0, 1);
+    packedPanels(a.data_ptr(), m, lda, p, b.data_ptr<float>(), true, y.data_ptr<float>(), n, 1, panels);
+    const torch::Tensor ref = y0.to(torch::kFloat64) + reference(xr, w, b);
+    EXPECT_LT((y.to(torch::kFloat64) - ref).abs().max().item<double>(), 1e-4) << dtypeName(type);
+  }
+}

@@ -134,6 +134,9 @@ public:
 
   // Longest pass that runs in one thread team (see ComputeOptions::team_forward).
   static constexpr int64_t kTeamRows = 32;
+  // True where an inference pass of this batch and token count runs all layers in one
+  // thread team: team_forward on, batch 1, 1..kTeamRows tokens, every layer matrix packed.
+  bool runsInTeam(int64_t batch, int64_t tokens) const;
 
 private:
   struct Layer
@@ -153,8 +156,6 @@ private:
   // method that reads or writes the weights by name calls it first, so packing stays an
   // inference detail. Inference afterwards uses the row-major kernels until prepare().
   void unpackWeights() const;
-  // True where forwardEmbeddings may run its layers through layersInTeam.
-  bool teamEligible(int64_t batch, int64_t tokens) const;
   // The decoder layers for batch 1 in one OpenMP team, in place on x [1, T, hidden] fp32
   // (contiguous): the same arithmetic as the op-by-op loop, with the K/V of the new tokens
   // written to the cache (reserved) or, without a cache, to a scratch buffer.

@@ -442,7 +442,7 @@ ForwardOutput Qwen2Model::forwardEmbeddings(const torch::Tensor& embeds, const t
   auto norm = [&](const torch::Tensor& v, const torch::Tensor& w)
   { return infer ? rmsNormFused(v, w, eps) : rmsNorm(v, w, eps); };
   torch::Tensor x = infer ? embeds.to(torch::kFloat32).clone() : embeds;  // clone: the caller's embeds stay
-  const bool team = teamEligible(b, t);
+  const bool team = infer && runsInTeam(b, t);
   if (team)
   {
     x = x.contiguous();

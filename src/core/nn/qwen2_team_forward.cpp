@@ -110,9 +110,9 @@ private:
 };
 }  // namespace
 
-bool Qwen2Model::teamEligible(int64_t batch, int64_t tokens) const
+bool Qwen2Model::runsInTeam(int64_t batch, int64_t tokens) const
 {
-  if (!team_forward_ || !packed_ || batch != 1 || tokens < 1 || tokens > kTeamRows || torch::GradMode::is_enabled())
+  if (!team_forward_ || !packed_ || batch != 1 || tokens < 1 || tokens > kTeamRows)
     return false;
   for (const Layer& l : layers_)
     if (!l.qkv_p.defined() || !l.o_p.defined() || !l.gate_up_p.defined() || !l.down_p.defined())
