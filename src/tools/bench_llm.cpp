@@ -119,11 +119,11 @@ bool hasFlag(int argc, char** argv, const std::string& name)
 const char* kUsage =
     "usage: bench_llm --arch tiny|qwen2.5-0.5b|qwen2.5-7b|CONFIG.yaml (--random-weights | --model DIR)\n"
     "                 [--dtype f32|bf16] [--storage f32|f16|bf16] [--prompt-tokens 128] [--gen-tokens 32]\n"
-    "                 [--threads 2] [--seed 1] [--repeat R] [--no-measure] [--no-packed] [--no-team] [--json] "
+    "                 [--threads 2] [--seed 1] [--repeat R] [--no-measure] [--no-packed] [--team|--no-team] [--json] "
     "[--kernels]\n"
     "  --repeat: timed repetitions of prefill and second pass, best kept (default 3; 1 above 2B params)\n"
     "  --no-packed: row-major kernels only (no packed-panel GEMM), for comparison\n"
-    "  --no-team: few-row passes op by op (one parallel region per op), for comparison\n";
+    "  --team / --no-team: few-row passes in one thread team / op by op (default: team with bf16 compute)\n";
 }  // namespace
 
 int main(int argc, char** argv)
@@ -156,7 +156,9 @@ int main(int argc, char** argv)
     if (hasFlag(argc, argv, "--no-packed"))
       options.packing = nn::Packing::Never;
     if (hasFlag(argc, argv, "--no-team"))
-      options.team_forward = false;
+      options.team_forward = nn::TeamForward::Never;
+    if (hasFlag(argc, argv, "--team"))
+      options.team_forward = nn::TeamForward::Always;
     if (prompt_tokens < 1 || gen_tokens < 0)
       throw dh_vlm::Error("", "--prompt-tokens", "needs at least one prompt token");
     torch::set_num_threads(options.threads);

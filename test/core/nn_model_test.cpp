@@ -524,7 +524,7 @@ TEST(NnModel, TeamForwardEqualsOpByOp)
       o.measure = false;
       o.storage = o.compute = type;
       o.packing = Packing::Always;
-      o.team_forward = team;
+      o.team_forward = team ? TeamForward::Always : TeamForward::Never;
       m->prepare(o);
       EXPECT_EQ(m->runsInTeam(1, 5), team);
       EXPECT_FALSE(m->runsInTeam(2, 5));

@@ -35,6 +35,13 @@ enum class Packing
   Never,   // row-major kernels only
 };
 
+enum class TeamForward
+{
+  Auto,
+  Always,
+  Never
+};
+
 struct ComputeOptions
 {
   torch::ScalarType storage = torch::kFloat32;  // weight storage
@@ -44,8 +51,11 @@ struct ComputeOptions
   bool allow_bf16 = true;                       // false: behave as on a CPU without BF16
   Packing packing = Packing::Timed;
   // Few-row passes (up to Qwen2Model::kTeamRows tokens, batch 1, every layer matrix packed)
-  // run each forward in one thread team (false: one parallel region per op, for comparison).
-  bool team_forward = true;
+  // in one thread team instead of one parallel region per op. Auto: with bf16 compute only.
+  // There it measured 1.5-2 ms faster per second pass of the 0.5B shape (19.5-19.8 vs
+  // 21.0-21.7 ms, alternating runs in one process); with f32 weights, twice the bytes per
+  // op, it measured no faster in those runs and 3-5 ms slower inside bench_llm.
+  TeamForward team_forward = TeamForward::Auto;
 };
 // "f32" | "f16" | "bf16" -> scalar type; throws naming the field otherwise.
 torch::ScalarType parseDtype(const std::string& name, const std::string& field);

@@ -135,7 +135,8 @@ public:
   // Longest pass that runs in one thread team (see ComputeOptions::team_forward).
   static constexpr int64_t kTeamRows = 32;
   // True where an inference pass of this batch and token count runs all layers in one
-  // thread team: team_forward on, batch 1, 1..kTeamRows tokens, every layer matrix packed.
+  // thread team: team forward on (ComputeOptions::team_forward), batch 1, 1..kTeamRows
+  // tokens, every layer matrix packed.
   bool runsInTeam(int64_t batch, int64_t tokens) const;
 
 private:

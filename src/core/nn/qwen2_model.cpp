@@ -241,7 +241,6 @@ int64_t Qwen2Model::packedMatrices() const
 void Qwen2Model::prepare(const ComputeOptions& options)
 {
   unpackWeights();
-  team_forward_ = options.team_forward;
   torch::set_num_threads(options.threads);
   // While weights are restacked and packed, each matrix-sized block comes from its own
   // mmap and goes back to the system when freed: on the heap, the freed row-major copies
@@ -325,6 +324,9 @@ void Qwen2Model::prepare(const ComputeOptions& options)
     l.down_p = pack(l.down, down, {&l.down_w});
   }
   compute_ = lm_head_.compute;
+  // The compute actually chosen (bf16 falls back to f32 on a CPU without it).
+  team_forward_ = options.team_forward == TeamForward::Always ||
+                  (options.team_forward == TeamForward::Auto && compute_ == torch::kBFloat16);
   gemm_peak_gflops_ = 0.0;
   for (const auto& l : layers_)
     for (const KernelChoice* c : {&l.qkv, &l.o, &l.gate_up, &l.down})
