@@ -51,10 +51,12 @@ struct ComputeOptions
   bool allow_bf16 = true;                       // false: behave as on a CPU without BF16
   Packing packing = Packing::Timed;
   // Few-row passes (up to Qwen2Model::kTeamRows tokens, batch 1, every layer matrix packed)
-  // in one thread team instead of one parallel region per op. Auto: with bf16 compute only.
-  // There it measured 1.5-2 ms faster per second pass of the 0.5B shape (19.5-19.8 vs
-  // 21.0-21.7 ms, alternating runs in one process); with f32 weights, twice the bytes per
-  // op, it measured no faster in those runs and 3-5 ms slower inside bench_llm.
+  // in one thread team instead of one parallel region per op. Auto: where a layer's packed
+  // matrices hold at most 32 MiB, i.e. where the per-region overhead it saves is large
+  // against the time to stream one matrix: 0.5B bf16 (30 MB per layer) measured 1.5-2 ms
+  // faster per second pass (19.5-19.8 vs 21.0-21.7 ms, alternating runs in one process);
+  // 0.5B f32 (60 MB) no faster there and 3-5 ms slower inside bench_llm; 7B bf16 (466 MB)
+  // 450 vs 358 ms in one pair of bench_llm runs.
   TeamForward team_forward = TeamForward::Auto;
 };
 // "f32" | "f16" | "bf16" -> scalar type; throws naming the field otherwise.

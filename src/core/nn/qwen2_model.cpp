@@ -324,9 +324,13 @@ void Qwen2Model::prepare(const ComputeOptions& options)
     l.down_p = pack(l.down, down, {&l.down_w});
   }
   compute_ = lm_head_.compute;
-  // The compute actually chosen (bf16 falls back to f32 on a CPU without it).
+  // See ComputeOptions::team_forward for the size rule.
+  int64_t layer_bytes = 0;
+  if (!layers_.empty())
+    for (const PackedMatrix* p : {&layers_[0].qkv_p, &layers_[0].o_p, &layers_[0].gate_up_p, &layers_[0].down_p})
+      layer_bytes += p->defined() ? p->data.numel() * p->data.element_size() : 0;
   team_forward_ = options.team_forward == TeamForward::Always ||
-                  (options.team_forward == TeamForward::Auto && compute_ == torch::kBFloat16);
+                  (options.team_forward == TeamForward::Auto && layer_bytes <= (int64_t{32} << 20));
   gemm_peak_gflops_ = 0.0;
   for (const auto& l : layers_)
     for (const KernelChoice* c : {&l.qkv, &l.o, &l.gate_up, &l.down})
