@@ -51,7 +51,7 @@ torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const 
 // output columns [32 p0, min(32 p1, n)), of y = a W^T + bias, or y += a W^T + bias with
 // `accumulate`, on the calling thread. a: m rows of lda values in the panel dtype, lda =
 // packedInputStride(w) columns of which the first k are the input (the rest zero); bias
-// fp32 [n] or null; y fp32 rows of ldy.
+// fp32 [n] or null; y fp32 rows of ldy. w must not be gated (packedGatedPanels).
 void packedPanels(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, const float* bias, bool accumulate,
                   float* y, int64_t ldy, int64_t p0, int64_t p1);
 // SwiGLU of a gated pair: y[m, n] = silu(x Wgate^T) * (x Wup^T), fp32, without the [m, 2n]

@@ -322,8 +322,14 @@ void packedPanels(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, 
 void packedGatedPanels(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, float* y, int64_t ldy, int64_t p0,
                        int64_t p1)
 {
-  // The gate and up tiles of a panel pair stay in L1; only the product leaves.
-  std::vector<float> gate(static_cast<size_t>(m * kPanelWidth)), up(static_cast<size_t>(m * kPanelWidth));
+  // The gate and up tiles of a panel pair stay in L1; only the product leaves. Per-thread
+  // tiles, kept between calls: the few-row forward calls this once per claim of 2 pairs.
+  thread_local std::vector<float> gate, up;
+  if (gate.size() < static_cast<size_t>(m * kPanelWidth))
+  {
+    gate.resize(static_cast<size_t>(m * kPanelWidth));
+    up.resize(static_cast<size_t>(m * kPanelWidth));
+  }
   for (int64_t p = p0; p < p1; ++p)
   {
     const int64_t valid = std::min<int64_t>(kPanelWidth, w.n - p * kPanelWidth);
@@ -363,17 +369,31 @@ void toPanelInput(const float* x, int64_t n, const PackedMatrix& w, void* out)
     toBf16Avx512(x, n, static_cast<uint16_t*>(out));
 }
 
-torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const torch::Tensor& bias)
+namespace
+{
+// The checks both packed entry points share, and x [m, k] in the panel dtype with rows of
+// packedInputStride(w) values (bf16, odd k: a zero pair partner).
+torch::Tensor panelInputRows(const char* fn, const torch::Tensor& x, const PackedMatrix& w, bool gated)
 {
   if (!w.defined())
-    throw Error("", "packedLinear", "matrix is not packed");
+    throw Error("", fn, "matrix is not packed");
+  if (w.gated != gated)
+    throw Error("", fn,
+                gated ? "matrix is not a packed gate/up pair" : "a gate/up pair runs through packedGatedLinear");
   if (!packedAvailable(w.type()))
     throw c10::Error({__func__, __FILE__, __LINE__}, "packed " + dtypeName(w.type()) + " kernels need AVX-512");
   if (x.dim() != 2 || x.size(1) != w.k)
-    throw Error("", "packedLinear", "input must be [m, " + std::to_string(w.k) + "], got " + c10::str(x.sizes()));
-  if (w.gated)
-    throw Error("", "packedLinear", "a gate/up pair runs through packedGatedLinear");
-  const int64_t m = x.size(0), n = w.n;
+    throw Error("", fn, "input must be [m, " + std::to_string(w.k) + "], got " + c10::str(x.sizes()));
+  torch::Tensor xa = x.to(w.type()).contiguous();
+  const int64_t lda = packedInputStride(w);
+  return lda == w.k ? xa : torch::constant_pad_nd(xa, {0, lda - w.k}, 0.0);
+}
+}  // namespace
+
+torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const torch::Tensor& bias)
+{
+  const torch::Tensor xa = panelInputRows("packedLinear", x, w, /*gated=*/false);
+  const int64_t m = x.size(0), n = w.n, lda = xa.size(1);
   torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
   if (m == 0)
     return y;
@@ -384,10 +404,6 @@ torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const 
       throw Error("", "packedLinear", "bias has " + std::to_string(bias.numel()) + " values for " + std::to_string(n));
     bf = bias.to(torch::kFloat32).reshape({n}).contiguous();
   }
-  torch::Tensor xa = x.to(w.type()).contiguous();
-  const int64_t lda = packedInputStride(w);
-  if (lda != w.k)
-    xa = torch::constant_pad_nd(xa, {0, lda - w.k}, 0.0);  // bf16, odd k: a zero pair partner
   const void* ap = xa.data_ptr();
   const float* bias_p = bf.defined() ? bf.data_ptr<float>() : nullptr;
   float* yp = y.data_ptr<float>();
@@ -398,20 +414,11 @@ torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const 
 
 torch::Tensor packedGatedLinear(const torch::Tensor& x, const PackedMatrix& w)
 {
-  if (!w.defined() || !w.gated)
-    throw Error("", "packedGatedLinear", "matrix is not a packed gate/up pair");
-  if (!packedAvailable(w.type()))
-    throw c10::Error({__func__, __FILE__, __LINE__}, "packed " + dtypeName(w.type()) + " kernels need AVX-512");
-  if (x.dim() != 2 || x.size(1) != w.k)
-    throw Error("", "packedGatedLinear", "input must be [m, " + std::to_string(w.k) + "], got " + c10::str(x.sizes()));
-  const int64_t m = x.size(0), n = w.n;
+  const torch::Tensor xa = panelInputRows("packedGatedLinear", x, w, /*gated=*/true);
+  const int64_t m = x.size(0), n = w.n, lda = xa.size(1);
   torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
   if (m == 0)
     return y;
-  torch::Tensor xa = x.to(w.type()).contiguous();
-  const int64_t lda = packedInputStride(w);
-  if (lda != w.k)
-    xa = torch::constant_pad_nd(xa, {0, lda - w.k}, 0.0);
   const void* ap = xa.data_ptr();
   float* yp = y.data_ptr<float>();
   forPanels(packedPanelCount(w), [&](int64_t p0, int64_t p1) { packedGatedPanels(ap, m, lda, w, yp, n, p0, p1); });
