@@ -40,7 +40,8 @@ TEST(NnComputePath, EveryKernelMatchesReference)
       if (k == Kernel::F32Dot && !__builtin_cpu_supports("avx512f"))
         continue;
       EXPECT_LT(relErr(applyLinear(x, w, b, c), ref), 1e-5) << kernelName(k) << " rows " << rows;
-      // 16-bit storage converted for fp32 compute: exact products of the rounded weights.
+      // 16-bit storage for fp32 compute (converted per call; bf16 widened in registers by the
+      // fp32 dot kernel): exact products of the rounded weights.
       EXPECT_LT(relErr(applyLinear(x, wh, b, c), reference(x, wh, b)), 1e-5) << kernelName(k);
       EXPECT_LT(relErr(applyLinear(x, wb, b, c), reference(x, wb, b)), 1e-5) << kernelName(k);
     }

@@ -455,14 +455,30 @@ TEST(NnModel, TrainingPathEqualsStackedInferencePath)
   EXPECT_LT(maxDiff(after_training_path, m->forward({Segment::fromTokens(kTokens)}, nullptr, all).logits), 1e-5);
 }
 
+namespace
+{
+// Storage and compute dtypes of the packed paths: f32, bf16, and bf16 panels widened for
+// fp32 compute.
+struct PackedMode
+{
+  torch::ScalarType storage, compute;
+  std::string name() const
+  {
+    return dtypeName(storage) + " storage, " + dtypeName(compute) + " compute";
+  }
+};
+const PackedMode kPackedModes[] = {
+    {torch::kFloat32, torch::kFloat32}, {torch::kBFloat16, torch::kBFloat16}, {torch::kBFloat16, torch::kFloat32}};
+}  // namespace
+
 TEST(NnModel, PackedWeightsEqualRowMajorAndUnpackExactly)
 {
   // prepare() with packing replaces the layer matrices by packed panels; the forward with a
   // cache and taps must match the row-major model, and any access by name restores the
   // exact row-major weights (saving, training).
-  for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
+  for (const PackedMode& mode : kPackedModes)
   {
-    if (!packedAvailable(type))
+    if (!packedAvailable(mode.storage, mode.compute))
       continue;
     auto plain = std::make_shared<Qwen2Model>(tinyConfig());
     auto packed = std::make_shared<Qwen2Model>(tinyConfig());
@@ -470,7 +486,8 @@ TEST(NnModel, PackedWeightsEqualRowMajorAndUnpackExactly)
     packed->initRandom(7, 0.08, 0.1);
     ComputeOptions o;
     o.measure = false;
-    o.storage = o.compute = type;
+    o.storage = mode.storage;
+    o.compute = mode.compute;
     o.packing = Packing::Never;
     plain->prepare(o);
     o.packing = Packing::Always;
@@ -490,9 +507,9 @@ TEST(NnModel, PackedWeightsEqualRowMajorAndUnpackExactly)
     const ForwardOutput b = packed->forward({Segment::fromTokens(tail)}, &cb, opt);
     // fp32 sums in another order; bf16: both paths round x to bf16 per matrix (row-major
     // Linear also rounds its outputs, hence the looser bound).
-    const double tol = type == torch::kFloat32 ? 1e-4 : 5e-2;
-    EXPECT_LT(maxDiff(a.logits, b.logits), tol) << dtypeName(type);
-    EXPECT_LT(maxDiff(a.taps.at(2), b.taps.at(2)), tol) << dtypeName(type);
+    const double tol = mode.compute == torch::kFloat32 ? 1e-4 : 5e-2;
+    EXPECT_LT(maxDiff(a.logits, b.logits), tol) << mode.name();
+    EXPECT_LT(maxDiff(a.taps.at(2), b.taps.at(2)), tol) << mode.name();
     // By-name access unpacks: the weights are bit-identical to the never-packed model's.
     const auto wa = plain->namedWeights(".*"), wb = packed->namedWeights(".*");
     EXPECT_EQ(packed->packedMatrices(), 0);
@@ -502,7 +519,7 @@ TEST(NnModel, PackedWeightsEqualRowMajorAndUnpackExactly)
     // After unpacking, inference runs the row-major kernels and gives the plain results.
     const ForwardOutput c = packed->forward({Segment::fromTokens(kTokens)}, nullptr, opt);
     const ForwardOutput d = plain->forward({Segment::fromTokens(kTokens)}, nullptr, opt);
-    EXPECT_LT(maxDiff(c.logits, d.logits), 1e-6) << dtypeName(type);
+    EXPECT_LT(maxDiff(c.logits, d.logits), 1e-6) << mode.name();
   }
 }
 
@@ -511,9 +528,9 @@ TEST(NnModel, TeamForwardEqualsOpByOp)
   // The few-row forward in one thread team (packed weights, batch 1, <= kTeamRows tokens)
   // against the op-by-op loop on the same packed weights: a second pass after a cached
   // prefix (embedding + tokens, with taps), one decoded token, and a pass without a cache.
-  for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
+  for (const PackedMode& mode : kPackedModes)
   {
-    if (!packedAvailable(type))
+    if (!packedAvailable(mode.storage, mode.compute))
       continue;
     std::vector<std::shared_ptr<Qwen2Model>> models;
     for (bool team : {false, true})
@@ -522,7 +539,8 @@ TEST(NnModel, TeamForwardEqualsOpByOp)
       m->initRandom(7, 0.08, 0.1);
       ComputeOptions o;
       o.measure = false;
-      o.storage = o.compute = type;
+      o.storage = mode.storage;
+      o.compute = mode.compute;
       o.packing = Packing::Always;
       o.team_forward = team ? TeamForward::Always : TeamForward::Never;
       m->prepare(o);
@@ -549,13 +567,13 @@ TEST(NnModel, TeamForwardEqualsOpByOp)
     }
     // fp32: the same products summed in another order (the residual is accumulated in the
     // GEMM); bf16: such differences can flip a rounding of the GEMM inputs.
-    const double tol = type == torch::kFloat32 ? 1e-4 : 5e-2;
+    const double tol = mode.compute == torch::kFloat32 ? 1e-4 : 5e-2;
     for (const auto* pair : {&second, &decoded, &uncached})
     {
-      EXPECT_LT(maxDiff((*pair)[0].logits, (*pair)[1].logits), tol) << dtypeName(type);
-      EXPECT_LT(maxDiff((*pair)[0].hidden, (*pair)[1].hidden), tol) << dtypeName(type);
-      EXPECT_LT(maxDiff((*pair)[0].taps.at(0), (*pair)[1].taps.at(0)), tol) << dtypeName(type);
-      EXPECT_LT(maxDiff((*pair)[0].taps.at(2), (*pair)[1].taps.at(2)), tol) << dtypeName(type);
+      EXPECT_LT(maxDiff((*pair)[0].logits, (*pair)[1].logits), tol) << mode.name();
+      EXPECT_LT(maxDiff((*pair)[0].hidden, (*pair)[1].hidden), tol) << mode.name();
+      EXPECT_LT(maxDiff((*pair)[0].taps.at(0), (*pair)[1].taps.at(0)), tol) << mode.name();
+      EXPECT_LT(maxDiff((*pair)[0].taps.at(2), (*pair)[1].taps.at(2)), tol) << mode.name();
     }
   }
 }

@@ -1,6 +1,7 @@
 // The packed-panel GEMM against a float64 matmul of the same (rounded) operands, over the
 // shapes that exercise its edges (row-block tails, partial last panel, odd k for bf16 pairs,
-// k spanning several blocks), the exact pack/unpack round trip, and its error paths.
+// k spanning several blocks), for each panel dtype and compute dtype (f32, bf16, and bf16
+// panels widened for fp32 compute), the exact pack/unpack round trip, and its error paths.
 #include <gtest/gtest.h>
 
 #include "dh_vlm/common/error.h"
@@ -11,6 +12,23 @@ using namespace dh_vlm::nn;
 
 namespace
 {
+// Panel (storage) dtype and compute dtype.
+struct Mode
+{
+  torch::ScalarType storage, compute;
+};
+const Mode kModes[] = {
+    {torch::kFloat32, torch::kFloat32}, {torch::kBFloat16, torch::kBFloat16}, {torch::kBFloat16, torch::kFloat32}};
+std::string modeName(const Mode& mode)
+{
+  return dtypeName(mode.storage) + " panels, " + dtypeName(mode.compute) + " compute";
+}
+// The input as the kernels multiply it: rounded to bf16 for bf16 compute only.
+torch::Tensor asComputed(const torch::Tensor& x, const Mode& mode)
+{
+  return mode.compute == torch::kBFloat16 ? x.to(torch::kBFloat16) : x;
+}
+
 torch::Tensor reference(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b)
 {
   torch::Tensor y = torch::matmul(x.to(torch::kFloat64), w.to(torch::kFloat64).t());
@@ -32,11 +50,11 @@ TEST(NnPackedGemm, MatchesReferenceOverEdgeShapes)
 {
   torch::NoGradGuard ng;
   torch::manual_seed(11);
-  for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
+  for (const Mode& mode : kModes)
   {
-    if (!packedAvailable(type))
+    if (!packedAvailable(mode.storage, mode.compute))
     {
-      std::cout << "[ SKIPPED  ] packed " << dtypeName(type) << ": CPU lacks the instructions\n";
+      std::cout << "[ SKIPPED  ] packed " << modeName(mode) << ": CPU lacks the instructions\n";
       continue;
     }
     // k = 1100 spans three f32 blocks (512) and two bf16 blocks (1024 values); 7 and 33 are
@@ -45,12 +63,13 @@ TEST(NnPackedGemm, MatchesReferenceOverEdgeShapes)
       for (int64_t n : {1, 31, 32, 33, 100})
         for (int64_t m : {1, 5, 12, 13, 40})
         {
-          const torch::Tensor w = torch::randn({n, k}).to(type);
+          const torch::Tensor w = torch::randn({n, k}).to(mode.storage);
           const torch::Tensor x = torch::randn({m, k});
           const torch::Tensor b = torch::randn({n});
-          const PackedMatrix p = packWeight(w);
-          // bf16 panels multiply x rounded to bf16, with fp32 sums and an fp32 bias.
-          const torch::Tensor xr = type == torch::kBFloat16 ? x.to(torch::kBFloat16) : x;
+          const PackedMatrix p = packWeight(w, mode.compute);
+          EXPECT_EQ(p.inputType(), mode.compute);
+          // bf16 compute multiplies x rounded to bf16, with fp32 sums and an fp32 bias.
+          const torch::Tensor xr = asComputed(x, mode);
           for (bool with_bias : {false, true})
           {
             const torch::Tensor bias = with_bias ? b : torch::Tensor();
@@ -58,7 +77,7 @@ TEST(NnPackedGemm, MatchesReferenceOverEdgeShapes)
             ASSERT_EQ(y.sizes(), torch::IntArrayRef({m, n}));
             EXPECT_EQ(y.scalar_type(), torch::kFloat32);
             EXPECT_LT(relErr(y, xr, w, bias, reference(xr, w, bias)), 2e-6)
-                << dtypeName(type) << " m " << m << " n " << n << " k " << k << " bias " << with_bias;
+                << modeName(mode) << " m " << m << " n " << n << " k " << k << " bias " << with_bias;
           }
         }
   }
@@ -129,6 +148,7 @@ TEST(NnPackedGemm, ErrorsNameTheProblem)
   };
   EXPECT_NE(message([] { packWeight(torch::zeros({4})); }).find("2-D"), std::string::npos);
   EXPECT_NE(message([] { packWeight(torch::zeros({4, 4}, torch::kFloat16)); }).find("f16"), std::string::npos);
+  EXPECT_NE(message([] { packWeight(torch::zeros({4, 4}), torch::kBFloat16); }).find("not bf16"), std::string::npos);
   EXPECT_NE(message([] { unpackWeight(PackedMatrix()); }).find("not packed"), std::string::npos);
   if (!packedAvailable(torch::kFloat32))
     return;
@@ -156,9 +176,12 @@ TEST(NnPackedGemm, SelectorPacksOnRequestOnly)
   EXPECT_FALSE(KernelSelector(o).choose(w, torch::Tensor()).packed);
   o.packing = Packing::Timed;  // timing needs measure: without it, never
   EXPECT_FALSE(KernelSelector(o).choose(w, torch::Tensor()).packed);
-  // A weight stored in another dtype than the compute one is not packed.
+  // An f16 weight is not packed (there are no f16 panels).
   o.packing = Packing::Always;
   EXPECT_FALSE(KernelSelector(o).choose(w.to(torch::kFloat16), torch::Tensor()).packed);
+  // bf16 storage with fp32 compute is (its panels widened in registers).
+  EXPECT_EQ(KernelSelector(o).choose(w.to(torch::kBFloat16), torch::Tensor()).packed,
+            packedAvailable(torch::kBFloat16, torch::kFloat32));
   // Timed: the report lists the packed rates beside the row-major ones.
   if (packedAvailable(torch::kFloat32))
   {
@@ -178,21 +201,23 @@ TEST(NnPackedGemm, GatedPairEqualsSwigluOfBothProducts)
   // rounded operands; the [gate; up] stack comes back exactly.
   torch::NoGradGuard ng;
   torch::manual_seed(5);
-  for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
+  for (const Mode& mode : kModes)
   {
-    if (!packedAvailable(type))
+    if (!packedAvailable(mode.storage, mode.compute))
       continue;
+    const torch::ScalarType type = mode.storage;
     for (int64_t k : {7, 64})
       for (int64_t n : {5, 32, 45})
         for (int64_t m : {1, 11, 13})
         {
           const torch::Tensor w = torch::randn({2 * n, k}).to(type);
           const torch::Tensor x = torch::randn({m, k});
-          const PackedMatrix p = packGated(w);
+          const PackedMatrix p = packGated(w, mode.compute);
           EXPECT_TRUE(p.gated);
+          EXPECT_EQ(p.inputType(), mode.compute);
           EXPECT_EQ(packedPanelCount(p), (n + 31) / 32);
           EXPECT_TRUE(torch::equal(unpackWeight(p), w));
-          const torch::Tensor xr = (type == torch::kBFloat16 ? x.to(torch::kBFloat16) : x).to(torch::kFloat64);
+          const torch::Tensor xr = asComputed(x, mode).to(torch::kFloat64);
           const torch::Tensor g = torch::matmul(xr, w.narrow(0, 0, n).to(torch::kFloat64).t());
           const torch::Tensor u = torch::matmul(xr, w.narrow(0, n, n).to(torch::kFloat64).t());
           const torch::Tensor ref = g * torch::sigmoid(g) * u;
@@ -200,11 +225,13 @@ TEST(NnPackedGemm, GatedPairEqualsSwigluOfBothProducts)
           ASSERT_EQ(y.sizes(), torch::IntArrayRef({m, n}));
           const double scale = ref.abs().max().item<double>() + 1.0;
           EXPECT_LT((y.to(torch::kFloat64) - ref).abs().max().item<double>() / scale, 1e-5)
-              << dtypeName(type) << " m=" << m << " n=" << n << " k=" << k;
+              << modeName(mode) << " m=" << m << " n=" << n << " k=" << k;
         }
-    EXPECT_THROW(packedLinear(torch::randn({2, 7}), packGated(torch::randn({10, 7}).to(type)), torch::Tensor()),
+    EXPECT_THROW(
+        packedLinear(torch::randn({2, 7}), packGated(torch::randn({10, 7}).to(type), mode.compute), torch::Tensor()),
+        dh_vlm::Error);
+    EXPECT_THROW(packedGatedLinear(torch::randn({2, 7}), packWeight(torch::randn({10, 7}).to(type), mode.compute)),
                  dh_vlm::Error);
-    EXPECT_THROW(packedGatedLinear(torch::randn({2, 7}), packWeight(torch::randn({10, 7}).to(type))), dh_vlm::Error);
   }
   EXPECT_THROW(packGated(torch::randn({5, 4})), dh_vlm::Error);
 }
@@ -215,20 +242,20 @@ TEST(NnPackedGemm, PanelRangesAccumulateWithBias)
   // y0 + x W^T + b; the input converted by toPanelInput (bf16: torch's rounding, bit-exact).
   torch::NoGradGuard ng;
   torch::manual_seed(6);
-  for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
+  for (const Mode& mode : kModes)
   {
-    if (!packedAvailable(type))
+    if (!packedAvailable(mode.storage, mode.compute))
       continue;
     const int64_t m = 11, n = 100, k = 33;
-    const torch::Tensor w = torch::randn({n, k}).to(type);
+    const torch::Tensor w = torch::randn({n, k}).to(mode.storage);
     const torch::Tensor x = torch::randn({m, k}), b = torch::randn({n}), y0 = torch::randn({m, n});
-    const PackedMatrix p = packWeight(w);
+    const PackedMatrix p = packWeight(w, mode.compute);
     const int64_t lda = packedInputStride(p);
-    EXPECT_EQ(lda, type == torch::kBFloat16 ? 34 : 33);
-    torch::Tensor a = torch::zeros({m, lda}, type);
+    EXPECT_EQ(lda, mode.storage == torch::kBFloat16 ? 34 : 33);  // bf16 pairs: k rounded up to even
+    torch::Tensor a = torch::zeros({m, lda}, mode.compute);
     for (int64_t r = 0; r < m; ++r)
       toPanelInput(x[r].data_ptr<float>(), k, p, static_cast<char*>(a.data_ptr()) + r * lda * a.element_size());
-    const torch::Tensor xr = type == torch::kBFloat16 ? x.to(torch::kBFloat16) : x;
+    const torch::Tensor xr = asComputed(x, mode);
     EXPECT_TRUE(torch::equal(a.narrow(1, 0, k), xr));
     torch::Tensor y = y0.clone();
     const int64_t panels = packedPanelCount(p);
@@ -236,6 +263,6 @@ TEST(NnPackedGemm, PanelRangesAccumulateWithBias)
     packedPanels(a.data_ptr(), m, lda, p, b.data_ptr<float>(), true, y.data_ptr<float>(), n, 0, 1);
     packedPanels(a.data_ptr(), m, lda, p, b.data_ptr<float>(), true, y.data_ptr<float>(), n, 1, panels);
     const torch::Tensor ref = y0.to(torch::kFloat64) + reference(xr, w, b);
-    EXPECT_LT((y.to(torch::kFloat64) - ref).abs().max().item<double>(), 1e-4) << dtypeName(type);
+    EXPECT_LT((y.to(torch::kFloat64) - ref).abs().max().item<double>(), 1e-4) << modeName(mode);
   }
 }

@@ -2,8 +2,10 @@
 // at load time, into panels of 32 output columns, so that every input row count (one decoded
 // token, an 11-token second pass, a 128-token prefill) runs one register-blocked AVX-512
 // kernel that streams the weights linearly. fp32 panels use FMA; bf16 panels hold (k, k+1)
-// pairs for vdpbf16ps with fp32 accumulation. The packed form replaces the row-major one in
-// memory (unpackWeight restores it exactly), so it costs no extra RAM.
+// pairs for vdpbf16ps with fp32 accumulation, or, with fp32 compute, are widened to fp32 in
+// registers (exact) for FMA on fp32 inputs: half the bytes of fp32 weights at fp32 accuracy
+// of the activations, the natural form for bf16 checkpoints. The packed form replaces the
+// row-major one in memory (unpackWeight restores it exactly), so it costs no extra RAM.
 #pragma once
 
 #include <torch/torch.h>
@@ -22,27 +24,47 @@ struct PackedMatrix
   // A gate/up pair (packGated): 2 * ceil(n / 32) panels, gate panel j at 2j and up panel j
   // at 2j + 1, so that one thread computes both halves of 32 SwiGLU outputs at once.
   bool gated = false;
+  // bf16 panels only: fp32 inputs and FMA on the widened weights instead of vdpbf16ps.
+  bool f32_compute = false;
   bool defined() const
   {
     return data.defined();
   }
-  torch::ScalarType type() const
+  torch::ScalarType type() const  // of the panels (the storage)
   {
     return data.scalar_type();
+  }
+  torch::ScalarType inputType() const  // of the inputs the kernels read (the compute dtype)
+  {
+    return f32_compute ? torch::kFloat32 : type();
   }
 };
 
 static constexpr int64_t kPanelWidth = 32;
 
-// True where the packed kernels can run for `type` (f32: AVX512F; bf16: AVX512-BF16).
-bool packedAvailable(torch::ScalarType type);
-// W [n, k] (f32 or bf16, any strides) -> packed in the same dtype.
-PackedMatrix packWeight(const torch::Tensor& w);
+// True where the packed kernels can run for panels of `storage` computing in `compute`
+// (f32 and bf16 widened to f32: AVX512F; bf16: AVX512-BF16).
+bool packedAvailable(torch::ScalarType storage, torch::ScalarType compute);
+inline bool packedAvailable(torch::ScalarType type)
+{
+  return packedAvailable(type, type);
+}
+// W [n, k] (f32 or bf16, any strides) -> packed in the same dtype, computing in `compute`:
+// the weight's dtype, or f32 for a bf16 weight.
+PackedMatrix packWeight(const torch::Tensor& w, torch::ScalarType compute);
+inline PackedMatrix packWeight(const torch::Tensor& w)
+{
+  return packWeight(w, w.scalar_type());
+}
 // The stacked [gate; up] matrix [2n, k] of a SwiGLU MLP as one gated matrix of n outputs.
-PackedMatrix packGated(const torch::Tensor& gate_up);
+PackedMatrix packGated(const torch::Tensor& gate_up, torch::ScalarType compute);
+inline PackedMatrix packGated(const torch::Tensor& gate_up)
+{
+  return packGated(gate_up, gate_up.scalar_type());
+}
 // Exact inverse of packWeight (of packGated: the [2n, k] stack): contiguous, packed dtype.
 torch::Tensor unpackWeight(const PackedMatrix& p);
-// x [m, k] (any float dtype; converted to the panel dtype) -> y [m, n] fp32; bias fp32 [n]
+// x [m, k] (any float dtype; converted to w.inputType()) -> y [m, n] fp32; bias fp32 [n]
 // or undefined. Runs on the torch intra-op threads, split by panels.
 torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const torch::Tensor& bias);
 
@@ -66,8 +88,8 @@ inline int64_t packedPanelCount(const PackedMatrix& w)
 }
 // Row length of the input packedPanels reads (bf16: k rounded up to even).
 int64_t packedInputStride(const PackedMatrix& w);
-// One input row of n <= k fp32 values in the panel dtype of w (bf16: rounded to nearest
-// even, as torch's conversion), written to out.
+// One input row of n <= k fp32 values in w.inputType() (bf16: rounded to nearest even, as
+// torch's conversion), written to out.
 void toPanelInput(const float* x, int64_t n, const PackedMatrix& w, void* out);
 
 }  // namespace nn

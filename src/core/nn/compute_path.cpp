@@ -96,6 +96,19 @@ __attribute__((target("avx512f"), always_inline)) inline float hsum(__m512 v)
   return _mm512_reduce_add_ps(v);
 }
 
+// A weight as fp32 (bf16: exact, its bits are the high half of the fp32 word).
+inline float widen(float v)
+{
+  return v;
+}
+inline float widen(uint16_t v)
+{
+  const uint32_t u = static_cast<uint32_t>(v) << 16;
+  float out;
+  std::memcpy(&out, &u, 4);
+  return out;
+}
+
 // y[r] = dot(w[r, :], x) for rows [r0, r1) of a bf16 matrix [n, k] and a bf16 vector, fp32
 // accumulation. Compiled for AVX512-BF16 only; called only where cpuHasBf16() holds. Four
 // rows per step share each load of x; the loop is bound by reading the weights.
@@ -106,13 +119,7 @@ __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotRows(const ui
   {
     float s = 0.0f;
     for (int64_t i = from; i < k; ++i)
-    {
-      const uint32_t a = static_cast<uint32_t>(row[i]) << 16, b = static_cast<uint32_t>(x[i]) << 16;
-      float fa, fb;
-      std::memcpy(&fa, &a, 4);
-      std::memcpy(&fb, &b, 4);
-      s += fa * fb;
-    }
+      s += widen(row[i]) * widen(x[i]);
     return s;
   };
   const int64_t full = k / 32 * 32;
@@ -147,33 +154,46 @@ __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotRows(const ui
   }
 }
 
-// fp32 counterpart of bf16DotRows: y[r] = dot(w[r, :], x) with AVX512F FMAs.
-__attribute__((target("avx512f"))) void f32DotRows(const float* w, const float* x, float* y, int64_t k, int64_t r0,
+// 16 weights as fp32: a float load, or bf16 widened.
+__attribute__((target("avx512f"), always_inline)) inline __m512 load16(const float* p)
+{
+  return _mm512_loadu_ps(p);
+}
+__attribute__((target("avx512f"), always_inline)) inline __m512 load16(const uint16_t* p)
+{
+  const __m512i wide = _mm512_cvtepu16_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
+  return _mm512_castsi512_ps(_mm512_slli_epi32(wide, 16));
+}
+// fp32 counterpart of bf16DotRows: y[r] = dot(w[r, :], x) with AVX512F FMAs. W is float,
+// or uint16_t for bf16 weights widened to fp32 as they are loaded (fp32 compute on bf16
+// storage: half the bytes, and no per-call fp32 copy of the matrix).
+template <typename W>
+__attribute__((target("avx512f"))) void f32DotRows(const W* w, const float* x, float* y, int64_t k, int64_t r0,
                                                    int64_t r1)
 {
   const int64_t full = k / 16 * 16;
-  auto tail = [&](const float* row)
+  auto tail = [&](const W* row)
   {
     float s = 0.0f;
     for (int64_t i = full; i < k; ++i)
-      s += row[i] * x[i];
+      s += widen(row[i]) * x[i];
     return s;
   };
   int64_t r = r0;
   for (; r + 4 <= r1; r += 4)
   {
-    const float* p0 = w + r * k;
-    const float* p1 = p0 + k;
-    const float* p2 = p1 + k;
-    const float* p3 = p2 + k;
+    const W* p0 = w + r * k;
+    const W* p1 = p0 + k;
+    const W* p2 = p1 + k;
+    const W* p3 = p2 + k;
     __m512 a0 = _mm512_setzero_ps(), a1 = _mm512_setzero_ps(), a2 = _mm512_setzero_ps(), a3 = _mm512_setzero_ps();
     for (int64_t i = 0; i < full; i += 16)
     {
       const __m512 xv = _mm512_loadu_ps(x + i);
-      a0 = _mm512_fmadd_ps(_mm512_loadu_ps(p0 + i), xv, a0);
-      a1 = _mm512_fmadd_ps(_mm512_loadu_ps(p1 + i), xv, a1);
-      a2 = _mm512_fmadd_ps(_mm512_loadu_ps(p2 + i), xv, a2);
-      a3 = _mm512_fmadd_ps(_mm512_loadu_ps(p3 + i), xv, a3);
+      a0 = _mm512_fmadd_ps(load16(p0 + i), xv, a0);
+      a1 = _mm512_fmadd_ps(load16(p1 + i), xv, a1);
+      a2 = _mm512_fmadd_ps(load16(p2 + i), xv, a2);
+      a3 = _mm512_fmadd_ps(load16(p3 + i), xv, a3);
     }
     y[r] = hsum(a0) + tail(p0);
     y[r + 1] = hsum(a1) + tail(p1);
@@ -182,10 +202,10 @@ __attribute__((target("avx512f"))) void f32DotRows(const float* w, const float* 
   }
   for (; r < r1; ++r)
   {
-    const float* p = w + r * k;
+    const W* p = w + r * k;
     __m512 a = _mm512_setzero_ps();
     for (int64_t i = 0; i < full; i += 16)
-      a = _mm512_fmadd_ps(_mm512_loadu_ps(p + i), _mm512_loadu_ps(x + i), a);
+      a = _mm512_fmadd_ps(load16(p + i), _mm512_loadu_ps(x + i), a);
     y[r] = hsum(a) + tail(p);
   }
 }
@@ -193,14 +213,15 @@ __attribute__((target("avx512f"))) void f32DotRows(const float* w, const float* 
 // Few-row GEMM y[m, n] = x[m, k] w[n, k]^T for m <= 32, weights streamed once: tiles of 4
 // weight rows x 4 input rows (16 accumulators). Edge tiles repeat the last valid row and
 // drop the duplicate results, which keeps the loops fixed-size (registers, no spills).
-__attribute__((target("avx512f"))) void f32DotTiles(const float* w, const float* x, float* y, int64_t k, int64_t m,
+template <typename W>
+__attribute__((target("avx512f"))) void f32DotTiles(const W* w, const float* x, float* y, int64_t k, int64_t m,
                                                     int64_t n, int64_t r0, int64_t r1)
 {
   const int64_t full = k / 16 * 16;
   for (int64_t r = r0; r < r1; r += 4)
   {
-    const float* p[4];
-    const float* next[4];
+    const W* p[4];
+    const W* next[4];
     for (int rr = 0; rr < 4; ++rr)
     {
       p[rr] = w + std::min(r + rr, r1 - 1) * k;
@@ -228,7 +249,7 @@ __attribute__((target("avx512f"))) void f32DotTiles(const float* w, const float*
         __m512 wv[4];
 #pragma GCC unroll 4
         for (int rr = 0; rr < 4; ++rr)
-          wv[rr] = _mm512_loadu_ps(p[rr] + i);
+          wv[rr] = load16(p[rr] + i);
 #pragma GCC unroll 4
         for (int j = 0; j < 4; ++j)
         {
@@ -243,7 +264,7 @@ __attribute__((target("avx512f"))) void f32DotTiles(const float* w, const float*
         {
           float s = hsum(acc[rr][j]);
           for (int64_t i = full; i < k; ++i)
-            s += p[rr][i] * q[j][i];
+            s += widen(p[rr][i]) * q[j][i];
           y[(xi + j) * n + r + rr] = s;
         }
     }
@@ -255,13 +276,6 @@ __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotTiles(const u
                                                                          int64_t k, int64_t m, int64_t n, int64_t r0,
                                                                          int64_t r1)
 {
-  auto f = [](uint16_t v)
-  {
-    const uint32_t u = static_cast<uint32_t>(v) << 16;
-    float out;
-    std::memcpy(&out, &u, 4);
-    return out;
-  };
   const int64_t full = k / 32 * 32;
   for (int64_t r = r0; r < r1; r += 4)
   {
@@ -306,7 +320,7 @@ __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotTiles(const u
         {
           float s = hsum(acc[rr][j]);
           for (int64_t i = full; i < k; ++i)
-            s += f(p[rr][i]) * f(q[j][i]);
+            s += widen(p[rr][i]) * widen(q[j][i]);
           y[(xi + j) * n + r + rr] = s;
         }
     }
@@ -323,23 +337,30 @@ bool cpuHasAvx512()
 
 torch::Tensor f32Gemv(const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
 {
-  if (!cpuHasAvx512() || w.scalar_type() != torch::kFloat32 || !w.is_contiguous())
-    throw c10::Error({__func__, __FILE__, __LINE__}, "f32dot needs a contiguous fp32 weight and AVX512F");
+  const bool bf16 = w.scalar_type() == torch::kBFloat16;
+  if (!cpuHasAvx512() || !(bf16 || w.scalar_type() == torch::kFloat32) || !w.is_contiguous())
+    throw c10::Error({__func__, __FILE__, __LINE__}, "f32dot needs a contiguous fp32 or bf16 weight and AVX512F");
   const int64_t n = w.size(0), k = w.size(1), m = x2.size(0);
   const torch::Tensor xf = x2.to(torch::kFloat32).contiguous();
   torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
-  const float* wp = w.data_ptr<float>();
   const float* xp = xf.data_ptr<float>();
   float* yp = y.data_ptr<float>();
-  // Rows split across the intra-op threads in blocks of 64 (a multiple of the 4-row step).
-  at::parallel_for(0, (n + 63) / 64, 1,
-                   [&](int64_t b0, int64_t b1)
-                   {
-                     if (m == 1)
-                       f32DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
-                     else
-                       f32DotTiles(wp, xp, yp, k, m, n, b0 * 64, std::min(n, b1 * 64));
-                   });
+  auto run = [&](const auto* wp)
+  {
+    // Rows split across the intra-op threads in blocks of 64 (a multiple of the 4-row step).
+    at::parallel_for(0, (n + 63) / 64, 1,
+                     [&](int64_t b0, int64_t b1)
+                     {
+                       if (m == 1)
+                         f32DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
+                       else
+                         f32DotTiles(wp, xp, yp, k, m, n, b0 * 64, std::min(n, b1 * 64));
+                     });
+  };
+  if (bf16)
+    run(reinterpret_cast<const uint16_t*>(w.data_ptr<at::BFloat16>()));
+  else
+    run(w.data_ptr<float>());
   if (b.defined())
     y += b.to(torch::kFloat32);
   return y;
@@ -417,17 +438,19 @@ torch::Tensor applyLinear(const torch::Tensor& x, const torch::Tensor& weight, c
   const auto lead = x.sizes().slice(0, x.dim() - 1).vec();
   torch::Tensor x2 = x.reshape({-1, in});
   const int64_t rows = x2.size(0);
-  // Per-call conversion of 16-bit storage to the compute type (one layer at a time, so only
-  // one layer's fp32 copy exists at once).
-  torch::Tensor w = weight.scalar_type() == choice.compute ? weight : weight.to(choice.compute);
-  torch::Tensor b = bias.defined() && bias.scalar_type() != choice.compute ? bias.to(choice.compute) : bias;
-  if (x2.scalar_type() != choice.compute)
-    x2 = x2.to(choice.compute);
   Kernel k = rows == 1 ? choice.decode : rows <= KernelChoice::kSmallRows ? choice.small : choice.prefill;
   if (k == Kernel::Mv && rows != 1)
     k = Kernel::Linear;
   if ((k == Kernel::Bf16Dot || k == Kernel::F32Dot) && rows > KernelChoice::kSmallRows)
     k = Kernel::Linear;
+  // Per-call conversion of 16-bit storage to the compute type (one layer at a time, so only
+  // one layer's fp32 copy exists at once), except where the fp32 dot kernel widens bf16
+  // weights itself.
+  const bool widened = k == Kernel::F32Dot && weight.scalar_type() == torch::kBFloat16;
+  torch::Tensor w = weight.scalar_type() == choice.compute || widened ? weight : weight.to(choice.compute);
+  torch::Tensor b = bias.defined() && bias.scalar_type() != choice.compute ? bias.to(choice.compute) : bias;
+  if (x2.scalar_type() != choice.compute)
+    x2 = x2.to(choice.compute);
   // The dot kernels add the fp32 bias themselves (no rounding of the bias to bf16).
   torch::Tensor y = runKernel(k, x2, w, k == Kernel::Bf16Dot || k == Kernel::F32Dot ? bias : b);
   if (y.scalar_type() != torch::kFloat32)
@@ -452,8 +475,10 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
   const int64_t out = weight.size(0), in = weight.size(1);
   // The vocabulary projection is not packed: a second copy of it would cost hundreds of MB
   // while it is timed, and it shares its storage with the embedding.
-  const bool can_pack = options_.packing != Packing::Never && !vocabulary_head && weight.scalar_type() == compute_ &&
-                        packedAvailable(compute_);
+  // bf16 weights with fp32 compute pack too (widened in registers), not f16 ones.
+  const bool can_pack = options_.packing != Packing::Never && !vocabulary_head &&
+                        (weight.scalar_type() == compute_ || weight.scalar_type() == torch::kBFloat16) &&
+                        packedAvailable(weight.scalar_type(), compute_);
   if (!options_.measure)
   {
     choice.packed = can_pack && options_.packing == Packing::Always;
@@ -536,7 +561,7 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
   // real one if it wins).
   if (can_pack)
   {
-    const PackedMatrix packed = packWeight(weight);
+    const PackedMatrix packed = packWeight(weight, compute_);
     const int64_t rows[3] = {1, 16, many};
     double log_speedup = 0.0;
     const double other[3] = {choice.decode_gflops, choice.small_gflops, choice.prefill_gflops};

@@ -132,12 +132,49 @@ __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16Micro(const uint
   storeBlock<MR>(acc0, acc1, c, ldc, m0, m1);
 }
 
+// bf16 panels with fp32 compute: the 32-bit lane of column j holds (w[j, 2i], w[j, 2i + 1])
+// as bf16, so a shift left by 16 gives w[j, 2i] and clearing the low half gives
+// w[j, 2i + 1], both exact in fp32. Two ALU ops per 16 weights beside 2 * MR FMAs: with few
+// rows the FMAs set the pace (11 rows: the same rate as fp32 panels) while half the bytes
+// come from memory.
+template <int MR>
+__attribute__((target("avx512f"))) void wideMicro(const float* a, int64_t lda, const uint16_t* b, int64_t kc2, float* c,
+                                                  int64_t ldc, const float* bias, bool from_c, __mmask16 m0,
+                                                  __mmask16 m1)
+{
+  __m512 acc0[MR], acc1[MR];
+  loadBlock<MR>(acc0, acc1, c, ldc, bias, from_c, m0, m1);
+  const __m512i high = _mm512_set1_epi32(static_cast<int32_t>(0xFFFF0000u));
+  for (int64_t kp = 0; kp < kc2; ++kp)
+  {
+    _mm_prefetch(reinterpret_cast<const char*>(b + kp * 2 * kPanelWidth) + kPrefetchBytes, _MM_HINT_T0);
+    _mm_prefetch(reinterpret_cast<const char*>(b + kp * 2 * kPanelWidth) + kPrefetchBytes + 64, _MM_HINT_T0);
+    const __m512i p0 = _mm512_loadu_si512(b + kp * 2 * kPanelWidth);
+    const __m512i p1 = _mm512_loadu_si512(b + kp * 2 * kPanelWidth + kPanelWidth);
+    const __m512 even0 = _mm512_castsi512_ps(_mm512_slli_epi32(p0, 16));  // w[0:16, 2 kp]
+    const __m512 odd0 = _mm512_castsi512_ps(_mm512_and_si512(p0, high));  // w[0:16, 2 kp + 1]
+    const __m512 even1 = _mm512_castsi512_ps(_mm512_slli_epi32(p1, 16));
+    const __m512 odd1 = _mm512_castsi512_ps(_mm512_and_si512(p1, high));
+#pragma GCC unroll 12
+    for (int r = 0; r < MR; ++r)
+    {
+      const __m512 ae = _mm512_set1_ps(a[r * lda + 2 * kp]);
+      const __m512 ao = _mm512_set1_ps(a[r * lda + 2 * kp + 1]);
+      acc0[r] = _mm512_fmadd_ps(ao, odd0, _mm512_fmadd_ps(ae, even0, acc0[r]));
+      acc1[r] = _mm512_fmadd_ps(ao, odd1, _mm512_fmadd_ps(ae, even1, acc1[r]));
+    }
+  }
+  storeBlock<MR>(acc0, acc1, c, ldc, m0, m1);
+}
+
 #pragma GCC diagnostic pop
 
 using F32Fn = void (*)(const float*, int64_t, const float*, int64_t, float*, int64_t, const float*, bool, __mmask16,
                        __mmask16);
 using Bf16Fn = void (*)(const uint16_t*, int64_t, const uint16_t*, int64_t, float*, int64_t, const float*, bool,
                         __mmask16, __mmask16);
+using WideFn = void (*)(const float*, int64_t, const uint16_t*, int64_t, float*, int64_t, const float*, bool, __mmask16,
+                        __mmask16);
 
 template <typename Fn, template <int> class Pick, size_t... I>
 constexpr std::array<Fn, sizeof...(I)> table(std::index_sequence<I...>)
@@ -154,7 +191,13 @@ struct PickBf16
 {
   static constexpr Bf16Fn fn = &bf16Micro<MR>;
 };
+template <int MR>
+struct PickWide
+{
+  static constexpr WideFn fn = &wideMicro<MR>;
+};
 constexpr auto kF32 = table<F32Fn, PickF32>(std::make_index_sequence<kMaxRows>());
+constexpr auto kWide = table<WideFn, PickWide>(std::make_index_sequence<kMaxRows>());
 constexpr auto kBf16 = table<Bf16Fn, PickBf16>(std::make_index_sequence<kMaxRows>());
 
 // Runs body(p0, p1) over [0, panels) on the intra-op threads, handing out chunks from a
@@ -187,22 +230,26 @@ void forPanels(int64_t panels, const F& body)
 }
 }  // namespace
 
-bool packedAvailable(torch::ScalarType type)
+bool packedAvailable(torch::ScalarType storage, torch::ScalarType compute)
 {
-  if (type == torch::kFloat32)
+  if (compute == torch::kFloat32 && (storage == torch::kFloat32 || storage == torch::kBFloat16))
     return __builtin_cpu_supports("avx512f");
-  if (type == torch::kBFloat16)
+  if (storage == torch::kBFloat16 && compute == torch::kBFloat16)
     return cpuHasBf16() && __builtin_cpu_supports("avx512f");
   return false;
 }
 
-PackedMatrix packWeight(const torch::Tensor& w)
+PackedMatrix packWeight(const torch::Tensor& w, torch::ScalarType compute)
 {
   if (w.dim() != 2)
     throw Error("", "packWeight", "weight must be 2-D, got " + std::to_string(w.dim()) + " dims");
   const torch::ScalarType type = w.scalar_type();
   if (type != torch::kFloat32 && type != torch::kBFloat16)
     throw Error("", "packWeight", "packed weights are f32 or bf16, got " + dtypeName(type));
+  if (compute != type && !(type == torch::kBFloat16 && compute == torch::kFloat32))
+    throw Error("", "packWeight",
+                "a " + dtypeName(type) + " weight packs for " + dtypeName(type) +
+                    (type == torch::kBFloat16 ? " or f32" : "") + " compute, not " + dtypeName(compute));
   torch::NoGradGuard no_grad;
   const int64_t n = w.size(0), k = w.size(1);
   const int64_t panels = (n + kPanelWidth - 1) / kPanelWidth;
@@ -212,6 +259,7 @@ PackedMatrix packWeight(const torch::Tensor& w)
   PackedMatrix p;
   p.n = n;
   p.k = k;
+  p.f32_compute = type == torch::kBFloat16 && compute == torch::kFloat32;
   if (type == torch::kFloat32)
     p.data = padded.view({panels, kPanelWidth, k}).transpose(1, 2).contiguous();  // [P, k, 32]
   else
@@ -222,16 +270,17 @@ PackedMatrix packWeight(const torch::Tensor& w)
   return p;
 }
 
-PackedMatrix packGated(const torch::Tensor& gate_up)
+PackedMatrix packGated(const torch::Tensor& gate_up, torch::ScalarType compute)
 {
   if (gate_up.dim() != 2 || gate_up.size(0) % 2 != 0)
     throw Error("", "packGated", "gate/up stack must be 2-D with an even row count, got " + c10::str(gate_up.sizes()));
   const int64_t n = gate_up.size(0) / 2;
-  const PackedMatrix g = packWeight(gate_up.narrow(0, 0, n)), u = packWeight(gate_up.narrow(0, n, n));
+  const PackedMatrix g = packWeight(gate_up.narrow(0, 0, n), compute), u = packWeight(gate_up.narrow(0, n, n), compute);
   PackedMatrix p;
   p.n = n;
   p.k = g.k;
   p.gated = true;
+  p.f32_compute = g.f32_compute;
   std::vector<int64_t> shape = g.data.sizes().vec();
   shape[0] *= 2;
   p.data = torch::stack({g.data, u.data}, 1).view(shape);  // gate panel j at 2j, up panel j at 2j + 1
@@ -296,7 +345,6 @@ void runPanel(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, int6
     return;
   }
   const int64_t pairs = w.data.size(1);
-  const auto* ap = static_cast<const uint16_t*>(a);
   const auto* b = reinterpret_cast<const uint16_t*>(w.data.data_ptr<at::BFloat16>()) + panel * pairs * 2 * kPanelWidth;
   for (int64_t q0 = 0; q0 < pairs; q0 += kBlockPairs)
   {
@@ -304,8 +352,12 @@ void runPanel(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, int6
     for (int64_t r0 = 0; r0 < m; r0 += kMaxRows)
     {
       const int64_t mr = std::min<int64_t>(kMaxRows, m - r0);
-      kBf16[mr - 1](ap + r0 * lda + 2 * q0, lda, b + q0 * 2 * kPanelWidth, kc2, y + r0 * ldy, ldy,
-                    q0 == 0 ? bias : nullptr, q0 > 0 || accumulate, m0, m1);
+      if (w.f32_compute)
+        kWide[mr - 1](static_cast<const float*>(a) + r0 * lda + 2 * q0, lda, b + q0 * 2 * kPanelWidth, kc2,
+                      y + r0 * ldy, ldy, q0 == 0 ? bias : nullptr, q0 > 0 || accumulate, m0, m1);
+      else
+        kBf16[mr - 1](static_cast<const uint16_t*>(a) + r0 * lda + 2 * q0, lda, b + q0 * 2 * kPanelWidth, kc2,
+                      y + r0 * ldy, ldy, q0 == 0 ? bias : nullptr, q0 > 0 || accumulate, m0, m1);
     }
   }
 }
@@ -363,7 +415,7 @@ __attribute__((target("avx512f,avx512bw,avx512vl,avx512bf16"))) void toBf16Avx51
 
 void toPanelInput(const float* x, int64_t n, const PackedMatrix& w, void* out)
 {
-  if (w.type() == torch::kFloat32)
+  if (w.inputType() == torch::kFloat32)
     std::memcpy(out, x, static_cast<size_t>(n) * sizeof(float));
   else
     toBf16Avx512(x, n, static_cast<uint16_t*>(out));
@@ -380,11 +432,11 @@ torch::Tensor panelInputRows(const char* fn, const torch::Tensor& x, const Packe
   if (w.gated != gated)
     throw Error("", fn,
                 gated ? "matrix is not a packed gate/up pair" : "a gate/up pair runs through packedGatedLinear");
-  if (!packedAvailable(w.type()))
+  if (!packedAvailable(w.type(), w.inputType()))
     throw c10::Error({__func__, __FILE__, __LINE__}, "packed " + dtypeName(w.type()) + " kernels need AVX-512");
   if (x.dim() != 2 || x.size(1) != w.k)
     throw Error("", fn, "input must be [m, " + std::to_string(w.k) + "], got " + c10::str(x.sizes()));
-  torch::Tensor xa = x.to(w.type()).contiguous();
+  torch::Tensor xa = x.to(w.inputType()).contiguous();
   const int64_t lda = packedInputStride(w);
   return lda == w.k ? xa : torch::constant_pad_nd(xa, {0, lda - w.k}, 0.0);
 }

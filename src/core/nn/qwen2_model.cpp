@@ -291,10 +291,10 @@ void Qwen2Model::prepare(const ComputeOptions& options)
   auto pack =
       [&](const KernelChoice& c, torch::Tensor& stack, std::initializer_list<torch::Tensor*> parts, bool gated = false)
   {
-    if (!c.packed || stack.scalar_type() != c.compute)
+    if (!c.packed)
       return PackedMatrix();
     // The gate/up stack as panel pairs: SwiGLU then runs in the GEMM's epilogue.
-    PackedMatrix p = gated ? packGated(stack) : packWeight(stack);
+    PackedMatrix p = gated ? packGated(stack, c.compute) : packWeight(stack, c.compute);
     torch::NoGradGuard no_grad;
     for (torch::Tensor* part : parts)
       part->set_data(torch::empty({0}, stack.options()));

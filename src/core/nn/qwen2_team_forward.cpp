@@ -34,7 +34,7 @@ struct InputBlock
   InputBlock(int64_t rows, const PackedMatrix& w)
       : storage(static_cast<size_t>(rows * packedInputStride(w)), 0.0f),
         stride(packedInputStride(w)),
-        element(w.type() == torch::kBFloat16 ? 2 : 4)
+        element(w.inputType() == torch::kBFloat16 ? 2 : 4)
   {
   }
   void* row(int64_t r, int64_t column = 0)
