@@ -200,24 +200,33 @@ TEST(NnOps, FusedRopeInPlaceEqualsReference)
 TEST(NnOps, FusedAttentionEqualsReference)
 {
   torch::manual_seed(6);
-  const int64_t b = 2, h = 6, hkv = 2, s = 23;
-  // d = 64 and 16: the AVX-512 row kernel (where the CPU has it); 12: the portable one.
-  for (int64_t d : {64, 16, 12})
-    for (int64_t t : {1, 5})
-    {
-      // q as the model holds it ([B, T, H, D] slice of a wider buffer), k/v as cache views.
-      const torch::Tensor buffer = torch::randn({b, t, h * d + 3});
-      const torch::Tensor q = buffer.narrow(2, 0, h * d).view({b, t, h, d});
-      const torch::Tensor k = torch::randn({b, hkv, s + 9, d}).narrow(2, 0, s);
-      const torch::Tensor v = torch::randn({b, hkv, s + 9, d}).narrow(2, 0, s);
-      torch::Tensor allowed = torch::rand({b, t, s}) > 0.3;
-      allowed[1][0] = torch::zeros({s}, torch::kBool);  // a row without any visible key
-      const torch::Tensor ref =
-          groupedAttention(q.transpose(1, 2), k, v, allowed).transpose(1, 2).reshape({b, t, h * d});
-      const torch::Tensor y = attentionFused(q, k, v, allowed);
-      ASSERT_EQ(y.sizes(), ref.sizes());
-      EXPECT_LT((y - ref).abs().max().item<double>(), 1e-5) << "t " << t << " d " << d;
-    }
+  struct Shape
+  {
+    int64_t b, h, hkv, s, d, t;
+  };
+  // With >= 8 query rows per K/V head and d = 64, 16, 48 or 128 the AVX-512 group kernel
+  // runs (one to four 16-lane value chunks; two 64-wide passes), with fewer rows (t = 1) the
+  // row kernel, with d = 12 the portable one. s = 23, 16, 33: key counts around the 16-key
+  // blocks. 14 heads on 2 K/V heads, 11 rows after 128: the 0.5B second pass (77 query rows
+  // per K/V head: 8-row and 6-row block tails, 2 units); 150 rows of 2 heads: 3 units of
+  // one (batch, K/V head).
+  const Shape shapes[] = {{2, 6, 2, 23, 64, 1}, {2, 6, 2, 23, 64, 5},  {2, 6, 2, 23, 16, 5},    {2, 6, 2, 23, 12, 5},
+                          {1, 4, 1, 16, 48, 3}, {1, 4, 2, 33, 128, 5}, {1, 14, 2, 139, 64, 11}, {1, 2, 1, 150, 64, 75}};
+  for (const Shape& sh : shapes)
+  {
+    const int64_t b = sh.b, h = sh.h, hkv = sh.hkv, s = sh.s, d = sh.d, t = sh.t;
+    // q as the model holds it ([B, T, H, D] slice of a wider buffer), k/v as cache views.
+    const torch::Tensor buffer = torch::randn({b, t, h * d + 3});
+    const torch::Tensor q = buffer.narrow(2, 0, h * d).view({b, t, h, d});
+    const torch::Tensor k = torch::randn({b, hkv, s + 9, d}).narrow(2, 0, s);
+    const torch::Tensor v = torch::randn({b, hkv, s + 9, d}).narrow(2, 0, s);
+    torch::Tensor allowed = torch::rand({b, t, s}) > 0.3;
+    allowed[b - 1][0] = torch::zeros({s}, torch::kBool);  // a row without any visible key
+    const torch::Tensor ref = groupedAttention(q.transpose(1, 2), k, v, allowed).transpose(1, 2).reshape({b, t, h * d});
+    const torch::Tensor y = attentionFused(q, k, v, allowed);
+    ASSERT_EQ(y.sizes(), ref.sizes());
+    EXPECT_LT((y - ref).abs().max().item<double>(), 1e-5) << "s " << s << " t " << t << " d " << d << " h " << h;
+  }
   EXPECT_THROW(attentionFused(torch::zeros({1, 1, 3, 4}), torch::zeros({1, 2, 5, 4}), torch::zeros({1, 2, 5, 4}),
                               torch::ones({1, 1, 5}, torch::kBool)),
                std::exception);  // 3 heads do not share 2 K/V heads

@@ -21,6 +21,12 @@ void ropeRow(float* v, const float* cos, const float* sin, int64_t d);
 // scratch holds s + 16 floats.
 void attendRow(const float* q, const float* k, int64_t k_stride, const float* v, int64_t v_stride, const bool* visible,
                int64_t s, int64_t d, float scale, float* scratch, float* out);
+// attendRow for nq query rows that share one K/V head (the query heads of a GQA group, for
+// any tokens): row r reads q[r], sees the keys visible[r] marks and writes out[r]. The keys
+// are transposed once so that the scores come 16 at a time from plain FMAs, without a
+// horizontal sum per key, and each value row is loaded once for 6 query rows.
+void attendGroup(const float* const* q, int64_t nq, const float* k, int64_t k_stride, const float* v, int64_t v_stride,
+                 const bool* const* visible, int64_t s, int64_t d, float scale, float* const* out);
 // silu(gate) * up over n values.
 void swigluRow(const float* gate, const float* up, int64_t n, float* out);
 

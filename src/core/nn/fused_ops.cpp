@@ -185,6 +185,162 @@ __attribute__((target("avx512f"))) void attendRowAvx512(const float* q, const fl
       _mm512_storeu_ps(o + i + 48, _mm512_mul_ps(a3, iv));
   }
 }
+
+// Scores of up to 8 query rows (rows past nr repeat the last one; their results are
+// dropped) against the transposed keys kt [d, sp] (sp a multiple of 16), two 16-key blocks
+// per pass: 16 independent FMA chains, one weight-free broadcast per row and dimension.
+__attribute__((target("avx512f,avx512bw,avx512vl"))) void groupScores(const float* const* q, int64_t nr,
+                                                                      const float* kt, int64_t sp, int64_t d,
+                                                                      float scale, float* p, int64_t ps)
+{
+  const float* row[8];
+  for (int r = 0; r < 8; ++r)
+    row[r] = q[std::min<int64_t>(r, nr - 1)];
+  for (int64_t j0 = 0; j0 < sp; j0 += 32)
+  {
+    const bool two = j0 + 16 < sp;
+    __m512 a[8], b[8];
+#pragma GCC unroll 8
+    for (int r = 0; r < 8; ++r)
+      a[r] = b[r] = _mm512_setzero_ps();
+    for (int64_t c = 0; c < d; ++c)
+    {
+      const __m512 k0 = _mm512_loadu_ps(kt + c * sp + j0);
+      const __m512 k1 = two ? _mm512_loadu_ps(kt + c * sp + j0 + 16) : _mm512_setzero_ps();
+#pragma GCC unroll 8
+      for (int r = 0; r < 8; ++r)
+      {
+        const __m512 qv = _mm512_set1_ps(row[r][c]);
+        a[r] = _mm512_fmadd_ps(qv, k0, a[r]);
+        b[r] = _mm512_fmadd_ps(qv, k1, b[r]);
+      }
+    }
+    const __m512 sv = _mm512_set1_ps(scale);
+    for (int r = 0; r < nr; ++r)
+    {
+      _mm512_storeu_ps(p + r * ps + j0, _mm512_mul_ps(a[r], sv));
+      if (two)
+        _mm512_storeu_ps(p + r * ps + j0 + 16, _mm512_mul_ps(b[r], sv));
+    }
+  }
+}
+
+// Softmax of one score row in place over s keys (sp padded): masked keys and the padding
+// get 0; returns 1 / sum. No visible key: every key weighs 1 (the reference's equal fill).
+__attribute__((target("avx512f,avx512bw,avx512vl"))) float softmaxRow(float* p, const bool* visible, int64_t s,
+                                                                      int64_t sp)
+{
+  const bool any = std::any_of(visible, visible + s, [](bool x) { return x; });
+  const __m512 ninf = _mm512_set1_ps(-std::numeric_limits<float>::infinity());
+  __m512 mv = ninf;
+  for (int64_t j = 0; j < sp; j += 16)
+  {
+    const __mmask16 lanes = static_cast<__mmask16>(s - j >= 16 ? 0xFFFF : s > j ? (1u << (s - j)) - 1u : 0u);
+    const __mmask16 live =
+        any ? _mm_mask_cmpneq_epi8_mask(lanes, _mm_maskz_loadu_epi8(lanes, visible + j), _mm_setzero_si128()) : lanes;
+    const __m512 x = any ? _mm512_mask_loadu_ps(ninf, live, p + j) : _mm512_maskz_mov_ps(live, _mm512_setzero_ps());
+    _mm512_storeu_ps(p + j, _mm512_mask_mov_ps(ninf, live, x));
+    mv = _mm512_max_ps(mv, x);
+  }
+  const __m512 m = _mm512_set1_ps(_mm512_reduce_max_ps(mv));
+  __m512 sum = _mm512_setzero_ps();
+  for (int64_t j = 0; j < sp; j += 16)
+  {
+    const __m512 x = _mm512_loadu_ps(p + j);
+    const __mmask16 live = _mm512_cmp_ps_mask(x, ninf, _CMP_NEQ_OQ);
+    const __m512 e = _mm512_maskz_mov_ps(live, expNonPositive(_mm512_sub_ps(x, m)));
+    _mm512_storeu_ps(p + j, e);
+    sum = _mm512_add_ps(sum, e);
+  }
+  return 1.0f / _mm512_reduce_add_ps(sum);
+}
+
+// out[r][c0 : c0 + 16 NC] = inv[r] * sum_j p[r, j] v[j, c0 : ...] for up to 6 rows (rows
+// past nr repeat the last one): 6 NC accumulators share each value load.
+template <int NC>
+__attribute__((target("avx512f"))) void groupValues(const float* p, int64_t ps, int64_t nr, const float* inv,
+                                                    const float* v, int64_t vs, int64_t s, int64_t c0,
+                                                    float* const* out)
+{
+  const float* row[6];
+  for (int r = 0; r < 6; ++r)
+    row[r] = p + std::min<int64_t>(r, nr - 1) * ps;
+  __m512 acc[6][NC];
+#pragma GCC unroll 6
+  for (int r = 0; r < 6; ++r)
+#pragma GCC unroll 4
+    for (int c = 0; c < NC; ++c)
+      acc[r][c] = _mm512_setzero_ps();
+  for (int64_t j = 0; j < s; ++j)
+  {
+    __m512 vv[NC];
+#pragma GCC unroll 4
+    for (int c = 0; c < NC; ++c)
+      vv[c] = _mm512_loadu_ps(v + j * vs + c0 + 16 * c);
+#pragma GCC unroll 6
+    for (int r = 0; r < 6; ++r)
+    {
+      const __m512 pv = _mm512_set1_ps(row[r][j]);
+#pragma GCC unroll 4
+      for (int c = 0; c < NC; ++c)
+        acc[r][c] = _mm512_fmadd_ps(pv, vv[c], acc[r][c]);
+    }
+  }
+  for (int r = 0; r < nr; ++r)
+  {
+    const __m512 iv = _mm512_set1_ps(inv[r]);
+    for (int c = 0; c < NC; ++c)
+      _mm512_storeu_ps(out[r] + c0 + 16 * c, _mm512_mul_ps(acc[r][c], iv));
+  }
+}
+
+__attribute__((target("avx512f,avx512bw,avx512vl"))) void attendGroupAvx512(const float* const* q, int64_t nq,
+                                                                            const float* k, int64_t ks, const float* v,
+                                                                            int64_t vs, const bool* const* visible,
+                                                                            int64_t s, int64_t d, float scale,
+                                                                            float* const* out)
+{
+  const int64_t sp = (s + 15) / 16 * 16;
+  // Per-thread scratch, kept between calls: keys transposed [d, sp] (padding zero), then
+  // the scores / probabilities [nq, sp] and their 1 / sums.
+  thread_local std::vector<float> kt_buf, p_buf, inv_buf;
+  kt_buf.assign(static_cast<size_t>(d * sp), 0.0f);
+  p_buf.resize(static_cast<size_t>(nq * sp));
+  inv_buf.resize(static_cast<size_t>(nq));
+  float* kt = kt_buf.data();
+  float* p = p_buf.data();
+  for (int64_t j = 0; j < s; ++j)
+    for (int64_t c = 0; c < d; ++c)
+      kt[c * sp + j] = k[j * ks + c];
+  for (int64_t r0 = 0; r0 < nq; r0 += 8)
+    groupScores(q + r0, std::min<int64_t>(8, nq - r0), kt, sp, d, scale, p + r0 * sp, sp);
+  for (int64_t r = 0; r < nq; ++r)
+    inv_buf[r] = softmaxRow(p + r * sp, visible[r], s, sp);
+  for (int64_t r0 = 0; r0 < nq; r0 += 6)
+  {
+    const int64_t nr = std::min<int64_t>(6, nq - r0);
+    for (int64_t c0 = 0; c0 < d; c0 += 64)
+    {
+      const float* pr = p + r0 * sp;
+      const float* iv = inv_buf.data() + r0;
+      switch (std::min<int64_t>(64, d - c0) / 16)
+      {
+        case 1:
+          groupValues<1>(pr, sp, nr, iv, v, vs, s, c0, out + r0);
+          break;
+        case 2:
+          groupValues<2>(pr, sp, nr, iv, v, vs, s, c0, out + r0);
+          break;
+        case 3:
+          groupValues<3>(pr, sp, nr, iv, v, vs, s, c0, out + r0);
+          break;
+        default:
+          groupValues<4>(pr, sp, nr, iv, v, vs, s, c0, out + r0);
+      }
+    }
+  }
+}
+
 #pragma GCC diagnostic pop
 
 // Portable form of attendRowAvx512 (any d; also its reference in spirit).
@@ -244,6 +400,24 @@ void attendRow(const float* q, const float* k, int64_t k_stride, const float* v,
                                                              scale, scratch, out);
 }
 
+void attendGroup(const float* const* q, int64_t nq, const float* k, int64_t k_stride, const float* v, int64_t v_stride,
+                 const bool* const* visible, int64_t s, int64_t d, float scale, float* const* out)
+{
+  if (nq <= 0)
+    return;
+  static const bool avx512 =
+      __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl");
+  // Below 8 rows the transpose costs more than it saves (7 rows, 139 keys: 14 vs 12 us).
+  if (avx512 && d % 16 == 0 && s > 0 && nq >= 8)
+  {
+    attendGroupAvx512(q, nq, k, k_stride, v, v_stride, visible, s, d, scale, out);
+    return;
+  }
+  std::vector<float> scratch(static_cast<size_t>(s + 16));
+  for (int64_t r = 0; r < nq; ++r)
+    attendRow(q[r], k, k_stride, v, v_stride, visible[r], s, d, scale, scratch.data(), out[r]);
+}
+
 void swigluRow(const float* gate, const float* up, int64_t n, float* out)
 {
   static const bool avx512 = __builtin_cpu_supports("avx512f");
@@ -298,19 +472,32 @@ torch::Tensor attentionFused(const torch::Tensor& q_in, const torch::Tensor& k_i
   const float* vp = v.data_ptr<float>();
   const bool* ap = allowed.data_ptr<bool>();
   float* op = out.data_ptr<float>();
-  at::parallel_for(0, b * t * h, 4,
-                   [&](int64_t r0, int64_t r1)
+  // Work units of up to 64 query rows of one (batch, K/V head): each unit transposes its
+  // keys once (O(S D)) for O(64 S D) of products.
+  const int64_t rows = t * group, chunks = (rows + 63) / 64, chunk = (rows + chunks - 1) / chunks;
+  at::parallel_for(0, b * hkv * chunks, 1,
+                   [&](int64_t u0, int64_t u1)
                    {
-                     std::vector<float> score(static_cast<size_t>(s + 16));
-                     for (int64_t r = r0; r < r1; ++r)
+                     std::vector<const float*> q_rows;
+                     std::vector<const bool*> visible;
+                     std::vector<float*> out_rows;
+                     for (int64_t u = u0; u < u1; ++u)
                      {
-                       const int64_t bi = r / (t * h), ti = (r / h) % t, hi = r % h, kh = hi / group;
-                       const float* qv = qp + bi * q.stride(0) + ti * q.stride(1) + hi * q.stride(2);
-                       const float* kb = kp + bi * k.stride(0) + kh * k.stride(1);
-                       const float* vb = vp + bi * v.stride(0) + kh * v.stride(1);
-                       const bool* visible = ap + (bi * t + ti) * s;
-                       float* o = op + (bi * t + ti) * h * d + hi * d;
-                       attendRow(qv, kb, k.stride(2), vb, v.stride(2), visible, s, d, scale, score.data(), o);
+                       const int64_t bi = u / (hkv * chunks), kh = (u / chunks) % hkv, c = u % chunks;
+                       q_rows.clear();
+                       visible.clear();
+                       out_rows.clear();
+                       for (int64_t r = c * chunk; r < std::min(rows, (c + 1) * chunk); ++r)
+                       {
+                         const int64_t hi = kh * group + r / t, ti = r % t;
+                         q_rows.push_back(qp + bi * q.stride(0) + ti * q.stride(1) + hi * q.stride(2));
+                         visible.push_back(ap + (bi * t + ti) * s);
+                         out_rows.push_back(op + (bi * t + ti) * h * d + hi * d);
+                       }
+                       attendGroup(q_rows.data(), static_cast<int64_t>(q_rows.size()),
+                                   kp + bi * k.stride(0) + kh * k.stride(1), k.stride(2),
+                                   vp + bi * v.stride(0) + kh * v.stride(1), v.stride(2), visible.data(), s, d, scale,
+                                   out_rows.data());
                      }
                    });
   return out;

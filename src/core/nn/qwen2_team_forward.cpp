@@ -203,7 +203,13 @@ void Qwen2Model::layersInTeam(torch::Tensor& x_t, const torch::Tensor& allowed_t
     const int id = omp_get_thread_num(), team = omp_get_num_threads();
     InputBlock& own = normed[id];
     std::vector<float> row(static_cast<size_t>(std::max({hid, d, inter})));
-    std::vector<float> score(static_cast<size_t>(s + 16));
+    // This thread's attention rows of one K/V group: query, mask and output pointers.
+    std::vector<float> att_out(static_cast<size_t>(group * t * d));
+    std::vector<const float*> q_rows(static_cast<size_t>(group * t));
+    std::vector<const bool*> visible(static_cast<size_t>(group * t));
+    std::vector<float*> out_rows(static_cast<size_t>(group * t));
+    for (int64_t gr = 0; gr < group * t; ++gr)
+      out_rows[gr] = att_out.data() + gr * d;
     // Norm of every row of x into this thread's input block (fp32 rows converted).
     auto normRows = [&](const torch::Tensor& w, const PackedMatrix& m)
     {
@@ -242,14 +248,21 @@ void Qwen2Model::layersInTeam(torch::Tensor& x_t, const torch::Tensor& allowed_t
           const float* vr = qkv.data() + i * qkv_n + (nh + nkv + g) * d;
           std::copy(vr, vr + d, vg + (past + i) * r.v_row);
         }
+        // The group's query rows (head-major), one attendGroup over them, then each output
+        // row into the o projection's input.
         for (int64_t hq = g * group; hq < (g + 1) * group; ++hq)
           for (int64_t i = 0; i < t; ++i)
           {
             float* q = qkv.data() + i * qkv_n + hq * d;
             ropeRow(q, cp + i * d, sp + i * d, d);
-            attendRow(q, kg, r.k_row, vg, r.v_row, mask + i * s, s, d, scale, score.data(), row.data());
-            toPanelInput(row.data(), d, l.o_p, attn_in.row(i, hq * d));
+            const int64_t gr = (hq - g * group) * t + i;
+            q_rows[gr] = q;
+            visible[gr] = mask + i * s;
           }
+        attendGroup(q_rows.data(), group * t, kg, r.k_row, vg, r.v_row, visible.data(), s, d, scale, out_rows.data());
+        for (int64_t hq = g * group; hq < (g + 1) * group; ++hq)
+          for (int64_t i = 0; i < t; ++i)
+            toPanelInput(out_rows[(hq - g * group) * t + i], d, l.o_p, attn_in.row(i, hq * d));
       }
 #pragma omp barrier
       // Output projection added onto the residual stream.
