@@ -548,6 +548,18 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
     *gflops = g;
     return b;
   };
+  // A bf16 vocabulary head with fp32 compute: every kernel but the fp32 dot kernel (which
+  // widens the weights as it loads them) converts the whole matrix to an fp32 copy per call
+  // (545 MB for the 0.5B shape) at load time and in every decode step, so it is not timed
+  // against them; more than kSmallRows rows of logits still go through Linear.
+  if (vocabulary_head && compute_ == torch::kFloat32 && weight.scalar_type() == torch::kBFloat16 && cpuHasAvx512())
+  {
+    choice.decode = best({Kernel::F32Dot}, 1, &choice.decode_gflops);
+    choice.small = best({Kernel::F32Dot}, 16, &choice.small_gflops);
+    choice.prefill = Kernel::Linear;
+    cache_[key] = choice;
+    return choice;
+  }
   if (compute_ == torch::kBFloat16)
     choice.decode = best({Kernel::Bf16Dot, Kernel::Mv, Kernel::Linear, Kernel::Onednn}, 1, &choice.decode_gflops);
   else
