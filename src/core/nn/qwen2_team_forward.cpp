@@ -202,7 +202,7 @@ void Qwen2Model::layersInTeam(torch::Tensor& x_t, const torch::Tensor& allowed_t
   {
     const int id = omp_get_thread_num(), team = omp_get_num_threads();
     InputBlock& own = normed[id];
-    std::vector<float> row(static_cast<size_t>(std::max({hid, d, inter})));
+    std::vector<float> row(static_cast<size_t>(hid));  // one normed row
     // This thread's attention rows of one K/V group: query, mask and output pointers.
     std::vector<float> att_out(static_cast<size_t>(group * t * d));
     std::vector<const float*> q_rows(static_cast<size_t>(group * t));
