@@ -134,9 +134,9 @@ __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16Micro(const uint
 
 // bf16 panels with fp32 compute: the 32-bit lane of column j holds (w[j, 2i], w[j, 2i + 1])
 // as bf16, so a shift left by 16 gives w[j, 2i] and clearing the low half gives
-// w[j, 2i + 1], both exact in fp32. Two ALU ops per 16 weights beside 2 * MR FMAs: with few
-// rows the FMAs set the pace (11 rows: the same rate as fp32 panels) while half the bytes
-// come from memory.
+// w[j, 2i + 1], both exact in fp32. One ALU op per 16 weights beside MR FMAs, so the FMAs
+// set the pace (11 rows, weights in L2: 400 GFLOPS, fp32 panels 365-380) while only half
+// the bytes of fp32 panels come from memory.
 template <int MR>
 __attribute__((target("avx512f"))) void wideMicro(const float* a, int64_t lda, const uint16_t* b, int64_t kc2, float* c,
                                                   int64_t ldc, const float* bias, bool from_c, __mmask16 m0,
