@@ -126,7 +126,10 @@ int main(int argc, char** argv)
   args.add("layers", "comma-separated decoder layers whose output residual stream to dump", "");
   args.add("dump", "output folder for logits.f32, result_norm.f32, l_out_{i}.f32 and index.json", "");
   args.add("dtype", "compute precision: f32 or bf16", "f32");
-  args.add("storage", "weight storage: f32, f16 or bf16 (default: bf16 for --dtype bf16, else f32)", "");
+  args.add("storage",
+           "weight storage: f32, f16 or bf16 (default: the compute dtype, but bf16 checkpoints stay bf16 for f32 "
+           "compute)",
+           "");
   args.add("threads", "torch threads", "2");
   try
   {
@@ -172,8 +175,15 @@ int main(int argc, char** argv)
     const std::vector<int64_t> layers = parseList(args.get("layers"), "--layers");
     dh_vlm::nn::ComputeOptions options;
     options.compute = dh_vlm::nn::parseDtype(args.get("dtype"), "--dtype");
-    options.storage =
-        args.get("storage").empty() ? options.compute : dh_vlm::nn::parseDtype(args.get("storage"), "--storage");
+    // bf16 checkpoints (Qwen2.5's) stay bf16 under fp32 compute: the kernels widen them
+    // exactly in registers, so the results are those of an fp32 copy at half the memory.
+    if (!args.get("storage").empty())
+      options.storage = dh_vlm::nn::parseDtype(args.get("storage"), "--storage");
+    else if (options.compute == torch::kFloat32 &&
+             dh_vlm::nn::Qwen2Model::checkpointDtype(args.get("model")) == torch::kBFloat16)
+      options.storage = torch::kBFloat16;
+    else
+      options.storage = options.compute;
     options.threads = static_cast<int>(parseList(args.get("threads"), "--threads").at(0));
     auto model = dh_vlm::nn::Qwen2Model::fromPretrained(args.get("model"), options);
     const auto dump = dh_vlm::nn::forwardForDump(*model, tokens, layers);

@@ -231,6 +231,32 @@ TEST(NnModel, SaveLoadRoundTripTiedUntiedSharded)
   }
 }
 
+TEST(NnModel, CheckpointDtypeIsTheStoredOne)
+{
+  // Saved from f32 and from bf16 storage, read from the header; a folder without weights
+  // names the folder.
+  torch::NoGradGuard ng;
+  for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
+  {
+    auto m = std::make_shared<Qwen2Model>(tinyConfig(), type);
+    m->initRandom(3);
+    const fs::path dir = tempDir("dtype_" + dtypeName(type));
+    m->save(dir.string());
+    EXPECT_EQ(Qwen2Model::checkpointDtype(dir.string()), type);
+    fs::remove(dir / "model.safetensors");
+    try
+    {
+      Qwen2Model::checkpointDtype(dir.string());
+      ADD_FAILURE() << "no error without weights";
+    }
+    catch (const std::exception& e)
+    {
+      EXPECT_NE(std::string(e.what()).find(dir.string()), std::string::npos) << e.what();
+    }
+    fs::remove_all(dir);
+  }
+}
+
 TEST(NnModel, WeightErrorsNameTensorAndShapes)
 {
   torch::NoGradGuard ng;

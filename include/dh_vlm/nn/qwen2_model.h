@@ -68,6 +68,9 @@ public:
 
   // Reads the config (HF folder or our YAML naming `weights`), loads weights, prepares.
   static std::shared_ptr<Qwen2Model> fromPretrained(const std::string& path, const ComputeOptions& options);
+  // The dtype a checkpoint (as fromPretrained's path) stores model.embed_tokens.weight in,
+  // read from the safetensors header only; throws naming the file when it is missing.
+  static torch::ScalarType checkpointDtype(const std::string& path);
 
   const ModelConfig& config() const
   {

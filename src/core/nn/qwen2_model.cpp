@@ -120,16 +120,35 @@ Qwen2Model::Qwen2Model(const ModelConfig& config, torch::ScalarType storage) : c
   }
 }
 
+namespace
+{
+// The weights folder of a checkpoint path: the one its YAML names, or the HF folder itself.
+std::string weightsFolder(const std::string& path, const ModelConfig& config)
+{
+  if (!config.weights.empty())
+    return config.weights;
+  return fs::is_directory(path) ? path : fs::path(path).parent_path().string();
+}
+}  // namespace
+
 std::shared_ptr<Qwen2Model> Qwen2Model::fromPretrained(const std::string& path, const ComputeOptions& options)
 {
   const ModelConfig config = loadModelConfig(path);
-  std::string weights = config.weights;
-  if (weights.empty())
-    weights = fs::is_directory(path) ? path : fs::path(path).parent_path().string();
+  const std::string weights = weightsFolder(path, config);
   auto model = std::make_shared<Qwen2Model>(config, options.storage);
   model->loadWeights(weights);
   model->prepare(options);
   return model;
+}
+
+torch::ScalarType Qwen2Model::checkpointDtype(const std::string& path)
+{
+  const std::string weights = weightsFolder(path, loadModelConfig(path));
+  const SafetensorsReader reader(weights);
+  const std::string name = "model.embed_tokens.weight";
+  if (!reader.contains(name))
+    throw Error(weights, name, "missing tensor");
+  return safetensorsDtype(reader.entry(name).dtype, reader.file(name), name);
 }
 
 void Qwen2Model::loadWeights(const std::string& path)
