@@ -495,6 +495,22 @@ struct PackedMode
 };
 const PackedMode kPackedModes[] = {
     {torch::kFloat32, torch::kFloat32}, {torch::kBFloat16, torch::kBFloat16}, {torch::kBFloat16, torch::kFloat32}};
+
+// The tiny model with seeded weights, prepared untimed in `mode` with the given packing and
+// team forward.
+std::shared_ptr<Qwen2Model> preparedTiny(const PackedMode& mode, Packing packing, TeamForward team = TeamForward::Auto)
+{
+  auto m = std::make_shared<Qwen2Model>(tinyConfig());
+  m->initRandom(7, 0.08, 0.1);
+  ComputeOptions o;
+  o.measure = false;
+  o.storage = mode.storage;
+  o.compute = mode.compute;
+  o.packing = packing;
+  o.team_forward = team;
+  m->prepare(o);
+  return m;
+}
 }  // namespace
 
 TEST(NnModel, PackedWeightsEqualRowMajorAndUnpackExactly)
@@ -506,18 +522,8 @@ TEST(NnModel, PackedWeightsEqualRowMajorAndUnpackExactly)
   {
     if (!packedAvailable(mode.storage, mode.compute))
       continue;
-    auto plain = std::make_shared<Qwen2Model>(tinyConfig());
-    auto packed = std::make_shared<Qwen2Model>(tinyConfig());
-    plain->initRandom(7, 0.08, 0.1);
-    packed->initRandom(7, 0.08, 0.1);
-    ComputeOptions o;
-    o.measure = false;
-    o.storage = mode.storage;
-    o.compute = mode.compute;
-    o.packing = Packing::Never;
-    plain->prepare(o);
-    o.packing = Packing::Always;
-    packed->prepare(o);
+    auto plain = preparedTiny(mode, Packing::Never);
+    auto packed = preparedTiny(mode, Packing::Always);
     ASSERT_EQ(packed->packedMatrices(), 4 * 3);
     EXPECT_EQ(plain->packedMatrices(), 0);
     torch::NoGradGuard ng;
@@ -561,15 +567,7 @@ TEST(NnModel, TeamForwardEqualsOpByOp)
     std::vector<std::shared_ptr<Qwen2Model>> models;
     for (bool team : {false, true})
     {
-      auto m = std::make_shared<Qwen2Model>(tinyConfig());
-      m->initRandom(7, 0.08, 0.1);
-      ComputeOptions o;
-      o.measure = false;
-      o.storage = mode.storage;
-      o.compute = mode.compute;
-      o.packing = Packing::Always;
-      o.team_forward = team ? TeamForward::Always : TeamForward::Never;
-      m->prepare(o);
+      auto m = preparedTiny(mode, Packing::Always, team ? TeamForward::Always : TeamForward::Never);
       EXPECT_EQ(m->runsInTeam(1, 5), team);
       EXPECT_FALSE(m->runsInTeam(2, 5));
       EXPECT_FALSE(m->runsInTeam(1, Qwen2Model::kTeamRows + 1));

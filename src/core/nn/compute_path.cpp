@@ -335,6 +335,22 @@ bool cpuHasAvx512()
   return has;
 }
 
+// The weight rows [0, n) split across the intra-op threads in blocks of 64 (a multiple of
+// the 4-row step): rows(r0, r1) for one input row, tiles(r0, r1) for several.
+template <typename Rows, typename Tiles>
+void forWeightRows(int64_t n, int64_t m, const Rows& rows, const Tiles& tiles)
+{
+  at::parallel_for(0, (n + 63) / 64, 1,
+                   [&](int64_t b0, int64_t b1)
+                   {
+                     const int64_t r0 = b0 * 64, r1 = std::min(n, b1 * 64);
+                     if (m == 1)
+                       rows(r0, r1);
+                     else
+                       tiles(r0, r1);
+                   });
+}
+
 torch::Tensor f32Gemv(const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
 {
   const bool bf16 = w.scalar_type() == torch::kBFloat16;
@@ -347,15 +363,9 @@ torch::Tensor f32Gemv(const torch::Tensor& x2, const torch::Tensor& w, const tor
   float* yp = y.data_ptr<float>();
   auto run = [&](const auto* wp)
   {
-    // Rows split across the intra-op threads in blocks of 64 (a multiple of the 4-row step).
-    at::parallel_for(0, (n + 63) / 64, 1,
-                     [&](int64_t b0, int64_t b1)
-                     {
-                       if (m == 1)
-                         f32DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
-                       else
-                         f32DotTiles(wp, xp, yp, k, m, n, b0 * 64, std::min(n, b1 * 64));
-                     });
+    forWeightRows(
+        n, m, [&](int64_t r0, int64_t r1) { f32DotRows(wp, xp, yp, k, r0, r1); },
+        [&](int64_t r0, int64_t r1) { f32DotTiles(wp, xp, yp, k, m, n, r0, r1); });
   };
   if (bf16)
     run(reinterpret_cast<const uint16_t*>(w.data_ptr<at::BFloat16>()));
@@ -376,14 +386,9 @@ torch::Tensor bf16Gemv(const torch::Tensor& x2, const torch::Tensor& w, const to
   const auto* wp = reinterpret_cast<const uint16_t*>(w.data_ptr<at::BFloat16>());
   const auto* xp = reinterpret_cast<const uint16_t*>(xb.data_ptr<at::BFloat16>());
   float* yp = y.data_ptr<float>();
-  at::parallel_for(0, (n + 63) / 64, 1,
-                   [&](int64_t b0, int64_t b1)
-                   {
-                     if (m == 1)
-                       bf16DotRows(wp, xp, yp, k, b0 * 64, std::min(n, b1 * 64));
-                     else
-                       bf16DotTiles(wp, xp, yp, k, m, n, b0 * 64, std::min(n, b1 * 64));
-                   });
+  forWeightRows(
+      n, m, [&](int64_t r0, int64_t r1) { bf16DotRows(wp, xp, yp, k, r0, r1); },
+      [&](int64_t r0, int64_t r1) { bf16DotTiles(wp, xp, yp, k, m, n, r0, r1); });
   if (b.defined())
     y += b.to(torch::kFloat32);
   return y;

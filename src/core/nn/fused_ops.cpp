@@ -304,7 +304,7 @@ __attribute__((target("avx512f,avx512bw,avx512vl"))) void attendGroupAvx512(cons
   // Per-thread scratch, kept between calls: keys transposed [d, sp] (padding zero), then
   // the scores / probabilities [nq, sp] and their 1 / sums.
   thread_local std::vector<float> kt_buf, p_buf, inv_buf;
-  kt_buf.assign(static_cast<size_t>(d * sp), 0.0f);
+  kt_buf.resize(static_cast<size_t>(d * sp));
   p_buf.resize(static_cast<size_t>(nq * sp));
   inv_buf.resize(static_cast<size_t>(nq));
   float* kt = kt_buf.data();
@@ -312,6 +312,8 @@ __attribute__((target("avx512f,avx512bw,avx512vl"))) void attendGroupAvx512(cons
   for (int64_t j = 0; j < s; ++j)
     for (int64_t c = 0; c < d; ++c)
       kt[c * sp + j] = k[j * ks + c];
+  for (int64_t c = 0; c < d; ++c)
+    std::fill(kt + c * sp + s, kt + (c + 1) * sp, 0.0f);
   for (int64_t r0 = 0; r0 < nq; r0 += 8)
     groupScores(q + r0, std::min<int64_t>(8, nq - r0), kt, sp, d, scale, p + r0 * sp, sp);
   for (int64_t r = 0; r < nq; ++r)
