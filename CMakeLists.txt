@@ -13,9 +13,8 @@ endif()
 set(DH_VLM_WARNINGS -Wall -Wextra -Werror)
 
 find_package(catkin REQUIRED COMPONENTS
-  roscpp nodelet pluginlib std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs
-  tf2 tf2_ros tf2_eigen tf2_geometry_msgs rosbag cv_bridge pcl_conversions message_filters
-  message_generation)
+  roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros tf2_eigen rosbag
+  cv_bridge message_generation)
 find_package(Torch REQUIRED)
 find_package(PCL REQUIRED COMPONENTS common io)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
@@ -26,6 +25,8 @@ find_package(yaml-cpp REQUIRED)
 find_package(OpenMP REQUIRED)
 find_package(Eigen3 REQUIRED)
 find_package(PkgConfig REQUIRED)
+# Command-line parsing of every tool (Debian libcli11-dev, header-only).
+find_package(CLI11 REQUIRED)
 pkg_check_modules(PCRE2 REQUIRED libpcre2-8)
 
 add_message_files(DIRECTORY msg)
@@ -33,48 +34,82 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES dh_vlm_core dh_vlm_ros
-  CATKIN_DEPENDS roscpp nodelet std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs
-                 tf2 tf2_ros message_runtime)
+  LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_ros
+  CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
+                 message_runtime)
 
-# ---------------------------------------------------------------- core (no ROS)
-file(GLOB_RECURSE DH_VLM_CORE_SOURCES CONFIGURE_DEPENDS src/core/*.cpp)
-add_library(dh_vlm_core SHARED ${DH_VLM_CORE_SOURCES})
-target_include_directories(dh_vlm_core PUBLIC include)
-target_include_directories(dh_vlm_core SYSTEM PUBLIC
-  ${TORCH_INCLUDE_DIRS} ${PCL_INCLUDE_DIRS} ${OpenCV_INCLUDE_DIRS} ${EIGEN3_INCLUDE_DIR} ${PCRE2_INCLUDE_DIRS})
-target_compile_definitions(dh_vlm_core PUBLIC ${PCL_DEFINITIONS})
-target_compile_options(dh_vlm_core PRIVATE ${DH_VLM_WARNINGS})
-target_link_libraries(dh_vlm_core PUBLIC
-  ${TORCH_LIBRARIES} ${PCL_LIBRARIES} ${OpenCV_LIBS} nlohmann_json::nlohmann_json ${PCRE2_LIBRARIES} yaml-cpp OpenMP::OpenMP_CXX)
-set_target_properties(dh_vlm_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
-# ICU: NFC normalization for the tokenizer (Qwen2's tokenizer.json asks for NFC).
+# ---------------------------------------------------------------- core libraries (no ROS)
+# One shared library per concern, src/core/NAME/*.cpp -> dh_vlm_NAME, dependencies in one
+# direction only (docs/architecture.md): common <- data <- sim; common <- text;
+# common <- nn. Only dh_vlm_nn links libtorch, so that the converter, the generator and the
+# tokenizer tools do not load it.
+function(dh_vlm_core_library name)
+  file(GLOB_RECURSE sources CONFIGURE_DEPENDS src/core/${name}/*.cpp)
+  add_library(dh_vlm_${name} SHARED ${sources})
+  target_include_directories(dh_vlm_${name} PUBLIC include)
+  target_compile_options(dh_vlm_${name} PRIVATE ${DH_VLM_WARNINGS})
+  set_target_properties(dh_vlm_${name} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+endfunction()
+
+dh_vlm_core_library(common)
+
+dh_vlm_core_library(data)
+target_include_directories(dh_vlm_data SYSTEM PUBLIC ${PCL_INCLUDE_DIRS} ${OpenCV_INCLUDE_DIRS} ${EIGEN3_INCLUDE_DIR})
+target_compile_definitions(dh_vlm_data PUBLIC ${PCL_DEFINITIONS})
+target_link_libraries(dh_vlm_data PUBLIC dh_vlm_common ${PCL_LIBRARIES} ${OpenCV_LIBS} nlohmann_json::nlohmann_json)
+
+dh_vlm_core_library(sim)
+target_link_libraries(dh_vlm_sim PUBLIC dh_vlm_data)
+
+# ICU: NFC normalization (Qwen2's tokenizer.json asks for NFC); PCRE2: the split regex.
 pkg_check_modules(ICU REQUIRED icu-uc)
-target_include_directories(dh_vlm_core SYSTEM PRIVATE ${ICU_INCLUDE_DIRS})
-target_link_libraries(dh_vlm_core PRIVATE ${ICU_LIBRARIES})
+dh_vlm_core_library(text)
+target_include_directories(dh_vlm_text SYSTEM PRIVATE ${PCRE2_INCLUDE_DIRS} ${ICU_INCLUDE_DIRS})
+target_link_libraries(dh_vlm_text PUBLIC dh_vlm_common nlohmann_json::nlohmann_json PRIVATE ${PCRE2_LIBRARIES}
+                                                                                              ${ICU_LIBRARIES})
 
-# ---------------------------------------------------------------- ROS glue + nodelets
+dh_vlm_core_library(nn)
+target_include_directories(dh_vlm_nn SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
+target_link_libraries(dh_vlm_nn PUBLIC dh_vlm_common ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json yaml-cpp
+                                       OpenMP::OpenMP_CXX)
+
+set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn)
+
+# ---------------------------------------------------------------- ROS glue (+ nodelets, when they land)
 file(GLOB_RECURSE DH_VLM_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
-add_library(dh_vlm_ros SHARED ${DH_VLM_ROS_SOURCES} src/ros_version.cpp)
+add_library(dh_vlm_ros SHARED ${DH_VLM_ROS_SOURCES})
 target_include_directories(dh_vlm_ros PUBLIC include)
 target_include_directories(dh_vlm_ros SYSTEM PUBLIC ${catkin_INCLUDE_DIRS})
 target_compile_options(dh_vlm_ros PRIVATE ${DH_VLM_WARNINGS})
-target_link_libraries(dh_vlm_ros PUBLIC dh_vlm_core ${catkin_LIBRARIES})
+target_link_libraries(dh_vlm_ros PUBLIC dh_vlm_data ${catkin_LIBRARIES})
 add_dependencies(dh_vlm_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
 
 # ---------------------------------------------------------------- tools: src/tools/NAME.cpp -> NAME
+# Each tool links the libraries it uses and no more (the converter must not load libtorch).
+set(DH_VLM_TOOL_LIBS_bench_llm dh_vlm_nn)
+set(DH_VLM_TOOL_LIBS_bench_ops dh_vlm_nn)
+set(DH_VLM_TOOL_LIBS_bench_synthesize dh_vlm_sim)
+set(DH_VLM_TOOL_LIBS_dairv2x_to_bag dh_vlm_ros)
+set(DH_VLM_TOOL_LIBS_llm_forward dh_vlm_nn dh_vlm_text)
+set(DH_VLM_TOOL_LIBS_synthesize_spd dh_vlm_sim)
+set(DH_VLM_TOOL_LIBS_tokenize dh_vlm_text)
+set(DH_VLM_TOOL_LIBS_train_bpe dh_vlm_text)
+set(DH_VLM_TOOL_LIBS_write_example_spd dh_vlm_data)
 file(GLOB DH_VLM_TOOL_SOURCES CONFIGURE_DEPENDS src/tools/*.cpp)
 set(DH_VLM_TOOLS "")
 foreach(src ${DH_VLM_TOOL_SOURCES})
   get_filename_component(tool ${src} NAME_WE)
+  if(NOT DEFINED DH_VLM_TOOL_LIBS_${tool})
+    message(FATAL_ERROR "src/tools/${tool}.cpp: add set(DH_VLM_TOOL_LIBS_${tool} ...) to CMakeLists.txt")
+  endif()
   add_executable(${tool} ${src})
   target_compile_options(${tool} PRIVATE ${DH_VLM_WARNINGS})
-  target_link_libraries(${tool} dh_vlm_ros dh_vlm_core)
+  target_link_libraries(${tool} ${DH_VLM_TOOL_LIBS_${tool}} CLI11::CLI11)
   list(APPEND DH_VLM_TOOLS ${tool})
 endforeach()
 
 # ---------------------------------------------------------------- install (colcon has no devel space)
-install(TARGETS dh_vlm_core dh_vlm_ros
+install(TARGETS ${DH_VLM_CORE_LIBRARIES} dh_vlm_ros
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
@@ -82,8 +117,7 @@ if(DH_VLM_TOOLS)
   install(TARGETS ${DH_VLM_TOOLS} RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 endif()
 install(DIRECTORY include/dh_vlm/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
-install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
-foreach(dir launch config rviz models)
+foreach(dir launch config rviz)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir})
     install(DIRECTORY ${dir} DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
   endif()
@@ -94,14 +128,19 @@ install(PROGRAMS ${DH_VLM_SCRIPTS} DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 # ---------------------------------------------------------------- tests
 if(CATKIN_ENABLE_TESTING)
   set(DH_VLM_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/test/data)
-  # Plain gtest on the core: test/core/NAME_test.cpp -> NAME_test, no roscore.
+  # Plain gtest on the core: test/core/LIB_NAME_test.cpp -> LIB_NAME_test, linked to dh_vlm_LIB
+  # (common, data, sim, text, nn), no roscore.
   file(GLOB DH_VLM_CORE_TESTS CONFIGURE_DEPENDS test/core/*_test.cpp)
   foreach(src ${DH_VLM_CORE_TESTS})
     get_filename_component(name ${src} NAME_WE)
     catkin_add_gtest(${name} ${src} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
     target_compile_options(${name} PRIVATE ${DH_VLM_WARNINGS})
     target_compile_definitions(${name} PRIVATE DH_VLM_TEST_DATA_DIR="${DH_VLM_TEST_DATA_DIR}")
-    target_link_libraries(${name} dh_vlm_core gtest_main)
+    string(REGEX MATCH "^[a-z]+" lib ${name})
+    if(NOT TARGET dh_vlm_${lib})
+      message(FATAL_ERROR "test/core/${name}.cpp: no library dh_vlm_${lib} for its prefix")
+    endif()
+    target_link_libraries(${name} dh_vlm_${lib} gtest_main)
   endforeach()
 
   # ROS-level tests: test/ros/NAME.test (+ optional NAME_node.cpp gtest executable it starts).
@@ -112,7 +151,7 @@ if(CATKIN_ENABLE_TESTING)
     add_executable(${name} EXCLUDE_FROM_ALL ${src})
     target_compile_options(${name} PRIVATE ${DH_VLM_WARNINGS})
     target_compile_definitions(${name} PRIVATE DH_VLM_TEST_DATA_DIR="${DH_VLM_TEST_DATA_DIR}")
-    target_link_libraries(${name} dh_vlm_ros dh_vlm_core ${GTEST_LIBRARIES} gtest)
+    target_link_libraries(${name} dh_vlm_ros ${GTEST_LIBRARIES} gtest)
     add_dependencies(tests ${name})
   endforeach()
   file(GLOB DH_VLM_ROSTESTS CONFIGURE_DEPENDS test/ros/*.test)

@@ -5,8 +5,12 @@
   <description>
     DH-VLM: dual-horizon vehicle-infrastructure cooperative driving. A roadside unit with a
     large vision-language model sends compact latent guidance over V2X to a vehicle with a
-    small one, which plans its own 5 s trajectory with it. ROS-free core library (data,
-    geometry, transformer engine, planning, metrics), ROS nodelets and command-line tools.
+    small one, which plans its own 5 s trajectory with it. Today: ROS-free core libraries
+    (DAIR-V2X / V2X-Seq-SPD readers and writer, a synthetic cooperative-scenario generator,
+    a byte-level BPE tokenizer and trainer, a Qwen2 transformer engine on libtorch), a
+    DAIR-V2X-to-rosbag converter with an rviz playback launch, and command-line tools.
+    The perception front end, the DH-VLM model, training and the cooperative nodelets are
+    being built on top.
   </description>
   <maintainer email="dev@dh-vlm.invalid">dh_vlm developers</maintainer>
   <license>Apache-2.0</license>
@@ -14,8 +18,6 @@
   <buildtool_depend>catkin</buildtool_depend>
 
   <depend>roscpp</depend>
-  <depend>nodelet</depend>
-  <depend>pluginlib</depend>
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
   <depend>sensor_msgs</depend>
@@ -24,11 +26,8 @@
   <depend>tf2</depend>
   <depend>tf2_ros</depend>
   <depend>tf2_eigen</depend>
-  <depend>tf2_geometry_msgs</depend>
   <depend>rosbag</depend>
   <depend>cv_bridge</depend>
-  <depend>pcl_conversions</depend>
-  <depend>message_filters</depend>
   <depend>eigen</depend>
   <depend>libpcl-all-dev</depend>
   <depend>libopencv-dev</depend>
@@ -36,6 +35,7 @@
   <depend>libpcre2-dev</depend>
   <depend>libicu-dev</depend>
   <depend>yaml-cpp</depend>
+  <depend>libcli11-dev</depend>
   <!-- libtorch (Debian libtorch-dev) has no rosdep key; scripts/setup.sh installs it. -->
 
   <build_depend>message_generation</build_depend>
@@ -48,7 +48,4 @@
   <test_depend>roslaunch</test_depend>
   <test_depend>gtest</test_depend>
 
-  <export>
-    <nodelet plugin="${prefix}/nodelet_plugins.xml"/>
-  </export>
 </package>

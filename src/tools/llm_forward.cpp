@@ -18,7 +18,7 @@
 #include "dh_vlm/nn/qwen2_model.h"
 #include "dh_vlm/nn/runtime.h"
 #include "dh_vlm/nn/tensor_dump.h"
-#include "dh_vlm/nn/tokenizer.h"
+#include "dh_vlm/text/tokenizer.h"
 
 namespace
 {
@@ -153,10 +153,10 @@ int main(int argc, char** argv)
     {
       const std::string path =
           args.given("tokenizer") ? args.get("tokenizer") : defaultTokenizerPath(args.get("model"));
-      const auto tokenizer = dh_vlm::nn::Tokenizer::fromFile(path);
+      const auto tokenizer = dh_vlm::text::Tokenizer::fromFile(path);
       std::string text = args.get("prompt");
       if (args.get("chat") == "1")
-        text = dh_vlm::nn::applyChatTemplate({{"user", text}}, true);
+        text = dh_vlm::text::applyChatTemplate({{"user", text}}, true);
       else if (args.get("chat") != "0")
         throw dh_vlm::Error("", "--chat", "must be 0 or 1, got '" + args.get("chat") + "'");
       for (const int32_t id : tokenizer.encode(text))

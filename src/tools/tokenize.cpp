@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "dh_vlm/common/error.h"
-#include "dh_vlm/nn/tokenizer.h"
+#include "dh_vlm/text/tokenizer.h"
 
 namespace
 {
@@ -21,7 +21,7 @@ void usage(std::ostream& out)
          "                [--no-special] [--pieces]\n";
 }
 
-void printIds(const dh_vlm::nn::Tokenizer& tok, const std::vector<int32_t>& ids, bool pieces)
+void printIds(const dh_vlm::text::Tokenizer& tok, const std::vector<int32_t>& ids, bool pieces)
 {
   for (std::size_t i = 0; i < ids.size(); ++i)
     std::cout << (i ? " " : "") << ids[i];
@@ -101,7 +101,7 @@ int main(int argc, char** argv)
       usage(std::cerr);
       return 2;
     }
-    const dh_vlm::nn::Tokenizer tok = dh_vlm::nn::Tokenizer::fromFile(tokenizer_path);
+    const dh_vlm::text::Tokenizer tok = dh_vlm::text::Tokenizer::fromFile(tokenizer_path);
     if (decode)
     {
       std::cout << tok.decode(ids) << "\n";

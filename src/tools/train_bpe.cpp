@@ -12,9 +12,9 @@
 #include <vector>
 
 #include "dh_vlm/common/error.h"
-#include "dh_vlm/nn/bpe_trainer.h"
-#include "dh_vlm/nn/tokenizer.h"
-#include "dh_vlm/nn/tokenizer_text.h"
+#include "dh_vlm/text/bpe_trainer.h"
+#include "dh_vlm/text/tokenizer.h"
+#include "dh_vlm/text/tokenizer_text.h"
 
 namespace
 {
@@ -45,7 +45,7 @@ int main(int argc, char** argv)
   std::vector<std::string> corpus;
   std::vector<std::string> extra_specials;
   std::string out_path;
-  dh_vlm::nn::BpeTrainerOptions options;
+  dh_vlm::text::BpeTrainerOptions options;
   bool default_specials = true;
   bool have_vocab_size = false;
   try
@@ -97,7 +97,7 @@ int main(int argc, char** argv)
     options.special_tokens.insert(options.special_tokens.end(), extra_specials.begin(), extra_specials.end());
 
     const auto start = std::chrono::steady_clock::now();
-    dh_vlm::nn::BpeTrainer trainer(options);
+    dh_vlm::text::BpeTrainer trainer(options);
     std::size_t corpus_bytes = 0;
     for (const std::string& path : corpus)
     {
@@ -108,9 +108,9 @@ int main(int argc, char** argv)
     }
     const double count_s = secondsSince(start);
     const auto train_start = std::chrono::steady_clock::now();
-    const dh_vlm::nn::BpeModel model = trainer.train();
+    const dh_vlm::text::BpeModel model = trainer.train();
     const double train_s = secondsSince(train_start);
-    dh_vlm::nn::writeTokenizerJson(model, out_path);
+    dh_vlm::text::writeTokenizerJson(model, out_path);
     std::cout << "train_bpe: " << corpus.size() << " file(s), " << corpus_bytes << " bytes, " << trainer.totalWords()
               << " words (" << trainer.distinctWords() << " distinct) counted in " << count_s << " s\n"
               << "train_bpe: " << model.merges.size() << " merges in " << train_s << " s; vocabulary "
@@ -121,7 +121,7 @@ int main(int argc, char** argv)
                 << options.min_frequency << " times any more\n";
 
     // Reload what was written and round trip the corpus through it.
-    const dh_vlm::nn::Tokenizer tokenizer = dh_vlm::nn::Tokenizer::fromFile(out_path);
+    const dh_vlm::text::Tokenizer tokenizer = dh_vlm::text::Tokenizer::fromFile(out_path);
     std::size_t tokens = 0;
     double encode_s = 0.0;
     for (const std::string& path : corpus)
@@ -134,7 +134,7 @@ int main(int argc, char** argv)
       encode_s += secondsSince(encode_start);
       tokens += ids.size();
       const std::string back = tokenizer.decode(ids);
-      const std::string expected = options.nfc ? dh_vlm::nn::nfcNormalize(text.str()) : text.str();
+      const std::string expected = options.nfc ? dh_vlm::text::nfcNormalize(text.str()) : text.str();
       if (back != expected)
         throw dh_vlm::Error(path, "", "round trip through " + out_path + " changed the text");
     }

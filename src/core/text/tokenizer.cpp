@@ -1,6 +1,6 @@
 // Byte-level BPE tokenizer: tokenizer.json loading and validation, encode (added tokens ->
 // NFC -> regex split -> byte alphabet -> ranked merges), decode, and the Qwen chat template.
-#include "dh_vlm/nn/tokenizer.h"
+#include "dh_vlm/text/tokenizer.h"
 
 #include <nlohmann/json.hpp>
 
@@ -13,11 +13,11 @@
 #include <unordered_map>
 
 #include "dh_vlm/common/error.h"
-#include "dh_vlm/nn/tokenizer_text.h"
+#include "dh_vlm/text/tokenizer_text.h"
 
 namespace dh_vlm
 {
-namespace nn
+namespace text
 {
 const char* const kQwen2DefaultSystemPrompt = "You are a helpful assistant.";
 const char* const kQwen25DefaultSystemPrompt = "You are Qwen, created by Alibaba Cloud. You are a helpful assistant.";
@@ -653,5 +653,5 @@ std::string applyChatTemplate(const std::vector<ChatMessage>& messages, bool add
   return out;
 }
 
-}  // namespace nn
+}  // namespace text
 }  // namespace dh_vlm

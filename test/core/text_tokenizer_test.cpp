@@ -14,13 +14,13 @@
 #include <thread>
 
 #include "dh_vlm/common/error.h"
-#include "dh_vlm/nn/tokenizer.h"
-#include "dh_vlm/nn/tokenizer_text.h"
+#include "dh_vlm/text/tokenizer.h"
+#include "dh_vlm/text/tokenizer_text.h"
 
 namespace
 {
 using dh_vlm::Error;
-using dh_vlm::nn::Tokenizer;
+using dh_vlm::text::Tokenizer;
 using Json = nlohmann::json;
 using Ids = std::vector<int32_t>;
 
@@ -49,10 +49,10 @@ std::string writeFile(const std::string& name, const std::string& text)
 Json handcraftedDoc(bool merges_as_pairs, bool nfc)
 {
   Json vocab = Json::object();
-  const auto& table = dh_vlm::nn::byteToUnicode();
+  const auto& table = dh_vlm::text::byteToUnicode();
   std::vector<std::pair<uint32_t, int>> order;
   for (int b = 0; b < 256; ++b)
-    order.emplace_back(dh_vlm::nn::byteToCodepoint()[b], b);
+    order.emplace_back(dh_vlm::text::byteToCodepoint()[b], b);
   std::sort(order.begin(), order.end());
   for (int i = 0; i < 256; ++i)
     vocab[table[order[i].second]] = i;
@@ -81,7 +81,7 @@ Json handcraftedDoc(bool merges_as_pairs, bool nfc)
       {"type", "Sequence"},
       {"pretokenizers",
        {{{"type", "Split"},
-         {"pattern", {{"Regex", dh_vlm::nn::kQwen2SplitPattern}}},
+         {"pattern", {{"Regex", dh_vlm::text::kQwen2SplitPattern}}},
          {"behavior", "Isolated"},
          {"invert", false}},
         {{"type", "ByteLevel"}, {"add_prefix_space", false}, {"trim_offsets", false}, {"use_regex", false}}}}};
@@ -99,7 +99,7 @@ Tokenizer load(const Json& doc, const std::string& name = "tokenizer.json")
 
 std::vector<std::string> qwenSplit(const std::string& text)
 {
-  static const dh_vlm::nn::RegexSplitter splitter(dh_vlm::nn::kQwen2SplitPattern, "", "");
+  static const dh_vlm::text::RegexSplitter splitter(dh_vlm::text::kQwen2SplitPattern, "", "");
   return splitter.split(text);
 }
 
@@ -107,7 +107,7 @@ using Pieces = std::vector<std::string>;
 
 TEST(ByteLevel, Gpt2Mapping)
 {
-  const auto& cp = dh_vlm::nn::byteToCodepoint();
+  const auto& cp = dh_vlm::text::byteToCodepoint();
   std::set<uint32_t> distinct(cp.begin(), cp.end());
   EXPECT_EQ(distinct.size(), 256u);
   EXPECT_EQ(cp[0x20], 0x120u);  // 'Ġ'
@@ -121,9 +121,9 @@ TEST(ByteLevel, Gpt2Mapping)
   EXPECT_EQ(cp[0xAD], 0x143u);  // the last remapped byte
   EXPECT_EQ(cp[0xFF], 0xFFu);
   EXPECT_EQ(*distinct.rbegin(), 0x143u);
-  EXPECT_EQ(dh_vlm::nn::byteToUnicode()[0x20], "\xC4\xA0");
-  EXPECT_EQ(dh_vlm::nn::byteToUnicode()[0x0A], "\xC4\x8A");
-  EXPECT_EQ(dh_vlm::nn::bytesToByteLevel("a b\n"),
+  EXPECT_EQ(dh_vlm::text::byteToUnicode()[0x20], "\xC4\xA0");
+  EXPECT_EQ(dh_vlm::text::byteToUnicode()[0x0A], "\xC4\x8A");
+  EXPECT_EQ(dh_vlm::text::bytesToByteLevel("a b\n"),
             "a\xC4\xA0"
             "b\xC4\x8A");
 
@@ -131,10 +131,10 @@ TEST(ByteLevel, Gpt2Mapping)
   for (int b = 0; b < 256; ++b)
     all.push_back(static_cast<char>(b));
   std::string back;
-  ASSERT_TRUE(dh_vlm::nn::byteLevelToBytes(dh_vlm::nn::bytesToByteLevel(all), &back));
+  ASSERT_TRUE(dh_vlm::text::byteLevelToBytes(dh_vlm::text::bytesToByteLevel(all), &back));
   EXPECT_EQ(back, all);
-  EXPECT_FALSE(dh_vlm::nn::byteLevelToBytes(" ", &back));             // raw space is not in the alphabet
-  EXPECT_FALSE(dh_vlm::nn::byteLevelToBytes("\xE4\xBD\xA0", &back));  // '你'
+  EXPECT_FALSE(dh_vlm::text::byteLevelToBytes(" ", &back));             // raw space is not in the alphabet
+  EXPECT_FALSE(dh_vlm::text::byteLevelToBytes("\xE4\xBD\xA0", &back));  // '你'
 }
 
 TEST(ByteLevel, VocabularyIdsMatchGpt2)
@@ -153,7 +153,7 @@ TEST(ByteLevel, VocabularyIdsMatchGpt2)
 
 TEST(Utf8, SplitsInvalidBytesOut)
 {
-  using dh_vlm::nn::splitValidUtf8;
+  using dh_vlm::text::splitValidUtf8;
   auto texts = [](const std::string& s)
   {
     Pieces out;
@@ -221,7 +221,7 @@ TEST(Qwen2Regex, BadPatternNamesField)
 {
   try
   {
-    dh_vlm::nn::RegexSplitter("(\\p{L}", "cfg.json", "pattern.Regex");
+    dh_vlm::text::RegexSplitter("(\\p{L}", "cfg.json", "pattern.Regex");
     FAIL() << "no exception";
   }
   catch (const Error& e)
@@ -294,7 +294,7 @@ TEST(Tokenizer, DecodeUnknownIdNamesIndex)
 
 TEST(Tokenizer, NfcNormalization)
 {
-  using dh_vlm::nn::nfcNormalize;
+  using dh_vlm::text::nfcNormalize;
   EXPECT_EQ(nfcNormalize("e\xCC\x81"), "\xC3\xA9");           // e + U+0301 -> é
   EXPECT_EQ(nfcNormalize("A\xCC\x8A"), "\xC3\x85");           // A + U+030A -> Å
   EXPECT_EQ(nfcNormalize("\xE2\x84\xAB"), "\xC3\x85");        // Angstrom sign U+212B -> Å
@@ -375,7 +375,7 @@ TEST(Tokenizer, RandomBytesRoundTrip)
     const std::string text = randomText(rng);
     EXPECT_EQ(raw.decode(raw.encode(text)), text);
     EXPECT_EQ(raw.decode(raw.encode(text, false)), text);
-    EXPECT_EQ(nfc.decode(nfc.encode(text)), dh_vlm::nn::nfcNormalize(text));
+    EXPECT_EQ(nfc.decode(nfc.encode(text)), dh_vlm::text::nfcNormalize(text));
     std::string joined;
     for (const std::string& piece : raw.preTokenize(text))
       joined += piece;
@@ -436,7 +436,7 @@ Ids naiveBpe(const std::map<std::pair<std::string, std::string>, int>& ranks, co
 {
   std::vector<std::string> symbols;
   for (unsigned char c : piece)
-    symbols.push_back(dh_vlm::nn::byteToUnicode()[c]);
+    symbols.push_back(dh_vlm::text::byteToUnicode()[c]);
   while (true)
   {
     int best = -1;
@@ -529,8 +529,8 @@ TEST(Tokenizer, Gpt2StyleByteLevelRegex)
 
 TEST(ChatTemplate, QwenFormat)
 {
-  using dh_vlm::nn::applyChatTemplate;
-  using dh_vlm::nn::ChatMessage;
+  using dh_vlm::text::applyChatTemplate;
+  using dh_vlm::text::ChatMessage;
   EXPECT_EQ(applyChatTemplate({{"user", "Hi"}}, true),
             "<|im_start|>system\nYou are a helpful assistant.<|im_end|>\n"
             "<|im_start|>user\nHi<|im_end|>\n"
@@ -540,7 +540,7 @@ TEST(ChatTemplate, QwenFormat)
             "<|im_start|>assistant\nYes.<|im_end|>\n");
   EXPECT_EQ(applyChatTemplate({{"user", "Hi"}}, false, ""), "<|im_start|>user\nHi<|im_end|>\n");
   EXPECT_EQ(applyChatTemplate({}, true), "<|im_start|>assistant\n");
-  EXPECT_EQ(applyChatTemplate({{"user", "Hi"}}, false, dh_vlm::nn::kQwen25DefaultSystemPrompt),
+  EXPECT_EQ(applyChatTemplate({{"user", "Hi"}}, false, dh_vlm::text::kQwen25DefaultSystemPrompt),
             "<|im_start|>system\nYou are Qwen, created by Alibaba Cloud. You are a helpful assistant.<|im_end|>\n"
             "<|im_start|>user\nHi<|im_end|>\n");
 

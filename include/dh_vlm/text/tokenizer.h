@@ -12,7 +12,7 @@
 
 namespace dh_vlm
 {
-namespace nn
+namespace text
 {
 struct AddedToken
 {
@@ -83,5 +83,5 @@ extern const char* const kQwen25DefaultSystemPrompt;
 std::string applyChatTemplate(const std::vector<ChatMessage>& messages, bool add_generation_prompt,
                               const std::string& default_system = kQwen2DefaultSystemPrompt);
 
-}  // namespace nn
+}  // namespace text
 }  // namespace dh_vlm

@@ -7,9 +7,9 @@
 #include <fstream>
 #include <sstream>
 
-#include "dh_vlm/nn/bpe_trainer.h"
-#include "dh_vlm/nn/tokenizer.h"
-#include "dh_vlm/nn/tokenizer_text.h"
+#include "dh_vlm/text/bpe_trainer.h"
+#include "dh_vlm/text/tokenizer.h"
+#include "dh_vlm/text/tokenizer_text.h"
 
 namespace
 {
@@ -26,7 +26,7 @@ std::string readFile(const std::string& path)
 
 TEST(TokenizerGolden, SameIdsAsHuggingFace)
 {
-  const dh_vlm::nn::Tokenizer tok = dh_vlm::nn::Tokenizer::fromFile(kDir + "/tokenizer.json");
+  const dh_vlm::text::Tokenizer tok = dh_vlm::text::Tokenizer::fromFile(kDir + "/tokenizer.json");
   const nlohmann::json golden = nlohmann::json::parse(readFile(kDir + "/golden.json"));
   ASSERT_GT(golden["cases"].size(), 100u);
   std::size_t tokens = 0;
@@ -36,7 +36,7 @@ TEST(TokenizerGolden, SameIdsAsHuggingFace)
     const std::vector<int32_t> expected = c["ids"].get<std::vector<int32_t>>();
     const std::vector<int32_t> ids = tok.encode(text);
     EXPECT_EQ(ids, expected) << text;
-    EXPECT_EQ(tok.decode(ids), dh_vlm::nn::nfcNormalize(text));
+    EXPECT_EQ(tok.decode(ids), dh_vlm::text::nfcNormalize(text));
     tokens += expected.size();
   }
   EXPECT_GT(tokens, 5000u);
@@ -44,12 +44,12 @@ TEST(TokenizerGolden, SameIdsAsHuggingFace)
 
 TEST(TokenizerGolden, RetrainingReproducesTheFile)
 {
-  dh_vlm::nn::BpeTrainerOptions options;
+  dh_vlm::text::BpeTrainerOptions options;
   options.vocab_size = 512;
   options.special_tokens.push_back("<|vision_pad|>");
-  dh_vlm::nn::BpeTrainer trainer(options);
+  dh_vlm::text::BpeTrainer trainer(options);
   trainer.addFile(kDir + "/corpus.txt");
-  EXPECT_EQ(dh_vlm::nn::bpeModelToTokenizerJson(trainer.train()), readFile(kDir + "/tokenizer.json"));
+  EXPECT_EQ(dh_vlm::text::bpeModelToTokenizerJson(trainer.train()), readFile(kDir + "/tokenizer.json"));
 }
 
 }  // namespace

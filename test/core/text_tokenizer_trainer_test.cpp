@@ -11,17 +11,17 @@
 #include <random>
 
 #include "dh_vlm/common/error.h"
-#include "dh_vlm/nn/bpe_trainer.h"
-#include "dh_vlm/nn/tokenizer.h"
-#include "dh_vlm/nn/tokenizer_text.h"
+#include "dh_vlm/text/bpe_trainer.h"
+#include "dh_vlm/text/tokenizer.h"
+#include "dh_vlm/text/tokenizer_text.h"
 
 namespace
 {
 using dh_vlm::Error;
-using dh_vlm::nn::BpeModel;
-using dh_vlm::nn::BpeTrainer;
-using dh_vlm::nn::BpeTrainerOptions;
-using dh_vlm::nn::Tokenizer;
+using dh_vlm::text::BpeModel;
+using dh_vlm::text::BpeTrainer;
+using dh_vlm::text::BpeTrainerOptions;
+using dh_vlm::text::Tokenizer;
 using Merges = std::vector<std::pair<std::string, std::string>>;
 
 const std::string kSpace = "\xC4\xA0";  // 'Ġ', the byte-level spelling of ' '
@@ -82,19 +82,19 @@ Merges naiveTrain(const std::map<std::string, int64_t>& word_counts, std::size_t
   std::vector<std::string> spelling;
   std::vector<std::pair<uint32_t, int>> order;
   for (int b = 0; b < 256; ++b)
-    order.emplace_back(dh_vlm::nn::byteToCodepoint()[b], b);
+    order.emplace_back(dh_vlm::text::byteToCodepoint()[b], b);
   std::sort(order.begin(), order.end());
   for (const auto& o : order)
   {
-    id_of[dh_vlm::nn::byteToUnicode()[o.second]] = static_cast<int32_t>(spelling.size());
-    spelling.push_back(dh_vlm::nn::byteToUnicode()[o.second]);
+    id_of[dh_vlm::text::byteToUnicode()[o.second]] = static_cast<int32_t>(spelling.size());
+    spelling.push_back(dh_vlm::text::byteToUnicode()[o.second]);
   }
   std::vector<std::pair<std::vector<int32_t>, int64_t>> words;
   for (const auto& wc : word_counts)
   {
     std::vector<int32_t> ids;
     for (unsigned char c : wc.first)
-      ids.push_back(id_of[dh_vlm::nn::byteToUnicode()[c]]);
+      ids.push_back(id_of[dh_vlm::text::byteToUnicode()[c]]);
     words.emplace_back(ids, wc.second);
   }
   Merges merges;
@@ -225,9 +225,9 @@ TEST(BpeTrainer, MatchesNaiveTrainer)
   const BpeModel model = trainer.train();
 
   // Independent word counts: same splitter and normalizer, counted here.
-  const dh_vlm::nn::RegexSplitter splitter(dh_vlm::nn::kQwen2SplitPattern, "", "");
+  const dh_vlm::text::RegexSplitter splitter(dh_vlm::text::kQwen2SplitPattern, "", "");
   std::map<std::string, int64_t> counts;
-  for (const std::string& piece : splitter.split(dh_vlm::nn::nfcNormalize(corpus)))
+  for (const std::string& piece : splitter.split(dh_vlm::text::nfcNormalize(corpus)))
     ++counts[piece];
   EXPECT_EQ(trainer.distinctWords(), counts.size());
   const Merges expected = naiveTrain(counts, 300, 2);
@@ -247,7 +247,7 @@ TEST(BpeTrainer, WrittenFileReloadsAndRoundTrips)
   trainer.addFile(corpus_path);
   const BpeModel model = trainer.train();
   const std::string path = testing::TempDir() + "/trained_tokenizer.json";
-  dh_vlm::nn::writeTokenizerJson(model, path);
+  dh_vlm::text::writeTokenizerJson(model, path);
 
   const Tokenizer tok = Tokenizer::fromFile(path);
   EXPECT_EQ(tok.vocabSize(), 512);
@@ -271,7 +271,7 @@ TEST(BpeTrainer, WrittenFileReloadsAndRoundTrips)
   const nlohmann::json doc = nlohmann::json::parse(in);
   EXPECT_EQ(doc["model"]["type"], "BPE");
   EXPECT_EQ(doc["normalizer"]["type"], "NFC");
-  EXPECT_EQ(doc["pre_tokenizer"]["pretokenizers"][0]["pattern"]["Regex"], dh_vlm::nn::kQwen2SplitPattern);
+  EXPECT_EQ(doc["pre_tokenizer"]["pretokenizers"][0]["pattern"]["Regex"], dh_vlm::text::kQwen2SplitPattern);
   EXPECT_EQ(doc["pre_tokenizer"]["pretokenizers"][0]["behavior"], "Isolated");
   EXPECT_EQ(doc["pre_tokenizer"]["pretokenizers"][1]["use_regex"], false);
   EXPECT_EQ(doc["decoder"]["type"], "ByteLevel");
@@ -282,8 +282,8 @@ TEST(BpeTrainer, WrittenFileReloadsAndRoundTrips)
 TEST(BpeTrainer, Deterministic)
 {
   const std::string corpus = syntheticCorpus(2, 200);
-  EXPECT_EQ(dh_vlm::nn::bpeModelToTokenizerJson(trainOn(corpus, 400, 2)),
-            dh_vlm::nn::bpeModelToTokenizerJson(trainOn(corpus, 400, 2)));
+  EXPECT_EQ(dh_vlm::text::bpeModelToTokenizerJson(trainOn(corpus, 400, 2)),
+            dh_vlm::text::bpeModelToTokenizerJson(trainOn(corpus, 400, 2)));
 }
 
 TEST(BpeTrainer, Errors)
@@ -322,7 +322,7 @@ TEST(BpeTrainer, Errors)
   }
   try
   {
-    dh_vlm::nn::writeTokenizerJson(trainer.train(), "/nonexistent/dir/tokenizer.json");
+    dh_vlm::text::writeTokenizerJson(trainer.train(), "/nonexistent/dir/tokenizer.json");
     FAIL() << "no exception";
   }
   catch (const Error& e)

@@ -12,7 +12,7 @@
 
 namespace dh_vlm
 {
-namespace nn
+namespace text
 {
 // Qwen2's pre-tokenizer split regex (tokenizer.json: pre_tokenizer.pretokenizers[0].pattern.Regex).
 extern const char* const kQwen2SplitPattern;
@@ -106,5 +106,5 @@ private:
   std::array<std::vector<std::size_t>, 256> by_first_byte_;  // literal indices, longest first
 };
 
-}  // namespace nn
+}  // namespace text
 }  // namespace dh_vlm

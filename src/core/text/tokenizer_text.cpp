@@ -1,6 +1,6 @@
 // Byte-level alphabet, UTF-8 validation, NFC (ICU) and regex pre-tokenization (PCRE2) for the
 // byte-level BPE tokenizer and trainer.
-#include "dh_vlm/nn/tokenizer_text.h"
+#include "dh_vlm/text/tokenizer_text.h"
 
 #define PCRE2_CODE_UNIT_WIDTH 8
 #include <pcre2.h>
@@ -14,7 +14,7 @@
 
 namespace dh_vlm
 {
-namespace nn
+namespace text
 {
 const char* const kQwen2SplitPattern =
     R"((?i:'s|'t|'re|'ve|'m|'ll|'d)|[^\r\n\p{L}\p{N}]?\p{L}+|\p{N}| ?[^\s\p{L}\p{N}]+[\r\n]*|\s*[\r\n]+|\s+(?!\S)|\s+)";
@@ -311,5 +311,5 @@ std::vector<LiteralMatcher::Match> LiteralMatcher::findAll(const std::string& te
   return matches;
 }
 
-}  // namespace nn
+}  // namespace text
 }  // namespace dh_vlm

@@ -1,6 +1,6 @@
 // Byte-level BPE training (word counting, incremental pair-count merges) and tokenizer.json
 // writing in Qwen2's schema.
-#include "dh_vlm/nn/bpe_trainer.h"
+#include "dh_vlm/text/bpe_trainer.h"
 
 #include <nlohmann/json.hpp>
 
@@ -11,11 +11,11 @@
 #include <sstream>
 
 #include "dh_vlm/common/error.h"
-#include "dh_vlm/nn/tokenizer_text.h"
+#include "dh_vlm/text/tokenizer_text.h"
 
 namespace dh_vlm
 {
-namespace nn
+namespace text
 {
 namespace
 {
@@ -306,5 +306,5 @@ void writeTokenizerJson(const BpeModel& model, const std::string& path)
     throw Error(path, "", "write failed");
 }
 
-}  // namespace nn
+}  // namespace text
 }  // namespace dh_vlm

@@ -11,7 +11,7 @@
 
 namespace dh_vlm
 {
-namespace nn
+namespace text
 {
 struct BpeTrainerOptions
 {
@@ -74,5 +74,5 @@ std::string bpeModelToTokenizerJson(const BpeModel& model);
 // Writes it; throws dh_vlm::Error naming the path when the file cannot be written.
 void writeTokenizerJson(const BpeModel& model, const std::string& path);
 
-}  // namespace nn
+}  // namespace text
 }  // namespace dh_vlm

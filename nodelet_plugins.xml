@@ -1,2 +1,0 @@
-<library path="lib/libdh_vlm_ros">
-</library>
