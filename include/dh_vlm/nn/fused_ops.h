@@ -11,7 +11,7 @@ namespace dh_vlm
 namespace nn
 {
 // Row kernels of the ops below, on raw fp32 memory, for callers that split the work
-// themselves (the few-row forward of qwen2_model runs a whole layer in one thread team).
+// themselves (the one-team forward of qwen2_team_forward.cpp runs a whole layer in one region).
 // rmsNorm of one row of h values.
 void rmsNormRow(const float* x, const float* weight, int64_t h, float eps, float* out);
 // RoPE in place on one head vector of d values (rotate-half form) with its cos/sin rows.

@@ -1,4 +1,4 @@
-// Autoregressive generation on a Qwen2Model with its KV cache: greedy or seeded
+// Autoregressive generation on a Qwen2Plan with a RunState's KV cache: greedy or seeded
 // temperature / top-p sampling, stop tokens, a token budget and a per-token callback.
 #pragma once
 
@@ -6,7 +6,7 @@
 #include <functional>
 #include <vector>
 
-#include "dh_vlm/nn/qwen2_model.h"
+#include "dh_vlm/nn/qwen2_plan.h"
 
 namespace dh_vlm
 {
@@ -33,10 +33,10 @@ struct GenerationResult
 // Picks the next token from logits [vocab] (greedy when temperature == 0).
 int64_t sampleToken(const torch::Tensor& logits, double temperature, double top_p, at::Generator& gen);
 
-// Runs the prompt through the model (appending to `cache`, which may already hold a prefix)
-// and then generates. Afterwards the cache holds the prompt and every generated token but
-// the last (which has not been run through the model).
-GenerationResult generate(Qwen2Model& model, const std::vector<Segment>& prompt, KvCache& cache,
+// Runs the prompt through the model (appending to state.cache, which may already hold a
+// prefix) and then generates. Afterwards the cache holds the prompt and every generated token
+// but the last (which has not been run through the model).
+GenerationResult generate(const Qwen2Plan& model, const std::vector<Segment>& prompt, RunState& state,
                           const GenerationOptions& options, const TokenCallback& callback = nullptr);
 
 }  // namespace nn

@@ -25,6 +25,10 @@ public:
   {
     return static_cast<int64_t>(keys_.size());
   }
+  int64_t batch() const
+  {
+    return positions_.defined() ? positions_.size(0) : 0;
+  }
   bool empty() const
   {
     return length_ == 0;

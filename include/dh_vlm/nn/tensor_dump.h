@@ -8,7 +8,7 @@
 
 #include <torch/torch.h>
 
-#include "dh_vlm/nn/qwen2_model.h"
+#include "dh_vlm/nn/qwen2_plan.h"
 
 namespace dh_vlm
 {
@@ -23,7 +23,7 @@ torch::Tensor readTensorDump(const std::string& folder, const std::string& name)
 
 // One batch-1 forward of `tokens` with logits at every position and the residual stream
 // after each layer in `layers`; returns name -> [T, *] tensors as writeTensorDump names them.
-std::map<std::string, torch::Tensor> forwardForDump(Qwen2Model& model, const std::vector<int64_t>& tokens,
+std::map<std::string, torch::Tensor> forwardForDump(const Qwen2Plan& model, const std::vector<int64_t>& tokens,
                                                     const std::vector<int64_t>& layers);
 
 }  // namespace nn

@@ -27,7 +27,7 @@ int64_t sampleToken(const torch::Tensor& logits, double temperature, double top_
   return idx[pick].item<int64_t>();
 }
 
-GenerationResult generate(Qwen2Model& model, const std::vector<Segment>& prompt, KvCache& cache,
+GenerationResult generate(const Qwen2Plan& model, const std::vector<Segment>& prompt, RunState& state,
                           const GenerationOptions& options, const TokenCallback& callback)
 {
   torch::NoGradGuard no_grad;
@@ -35,7 +35,7 @@ GenerationResult generate(Qwen2Model& model, const std::vector<Segment>& prompt,
   GenerationResult result;
   ForwardOptions fo;
   fo.logits = LogitsMode::Last;
-  ForwardOutput out = model.forward(prompt, &cache, fo);
+  ForwardOutput out = model.forward(prompt, state, fo);
   for (int64_t i = 0; i < options.max_new_tokens; ++i)
   {
     const int64_t token = sampleToken(out.logits, options.temperature, options.top_p, gen);
@@ -48,7 +48,7 @@ GenerationResult generate(Qwen2Model& model, const std::vector<Segment>& prompt,
     }
     if (i + 1 == options.max_new_tokens)
       break;  // no forward needed for a token that will not be followed
-    out = model.forward({Segment::fromTokens({token})}, &cache, fo);
+    out = model.forward({Segment::fromTokens({token})}, state, fo);
   }
   return result;
 }

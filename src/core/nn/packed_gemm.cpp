@@ -10,13 +10,14 @@
 #include <immintrin.h>
 
 #include <array>
-#include <atomic>
 #include <cstring>
 #include <vector>
 
 #include "dh_vlm/common/error.h"
-#include "dh_vlm/nn/compute_path.h"
+#include "dh_vlm/nn/compute_options.h"
+#include "dh_vlm/nn/cpu_features.h"
 #include "dh_vlm/nn/fused_ops.h"
+#include "dh_vlm/nn/panel_schedule.h"
 
 namespace dh_vlm
 {
@@ -32,7 +33,7 @@ constexpr int64_t kBlockPairs = 512;
 constexpr int64_t kPrefetchBytes = 8192;
 
 #pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC bug 105593, as in compute_path.cpp
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC bug 105593 (AVX-512 intrinsics)
 
 // Accumulators of an MR x 32 output block: from c (a later k block, or the first one of an
 // accumulating call), plus the bias on the first block; zero otherwise. The masks cut the
@@ -200,42 +201,14 @@ constexpr auto kF32 = table<F32Fn, PickF32>(std::make_index_sequence<kMaxRows>()
 constexpr auto kWide = table<WideFn, PickWide>(std::make_index_sequence<kMaxRows>());
 constexpr auto kBf16 = table<Bf16Fn, PickBf16>(std::make_index_sequence<kMaxRows>());
 
-// Runs body(p0, p1) over [0, panels) on the intra-op threads, handing out chunks from a
-// shared counter instead of fixed halves, so that a core slowed by another tenant of a
-// shared host does not leave the other waiting at the barrier (in a second-pass profile
-// 16 % of the samples were libgomp's spin loop; in alternating runs the f32 second pass
-// averaged 41 ms against 46 ms with fixed halves, bf16 within noise).
-template <typename F>
-void forPanels(int64_t panels, const F& body)
-{
-  const int64_t threads = at::get_num_threads();
-  if (threads <= 1 || panels < 2 || at::in_parallel_region())
-  {
-    body(0, panels);
-    return;
-  }
-  const int64_t chunk = std::max<int64_t>(1, panels / (threads * 8));
-  std::atomic<int64_t> next{0};
-  at::parallel_for(0, threads, 1,
-                   [&](int64_t, int64_t)
-                   {
-                     for (;;)
-                     {
-                       const int64_t p0 = next.fetch_add(chunk);
-                       if (p0 >= panels)
-                         break;
-                       body(p0, std::min(panels, p0 + chunk));
-                     }
-                   });
-}
 }  // namespace
 
 bool packedAvailable(torch::ScalarType storage, torch::ScalarType compute)
 {
   if (compute == torch::kFloat32 && (storage == torch::kFloat32 || storage == torch::kBFloat16))
-    return __builtin_cpu_supports("avx512f");
+    return cpuHasAvx512();
   if (storage == torch::kBFloat16 && compute == torch::kBFloat16)
-    return cpuHasBf16() && __builtin_cpu_supports("avx512f");
+    return cpuHasBf16();
   return false;
 }
 
@@ -459,8 +432,8 @@ torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const 
   const void* ap = xa.data_ptr();
   const float* bias_p = bf.defined() ? bf.data_ptr<float>() : nullptr;
   float* yp = y.data_ptr<float>();
-  forPanels(packedPanelCount(w),
-            [&](int64_t p0, int64_t p1) { packedPanels(ap, m, lda, w, bias_p, false, yp, n, p0, p1); });
+  forPanelsInParallel(packedPanelCount(w),
+                      [&](int64_t p0, int64_t p1) { packedPanels(ap, m, lda, w, bias_p, false, yp, n, p0, p1); });
   return y;
 }
 
@@ -473,7 +446,7 @@ torch::Tensor packedGatedLinear(const torch::Tensor& x, const PackedMatrix& w)
     return y;
   const void* ap = xa.data_ptr();
   float* yp = y.data_ptr<float>();
-  forPanels(packedPanelCount(w), [&](int64_t p0, int64_t p1) { packedGatedPanels(ap, m, lda, w, yp, n, p0, p1); });
+  forPanelsInParallel(packedPanelCount(w), [&](int64_t p0, int64_t p1) { packedGatedPanels(ap, m, lda, w, yp, n, p0, p1); });
   return y;
 }
 

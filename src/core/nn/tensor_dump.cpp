@@ -73,14 +73,14 @@ torch::Tensor readTensorDump(const std::string& folder, const std::string& name)
   return t;
 }
 
-std::map<std::string, torch::Tensor> forwardForDump(Qwen2Model& model, const std::vector<int64_t>& tokens,
+std::map<std::string, torch::Tensor> forwardForDump(const Qwen2Plan& model, const std::vector<int64_t>& tokens,
                                                     const std::vector<int64_t>& layers)
 {
   torch::NoGradGuard no_grad;
   ForwardOptions fo;
   fo.taps = layers;
   fo.logits = LogitsMode::All;
-  const ForwardOutput out = model.forward({Segment::fromTokens(tokens)}, nullptr, fo);
+  const ForwardOutput out = model.forward({Segment::fromTokens(tokens)}, fo);
   std::map<std::string, torch::Tensor> dump;
   dump["logits"] = out.logits[0];
   dump["result_norm"] = out.hidden[0];

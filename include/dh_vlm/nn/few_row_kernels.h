@@ -1,0 +1,25 @@
+// Row-major GEMMs for a few input rows (1 .. kFewRows): y[m, n] = x[m, k] W[n, k]^T (+ b),
+// each weight row streamed once with AVX-512. The layer matrices run the packed-panel GEMM
+// (packed_gemm.h) instead; these serve the vocabulary head, which is never packed because it
+// shares its storage with the token embedding (docs/benchmarks.md has the measurements).
+#pragma once
+
+#include <torch/torch.h>
+
+namespace dh_vlm
+{
+namespace nn
+{
+// Most input rows the few-row kernels (and the one-team forward) take.
+constexpr int64_t kFewRows = 32;
+
+// fp32 compute: W fp32, or bf16 widened to fp32 as it is loaded (exact; half the bytes and
+// no fp32 copy of the matrix). x any float dtype (converted to fp32). Needs AVX-512F;
+// throws c10::Error otherwise or for more than kFewRows rows.
+torch::Tensor fewRowGemmF32(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b);
+// bf16 compute (vdpbf16ps, fp32 sums, fp32 bias): W bf16, x rounded to bf16. Needs
+// AVX512-BF16.
+torch::Tensor fewRowGemmBf16(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b);
+
+}  // namespace nn
+}  // namespace dh_vlm

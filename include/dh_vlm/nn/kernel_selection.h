@@ -1,0 +1,61 @@
+// Which kernel each weight matrix of the decoder runs, per input row count.
+//
+// By default a fixed rule per CPU feature set, derived from the measurements in
+// docs/benchmarks.md, so that the same input gives the same numbers and the same speed on
+// every run:
+//   layer matrices (q/k/v stack, o, gate/up stack, down), Packing::Rule:
+//     AVX-512F, fp32 compute on fp32 or bf16 weights   -> packed panels (FMA; bf16 widened)
+//     AVX512-BF16, bf16 compute on bf16 weights        -> packed bf16 panels (vdpbf16ps)
+//     otherwise (no AVX-512, f16 storage)              -> torch::linear (16-bit converted per call)
+//   vocabulary head (never packed: it shares storage with the token embedding):
+//     1 .. kFewRows rows: AVX-512F with fp32 compute on fp32/bf16 rows -> FewRowF32;
+//                         AVX512-BF16 with bf16 compute on bf16 rows   -> FewRowBf16;
+//                         otherwise torch::linear
+//     more rows:          torch::linear
+//   bf16 compute without AVX512-BF16 (or allow_bf16 = false) computes in fp32.
+// With ComputeOptions::tune the candidates are timed on each shape at load time instead
+// (best of 3 batches at 1, 16 and 128 rows; the packed GEMM wins a matrix when its geometric
+// mean speed-up over the best row-major kernel is above 1).
+#pragma once
+
+#include <map>
+#include <string>
+#include <tuple>
+
+#include <torch/torch.h>
+
+#include "dh_vlm/nn/compute_options.h"
+#include "dh_vlm/nn/linear.h"
+
+namespace dh_vlm
+{
+namespace nn
+{
+class KernelSelector
+{
+public:
+  explicit KernelSelector(const ComputeOptions& options);
+  // The compute dtype every choice uses (bf16 falls back to f32 without CPU support).
+  torch::ScalarType compute() const
+  {
+    return compute_;
+  }
+  // vocabulary_head: the (possibly tied) vocabulary projection: never packed, and tuned on
+  // 8 rows instead of 128 (prompts ask for the logits of a few rows).
+  KernelChoice choose(const torch::Tensor& weight, const torch::Tensor& bias, bool vocabulary_head = false);
+  // One line per shape with the chosen kernels (and the timed rates under --tune).
+  std::string report() const;
+
+private:
+  KernelChoice rule(const torch::Tensor& weight, bool vocabulary_head) const;
+  KernelChoice tuned(const torch::Tensor& weight, const torch::Tensor& bias, bool vocabulary_head) const;
+  bool canPack(const torch::Tensor& weight, bool vocabulary_head) const;
+
+  ComputeOptions options_;
+  torch::ScalarType compute_;
+  // (out, in, vocabulary head) -> choice: equal shapes are decided (and timed) once.
+  std::map<std::tuple<int64_t, int64_t, bool>, KernelChoice> cache_;
+};
+
+}  // namespace nn
+}  // namespace dh_vlm

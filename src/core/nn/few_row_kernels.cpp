@@ -1,0 +1,327 @@
+// Few-row AVX-512 GEMM kernels on row-major weights (see few_row_kernels.h).
+#include "dh_vlm/nn/few_row_kernels.h"
+
+#include <immintrin.h>
+
+#include <algorithm>
+#include <cstring>
+
+#include "dh_vlm/nn/cpu_features.h"
+
+namespace dh_vlm
+{
+namespace nn
+{
+namespace
+{
+// GCC 12 reports the undefined operands inside the AVX-512 extract/shuffle intrinsics as
+// maybe-uninitialized wherever they are inlined (GCC bug 105593); that warning is off for the
+// kernels below only.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
+// Horizontal sum. A sum through memory instead made the few-row kernels about 20 % slower at
+// k = 896 (16 reductions per tile against 56 FMA steps).
+__attribute__((target("avx512f"), always_inline)) inline float hsum(__m512 v)
+{
+  return _mm512_reduce_add_ps(v);
+}
+
+// A weight as fp32 (bf16: exact, its bits are the high half of the fp32 word).
+inline float widen(float v)
+{
+  return v;
+}
+inline float widen(uint16_t v)
+{
+  const uint32_t u = static_cast<uint32_t>(v) << 16;
+  float out;
+  std::memcpy(&out, &u, 4);
+  return out;
+}
+
+// y[r] = dot(w[r, :], x) for rows [r0, r1) of a bf16 matrix [n, k] and a bf16 vector, fp32
+// accumulation. Compiled for AVX512-BF16 only; called only where cpuHasBf16() holds. Four
+// rows per step share each load of x; the loop is bound by reading the weights.
+__attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotRows(const uint16_t* w, const uint16_t* x, float* y,
+                                                                        int64_t k, int64_t r0, int64_t r1)
+{
+  auto tail = [&](const uint16_t* row, int64_t from)
+  {
+    float s = 0.0f;
+    for (int64_t i = from; i < k; ++i)
+      s += widen(row[i]) * widen(x[i]);
+    return s;
+  };
+  const int64_t full = k / 32 * 32;
+  int64_t r = r0;
+  for (; r + 4 <= r1; r += 4)
+  {
+    const uint16_t* p0 = w + r * k;
+    const uint16_t* p1 = p0 + k;
+    const uint16_t* p2 = p1 + k;
+    const uint16_t* p3 = p2 + k;
+    __m512 a0 = _mm512_setzero_ps(), a1 = _mm512_setzero_ps(), a2 = _mm512_setzero_ps(), a3 = _mm512_setzero_ps();
+    for (int64_t i = 0; i < full; i += 32)
+    {
+      const __m512bh xv = (__m512bh)_mm512_loadu_si512(x + i);
+      a0 = _mm512_dpbf16_ps(a0, (__m512bh)_mm512_loadu_si512(p0 + i), xv);
+      a1 = _mm512_dpbf16_ps(a1, (__m512bh)_mm512_loadu_si512(p1 + i), xv);
+      a2 = _mm512_dpbf16_ps(a2, (__m512bh)_mm512_loadu_si512(p2 + i), xv);
+      a3 = _mm512_dpbf16_ps(a3, (__m512bh)_mm512_loadu_si512(p3 + i), xv);
+    }
+    y[r] = hsum(a0) + tail(p0, full);
+    y[r + 1] = hsum(a1) + tail(p1, full);
+    y[r + 2] = hsum(a2) + tail(p2, full);
+    y[r + 3] = hsum(a3) + tail(p3, full);
+  }
+  for (; r < r1; ++r)
+  {
+    const uint16_t* p = w + r * k;
+    __m512 a = _mm512_setzero_ps();
+    for (int64_t i = 0; i < full; i += 32)
+      a = _mm512_dpbf16_ps(a, (__m512bh)_mm512_loadu_si512(p + i), (__m512bh)_mm512_loadu_si512(x + i));
+    y[r] = hsum(a) + tail(p, full);
+  }
+}
+
+// 16 weights as fp32: a float load, or bf16 widened.
+__attribute__((target("avx512f"), always_inline)) inline __m512 load16(const float* p)
+{
+  return _mm512_loadu_ps(p);
+}
+__attribute__((target("avx512f"), always_inline)) inline __m512 load16(const uint16_t* p)
+{
+  const __m512i wide = _mm512_cvtepu16_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
+  return _mm512_castsi512_ps(_mm512_slli_epi32(wide, 16));
+}
+// fp32 counterpart of bf16DotRows: y[r] = dot(w[r, :], x) with AVX512F FMAs. W is float,
+// or uint16_t for bf16 weights widened to fp32 as they are loaded (fp32 compute on bf16
+// storage: half the bytes, and no per-call fp32 copy of the matrix).
+template <typename W>
+__attribute__((target("avx512f"))) void f32DotRows(const W* w, const float* x, float* y, int64_t k, int64_t r0,
+                                                   int64_t r1)
+{
+  const int64_t full = k / 16 * 16;
+  auto tail = [&](const W* row)
+  {
+    float s = 0.0f;
+    for (int64_t i = full; i < k; ++i)
+      s += widen(row[i]) * x[i];
+    return s;
+  };
+  int64_t r = r0;
+  for (; r + 4 <= r1; r += 4)
+  {
+    const W* p0 = w + r * k;
+    const W* p1 = p0 + k;
+    const W* p2 = p1 + k;
+    const W* p3 = p2 + k;
+    __m512 a0 = _mm512_setzero_ps(), a1 = _mm512_setzero_ps(), a2 = _mm512_setzero_ps(), a3 = _mm512_setzero_ps();
+    for (int64_t i = 0; i < full; i += 16)
+    {
+      const __m512 xv = _mm512_loadu_ps(x + i);
+      a0 = _mm512_fmadd_ps(load16(p0 + i), xv, a0);
+      a1 = _mm512_fmadd_ps(load16(p1 + i), xv, a1);
+      a2 = _mm512_fmadd_ps(load16(p2 + i), xv, a2);
+      a3 = _mm512_fmadd_ps(load16(p3 + i), xv, a3);
+    }
+    y[r] = hsum(a0) + tail(p0);
+    y[r + 1] = hsum(a1) + tail(p1);
+    y[r + 2] = hsum(a2) + tail(p2);
+    y[r + 3] = hsum(a3) + tail(p3);
+  }
+  for (; r < r1; ++r)
+  {
+    const W* p = w + r * k;
+    __m512 a = _mm512_setzero_ps();
+    for (int64_t i = 0; i < full; i += 16)
+      a = _mm512_fmadd_ps(load16(p + i), _mm512_loadu_ps(x + i), a);
+    y[r] = hsum(a) + tail(p);
+  }
+}
+
+// Few-row GEMM y[m, n] = x[m, k] w[n, k]^T for m <= kFewRows, weights streamed once: tiles of 4
+// weight rows x 4 input rows (16 accumulators). Edge tiles repeat the last valid row and
+// drop the duplicate results, which keeps the loops fixed-size (registers, no spills).
+template <typename W>
+__attribute__((target("avx512f"))) void f32DotTiles(const W* w, const float* x, float* y, int64_t k, int64_t m,
+                                                    int64_t n, int64_t r0, int64_t r1)
+{
+  const int64_t full = k / 16 * 16;
+  for (int64_t r = r0; r < r1; r += 4)
+  {
+    const W* p[4];
+    const W* next[4];
+    for (int rr = 0; rr < 4; ++rr)
+    {
+      p[rr] = w + std::min(r + rr, r1 - 1) * k;
+      next[rr] = w + std::min(r + 4 + rr, r1 - 1) * k;
+    }
+    for (int64_t xi = 0; xi < m; xi += 4)
+    {
+      const float* q[4];
+      for (int j = 0; j < 4; ++j)
+        q[j] = x + std::min(xi + j, m - 1) * k;
+      __m512 acc[4][4];
+#pragma GCC unroll 4
+      for (int rr = 0; rr < 4; ++rr)
+#pragma GCC unroll 4
+        for (int j = 0; j < 4; ++j)
+          acc[rr][j] = _mm512_setzero_ps();
+      for (int64_t i = 0; i < full; i += 16)
+      {
+        // The first pass over the input rows pulls this block from memory; asking for the
+        // next block meanwhile lets the later, cache-bound passes overlap with that fetch
+        // (measured 1.2-1.8x on 11 rows with weights not in cache).
+        if (xi == 0)
+          for (int rr = 0; rr < 4; ++rr)
+            _mm_prefetch(reinterpret_cast<const char*>(next[rr] + i), _MM_HINT_T0);
+        __m512 wv[4];
+#pragma GCC unroll 4
+        for (int rr = 0; rr < 4; ++rr)
+          wv[rr] = load16(p[rr] + i);
+#pragma GCC unroll 4
+        for (int j = 0; j < 4; ++j)
+        {
+          const __m512 xv = _mm512_loadu_ps(q[j] + i);
+#pragma GCC unroll 4
+          for (int rr = 0; rr < 4; ++rr)
+            acc[rr][j] = _mm512_fmadd_ps(wv[rr], xv, acc[rr][j]);
+        }
+      }
+      for (int rr = 0; rr < 4 && r + rr < r1; ++rr)
+        for (int j = 0; j < 4 && xi + j < m; ++j)
+        {
+          float s = hsum(acc[rr][j]);
+          for (int64_t i = full; i < k; ++i)
+            s += widen(p[rr][i]) * q[j][i];
+          y[(xi + j) * n + r + rr] = s;
+        }
+    }
+  }
+}
+
+// bf16 counterpart of f32DotTiles (vdpbf16ps, fp32 accumulation).
+__attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16DotTiles(const uint16_t* w, const uint16_t* x, float* y,
+                                                                         int64_t k, int64_t m, int64_t n, int64_t r0,
+                                                                         int64_t r1)
+{
+  const int64_t full = k / 32 * 32;
+  for (int64_t r = r0; r < r1; r += 4)
+  {
+    const uint16_t* p[4];
+    const uint16_t* next[4];
+    for (int rr = 0; rr < 4; ++rr)
+    {
+      p[rr] = w + std::min(r + rr, r1 - 1) * k;
+      next[rr] = w + std::min(r + 4 + rr, r1 - 1) * k;
+    }
+    for (int64_t xi = 0; xi < m; xi += 4)
+    {
+      const uint16_t* q[4];
+      for (int j = 0; j < 4; ++j)
+        q[j] = x + std::min(xi + j, m - 1) * k;
+      __m512 acc[4][4];
+#pragma GCC unroll 4
+      for (int rr = 0; rr < 4; ++rr)
+#pragma GCC unroll 4
+        for (int j = 0; j < 4; ++j)
+          acc[rr][j] = _mm512_setzero_ps();
+      for (int64_t i = 0; i < full; i += 32)
+      {
+        if (xi == 0)  // next block on its way during the first pass, as in f32DotTiles
+          for (int rr = 0; rr < 4; ++rr)
+            _mm_prefetch(reinterpret_cast<const char*>(next[rr] + i), _MM_HINT_T0);
+        __m512bh wv[4];
+#pragma GCC unroll 4
+        for (int rr = 0; rr < 4; ++rr)
+          wv[rr] = (__m512bh)_mm512_loadu_si512(p[rr] + i);
+#pragma GCC unroll 4
+        for (int j = 0; j < 4; ++j)
+        {
+          const __m512bh xv = (__m512bh)_mm512_loadu_si512(q[j] + i);
+#pragma GCC unroll 4
+          for (int rr = 0; rr < 4; ++rr)
+            acc[rr][j] = _mm512_dpbf16_ps(acc[rr][j], wv[rr], xv);
+        }
+      }
+      for (int rr = 0; rr < 4 && r + rr < r1; ++rr)
+        for (int j = 0; j < 4 && xi + j < m; ++j)
+        {
+          float s = hsum(acc[rr][j]);
+          for (int64_t i = full; i < k; ++i)
+            s += widen(p[rr][i]) * widen(q[j][i]);
+          y[(xi + j) * n + r + rr] = s;
+        }
+    }
+  }
+}
+
+#pragma GCC diagnostic pop
+
+// The weight rows [0, n) split across the intra-op threads in blocks of 64 (a multiple of
+// the 4-row step): rows(r0, r1) for one input row, tiles(r0, r1) for several.
+template <typename Rows, typename Tiles>
+void forWeightRows(int64_t n, int64_t m, const Rows& rows, const Tiles& tiles)
+{
+  at::parallel_for(0, (n + 63) / 64, 1,
+                   [&](int64_t b0, int64_t b1)
+                   {
+                     const int64_t r0 = b0 * 64, r1 = std::min(n, b1 * 64);
+                     if (m == 1)
+                       rows(r0, r1);
+                     else
+                       tiles(r0, r1);
+                   });
+}
+
+}  // namespace
+
+torch::Tensor fewRowGemmF32(const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
+{
+  const bool bf16 = w.scalar_type() == torch::kBFloat16;
+  const int64_t n = w.size(0), k = w.size(1), m = x2.size(0);
+  if (!cpuHasAvx512() || !(bf16 || w.scalar_type() == torch::kFloat32) || !w.is_contiguous() || m > kFewRows)
+    throw c10::Error({__func__, __FILE__, __LINE__},
+                     "few_row_f32 needs a contiguous fp32 or bf16 weight, AVX512F and at most 32 rows");
+  const torch::Tensor xf = x2.to(torch::kFloat32).contiguous();
+  torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
+  const float* xp = xf.data_ptr<float>();
+  float* yp = y.data_ptr<float>();
+  auto run = [&](const auto* wp)
+  {
+    forWeightRows(
+        n, m, [&](int64_t r0, int64_t r1) { f32DotRows(wp, xp, yp, k, r0, r1); },
+        [&](int64_t r0, int64_t r1) { f32DotTiles(wp, xp, yp, k, m, n, r0, r1); });
+  };
+  if (bf16)
+    run(reinterpret_cast<const uint16_t*>(w.data_ptr<at::BFloat16>()));
+  else
+    run(w.data_ptr<float>());
+  if (b.defined())
+    y += b.to(torch::kFloat32);
+  return y;
+}
+
+torch::Tensor fewRowGemmBf16(const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
+{
+  const int64_t n = w.size(0), k = w.size(1), m = x2.size(0);
+  if (!cpuHasBf16() || w.scalar_type() != torch::kBFloat16 || !w.is_contiguous() || m > kFewRows)
+    throw c10::Error({__func__, __FILE__, __LINE__},
+                     "few_row_bf16 needs a contiguous bf16 weight, AVX512-BF16 and at most 32 rows");
+  const torch::Tensor xb = x2.to(torch::kBFloat16).contiguous();
+  torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
+  const auto* wp = reinterpret_cast<const uint16_t*>(w.data_ptr<at::BFloat16>());
+  const auto* xp = reinterpret_cast<const uint16_t*>(xb.data_ptr<at::BFloat16>());
+  float* yp = y.data_ptr<float>();
+  forWeightRows(
+      n, m, [&](int64_t r0, int64_t r1) { bf16DotRows(wp, xp, yp, k, r0, r1); },
+      [&](int64_t r0, int64_t r1) { bf16DotTiles(wp, xp, yp, k, m, n, r0, r1); });
+  if (b.defined())
+    y += b.to(torch::kFloat32);
+  return y;
+}
+
+}  // namespace nn
+}  // namespace dh_vlm
