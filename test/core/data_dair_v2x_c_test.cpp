@@ -161,3 +161,27 @@ TEST(DataDairV2xC, MissingFilesThrowOrAreSkippedAndCounted)
   writeText(dir.file("cooperative/data_info.json"), "[{");
   expectError([&] { DairV2xCDataset d(dir.str()); }, {dir.file("cooperative/data_info.json"), "malformed JSON"});
 }
+
+TEST(DataDairV2xC, RootWithoutImageFilesReadsAndLoadingAnImageNamesTheFile)
+{
+  // As the release lays it out when only the clouds are downloaded: data_info names the
+  // images, the files are not there. Every frame is read; only loading an image fails.
+  ScratchDir dir;
+  writeDataset(dir);
+  fs::remove_all(dir.file("vehicle-side/image"));
+  fs::remove_all(dir.file("infrastructure-side/image"));
+  for (const bool skip_missing : {false, true})
+  {
+    DatasetOptions options;
+    options.skip_missing = skip_missing;
+    const DairV2xCDataset ds(dir.str(), options);
+    ASSERT_EQ(ds.frames().size(), 2u);
+    EXPECT_EQ(ds.skipped().count(), 0u);
+    const DairV2xCFrame& a = ds.frames()[0];
+    EXPECT_EQ(ds.loadVehicleCloud(a).size(), 2u);
+    expectError([&] { ds.loadVehicleImage(a); },
+                {dir.file("vehicle-side/image/015344.jpg"), "vehicle_image_path", "not found"});
+    expectError([&] { ds.loadInfrastructureImage(a); },
+                {dir.file("infrastructure-side/image/000009.jpg"), "infrastructure_image_path", "not found"});
+  }
+}

@@ -37,7 +37,8 @@ class DairV2xCDataset
 {
 public:
   // root holds cooperative/, vehicle-side/ and infrastructure-side/. Checks that the point
-  // clouds, labels and calibration files of every record exist (see DatasetOptions).
+  // clouds, labels and calibration files of every record exist (see DatasetOptions); the
+  // images are not required (a separate download): loading a missing one throws.
   explicit DairV2xCDataset(const std::string& root, const DatasetOptions& options = DatasetOptions());
 
   const std::string& root() const
@@ -57,6 +58,8 @@ public:
 
   PointCloud loadVehicleCloud(const DairV2xCFrame& frame) const;
   PointCloud loadInfrastructureCloud(const DairV2xCFrame& frame) const;
+  // Empty cv::Mat when the record has no image path; Error naming the file and field when the
+  // file is missing or does not decode.
   cv::Mat loadVehicleImage(const DairV2xCFrame& frame) const;
   cv::Mat loadInfrastructureImage(const DairV2xCFrame& frame) const;
   // World-frame labels with world_8_points.

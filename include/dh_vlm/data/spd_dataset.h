@@ -147,7 +147,9 @@ class SpdDataset
 {
 public:
   // root holds vehicle-side/, infrastructure-side/, cooperative/ and maps/. Reads the three
-  // data_info.json files and checks that every referenced file exists.
+  // data_info.json files and checks that every referenced file exists except the images: the
+  // release ships those as a separate download, so a root without them is still complete for
+  // clouds, labels and calibration (loadVehicleImage / loadInfrastructureImage throw instead).
   explicit SpdDataset(const std::string& root, const DatasetOptions& options = DatasetOptions());
 
   const std::string& root() const
@@ -195,7 +197,8 @@ public:
   std::vector<Label> loadCooperativeLabels(const SpdCooperativePair& pair) const;
   VehicleCalib loadVehicleCalib(const SpdVehicleFrame& frame) const;
   InfraCalib loadInfrastructureCalib(const SpdInfraFrame& frame) const;
-  // Empty cv::Mat when the frame has no image path; Error when the path is set but unreadable.
+  // Empty cv::Mat when the frame has no image path; Error naming the file when the path is set
+  // but the file is missing or unreadable.
   cv::Mat loadVehicleImage(const SpdVehicleFrame& frame) const;
   cv::Mat loadInfrastructureImage(const SpdInfraFrame& frame) const;
   // maps/{location}.json.

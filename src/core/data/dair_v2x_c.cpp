@@ -66,13 +66,12 @@ DairV2xCDataset::DairV2xCDataset(const std::string& root, const DatasetOptions& 
         f.system_error_offset.delta_y = detail::numberAt(o, "delta_y", path, p + ".system_error_offset");
       }
     }
+    // Images are not checked: the release ships them as a separate download from the clouds,
+    // labels and calibration, so a root without them is complete for everything but images.
     const std::pair<std::string, std::string> files[] = {
         {resolve(kVehicleSide, f.vehicle_pointcloud_path), p + ".vehicle_pointcloud_path"},
         {resolve(kInfraSide, f.infrastructure_pointcloud_path), p + ".infrastructure_pointcloud_path"},
         {resolve(kCooperative, f.cooperative_label_path), p + ".cooperative_label_path"},
-        {f.vehicle_image_path.empty() ? "" : resolve(kVehicleSide, f.vehicle_image_path), p + ".vehicle_image_path"},
-        {f.infrastructure_image_path.empty() ? "" : resolve(kInfraSide, f.infrastructure_image_path),
-         p + ".infrastructure_image_path"},
         {(fs::path(root_) / kVehicleSide / "calib/lidar_to_novatel" / (f.vehicle_frame + ".json")).string(),
          p + ".vehicle_pointcloud_path (calib/lidar_to_novatel)"},
         {(fs::path(root_) / kVehicleSide / "calib/novatel_to_world" / (f.vehicle_frame + ".json")).string(),
@@ -83,7 +82,7 @@ DairV2xCDataset::DairV2xCDataset(const std::string& root, const DatasetOptions& 
     bool ok = true;
     for (const auto& [file, field] : files)
     {
-      if (file.empty() || detail::fileExists(file))
+      if (detail::fileExists(file))
         continue;
       if (!options_.skip_missing)
         throw Error(file, info + " " + field, "file not found");

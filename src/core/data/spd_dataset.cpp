@@ -166,13 +166,14 @@ void SpdDataset::readVehicleInfo()
     if (vehicle_index_.count(f.frame_id) != 0)
       throw Error(path, p + ".frame_id", "duplicate frame id " + f.frame_id);
 
+    // image_path is not checked: images are a separate download of the release (see
+    // SpdDataset's constructor).
     bool ok = true;
     for (const auto& [field, value] :
          {std::pair<const char*, const std::string*>{"pointcloud_path", &f.pointcloud_path},
           {"calib_lidar_to_novatel_path", &f.calib_lidar_to_novatel_path},
           {"calib_novatel_to_world_path", &f.calib_novatel_to_world_path},
           {"label_lidar_std_path", &f.label_lidar_std_path},
-          {"image_path", &f.image_path},
           {"calib_camera_intrinsic_path", &f.calib_camera_intrinsic_path},
           {"calib_lidar_to_camera_path", &f.calib_lidar_to_camera_path},
           {"label_camera_std_path", &f.label_camera_std_path}})
@@ -230,12 +231,11 @@ void SpdDataset::readInfraInfo()
     if (infra_index_.count(f.frame_id) != 0)
       throw Error(path, p + ".frame_id", "duplicate frame id " + f.frame_id);
 
-    bool ok = true;
+    bool ok = true;  // image_path not checked, as on the vehicle side
     for (const auto& [field, value] :
          {std::pair<const char*, const std::string*>{"pointcloud_path", &f.pointcloud_path},
           {"calib_virtuallidar_to_world_path", &f.calib_virtuallidar_to_world_path},
           {"label_lidar_std_path", &f.label_lidar_std_path},
-          {"image_path", &f.image_path},
           {"calib_camera_intrinsic_path", &f.calib_camera_intrinsic_path},
           {"calib_virtuallidar_to_camera_path", &f.calib_virtuallidar_to_camera_path},
           {"label_camera_std_path", &f.label_camera_std_path}})
