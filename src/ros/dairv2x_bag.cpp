@@ -138,6 +138,27 @@ tf2_msgs::TFMessage tfMessage(std::vector<geometry_msgs::TransformStamped> trans
   return msg;
 }
 
+// Camera images are a separate download of the DAIR-V2X releases, so a root may lack them: a
+// missing image file leaves only that image out (the frame's clouds, labels and tf are still
+// written) and is reported in the summary, naming the file. An image that exists but does not
+// decode is a broken frame like any other (`load` throws). file is the resolved path, empty
+// when the record has no image.
+template <class Load>
+cv::Mat loadImageIfPresent(const std::string& file, const std::string& what, BagSummary& summary, Load&& load)
+{
+  if (file.empty())
+  {
+    return cv::Mat();
+  }
+  if (!std::filesystem::exists(file))
+  {
+    ++summary.missing_images;
+    summary.skip_reasons.push_back(what + ": " + file + ": file not found (frame written without the image)");
+    return cv::Mat();
+  }
+  return load();
+}
+
 }  // namespace
 
 DatasetFormat parseDatasetFormat(const std::string& text)
@@ -198,174 +219,249 @@ std::vector<data::SystemErrorOffset> spdOffsetsPerVehicleFrame(const data::SpdDa
   return result;
 }
 
-BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::string& sequence_id,
-                               const std::string& bag_path, const BagWriterOptions& options)
+namespace
 {
-  const data::SpdSequence& sequence = dataset.sequence(sequence_id);
-  BagSummary summary;
-  summary.sequence_id = sequence_id;
-  const std::size_t total = sequence.vehicle_frames.size() + sequence.infrastructure_frames.size();
+// The per-sequence state every step of writeSpdSequenceBag reads: what is converted, how,
+// and where the counts go.
+struct SpdSequenceJob
+{
+  const data::SpdDataset& dataset;
+  const data::SpdSequence& sequence;
+  const BagWriterOptions& options;
+  BagSummary& summary;
+  std::size_t total = 0;  // vehicle + infrastructure frames, for the progress callback
   std::size_t done = 0;
-  auto progress = [&]()
+
+  const data::SpdVehicleFrame& vehicleFrame(std::size_t i) const
+  {
+    return dataset.vehicleFrames()[sequence.vehicle_frames[i]];
+  }
+  const data::SpdInfraFrame& infraFrame(std::size_t i) const
+  {
+    return dataset.infrastructureFrames()[sequence.infrastructure_frames[i]];
+  }
+  // Called once per frame, written or not.
+  void frameDone()
   {
     ++done;
     if (options.progress)
     {
       options.progress(done, total);
     }
-  };
-
-  // Calibration and poses first: the static transforms and the ego futures need them all.
-  const std::size_t nv = sequence.vehicle_frames.size();
-  std::vector<std::optional<data::VehicleCalib>> vehicle_calib(nv);
-  for (std::size_t i = 0; i < nv; ++i)
-  {
-    const data::SpdVehicleFrame& frame = dataset.vehicleFrames()[sequence.vehicle_frames[i]];
-    tryFrame(options, summary, "vehicle frame " + frame.frame_id,
-             [&]() { vehicle_calib[i] = dataset.loadVehicleCalib(frame); });
   }
+};
+
+// Calibration of every frame of the sequence (nullopt where it failed under skip_missing),
+// read before anything is written: the static transforms and the ego futures need all of it.
+struct SpdSequenceCalibration
+{
+  std::vector<std::optional<data::VehicleCalib>> vehicle;  // like sequence.vehicle_frames
+  std::vector<std::optional<data::InfraCalib>> infra;      // like sequence.infrastructure_frames
+
+  // The first readable ones: they give the static transforms. nullptr when there is none
+  // (readSequenceCalibration guarantees a vehicle one).
+  const data::VehicleCalib* firstVehicle() const
+  {
+    return firstOf(vehicle);
+  }
+  const data::InfraCalib* firstInfra() const
+  {
+    return firstOf(infra);
+  }
+
+private:
+  template <class C>
+  static const C* firstOf(const std::vector<std::optional<C>>& list)
+  {
+    const auto it = std::find_if(list.begin(), list.end(), [](const auto& c) { return c.has_value(); });
+    return it == list.end() ? nullptr : &**it;
+  }
+};
+
+// The ego's LiDAR poses over the frames with calibration, and for each vehicle frame its index
+// into them.
+struct EgoTrack
+{
   std::vector<data::TimedPose> poses;
-  std::vector<std::size_t> pose_index(nv, 0);  // vehicle frame -> index into poses
-  for (std::size_t i = 0; i < nv; ++i)
+  std::vector<std::size_t> pose_index;
+};
+
+SpdSequenceCalibration readSequenceCalibration(SpdSequenceJob& job, const std::string& sequence_id)
+{
+  SpdSequenceCalibration calib;
+  calib.vehicle.resize(job.sequence.vehicle_frames.size());
+  calib.infra.resize(job.sequence.infrastructure_frames.size());
+  for (std::size_t i = 0; i < calib.vehicle.size(); ++i)
   {
-    if (vehicle_calib[i])
+    const data::SpdVehicleFrame& frame = job.vehicleFrame(i);
+    tryFrame(job.options, job.summary, "vehicle frame " + frame.frame_id,
+             [&]() { calib.vehicle[i] = job.dataset.loadVehicleCalib(frame); });
+  }
+  for (std::size_t i = 0; i < calib.infra.size(); ++i)
+  {
+    const data::SpdInfraFrame& frame = job.infraFrame(i);
+    tryFrame(job.options, job.summary, "infrastructure frame " + frame.frame_id,
+             [&]() { calib.infra[i] = job.dataset.loadInfrastructureCalib(frame); });
+  }
+  if (calib.firstVehicle() == nullptr)
+  {
+    throw Error(job.dataset.root(), "sequence " + sequence_id, "no vehicle frame with readable calibration");
+  }
+  return calib;
+}
+
+EgoTrack egoTrack(const SpdSequenceJob& job, const SpdSequenceCalibration& calib)
+{
+  EgoTrack track;
+  track.pose_index.assign(calib.vehicle.size(), 0);
+  for (std::size_t i = 0; i < calib.vehicle.size(); ++i)
+  {
+    if (calib.vehicle[i])
     {
-      pose_index[i] = poses.size();
+      track.pose_index[i] = track.poses.size();
       data::TimedPose pose;
-      pose.timestamp_us = dataset.vehicleFrames()[sequence.vehicle_frames[i]].pointcloud_timestamp_us;
-      pose.lidar_to_world = vehicle_calib[i]->lidarToWorld();
-      poses.push_back(pose);
+      pose.timestamp_us = job.vehicleFrame(i).pointcloud_timestamp_us;
+      pose.lidar_to_world = calib.vehicle[i]->lidarToWorld();
+      track.poses.push_back(pose);
     }
   }
-  const std::vector<data::SystemErrorOffset> offsets = spdOffsetsPerVehicleFrame(dataset, sequence);
+  return track;
+}
 
-  const std::size_t ni = sequence.infrastructure_frames.size();
-  std::vector<std::optional<data::InfraCalib>> infra_calib(ni);
-  for (std::size_t i = 0; i < ni; ++i)
-  {
-    const data::SpdInfraFrame& frame = dataset.infrastructureFrames()[sequence.infrastructure_frames[i]];
-    tryFrame(options, summary, "infrastructure frame " + frame.frame_id,
-             [&]() { infra_calib[i] = dataset.loadInfrastructureCalib(frame); });
-  }
-
-  const auto first_vehicle =
-      std::find_if(vehicle_calib.begin(), vehicle_calib.end(), [](const auto& c) { return c.has_value(); });
-  const auto first_infra =
-      std::find_if(infra_calib.begin(), infra_calib.end(), [](const auto& c) { return c.has_value(); });
-  if (first_vehicle == vehicle_calib.end())
-  {
-    throw Error(dataset.root(), "sequence " + sequence_id, "no vehicle frame with readable calibration");
-  }
-
-  BagRecorder bag(bag_path, summary);
-
-  // Earliest sensor time of the sequence: the static transforms are stamped with it.
+// Earliest sensor time of the sequence: the static transforms are stamped with it.
+ros::Time sequenceStartStamp(const SpdSequenceJob& job)
+{
   std::int64_t t0 = std::numeric_limits<std::int64_t>::max();
-  for (std::size_t i : sequence.vehicle_frames)
+  for (std::size_t i : job.sequence.vehicle_frames)
   {
-    t0 = std::min(t0, dataset.vehicleFrames()[i].pointcloud_timestamp_us);
+    t0 = std::min(t0, job.dataset.vehicleFrames()[i].pointcloud_timestamp_us);
   }
-  for (std::size_t i : sequence.infrastructure_frames)
+  for (std::size_t i : job.sequence.infrastructure_frames)
   {
-    t0 = std::min(t0, dataset.infrastructureFrames()[i].pointcloud_timestamp_us);
+    t0 = std::min(t0, job.dataset.infrastructureFrames()[i].pointcloud_timestamp_us);
   }
-  const ros::Time static_stamp = timeFromMicroseconds(t0);
+  return timeFromMicroseconds(t0);
+}
 
-  const Eigen::Isometry3d lidar_to_novatel = (*first_vehicle)->lidar_to_novatel;
-  for (std::size_t i = 0; i < nv; ++i)
+// vehicle_novatel -> vehicle_lidar is written once (static) from the first frame; a warning
+// says so when a later frame's mounting differs.
+void warnIfLidarMountingVaries(SpdSequenceJob& job, const SpdSequenceCalibration& calib)
+{
+  for (std::size_t i = 0; i < calib.vehicle.size(); ++i)
   {
-    if (vehicle_calib[i] && !sameTransform(vehicle_calib[i]->lidar_to_novatel, lidar_to_novatel))
+    if (calib.vehicle[i] && !sameTransform(calib.vehicle[i]->lidar_to_novatel, calib.firstVehicle()->lidar_to_novatel))
     {
-      summary.warnings.push_back("lidar_to_novatel of vehicle frame " +
-                                 dataset.vehicleFrames()[sequence.vehicle_frames[i]].frame_id +
-                                 " differs from the sequence's first; the first is used (static)");
-      break;
+      job.summary.warnings.push_back("lidar_to_novatel of vehicle frame " + job.vehicleFrame(i).frame_id +
+                                     " differs from the sequence's first; the first is used (static)");
+      return;
     }
   }
-  // The roadside LiDAR does not move, so its calibration is normally one value per sequence:
-  // then world -> infrastructure_lidar is static. Should it vary, each infrastructure sweep gets
-  // its own calibration on /tf at its time (what the devkit pairs use).
-  summary.infrastructure_pose_static = true;
-  for (std::size_t i = 0; i < ni && first_infra != infra_calib.end(); ++i)
+}
+
+// The roadside LiDAR does not move, so its calibration is normally one value per sequence:
+// then world -> infrastructure_lidar is static. Should it vary, each infrastructure sweep gets
+// its own calibration on /tf at its time (what the devkit pairs use). Sets
+// summary.infrastructure_pose_static.
+void decideInfrastructurePoseStatic(SpdSequenceJob& job, const SpdSequenceCalibration& calib,
+                                    const std::string& sequence_id)
+{
+  job.summary.infrastructure_pose_static = true;
+  if (calib.firstInfra() == nullptr)
   {
-    if (infra_calib[i] && !sameTransform(infra_calib[i]->virtuallidar_to_world, (*first_infra)->virtuallidar_to_world))
+    return;
+  }
+  for (std::size_t i = 0; i < calib.infra.size(); ++i)
+  {
+    if (calib.infra[i] &&
+        !sameTransform(calib.infra[i]->virtuallidar_to_world, calib.firstInfra()->virtuallidar_to_world))
     {
-      summary.infrastructure_pose_static = false;
-      summary.warnings.push_back("virtuallidar_to_world varies within sequence " + sequence_id + " (frame " +
-                                 dataset.infrastructureFrames()[sequence.infrastructure_frames[i]].frame_id +
-                                 "): world -> " + kInfrastructureLidarFrame + " written per sweep on /tf");
-      break;
+      job.summary.infrastructure_pose_static = false;
+      job.summary.warnings.push_back("virtuallidar_to_world varies within sequence " + sequence_id + " (frame " +
+                                     job.infraFrame(i).frame_id + "): world -> " + kInfrastructureLidarFrame +
+                                     " written per sweep on /tf");
+      return;
     }
   }
+}
 
+void writeStaticTransforms(BagRecorder& bag, SpdSequenceJob& job, const SpdSequenceCalibration& calib,
+                           const std::string& sequence_id, const ros::Time& stamp)
+{
   std::vector<geometry_msgs::TransformStamped> statics;
-  statics.push_back(toTransformStamped(lidar_to_novatel, static_stamp, kVehicleNovatelFrame, kVehicleLidarFrame));
-  if (first_infra != infra_calib.end())
+  statics.push_back(
+      toTransformStamped(calib.firstVehicle()->lidar_to_novatel, stamp, kVehicleNovatelFrame, kVehicleLidarFrame));
+  if (calib.firstInfra() != nullptr)
   {
-    if (summary.infrastructure_pose_static)
+    if (job.summary.infrastructure_pose_static)
     {
-      statics.push_back(toTransformStamped((*first_infra)->virtuallidar_to_world, static_stamp, kWorldFrame,
-                                           kInfrastructureLidarFrame));
+      statics.push_back(
+          toTransformStamped(calib.firstInfra()->virtuallidar_to_world, stamp, kWorldFrame, kInfrastructureLidarFrame));
     }
-    if (options.images && (*first_infra)->virtuallidar_to_camera)
+    if (job.options.images && calib.firstInfra()->virtuallidar_to_camera)
     {
-      statics.push_back(toTransformStamped((*first_infra)->virtuallidar_to_camera->inverse(), static_stamp,
+      statics.push_back(toTransformStamped(calib.firstInfra()->virtuallidar_to_camera->inverse(), stamp,
                                            kInfrastructureLidarFrame, kInfrastructureCameraFrame));
     }
   }
   else
   {
-    summary.warnings.push_back("sequence " + sequence_id + " has no infrastructure calibration: no " +
-                               std::string(kInfrastructureLidarFrame) + " frame");
+    job.summary.warnings.push_back("sequence " + sequence_id + " has no infrastructure calibration: no " +
+                                   std::string(kInfrastructureLidarFrame) + " frame");
   }
-  if (options.images && (*first_vehicle)->lidar_to_camera)
+  if (job.options.images && calib.firstVehicle()->lidar_to_camera)
   {
-    statics.push_back(toTransformStamped((*first_vehicle)->lidar_to_camera->inverse(), static_stamp, kVehicleLidarFrame,
+    statics.push_back(toTransformStamped(calib.firstVehicle()->lidar_to_camera->inverse(), stamp, kVehicleLidarFrame,
                                          kVehicleCameraFrame));
   }
-  bag.write(kTfStaticTopic, static_stamp, tfMessage(statics), true);
+  bag.write(kTfStaticTopic, stamp, tfMessage(statics), true);
+}
 
-  // Vehicle frames.
-  for (std::size_t i = 0; i < nv; ++i)
+void writeVehicleFrames(BagRecorder& bag, SpdSequenceJob& job, const SpdSequenceCalibration& calib, const EgoTrack& ego)
+{
+  const std::vector<data::SystemErrorOffset> offsets = spdOffsetsPerVehicleFrame(job.dataset, job.sequence);
+  const Eigen::Isometry3d& lidar_to_novatel = calib.firstVehicle()->lidar_to_novatel;
+  for (std::size_t i = 0; i < calib.vehicle.size(); ++i)
   {
-    const data::SpdVehicleFrame& frame = dataset.vehicleFrames()[sequence.vehicle_frames[i]];
-    if (!vehicle_calib[i])
+    const data::SpdVehicleFrame& frame = job.vehicleFrame(i);
+    if (!calib.vehicle[i])
     {
-      progress();
+      job.frameDone();
       continue;
     }
     const ros::Time stamp = timeFromMicroseconds(frame.pointcloud_timestamp_us);
     data::PointCloud cloud;
     std::vector<data::Label> labels;
     cv::Mat image;
-    const data::SpdCooperativePair* pair = dataset.pairOfVehicleFrame(frame.frame_id);
-    const bool ok = tryFrame(options, summary, "vehicle frame " + frame.frame_id,
+    const data::SpdCooperativePair* pair = job.dataset.pairOfVehicleFrame(frame.frame_id);
+    const bool ok = tryFrame(job.options, job.summary, "vehicle frame " + frame.frame_id,
                              [&]()
                              {
-                               cloud = dataset.loadVehicleCloud(frame);
+                               cloud = job.dataset.loadVehicleCloud(frame);
                                // Cooperative labels are the cooperative ground truth (vehicle LiDAR frame, vehicle
                                // time); frames without a pair fall back to the vehicle side's own LiDAR labels.
-                               labels = pair != nullptr ? dataset.loadCooperativeLabels(*pair)
-                                                        : dataset.loadVehicleLidarLabels(frame);
-                               if (options.images)
+                               labels = pair != nullptr ? job.dataset.loadCooperativeLabels(*pair)
+                                                        : job.dataset.loadVehicleLidarLabels(frame);
+                               if (job.options.images)
                                {
-                                 image = dataset.loadVehicleImage(frame);
+                                 image = loadImageIfPresent(job.dataset.resolve("vehicle-side", frame.image_path),
+                                                            "vehicle image of frame " + frame.frame_id, job.summary,
+                                                            [&]() { return job.dataset.loadVehicleImage(frame); });
                                }
                              });
     if (!ok)
     {
-      progress();
+      job.frameDone();
       continue;
     }
     const Eigen::Isometry3d novatel_to_world =
-        spdCorrectedNovatelToWorld(vehicle_calib[i]->novatel_to_world, lidar_to_novatel, offsets[i]);
+        spdCorrectedNovatelToWorld(calib.vehicle[i]->novatel_to_world, lidar_to_novatel, offsets[i]);
     bag.write(kTfTopic, stamp,
               tfMessage({toTransformStamped(novatel_to_world, stamp, kWorldFrame, kVehicleNovatelFrame)}));
     bag.write(kVehiclePointsTopic, stamp, toPointCloud2(cloud, makeHeader(stamp, kVehicleLidarFrame)));
     bag.write(kGroundTruthObjectsTopic, stamp, toBoxMarkers(labels, makeHeader(stamp, kVehicleLidarFrame)));
 
-    const data::EgoFuture future = data::computeEgoFuture(poses, pose_index[i]);
-    const double speed = data::egoSpeed(poses, pose_index[i]);
+    const data::EgoFuture future = data::computeEgoFuture(ego.poses, ego.pose_index[i]);
+    const double speed = data::egoSpeed(ego.poses, ego.pose_index[i]);
     bag.write(kVehicleCommandTopic, stamp,
               toDrivingCommandMsg(future.command, speed, makeHeader(stamp, kVehicleLidarFrame)));
     bag.write(kGroundTruthEgoFutureTopic, stamp, toPath(future, makeHeader(stamp, kVehicleLidarFrame)));
@@ -374,44 +470,50 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
       const ros::Time image_stamp = timeFromMicroseconds(frame.image_timestamp_us);
       bag.write(kVehicleImageTopic, image_stamp, toImageMsg(image, makeHeader(image_stamp, kVehicleCameraFrame)));
     }
-    ++summary.vehicle_frames;
+    ++job.summary.vehicle_frames;
     if (pair != nullptr)
     {
-      ++summary.cooperative_frames;
+      ++job.summary.cooperative_frames;
     }
-    progress();
+    job.frameDone();
   }
+}
 
-  // Infrastructure frames, at their own times (asynchronous to the vehicle's, as recorded).
-  for (std::size_t i = 0; i < ni; ++i)
+// Infrastructure frames, at their own times (asynchronous to the vehicle's, as recorded).
+void writeInfrastructureFrames(BagRecorder& bag, SpdSequenceJob& job, const SpdSequenceCalibration& calib)
+{
+  for (std::size_t i = 0; i < calib.infra.size(); ++i)
   {
-    const data::SpdInfraFrame& frame = dataset.infrastructureFrames()[sequence.infrastructure_frames[i]];
-    if (!infra_calib[i])
+    const data::SpdInfraFrame& frame = job.infraFrame(i);
+    if (!calib.infra[i])
     {
-      progress();
+      job.frameDone();
       continue;
     }
     const ros::Time stamp = timeFromMicroseconds(frame.pointcloud_timestamp_us);
     data::PointCloud cloud;
     cv::Mat image;
-    const bool ok = tryFrame(options, summary, "infrastructure frame " + frame.frame_id,
+    const bool ok = tryFrame(job.options, job.summary, "infrastructure frame " + frame.frame_id,
                              [&]()
                              {
-                               cloud = dataset.loadInfrastructureCloud(frame);
-                               if (options.images)
+                               cloud = job.dataset.loadInfrastructureCloud(frame);
+                               if (job.options.images)
                                {
-                                 image = dataset.loadInfrastructureImage(frame);
+                                 image =
+                                     loadImageIfPresent(job.dataset.resolve("infrastructure-side", frame.image_path),
+                                                        "infrastructure image of frame " + frame.frame_id, job.summary,
+                                                        [&]() { return job.dataset.loadInfrastructureImage(frame); });
                                }
                              });
     if (!ok)
     {
-      progress();
+      job.frameDone();
       continue;
     }
-    if (!summary.infrastructure_pose_static)
+    if (!job.summary.infrastructure_pose_static)
     {
       bag.write(kTfTopic, stamp,
-                tfMessage({toTransformStamped(infra_calib[i]->virtuallidar_to_world, stamp, kWorldFrame,
+                tfMessage({toTransformStamped(calib.infra[i]->virtuallidar_to_world, stamp, kWorldFrame,
                                               kInfrastructureLidarFrame)}));
     }
     bag.write(kInfrastructurePointsTopic, stamp, toPointCloud2(cloud, makeHeader(stamp, kInfrastructureLidarFrame)));
@@ -421,9 +523,31 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
       bag.write(kInfrastructureImageTopic, image_stamp,
                 toImageMsg(image, makeHeader(image_stamp, kInfrastructureCameraFrame)));
     }
-    ++summary.infrastructure_frames;
-    progress();
+    ++job.summary.infrastructure_frames;
+    job.frameDone();
   }
+}
+
+}  // namespace
+
+BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::string& sequence_id,
+                               const std::string& bag_path, const BagWriterOptions& options)
+{
+  BagSummary summary;
+  summary.sequence_id = sequence_id;
+  const data::SpdSequence& sequence = dataset.sequence(sequence_id);
+  SpdSequenceJob job{dataset, sequence, options, summary};
+  job.total = sequence.vehicle_frames.size() + sequence.infrastructure_frames.size();
+
+  const SpdSequenceCalibration calib = readSequenceCalibration(job, sequence_id);
+  const EgoTrack ego = egoTrack(job, calib);
+  warnIfLidarMountingVaries(job, calib);
+  decideInfrastructurePoseStatic(job, calib, sequence_id);
+
+  BagRecorder bag(bag_path, summary);
+  writeStaticTransforms(bag, job, calib, sequence_id, sequenceStartStamp(job));
+  writeVehicleFrames(bag, job, calib, ego);
+  writeInfrastructureFrames(bag, job, calib);
   bag.close();
   return summary;
 }
@@ -585,8 +709,18 @@ BagSummary writeDairV2xCBag(const data::DairV2xCDataset& dataset, const std::str
                                labels = dataset.loadCooperativeLabels(frame);
                                if (options.images)
                                {
-                                 vehicle_image = dataset.loadVehicleImage(frame);
-                                 infra_image = dataset.loadInfrastructureImage(frame);
+                                 vehicle_image =
+                                     loadImageIfPresent(frame.vehicle_image_path.empty()
+                                                            ? std::string()
+                                                            : dataset.resolve("vehicle-side", frame.vehicle_image_path),
+                                                        "vehicle image of cooperative frame " + frame.vehicle_frame,
+                                                        summary, [&]() { return dataset.loadVehicleImage(frame); });
+                                 infra_image = loadImageIfPresent(
+                                     frame.infrastructure_image_path.empty()
+                                         ? std::string()
+                                         : dataset.resolve("infrastructure-side", frame.infrastructure_image_path),
+                                     "infrastructure image of cooperative frame " + frame.vehicle_frame, summary,
+                                     [&]() { return dataset.loadInfrastructureImage(frame); });
                                }
                              });
     if (ok)

@@ -48,7 +48,9 @@ DatasetFormat parseDatasetFormat(const std::string& text);
 
 struct BagWriterOptions
 {
-  bool images = false;  // also write /vehicle|infrastructure/camera/image_raw
+  // Also write /vehicle|infrastructure/camera/image_raw. Only then are image files read at all;
+  // a missing one leaves that image out of its frame (see BagSummary::missing_images).
+  bool images = false;
   // A frame whose files fail to load is left out and counted instead of aborting.
   bool skip_missing = false;
   // Called after each written frame (vehicle or infrastructure) with (done, total).
@@ -69,6 +71,9 @@ struct BagSummary
   std::size_t infrastructure_frames = 0;
   std::size_t cooperative_frames = 0;  // vehicle frames with a cooperative pair
   std::size_t skipped_frames = 0;      // left out by skip_missing while writing
+  // With images: image files not found, each named in skip_reasons; their frames are written
+  // without them (not counted in skipped_frames).
+  std::size_t missing_images = 0;
   // SPD: world -> infrastructure_lidar on /tf_static (true) or per sweep on /tf (false, when
   // virtuallidar_to_world varies within the sequence).
   bool infrastructure_pose_static = true;
