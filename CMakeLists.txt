@@ -143,7 +143,20 @@ if(CATKIN_ENABLE_TESTING)
     target_link_libraries(${name} dh_vlm_${lib} gtest_main)
   endforeach()
 
-  # ROS-level tests: test/ros/NAME.test (+ optional NAME_node.cpp gtest executable it starts).
+  # Plain gtests of the ROS glue that need no ROS master (conversions, bag writing read back
+  # through the rosbag API): test/ros/NAME_test.cpp -> NAME_test, linked to dh_vlm_ros and
+  # dh_vlm_sim (the synthetic generator makes their data sets).
+  file(GLOB DH_VLM_ROS_GTESTS CONFIGURE_DEPENDS test/ros/*_test.cpp)
+  foreach(src ${DH_VLM_ROS_GTESTS})
+    get_filename_component(name ${src} NAME_WE)
+    catkin_add_gtest(${name} ${src} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+    target_compile_options(${name} PRIVATE ${DH_VLM_WARNINGS})
+    target_compile_definitions(${name} PRIVATE DH_VLM_TEST_DATA_DIR="${DH_VLM_TEST_DATA_DIR}")
+    target_link_libraries(${name} dh_vlm_ros dh_vlm_sim gtest_main)
+  endforeach()
+
+  # ROS-level tests that need a master (playback, latching, subscriptions): test/ros/NAME.test
+  # (+ optional NAME_node.cpp gtest executable it starts, linked like the plain ones above).
   find_package(rostest REQUIRED)
   file(GLOB DH_VLM_ROS_TEST_NODES CONFIGURE_DEPENDS test/ros/*_node.cpp)
   foreach(src ${DH_VLM_ROS_TEST_NODES})
@@ -151,7 +164,7 @@ if(CATKIN_ENABLE_TESTING)
     add_executable(${name} EXCLUDE_FROM_ALL ${src})
     target_compile_options(${name} PRIVATE ${DH_VLM_WARNINGS})
     target_compile_definitions(${name} PRIVATE DH_VLM_TEST_DATA_DIR="${DH_VLM_TEST_DATA_DIR}")
-    target_link_libraries(${name} dh_vlm_ros ${GTEST_LIBRARIES} gtest)
+    target_link_libraries(${name} dh_vlm_ros dh_vlm_sim ${GTEST_LIBRARIES} gtest)
     add_dependencies(tests ${name})
   endforeach()
   file(GLOB DH_VLM_ROSTESTS CONFIGURE_DEPENDS test/ros/*.test)

@@ -1,12 +1,13 @@
 // V2X-Seq-SPD writer -> reader round trips, tolerant data_info parsing, error paths,
-// skip_missing accounting, and the consistency of the hand-built example sequence.
+// skip_missing accounting, roots without image files, and the SPD offset convention and ego
+// futures on a hand-built sequence (spd_hand_fixture.h) with hand-computed expectations.
 #include <gtest/gtest.h>
 
 #include "data_test_util.h"
 #include "dh_vlm/data/alignment.h"
-#include "dh_vlm/data/example_sequence.h"
 #include "dh_vlm/data/spd_dataset.h"
 #include "dh_vlm/data/spd_writer.h"
+#include "spd_hand_fixture.h"
 
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
@@ -17,6 +18,7 @@
 using namespace dh_vlm::data;
 using dh_vlm_test::expectError;
 using dh_vlm_test::ScratchDir;
+namespace hand_spd = dh_vlm_test::hand_spd;
 namespace fs = std::filesystem;
 
 namespace
@@ -403,22 +405,39 @@ TEST(DataSpd, WriterRejectsMisuse)
   EXPECT_FALSE(ds.loadSplit().has_value());
 }
 
-TEST(DataSpdExample, WritesAConsistentCooperativeSequence)
+TEST(DataSpd, RootWithoutImageFilesReadsAndLoadingAnImageNamesTheFile)
+{
+  // The release ships images as a separate download: data_info names them, the files are not
+  // there. The data set must still read every frame; only loading an image fails.
+  ScratchDir dir;
+  writeSmall(dir.str());
+  fs::remove_all(dir.file("vehicle-side/image"));
+  fs::remove_all(dir.file("infrastructure-side/image"));
+  for (const bool skip_missing : {false, true})
+  {
+    DatasetOptions options;
+    options.skip_missing = skip_missing;
+    const SpdDataset ds(dir.str(), options);
+    EXPECT_EQ(ds.skipped().count(), 0u);
+    EXPECT_EQ(ds.vehicleFrames().size(), 4u);
+    EXPECT_EQ(ds.infrastructureFrames().size(), 4u);
+    EXPECT_EQ(ds.cooperativePairs().size(), 4u);
+    const SpdVehicleFrame& f = ds.vehicleFrame("000000");
+    ASSERT_FALSE(f.image_path.empty());
+    EXPECT_EQ(ds.loadVehicleCloud(f).size(), 5u);
+    expectError([&] { ds.loadVehicleImage(f); }, {ds.resolve("vehicle-side", f.image_path), "image_path", "not found"});
+  }
+}
+
+TEST(DataSpdHandBuilt, OffsetConventionRecoversTheTruePolePoseAtEveryPair)
 {
   ScratchDir dir;
-  EXPECT_EQ(writeExampleSpd(dir.str(), 20), "0000");
+  hand_spd::write(dir.str(), 20);
   const SpdDataset ds(dir.str());
   ASSERT_EQ(ds.vehicleFrames().size(), 20u);
-  ASSERT_EQ(ds.infrastructureFrames().size(), 20u);
   ASSERT_EQ(ds.cooperativePairs().size(), 20u);
-  ASSERT_TRUE(ds.hasMap(kExampleMapLocation));
-  const HdMap map = ds.loadMap(kExampleMapLocation);
-  EXPECT_EQ(map.lanes.size(), 10u);
-  EXPECT_EQ(map.junctions.size(), 1u);
-  EXPECT_EQ(map.crosswalks.size(), 4u);
-  ASSERT_TRUE(ds.loadSplit().has_value());
-
-  const SpdSequence& s = ds.sequence("0000");
+  const SpdSequence& s = ds.sequence(hand_spd::kSequenceId);
+  ASSERT_EQ(s.cooperative_pairs.size(), 20u);
   for (std::size_t k = 0; k < s.vehicle_frames.size(); ++k)
   {
     const SpdVehicleFrame& v = ds.vehicleFrames()[s.vehicle_frames[k]];
@@ -426,73 +445,42 @@ TEST(DataSpdExample, WritesAConsistentCooperativeSequence)
     ASSERT_EQ(p.vehicle_frame, v.frame_id);
     const SpdInfraFrame& i = ds.infrastructureFrame(p.infrastructure_frame);
     // 10 Hz vehicle, infrastructure 30-32 ms later.
-    EXPECT_EQ(v.pointcloud_timestamp_us - ds.vehicleFrames()[s.vehicle_frames[0]].pointcloud_timestamp_us,
-              100000LL * static_cast<long long>(k));
+    EXPECT_EQ(v.pointcloud_timestamp_us - hand_spd::kStartUs, 100000LL * static_cast<long long>(k));
     const std::int64_t lag = i.pointcloud_timestamp_us - v.pointcloud_timestamp_us;
     EXPECT_GE(lag, 30000);
     EXPECT_LE(lag, 32000);
     EXPECT_DOUBLE_EQ(p.system_error_offset.delta_x, 0.3);
     EXPECT_DOUBLE_EQ(p.system_error_offset.delta_y, -0.2);
 
-    // The parked car (track 2) seen by both sides: its infrastructure box mapped through the
-    // SPD i2v transform lands on its vehicle box; without the offset it misses by |offset|.
-    const auto veh_labels = ds.loadVehicleLidarLabels(v);
-    const auto inf_labels = ds.loadInfrastructureLidarLabels(i);
-    const auto find = [](const std::vector<Label>& ls)
-    {
-      for (const auto& l : ls)
-        if (l.track_id == "2")
-          return l;
-      ADD_FAILURE() << "track 2 missing";
-      return Label();
-    };
-    const Label lv = find(veh_labels);
-    const Label li = find(inf_labels);
+    // The parked car seen by both sides: its infrastructure box mapped through the SPD i2v
+    // transform lands on its vehicle box; without the offset it misses by |offset|.
+    const Label lv = ds.loadVehicleLidarLabels(v).at(0);
+    const Label li = ds.loadInfrastructureLidarLabels(i).at(0);
     const Eigen::Isometry3d i2v = ds.infraToVehicleLidar(p);
     EXPECT_LT((i2v * li.box.center - lv.box.center).norm(), 1e-6) << "frame " << k;
     const VehicleCalib vc = ds.loadVehicleCalib(v);
-    const Eigen::Isometry3d raw =
-        infraLidarToVehicleLidar(ds.loadInfrastructureCalib(i).virtuallidar_to_world, vc.lidar_to_novatel,
-                                 vc.novatel_to_world, SystemErrorOffset{}, OffsetConvention::kSpd);
+    const Eigen::Isometry3d written = ds.loadInfrastructureCalib(i).virtuallidar_to_world;
+    const Eigen::Isometry3d raw = infraLidarToVehicleLidar(written, vc.lidar_to_novatel, vc.novatel_to_world,
+                                                           SystemErrorOffset{}, OffsetConvention::kSpd);
     EXPECT_NEAR((raw * li.box.center - lv.box.center).norm(), std::hypot(0.3, 0.2), 1e-6);
     // Through the world frame (as tf2 does): the corrected infrastructure pose is the same
-    // static pole pose in every frame.
+    // static pole pose in every frame: 6 m high at (110, 40), looking north-west (135 deg).
     const Eigen::Isometry3d corrected =
-        correctedInfraLidarToWorld(ds.loadInfrastructureCalib(i).virtuallidar_to_world, vc.lidarToWorld(),
-                                   p.system_error_offset, OffsetConvention::kSpd);
-    // The example's pole: 6 m high at (110, 40), looking north-west (135 deg).
+        correctedInfraLidarToWorld(written, vc.lidarToWorld(), p.system_error_offset, OffsetConvention::kSpd);
     EXPECT_LT((corrected.translation() - Eigen::Vector3d(110, 40, 6)).norm(), 1e-9) << "frame " << k;
     EXPECT_TRUE(
         corrected.linear().isApprox(Eigen::AngleAxisd(0.75 * M_PI, Eigen::Vector3d::UnitZ()).toRotationMatrix(), 1e-9))
         << "frame " << k;
     EXPECT_TRUE((vc.lidarToWorld().inverse() * corrected).isApprox(i2v, 1e-9));
-
-    // Vehicle points carry per-point times inside the 100 ms sweep ending at the frame time.
-    const PointCloud cloud = ds.loadVehicleCloud(v);
-    ASSERT_TRUE(cloud.hasTimestamp());
-    ASSERT_GT(cloud.size(), 1000u);
-    const double t = v.pointcloud_timestamp_us * 1e-6;
-    for (double pt : cloud.timestamp)
-    {
-      EXPECT_GE(pt, t - 0.1 - 1e-6);
-      EXPECT_LE(pt, t + 1e-6);
-    }
-    // Some infrastructure points lie on the parked car's surface, in the vehicle frame too.
-    const PointCloud inf_cloud = transformCloud(ds.loadInfrastructureCloud(i), i2v);
-    int on_box = 0;
-    const Eigen::Matrix3d to_box = Eigen::AngleAxisd(-lv.box.yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-    for (const auto& q : inf_cloud.points)
-    {
-      const Eigen::Vector3d d = to_box * (q.cast<double>() - lv.box.center);
-      if (std::abs(d.x()) <= lv.box.l / 2 + 1e-3 && std::abs(d.y()) <= lv.box.w / 2 + 1e-3 &&
-          std::abs(d.z()) <= lv.box.h / 2 + 1e-3)
-        ++on_box;
-    }
-    EXPECT_GT(on_box, 50) << "frame " << k;
   }
+}
 
-  // The ego turns left in the junction: the first frame's 5 s future says LEFT.
-  const auto poses = ds.vehiclePoses("0000");
+TEST(DataSpdHandBuilt, EgoFutureFromTheCalibrationChain)
+{
+  ScratchDir dir;
+  hand_spd::write(dir.str(), 20);
+  const SpdDataset ds(dir.str());
+  const auto poses = ds.vehiclePoses(hand_spd::kSequenceId);
   const EgoFuture first = computeEgoFuture(poses, 0);
   EXPECT_EQ(first.numValid(), 3);  // 20 frames = 1.9 s of future
   // 6 m/s straight for the first 0.5 s: 3 m along the novatel heading, seen from a LiDAR mounted
@@ -500,35 +488,16 @@ TEST(DataSpdExample, WritesAConsistentCooperativeSequence)
   EXPECT_NEAR(first.xy[0].x(), 3.0 * std::cos(0.5 * M_PI / 180.0), 1e-9);
   EXPECT_NEAR(first.xy[0].y(), -3.0 * std::sin(0.5 * M_PI / 180.0), 1e-9);
   EXPECT_NEAR(egoSpeed(poses, 5), 6.0, 1e-6);
+
+  // Over 6 s the ego turns left within the first frame's 5 s future.
   ScratchDir longer;
-  writeExampleSpd(longer.str(), 60);
+  hand_spd::write(longer.str(), 60);
   const SpdDataset ds60(longer.str());
-  const auto futures = ds60.egoFutures("0000");
+  const auto futures = ds60.egoFutures(hand_spd::kSequenceId);
   ASSERT_EQ(futures.size(), 60u);
   EXPECT_EQ(futures[0].command, DrivingCommand::kLeft);
   EXPECT_EQ(futures[0].numValid(), 10);
   // 0.5 s before the end only one step remains.
   EXPECT_EQ(futures[54].numValid(), 1);
-  EXPECT_EQ(futures[0].xy, computeEgoFuture(ds60.vehiclePoses("0000"), 0).xy);
-}
-
-TEST(DataSpdExample, ImagesAndDeterminism)
-{
-  ScratchDir a;
-  ScratchDir b;
-  ExampleSpdOptions options;
-  options.frames = 3;
-  options.with_images = true;
-  writeExampleSpd(a.str(), options);
-  writeExampleSpd(b.str(), options);
-  EXPECT_EQ(dh_vlm_test::readText(a.file("vehicle-side/velodyne/000002.pcd")),
-            dh_vlm_test::readText(b.file("vehicle-side/velodyne/000002.pcd")));
-  const SpdDataset ds(a.str());
-  const cv::Mat img = ds.loadVehicleImage(ds.vehicleFrames()[0]);
-  EXPECT_EQ(img.cols, 320);
-  EXPECT_EQ(img.rows, 180);
-  const auto calib = ds.loadVehicleCalib(ds.vehicleFrames()[0]);
-  ASSERT_TRUE(calib.camera_intrinsic.has_value());
-  EXPECT_EQ(calib.camera_intrinsic->width, 320);
-  expectError([&] { writeExampleSpd(a.file("z"), 0); }, {"frames"});
+  EXPECT_EQ(futures[0].xy, computeEgoFuture(ds60.vehiclePoses(hand_spd::kSequenceId), 0).xy);
 }
