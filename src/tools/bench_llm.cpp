@@ -5,7 +5,7 @@
 // fastest GEMM rate timed at load, and peak RSS.
 //
 //   rosrun dh_vlm bench_llm --arch tiny|qwen2.5-0.5b|qwen2.5-7b|CONFIG.yaml --random-weights
-//                           --dtype f32|bf16 --prompt-tokens N --gen-tokens M --json
+//                           --dtype f32|bf16 --prompt-tokens N --gen-tokens M --json   (--help: all flags)
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -22,9 +22,11 @@
 #include <nlohmann/json.hpp>
 
 #include "dh_vlm/common/error.h"
-#include "dh_vlm/nn/compute_path.h"
-#include "dh_vlm/nn/qwen2_model.h"
+#include "dh_vlm/nn/compute_options.h"
+#include "dh_vlm/nn/cpu_features.h"
+#include "dh_vlm/nn/qwen2_plan.h"
 #include "dh_vlm/nn/runtime.h"
+#include "cli.h"
 
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
@@ -100,83 +102,76 @@ double rssMb()
   return static_cast<double>(pages_resident) * static_cast<double>(sysconf(_SC_PAGESIZE)) / (1024.0 * 1024.0);
 }
 
-std::string argValue(int argc, char** argv, const std::string& name, const std::string& fallback)
-{
-  for (int i = 1; i + 1 < argc; ++i)
-    if (argv[i] == name)
-      return argv[i + 1];
-  return fallback;
-}
-
-bool hasFlag(int argc, char** argv, const std::string& name)
-{
-  for (int i = 1; i < argc; ++i)
-    if (argv[i] == name)
-      return true;
-  return false;
-}
-
-const char* kUsage =
-    "usage: bench_llm --arch tiny|qwen2.5-0.5b|qwen2.5-7b|CONFIG.yaml (--random-weights | --model DIR)\n"
-    "                 [--dtype f32|bf16] [--storage f32|f16|bf16] [--prompt-tokens 128] [--gen-tokens 32]\n"
-    "                 [--threads 2] [--seed 1] [--repeat R] [--no-measure] [--no-packed] [--team|--no-team] [--json] "
-    "[--kernels]\n"
-    "  --repeat: timed repetitions of prefill and second pass, best kept (default 3; 1 above 2B params)\n"
-    "  --no-packed: row-major kernels only (no packed-panel GEMM), for comparison\n"
-    "  --team / --no-team: few-row passes in one thread team / op by op (default: team with bf16 compute)\n";
 }  // namespace
 
 int main(int argc, char** argv)
 {
-  dh_vlm::nn::configureCpuThreads(argv);
-  if (hasFlag(argc, argv, "--help") || hasFlag(argc, argv, "-h"))
-  {
-    std::cout << kUsage;
-    return 0;
-  }
+  namespace nn = dh_vlm::nn;
+  CLI::App app("Speed of the Qwen2 engine on random weights of real shapes, or on a checkpoint: one JSON line.",
+               "bench_llm");
+  dh_vlm::tools::configureApp(app);
+  std::string arch, model_dir, dtype = "f32", storage;
+  bool random_weights = false, json = false, kernels = false, tune = false, no_packed = false, team = false,
+       no_team = false;
+  long long prompt_tokens = 128, gen_tokens = 32, threads = 2, repeat = 0;
+  unsigned long long seed = 1;
+  app.add_option("--arch", arch, "tiny | qwen2.5-0.5b | qwen2.5-7b | CONFIG.yaml (with --random-weights)");
+  app.add_option("--model", model_dir, "Hugging Face folder or config YAML naming weights (instead of --arch)");
+  app.add_flag("--random-weights", random_weights, "seeded random weights of --arch, generated in the storage dtype");
+  app.add_option("--dtype", dtype, "compute precision")->check(CLI::IsMember({"f32", "bf16"}));
+  app.add_option("--storage", storage, "weight storage (default: the compute dtype)")
+      ->check(CLI::IsMember({"f32", "f16", "bf16"}));
+  app.add_option("--prompt-tokens", prompt_tokens, "prefill length (>= 1)")->check(dh_vlm::tools::integerIn(1));
+  app.add_option("--gen-tokens", gen_tokens, "decoded tokens (>= 0)")->check(dh_vlm::tools::integerIn(0));
+  app.add_option("--threads", threads, "compute threads (>= 1)")->check(dh_vlm::tools::integerIn(1, 256));
+  app.add_option("--seed", seed, "seed of the weights and inputs");
+  app.add_option("--repeat", repeat, "timed repetitions of prefill and second pass, best kept (default 3; 1 above 2B "
+                                     "parameters)")
+      ->check(dh_vlm::tools::integerIn(1));
+  app.add_flag("--tune", tune, "time the kernel candidates per shape at load instead of the fixed rule");
+  app.add_flag("--no-packed", no_packed, "row-major kernels only (no packed-panel GEMM), for comparison");
+  app.add_flag("--team", team, "few-row passes in one thread team wherever possible");
+  app.add_flag("--no-team", no_team, "few-row passes op by op");
+  app.add_flag("--json", json, "one JSON line (default: indented)");
+  app.add_flag("--kernels", kernels, "print the kernel chosen per shape to stderr");
+  if (const auto code = dh_vlm::tools::parseCommandLine(app, argc, argv))
+    return *code;
+  nn::configureToolProcess(argv, static_cast<int>(threads));
   try
   {
-    namespace nn = dh_vlm::nn;
-    const std::string arch = argValue(argc, argv, "--arch", "");
-    const std::string model_dir = argValue(argc, argv, "--model", "");
     if (arch.empty() && model_dir.empty())
       throw dh_vlm::Error("", "--arch", "required (or --model DIR)");
-    if (!model_dir.empty() == hasFlag(argc, argv, "--random-weights"))
+    if (!model_dir.empty() == random_weights)
       throw dh_vlm::Error("", "--random-weights", "give exactly one of --random-weights and --model DIR");
-    const int64_t prompt_tokens = std::stoll(argValue(argc, argv, "--prompt-tokens", "128"));
-    const int64_t gen_tokens = std::stoll(argValue(argc, argv, "--gen-tokens", "32"));
-    const uint64_t seed = std::stoull(argValue(argc, argv, "--seed", "1"));
-    const bool json = hasFlag(argc, argv, "--json");
+    if (team && no_team)
+      throw dh_vlm::Error("", "--team", "give at most one of --team and --no-team");
     nn::ComputeOptions options;
-    options.compute = nn::parseDtype(argValue(argc, argv, "--dtype", "f32"), "--dtype");
-    const std::string storage = argValue(argc, argv, "--storage", "");
+    options.compute = nn::parseDtype(dtype, "--dtype");
     options.storage = storage.empty() ? options.compute : nn::parseDtype(storage, "--storage");
-    options.threads = std::stoi(argValue(argc, argv, "--threads", "2"));
-    options.measure = !hasFlag(argc, argv, "--no-measure");
-    if (hasFlag(argc, argv, "--no-packed"))
+    options.tune = tune;
+    if (no_packed)
       options.packing = nn::Packing::Never;
-    if (hasFlag(argc, argv, "--no-team"))
+    if (no_team)
       options.team_forward = nn::TeamForward::Never;
-    if (hasFlag(argc, argv, "--team"))
+    if (team)
       options.team_forward = nn::TeamForward::Always;
-    if (prompt_tokens < 1 || gen_tokens < 0)
-      throw dh_vlm::Error("", "--prompt-tokens", "needs at least one prompt token");
-    torch::set_num_threads(options.threads);
-    torch::NoGradGuard no_grad;
 
     const auto t_load = Clock::now();
-    std::shared_ptr<nn::Qwen2Model> model;
-    if (!model_dir.empty())
+    std::shared_ptr<const nn::Qwen2Plan> model;
     {
-      model = nn::Qwen2Model::fromPretrained(model_dir, options);
+      nn::LoadHeapScope load_heap;
+      if (!model_dir.empty())
+      {
+        model = nn::Qwen2Plan::fromPretrained(model_dir, options);
+      }
+      else
+      {
+        nn::Qwen2Weights weights(nn::loadModelConfig(findArchConfig(arch)), options.storage);
+        weights.initRandom(seed);
+        model = std::make_shared<const nn::Qwen2Plan>(std::move(weights), options);
+      }
     }
-    else
-    {
-      const nn::ModelConfig config = nn::loadModelConfig(findArchConfig(arch));
-      model = std::make_shared<nn::Qwen2Model>(config, options.storage);
-      model->initRandom(seed);
-      model->prepare(options);
-    }
+    torch::NoGradGuard no_grad;
     const double load_s = seconds(t_load);
     const double loaded_rss_mb = rssMb(), loaded_peak_mb = peakRssMb();
     const nn::ModelConfig& c = model->config();
@@ -185,23 +180,23 @@ int main(int argc, char** argv)
     last.logits = nn::LogitsMode::Last;
 
     // Prefill (best of 3 for small models; the first run also warms oneDNN primitives).
-    const int reps = std::stoi(argValue(argc, argv, "--repeat", c.parameterCount() > 2000000000 ? "1" : "3"));
+    const int reps = repeat > 0 ? static_cast<int>(repeat) : c.parameterCount() > 2000000000 ? 1 : 3;
     double prefill_s = 1e30;
-    nn::KvCache cache;
+    nn::RunState state = model->newState();
     for (int r = 0; r < reps; ++r)
     {
-      cache = model->newCache();
+      state.reset();
       const auto t0 = Clock::now();
-      model->forward({nn::Segment::fromTokens(prompt)}, &cache, last);
+      model->forward({nn::Segment::fromTokens(prompt)}, state, last);
       prefill_s = std::min(prefill_s, seconds(t0));
     }
     // Decode: greedy continuation of the prompt, one token per forward.
     double decode_s = 0.0;
     {
-      nn::ForwardOutput out = model->forward({nn::Segment::fromTokens({prompt.back()})}, &cache, last);
+      nn::ForwardOutput out = model->forward({nn::Segment::fromTokens({prompt.back()})}, state, last);
       const auto t0 = Clock::now();
       for (int64_t i = 0; i < gen_tokens; ++i)
-        out = model->forward({nn::Segment::fromTokens({out.logits[0][0].argmax().item<int64_t>()})}, &cache, last);
+        out = model->forward({nn::Segment::fromTokens({out.logits[0][0].argmax().item<int64_t>()})}, state, last);
       decode_s = seconds(t0);
     }
     // Second pass (IDLE): 128-token prefix cached by pass 1, then 1 injected embedding +
@@ -214,19 +209,20 @@ int main(int argc, char** argv)
     // The second pass feeds the planner with hidden states: no vocabulary projection.
     nn::ForwardOptions states;
     states.logits = nn::LogitsMode::None;
-    nn::KvCache pass1 = model->newCache();
-    model->forward({nn::Segment::fromTokens(prefix)}, &pass1, states);
+    nn::RunState pass1 = model->newState(), recompute = model->newState();
+    model->forward({nn::Segment::fromTokens(prefix)}, pass1, states);
     double pass2_s = 1e30, recompute_s = 1e30;
     for (int r = 0; r < reps; ++r)
     {
-      pass1.truncate(prefix_n);
+      pass1.cache.truncate(prefix_n);
       auto t0 = Clock::now();
-      model->forward({nn::Segment::fromEmbeddings(latent), nn::Segment::fromTokens(plan)}, &pass1, states);
+      model->forward({nn::Segment::fromEmbeddings(latent), nn::Segment::fromTokens(plan)}, pass1, states);
       pass2_s = std::min(pass2_s, seconds(t0));
+      recompute.reset();
       t0 = Clock::now();
       model->forward(
           {nn::Segment::fromTokens(prefix), nn::Segment::fromEmbeddings(latent), nn::Segment::fromTokens(plan)},
-          nullptr, states);
+          recompute, states);
       recompute_s = std::min(recompute_s, seconds(t0));
     }
 
@@ -236,7 +232,8 @@ int main(int argc, char** argv)
     j["dtype"] = nn::dtypeName(model->compute());
     j["storage"] = nn::dtypeName(model->storage());
     j["cpu_bf16"] = nn::cpuHasBf16();
-    j["threads"] = options.threads;
+    j["threads"] = threads;
+    j["tune"] = tune;
     j["prompt_tokens"] = prompt_tokens;
     j["gen_tokens"] = gen_tokens;
     j["load_s"] = load_s;
@@ -261,12 +258,12 @@ int main(int argc, char** argv)
     {
       std::cout << j.dump(2) << std::endl;
     }
-    if (hasFlag(argc, argv, "--kernels"))
+    if (kernels)
       std::cerr << model->kernelReport();
   }
   catch (const std::exception& e)
   {
-    std::cerr << "bench_llm: " << e.what() << "\n" << kUsage;
+    std::cerr << "bench_llm: " << e.what() << "\n";
     return 1;
   }
   return 0;

@@ -4,8 +4,6 @@
 // per row count.
 //
 //   rosrun dh_vlm bench_ops [--rows 1,11,139] [--keys 139] [--threads 2]
-#include <malloc.h>
-
 #include <algorithm>
 #include <chrono>
 #include <iostream>
@@ -18,6 +16,7 @@
 #include "dh_vlm/nn/fused_ops.h"
 #include "dh_vlm/nn/ops.h"
 #include "dh_vlm/nn/runtime.h"
+#include "cli.h"
 
 namespace
 {
@@ -37,31 +36,28 @@ double microseconds(const F& f, int calls)
   return best * 1e6;
 }
 
-std::string argValue(int argc, char** argv, const std::string& name, const std::string& fallback)
-{
-  for (int i = 1; i + 1 < argc; ++i)
-    if (argv[i] == name)
-      return argv[i + 1];
-  return fallback;
-}
 }  // namespace
 
 int main(int argc, char** argv)
 {
-  dh_vlm::nn::configureCpuThreads(argv);
   namespace nn = dh_vlm::nn;
+  CLI::App app("Times the fused inference ops against the references they replace (0.5B shape): one JSON line per "
+               "row count.",
+               "bench_ops");
+  dh_vlm::tools::configureApp(app);
+  std::vector<long long> rows_arg = {1, 11, 139};
+  long long keys = 139, threads = 2;
+  app.add_option("--rows", rows_arg, "query row counts, comma-separated")
+      ->delimiter(',')
+      ->check(dh_vlm::tools::integerIn(1, 4096));
+  app.add_option("--keys", keys, "keys attended to (at least the row count)")->check(dh_vlm::tools::integerIn(1));
+  app.add_option("--threads", threads, "compute threads")->check(dh_vlm::tools::integerIn(1, 256));
+  if (const auto code = dh_vlm::tools::parseCommandLine(app, argc, argv))
+    return *code;
+  nn::configureToolProcess(argv, static_cast<int>(threads));
   try
   {
-    std::vector<int64_t> rows;
-    std::stringstream list(argValue(argc, argv, "--rows", "1,11,139"));
-    for (std::string v; std::getline(list, v, ',');)
-      rows.push_back(std::stoll(v));
-    const int64_t keys = std::stoll(argValue(argc, argv, "--keys", "139"));
-    torch::set_num_threads(std::stoi(argValue(argc, argv, "--threads", "2")));
-    // The engine's heap settings (see Qwen2Model::prepare): without them every MB-sized
-    // result is a fresh mmap and the timings measure page faults.
-    mallopt(M_MMAP_THRESHOLD, 256 << 20);
-    mallopt(M_TRIM_THRESHOLD, 512 << 20);
+    const std::vector<int64_t> rows(rows_arg.begin(), rows_arg.end());
     torch::NoGradGuard no_grad;
     const int64_t hidden = 896, heads = 14, kv_heads = 2, d = 64, inter = 4864;  // Qwen2.5-0.5B
     for (int64_t t : rows)
@@ -108,7 +104,7 @@ int main(int argc, char** argv)
   }
   catch (const std::exception& e)
   {
-    std::cerr << "bench_ops: " << e.what() << "\nusage: bench_ops [--rows 1,11,139] [--keys 139] [--threads 2]\n";
+    std::cerr << "bench_ops: " << e.what() << "\n";
     return 1;
   }
   return 0;

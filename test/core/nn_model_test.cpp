@@ -1,15 +1,19 @@
-// Qwen2Model behaviour on a seeded tiny random model: KV-cache decoding equals one full
-// forward, prefix reuse equals recompute, embedding injection equals token input, taps equal
-// the residual stream, padded batches equal single rows, save/load round trips, weight
-// errors, training under autograd with frozen groups, and generation.
+// Qwen2Weights / Qwen2Plan / RunState behaviour on a seeded tiny random model: KV-cache
+// decoding equals one full forward, prefix reuse equals recompute, embedding injection equals
+// token input, taps equal the residual stream, padded batches equal single rows, save/load
+// round trips, weight errors, training under autograd with frozen groups, generation, the
+// plan against the plain reference forward, every packed path against the row-major one,
+// and concurrent forwards on one plan against serial ones.
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <thread>
 
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/nn/generation.h"
 #include "dh_vlm/nn/ops.h"
-#include "dh_vlm/nn/qwen2_model.h"
+#include "dh_vlm/nn/cpu_features.h"
+#include "dh_vlm/nn/qwen2_plan.h"
 #include "dh_vlm/nn/safetensors.h"
 
 using namespace dh_vlm::nn;
@@ -31,14 +35,17 @@ ModelConfig tinyConfig(int64_t layers = 3, bool tied = true)
   return c;
 }
 
-std::shared_ptr<Qwen2Model> tinyModel(int64_t layers = 3, bool tied = true)
+Qwen2Weights tinyWeights(int64_t layers = 3, bool tied = true)
 {
-  auto m = std::make_shared<Qwen2Model>(tinyConfig(layers, tied));
-  m->initRandom(7, 0.08, 0.1);
-  ComputeOptions o;
-  o.measure = false;
-  m->prepare(o);
-  return m;
+  Qwen2Weights w(tinyConfig(layers, tied));
+  w.initRandom(7, 0.08, 0.1);
+  return w;
+}
+
+// The plan of tinyWeights with the default options (the kernel rule of this CPU).
+std::shared_ptr<const Qwen2Plan> tinyModel(int64_t layers = 3, bool tied = true)
+{
+  return std::make_shared<const Qwen2Plan>(tinyWeights(layers, tied), ComputeOptions());
 }
 
 double maxDiff(const torch::Tensor& a, const torch::Tensor& b)
@@ -75,17 +82,17 @@ TEST(NnModel, IncrementalDecodingEqualsFullForward)
   auto m = tinyModel();
   ForwardOptions all;
   all.logits = LogitsMode::All;
-  const auto full = m->forward({Segment::fromTokens(kTokens)}, nullptr, all);
-  KvCache cache = m->newCache();
+  const auto full = m->forward({Segment::fromTokens(kTokens)}, all);
+  RunState state = m->newState();
   const std::vector<int64_t> prompt(kTokens.begin(), kTokens.begin() + 5);
-  auto out = m->forward({Segment::fromTokens(prompt)}, &cache, all);
+  auto out = m->forward({Segment::fromTokens(prompt)}, state, all);
   double diff = maxDiff(out.logits[0], full.logits[0].narrow(0, 0, 5));
   for (size_t i = 5; i < kTokens.size(); ++i)
   {
-    out = m->forward({Segment::fromTokens({kTokens[i]})}, &cache, all);
+    out = m->forward({Segment::fromTokens({kTokens[i]})}, state, all);
     diff = std::max(diff, maxDiff(out.logits[0][0], full.logits[0][static_cast<int64_t>(i)]));
   }
-  EXPECT_EQ(cache.length(), static_cast<int64_t>(kTokens.size()));
+  EXPECT_EQ(state.cache.length(), static_cast<int64_t>(kTokens.size()));
   std::cout << "[ cache ] incremental vs full forward, max |diff| of logits " << diff << "\n";
   EXPECT_LT(diff, 1e-4);
 }
@@ -105,17 +112,18 @@ TEST(NnModel, PrefixReuseEqualsRecompute)
   fo.taps = {1};
   std::vector<Segment> whole = prefix;
   whole.insert(whole.end(), second.begin(), second.end());
-  const auto ref = m->forward(whole, nullptr, fo);
+  const auto ref = m->forward(whole, fo);
 
-  KvCache cache = m->newCache();
-  m->forward(prefix, &cache, fo);  // pass 1
-  ASSERT_EQ(cache.length(), 8);
+  RunState state = m->newState();
+  m->forward(prefix, state, fo);  // pass 1
+  ASSERT_EQ(state.cache.length(), 8);
   // Two second passes from the same prefix: one on a copy, one after truncating.
-  KvCache copy = cache.copy();
-  const auto p2 = m->forward(second, &copy, fo);
-  m->forward({Segment::fromTokens({9, 9, 9})}, &cache, fo);  // something else first
-  cache.truncate(8);
-  const auto p3 = m->forward(second, &cache, fo);
+  RunState copy = m->newState();
+  copy.cache = state.cache.copy();
+  const auto p2 = m->forward(second, copy, fo);
+  m->forward({Segment::fromTokens({9, 9, 9})}, state, fo);  // something else first
+  state.cache.truncate(8);
+  const auto p3 = m->forward(second, state, fo);
   const double d2 = maxDiff(p2.logits[0], ref.logits[0].narrow(0, 8, 5));
   const double d3 = maxDiff(p3.logits[0], ref.logits[0].narrow(0, 8, 5));
   const double dt = maxDiff(p2.taps.at(1)[0], ref.taps.at(1)[0].narrow(0, 8, 5));
@@ -124,8 +132,8 @@ TEST(NnModel, PrefixReuseEqualsRecompute)
   EXPECT_LT(d2, 1e-4);
   EXPECT_LT(d3, 1e-4);
   EXPECT_LT(dt, 1e-4);
-  EXPECT_EQ(copy.length(), 13);
-  EXPECT_THROW(cache.truncate(99), dh_vlm::Error);
+  EXPECT_EQ(copy.cache.length(), 13);
+  EXPECT_THROW(state.cache.truncate(99), dh_vlm::Error);
 }
 
 TEST(NnModel, InjectedEmbeddingEqualsToken)
@@ -145,13 +153,13 @@ TEST(NnModel, ExplicitPositionsShiftInvariance)
   auto m = tinyModel();
   ForwardOptions all;
   all.logits = LogitsMode::All;
-  const auto a = m->forward({Segment::fromTokens({5, 17, 200, 3})}, nullptr, all);
+  const auto a = m->forward({Segment::fromTokens({5, 17, 200, 3})}, all);
   // Default positions are 0..3: stating them changes nothing; a common shift changes only
   // rounding (RoPE attention depends on relative positions).
   const auto b =
-      m->forward({Segment::fromTokens({5, 17}, {0, 1}), Segment::fromTokens({200, 3}, {2, 3})}, nullptr, all);
-  const auto c = m->forward({Segment::fromTokens({5, 17, 200, 3}, {100, 101, 102, 103})}, nullptr, all);
-  const auto d = m->forward({Segment::fromTokens({5, 17, 200, 3}, {0, 1, 2, 5})}, nullptr, all);
+      m->forward({Segment::fromTokens({5, 17}, {0, 1}), Segment::fromTokens({200, 3}, {2, 3})}, all);
+  const auto c = m->forward({Segment::fromTokens({5, 17, 200, 3}, {100, 101, 102, 103})}, all);
+  const auto d = m->forward({Segment::fromTokens({5, 17, 200, 3}, {0, 1, 2, 5})}, all);
   EXPECT_LT(maxDiff(a.logits, b.logits), 1e-6);
   EXPECT_LT(maxDiff(a.logits, c.logits), 1e-3);
   EXPECT_GT(maxDiff(a.logits[0][3], d.logits[0][3]), 1e-3);  // a gap does change the last token
@@ -160,27 +168,26 @@ TEST(NnModel, ExplicitPositionsShiftInvariance)
 TEST(NnModel, TapsEqualResidualStreamOfTruncatedModel)
 {
   torch::NoGradGuard ng;
-  auto m = tinyModel(3);
+  const Qwen2Weights w = tinyWeights(3);
+  auto m = std::make_shared<const Qwen2Plan>(w, ComputeOptions());
   ForwardOptions fo;
   fo.taps = {0, 1, 2};
   fo.logits = LogitsMode::None;
-  const auto out = m->forward({Segment::fromTokens(kTokens)}, nullptr, fo);
+  const auto out = m->forward({Segment::fromTokens(kTokens)}, fo);
   EXPECT_FALSE(out.logits.defined());
-  const torch::Tensor norm_w = m->namedWeights("model\\.norm\\.weight").at(0).second;
+  const torch::Tensor norm_w = w.named("model\\.norm\\.weight").at(0).second;
   // Last tap, normed, is the final hidden state.
   EXPECT_LT(maxDiff(rmsNorm(out.taps.at(2), norm_w, 1e-6), out.hidden), 1e-6);
   // Tap after layer i = final stream of the same weights cut to i + 1 layers.
   for (int64_t keep : {1, 2})
   {
-    auto cut = std::make_shared<Qwen2Model>(tinyConfig(keep));
-    for (auto& [name, t] : cut->namedWeights(".*"))
-      t.copy_(m->namedWeights(name.c_str()).at(0).second);  // HF names are literal regexes here (dots match)
-    ComputeOptions o;
-    o.measure = false;
-    cut->prepare(o);
+    Qwen2Weights cut_w(tinyConfig(keep));
+    for (auto& [name, t] : cut_w.named(".*"))
+      t.detach().copy_(w.named(name.c_str()).at(0).second);  // HF names are literal regexes here (dots match)
+    const Qwen2Plan cut(cut_w, ComputeOptions());
     ForwardOptions plain;
     plain.logits = LogitsMode::None;
-    const auto r = cut->forward({Segment::fromTokens(kTokens)}, nullptr, plain);
+    const auto r = cut.forward({Segment::fromTokens(kTokens)}, plain);
     EXPECT_LT(maxDiff(rmsNorm(out.taps.at(keep - 1), norm_w, 1e-6), r.hidden), 1e-6) << keep;
   }
 }
@@ -192,20 +199,22 @@ TEST(NnModel, PaddedBatchEqualsSingleRows)
   ForwardOptions all;
   all.logits = LogitsMode::All;
   const std::vector<int64_t> a = {5, 17, 200, 3, 99}, b = {42, 7, 250};
-  const auto ra = m->forward({Segment::fromTokens(a)}, nullptr, all);
-  const auto rb = m->forward({Segment::fromTokens(b)}, nullptr, all);
+  const auto ra = m->forward({Segment::fromTokens(a)}, all);
+  const auto rb = m->forward({Segment::fromTokens(b)}, all);
   // Row 0 full; row 1 right-padded with token 0 at masked positions.
   const torch::Tensor ids = torch::tensor({5, 17, 200, 3, 99, 42, 7, 250, 0, 0}, torch::kInt64).view({2, 5});
   const torch::Tensor valid = torch::tensor({1, 1, 1, 1, 1, 1, 1, 1, 0, 0}).to(torch::kBool).view({2, 5});
   const torch::Tensor pos = torch::arange(5, torch::kInt64).repeat({2, 1});
-  const auto batch = m->forwardEmbeddings(m->embed(ids), pos, valid, nullptr, all);
+  RunState two = m->newState(2);
+  const auto batch = m->forwardEmbeddings(m->embed(ids), pos, valid, two, all);
   EXPECT_LT(maxDiff(batch.logits[0], ra.logits[0]), 1e-5);
   EXPECT_LT(maxDiff(batch.logits[1].narrow(0, 0, 3), rb.logits[0]), 1e-5);
   // Left padding with positions starting at the first real token.
   const torch::Tensor lids = torch::tensor({0, 0, 42, 7, 250}, torch::kInt64).view({1, 5});
   const torch::Tensor lvalid = torch::tensor({0, 0, 1, 1, 1}).to(torch::kBool).view({1, 5});
   const torch::Tensor lpos = torch::tensor({0, 0, 0, 1, 2}, torch::kInt64).view({1, 5});
-  const auto left = m->forwardEmbeddings(m->embed(lids), lpos, lvalid, nullptr, all);
+  RunState one = m->newState();
+  const auto left = m->forwardEmbeddings(m->embed(lids), lpos, lvalid, one, all);
   EXPECT_LT(maxDiff(left.logits[0].narrow(0, 2, 3), rb.logits[0]), 1e-5);
   EXPECT_TRUE(torch::isfinite(left.logits).all().item<bool>());
 }
@@ -215,13 +224,12 @@ TEST(NnModel, SaveLoadRoundTripTiedUntiedSharded)
   torch::NoGradGuard ng;
   for (bool tied : {true, false})
   {
-    auto m = tinyModel(2, tied);
+    const Qwen2Weights w = tinyWeights(2, tied);
+    auto m = std::make_shared<const Qwen2Plan>(w, ComputeOptions());
     const fs::path dir = tempDir(tied ? "tied" : "untied");
-    m->save(dir.string(), tied ? (4ull << 30) : 60000);  // untied: sharded folder
+    w.save(dir.string(), tied ? (4ull << 30) : 60000);  // untied: sharded folder
     EXPECT_EQ(fs::exists(dir / "model.safetensors.index.json"), !tied);
-    ComputeOptions o;
-    o.measure = false;
-    auto r = Qwen2Model::fromPretrained(dir.string(), o);
+    auto r = Qwen2Plan::fromPretrained(dir.string(), ComputeOptions());
     EXPECT_EQ(r->config().tie_word_embeddings, tied);
     const auto a = m->forward({Segment::fromTokens(kTokens)});
     const auto b = r->forward({Segment::fromTokens(kTokens)});
@@ -238,15 +246,15 @@ TEST(NnModel, CheckpointDtypeIsTheStoredOne)
   torch::NoGradGuard ng;
   for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
   {
-    auto m = std::make_shared<Qwen2Model>(tinyConfig(), type);
-    m->initRandom(3);
+    Qwen2Weights m(tinyConfig(), type);
+    m.initRandom(3);
     const fs::path dir = tempDir("dtype_" + dtypeName(type));
-    m->save(dir.string());
-    EXPECT_EQ(Qwen2Model::checkpointDtype(dir.string()), type);
+    m.save(dir.string());
+    EXPECT_EQ(Qwen2Weights::checkpointDtype(dir.string()), type);
     fs::remove(dir / "model.safetensors");
     try
     {
-      Qwen2Model::checkpointDtype(dir.string());
+      Qwen2Weights::checkpointDtype(dir.string());
       ADD_FAILURE() << "no error without weights";
     }
     catch (const std::exception& e)
@@ -260,16 +268,16 @@ TEST(NnModel, CheckpointDtypeIsTheStoredOne)
 TEST(NnModel, WeightErrorsNameTensorAndShapes)
 {
   torch::NoGradGuard ng;
-  auto m = tinyModel(1);
+  const Qwen2Weights m = tinyWeights(1);
   const fs::path dir = tempDir("errors");
   fs::create_directories(dir);
   std::map<std::string, torch::Tensor> w;
-  for (auto& [name, t] : m->namedWeights(".*"))
-    w[name] = t;
+  for (auto& [name, t] : m.named(".*"))
+    w[name] = t.detach();
   auto load = [&](const std::map<std::string, torch::Tensor>& tensors)
   {
     saveSafetensors((dir / "model.safetensors").string(), tensors);
-    return errorOf([&] { Qwen2Model(tinyConfig(1)).loadWeights(dir.string()); });
+    return errorOf([&] { Qwen2Weights(tinyConfig(1)).load(dir.string()); });
   };
   auto missing = w;
   missing.erase("model.layers.0.mlp.up_proj.weight");
@@ -318,22 +326,26 @@ TEST(NnModel, InputErrors)
             std::string::npos);
   ForwardOptions fo;
   fo.taps = {1};
-  EXPECT_NE(errorOf([&] { m->forward({Segment::fromTokens({1})}, nullptr, fo); }).find("taps: layer 1 outside [0, 1)"),
+  EXPECT_NE(errorOf([&] { m->forward({Segment::fromTokens({1})}, fo); }).find("taps: layer 1 outside [0, 1)"),
             std::string::npos);
   EXPECT_NE(errorOf([&] { m->forward({}); }).find("no input tokens"), std::string::npos);
-  EXPECT_NE(errorOf([&] { m->namedWeights("(("); }).find("invalid regular expression"), std::string::npos);
+  EXPECT_NE(errorOf([&] { tinyWeights(1).named("(("); }).find("invalid regular expression"), std::string::npos);
+  RunState batch_two = m->newState(2);
+  EXPECT_NE(errorOf([&] { m->forward({Segment::fromTokens({1})}, batch_two); }).find("state made for batch 2"),
+            std::string::npos);
 }
 
 TEST(NnModel, TrainingWithFrozenGroupsAndPadding)
 {
-  auto m = tinyModel(2);
+  Qwen2Weights w = tinyWeights(2);
+  Qwen2Weights* m = &w;
   EXPECT_GT(m->setTrainable(".*", false), 0);
   const int64_t n = m->setTrainable("model\\.layers\\.1\\..*", true);
   EXPECT_EQ(n, 12);  // q/k/v weights and biases, o, gate, up, down, two norms
   const auto params = m->trainableParameters();
   EXPECT_EQ(static_cast<int64_t>(params.size()), n);
-  const torch::Tensor frozen_before = m->namedWeights("model\\.layers\\.0\\.mlp\\.up_proj\\.weight")[0].second.clone();
-  const torch::Tensor trained_before = m->namedWeights("model\\.layers\\.1\\.mlp\\.up_proj\\.weight")[0].second.clone();
+  const torch::Tensor frozen_before = m->named("model\\.layers\\.0\\.mlp\\.up_proj\\.weight")[0].second.clone();
+  const torch::Tensor trained_before = m->named("model\\.layers\\.1\\.mlp\\.up_proj\\.weight")[0].second.clone();
 
   // Two sequences (the second right-padded), next-token targets.
   const torch::Tensor ids = torch::tensor({5, 17, 200, 3, 99, 42, 7, 250, 0, 0}, torch::kInt64).view({2, 5});
@@ -348,7 +360,7 @@ TEST(NnModel, TrainingWithFrozenGroupsAndPadding)
   for (int step = 0; step < 30; ++step)
   {
     opt.zero_grad();
-    const auto out = m->forwardEmbeddings(m->embed(inputs), pos.narrow(1, 0, 4), valid.narrow(1, 0, 4), nullptr, all);
+    const auto out = m->forward(m->embed(inputs), pos.narrow(1, 0, 4), valid.narrow(1, 0, 4), all);
     const torch::Tensor loss = causalLmLoss(out.logits, targets, target_valid);
     loss.backward();
     opt.step();
@@ -358,8 +370,8 @@ TEST(NnModel, TrainingWithFrozenGroupsAndPadding)
   }
   std::cout << "[ train ] loss " << first << " -> " << last << " after 30 Adam steps on layer 1 only\n";
   EXPECT_LT(last, 0.5 * first);
-  EXPECT_TRUE(torch::equal(m->namedWeights("model\\.layers\\.0\\.mlp\\.up_proj\\.weight")[0].second, frozen_before));
-  EXPECT_FALSE(torch::equal(m->namedWeights("model\\.layers\\.1\\.mlp\\.up_proj\\.weight")[0].second, trained_before));
+  EXPECT_TRUE(torch::equal(m->named("model\\.layers\\.0\\.mlp\\.up_proj\\.weight")[0].second, frozen_before));
+  EXPECT_FALSE(torch::equal(m->named("model\\.layers\\.1\\.mlp\\.up_proj\\.weight")[0].second, trained_before));
 }
 
 TEST(NnModel, LossMatchesDefinition)
@@ -386,7 +398,7 @@ TEST(NnModel, GreedyGenerationEqualsArgmaxOfRecompute)
   GenerationOptions g;
   g.max_new_tokens = 6;
   std::vector<int64_t> seen;
-  KvCache cache = m->newCache();
+  RunState cache = m->newState();
   const auto r = generate(*m, {Segment::fromTokens({5, 17, 200})}, cache, g,
                           [&](int64_t t, int64_t)
                           {
@@ -403,18 +415,18 @@ TEST(NnModel, GreedyGenerationEqualsArgmaxOfRecompute)
   EXPECT_EQ(r.tokens, ref);
   EXPECT_EQ(seen, ref);
   EXPECT_FALSE(r.stopped);
-  EXPECT_EQ(cache.length(), 3 + 5);
+  EXPECT_EQ(cache.cache.length(), 3 + 5);
 
   // Stop token: ends right after emitting it.
   GenerationOptions s = g;
   s.stop_tokens = {ref[2]};
-  KvCache c2 = m->newCache();
+  RunState c2 = m->newState();
   const auto rs = generate(*m, {Segment::fromTokens({5, 17, 200})}, c2, s);
   EXPECT_TRUE(rs.stopped);
   const auto first_stop = std::find(ref.begin(), ref.end(), ref[2]);
   EXPECT_EQ(rs.tokens, std::vector<int64_t>(ref.begin(), first_stop + 1));
   // Callback returning false stops after the first token.
-  KvCache c3 = m->newCache();
+  RunState c3 = m->newState();
   const auto rc = generate(*m, {Segment::fromTokens({5})}, c3, g, [](int64_t, int64_t) { return false; });
   EXPECT_EQ(rc.tokens.size(), 1u);
 }
@@ -429,7 +441,7 @@ TEST(NnModel, SeededSamplingIsReproducibleAndTopPNarrows)
   g.seed = 123;
   auto run = [&](const GenerationOptions& o)
   {
-    KvCache c = m->newCache();
+    RunState c = m->newState();
     return generate(*m, {Segment::fromTokens({5, 17})}, c, o).tokens;
   };
   EXPECT_EQ(run(g), run(g));
@@ -454,31 +466,30 @@ TEST(NnModel, SeededSamplingIsReproducibleAndTopPNarrows)
   EXPECT_GT(counts[3], 100);
 }
 
-TEST(NnModel, TrainingPathEqualsStackedInferencePath)
+TEST(NnModel, PlanEqualsReferenceForwardAndIsASnapshot)
 {
-  // prepare() stacks q/k/v and gate/up for inference; with grad mode on, the forward uses
-  // the per-name parameters (views of those stacks). Both must agree.
-  auto m = tinyModel();
+  // The plan (stacked, kernels by rule) against the plain differentiable forward of the
+  // weights it was built from; changing the weights afterwards changes a rebuilt plan only.
+  Qwen2Weights w = tinyWeights();
+  const Qwen2Plan plan(w, ComputeOptions());
   ForwardOptions all;
   all.logits = LogitsMode::All;
-  torch::Tensor inference;
+  all.taps = {1};
+  const torch::Tensor ids = torch::tensor(kTokens, torch::kInt64).unsqueeze(0);
+  const torch::Tensor pos = torch::arange(static_cast<int64_t>(kTokens.size()), torch::kInt64).unsqueeze(0);
+  const auto reference = w.forward(w.embed(ids), pos, torch::Tensor(), all);
+  EXPECT_TRUE(reference.logits.requires_grad());  // the training path
+  const auto inference = plan.forward({Segment::fromTokens(kTokens)}, all);
+  EXPECT_LT(maxDiff(reference.logits.detach(), inference.logits), 1e-4);
+  EXPECT_LT(maxDiff(reference.taps.at(1).detach(), inference.taps.at(1)), 1e-4);
   {
     torch::NoGradGuard ng;
-    inference = m->forward({Segment::fromTokens(kTokens)}, nullptr, all).logits;
+    w.named("model\\.layers\\.0\\.self_attn\\.k_proj\\.weight")[0].second.mul_(0.5);
   }
-  const torch::Tensor training = m->forward({Segment::fromTokens(kTokens)}, nullptr, all).logits;
-  EXPECT_TRUE(training.requires_grad());
-  EXPECT_LT(maxDiff(training.detach(), inference), 1e-5);
-  // A weight update through the per-name parameter is seen by the stacked path.
-  {
-    torch::NoGradGuard ng;
-    m->namedWeights("model\\.layers\\.0\\.self_attn\\.k_proj\\.weight")[0].second.mul_(0.5);
-    const torch::Tensor after = m->forward({Segment::fromTokens(kTokens)}, nullptr, all).logits;
-    EXPECT_GT(maxDiff(after, inference), 1e-4);
-  }
-  const torch::Tensor after_training_path = m->forward({Segment::fromTokens(kTokens)}, nullptr, all).logits.detach();
-  torch::NoGradGuard ng;
-  EXPECT_LT(maxDiff(after_training_path, m->forward({Segment::fromTokens(kTokens)}, nullptr, all).logits), 1e-5);
+  const auto same = plan.forward({Segment::fromTokens(kTokens)}, all);
+  EXPECT_TRUE(torch::equal(same.logits, inference.logits));
+  const auto rebuilt = Qwen2Plan(w, ComputeOptions()).forward({Segment::fromTokens(kTokens)}, all);
+  EXPECT_GT(maxDiff(rebuilt.logits, inference.logits), 1e-4);
 }
 
 namespace
@@ -488,116 +499,165 @@ namespace
 struct PackedMode
 {
   torch::ScalarType storage, compute;
-  std::string name() const
+};
+std::string modeName(const testing::TestParamInfo<PackedMode>& info)
+{
+  return dtypeName(info.param.storage) + "_storage_" + dtypeName(info.param.compute) + "_compute";
+}
+
+class NnModelPacked : public testing::TestWithParam<PackedMode>
+{
+protected:
+  void SetUp() override
   {
-    return dtypeName(storage) + " storage, " + dtypeName(compute) + " compute";
+    if (!packedAvailable(GetParam().storage, GetParam().compute))
+      GTEST_SKIP() << "packed " << dtypeName(GetParam().storage) << " panels with " << dtypeName(GetParam().compute)
+                   << " compute need " << (GetParam().compute == torch::kBFloat16 ? "AVX512-BF16" : "AVX-512F")
+                   << ", which this CPU lacks";
+  }
+  // tinyWeights' plan in this mode with the given packing and team forward.
+  std::shared_ptr<const Qwen2Plan> plan(Packing packing, TeamForward team = TeamForward::Auto) const
+  {
+    ComputeOptions o;
+    o.storage = GetParam().storage;
+    o.compute = GetParam().compute;
+    o.packing = packing;
+    o.team_forward = team;
+    return std::make_shared<const Qwen2Plan>(tinyWeights(), o);
+  }
+  // fp32: the same products summed in another order; bf16: such differences can flip a
+  // rounding of the GEMM inputs (row-major Linear also rounds its outputs).
+  double tolerance() const
+  {
+    return GetParam().compute == torch::kFloat32 ? 1e-4 : 5e-2;
   }
 };
-const PackedMode kPackedModes[] = {
-    {torch::kFloat32, torch::kFloat32}, {torch::kBFloat16, torch::kBFloat16}, {torch::kBFloat16, torch::kFloat32}};
-
-// The tiny model with seeded weights, prepared untimed in `mode` with the given packing and
-// team forward.
-std::shared_ptr<Qwen2Model> preparedTiny(const PackedMode& mode, Packing packing, TeamForward team = TeamForward::Auto)
-{
-  auto m = std::make_shared<Qwen2Model>(tinyConfig());
-  m->initRandom(7, 0.08, 0.1);
-  ComputeOptions o;
-  o.measure = false;
-  o.storage = mode.storage;
-  o.compute = mode.compute;
-  o.packing = packing;
-  o.team_forward = team;
-  m->prepare(o);
-  return m;
-}
 }  // namespace
 
-TEST(NnModel, PackedWeightsEqualRowMajorAndUnpackExactly)
+TEST_P(NnModelPacked, PackedPlanEqualsRowMajorAndLeavesWeightsAlone)
 {
-  // prepare() with packing replaces the layer matrices by packed panels; the forward with a
-  // cache and taps must match the row-major model, and any access by name restores the
-  // exact row-major weights (saving, training).
-  for (const PackedMode& mode : kPackedModes)
-  {
-    if (!packedAvailable(mode.storage, mode.compute))
-      continue;
-    auto plain = preparedTiny(mode, Packing::Never);
-    auto packed = preparedTiny(mode, Packing::Always);
-    ASSERT_EQ(packed->packedMatrices(), 4 * 3);
-    EXPECT_EQ(plain->packedMatrices(), 0);
-    torch::NoGradGuard ng;
-    ForwardOptions opt;
-    opt.taps = {0, 2};
-    opt.logits = LogitsMode::All;
-    // Prefix reuse through the cache: the first 8 tokens, then the rest.
-    const std::vector<int64_t> head(kTokens.begin(), kTokens.begin() + 8), tail(kTokens.begin() + 8, kTokens.end());
-    KvCache ca = plain->newCache(), cb = packed->newCache();
-    plain->forward({Segment::fromTokens(head)}, &ca, opt);
-    packed->forward({Segment::fromTokens(head)}, &cb, opt);
-    const ForwardOutput a = plain->forward({Segment::fromTokens(tail)}, &ca, opt);
-    const ForwardOutput b = packed->forward({Segment::fromTokens(tail)}, &cb, opt);
-    // fp32 sums in another order; bf16: both paths round x to bf16 per matrix (row-major
-    // Linear also rounds its outputs, hence the looser bound).
-    const double tol = mode.compute == torch::kFloat32 ? 1e-4 : 5e-2;
-    EXPECT_LT(maxDiff(a.logits, b.logits), tol) << mode.name();
-    EXPECT_LT(maxDiff(a.taps.at(2), b.taps.at(2)), tol) << mode.name();
-    // By-name access unpacks: the weights are bit-identical to the never-packed model's.
-    const auto wa = plain->namedWeights(".*"), wb = packed->namedWeights(".*");
-    EXPECT_EQ(packed->packedMatrices(), 0);
-    ASSERT_EQ(wa.size(), wb.size());
-    for (size_t i = 0; i < wa.size(); ++i)
-      EXPECT_TRUE(torch::equal(wa[i].second, wb[i].second)) << wa[i].first;
-    // After unpacking, inference runs the row-major kernels and gives the plain results.
-    const ForwardOutput c = packed->forward({Segment::fromTokens(kTokens)}, nullptr, opt);
-    const ForwardOutput d = plain->forward({Segment::fromTokens(kTokens)}, nullptr, opt);
-    EXPECT_LT(maxDiff(c.logits, d.logits), 1e-6) << mode.name();
-  }
+  const Qwen2Weights w = tinyWeights();
+  std::vector<torch::Tensor> before;
+  for (const auto& [name, t] : w.named(".*"))
+    before.push_back(t.detach().clone());
+  ComputeOptions o;
+  o.storage = GetParam().storage;
+  o.compute = GetParam().compute;
+  const Qwen2Plan packed(w, o);
+  o.packing = Packing::Never;
+  const Qwen2Plan plain(w, o);
+  ASSERT_EQ(packed.packedMatrices(), 4 * 3);
+  EXPECT_EQ(plain.packedMatrices(), 0);
+  // Building a plan from weights the caller keeps changes none of them.
+  const auto after = w.named(".*");
+  for (size_t i = 0; i < after.size(); ++i)
+    EXPECT_TRUE(torch::equal(after[i].second.detach(), before[i])) << after[i].first;
+  ForwardOptions opt;
+  opt.taps = {0, 2};
+  opt.logits = LogitsMode::All;
+  // Prefix reuse through the cache: the first 8 tokens, then the rest.
+  const std::vector<int64_t> head(kTokens.begin(), kTokens.begin() + 8), tail(kTokens.begin() + 8, kTokens.end());
+  RunState sa = plain.newState(), sb = packed.newState();
+  plain.forward({Segment::fromTokens(head)}, sa, opt);
+  packed.forward({Segment::fromTokens(head)}, sb, opt);
+  const ForwardOutput a = plain.forward({Segment::fromTokens(tail)}, sa, opt);
+  const ForwardOutput b = packed.forward({Segment::fromTokens(tail)}, sb, opt);
+  EXPECT_LT(maxDiff(a.logits, b.logits), tolerance());
+  EXPECT_LT(maxDiff(a.taps.at(2), b.taps.at(2)), tolerance());
 }
 
-TEST(NnModel, TeamForwardEqualsOpByOp)
+TEST_P(NnModelPacked, TeamForwardEqualsOpByOp)
 {
-  // The few-row forward in one thread team (packed weights, batch 1, <= kTeamRows tokens)
+  // The few-row forward in one thread team (packed weights, batch 1, <= kFewRows tokens)
   // against the op-by-op loop on the same packed weights: a second pass after a cached
-  // prefix (embedding + tokens, with taps), one decoded token, and a pass without a cache.
-  for (const PackedMode& mode : kPackedModes)
+  // prefix (embedding + tokens, with taps), one decoded token, and a pass on a fresh state;
+  // the same RunState twice (its scratch reused).
+  std::vector<std::shared_ptr<const Qwen2Plan>> models;
+  for (bool team : {false, true})
   {
-    if (!packedAvailable(mode.storage, mode.compute))
-      continue;
-    std::vector<std::shared_ptr<Qwen2Model>> models;
-    for (bool team : {false, true})
-    {
-      auto m = preparedTiny(mode, Packing::Always, team ? TeamForward::Always : TeamForward::Never);
-      EXPECT_EQ(m->runsInTeam(1, 5), team);
-      EXPECT_FALSE(m->runsInTeam(2, 5));
-      EXPECT_FALSE(m->runsInTeam(1, Qwen2Model::kTeamRows + 1));
-      models.push_back(m);
-    }
-    torch::NoGradGuard ng;
-    torch::manual_seed(3);
-    const torch::Tensor latent = torch::randn({1, 64});
-    ForwardOptions opt;
-    opt.taps = {0, 2};
-    opt.logits = LogitsMode::All;
-    std::vector<ForwardOutput> second, decoded, uncached;
-    for (auto& m : models)
-    {
-      KvCache cache = m->newCache();
-      m->forward({Segment::fromTokens(kTokens)}, &cache, opt);
-      second.push_back(m->forward({Segment::fromEmbeddings(latent), Segment::fromTokens({3, 9, 27, 81})}, &cache, opt));
-      decoded.push_back(m->forward({Segment::fromTokens({5})}, &cache, opt));
-      EXPECT_EQ(cache.length(), static_cast<int64_t>(kTokens.size()) + 6);
-      uncached.push_back(m->forward({Segment::fromTokens({1, 2, 3, 4, 5, 6})}, nullptr, opt));
-    }
-    // fp32: the same products summed in another order (the residual is accumulated in the
-    // GEMM); bf16: such differences can flip a rounding of the GEMM inputs.
-    const double tol = mode.compute == torch::kFloat32 ? 1e-4 : 5e-2;
-    for (const auto* pair : {&second, &decoded, &uncached})
-    {
-      EXPECT_LT(maxDiff((*pair)[0].logits, (*pair)[1].logits), tol) << mode.name();
-      EXPECT_LT(maxDiff((*pair)[0].hidden, (*pair)[1].hidden), tol) << mode.name();
-      EXPECT_LT(maxDiff((*pair)[0].taps.at(0), (*pair)[1].taps.at(0)), tol) << mode.name();
-      EXPECT_LT(maxDiff((*pair)[0].taps.at(2), (*pair)[1].taps.at(2)), tol) << mode.name();
-    }
+    auto m = plan(Packing::Rule, team ? TeamForward::Always : TeamForward::Never);
+    EXPECT_EQ(m->runsInTeam(1, 5), team);
+    EXPECT_FALSE(m->runsInTeam(2, 5));
+    EXPECT_FALSE(m->runsInTeam(1, kFewRows + 1));
+    models.push_back(m);
   }
+  torch::NoGradGuard ng;
+  torch::manual_seed(3);
+  const torch::Tensor latent = torch::randn({1, 64});
+  ForwardOptions opt;
+  opt.taps = {0, 2};
+  opt.logits = LogitsMode::All;
+  std::vector<ForwardOutput> second, decoded, fresh, again;
+  for (auto& m : models)
+  {
+    RunState state = m->newState();
+    m->forward({Segment::fromTokens(kTokens)}, state, opt);
+    second.push_back(m->forward({Segment::fromEmbeddings(latent), Segment::fromTokens({3, 9, 27, 81})}, state, opt));
+    decoded.push_back(m->forward({Segment::fromTokens({5})}, state, opt));
+    EXPECT_EQ(state.cache.length(), static_cast<int64_t>(kTokens.size()) + 6);
+    fresh.push_back(m->forward({Segment::fromTokens({1, 2, 3, 4, 5, 6})}, opt));
+    state.reset();
+    again.push_back(m->forward({Segment::fromTokens({1, 2, 3, 4, 5, 6})}, state, opt));
+  }
+  for (const auto* pair : {&second, &decoded, &fresh, &again})
+  {
+    EXPECT_LT(maxDiff((*pair)[0].logits, (*pair)[1].logits), tolerance());
+    EXPECT_LT(maxDiff((*pair)[0].hidden, (*pair)[1].hidden), tolerance());
+    EXPECT_LT(maxDiff((*pair)[0].taps.at(0), (*pair)[1].taps.at(0)), tolerance());
+    EXPECT_LT(maxDiff((*pair)[0].taps.at(2), (*pair)[1].taps.at(2)), tolerance());
+  }
+  EXPECT_TRUE(torch::equal(fresh[1].logits, again[1].logits));  // reused scratch, same numbers
+}
+
+INSTANTIATE_TEST_SUITE_P(Modes, NnModelPacked,
+                         testing::Values(PackedMode{torch::kFloat32, torch::kFloat32},
+                                         PackedMode{torch::kBFloat16, torch::kBFloat16},
+                                         PackedMode{torch::kBFloat16, torch::kFloat32}),
+                         modeName);
+
+TEST(NnModel, ConcurrentForwardsOnOnePlanEqualSerial)
+{
+  // One plan, several threads, each with its own RunState (two nodelets in one manager):
+  // pass 1, a second pass after it, and decoded tokens, bit-identical to the same passes run
+  // one after another.
+  auto m = tinyModel();
+  torch::manual_seed(21);
+  const torch::Tensor latent = torch::randn({1, 64});
+  auto run = [&](int variant)
+  {
+    torch::NoGradGuard ng;
+    std::vector<int64_t> prompt(kTokens.begin(), kTokens.end());
+    prompt[0] = 10 + variant;  // a different prompt per thread
+    RunState state = m->newState();
+    ForwardOptions opt;
+    opt.taps = {1};
+    opt.logits = LogitsMode::All;
+    std::vector<torch::Tensor> out;
+    for (int round = 0; round < 5; ++round)
+    {
+      state.reset();
+      out.push_back(m->forward({Segment::fromTokens(prompt)}, state, opt).logits);
+      const auto second = m->forward({Segment::fromEmbeddings(latent), Segment::fromTokens({3, 9})}, state, opt);
+      out.push_back(second.logits);
+      out.push_back(second.taps.at(1));
+      out.push_back(m->forward({Segment::fromTokens({7})}, state, opt).logits);
+    }
+    return out;
+  };
+  const int kThreads = 4;
+  std::vector<std::vector<torch::Tensor>> serial, parallel(kThreads);
+  for (int i = 0; i < kThreads; ++i)
+    serial.push_back(run(i));
+  std::vector<std::thread> threads;
+  for (int i = 0; i < kThreads; ++i)
+    threads.emplace_back([&, i] { parallel[i] = run(i); });
+  for (auto& t : threads)
+    t.join();
+  for (int i = 0; i < kThreads; ++i)
+  {
+    ASSERT_EQ(parallel[i].size(), serial[i].size());
+    for (size_t j = 0; j < serial[i].size(); ++j)
+      EXPECT_TRUE(torch::equal(parallel[i][j], serial[i][j])) << "thread " << i << " output " << j;
+  }
+  EXPECT_FALSE(torch::equal(serial[0][0], serial[1][0]));  // the threads did different work
 }

@@ -2,7 +2,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <vector>
 
+#include "dh_vlm/nn/cpu_features.h"
 #include "dh_vlm/nn/fused_ops.h"
 #include "dh_vlm/nn/ops.h"
 
@@ -230,4 +232,30 @@ TEST(NnOps, FusedAttentionEqualsReference)
   EXPECT_THROW(attentionFused(torch::zeros({1, 1, 3, 4}), torch::zeros({1, 2, 5, 4}), torch::zeros({1, 2, 5, 4}),
                               torch::ones({1, 1, 5}, torch::kBool)),
                std::exception);  // 3 heads do not share 2 K/V heads
+}
+
+TEST(NnOps, VectorisedExpEqualsStdExp)
+{
+  // The softmax's exp over its whole domain (scores minus their maximum: x <= 0), a ragged
+  // tail (n not a multiple of 16), and the flush below -87.
+  if (!dh_vlm::nn::cpuHasAvx512())
+    GTEST_SKIP() << "the vectorised exp needs AVX-512F, which this CPU lacks";
+  std::vector<float> x;
+  for (int i = 0; i <= 20000; ++i)
+    x.push_back(-90.0f * static_cast<float>(i) / 20000.0f);
+  x.push_back(-0.0f);
+  x.push_back(-1e-30f);
+  std::vector<float> y(x.size());
+  dh_vlm::nn::expNonPositiveRow(x.data(), static_cast<int64_t>(x.size()), y.data());
+  double worst = 0.0;
+  for (size_t i = 0; i < x.size(); ++i)
+  {
+    const double ref = std::exp(static_cast<double>(x[i]));
+    if (x[i] >= -87.0f)
+      worst = std::max(worst, std::abs(y[i] - ref) / ref);
+    else
+      EXPECT_LE(y[i], 2e-38f) << x[i];
+  }
+  std::cout << "[ exp ] max relative error over [-87, 0]: " << worst << "\n";
+  EXPECT_LT(worst, 4e-7);  // a few fp32 ulps
 }

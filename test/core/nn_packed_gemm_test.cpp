@@ -5,7 +5,8 @@
 #include <gtest/gtest.h>
 
 #include "dh_vlm/common/error.h"
-#include "dh_vlm/nn/compute_path.h"
+#include "dh_vlm/nn/compute_options.h"
+#include "dh_vlm/nn/panel_schedule.h"
 #include "dh_vlm/nn/packed_gemm.h"
 
 using namespace dh_vlm::nn;
@@ -44,10 +45,22 @@ double relErr(const torch::Tensor& y, const torch::Tensor& x, const torch::Tenso
     mag = mag + b.to(torch::kFloat64).abs();
   return (y.to(torch::kFloat64) - ref).abs().max().item<double>() / (mag.max().item<double>() + 1e-30);
 }
+// A test over the modes runs those this CPU has and prints the others; with none at all it
+// reports itself skipped rather than passing without a check.
+#define SKIP_WITHOUT_ANY_PACKED_MODE()                                                          \
+  do                                                                                            \
+  {                                                                                             \
+    bool any = false;                                                                           \
+    for (const Mode& m : kModes)                                                                \
+      any = any || packedAvailable(m.storage, m.compute);                                      \
+    if (!any)                                                                                   \
+      GTEST_SKIP() << "no packed mode runs here: the packed kernels need AVX-512F (this CPU lacks it)"; \
+  } while (false)
 }  // namespace
 
 TEST(NnPackedGemm, MatchesReferenceOverEdgeShapes)
 {
+  SKIP_WITHOUT_ANY_PACKED_MODE();
   torch::NoGradGuard ng;
   torch::manual_seed(11);
   for (const Mode& mode : kModes)
@@ -162,41 +175,9 @@ TEST(NnPackedGemm, ErrorsNameTheProblem)
             std::string::npos);
 }
 
-TEST(NnPackedGemm, SelectorPacksOnRequestOnly)
-{
-  torch::NoGradGuard ng;
-  const torch::Tensor w = torch::randn({64, 48});
-  ComputeOptions o;
-  o.measure = false;
-  o.packing = Packing::Always;
-  EXPECT_EQ(KernelSelector(o).choose(w, torch::Tensor()).packed, packedAvailable(torch::kFloat32));
-  // The vocabulary head shares its storage with the embedding: never packed.
-  EXPECT_FALSE(KernelSelector(o).choose(w, torch::Tensor(), /*vocabulary_head=*/true).packed);
-  o.packing = Packing::Never;
-  EXPECT_FALSE(KernelSelector(o).choose(w, torch::Tensor()).packed);
-  o.packing = Packing::Timed;  // timing needs measure: without it, never
-  EXPECT_FALSE(KernelSelector(o).choose(w, torch::Tensor()).packed);
-  // An f16 weight is not packed (there are no f16 panels).
-  o.packing = Packing::Always;
-  EXPECT_FALSE(KernelSelector(o).choose(w.to(torch::kFloat16), torch::Tensor()).packed);
-  // bf16 storage with fp32 compute is (its panels widened in registers).
-  EXPECT_EQ(KernelSelector(o).choose(w.to(torch::kBFloat16), torch::Tensor()).packed,
-            packedAvailable(torch::kBFloat16, torch::kFloat32));
-  // Timed: the report lists the packed rates beside the row-major ones.
-  if (packedAvailable(torch::kFloat32))
-  {
-    o.measure = true;
-    o.packing = Packing::Timed;
-    KernelSelector s(o);
-    const KernelChoice c = s.choose(w, torch::Tensor());
-    EXPECT_GT(c.packed_gflops[0], 0.0);
-    EXPECT_GT(c.packed_gflops[2], 0.0);
-    EXPECT_NE(s.report().find("packed"), std::string::npos);
-  }
-}
-
 TEST(NnPackedGemm, GatedPairEqualsSwigluOfBothProducts)
 {
+  SKIP_WITHOUT_ANY_PACKED_MODE();
   // packGated + packedGatedLinear against silu(x Wg^T) * (x Wu^T) in float64 from the same
   // rounded operands; the [gate; up] stack comes back exactly.
   torch::NoGradGuard ng;
@@ -204,7 +185,10 @@ TEST(NnPackedGemm, GatedPairEqualsSwigluOfBothProducts)
   for (const Mode& mode : kModes)
   {
     if (!packedAvailable(mode.storage, mode.compute))
+    {
+      std::cout << "[ SKIPPED  ] packed " << modeName(mode) << ": CPU lacks the instructions\n";
       continue;
+    }
     const torch::ScalarType type = mode.storage;
     for (int64_t k : {7, 64})
       for (int64_t n : {5, 32, 45})
@@ -238,6 +222,7 @@ TEST(NnPackedGemm, GatedPairEqualsSwigluOfBothProducts)
 
 TEST(NnPackedGemm, PanelRangesAccumulateWithBias)
 {
+  SKIP_WITHOUT_ANY_PACKED_MODE();
   // packedPanels over two disjoint panel ranges, accumulating onto y0 with the bias, equals
   // y0 + x W^T + b; the input converted by toPanelInput (bf16: torch's rounding, bit-exact).
   torch::NoGradGuard ng;
@@ -245,7 +230,10 @@ TEST(NnPackedGemm, PanelRangesAccumulateWithBias)
   for (const Mode& mode : kModes)
   {
     if (!packedAvailable(mode.storage, mode.compute))
+    {
+      std::cout << "[ SKIPPED  ] packed " << modeName(mode) << ": CPU lacks the instructions\n";
       continue;
+    }
     const int64_t m = 11, n = 100, k = 33;
     const torch::Tensor w = torch::randn({n, k}).to(mode.storage);
     const torch::Tensor x = torch::randn({m, k}), b = torch::randn({n}), y0 = torch::randn({m, n});
@@ -265,4 +253,22 @@ TEST(NnPackedGemm, PanelRangesAccumulateWithBias)
     const torch::Tensor ref = y0.to(torch::kFloat64) + reference(xr, w, b);
     EXPECT_LT((y.to(torch::kFloat64) - ref).abs().max().item<double>(), 1e-4) << modeName(mode);
   }
+}
+
+TEST(NnPackedGemm, ParallelPanelsEqualOneThread)
+{
+  // packedLinear split over the threads by PanelSchedule gives bit-identical results to one
+  // thread: every panel computed once, by whichever thread.
+  SKIP_WITHOUT_ANY_PACKED_MODE();
+  torch::NoGradGuard ng;
+  torch::manual_seed(8);
+  const int saved = at::get_num_threads();
+  const PackedMatrix p = packWeight(torch::randn({1000, 96}));
+  const torch::Tensor x = torch::randn({11, 96}), b = torch::randn({1000});
+  at::set_num_threads(1);
+  const torch::Tensor one = packedLinear(x, p, b);
+  at::set_num_threads(std::max(2, saved));
+  for (int i = 0; i < 20; ++i)
+    EXPECT_TRUE(torch::equal(packedLinear(x, p, b), one));
+  at::set_num_threads(saved);
 }

@@ -27,6 +27,10 @@ void attendRow(const float* q, const float* k, int64_t k_stride, const float* v,
 // horizontal sum per key, and each value row is loaded once for 6 query rows.
 void attendGroup(const float* const* q, int64_t nq, const float* k, int64_t k_stride, const float* v, int64_t v_stride,
                  const bool* const* visible, int64_t s, int64_t d, float scale, float* const* out);
+// exp(x[i]) for x[i] <= 0 into out (the vectorised exp of the attention softmax: 2^n e^r with
+// a degree-7 polynomial, below 6e-9 relative truncation; inputs below -87 flush towards 0).
+// Needs AVX-512F (c10::Error otherwise); exposed so that it is tested against std::exp.
+void expNonPositiveRow(const float* x, int64_t n, float* out);
 // silu(gate) * up over n values.
 void swigluRow(const float* gate, const float* up, int64_t n, float* out);
 

@@ -2,6 +2,8 @@
 // the intra-op threads; the inner loops are plain C++ that the compiler vectorises.
 #include "dh_vlm/nn/fused_ops.h"
 
+#include "dh_vlm/nn/cpu_features.h"
+
 #include <immintrin.h>
 
 #include <algorithm>
@@ -418,6 +420,25 @@ void attendGroup(const float* const* q, int64_t nq, const float* k, int64_t k_st
   std::vector<float> scratch(static_cast<size_t>(s + 16));
   for (int64_t r = 0; r < nq; ++r)
     attendRow(q[r], k, k_stride, v, v_stride, visible[r], s, d, scale, scratch.data(), out[r]);
+}
+
+namespace
+{
+__attribute__((target("avx512f"))) void expRowAvx512(const float* x, int64_t n, float* out)
+{
+  for (int64_t i = 0; i < n; i += 16)
+  {
+    const __mmask16 lanes = static_cast<__mmask16>(n - i >= 16 ? 0xFFFF : (1u << (n - i)) - 1u);
+    _mm512_mask_storeu_ps(out + i, lanes, expNonPositive(_mm512_maskz_loadu_ps(lanes, x + i)));
+  }
+}
+}  // namespace
+
+void expNonPositiveRow(const float* x, int64_t n, float* out)
+{
+  if (!cpuHasAvx512())
+    throw c10::Error({__func__, __FILE__, __LINE__}, "expNonPositiveRow needs AVX-512F");
+  expRowAvx512(x, n, out);
 }
 
 void swigluRow(const float* gate, const float* up, int64_t n, float* out)
