@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <memory>
 #include <thread>
 
 namespace dh_vlm
@@ -207,9 +208,14 @@ std::vector<std::string> splitPart(const std::vector<std::string>& ids, std::siz
 {
   return std::vector<std::string>(ids.begin() + a, ids.begin() + b);
 }
-}  // namespace
 
-SynthesisStats synthesizeSpd(const SynthesisOptions& o)
+// ---------------------------------------------------------------- the steps of one sequence
+// Every step that draws from a sequence's Rng is called in the same order as before the split
+// into steps: the draw order is what makes equal arguments give byte-identical output.
+
+// Scenario family of each sequence. Resolved before anything is written, so that a bad
+// --scenario leaves no output folder behind.
+std::vector<ScenarioFamily> sequenceFamilies(const SynthesisOptions& o)
 {
   if (o.out_dir.empty())
   {
@@ -235,427 +241,612 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
   const ScenarioFamily single = mix ? ScenarioFamily::kDense : parseScenarioFamily(o.scenario);
   const ScenarioFamily order[4] = {ScenarioFamily::kOccludedPedestrian, ScenarioFamily::kUnprotectedLeft,
                                    ScenarioFamily::kStalledVehicle, ScenarioFamily::kDense};
-
-  const auto t_start = std::chrono::steady_clock::now();
-  data::SpdWriter writer(o.out_dir);
-  const LidarSimulator veh_lidar(vehicleLidarConfig());
-  const LidarSimulator inf_lidar(infrastructureLidarConfig());
-  Rng master(o.seed);
-  SynthesisStats stats;
-  std::vector<std::string> sequence_ids;
-  double agent_sum = 0.0;
-  int coop_sum = 0;
-
+  std::vector<ScenarioFamily> families;
   for (int seq = 0; seq < o.sequences; ++seq)
   {
-    const std::uint64_t seq_seed = master.split();
-    Rng rng(seq_seed);
-    const ScenarioFamily family = mix ? order[seq % 4] : single;
-    auto sc = buildScenario(family, rng, o.lanes);
-    TrafficSim& traffic = *sc->traffic;
-    const Intersection& world = *sc->world;
-    const std::string sequence_id = data::formatSequenceId(seq);
-    char loc[64];
-    std::snprintf(loc, sizeof(loc), "synthetic_crossing_%04d", seq);
-    const std::string location = loc;
-    sequence_ids.push_back(sequence_id);
+    families.push_back(mix ? order[seq % 4] : single);
+  }
+  return families;
+}
 
-    // World placement of the local frame.
-    const double world_yaw = rng.uniform(-M_PI, M_PI);
-    // One draw per statement: the order of argument evaluation is unspecified in C++.
-    const double origin_x = rng.uniform(-3000.0, 3000.0);
-    const double origin_y = rng.uniform(-3000.0, 3000.0);
-    const Eigen::Vector2d world_origin(origin_x, origin_y);
-    const Eigen::Isometry3d local_to_world = planarPose(world_origin.x(), world_origin.y(), 0.0, world_yaw);
-    Eigen::Isometry2d local_to_world_2d = Eigen::Isometry2d::Identity();
-    local_to_world_2d.translate(world_origin);
-    local_to_world_2d.rotate(world_yaw);
+// The two LiDAR models, shared by every sequence.
+struct Lidars
+{
+  LidarSimulator vehicle{vehicleLidarConfig()};
+  LidarSimulator infrastructure{infrastructureLidarConfig()};
+};
 
-    // Sensors: roof LiDAR (yaw-only mounting, so that the SPD offset stays planar) and the pole.
-    const double lidar_x = rng.uniform(0.2, 0.5);
-    const double lidar_yaw = rng.uniform(-0.01, 0.01);
-    const Eigen::Isometry3d lidar_to_novatel = planarPose(lidar_x, 0.0, 1.95, lidar_yaw);
-    const Eigen::Vector2d pole = world.cornerPole(sc->pole_corner);
-    const double pole_yaw = std::atan2(-pole.y(), -pole.x()) + rng.uniform(-0.08, 0.08);
-    Eigen::Isometry3d vlidar_local = planarPose(pole.x(), pole.y(), rng.uniform(5.7, 6.3), pole_yaw);
-    vlidar_local.rotate(Eigen::AngleAxisd(rng.uniform(-0.006, 0.006), Eigen::Vector3d::UnitY()));
-    vlidar_local.rotate(Eigen::AngleAxisd(rng.uniform(-0.006, 0.006), Eigen::Vector3d::UnitX()));
-    const Eigen::Isometry3d vlidar_world = local_to_world * vlidar_local;
-    // Calibration error of the roadside pose (world frame), corrected by system_error_offset.
-    const double error_x = rng.normal(0.0, 0.35);
-    const double error_y = rng.normal(0.0, 0.35);
-    const Eigen::Vector3d calib_error(error_x, error_y, 0.0);
-    Eigen::Isometry3d vlidar_world_written = vlidar_world;
-    vlidar_world_written.translation() += calib_error;
+// What one sequence fixes before its first frame: the scenario, where it lies in the world,
+// how the sensors are mounted and when they fire.
+struct SequenceSetup
+{
+  int index = 0;
+  std::uint64_t seed = 0;
+  std::unique_ptr<Scenario> scenario;
+  std::string sequence_id;
+  std::string location;
+  Eigen::Isometry3d local_to_world = Eigen::Isometry3d::Identity();
+  Eigen::Isometry2d local_to_world_2d = Eigen::Isometry2d::Identity();
+  Eigen::Isometry3d lidar_to_novatel = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d vlidar_local = Eigen::Isometry3d::Identity();
+  // What infrastructure-side calibration says: the true pole pose plus calib_error.
+  Eigen::Isometry3d vlidar_world_written = Eigen::Isometry3d::Identity();
+  Eigen::Vector3d calib_error = Eigen::Vector3d::Zero();
+  std::int64_t base_us = 0;
+  std::vector<double> veh_t;  // s, per vehicle frame
+  std::vector<double> inf_t;  // s, per infrastructure frame
+};
 
-    // Clocks: 10 Hz each, the roadside shifted by up to 45 ms, both jittered by up to 3 ms.
-    const std::int64_t base_us = kEpochUs + static_cast<std::int64_t>(seq) * 3600000000LL;
-    const double inf_offset = rng.integer(-45000, 45000) * 1e-6;
-    std::vector<double> veh_t(o.frames);
-    std::vector<double> inf_t(o.frames);
-    for (int k = 0; k < o.frames; ++k)
-    {
-      veh_t[k] = kFramePeriod * (k + 1) + rng.integer(-3000, 3000) * 1e-6;
-      inf_t[k] = kFramePeriod * (k + 1) + inf_offset + rng.integer(-3000, 3000) * 1e-6;
-    }
+// The intersection, its agents and the sequence's place in the world.
+SequenceSetup buildWorld(int seq, std::uint64_t seq_seed, ScenarioFamily family, int lanes, Rng& rng)
+{
+  SequenceSetup s;
+  s.index = seq;
+  s.seed = seq_seed;
+  s.scenario = buildScenario(family, rng, lanes);
+  s.sequence_id = data::formatSequenceId(seq);
+  char loc[64];
+  std::snprintf(loc, sizeof(loc), "synthetic_crossing_%04d", seq);
+  s.location = loc;
 
-    // Simulate everything first (the corridor needs the future).
-    const double dt = traffic.config().dt;
-    const double t_end = kFramePeriod * (o.frames + 1) + kHorizon + 0.2;
-    History hist(dt);
-    std::vector<double> ego_s;
-    hist.record(traffic);
-    ego_s.push_back(traffic.agents()[sc->ego].s);
-    double ego_min_speed = traffic.agents()[sc->ego].v;
-    while (traffic.time() < t_end)
-    {
-      sc->spawn(rng);
-      traffic.step();
-      hist.record(traffic);
-      ego_s.push_back(traffic.agents()[sc->ego].s);
-    }
-    auto egoSAt = [&](double t)
-    {
-      const double u = std::max(0.0, t / dt);
-      std::size_t n = std::min(static_cast<std::size_t>(std::floor(u)), ego_s.size() - 2);
-      const double a = std::clamp(u - static_cast<double>(n), 0.0, 1.0);
-      return ego_s[n] + a * (ego_s[n + 1] - ego_s[n]);
-    };
-    const std::vector<Agent>& agents = traffic.agents();
-    const Agent& ego = agents[sc->ego];
+  const double world_yaw = rng.uniform(-M_PI, M_PI);
+  // One draw per statement: the order of argument evaluation is unspecified in C++.
+  const double origin_x = rng.uniform(-3000.0, 3000.0);
+  const double origin_y = rng.uniform(-3000.0, 3000.0);
+  const Eigen::Vector2d world_origin(origin_x, origin_y);
+  s.local_to_world = planarPose(world_origin.x(), world_origin.y(), 0.0, world_yaw);
+  s.local_to_world_2d.translate(world_origin);
+  s.local_to_world_2d.rotate(world_yaw);
+  return s;
+}
 
-    SequenceStats ss;
-    ss.sequence_id = sequence_id;
-    ss.scenario = scenarioName(family);
-    ss.location = location;
-    ss.frames = o.frames;
-    for (const auto& a : agents)
-    {
-      ss.guard_stops += a.guard_stops;
-    }
-    ss.ego_guard_stops = ego.guard_stops;
-    for (const auto& g : traffic.guardEvents())
-    {
-      char line[200];
-      const Agent& a = agents[g.agent];
-      const Agent& b = agents[g.other];
-      std::snprintf(line, sizeof(line), "t=%.2f s %s %d (arm %d %s) would overlap %s %d (arm %d %s)", g.time,
-                    agentKindName(a.kind), g.agent, a.route.arm_from,
-                    a.route.connector >= 0 ? maneuverName(a.route.maneuver) : "-", agentKindName(b.kind), g.other,
-                    b.route.arm_from, b.route.connector >= 0 ? maneuverName(b.route.maneuver) : "-");
-      ss.guard_events.push_back(line);
-    }
+// Roof LiDAR (yaw-only mounting, so that the SPD offset stays planar), the pole LiDAR and the
+// calibration error of the roadside pose (world frame) that system_error_offset corrects.
+void mountSensors(SequenceSetup& s, Rng& rng)
+{
+  const double lidar_x = rng.uniform(0.2, 0.5);
+  const double lidar_yaw = rng.uniform(-0.01, 0.01);
+  s.lidar_to_novatel = planarPose(lidar_x, 0.0, 1.95, lidar_yaw);
+  const Eigen::Vector2d pole = s.scenario->world->cornerPole(s.scenario->pole_corner);
+  const double pole_yaw = std::atan2(-pole.y(), -pole.x()) + rng.uniform(-0.08, 0.08);
+  s.vlidar_local = planarPose(pole.x(), pole.y(), rng.uniform(5.7, 6.3), pole_yaw);
+  s.vlidar_local.rotate(Eigen::AngleAxisd(rng.uniform(-0.006, 0.006), Eigen::Vector3d::UnitY()));
+  s.vlidar_local.rotate(Eigen::AngleAxisd(rng.uniform(-0.006, 0.006), Eigen::Vector3d::UnitX()));
+  const Eigen::Isometry3d vlidar_world = s.local_to_world * s.vlidar_local;
+  const double error_x = rng.normal(0.0, 0.35);
+  const double error_y = rng.normal(0.0, 0.35);
+  s.calib_error = Eigen::Vector3d(error_x, error_y, 0.0);
+  s.vlidar_world_written = vlidar_world;
+  s.vlidar_world_written.translation() += s.calib_error;
+}
 
-    writer.beginSequence(sequence_id, location);
-    writer.writeMap(world.toHdMap(location, local_to_world_2d));
+// 10 Hz each, the roadside shifted by up to 45 ms, both jittered by up to 3 ms.
+void drawSensorClocks(SequenceSetup& s, int frames, Rng& rng)
+{
+  s.base_us = kEpochUs + static_cast<std::int64_t>(s.index) * 3600000000LL;
+  const double inf_offset = rng.integer(-45000, 45000) * 1e-6;
+  s.veh_t.resize(frames);
+  s.inf_t.resize(frames);
+  for (int k = 0; k < frames; ++k)
+  {
+    s.veh_t[k] = kFramePeriod * (k + 1) + rng.integer(-3000, 3000) * 1e-6;
+    s.inf_t[k] = kFramePeriod * (k + 1) + inf_offset + rng.integer(-3000, 3000) * 1e-6;
+  }
+}
 
-    // Lines drawn by the cameras: lane boundaries of the arms, crosswalks and stop lines.
-    std::vector<Polyline3> lines;
-    const CameraRig veh_rig = vehicleCameraRig(o.image_width, o.image_height);
-    const CameraRig inf_rig = infrastructureCameraRig(o.image_width, o.image_height);
-    if (o.images)
-    {
-      const data::HdMap local_map = world.toHdMap(location, Eigen::Isometry2d::Identity());
-      auto lift = [](const std::vector<Eigen::Vector2d>& pts, bool closed)
-      {
-        Polyline3 out;
-        for (const auto& p : pts)
-        {
-          out.emplace_back(p.x(), p.y(), 0.02);
-        }
-        if (closed && !pts.empty())
-        {
-          out.emplace_back(pts.front().x(), pts.front().y(), 0.02);
-        }
-        return out;
-      };
-      for (const auto& lane : local_map.lanes)
-      {
-        if (!lane.is_intersection)
-        {
-          lines.push_back(lift(lane.left_boundary, false));
-          lines.push_back(lift(lane.right_boundary, false));
-        }
-      }
-      for (const auto& c : local_map.crosswalks)
-      {
-        lines.push_back(lift(c.points, true));
-      }
-      for (const auto& c : local_map.stop_lines)
-      {
-        lines.push_back(lift(c.points, false));
-      }
-    }
+// The whole simulated traffic of a sequence, recorded before any sensor runs (the corridor of
+// a frame needs the ego's future).
+struct TrafficRun
+{
+  explicit TrafficRun(double step) : dt(step), hist(step) {}
 
-    std::vector<SideFrame> veh_frames(o.frames);
-    std::vector<SideFrame> inf_frames(o.frames);
-    std::vector<Eigen::Isometry3d> veh_lidar_local(o.frames);
-    auto trackId = [&](int side, int agent) { return std::to_string(seq * 1000000 + side * 100000 + agent + 1); };
-    double veh_labels = 0.0;
-    double inf_labels = 0.0;
-
-    for (int k = 0; k < o.frames; ++k)
-    {
-      // Ego pose at the vehicle time.
-      const AgentPose ep = hist.at(ego.id, veh_t[k]);
-      ego_min_speed = std::min(ego_min_speed, ep.v);
-      const Eigen::Isometry3d novatel_local = planarPose(ep.x, ep.y, 0.0, ep.yaw);
-      const Eigen::Isometry3d lidar_local = novatel_local * lidar_to_novatel;
-      veh_lidar_local[k] = lidar_local;
-
-      ScanJob vjob;
-      ScanJob ijob;
-      buildBoxes(agents, hist, veh_t[k], ego.id, world.occluders(), vjob);
-      buildBoxes(agents, hist, inf_t[k], -1, world.occluders(), ijob);
-      Rng vrng(frameSeed(seq_seed, k, 0));
-      Rng irng(frameSeed(seq_seed, k, 1));
-      const std::int64_t v_us = base_us + static_cast<std::int64_t>(std::llround(veh_t[k] * 1e6));
-      const std::int64_t i_us = base_us + static_cast<std::int64_t>(std::llround(inf_t[k] * 1e6));
-      auto scanVehicle = [&]() { vjob.result = veh_lidar.scan(lidar_local, vjob.boxes, vrng, true, v_us * 1e-6); };
-      auto scanInfra = [&]() { ijob.result = inf_lidar.scan(vlidar_local, ijob.boxes, irng, false, 0.0); };
-      if (o.threads)
-      {
-        std::thread th(scanInfra);
-        scanVehicle();
-        th.join();
-      }
-      else
-      {
-        scanVehicle();
-        scanInfra();
-      }
-
-      // Vehicle frame.
-      data::SpdVehicleFrameData vf;
-      vf.pointcloud_timestamp_us = v_us;
-      vf.cloud = std::move(vjob.result.cloud);
-      vf.lidar_to_novatel = lidar_to_novatel;
-      vf.novatel_to_world = local_to_world * novatel_local;
-      SideFrame& vs = veh_frames[k];
-      vs.t = veh_t[k];
-      vs.timestamp_us = v_us;
-      const Eigen::Isometry3d local_to_lidar = lidar_local.inverse();
-      for (std::size_t b = 0; b < vjob.boxes.size(); ++b)
-      {
-        const int id = vjob.agent_of_box[b];
-        if (id < 0)
-        {
-          continue;
-        }
-        vs.active.push_back(id);
-        vs.returns[id] = vjob.result.returns[b];
-        const bool seen = vjob.result.returns[b] >= o.min_points;
-        vs.labelled[id] = seen;
-        if (seen)
-        {
-          data::Label l = makeLabel(agents[id], data::transformBox(vjob.boxes[b].box, local_to_lidar), trackId(0, id),
-                                    token(seq_seed, static_cast<std::uint64_t>(k) * 2, static_cast<std::uint64_t>(id)));
-          l.occluded_state = occludedState(vjob.result.visible_rays[b], vjob.result.potential_rays[b]);
-          vf.lidar_labels.push_back(l);
-        }
-      }
-      veh_labels += vf.lidar_labels.size();
-      if (o.images)
-      {
-        vf.camera = renderCamera(veh_rig, lidar_local, vjob.boxes, lines, vf.lidar_labels);
-        vf.camera->image_timestamp_us = v_us;
-      }
-      vs.frame_id = writer.addVehicleFrame(vf);
-
-      // Infrastructure frame.
-      data::SpdInfraFrameData inf;
-      inf.pointcloud_timestamp_us = i_us;
-      inf.cloud = std::move(ijob.result.cloud);
-      inf.virtuallidar_to_world = vlidar_world_written;
-      inf.camera_ip = "10.0.0." + std::to_string(10 + sc->pole_corner);
-      inf.camera_id = "cam_" + std::to_string(sc->pole_corner);
-      inf.lidar_id = "lidar_" + std::to_string(sc->pole_corner);
-      SideFrame& is = inf_frames[k];
-      is.t = inf_t[k];
-      is.timestamp_us = i_us;
-      const Eigen::Isometry3d local_to_vlidar = vlidar_local.inverse();
-      const LidarConfig& ic = inf_lidar.config();
-      const Eigen::Matrix3d untilt = Eigen::AngleAxisd(-ic.pitch_down, Eigen::Vector3d::UnitY()).toRotationMatrix();
-      for (std::size_t b = 0; b < ijob.boxes.size(); ++b)
-      {
-        const int id = ijob.agent_of_box[b];
-        if (id < 0)
-        {
-          continue;
-        }
-        is.active.push_back(id);
-        is.returns[id] = ijob.result.returns[b];
-        const bool seen = ijob.result.returns[b] >= o.min_points;
-        is.labelled[id] = seen;
-        if (seen)
-        {
-          const data::Box3d box = data::transformBox(ijob.boxes[b].box, local_to_vlidar);
-          data::Label l =
-              makeLabel(agents[id], box, trackId(1, id),
-                        token(seq_seed, static_cast<std::uint64_t>(k) * 2 + 1, static_cast<std::uint64_t>(id)));
-          l.occluded_state = occludedState(ijob.result.visible_rays[b], ijob.result.potential_rays[b]);
-          // Truncated when part of the box lies outside the horizontal field of view.
-          int inside = 0;
-          for (const auto& c : data::boxCorners(box))
-          {
-            const Eigen::Vector3d d = untilt * c;
-            const double az = std::atan2(d.y(), d.x());
-            inside += (az >= ic.azimuth_min && az <= ic.azimuth_max) ? 1 : 0;
-          }
-          l.truncated_state = inside == 8 ? 0 : 1;
-          inf.lidar_labels.push_back(l);
-        }
-      }
-      inf_labels += inf.lidar_labels.size();
-      if (o.images)
-      {
-        inf.camera = renderCamera(inf_rig, vlidar_local, ijob.boxes, lines, inf.lidar_labels);
-        inf.camera->image_timestamp_us = i_us;
-      }
-      is.frame_id = writer.addInfrastructureFrame(inf);
-    }
-
-    // Cooperative pairs, corridor and cooperation value.
-    double active_sum = 0.0;
-    for (int k = 0; k < o.frames; ++k)
-    {
-      const SideFrame& vs = veh_frames[k];
-      int j = 0;
-      for (int c = 1; c < o.frames; ++c)
-      {
-        if (std::llabs(inf_frames[c].timestamp_us - vs.timestamp_us) <
-            std::llabs(inf_frames[j].timestamp_us - vs.timestamp_us))
-        {
-          j = c;
-        }
-      }
-      const SideFrame& is = inf_frames[j];
-      const Eigen::Isometry3d lidar_world = local_to_world * veh_lidar_local[k];
-      const Eigen::Isometry3d local_to_lidar = veh_lidar_local[k].inverse();
-      data::SpdCooperativePairData pair;
-      pair.vehicle_frame = vs.frame_id;
-      pair.infrastructure_frame = is.frame_id;
-      // SPD adds [delta_x, delta_y, 0] to the i2v translation; the written pose is off by
-      // calib_error (world), i.e. by R^T calib_error in the vehicle LiDAR frame.
-      const Eigen::Vector3d err_vehicle = lidar_world.rotation().transpose() * calib_error;
-      pair.system_error_offset.delta_x = -err_vehicle.x();
-      pair.system_error_offset.delta_y = -err_vehicle.y();
-
-      const AgentPose ep = hist.at(ego.id, vs.t);
-      const double s_now = egoSAt(vs.t);
-      const auto corridor = egoCorridor(ego, s_now, egoSAt(vs.t + kHorizon));
-      Eigen::Vector2d cmin(1e18, 1e18);
-      Eigen::Vector2d cmax(-1e18, -1e18);
-      for (const auto& r : corridor)
-      {
-        cmin = cmin.cwiseMin(r.center);
-        cmax = cmax.cwiseMax(r.center);
-      }
-      FrameTruth ft;
-      ft.vehicle_frame = vs.frame_id;
-      ft.infrastructure_frame = is.frame_id;
-      ft.ego_speed = ep.v;
-      ft.ego_world = data::transformBox(agentBox(ego, ep), local_to_world);
-      bool any_corridor = false;
-      bool key_conflict = false;
-      for (int id : vs.active)
-      {
-        const Agent& a = agents[id];
-        const AgentPose p = hist.at(id, vs.t);
-        const data::Box3d box_local = agentBox(a, p);
-        const bool veh_seen = vs.labelled.at(id);
-        const auto inf_it = is.labelled.find(id);
-        const bool inf_seen = inf_it != is.labelled.end() && inf_it->second;
-        bool in_corridor = false;
-        for (double tau = 0.0; tau <= kHorizon + 1e-9 && !in_corridor; tau += 0.5)
-        {
-          const AgentPose q = hist.at(id, vs.t + tau);
-          if (!q.active)
-          {
-            continue;
-          }
-          const Rect2 fp{Eigen::Vector2d(q.x, q.y), q.yaw, a.l, a.w};
-          if (fp.center.x() < cmin.x() - 15.0 || fp.center.y() < cmin.y() - 15.0 || fp.center.x() > cmax.x() + 15.0 ||
-              fp.center.y() > cmax.y() + 15.0)
-          {
-            continue;
-          }
-          for (const auto& r : corridor)
-          {
-            if (rectsOverlap(fp, r))
-            {
-              in_corridor = true;
-              break;
-            }
-          }
-        }
-        const int vret = vs.returns.at(id);
-        const auto ir = is.returns.find(id);
-        const int iret = ir == is.returns.end() ? 0 : ir->second;
-        any_corridor = any_corridor || in_corridor;
-        if (in_corridor && vret == 0 && inf_seen)
-        {
-          ft.cooperation = true;
-          key_conflict = key_conflict || id == sc->key_agent;
-        }
-        if (o.keep_truth)
-        {
-          TruthObject to;
-          to.agent = id;
-          to.type = objectClassOf(a.kind);
-          to.box_world = data::transformBox(box_local, local_to_world);
-          to.box_vehicle = data::transformBox(box_local, local_to_lidar);
-          to.vehicle_returns = vret;
-          to.infra_returns = iret;
-          to.in_corridor = in_corridor;
-          to.is_key = id == sc->key_agent;
-          ft.objects.push_back(to);
-        }
-        if (!veh_seen && !inf_seen)
-        {
-          continue;
-        }
-        data::Label l =
-            makeLabel(a, data::transformBox(box_local, local_to_lidar), trackId(2, id),
-                      token(seq_seed, 0xC0000000ULL + static_cast<std::uint64_t>(k), static_cast<std::uint64_t>(id)));
-        l.has_cooperative = true;
-        auto& c = l.cooperative;
-        c.from_side = veh_seen && inf_seen ? "coop" : (veh_seen ? "veh" : "inf");
-        c.veh_pointcloud_timestamp_us = vs.timestamp_us;
-        c.inf_pointcloud_timestamp_us = is.timestamp_us;
-        c.veh_frame_id = vs.frame_id;
-        c.inf_frame_id = is.frame_id;
-        c.veh_track_id = veh_seen ? trackId(0, id) : "-1";
-        c.inf_track_id = inf_seen ? trackId(1, id) : "-1";
-        c.veh_token =
-            veh_seen ? token(seq_seed, static_cast<std::uint64_t>(k) * 2, static_cast<std::uint64_t>(id)) : "-1";
-        c.inf_token =
-            inf_seen ? token(seq_seed, static_cast<std::uint64_t>(j) * 2 + 1, static_cast<std::uint64_t>(id)) : "-1";
-        pair.labels.push_back(l);
-      }
-      active_sum += vs.active.size();
-      ss.cooperation_frames += ft.cooperation ? 1 : 0;
-      ss.key_conflict_frames += key_conflict ? 1 : 0;
-      ss.corridor_frames += any_corridor ? 1 : 0;
-      writer.addCooperativePair(pair);
-      if (o.keep_truth)
-      {
-        ss.truth.push_back(std::move(ft));
-      }
-    }
-    writer.endSequence();
-    ss.agents_per_frame = active_sum / o.frames;
-    ss.vehicle_labels_per_frame = veh_labels / o.frames;
-    ss.infra_labels_per_frame = inf_labels / o.frames;
-    ss.ego_min_speed = ego_min_speed;
-    agent_sum += active_sum;
-    coop_sum += ss.cooperation_frames;
-    stats.guard_stops += ss.guard_stops;
-    stats.ego_guard_stops += ss.ego_guard_stops;
-    stats.per_sequence.push_back(std::move(ss));
+  // Ego arc length along its path at time t, interpolated between simulation steps.
+  double egoSAt(double t) const
+  {
+    const double u = std::max(0.0, t / dt);
+    std::size_t n = std::min(static_cast<std::size_t>(std::floor(u)), ego_s.size() - 2);
+    const double a = std::clamp(u - static_cast<double>(n), 0.0, 1.0);
+    return ego_s[n] + a * (ego_s[n + 1] - ego_s[n]);
   }
 
-  // Devkit-style split, 46 : 21 : 28 like V2X-Seq-SPD, sequences shuffled by the seed.
+  double dt;
+  History hist;
+  std::vector<double> ego_s;
+  double ego_start_speed = 0.0;
+};
+
+TrafficRun runTraffic(Scenario& sc, int frames, Rng& rng)
+{
+  TrafficSim& traffic = *sc.traffic;
+  TrafficRun run(traffic.config().dt);
+  const double t_end = kFramePeriod * (frames + 1) + kHorizon + 0.2;
+  run.hist.record(traffic);
+  run.ego_s.push_back(traffic.agents()[sc.ego].s);
+  run.ego_start_speed = traffic.agents()[sc.ego].v;
+  while (traffic.time() < t_end)
+  {
+    sc.spawn(rng);
+    traffic.step();
+    run.hist.record(traffic);
+    run.ego_s.push_back(traffic.agents()[sc.ego].s);
+  }
+  return run;
+}
+
+// Moves refused by the overlap guard, counted and spelled out for the tool's report.
+void recordGuardEvents(const Scenario& sc, SequenceStats& ss)
+{
+  const TrafficSim& traffic = *sc.traffic;
+  const std::vector<Agent>& agents = traffic.agents();
+  for (const auto& a : agents)
+  {
+    ss.guard_stops += a.guard_stops;
+  }
+  ss.ego_guard_stops = agents[sc.ego].guard_stops;
+  for (const auto& g : traffic.guardEvents())
+  {
+    char line[200];
+    const Agent& a = agents[g.agent];
+    const Agent& b = agents[g.other];
+    std::snprintf(line, sizeof(line), "t=%.2f s %s %d (arm %d %s) would overlap %s %d (arm %d %s)", g.time,
+                  agentKindName(a.kind), g.agent, a.route.arm_from,
+                  a.route.connector >= 0 ? maneuverName(a.route.maneuver) : "-", agentKindName(b.kind), g.other,
+                  b.route.arm_from, b.route.connector >= 0 ? maneuverName(b.route.maneuver) : "-");
+    ss.guard_events.push_back(line);
+  }
+}
+
+// Lines drawn by the cameras: lane boundaries of the arms, crosswalks and stop lines.
+std::vector<Polyline3> cameraLines(const Intersection& world, const std::string& location)
+{
+  std::vector<Polyline3> lines;
+  const data::HdMap local_map = world.toHdMap(location, Eigen::Isometry2d::Identity());
+  auto lift = [](const std::vector<Eigen::Vector2d>& pts, bool closed)
+  {
+    Polyline3 out;
+    for (const auto& p : pts)
+    {
+      out.emplace_back(p.x(), p.y(), 0.02);
+    }
+    if (closed && !pts.empty())
+    {
+      out.emplace_back(pts.front().x(), pts.front().y(), 0.02);
+    }
+    return out;
+  };
+  for (const auto& lane : local_map.lanes)
+  {
+    if (!lane.is_intersection)
+    {
+      lines.push_back(lift(lane.left_boundary, false));
+      lines.push_back(lift(lane.right_boundary, false));
+    }
+  }
+  for (const auto& c : local_map.crosswalks)
+  {
+    lines.push_back(lift(c.points, true));
+  }
+  for (const auto& c : local_map.stop_lines)
+  {
+    lines.push_back(lift(c.points, false));
+  }
+  return lines;
+}
+
+// Per-side track ids, distinct across sequences and sides (0 vehicle, 1 roadside, 2 cooperative).
+std::string trackId(int seq, int side, int agent)
+{
+  return std::to_string(seq * 1000000 + side * 100000 + agent + 1);
+}
+
+// Label tokens; the cooperative labels refer back to the per-side ones, so each has one spelling.
+std::string vehicleLabelToken(std::uint64_t seq_seed, int frame, int agent)
+{
+  return token(seq_seed, static_cast<std::uint64_t>(frame) * 2, static_cast<std::uint64_t>(agent));
+}
+
+std::string infraLabelToken(std::uint64_t seq_seed, int frame, int agent)
+{
+  return token(seq_seed, static_cast<std::uint64_t>(frame) * 2 + 1, static_cast<std::uint64_t>(agent));
+}
+
+std::string cooperativeLabelToken(std::uint64_t seq_seed, int frame, int agent)
+{
+  return token(seq_seed, 0xC0000000ULL + static_cast<std::uint64_t>(frame), static_cast<std::uint64_t>(agent));
+}
+
+// Both LiDAR sweeps of one frame pair, in the scene's local frame.
+struct FrameScans
+{
+  ScanJob veh;
+  ScanJob inf;
+  Eigen::Isometry3d novatel_local = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d lidar_local = Eigen::Isometry3d::Identity();
+  std::int64_t v_us = 0;
+  std::int64_t i_us = 0;
+  double ego_speed = 0.0;
+};
+
+// Ray-casts the vehicle LiDAR (ego excluded) at the vehicle time and the pole LiDAR at the
+// roadside time, each with its own per-frame noise stream.
+FrameScans simulateLidars(const SequenceSetup& s, const TrafficRun& run, const Lidars& lidars, bool threads, int k)
+{
+  const std::vector<Agent>& agents = s.scenario->traffic->agents();
+  const Intersection& world = *s.scenario->world;
+  const Agent& ego = agents[s.scenario->ego];
+  FrameScans f;
+  const AgentPose ep = run.hist.at(ego.id, s.veh_t[k]);
+  f.ego_speed = ep.v;
+  f.novatel_local = planarPose(ep.x, ep.y, 0.0, ep.yaw);
+  f.lidar_local = f.novatel_local * s.lidar_to_novatel;
+
+  buildBoxes(agents, run.hist, s.veh_t[k], ego.id, world.occluders(), f.veh);
+  buildBoxes(agents, run.hist, s.inf_t[k], -1, world.occluders(), f.inf);
+  Rng vrng(frameSeed(s.seed, k, 0));
+  Rng irng(frameSeed(s.seed, k, 1));
+  f.v_us = s.base_us + static_cast<std::int64_t>(std::llround(s.veh_t[k] * 1e6));
+  f.i_us = s.base_us + static_cast<std::int64_t>(std::llround(s.inf_t[k] * 1e6));
+  auto scanVehicle = [&]()
+  { f.veh.result = lidars.vehicle.scan(f.lidar_local, f.veh.boxes, vrng, true, f.v_us * 1e-6); };
+  auto scanInfra = [&]() { f.inf.result = lidars.infrastructure.scan(s.vlidar_local, f.inf.boxes, irng, false, 0.0); };
+  if (threads)
+  {
+    std::thread th(scanInfra);
+    scanVehicle();
+    th.join();
+  }
+  else
+  {
+    scanVehicle();
+    scanInfra();
+  }
+  return f;
+}
+
+// The vehicle frame: its cloud, poses and the labels of the agents with at least min_points
+// returns; records what the vehicle saw in `side` for the cooperative step.
+data::SpdVehicleFrameData labelVehicleFrame(const SequenceSetup& s, FrameScans& f, int min_points, int k,
+                                            SideFrame& side)
+{
+  const std::vector<Agent>& agents = s.scenario->traffic->agents();
+  data::SpdVehicleFrameData vf;
+  vf.pointcloud_timestamp_us = f.v_us;
+  vf.cloud = std::move(f.veh.result.cloud);
+  vf.lidar_to_novatel = s.lidar_to_novatel;
+  vf.novatel_to_world = s.local_to_world * f.novatel_local;
+  side.t = s.veh_t[k];
+  side.timestamp_us = f.v_us;
+  const Eigen::Isometry3d local_to_lidar = f.lidar_local.inverse();
+  for (std::size_t b = 0; b < f.veh.boxes.size(); ++b)
+  {
+    const int id = f.veh.agent_of_box[b];
+    if (id < 0)
+    {
+      continue;
+    }
+    side.active.push_back(id);
+    side.returns[id] = f.veh.result.returns[b];
+    const bool seen = f.veh.result.returns[b] >= min_points;
+    side.labelled[id] = seen;
+    if (seen)
+    {
+      data::Label l = makeLabel(agents[id], data::transformBox(f.veh.boxes[b].box, local_to_lidar),
+                                trackId(s.index, 0, id), vehicleLabelToken(s.seed, k, id));
+      l.occluded_state = occludedState(f.veh.result.visible_rays[b], f.veh.result.potential_rays[b]);
+      vf.lidar_labels.push_back(l);
+    }
+  }
+  return vf;
+}
+
+// The infrastructure frame: as the vehicle frame, in the level virtual-LiDAR frame, with
+// truncation where part of a box lies outside the pole LiDAR's horizontal field of view.
+data::SpdInfraFrameData labelInfrastructureFrame(const SequenceSetup& s, const LidarConfig& ic, FrameScans& f,
+                                                 int min_points, int k, SideFrame& side)
+{
+  const std::vector<Agent>& agents = s.scenario->traffic->agents();
+  const int pole_corner = s.scenario->pole_corner;
+  data::SpdInfraFrameData inf;
+  inf.pointcloud_timestamp_us = f.i_us;
+  inf.cloud = std::move(f.inf.result.cloud);
+  inf.virtuallidar_to_world = s.vlidar_world_written;
+  inf.camera_ip = "10.0.0." + std::to_string(10 + pole_corner);
+  inf.camera_id = "cam_" + std::to_string(pole_corner);
+  inf.lidar_id = "lidar_" + std::to_string(pole_corner);
+  side.t = s.inf_t[k];
+  side.timestamp_us = f.i_us;
+  const Eigen::Isometry3d local_to_vlidar = s.vlidar_local.inverse();
+  const Eigen::Matrix3d untilt = Eigen::AngleAxisd(-ic.pitch_down, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  for (std::size_t b = 0; b < f.inf.boxes.size(); ++b)
+  {
+    const int id = f.inf.agent_of_box[b];
+    if (id < 0)
+    {
+      continue;
+    }
+    side.active.push_back(id);
+    side.returns[id] = f.inf.result.returns[b];
+    const bool seen = f.inf.result.returns[b] >= min_points;
+    side.labelled[id] = seen;
+    if (seen)
+    {
+      const data::Box3d box = data::transformBox(f.inf.boxes[b].box, local_to_vlidar);
+      data::Label l = makeLabel(agents[id], box, trackId(s.index, 1, id), infraLabelToken(s.seed, k, id));
+      l.occluded_state = occludedState(f.inf.result.visible_rays[b], f.inf.result.potential_rays[b]);
+      int inside = 0;
+      for (const auto& c : data::boxCorners(box))
+      {
+        const Eigen::Vector3d d = untilt * c;
+        const double az = std::atan2(d.y(), d.x());
+        inside += (az >= ic.azimuth_min && az <= ic.azimuth_max) ? 1 : 0;
+      }
+      l.truncated_state = inside == 8 ? 0 : 1;
+      inf.lidar_labels.push_back(l);
+    }
+  }
+  return inf;
+}
+
+// Camera views of one frame pair. Rendering also writes each projected LiDAR label's 2-D box
+// (and image truncation) into that label, so it runs after labelling and before writing.
+struct CameraViews
+{
+  CameraRig vehicle;
+  CameraRig infrastructure;
+  std::vector<Polyline3> lines;
+};
+
+void renderCameras(const CameraViews& views, const SequenceSetup& s, const FrameScans& f, data::SpdVehicleFrameData& vf,
+                   data::SpdInfraFrameData& inf)
+{
+  vf.camera = renderCamera(views.vehicle, f.lidar_local, f.veh.boxes, views.lines, vf.lidar_labels);
+  vf.camera->image_timestamp_us = f.v_us;
+  inf.camera = renderCamera(views.infrastructure, s.vlidar_local, f.inf.boxes, views.lines, inf.lidar_labels);
+  inf.camera->image_timestamp_us = f.i_us;
+}
+
+// The roadside frame nearest in time to a vehicle frame (the first one on ties).
+int nearestInfrastructureFrame(const std::vector<SideFrame>& inf_frames, std::int64_t timestamp_us)
+{
+  int j = 0;
+  for (int c = 1; c < static_cast<int>(inf_frames.size()); ++c)
+  {
+    if (std::llabs(inf_frames[c].timestamp_us - timestamp_us) < std::llabs(inf_frames[j].timestamp_us - timestamp_us))
+    {
+      j = c;
+    }
+  }
+  return j;
+}
+
+// The ego's corridor at one time with the bounding box of its rectangle centres, which lets
+// far-away agents skip the rectangle tests.
+struct Corridor
+{
+  std::vector<Rect2> rects;
+  Eigen::Vector2d min{1e18, 1e18};
+  Eigen::Vector2d max{-1e18, -1e18};
+};
+
+Corridor egoCorridorAt(const Agent& ego, const TrafficRun& run, double t)
+{
+  Corridor c;
+  c.rects = egoCorridor(ego, run.egoSAt(t), run.egoSAt(t + kHorizon));
+  for (const auto& r : c.rects)
+  {
+    c.min = c.min.cwiseMin(r.center);
+    c.max = c.max.cwiseMax(r.center);
+  }
+  return c;
+}
+
+// Whether an agent's footprint, sampled every 0.5 s over the horizon, enters the corridor.
+bool entersCorridor(const Agent& a, const History& hist, double t, const Corridor& corridor)
+{
+  for (double tau = 0.0; tau <= kHorizon + 1e-9; tau += 0.5)
+  {
+    const AgentPose q = hist.at(a.id, t + tau);
+    if (!q.active)
+    {
+      continue;
+    }
+    const Rect2 fp{Eigen::Vector2d(q.x, q.y), q.yaw, a.l, a.w};
+    if (fp.center.x() < corridor.min.x() - 15.0 || fp.center.y() < corridor.min.y() - 15.0 ||
+        fp.center.x() > corridor.max.x() + 15.0 || fp.center.y() > corridor.max.y() + 15.0)
+    {
+      continue;
+    }
+    for (const auto& r : corridor.rects)
+    {
+      if (rectsOverlap(fp, r))
+      {
+        return true;
+      }
+    }
+  }
+  return false;
+}
+
+// One cooperative pair with its labels, and what it counts towards the statistics.
+struct CooperativeFrame
+{
+  data::SpdCooperativePairData pair;
+  FrameTruth truth;
+  bool any_corridor = false;
+  bool key_conflict = false;
+  std::size_t active = 0;
+};
+
+// Pairs vehicle frame k with the nearest roadside frame, labels every agent either side saw
+// (vehicle LiDAR frame, vehicle time) and decides whether the roadside was needed.
+CooperativeFrame labelCooperativePair(const SequenceSetup& s, const TrafficRun& run,
+                                      const std::vector<SideFrame>& veh_frames,
+                                      const std::vector<SideFrame>& inf_frames,
+                                      const Eigen::Isometry3d& veh_lidar_local, bool keep_truth, int k)
+{
+  const std::vector<Agent>& agents = s.scenario->traffic->agents();
+  const Agent& ego = agents[s.scenario->ego];
+  const int key_agent = s.scenario->key_agent;
+  const SideFrame& vs = veh_frames[k];
+  const int j = nearestInfrastructureFrame(inf_frames, vs.timestamp_us);
+  const SideFrame& is = inf_frames[j];
+  const Eigen::Isometry3d lidar_world = s.local_to_world * veh_lidar_local;
+  const Eigen::Isometry3d local_to_lidar = veh_lidar_local.inverse();
+  CooperativeFrame cf;
+  data::SpdCooperativePairData& pair = cf.pair;
+  pair.vehicle_frame = vs.frame_id;
+  pair.infrastructure_frame = is.frame_id;
+  // SPD adds [delta_x, delta_y, 0] to the i2v translation; the written pose is off by
+  // calib_error (world), i.e. by R^T calib_error in the vehicle LiDAR frame.
+  const Eigen::Vector3d err_vehicle = lidar_world.rotation().transpose() * s.calib_error;
+  pair.system_error_offset.delta_x = -err_vehicle.x();
+  pair.system_error_offset.delta_y = -err_vehicle.y();
+
+  const AgentPose ep = run.hist.at(ego.id, vs.t);
+  const Corridor corridor = egoCorridorAt(ego, run, vs.t);
+  FrameTruth& ft = cf.truth;
+  ft.vehicle_frame = vs.frame_id;
+  ft.infrastructure_frame = is.frame_id;
+  ft.ego_speed = ep.v;
+  ft.ego_world = data::transformBox(agentBox(ego, ep), s.local_to_world);
+  for (int id : vs.active)
+  {
+    const Agent& a = agents[id];
+    const AgentPose p = run.hist.at(id, vs.t);
+    const data::Box3d box_local = agentBox(a, p);
+    const bool veh_seen = vs.labelled.at(id);
+    const auto inf_it = is.labelled.find(id);
+    const bool inf_seen = inf_it != is.labelled.end() && inf_it->second;
+    const bool in_corridor = entersCorridor(a, run.hist, vs.t, corridor);
+    const int vret = vs.returns.at(id);
+    const auto ir = is.returns.find(id);
+    const int iret = ir == is.returns.end() ? 0 : ir->second;
+    cf.any_corridor = cf.any_corridor || in_corridor;
+    if (in_corridor && vret == 0 && inf_seen)
+    {
+      ft.cooperation = true;
+      cf.key_conflict = cf.key_conflict || id == key_agent;
+    }
+    if (keep_truth)
+    {
+      TruthObject to;
+      to.agent = id;
+      to.type = objectClassOf(a.kind);
+      to.box_world = data::transformBox(box_local, s.local_to_world);
+      to.box_vehicle = data::transformBox(box_local, local_to_lidar);
+      to.vehicle_returns = vret;
+      to.infra_returns = iret;
+      to.in_corridor = in_corridor;
+      to.is_key = id == key_agent;
+      ft.objects.push_back(to);
+    }
+    if (!veh_seen && !inf_seen)
+    {
+      continue;
+    }
+    data::Label l = makeLabel(a, data::transformBox(box_local, local_to_lidar), trackId(s.index, 2, id),
+                              cooperativeLabelToken(s.seed, k, id));
+    l.has_cooperative = true;
+    auto& c = l.cooperative;
+    c.from_side = veh_seen && inf_seen ? "coop" : (veh_seen ? "veh" : "inf");
+    c.veh_pointcloud_timestamp_us = vs.timestamp_us;
+    c.inf_pointcloud_timestamp_us = is.timestamp_us;
+    c.veh_frame_id = vs.frame_id;
+    c.inf_frame_id = is.frame_id;
+    c.veh_track_id = veh_seen ? trackId(s.index, 0, id) : "-1";
+    c.inf_track_id = inf_seen ? trackId(s.index, 1, id) : "-1";
+    c.veh_token = veh_seen ? vehicleLabelToken(s.seed, k, id) : "-1";
+    c.inf_token = inf_seen ? infraLabelToken(s.seed, j, id) : "-1";
+    pair.labels.push_back(l);
+  }
+  cf.active = vs.active.size();
+  return cf;
+}
+
+// One sequence's statistics and the sum of its active agents over frames (for the total).
+struct SequenceResult
+{
+  SequenceStats stats;
+  double active_sum = 0.0;
+};
+
+// Builds, simulates, senses, labels and writes one sequence.
+SequenceResult synthesizeSequence(const SynthesisOptions& o, int seq, std::uint64_t seq_seed, ScenarioFamily family,
+                                  const Lidars& lidars, data::SpdWriter& writer)
+{
+  Rng rng(seq_seed);
+  SequenceSetup setup = buildWorld(seq, seq_seed, family, o.lanes, rng);
+  mountSensors(setup, rng);
+  drawSensorClocks(setup, o.frames, rng);
+  const TrafficRun run = runTraffic(*setup.scenario, o.frames, rng);
+  const Intersection& world = *setup.scenario->world;
+
+  SequenceResult result;
+  SequenceStats& ss = result.stats;
+  ss.sequence_id = setup.sequence_id;
+  ss.scenario = scenarioName(family);
+  ss.location = setup.location;
+  ss.frames = o.frames;
+  recordGuardEvents(*setup.scenario, ss);
+
+  writer.beginSequence(setup.sequence_id, setup.location);
+  writer.writeMap(world.toHdMap(setup.location, setup.local_to_world_2d));
+
+  CameraViews views{
+      vehicleCameraRig(o.image_width, o.image_height), infrastructureCameraRig(o.image_width, o.image_height), {}};
+  if (o.images)
+  {
+    views.lines = cameraLines(world, setup.location);
+  }
+
+  std::vector<SideFrame> veh_frames(o.frames);
+  std::vector<SideFrame> inf_frames(o.frames);
+  std::vector<Eigen::Isometry3d> veh_lidar_local(o.frames);
+  double veh_labels = 0.0;
+  double inf_labels = 0.0;
+  double ego_min_speed = run.ego_start_speed;
+  for (int k = 0; k < o.frames; ++k)
+  {
+    FrameScans scans = simulateLidars(setup, run, lidars, o.threads, k);
+    ego_min_speed = std::min(ego_min_speed, scans.ego_speed);
+    veh_lidar_local[k] = scans.lidar_local;
+    data::SpdVehicleFrameData vf = labelVehicleFrame(setup, scans, o.min_points, k, veh_frames[k]);
+    data::SpdInfraFrameData inf =
+        labelInfrastructureFrame(setup, lidars.infrastructure.config(), scans, o.min_points, k, inf_frames[k]);
+    veh_labels += vf.lidar_labels.size();
+    inf_labels += inf.lidar_labels.size();
+    if (o.images)
+    {
+      renderCameras(views, setup, scans, vf, inf);
+    }
+    veh_frames[k].frame_id = writer.addVehicleFrame(vf);
+    inf_frames[k].frame_id = writer.addInfrastructureFrame(inf);
+  }
+
+  for (int k = 0; k < o.frames; ++k)
+  {
+    CooperativeFrame cf = labelCooperativePair(setup, run, veh_frames, inf_frames, veh_lidar_local[k], o.keep_truth, k);
+    result.active_sum += cf.active;
+    ss.cooperation_frames += cf.truth.cooperation ? 1 : 0;
+    ss.key_conflict_frames += cf.key_conflict ? 1 : 0;
+    ss.corridor_frames += cf.any_corridor ? 1 : 0;
+    writer.addCooperativePair(cf.pair);
+    if (o.keep_truth)
+    {
+      ss.truth.push_back(std::move(cf.truth));
+    }
+  }
+  writer.endSequence();
+  ss.agents_per_frame = result.active_sum / o.frames;
+  ss.vehicle_labels_per_frame = veh_labels / o.frames;
+  ss.infra_labels_per_frame = inf_labels / o.frames;
+  ss.ego_min_speed = ego_min_speed;
+  return result;
+}
+
+// Devkit-style split, 46 : 21 : 28 like V2X-Seq-SPD, sequences shuffled by the seed.
+data::SpdSplit drawSplit(const std::vector<std::string>& sequence_ids, Rng& master)
+{
   std::vector<std::string> ids = sequence_ids;
   for (int i = static_cast<int>(ids.size()) - 1; i > 0; --i)
   {
@@ -680,7 +871,33 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
   split.vehicle_split = part;
   split.infrastructure_split = part;
   split.cooperative_split = part;
-  writer.setSplit(split);
+  return split;
+}
+}  // namespace
+
+SynthesisStats synthesizeSpd(const SynthesisOptions& o)
+{
+  const std::vector<ScenarioFamily> families = sequenceFamilies(o);
+  const auto t_start = std::chrono::steady_clock::now();
+  data::SpdWriter writer(o.out_dir);
+  const Lidars lidars;
+  Rng master(o.seed);
+  SynthesisStats stats;
+  std::vector<std::string> sequence_ids;
+  double agent_sum = 0.0;
+  int coop_sum = 0;
+  for (int seq = 0; seq < o.sequences; ++seq)
+  {
+    const std::uint64_t seq_seed = master.split();
+    SequenceResult r = synthesizeSequence(o, seq, seq_seed, families[seq], lidars, writer);
+    sequence_ids.push_back(r.stats.sequence_id);
+    agent_sum += r.active_sum;
+    coop_sum += r.stats.cooperation_frames;
+    stats.guard_stops += r.stats.guard_stops;
+    stats.ego_guard_stops += r.stats.ego_guard_stops;
+    stats.per_sequence.push_back(std::move(r.stats));
+  }
+  writer.setSplit(drawSplit(sequence_ids, master));
   writer.finish();
 
   stats.sequences = o.sequences;
