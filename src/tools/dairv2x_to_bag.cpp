@@ -2,6 +2,7 @@
 // clouds, optional images, tf tree, ground-truth boxes, ego future path, driving command).
 // The conversion itself lives in dh_vlm_ros (dh_vlm/ros/dairv2x_bag.h); this file is the
 // command line, the progress bar and the closing summary.
+#include "cli.h"
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/ros/dairv2x_bag.h"
 
@@ -12,6 +13,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -19,18 +21,6 @@ namespace
 {
 using dh_vlm::Error;
 using dh_vlm::rosglue::BagSummary;
-
-const char* kUsage =
-    "usage: dairv2x_to_bag --root DIR --format spd|dair-v2x-c [--sequence ID ... | --all] --out BAG\n"
-    "                      [--images] [--skip-missing]\n"
-    "  --root DIR        data set root (V2X-Seq-SPD: vehicle-side/, infrastructure-side/, cooperative/;\n"
-    "                    DAIR-V2X-C: the cooperative-vehicle-infrastructure folder)\n"
-    "  --format F        spd (V2X-Seq-SPD) or dair-v2x-c\n"
-    "  --sequence ID     SPD sequence to convert (repeatable)\n"
-    "  --all             every sequence (SPD) / every cooperative frame (DAIR-V2X-C)\n"
-    "  --out BAG         output bag; with several SPD sequences a directory receiving ID.bag each\n"
-    "  --images          also write the camera images\n"
-    "  --skip-missing    leave out (and count) frames whose files are missing or unreadable\n";
 
 struct Arguments
 {
@@ -43,75 +33,32 @@ struct Arguments
   bool skip_missing = false;
 };
 
-Arguments parseArguments(int argc, char** argv)
+// Returns the exit code when main should stop (after --help or a bad command line).
+std::optional<int> parseArguments(int argc, char** argv, Arguments& args)
 {
-  Arguments args;
-  for (int i = 1; i < argc; ++i)
-  {
-    const std::string a = argv[i];
-    auto value = [&]() -> std::string
-    {
-      if (i + 1 >= argc)
-      {
-        throw Error("", a, "needs a value");
-      }
-      return argv[++i];
-    };
-    if (a == "--root")
-    {
-      args.root = value();
-    }
-    else if (a == "--format")
-    {
-      args.format = value();
-    }
-    else if (a == "--sequence")
-    {
-      args.sequences.push_back(value());
-    }
-    else if (a == "--all")
-    {
-      args.all = true;
-    }
-    else if (a == "--out")
-    {
-      args.out = value();
-    }
-    else if (a == "--images")
-    {
-      args.images = true;
-    }
-    else if (a == "--skip-missing")
-    {
-      args.skip_missing = true;
-    }
-    else if (a == "--help" || a == "-h")
-    {
-      std::cout << kUsage;
-      std::exit(0);
-    }
-    else
-    {
-      throw Error("", a, "unknown argument");
-    }
-  }
-  if (args.root.empty())
-  {
-    throw Error("", "--root", "required");
-  }
-  if (args.format.empty())
-  {
-    throw Error("", "--format", "required (spd or dair-v2x-c)");
-  }
-  if (args.out.empty())
-  {
-    throw Error("", "--out", "required");
-  }
-  if (args.all && !args.sequences.empty())
-  {
-    throw Error("", "--sequence", "give either --sequence or --all, not both");
-  }
-  return args;
+  CLI::App app{
+      "Converts V2X-Seq-SPD sequences or a DAIR-V2X-C root into rosbags (point clouds, optional "
+      "images, tf tree, ground-truth boxes, ego future path, driving command).",
+      "dairv2x_to_bag"};
+  dh_vlm::tools::configureApp(app);
+  app.add_option("--root", args.root,
+                 "data set root (V2X-Seq-SPD: vehicle-side/, infrastructure-side/, cooperative/; "
+                 "DAIR-V2X-C: the cooperative-vehicle-infrastructure folder)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  app.add_option("--format", args.format, "spd (V2X-Seq-SPD) or dair-v2x-c")
+      ->required()
+      ->check(CLI::IsMember({"spd", "dair-v2x-c"}));
+  // One ID per --sequence, as before CLI11: a second word is an error, not a second ID.
+  CLI::Option* sequence =
+      app.add_option("--sequence", args.sequences, "SPD sequence to convert (repeatable)")->allow_extra_args(false);
+  app.add_flag("--all", args.all, "every sequence (SPD) / every cooperative frame (DAIR-V2X-C)")->excludes(sequence);
+  app.add_option("--out", args.out, "output bag; with several SPD sequences a directory receiving ID.bag each")
+      ->required();
+  app.add_flag("--images", args.images, "also write the camera images");
+  app.add_flag("--skip-missing", args.skip_missing,
+               "leave out (and count) frames whose files are missing or unreadable");
+  return dh_vlm::tools::parseCommandLine(app, argc, argv);
 }
 
 // A one-line progress bar on stderr, redrawn in place on a terminal and printed every 10% when
@@ -199,14 +146,9 @@ void printSummary(const BagSummary& s)
   }
 }
 
-int run(int argc, char** argv)
+int run(const Arguments& args)
 {
-  const Arguments args = parseArguments(argc, argv);
   const auto format = dh_vlm::rosglue::parseDatasetFormat(args.format);
-  if (!std::filesystem::is_directory(args.root))
-  {
-    throw Error(args.root, "--root", "not a directory");
-  }
   dh_vlm::data::DatasetOptions dataset_options;
   dataset_options.skip_missing = args.skip_missing;
   dh_vlm::rosglue::BagWriterOptions options;
@@ -287,17 +229,20 @@ int run(int argc, char** argv)
 
 int main(int argc, char** argv)
 {
+  Arguments args;
+  if (const auto exit_code = parseArguments(argc, argv, args))
+  {
+    return *exit_code;
+  }
   try
   {
-    return run(argc, argv);
+    return run(args);
   }
   catch (const dh_vlm::Error& e)
   {
+    // Data set errors and the flag combinations the parser cannot check (--sequence with
+    // DAIR-V2X-C, a .bag --out for several sequences) keep the exit status they always had.
     std::fprintf(stderr, "dairv2x_to_bag: error: %s\n", e.what());
-    if (std::string(e.what()).find("--") != std::string::npos && e.file().empty())
-    {
-      std::fprintf(stderr, "%s", kUsage);
-    }
     return 2;
   }
   catch (const std::exception& e)

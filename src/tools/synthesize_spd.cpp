@@ -1,96 +1,50 @@
 // synthesize_spd: writes a synthetic V2X-Seq-SPD data set (intersections with occluders, an
 // expert ego, both LiDARs ray-cast, cooperative labels) and prints its statistics as JSON.
-#include "dh_vlm/common/error.h"
+#include "cli.h"
 #include "dh_vlm/sim/synthesize.h"
 
+#include <algorithm>
 #include <cstdio>
-#include <cstdlib>
 #include <iostream>
 #include <string>
 
-namespace
-{
-void usage()
-{
-  std::cerr << "usage: synthesize_spd --out DIR [--sequences N] [--frames F] [--seed S]\n"
-               "                      [--scenario mix|occluded_pedestrian|unprotected_left|stalled_vehicle|dense]\n"
-               "                      [--lanes L] [--images] [--min-points K] [--single-thread]\n";
-}
-
-long parseInt(const std::string& flag, const std::string& value)
-{
-  char* end = nullptr;
-  const long v = std::strtol(value.c_str(), &end, 10);
-  if (value.empty() || *end != '\0')
-  {
-    throw dh_vlm::Error("", flag, "expected an integer, got '" + value + "'");
-  }
-  return v;
-}
-}  // namespace
-
 int main(int argc, char** argv)
 {
+  using dh_vlm::tools::integerIn;
   dh_vlm::sim::SynthesisOptions options;
+  CLI::App app{
+      "Writes a synthetic V2X-Seq-SPD data set and prints its statistics as JSON (stdout); "
+      "per-sequence lines go to stderr. Equal arguments give byte-identical output.",
+      "synthesize_spd"};
+  dh_vlm::tools::configureApp(app);
+  app.add_option("--out", options.out_dir, "output folder (created)")->required();
+  app.add_option("--sequences", options.sequences, "number of sequences, at least 1")
+      ->check(integerIn(1))
+      ->capture_default_str();
+  app.add_option("--frames", options.frames, "vehicle frames per sequence (10 Hz), at least 1")
+      ->check(integerIn(1))
+      ->capture_default_str();
+  app.add_option("--seed", options.seed, "random seed")->capture_default_str();
+  app.add_option("--scenario", options.scenario, "scenario family; mix cycles through the four")
+      ->check(CLI::IsMember(dh_vlm::sim::scenarioChoices()))
+      ->capture_default_str();
+  app.add_option("--lanes", options.lanes, "lanes per approach, 1..4 (0: each family's own)")
+      ->check(integerIn(0, 4))
+      ->capture_default_str();
+  app.add_flag("--images", options.images, "also render 1920x1080 camera views per side");
+  app.add_option("--min-points", options.min_points, "LiDAR returns a side needs to label an object, at least 1")
+      ->check(integerIn(1))
+      ->capture_default_str();
+  bool single_thread = false;
+  app.add_flag("--single-thread", single_thread, "ray-cast the two LiDARs one after the other");
+  if (const auto exit_code = dh_vlm::tools::parseCommandLine(app, argc, argv))
+  {
+    return *exit_code;
+  }
+  options.threads = !single_thread;
+
   try
   {
-    for (int i = 1; i < argc; ++i)
-    {
-      const std::string arg = argv[i];
-      auto value = [&]() -> std::string
-      {
-        if (i + 1 >= argc)
-        {
-          throw dh_vlm::Error("", arg, "missing value");
-        }
-        return argv[++i];
-      };
-      if (arg == "--out")
-      {
-        options.out_dir = value();
-      }
-      else if (arg == "--sequences")
-      {
-        options.sequences = static_cast<int>(parseInt(arg, value()));
-      }
-      else if (arg == "--frames")
-      {
-        options.frames = static_cast<int>(parseInt(arg, value()));
-      }
-      else if (arg == "--seed")
-      {
-        options.seed = static_cast<std::uint64_t>(parseInt(arg, value()));
-      }
-      else if (arg == "--scenario")
-      {
-        options.scenario = value();
-      }
-      else if (arg == "--lanes")
-      {
-        options.lanes = static_cast<int>(parseInt(arg, value()));
-      }
-      else if (arg == "--images")
-      {
-        options.images = true;
-      }
-      else if (arg == "--min-points")
-      {
-        options.min_points = static_cast<int>(parseInt(arg, value()));
-      }
-      else if (arg == "--single-thread")
-      {
-        options.threads = false;
-      }
-      else if (arg == "--help" || arg == "-h")
-      {
-        usage();
-        return 0;
-      }
-      else
-      {
-        throw dh_vlm::Error("", arg, "unknown option");
-      }
-    }
     const auto stats = dh_vlm::sim::synthesizeSpd(options);
     for (const auto& s : stats.per_sequence)
     {
@@ -110,7 +64,6 @@ int main(int argc, char** argv)
   catch (const std::exception& e)
   {
     std::cerr << "synthesize_spd: " << e.what() << std::endl;
-    usage();
     return 1;
   }
   return 0;

@@ -4,23 +4,20 @@
 //   tokenize --tokenizer tokenizer.json --file input.txt [--lines] # --lines: one line of ids per input line
 //   tokenize --tokenizer tokenizer.json --decode 9707 1879          # text
 //   [--no-special]: special-token text is tokenized as ordinary text; [--pieces]: print tokens too
+#include <cstdint>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "cli.h"
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/text/tokenizer.h"
 
 namespace
 {
-void usage(std::ostream& out)
-{
-  out << "usage: tokenize --tokenizer tokenizer.json (--text TEXT | --file FILE [--lines] | --decode ID...)\n"
-         "                [--no-special] [--pieces]\n";
-}
-
 void printIds(const dh_vlm::text::Tokenizer& tok, const std::vector<int32_t>& ids, bool pieces)
 {
   for (std::size_t i = 0; i < ids.size(); ++i)
@@ -38,76 +35,34 @@ void printIds(const dh_vlm::text::Tokenizer& tok, const std::vector<int32_t>& id
 int main(int argc, char** argv)
 {
   std::string tokenizer_path, text, file;
-  bool have_text = false, lines = false, parse_special = true, pieces = false, decode = false;
+  bool lines = false, no_special = false, pieces = false;
   std::vector<int32_t> ids;
+  CLI::App app{"Encodes text with a tokenizer.json and prints the ids, or decodes ids to text.", "tokenize"};
+  dh_vlm::tools::configureApp(app);
+  app.add_option("--tokenizer", tokenizer_path, "Hugging Face tokenizer.json")->required()->check(CLI::ExistingFile);
+  CLI::Option_group* input = app.add_option_group("input", "what to encode or decode");
+  input->add_option("--text", text, "text to encode (ids on one line)");
+  CLI::Option* file_option = input->add_option("--file", file, "file to encode")->check(CLI::ExistingFile);
+  CLI::Option* decode_option = input->add_option("--decode", ids, "ids to decode to text")
+                                   ->check(dh_vlm::tools::integerIn(0, std::numeric_limits<int32_t>::max()));
+  input->require_option(1);
+  app.add_flag("--lines", lines, "with --file: one line of ids per input line")->needs(file_option);
+  app.add_flag("--no-special", no_special, "tokenize special-token text as ordinary text");
+  app.add_flag("--pieces", pieces, "also print the tokens, on a second line");
+  if (const auto exit_code = dh_vlm::tools::parseCommandLine(app, argc, argv))
+  {
+    return *exit_code;
+  }
+  const bool parse_special = !no_special;
   try
   {
-    for (int i = 1; i < argc; ++i)
-    {
-      const std::string arg = argv[i];
-      auto value = [&]() -> std::string
-      {
-        if (i + 1 >= argc)
-          throw dh_vlm::Error("", arg, "missing value");
-        return argv[++i];
-      };
-      if (arg == "--tokenizer")
-        tokenizer_path = value();
-      else if (arg == "--text")
-      {
-        text = value();
-        have_text = true;
-      }
-      else if (arg == "--file")
-        file = value();
-      else if (arg == "--lines")
-        lines = true;
-      else if (arg == "--no-special")
-        parse_special = false;
-      else if (arg == "--pieces")
-        pieces = true;
-      else if (arg == "--decode")
-      {
-        decode = true;
-        while (i + 1 < argc && std::string(argv[i + 1]).rfind("--", 0) != 0)
-        {
-          const std::string v = argv[++i];
-          std::size_t used = 0;
-          long id = -1;
-          try
-          {
-            id = std::stol(v, &used);
-          }
-          catch (const std::exception&)
-          {
-            used = 0;
-          }
-          if (used != v.size())
-            throw dh_vlm::Error("", "--decode", "not an integer id: '" + v + "'");
-          ids.push_back(static_cast<int32_t>(id));
-        }
-      }
-      else if (arg == "--help" || arg == "-h")
-      {
-        usage(std::cout);
-        return 0;
-      }
-      else
-        throw dh_vlm::Error("", arg, "unknown option");
-    }
-    if (tokenizer_path.empty() ||
-        (static_cast<int>(have_text) + static_cast<int>(!file.empty()) + static_cast<int>(decode)) != 1)
-    {
-      usage(std::cerr);
-      return 2;
-    }
     const dh_vlm::text::Tokenizer tok = dh_vlm::text::Tokenizer::fromFile(tokenizer_path);
-    if (decode)
+    if (decode_option->count() > 0)
     {
       std::cout << tok.decode(ids) << "\n";
       return 0;
     }
-    if (!file.empty())
+    if (file_option->count() > 0)
     {
       std::ifstream in(file, std::ios::binary);
       if (!in)

@@ -4,13 +4,14 @@
 //   train_bpe --corpus a.txt b.txt --vocab-size 4096 --out tokenizer.json
 //             [--special TOKEN]... [--no-default-specials] [--min-frequency N] [--no-nfc]
 #include <chrono>
-#include <cstdlib>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "cli.h"
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/text/bpe_trainer.h"
 #include "dh_vlm/text/tokenizer.h"
@@ -18,25 +19,9 @@
 
 namespace
 {
-void usage(std::ostream& out)
-{
-  out << "usage: train_bpe --corpus FILE... --vocab-size N --out tokenizer.json\n"
-         "                 [--special TOKEN]... [--no-default-specials] [--min-frequency N] [--no-nfc]\n"
-         "Default special tokens: <|endoftext|> <|im_start|> <|im_end|> (ids after the merges).\n";
-}
-
 double secondsSince(std::chrono::steady_clock::time_point start)
 {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
-
-long long parseInteger(const std::string& flag, const std::string& value)
-{
-  char* end = nullptr;
-  const long long v = std::strtoll(value.c_str(), &end, 10);
-  if (value.empty() || *end != '\0')
-    throw dh_vlm::Error("", flag, "expected an integer, got '" + value + "'");
-  return v;
 }
 }  // namespace
 
@@ -46,53 +31,34 @@ int main(int argc, char** argv)
   std::vector<std::string> extra_specials;
   std::string out_path;
   dh_vlm::text::BpeTrainerOptions options;
-  bool default_specials = true;
-  bool have_vocab_size = false;
+  bool no_default_specials = false;
+  CLI::App app{
+      "Trains a byte-level BPE tokenizer on text files and writes a Hugging Face tokenizer.json (Qwen2 "
+      "schema), then reloads it and checks that the corpus round trips. Default special tokens: "
+      "<|endoftext|> <|im_start|> <|im_end|> (ids after the merges).",
+      "train_bpe"};
+  dh_vlm::tools::configureApp(app);
+  app.add_option("--corpus", corpus, "text files to train on")->required()->check(CLI::ExistingFile);
+  app.add_option("--vocab-size", options.vocab_size, "vocabulary size: 256 bytes + merges + special tokens")
+      ->required()
+      ->check(dh_vlm::tools::integerIn(256, std::numeric_limits<int32_t>::max()));
+  app.add_option("--out", out_path, "tokenizer.json to write")->required();
+  // One token per --special, as before CLI11.
+  app.add_option("--special", extra_specials, "extra special token (repeatable)")->allow_extra_args(false);
+  app.add_flag("--no-default-specials", no_default_specials, "leave out the three default special tokens");
+  app.add_option("--min-frequency", options.min_frequency, "pairs seen fewer times are never merged, at least 1")
+      ->check(dh_vlm::tools::integerIn(1))
+      ->capture_default_str();
+  bool no_nfc = false;
+  app.add_flag("--no-nfc", no_nfc, "no NFC normalization (training, written normalizer, round trip)");
+  if (const auto exit_code = dh_vlm::tools::parseCommandLine(app, argc, argv))
+  {
+    return *exit_code;
+  }
+  options.nfc = !no_nfc;
   try
   {
-    for (int i = 1; i < argc; ++i)
-    {
-      const std::string arg = argv[i];
-      auto value = [&]() -> std::string
-      {
-        if (i + 1 >= argc)
-          throw dh_vlm::Error("", arg, "missing value");
-        return argv[++i];
-      };
-      if (arg == "--corpus")
-      {
-        while (i + 1 < argc && std::string(argv[i + 1]).rfind("--", 0) != 0)
-          corpus.push_back(argv[++i]);
-      }
-      else if (arg == "--vocab-size")
-      {
-        options.vocab_size = static_cast<int32_t>(parseInteger(arg, value()));
-        have_vocab_size = true;
-      }
-      else if (arg == "--out")
-        out_path = value();
-      else if (arg == "--special")
-        extra_specials.push_back(value());
-      else if (arg == "--no-default-specials")
-        default_specials = false;
-      else if (arg == "--min-frequency")
-        options.min_frequency = parseInteger(arg, value());
-      else if (arg == "--no-nfc")
-        options.nfc = false;
-      else if (arg == "--help" || arg == "-h")
-      {
-        usage(std::cout);
-        return 0;
-      }
-      else
-        throw dh_vlm::Error("", arg, "unknown option");
-    }
-    if (corpus.empty() || out_path.empty() || !have_vocab_size)
-    {
-      usage(std::cerr);
-      return 2;
-    }
-    if (!default_specials)
+    if (no_default_specials)
       options.special_tokens.clear();
     options.special_tokens.insert(options.special_tokens.end(), extra_specials.begin(), extra_specials.end());
 

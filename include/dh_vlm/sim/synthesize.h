@@ -95,6 +95,9 @@ struct SynthesisStats
   std::vector<SequenceStats> per_sequence;
 };
 
+// Every value SynthesisOptions::scenario accepts: "mix", then each family name.
+std::vector<std::string> scenarioChoices();
+
 // Generates the data set into options.out_dir (created). Throws dh_vlm::Error on bad options.
 SynthesisStats synthesizeSpd(const SynthesisOptions& options);
 

@@ -875,6 +875,17 @@ data::SpdSplit drawSplit(const std::vector<std::string>& sequence_ids, Rng& mast
 }
 }  // namespace
 
+std::vector<std::string> scenarioChoices()
+{
+  std::vector<std::string> names = {"mix"};
+  for (const ScenarioFamily f : {ScenarioFamily::kOccludedPedestrian, ScenarioFamily::kUnprotectedLeft,
+                                 ScenarioFamily::kStalledVehicle, ScenarioFamily::kDense})
+  {
+    names.push_back(scenarioName(f));
+  }
+  return names;
+}
+
 SynthesisStats synthesizeSpd(const SynthesisOptions& o)
 {
   const std::vector<ScenarioFamily> families = sequenceFamilies(o);
