@@ -143,6 +143,27 @@ if(CATKIN_ENABLE_TESTING)
     target_link_libraries(${name} dh_vlm_${lib} gtest_main)
   endforeach()
 
+  # Command-line contract of the tools (test/tools/cli_test.sh): --help lists FLAGS; added to
+  # the complete, quick command line ARGS, an unknown flag is refused naming it, and so is the
+  # MALFORMED flag and value (replacing that flag's value in ARGS). One call per tool; %TMP% is a
+  # fresh temporary folder.
+  function(dh_vlm_cli_test tool)
+    add_test(NAME cli_${tool} COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/tools/cli_test.sh $<TARGET_FILE:${tool}>
+                                      ${ARGN})
+  endfunction()
+  set(DH_VLM_TEST_TOKENIZER_DIR ${DH_VLM_TEST_DATA_DIR}/tokenizer)
+  dh_vlm_cli_test(synthesize_spd FLAGS --out --sequences --frames --seed --scenario --lanes --images --min-points
+                  --single-thread MALFORMED --frames abc ARGS --out %TMP%/spd --sequences 1 --frames 1)
+  dh_vlm_cli_test(bench_synthesize FLAGS --sequences --frames --scenario --out MALFORMED --sequences x1
+                  ARGS --sequences 1 --frames 1 --out %TMP%/bench)
+  dh_vlm_cli_test(dairv2x_to_bag FLAGS --root --format --sequence --all --out --images --skip-missing
+                  MALFORMED --format bogus ARGS --root %TMP% --format spd --all --out %TMP%/x.bag)
+  dh_vlm_cli_test(tokenize FLAGS --tokenizer --text --file --lines --decode --no-special --pieces
+                  MALFORMED --decode abc ARGS --tokenizer ${DH_VLM_TEST_TOKENIZER_DIR}/tokenizer.json --decode 1)
+  dh_vlm_cli_test(train_bpe FLAGS --corpus --vocab-size --out --special --no-default-specials --min-frequency
+                  --no-nfc MALFORMED --min-frequency 2x
+                  ARGS --corpus ${DH_VLM_TEST_TOKENIZER_DIR}/corpus.txt --vocab-size 300 --out %TMP%/tok.json)
+
   # ROS-level tests: test/ros/NAME.test (+ optional NAME_node.cpp gtest executable it starts).
   find_package(rostest REQUIRED)
   file(GLOB DH_VLM_ROS_TEST_NODES CONFIGURE_DEPENDS test/ros/*_node.cpp)
