@@ -19,7 +19,8 @@ namespace tools
 {
 constexpr int kUsageError = 2;
 
-// A CLI11 app named after the tool, so that its errors and its usage line name it.
+// Errors start with the app's name (give CLI::App the tool's name), so that a script running
+// several tools shows which one refused; help columns wide enough for "--flag TYPE REQUIRED".
 inline void configureApp(CLI::App& app)
 {
   app.failure_message([](const CLI::App* a, const CLI::Error& e)

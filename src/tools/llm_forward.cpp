@@ -86,7 +86,7 @@ int main(int argc, char** argv)
       ->check(CLI::IsMember({"f32", "f16", "bf16"}));
   app.add_option("--threads", threads, "compute threads")->check(dh_vlm::tools::integerIn(1, 256));
   app.add_flag("--tune", tune, "time the kernel candidates at load instead of the fixed rule");
-  app.excludes(app.get_option("--tokens"), app.get_option("--prompt"));
+  app.get_option("--tokens")->excludes(app.get_option("--prompt"));
   if (const auto code = dh_vlm::tools::parseCommandLine(app, argc, argv))
     return *code;
   dh_vlm::nn::configureToolProcess(argv, static_cast<int>(threads));
