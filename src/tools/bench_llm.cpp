@@ -21,12 +21,12 @@
 
 #include <nlohmann/json.hpp>
 
+#include "cli.h"
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/nn/compute_options.h"
 #include "dh_vlm/nn/cpu_features.h"
 #include "dh_vlm/nn/qwen2_plan.h"
 #include "dh_vlm/nn/runtime.h"
-#include "cli.h"
 
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
@@ -125,8 +125,9 @@ int main(int argc, char** argv)
   app.add_option("--gen-tokens", gen_tokens, "decoded tokens (>= 0)")->check(dh_vlm::tools::integerIn(0));
   app.add_option("--threads", threads, "compute threads (>= 1)")->check(dh_vlm::tools::integerIn(1, 256));
   app.add_option("--seed", seed, "seed of the weights and inputs");
-  app.add_option("--repeat", repeat, "timed repetitions of prefill and second pass, best kept (default 3; 1 above 2B "
-                                     "parameters)")
+  app.add_option("--repeat", repeat,
+                 "timed repetitions of prefill and second pass, best kept (default 3; 1 above 2B "
+                 "parameters)")
       ->check(dh_vlm::tools::integerIn(1));
   app.add_flag("--tune", tune, "time the kernel candidates per shape at load instead of the fixed rule");
   app.add_flag("--no-packed", no_packed, "row-major kernels only (no packed-panel GEMM), for comparison");

@@ -13,10 +13,10 @@
 
 #include <nlohmann/json.hpp>
 
+#include "cli.h"
 #include "dh_vlm/nn/fused_ops.h"
 #include "dh_vlm/nn/ops.h"
 #include "dh_vlm/nn/runtime.h"
-#include "cli.h"
 
 namespace
 {
@@ -41,12 +41,14 @@ double microseconds(const F& f, int calls)
 int main(int argc, char** argv)
 {
   namespace nn = dh_vlm::nn;
-  CLI::App app("Times the fused inference ops against the references they replace (0.5B shape): one JSON line per "
-               "row count.",
-               "bench_ops");
+  CLI::App app(
+      "Times the fused inference ops against the references they replace (0.5B shape): one JSON line per "
+      "row count.",
+      "bench_ops");
   dh_vlm::tools::configureApp(app);
   std::vector<long long> rows_arg = {1, 11, 139};
-  long long keys = 139, threads = 2;
+  int64_t keys = 139;
+  long long threads = 2;
   app.add_option("--rows", rows_arg, "query row counts, comma-separated")
       ->delimiter(',')
       ->check(dh_vlm::tools::integerIn(1, 4096));

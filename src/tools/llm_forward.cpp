@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "cli.h"
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/nn/compute_options.h"
 #include "dh_vlm/nn/model_config.h"
@@ -19,7 +20,6 @@
 #include "dh_vlm/nn/runtime.h"
 #include "dh_vlm/nn/tensor_dump.h"
 #include "dh_vlm/text/tokenizer.h"
-#include "cli.h"
 
 namespace
 {
@@ -62,16 +62,18 @@ std::string defaultTokenizerPath(const std::string& model)
 
 int main(int argc, char** argv)
 {
-  CLI::App app("One forward pass of a Qwen2 model: next-token top-5, and a dump of logits, final-norm states and "
-               "chosen layers' residual streams.",
-               "llm_forward");
+  CLI::App app(
+      "One forward pass of a Qwen2 model: next-token top-5, and a dump of logits, final-norm states and "
+      "chosen layers' residual streams.",
+      "llm_forward");
   dh_vlm::tools::configureApp(app);
   std::string model, tokens_text, prompt, tokenizer_path, layers_text, dump_dir, dtype = "f32", storage;
   int chat = 0;
   long long threads = 2;
   bool tune = false;
-  app.add_option("--model", model, "Hugging Face folder (config.json + safetensors) or config/models YAML naming "
-                                   "weights")
+  app.add_option("--model", model,
+                 "Hugging Face folder (config.json + safetensors) or config/models YAML naming "
+                 "weights")
       ->required();
   app.add_option("--tokens", tokens_text, "comma-separated token ids, e.g. 5,17,200");
   app.add_option("--prompt", prompt, "text to tokenize instead of --tokens");
@@ -121,8 +123,7 @@ int main(int argc, char** argv)
     // exactly in registers, so the results are those of an fp32 copy at half the memory.
     if (!storage.empty())
       options.storage = dh_vlm::nn::parseDtype(storage, "--storage");
-    else if (options.compute == torch::kFloat32 &&
-             dh_vlm::nn::Qwen2Weights::checkpointDtype(model) == torch::kBFloat16)
+    else if (options.compute == torch::kFloat32 && dh_vlm::nn::Qwen2Weights::checkpointDtype(model) == torch::kBFloat16)
       options.storage = torch::kBFloat16;
     else
       options.storage = options.compute;

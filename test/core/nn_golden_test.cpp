@@ -139,17 +139,19 @@ void checkGolden(const dh_vlm::nn::ComputeOptions& options, Feed feed, double to
   const std::string label = dh_vlm::nn::dtypeName(options.storage) + " storage, " +
                             dh_vlm::nn::dtypeName(plan->compute()) + " compute, " +
                             (plan->packedMatrices() > 0 ? "packed" : "row-major") +
-                            (feed == Feed::Whole ? "" : feed == Feed::PrefixThenRest ? ", prefix + rest" : ", decoding");
+                            (feed == Feed::Whole            ? ""
+                             : feed == Feed::PrefixThenRest ? ", prefix + rest"
+                                                            : ", decoding");
   compareGolden(runPlan(*plan, g.tokens, feed), label, tol_hidden, tol_logits);
 }
 
-void skipWithoutPacked(torch::ScalarType storage, torch::ScalarType compute)
-{
-  if (!dh_vlm::nn::packedAvailable(storage, compute))
-    GTEST_SKIP() << "packed " << dh_vlm::nn::dtypeName(storage) << " panels for " << dh_vlm::nn::dtypeName(compute)
-                 << " compute need " << (compute == torch::kBFloat16 ? "AVX512-BF16" : "AVX-512F")
-                 << ", which this CPU lacks";
-}
+// A path this CPU cannot run reports the test as skipped (a macro: GTEST_SKIP returns from
+// the test body itself).
+#define SKIP_WITHOUT_PACKED(storage, compute)                                                                     \
+  if (!dh_vlm::nn::packedAvailable(storage, compute))                                                             \
+  GTEST_SKIP() << "packed " << dh_vlm::nn::dtypeName(storage) << " panels for " << dh_vlm::nn::dtypeName(compute) \
+               << " compute need " << (compute == torch::kBFloat16 ? "AVX512-BF16" : "AVX-512F")                  \
+               << ", which this CPU lacks"
 }  // namespace
 
 TEST(NnGolden, ReferenceForwardMatchesLlamaCpp)
@@ -183,19 +185,19 @@ TEST(NnGolden, Fp32RowMajorDecodingThroughCache)
 
 TEST(NnGolden, Fp32PackedMatchesLlamaCpp)
 {
-  skipWithoutPacked(torch::kFloat32, torch::kFloat32);
+  SKIP_WITHOUT_PACKED(torch::kFloat32, torch::kFloat32);
   checkGolden(dh_vlm::nn::ComputeOptions(), Feed::Whole, 1e-3, 1e-3, 4 * 4);
 }
 
 TEST(NnGolden, Fp32PackedDecodingThroughCache)
 {
-  skipWithoutPacked(torch::kFloat32, torch::kFloat32);
+  SKIP_WITHOUT_PACKED(torch::kFloat32, torch::kFloat32);
   checkGolden(dh_vlm::nn::ComputeOptions(), Feed::TokenByToken, 1e-3, 1e-3, 4 * 4);
 }
 
 TEST(NnGolden, Fp32TeamForwardAfterCachedPrefix)
 {
-  skipWithoutPacked(torch::kFloat32, torch::kFloat32);
+  SKIP_WITHOUT_PACKED(torch::kFloat32, torch::kFloat32);
   dh_vlm::nn::ComputeOptions o;
   o.team_forward = dh_vlm::nn::TeamForward::Always;
   checkGolden(o, Feed::PrefixThenRest, 1e-3, 1e-3, 4 * 4, /*expect_team=*/true);
@@ -214,7 +216,7 @@ TEST(NnGolden, Bf16StorageFp32ComputeStaysClose)
 
 TEST(NnGolden, Bf16StorageFp32ComputePackedTeamAndDecoding)
 {
-  skipWithoutPacked(torch::kBFloat16, torch::kFloat32);
+  SKIP_WITHOUT_PACKED(torch::kBFloat16, torch::kFloat32);
   dh_vlm::nn::ComputeOptions o;
   o.storage = torch::kBFloat16;
   checkGolden(o, Feed::Whole, 5e-2, 5e-2, 4 * 4);

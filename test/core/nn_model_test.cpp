@@ -10,9 +10,9 @@
 #include <thread>
 
 #include "dh_vlm/common/error.h"
+#include "dh_vlm/nn/cpu_features.h"
 #include "dh_vlm/nn/generation.h"
 #include "dh_vlm/nn/ops.h"
-#include "dh_vlm/nn/cpu_features.h"
 #include "dh_vlm/nn/qwen2_plan.h"
 #include "dh_vlm/nn/safetensors.h"
 
@@ -156,8 +156,7 @@ TEST(NnModel, ExplicitPositionsShiftInvariance)
   const auto a = m->forward({Segment::fromTokens({5, 17, 200, 3})}, all);
   // Default positions are 0..3: stating them changes nothing; a common shift changes only
   // rounding (RoPE attention depends on relative positions).
-  const auto b =
-      m->forward({Segment::fromTokens({5, 17}, {0, 1}), Segment::fromTokens({200, 3}, {2, 3})}, all);
+  const auto b = m->forward({Segment::fromTokens({5, 17}, {0, 1}), Segment::fromTokens({200, 3}, {2, 3})}, all);
   const auto c = m->forward({Segment::fromTokens({5, 17, 200, 3}, {100, 101, 102, 103})}, all);
   const auto d = m->forward({Segment::fromTokens({5, 17, 200, 3}, {0, 1, 2, 5})}, all);
   EXPECT_LT(maxDiff(a.logits, b.logits), 1e-6);

@@ -6,8 +6,8 @@
 
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/nn/compute_options.h"
-#include "dh_vlm/nn/panel_schedule.h"
 #include "dh_vlm/nn/packed_gemm.h"
+#include "dh_vlm/nn/panel_schedule.h"
 
 using namespace dh_vlm::nn;
 
@@ -47,13 +47,13 @@ double relErr(const torch::Tensor& y, const torch::Tensor& x, const torch::Tenso
 }
 // A test over the modes runs those this CPU has and prints the others; with none at all it
 // reports itself skipped rather than passing without a check.
-#define SKIP_WITHOUT_ANY_PACKED_MODE()                                                          \
-  do                                                                                            \
-  {                                                                                             \
-    bool any = false;                                                                           \
-    for (const Mode& m : kModes)                                                                \
-      any = any || packedAvailable(m.storage, m.compute);                                      \
-    if (!any)                                                                                   \
+#define SKIP_WITHOUT_ANY_PACKED_MODE()                                                                  \
+  do                                                                                                    \
+  {                                                                                                     \
+    bool any = false;                                                                                   \
+    for (const Mode& m : kModes)                                                                        \
+      any = any || packedAvailable(m.storage, m.compute);                                               \
+    if (!any)                                                                                           \
       GTEST_SKIP() << "no packed mode runs here: the packed kernels need AVX-512F (this CPU lacks it)"; \
   } while (false)
 }  // namespace

@@ -66,7 +66,7 @@ TEST(NnPanelSchedule, OneThreadWalksItsRangeThenStealsFromTheBack)
   std::vector<std::pair<int64_t, int64_t>> got;
   s.run(1, [&](int64_t p0, int64_t p1) { got.emplace_back(p0, p1); });
   const std::vector<std::pair<int64_t, int64_t>> expected1 = {{5, 7}, {7, 9}, {9, 10}, {4, 5},
-                                                              {3, 4}, {2, 3}, {1, 2}, {0, 1}};
+                                                              {3, 4}, {2, 3}, {1, 2},  {0, 1}};
   EXPECT_EQ(got, expected1);
 }
 

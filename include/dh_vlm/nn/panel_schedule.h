@@ -92,8 +92,7 @@ void forPanelsInParallel(int64_t panels, const F& body)
   PanelSchedule schedule;
   schedule.reset(panels, threads);
   // One index per thread (should the runtime give fewer threads, run() covers the rest).
-  at::parallel_for(0, threads, 1,
-                   [&](int64_t b0, int64_t) { schedule.run(static_cast<int>(b0), body); });
+  at::parallel_for(0, threads, 1, [&](int64_t b0, int64_t) { schedule.run(static_cast<int>(b0), body); });
 }
 
 }  // namespace nn

@@ -39,19 +39,19 @@ constexpr int64_t kTeamMaxLayerBytes = int64_t{32} << 20;
 // decode step or a second pass allocates nothing for them.
 struct TeamScratch
 {
-  std::vector<float> normed;   // per thread: rows x stride of the q/k/v and gate/up inputs
-  std::vector<float> attn_in;  // rows x stride of the o projection input
-  std::vector<float> act_in;   // rows x stride of the down projection input
-  std::vector<float> qkv;      // rows x (nh + 2 nkv) d
-  std::vector<float> act;      // rows x intermediate
-  std::vector<float> row;      // per thread: one normed row
-  std::vector<float> att_out;  // per thread: the attention rows of one K/V group
-  std::vector<const float*> q_rows;   // per thread: query rows of one K/V group
-  std::vector<const bool*> visible;   // per thread: their mask rows
-  std::vector<float*> out_rows;       // per thread: their output rows
-  std::vector<float*> k, v;           // per layer: the cache's K/V storage
-  std::vector<int64_t> kv_strides;    // per layer: K head, K row, V head, V row (floats)
-  std::vector<float*> tap;            // per layer: tap output or null
+  std::vector<float> normed;                   // per thread: rows x stride of the q/k/v and gate/up inputs
+  std::vector<float> attn_in;                  // rows x stride of the o projection input
+  std::vector<float> act_in;                   // rows x stride of the down projection input
+  std::vector<float> qkv;                      // rows x (nh + 2 nkv) d
+  std::vector<float> act;                      // rows x intermediate
+  std::vector<float> row;                      // per thread: one normed row
+  std::vector<float> att_out;                  // per thread: the attention rows of one K/V group
+  std::vector<const float*> q_rows;            // per thread: query rows of one K/V group
+  std::vector<const bool*> visible;            // per thread: their mask rows
+  std::vector<float*> out_rows;                // per thread: their output rows
+  std::vector<float*> k, v;                    // per layer: the cache's K/V storage
+  std::vector<int64_t> kv_strides;             // per layer: K head, K row, V head, V row (floats)
+  std::vector<float*> tap;                     // per layer: tap output or null
   std::unique_ptr<PanelSchedule[]> schedules;  // one per GEMM of a pass
   int64_t schedule_count = 0;
   TeamScratch();
@@ -119,7 +119,8 @@ public:
 
   // Batch-1 pass over segments, attending to state.cache and appending the new tokens to it
   // (a fresh or reset() state: a pass from position 0).
-  ForwardOutput forward(const std::vector<Segment>& segments, RunState& state, const ForwardOptions& options = {}) const;
+  ForwardOutput forward(const std::vector<Segment>& segments, RunState& state,
+                        const ForwardOptions& options = {}) const;
   // The same on a fresh state (no cache kept).
   ForwardOutput forward(const std::vector<Segment>& segments, const ForwardOptions& options = {}) const;
   // Batched core: embeds [B, T, hidden] fp32, positions [B, T] int64, valid [B, T] bool

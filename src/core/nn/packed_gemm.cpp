@@ -446,7 +446,8 @@ torch::Tensor packedGatedLinear(const torch::Tensor& x, const PackedMatrix& w)
     return y;
   const void* ap = xa.data_ptr();
   float* yp = y.data_ptr<float>();
-  forPanelsInParallel(packedPanelCount(w), [&](int64_t p0, int64_t p1) { packedGatedPanels(ap, m, lda, w, yp, n, p0, p1); });
+  forPanelsInParallel(packedPanelCount(w),
+                      [&](int64_t p0, int64_t p1) { packedGatedPanels(ap, m, lda, w, yp, n, p0, p1); });
   return y;
 }
 

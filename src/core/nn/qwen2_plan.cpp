@@ -154,9 +154,10 @@ void Qwen2Plan::layerOpByOp(const Layer& l, int64_t li, torch::Tensor& x, const 
   ropeInPlace(kv, cos, sin);
   cache.write(li, kv.transpose(1, 2), qkv.narrow(2, (nh + nkv) * d, nkv * d).view({b, t, nkv, d}).transpose(1, 2));
   const torch::Tensor k = cache.keys(li, t), v = cache.values(li, t);  // [b, nkv, past + t, d]
-  const torch::Tensor attn = t <= kFusedAttentionMaxRows
-                                 ? attentionFused(qv, k, v, allowed)
-                                 : groupedAttention(qv.transpose(1, 2), k, v, allowed).transpose(1, 2).reshape({b, t, nh * d});
+  const torch::Tensor attn =
+      t <= kFusedAttentionMaxRows
+          ? attentionFused(qv, k, v, allowed)
+          : groupedAttention(qv.transpose(1, 2), k, v, allowed).transpose(1, 2).reshape({b, t, nh * d});
   x.add_(applyLinear(attn, l.o_w, torch::Tensor(), l.o, &l.o_p));
   const torch::Tensor hp = rmsNormFused(x, l.post_norm, eps);
   torch::Tensor act;  // [b, t, inter]

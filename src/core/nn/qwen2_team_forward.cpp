@@ -169,11 +169,9 @@ void Qwen2Plan::layersInTeam(torch::Tensor& x_t, const torch::Tensor& allowed_t,
       const Layer& l = layers_[li];
       // q/k/v projection (+ bias).
       normRows(l.in_norm, l.qkv_p);
-      sched[4 * li].run(id,
-                        [&](int64_t p0, int64_t p1) {
-                          packedPanels(own.data(), t, own.stride, l.qkv_p, l.qkv_b.data_ptr<float>(), false, qkv,
-                                       qkv_n, p0, p1);
-                        });
+      sched[4 * li].run(
+          id, [&](int64_t p0, int64_t p1)
+          { packedPanels(own.data(), t, own.stride, l.qkv_p, l.qkv_b.data_ptr<float>(), false, qkv, qkv_n, p0, p1); });
 #pragma omp barrier
       // Per K/V head (its owner thread): RoPE on k, K/V into the cache, then RoPE on the
       // group's queries and their attention rows, so no barrier separates the cache write
@@ -210,8 +208,7 @@ void Qwen2Plan::layersInTeam(torch::Tensor& x_t, const torch::Tensor& allowed_t,
       }
 #pragma omp barrier
       // Output projection added onto the residual stream.
-      sched[4 * li + 1].run(id,
-                            [&](int64_t p0, int64_t p1)
+      sched[4 * li + 1].run(id, [&](int64_t p0, int64_t p1)
                             { packedPanels(attn_in.data(), t, attn_in.stride, l.o_p, nullptr, true, x, hid, p0, p1); });
 #pragma omp barrier
       // Gate/up projection with SwiGLU in its epilogue; each thread converts the columns it
@@ -226,10 +223,9 @@ void Qwen2Plan::layersInTeam(torch::Tensor& x_t, const torch::Tensor& allowed_t,
                                 toPanelInput(act + i * inter + c0, c1 - c0, l.down_p, act_in.row(i, c0));
                             });
 #pragma omp barrier
-      sched[4 * li + 3].run(id,
-                            [&](int64_t p0, int64_t p1) {
-                              packedPanels(act_in.data(), t, act_in.stride, l.down_p, nullptr, true, x, hid, p0, p1);
-                            });
+      sched[4 * li + 3].run(
+          id, [&](int64_t p0, int64_t p1)
+          { packedPanels(act_in.data(), t, act_in.stride, l.down_p, nullptr, true, x, hid, p0, p1); });
 #pragma omp barrier
       // x is next written by the following layer's output projection, two barriers on.
       if (id == 0 && tap_ptr[li] != nullptr)
