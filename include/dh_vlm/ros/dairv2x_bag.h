@@ -1,6 +1,6 @@
 // DAIR-V2X / V2X-Seq-SPD -> rosbag conversion (the library behind `dairv2x_to_bag`, reused by
 // the bag tests): point clouds at their own sensor times, optional camera images, the tf tree of
-// DESIGN.md §3 on /tf and /tf_static, ground-truth boxes, the ego's future path and the
+// docs/architecture.md ("Frames") on /tf and /tf_static, ground-truth boxes, the ego's future path and the
 // driving command.
 //
 // Where the system_error_offset goes. The devkits define the corrected infrastructure ->

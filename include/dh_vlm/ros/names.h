@@ -1,4 +1,4 @@
-// tf frame ids and topic names of DESIGN.md §3-4, in one place so that the bag converter,
+// tf frame ids and topic names of docs/architecture.md (frames, topics), in one place so that the bag converter,
 // the nodelets, the launch files and the tests cannot drift apart.
 #pragma once
 
@@ -6,7 +6,7 @@ namespace dh_vlm
 {
 namespace rosglue
 {
-// tf frames (DESIGN.md §3).
+// tf frames (docs/architecture.md, "Frames").
 constexpr const char* kWorldFrame = "world";
 constexpr const char* kInfrastructureLidarFrame = "infrastructure_lidar";
 constexpr const char* kVehicleNovatelFrame = "vehicle_novatel";
@@ -15,7 +15,7 @@ constexpr const char* kVehicleLidarFrame = "vehicle_lidar";
 constexpr const char* kVehicleCameraFrame = "vehicle_camera";
 constexpr const char* kInfrastructureCameraFrame = "infrastructure_camera";
 
-// Topics recorded by dairv2x_to_bag (DESIGN.md §4).
+// Topics recorded by dairv2x_to_bag (docs/architecture.md, "Topics").
 constexpr const char* kVehiclePointsTopic = "/vehicle/lidar/points";
 constexpr const char* kInfrastructurePointsTopic = "/infrastructure/lidar/points";
 constexpr const char* kVehicleImageTopic = "/vehicle/camera/image_raw";

@@ -20,7 +20,7 @@ namespace
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 
-// Horizontal sum. A sum through memory instead made the few-row kernels about 20 % slower at
+// Horizontal sum (a sum through memory was measurably slower, docs/benchmarks.md) at
 // k = 896 (16 reductions per tile against 56 FMA steps).
 __attribute__((target("avx512f"), always_inline)) inline float hsum(__m512 v)
 {
@@ -173,7 +173,7 @@ __attribute__((target("avx512f"))) void f32DotTiles(const W* w, const float* x, 
       {
         // The first pass over the input rows pulls this block from memory; asking for the
         // next block meanwhile lets the later, cache-bound passes overlap with that fetch
-        // (measured 1.2-1.8x on 11 rows with weights not in cache).
+        // (docs/benchmarks.md).
         if (xi == 0)
           for (int rr = 0; rr < 4; ++rr)
             _mm_prefetch(reinterpret_cast<const char*>(next[rr] + i), _MM_HINT_T0);

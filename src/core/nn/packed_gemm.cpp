@@ -86,8 +86,8 @@ __attribute__((target("avx512f"))) void f32Micro(const float* a, int64_t lda, co
   for (int64_t kk = 0; kk < kc; ++kk)
   {
     // Few-row calls are bound by the weight stream: asking for the panel 8 KiB ahead keeps
-    // more lines in flight than the hardware prefetcher alone (11 rows: 1.8 -> 1.4 ms per
-    // layer of the 0.5B shape in f32, 0.94 -> 0.81 ms in bf16; 2, 4, 16 and 32 KiB and an L2
+    // more lines in flight than the hardware prefetcher alone (distances and hints compared in
+    // docs/benchmarks.md; 2, 4, 16 and 32 KiB and an L2
     // hint were no better within the noise of this shared host).
     _mm_prefetch(reinterpret_cast<const char*>(b + kk * kPanelWidth) + kPrefetchBytes, _MM_HINT_T0);
     _mm_prefetch(reinterpret_cast<const char*>(b + kk * kPanelWidth) + kPrefetchBytes + 64, _MM_HINT_T0);
@@ -136,7 +136,7 @@ __attribute__((target("avx512f,avx512bw,avx512bf16"))) void bf16Micro(const uint
 // bf16 panels with fp32 compute: the 32-bit lane of column j holds (w[j, 2i], w[j, 2i + 1])
 // as bf16, so a shift left by 16 gives w[j, 2i] and clearing the low half gives
 // w[j, 2i + 1], both exact in fp32. One ALU op per 16 weights beside MR FMAs, so the FMAs
-// set the pace (11 rows, weights in L2: 400 GFLOPS, fp32 panels 365-380) while only half
+// set the pace (rates in docs/benchmarks.md) while only half
 // the bytes of fp32 panels come from memory.
 template <int MR>
 __attribute__((target("avx512f"))) void wideMicro(const float* a, int64_t lda, const uint16_t* b, int64_t kc2, float* c,
