@@ -162,6 +162,13 @@ if(CATKIN_ENABLE_TESTING)
   dh_vlm_cli_test(train_bpe FLAGS --corpus --vocab-size --out --special --no-default-specials --min-frequency
                   --no-nfc MALFORMED --min-frequency 2x
                   ARGS --corpus ${DH_VLM_TEST_TOKENIZER_DIR}/corpus.txt --vocab-size 300 --out %TMP%/tok.json)
+  set(DH_VLM_TINY_MODEL ${DH_VLM_TEST_DATA_DIR}/golden/qwen2-tiny)
+  dh_vlm_cli_test(llm_forward FLAGS --model --tokens --prompt --tokenizer --chat --layers --dump --dtype --storage
+                  --threads --tune MALFORMED --threads two ARGS --model ${DH_VLM_TINY_MODEL} --tokens 5,17)
+  dh_vlm_cli_test(bench_llm FLAGS --arch --model --random-weights --dtype --storage --prompt-tokens --gen-tokens
+                  --threads --seed --repeat --tune --no-packed --team --no-team --json --kernels MALFORMED
+                  --gen-tokens 1.5 ARGS --model ${DH_VLM_TINY_MODEL} --prompt-tokens 4 --gen-tokens 1 --repeat 1)
+  dh_vlm_cli_test(bench_ops FLAGS --rows --keys --threads MALFORMED --rows 1,x ARGS --rows 1 --keys 4)
 
 
   # Plain gtests of the ROS glue that need no ROS master (conversions, bag writing read back
