@@ -102,11 +102,12 @@ TEST(NnComputePath, RuleFollowsTheCpuFeatureTable)
   KernelSelector s(o);
   const KernelChoice layer = s.choose(w, torch::Tensor());
   EXPECT_EQ(layer.packed, cpuHasAvx512());
-  EXPECT_EQ(layer.one_row, Kernel::Linear);
+  EXPECT_EQ(layer.one_row, Kernel::Mv);  // used where not packed
+  EXPECT_EQ(layer.few_rows, Kernel::Linear);
   const KernelChoice head = s.choose(w, torch::Tensor(), /*vocabulary_head=*/true);
   EXPECT_FALSE(head.packed);
-  EXPECT_EQ(head.one_row, cpuHasAvx512() ? Kernel::FewRowF32 : Kernel::Linear);
-  EXPECT_EQ(head.few_rows, head.one_row);
+  EXPECT_EQ(head.one_row, cpuHasAvx512() ? Kernel::FewRowF32 : Kernel::Mv);
+  EXPECT_EQ(head.few_rows, cpuHasAvx512() ? Kernel::FewRowF32 : Kernel::Linear);
   EXPECT_EQ(head.many_rows, Kernel::Linear);
   EXPECT_EQ(head.gflops[0], 0.0);  // nothing timed
   // bf16 weights with fp32 compute: packed (widened) and the widening head kernel.

@@ -6,11 +6,13 @@
 //   layer matrices (q/k/v stack, o, gate/up stack, down), Packing::Rule:
 //     AVX-512F, fp32 compute on fp32 or bf16 weights   -> packed panels (FMA; bf16 widened)
 //     AVX512-BF16, bf16 compute on bf16 weights        -> packed bf16 panels (vdpbf16ps)
-//     otherwise (no AVX-512, f16 storage)              -> torch::linear (16-bit converted per call)
+//     otherwise (no AVX-512, f16 storage)              -> row-major: torch::mv for one row,
+//                                                         torch::linear for more (16-bit
+//                                                         weights converted per call)
 //   vocabulary head (never packed: it shares storage with the token embedding):
 //     1 .. kFewRows rows: AVX-512F with fp32 compute on fp32/bf16 rows -> FewRowF32;
 //                         AVX512-BF16 with bf16 compute on bf16 rows   -> FewRowBf16;
-//                         otherwise torch::linear
+//                         otherwise torch::mv for one row, torch::linear for more
 //     more rows:          torch::linear
 //   bf16 compute without AVX512-BF16 (or allow_bf16 = false) computes in fp32.
 // With ComputeOptions::tune the candidates are timed on each shape at load time instead

@@ -55,15 +55,16 @@ KernelChoice KernelSelector::rule(const torch::Tensor& weight, bool vocabulary_h
   KernelChoice c;
   c.compute = compute_;
   c.packed = canPack(weight, vocabulary_head);
+  // Row-major matrices: a GEMV for one row (torch::linear on one row made decode about 4x
+  // slower on a host without AVX-512, docs/benchmarks.md), torch's GEMM otherwise.
+  c.one_row = Kernel::Mv;
   if (vocabulary_head)
   {
     const torch::ScalarType w = weight.scalar_type();
-    Kernel few = Kernel::Linear;
     if (compute_ == torch::kFloat32 && cpuHasAvx512() && (w == torch::kFloat32 || w == torch::kBFloat16))
-      few = Kernel::FewRowF32;
+      c.one_row = c.few_rows = Kernel::FewRowF32;
     else if (compute_ == torch::kBFloat16 && w == torch::kBFloat16)  // compute_ bf16 implies the CPU has it
-      few = Kernel::FewRowBf16;
-    c.one_row = c.few_rows = few;
+      c.one_row = c.few_rows = Kernel::FewRowBf16;
   }
   return c;
 }
