@@ -102,8 +102,12 @@ TEST(NnComputePath, RuleFollowsTheCpuFeatureTable)
   KernelSelector s(o);
   const KernelChoice layer = s.choose(w, torch::Tensor());
   EXPECT_EQ(layer.packed, cpuHasAvx512());
-  EXPECT_EQ(layer.one_row, Kernel::Mv);  // used where not packed
-  EXPECT_EQ(layer.few_rows, Kernel::Linear);
+  // Used where not packed: a small matrix's one row by GEMV, more rows by oneDNN; a large
+  // matrix by oneDNN throughout.
+  EXPECT_EQ(layer.one_row, Kernel::Mv);
+  EXPECT_EQ(layer.few_rows, Kernel::Onednn);
+  EXPECT_EQ(layer.many_rows, Kernel::Onednn);
+  EXPECT_EQ(s.choose(torch::zeros({4096, 1024}), torch::Tensor()).one_row, Kernel::Onednn);
   const KernelChoice head = s.choose(w, torch::Tensor(), /*vocabulary_head=*/true);
   EXPECT_FALSE(head.packed);
   EXPECT_EQ(head.one_row, cpuHasAvx512() ? Kernel::FewRowF32 : Kernel::Mv);

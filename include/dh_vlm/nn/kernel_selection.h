@@ -6,8 +6,9 @@
 //   layer matrices (q/k/v stack, o, gate/up stack, down), Packing::Rule:
 //     AVX-512F, fp32 compute on fp32 or bf16 weights   -> packed panels (FMA; bf16 widened)
 //     AVX512-BF16, bf16 compute on bf16 weights        -> packed bf16 panels (vdpbf16ps)
-//     otherwise (no AVX-512, f16 storage)              -> row-major: torch::mv for one row,
-//                                                         torch::linear for more (16-bit
+//     otherwise (no AVX-512, f16 storage, Packing::Never) -> row-major: oneDNN (all OpenMP
+//                                                         threads), but torch::mv for one row
+//                                                         of a matrix under 4M weights (16-bit
 //                                                         weights converted per call)
 //   vocabulary head (never packed: it shares storage with the token embedding):
 //     1 .. kFewRows rows: AVX-512F with fp32 compute on fp32/bf16 rows -> FewRowF32;

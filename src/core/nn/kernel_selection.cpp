@@ -21,6 +21,9 @@ namespace
 constexpr int64_t kTuneFewRows = 16;
 constexpr int64_t kTuneManyRows = 128;
 constexpr int64_t kTuneHeadRows = 8;
+// Row-major matrices with at least this many weights run oneDNN for one row too (the 0.5B MLP
+// matrices, 4.4M and 8.7M weights; not its 0.8M-1M attention matrices).
+constexpr int64_t kOnednnOneRowMinWeights = int64_t{4} << 20;
 }  // namespace
 
 KernelSelector::KernelSelector(const ComputeOptions& options) : options_(options), compute_(options.compute)
@@ -55,9 +58,19 @@ KernelChoice KernelSelector::rule(const torch::Tensor& weight, bool vocabulary_h
   KernelChoice c;
   c.compute = compute_;
   c.packed = canPack(weight, vocabulary_head);
-  // Row-major matrices: a GEMV for one row (torch::linear on one row made decode about 4x
-  // slower on a host without AVX-512, docs/benchmarks.md), torch's GEMM otherwise.
-  c.one_row = Kernel::Mv;
+  // Row-major layer matrices run oneDNN, which splits its GEMMs over the OpenMP threads
+  // (OpenBLAS is kept single-threaded, runtime.h), except one row of a small matrix, where
+  // OpenBLAS's GEMV is faster; the vocabulary head never runs oneDNN (it would reorder the
+  // whole matrix on every call). Measurements: docs/benchmarks.md.
+  if (!vocabulary_head)
+  {
+    c.few_rows = c.many_rows = Kernel::Onednn;
+    c.one_row = weight.numel() >= kOnednnOneRowMinWeights ? Kernel::Onednn : Kernel::Mv;
+  }
+  else
+  {
+    c.one_row = Kernel::Mv;
+  }
   if (vocabulary_head)
   {
     const torch::ScalarType w = weight.scalar_type();
