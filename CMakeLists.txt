@@ -89,6 +89,7 @@ add_dependencies(dh_vlm_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPOR
 set(DH_VLM_TOOL_LIBS_bench_llm dh_vlm_nn)
 set(DH_VLM_TOOL_LIBS_bench_ops dh_vlm_nn)
 set(DH_VLM_TOOL_LIBS_bench_synthesize dh_vlm_sim)
+set(DH_VLM_TOOL_LIBS_cloud_stats dh_vlm_data)
 set(DH_VLM_TOOL_LIBS_dairv2x_to_bag dh_vlm_ros)
 set(DH_VLM_TOOL_LIBS_llm_forward dh_vlm_nn dh_vlm_text)
 set(DH_VLM_TOOL_LIBS_synthesize_spd dh_vlm_sim)
@@ -155,6 +156,8 @@ if(CATKIN_ENABLE_TESTING)
                   --single-thread MALFORMED --frames abc ARGS --out %TMP%/spd --sequences 1 --frames 1)
   dh_vlm_cli_test(bench_synthesize FLAGS --sequences --frames --scenario --out MALFORMED --sequences x1
                   ARGS --sequences 1 --frames 1 --out %TMP%/bench)
+  dh_vlm_cli_test(cloud_stats FLAGS --root --format --frames --json MALFORMED --frames x2
+                  ARGS --root %TMP% --format spd --frames 1)
   dh_vlm_cli_test(dairv2x_to_bag FLAGS --root --format --sequence --all --out --images --skip-missing
                   MALFORMED --format bogus ARGS --root %TMP% --format spd --all --out %TMP%/x.bag)
   dh_vlm_cli_test(tokenize FLAGS --tokenizer --text --file --lines --decode --no-special --pieces

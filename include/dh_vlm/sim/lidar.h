@@ -1,9 +1,11 @@
-// Ray-cast LiDAR of the synthetic scenarios: a roof-mounted 360-degree spinning vehicle LiDAR
-// and a pole-mounted, down-tilted infrastructure LiDAR with a ~100-degree field of view, both
-// cast analytically against upright oriented boxes (agents and occluders) and the ground plane
-// z = 0, with Gaussian range noise and random drop-out. Besides the points it counts, per box,
-// the rays that reached it and the rays that would have reached it without anything in front,
-// which give the labels' visibility and occlusion state.
+// Ray-cast LiDAR of the synthetic scenarios: a roof-mounted 360-degree 40-beam vehicle LiDAR
+// and a pole-mounted, forward-looking long-range infrastructure LiDAR with a ~95-degree field
+// of view, both cast analytically against upright oriented boxes (agents and occluders) and
+// the ground plane z = 0, with Gaussian range noise, random drop-out and a per-surface
+// reflectivity turned into the side's intensity convention (vehicle files: uint8 0..255;
+// infrastructure files: float 0..1, see docs/architecture.md). Besides the points it counts,
+// per box, the rays that reached it and the rays that would have reached it without anything
+// in front, which give the labels' visibility and occlusion state.
 #pragma once
 
 #include "dh_vlm/data/types.h"
@@ -33,18 +35,29 @@ struct LidarConfig
   double range_noise = 0.02;    // sigma (m)
   double dropout = 0.02;        // base probability; grows linearly to 3x at max_range
   double sweep_duration = 0.1;  // s, spread of the per-point timestamps
+  // Stored intensity = clamp(intensity_gain * intensity_max * reflectivity * exp(N(0, sigma)),
+  // 0, intensity_max), rounded when integer_intensity: the two sides' files follow different
+  // conventions and their distributions differ in spread.
+  double intensity_max = 255.0;
+  double intensity_gain = 1.0;
+  double intensity_log_sigma = 0.4;
+  bool integer_intensity = true;
+  float ground_reflectivity = 0.1f;
 };
 
-// 32 beams from -25 to +15 degrees, 0.2 degree azimuth steps, 100 m.
+// 40 beams from -25 to +15 degrees, dense near the horizon (a Pandar40-like pattern), 0.2
+// degree azimuth steps, 200 m, uint8 intensity.
 LidarConfig vehicleLidarConfig();
-// 80 beams over 30 degrees, 100-degree horizontal field of view, tilted 12 degrees down, 100 m.
+// Forward-looking long-range roadside sensor: 95-degree horizontal field of view, many beams
+// concentrated a few degrees below the horizon (where the far road lies), 300 m, float
+// intensity in [0, 1]. Level physical sensor; its output frame sits below it (see scan).
 LidarConfig infrastructureLidarConfig();
 
 struct RayBox
 {
-  data::Box3d box;  // world (local frame) box, centre at half height
-  float intensity = 80.0f;
-  bool labelled = true;  // false: occluder (its counts are left at zero)
+  data::Box3d box;            // world (local frame) box, centre at half height
+  float reflectivity = 0.3f;  // 0..1
+  bool labelled = true;       // false: occluder (its counts are left at zero)
 };
 
 struct ScanResult
@@ -67,9 +80,11 @@ public:
     return config_;
   }
   // sensor_to_world: pose of the output frame. with_time: write per-point times
-  // time_center_s + (column fraction - 0.5) * sweep_duration.
+  // time_center_s + (column fraction - 0.5) * sweep_duration. origin_height: height of the
+  // physical sensor above the output frame's origin (the roadside's virtual LiDAR frame lies
+  // ~1.7 m above the road while the scanner sits on top of its pole).
   ScanResult scan(const Eigen::Isometry3d& sensor_to_world, const std::vector<RayBox>& boxes, Rng& rng, bool with_time,
-                  double time_center_s) const;
+                  double time_center_s, double origin_height = 0.0) const;
 
   // Analytic ray/box entry distance (slab method) in the world frame; false when the ray misses
   // or the box lies behind. Exposed for tests.

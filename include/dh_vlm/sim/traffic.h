@@ -26,7 +26,11 @@ enum class AgentKind
   kTruck,
   kBus,
   kCyclist,
-  kPedestrian
+  kPedestrian,
+  kMotorcyclist,
+  kTricyclist,
+  kBarrowlist,   // a pedestrian pushing a barrow; walks like a pedestrian
+  kTrafficCone,  // cones and barrels: static, labelled
 };
 
 data::ObjectClass objectClassOf(AgentKind kind);
@@ -56,11 +60,11 @@ struct Agent
   bool blocked = false;        // pedestrians: waited last step
   double kerb_s = 0.0;         // pedestrians: arc length of the kerb; gap acceptance happens before it
   int guard_stops = 0;         // moves refused by the overlap guard
-  float intensity = 80.0f;     // mean LiDAR return intensity of its surface
+  float reflectivity = 0.3f;   // LiDAR reflectivity of its surface, 0..1
 
   bool isVehicle() const
   {
-    return kind != AgentKind::kPedestrian;
+    return kind != AgentKind::kPedestrian && kind != AgentKind::kBarrowlist && kind != AgentKind::kTrafficCone;
   }
   double front() const
   {
@@ -68,7 +72,8 @@ struct Agent
   }
 };
 
-// Typical sizes (l, w, h in m) with a little random spread.
+// Label sizes (l, w, h in m) around the class means of the real release, with a little random
+// spread, and the class's desired speed and reflectivity.
 void sampleSize(AgentKind kind, Rng& rng, Agent& agent);
 
 struct TrafficConfig

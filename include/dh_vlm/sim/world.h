@@ -1,6 +1,7 @@
 // The static world of the synthetic scenarios: a four-way intersection (lanes of 3.5 m per
 // approach, turn connectors through the junction, crosswalks, stop lines, junction polygon),
-// corner buildings and walls that block rays but carry no label, and its export as an SPD HD map.
+// corner buildings, walls, building rows, street trees and light poles along the arms that block
+// rays but carry no label, and its export as an SPD HD map.
 // Everything is built in a local frame (junction centre at the origin, arm 0 along +x, arms
 // counter-clockwise); a rigid 2D transform places it in the world.
 #pragma once
@@ -39,13 +40,16 @@ struct IntersectionConfig
   std::array<bool, 4> corner_buildings{{true, true, true, true}};
   // Random walls along the arms, behind the sidewalks.
   int walls = 2;
+  // Buildings, street trees and light poles along every arm out to this distance from the
+  // centre (0: none), so that both LiDARs find surfaces at the ranges real clouds show.
+  double streetscape_length = 200.0;
 };
 
 // A static ray blocker without a label.
 struct Occluder
 {
   data::Box3d box;
-  float intensity = 60.0f;
+  float reflectivity = 0.25f;  // LiDAR reflectivity, 0..1
 };
 
 struct Route
@@ -138,6 +142,7 @@ private:
     std::vector<Eigen::Vector2d> points;
   };
   int connectorIndex(int arm, int lane, Maneuver m) const;
+  void addStreetscape(Rng& rng);
   std::vector<Eigen::Vector2d> lateralOffset(const std::vector<Eigen::Vector2d>& line, double offset) const;
 
   IntersectionConfig config_;

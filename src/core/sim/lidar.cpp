@@ -1,4 +1,5 @@
-// Analytic LiDAR ray casting with an azimuth-binned broad phase.
+// Analytic LiDAR ray casting with an azimuth-binned broad phase and per-side intensity
+// conventions.
 #include "dh_vlm/sim/lidar.h"
 
 #include <algorithm>
@@ -27,30 +28,61 @@ int binOf(double azimuth, int bins)
 LidarConfig vehicleLidarConfig()
 {
   LidarConfig c;
-  for (int i = 0; i < 32; ++i)
+  // Sparse steps above and below, 1/3 degree steps from +1.67 to -6 degrees where the road
+  // 20..100 m ahead lies: the pattern of the 40-beam sensors of the release.
+  for (double e : {15.0, 11.0, 8.0, 5.0, 3.0, 2.0})
   {
-    c.elevations.push_back(deg(-25.0 + 40.0 * i / 31.0));
+    c.elevations.push_back(deg(e));
+  }
+  for (int i = 0; i < 24; ++i)
+  {
+    c.elevations.push_back(deg(5.0 / 3.0 - i / 3.0));
+  }
+  for (double e : {-7.0, -8.0, -9.0, -10.0, -11.0, -12.0, -13.0, -14.0, -19.0, -25.0})
+  {
+    c.elevations.push_back(deg(e));
   }
   c.azimuth_min = -M_PI;
   c.azimuth_max = M_PI;
   c.columns = 1800;
-  c.max_range = 100.0;
+  c.max_range = 200.0;
+  c.intensity_max = 255.0;
+  c.intensity_gain = 2.4;
+  c.intensity_log_sigma = 0.35;
+  c.integer_intensity = true;
   return c;
 }
 
 LidarConfig infrastructureLidarConfig()
 {
   LidarConfig c;
-  for (int i = 0; i < 80; ++i)
+  // Beam elevations as a piecewise-linear function of the beam index: most beams a few degrees
+  // below the horizon, where a sensor on a 6 m pole sees the road 30..150 m away, a few steep
+  // ones for the near road and some above the horizon for facades and trees.
+  const double knots_u[] = {0.0, 0.05, 0.25, 0.5, 0.75, 0.9, 1.0};
+  const double knots_e[] = {-22.0, -19.0, -12.5, -6.7, -4.2, -3.0, 6.0};
+  const int beams = 128;
+  for (int i = 0; i < beams; ++i)
   {
-    c.elevations.push_back(deg(-20.0 + 30.0 * i / 79.0));
+    const double u = static_cast<double>(i) / (beams - 1);
+    int k = 0;
+    while (k < 5 && u > knots_u[k + 1])
+    {
+      ++k;
+    }
+    const double a = (u - knots_u[k]) / (knots_u[k + 1] - knots_u[k]);
+    c.elevations.push_back(deg(knots_e[k] + a * (knots_e[k + 1] - knots_e[k])));
   }
-  c.azimuth_min = deg(-50.0);
-  c.azimuth_max = deg(50.0);
-  c.columns = 500;
-  c.pitch_down = deg(12.0);
-  c.max_range = 100.0;
+  c.azimuth_min = deg(-47.5);
+  c.azimuth_max = deg(47.5);
+  c.columns = 475;
+  c.pitch_down = 0.0;
+  c.max_range = 300.0;
   c.dropout = 0.015;
+  c.intensity_max = 1.0;
+  c.intensity_gain = 0.86;
+  c.intensity_log_sigma = 0.9;
+  c.integer_intensity = false;
   return c;
 }
 
@@ -112,24 +144,32 @@ bool LidarSimulator::intersectBox(const Eigen::Vector3d& origin, const Eigen::Ve
 }
 
 ScanResult LidarSimulator::scan(const Eigen::Isometry3d& sensor_to_world, const std::vector<RayBox>& boxes, Rng& rng,
-                                bool with_time, double time_center_s) const
+                                bool with_time, double time_center_s, double origin_height) const
 {
   ScanResult out;
   out.returns.assign(boxes.size(), 0);
   out.visible_rays.assign(boxes.size(), 0);
   out.potential_rays.assign(boxes.size(), 0);
   const Eigen::Matrix3d R = sensor_to_world.rotation();
-  const Eigen::Vector3d origin = sensor_to_world.translation();
-  const Eigen::Isometry3d world_to_sensor = sensor_to_world.inverse();
+  const Eigen::Vector3d offset(0.0, 0.0, origin_height);
+  const Eigen::Vector3d origin = sensor_to_world * offset;
+  // Frame of the physical sensor: the output frame raised by origin_height (azimuths agree).
+  Eigen::Isometry3d physical_to_world = sensor_to_world;
+  physical_to_world.translation() = origin;
+  const Eigen::Isometry3d world_to_sensor = physical_to_world.inverse();
 
-  // Broad phase: the azimuth interval (output frame) each box covers, spread over bins.
+  // Broad phase: the azimuth interval (output frame) each box covers, spread over bins. A lower
+  // bound of each box's distance lets a ray stop testing occluders beyond its best hit.
   std::vector<std::vector<int>> bins(kBins);
+  std::vector<double> near_bound(boxes.size(), 0.0);
   for (std::size_t b = 0; b < boxes.size(); ++b)
   {
     const auto corners = data::boxCorners(boxes[b].box);
     const Eigen::Vector3d centre = world_to_sensor * boxes[b].box.center;
     const double range = centre.head<2>().norm();
-    if (range - 0.5 * std::hypot(boxes[b].box.l, boxes[b].box.w) > config_.max_range)
+    const double half_diagonal = 0.5 * std::hypot(boxes[b].box.l, boxes[b].box.w);
+    near_bound[b] = std::max(0.0, range - half_diagonal);
+    if (range - half_diagonal > config_.max_range)
     {
       continue;
     }
@@ -170,6 +210,19 @@ ScanResult LidarSimulator::scan(const Eigen::Isometry3d& sensor_to_world, const 
       bins[((c0 + k) % kBins + kBins) % kBins].push_back(static_cast<int>(b));
     }
   }
+  // Labelled boxes first (each needs every crossing counted), then occluders nearest first.
+  for (auto& bin : bins)
+  {
+    std::stable_sort(bin.begin(), bin.end(),
+                     [&](int a, int b)
+                     {
+                       if (boxes[a].labelled != boxes[b].labelled)
+                       {
+                         return boxes[a].labelled;
+                       }
+                       return !boxes[a].labelled && near_bound[a] < near_bound[b];
+                     });
+  }
 
   out.cloud.points.reserve(dirs_.size() / 2);
   out.cloud.intensity.reserve(dirs_.size() / 2);
@@ -178,13 +231,24 @@ ScanResult LidarSimulator::scan(const Eigen::Isometry3d& sensor_to_world, const 
     out.cloud.timestamp.reserve(dirs_.size() / 2);
   }
   out.rays = static_cast<int>(dirs_.size());
+  const double gain = config_.intensity_gain * config_.intensity_max;
   for (std::size_t r = 0; r < dirs_.size(); ++r)
   {
     const Eigen::Vector3d d = R * dirs_[r];
-    double best = config_.max_range;
+    // Boxes stand on the road, so nothing beyond the ray's ground crossing can be hit.
+    double ground_t = std::numeric_limits<double>::max();
+    if (d.z() < -1e-9)
+    {
+      ground_t = -origin.z() / d.z();
+    }
+    double best = std::min(config_.max_range, ground_t);
     int hit = -1;
     for (int b : bins[bin_[r]])
     {
+      if (!boxes[b].labelled && near_bound[b] >= best)
+      {
+        break;
+      }
       double t = 0.0;
       if (intersectBox(origin, d, boxes[b].box, t) && t >= config_.min_range && t <= config_.max_range)
       {
@@ -199,20 +263,19 @@ ScanResult LidarSimulator::scan(const Eigen::Isometry3d& sensor_to_world, const 
         }
       }
     }
-    float intensity = 0.0f;
+    float reflectivity = 0.0f;
     if (hit >= 0)
     {
-      intensity = boxes[hit].intensity;
+      reflectivity = boxes[hit].reflectivity;
     }
-    else if (d.z() < -1e-9)
+    else if (ground_t <= config_.max_range)
     {
-      const double t = -origin.z() / d.z();
-      if (t < config_.min_range || t > config_.max_range)
+      if (ground_t < config_.min_range)
       {
         continue;
       }
-      best = t;
-      intensity = 12.0f;
+      best = ground_t;
+      reflectivity = config_.ground_reflectivity;
     }
     else
     {
@@ -232,10 +295,15 @@ ScanResult LidarSimulator::scan(const Eigen::Isometry3d& sensor_to_world, const 
       continue;
     }
     const double range = std::max(config_.min_range, best + noise);
-    const Eigen::Vector3d p = dirs_[r] * range;
+    const Eigen::Vector3d p = offset + dirs_[r] * range;
     out.cloud.points.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()));
-    const double jitter = rng.normal(0.0, 4.0);
-    out.cloud.intensity.push_back(static_cast<float>(std::clamp(std::round(intensity + jitter), 0.0, 255.0)));
+    double value = gain * reflectivity * std::exp(rng.normal(0.0, config_.intensity_log_sigma));
+    value = std::clamp(value, 0.0, config_.intensity_max);
+    if (config_.integer_intensity)
+    {
+      value = std::round(value);
+    }
+    out.cloud.intensity.push_back(static_cast<float>(value));
     if (with_time)
     {
       out.cloud.timestamp.push_back(time_center_s + (time_fraction_[r] - 0.5) * config_.sweep_duration);

@@ -160,7 +160,7 @@ data::SpdCameraData renderCamera(const CameraRig& rig, const Eigen::Isometry3d& 
   {
     const RayBox& rb = boxes[idx];
     const auto corners = data::boxCorners(rb.box);
-    const double base = rb.labelled ? 60.0 + 1.2 * rb.intensity : 150.0;
+    const double base = rb.labelled ? std::min(228.0, 60.0 + 280.0 * rb.reflectivity) : 150.0;
     for (const auto& f : faces)
     {
       Eigen::Vector3d centre = Eigen::Vector3d::Zero();

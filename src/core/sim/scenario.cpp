@@ -14,28 +14,68 @@ namespace
 {
 constexpr int kEgoArm = 3;
 
+bool isTwoWheeler(AgentKind kind)
+{
+  return kind == AgentKind::kMotorcyclist || kind == AgentKind::kTricyclist;
+}
+
+// Motorcyclists and tricyclists ride straight through, between two lanes (or at the kerb side of
+// a single lane) with a slow weave, so that they queue beside the cars at a red light instead
+// of behind them.
+void placeOnRoute(const Intersection& w, Agent& a, int arm, int lane, Maneuver m, Rng& rng)
+{
+  if (!isTwoWheeler(a.kind))
+  {
+    a.route = w.route(arm, lane, m);
+    a.path = a.route.path;
+    return;
+  }
+  const int lanes = w.config().lanes;
+  const int base = lanes >= 2 ? std::min(lane, lanes - 2) : 0;
+  a.route = w.route(arm, base, Maneuver::kStraight);
+  // Offset to the right of travel: half a lane (the lane line) or, on one lane, to its kerb side.
+  const double offset = lanes >= 2 ? 0.5 * w.config().lane_width : 0.5 * w.config().lane_width - a.w / 2.0 - 0.05;
+  const double amplitude = 0.12;
+  const double phase = rng.uniform(0.0, 2.0 * M_PI);
+  const Path2 fine = a.route.path.resampled(1.0);
+  std::vector<Eigen::Vector2d> pts;
+  double s = 0.0;
+  for (std::size_t i = 0; i < fine.points().size(); ++i)
+  {
+    if (i > 0)
+    {
+      s += (fine.points()[i] - fine.points()[i - 1]).norm();
+    }
+    const Eigen::Vector2d t = fine.tangentAt(std::min(s, fine.length() - 1e-6));
+    const Eigen::Vector2d right(t.y(), -t.x());
+    pts.push_back(fine.points()[i] + right * (offset + amplitude * std::sin(2.0 * M_PI * s / 25.0 + phase)));
+  }
+  a.path = Path2(pts);
+}
+
 // Vehicle on a route whose front is dist_to_stop before the stop line (negative: past it).
 Agent vehicleOnRoute(const Intersection& w, AgentKind kind, int arm, int lane, Maneuver m, double dist_to_stop,
                      double v, Rng& rng)
 {
   Agent a;
   sampleSize(kind, rng, a);
-  a.route = w.route(arm, lane, m);
-  a.path = a.route.path;
+  placeOnRoute(w, a, arm, lane, m, rng);
   a.s = a.route.stop_s - dist_to_stop - a.l / 2.0;
   a.v = v;
   return a;
 }
 
-Agent pedestrian(const Intersection& w, int arm, int dir, double start, double offset, Rng& rng)
+// A pedestrian (or, with probability barrow_chance, a barrow pusher) on a crosswalk.
+Agent pedestrian(const Intersection& w, int arm, int dir, double start, double offset, Rng& rng,
+                 double barrow_chance = 0.0)
 {
   Agent a;
-  sampleSize(AgentKind::kPedestrian, rng, a);
+  const bool barrow = barrow_chance > 0.0 && rng.chance(barrow_chance);
+  sampleSize(barrow ? AgentKind::kBarrowlist : AgentKind::kPedestrian, rng, a);
   a.path = w.crosswalks()[arm].walk[dir];
   a.kerb_s = w.crosswalks()[arm].kerb_s;
   a.s = a.l / 2.0 + offset;
   a.start_time = start;
-  a.intensity = static_cast<float>(rng.uniform(20.0, 70.0));
   return a;
 }
 
@@ -56,24 +96,34 @@ Agent parkedCar(const Intersection& w, int arm, bool incoming_side, double dist,
   return a;
 }
 
+// Traffic mix of an urban intersection of the release: mostly cars, many motorcyclists, some
+// tricyclists; cyclists keep to the outer lane.
 AgentKind randomVehicleKind(Rng& rng, bool allow_cyclist)
 {
   const double u = rng.uniform();
-  if (u < 0.62)
+  if (u < 0.52)
   {
     return AgentKind::kCar;
   }
-  if (u < 0.77)
+  if (u < 0.63)
   {
     return AgentKind::kVan;
   }
-  if (u < 0.85)
+  if (u < 0.69)
   {
     return AgentKind::kTruck;
   }
-  if (u < 0.92 || !allow_cyclist)
+  if (u < 0.74)
   {
     return AgentKind::kBus;
+  }
+  if (u < 0.87)
+  {
+    return AgentKind::kMotorcyclist;
+  }
+  if (u < 0.93 || !allow_cyclist)
+  {
+    return AgentKind::kTricyclist;
   }
   return AgentKind::kCyclist;
 }
@@ -121,6 +171,78 @@ std::unique_ptr<Scenario> makeBase(ScenarioFamily family, IntersectionConfig wc,
   return sc;
 }
 
+// Rows of parked cars on the kerb side of the approaches.
+void addParkedRows(Scenario& sc, Rng& rng, double chance)
+{
+  const Intersection& w = *sc.world;
+  TrafficSim& t = *sc.traffic;
+  for (int arm = 0; arm < 4; ++arm)
+  {
+    for (const bool incoming : {true, false})
+    {
+      if (!rng.chance(chance))
+      {
+        continue;
+      }
+      const int n = rng.integer(3, 7);
+      double dist = w.stopDistance() + rng.uniform(12.0, 30.0);
+      for (int k = 0; k < n; ++k)
+      {
+        Agent a = parkedCar(w, arm, incoming, dist, rng);
+        dist += a.l + rng.uniform(0.8, 2.5);
+        t.addAgent(a);
+      }
+    }
+  }
+}
+
+// Traffic cones and barrels (labelled Trafficcone, static): a line along the road edge of one
+// approach (a work zone) and a few at the junction's kerbs.
+void addCones(Scenario& sc, Rng& rng)
+{
+  const Intersection& w = *sc.world;
+  TrafficSim& t = *sc.traffic;
+  auto place = [&](const Eigen::Vector2d& c)
+  {
+    Agent a;
+    sampleSize(AgentKind::kTrafficCone, rng, a);
+    if (rng.chance(0.3))
+    {
+      a.l = rng.uniform(0.5, 0.6);
+      a.w = a.l;
+      a.h = rng.uniform(0.8, 1.0);
+    }
+    a.path = Path2({c - Eigen::Vector2d(0.5, 0.0), c + Eigen::Vector2d(0.5, 0.0)});
+    a.s = 0.5;
+    a.stalled = true;
+    t.addAgent(a);
+  };
+  const int zones = rng.integer(1, 2);
+  for (int z = 0; z < zones; ++z)
+  {
+    const int arm = rng.integer(0, 3);
+    const double side = rng.chance(0.5) ? 1.0 : -1.0;
+    const Eigen::Vector2d d = Intersection::armDirection(arm);
+    const Eigen::Vector2d lat = Eigen::Vector2d(-d.y(), d.x()) * side;
+    const int n = rng.integer(4, 9);
+    double along = w.stopDistance() + rng.uniform(3.0, 30.0);
+    for (int k = 0; k < n; ++k)
+    {
+      place(d * along + lat * (w.halfWidth() + 0.35));
+      along += rng.uniform(2.0, 4.0);
+    }
+  }
+  const int kerb = rng.integer(2, 5);
+  for (int k = 0; k < kerb; ++k)
+  {
+    const int arm = rng.integer(0, 3);
+    const double side = rng.chance(0.5) ? 1.0 : -1.0;
+    const Eigen::Vector2d d = Intersection::armDirection(arm);
+    const Eigen::Vector2d lat = Eigen::Vector2d(-d.y(), d.x()) * side;
+    place(d * (w.crosswalkFar() + rng.uniform(0.5, 4.0)) + lat * (w.halfWidth() + rng.uniform(0.3, 1.0)));
+  }
+}
+
 // Cross traffic waiting at red on arms 0 and 2, pedestrians on their crosswalks, parked cars.
 void addBackground(Scenario& sc, Rng& rng, int queue_max, int pedestrians)
 {
@@ -156,8 +278,10 @@ void addBackground(Scenario& sc, Rng& rng, int queue_max, int pedestrians)
     const int dir = rng.integer(0, 1);
     const double start = rng.uniform(0.0, 6.0);
     const double offset = rng.uniform(0.0, 1.5);
-    t.addAgent(pedestrian(w, arm, dir, start, offset, rng));
+    t.addAgent(pedestrian(w, arm, dir, start, offset, rng, 0.25));
   }
+  addParkedRows(sc, rng, 0.3);
+  addCones(sc, rng);
   const int parked = rng.integer(1, 3);
   for (int k = 0; k < parked; ++k)
   {
@@ -345,8 +469,10 @@ std::unique_ptr<Scenario> dense(Rng& rng, int lanes)
     const int dir = rng.integer(0, 1);
     const double start = rng.uniform(0.0, 10.0);
     const double offset = rng.uniform(0.0, 2.0);
-    t.addAgent(pedestrian(w, arm, dir, start, offset, rng));
+    t.addAgent(pedestrian(w, arm, dir, start, offset, rng, 0.25));
   }
+  addParkedRows(*sc, rng, 0.4);
+  addCones(*sc, rng);
   const int parked = rng.integer(1, 4);
   for (int k = 0; k < parked; ++k)
   {
@@ -427,8 +553,7 @@ void Scenario::spawn(Rng& rng)
     {
       continue;
     }
-    a.route = world->route(arm, lane, m);
-    a.path = a.route.path;
+    placeOnRoute(*world, a, arm, lane, m, rng);
     a.s = a.l / 2.0 + 0.5;
     a.v = a.v_desired * 0.8;
     // Enter only with a clear stretch ahead, so that nobody has to brake hard at once.

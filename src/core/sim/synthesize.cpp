@@ -165,12 +165,12 @@ void buildBoxes(const std::vector<Agent>& agents, const History& hist, double t,
     {
       continue;
     }
-    job.boxes.push_back(RayBox{agentBox(a, p), a.intensity, true});
+    job.boxes.push_back(RayBox{agentBox(a, p), a.reflectivity, true});
     job.agent_of_box.push_back(a.id);
   }
   for (const auto& o : occluders)
   {
-    job.boxes.push_back(RayBox{o.box, o.intensity, false});
+    job.boxes.push_back(RayBox{o.box, o.reflectivity, false});
     job.agent_of_box.push_back(-1);
   }
 }
@@ -268,7 +268,10 @@ struct SequenceSetup
   Eigen::Isometry3d local_to_world = Eigen::Isometry3d::Identity();
   Eigen::Isometry2d local_to_world_2d = Eigen::Isometry2d::Identity();
   Eigen::Isometry3d lidar_to_novatel = Eigen::Isometry3d::Identity();
+  // The roadside's level virtual-LiDAR frame, ~1.7 m above the road below the pole's scanner
+  // (the release's convention), and the scanner's height above that frame.
   Eigen::Isometry3d vlidar_local = Eigen::Isometry3d::Identity();
+  double scanner_above_vlidar = 0.0;
   // What infrastructure-side calibration says: the true pole pose plus calib_error.
   Eigen::Isometry3d vlidar_world_written = Eigen::Isometry3d::Identity();
   Eigen::Vector3d calib_error = Eigen::Vector3d::Zero();
@@ -300,8 +303,10 @@ SequenceSetup buildWorld(int seq, std::uint64_t seq_seed, ScenarioFamily family,
   return s;
 }
 
-// Roof LiDAR (yaw-only mounting, so that the SPD offset stays planar), the pole LiDAR and the
-// calibration error of the roadside pose (world frame) that system_error_offset corrects.
+// Roof LiDAR (yaw-only mounting, so that the SPD offset stays planar), the pole LiDAR with its
+// level virtual-LiDAR frame ~1.7 m above the road (the road then lies at z ~ -1.7 there, as in
+// the release) and the calibration error of the roadside pose (world frame) that
+// system_error_offset corrects.
 void mountSensors(SequenceSetup& s, Rng& rng)
 {
   const double lidar_x = rng.uniform(0.2, 0.5);
@@ -309,9 +314,13 @@ void mountSensors(SequenceSetup& s, Rng& rng)
   s.lidar_to_novatel = planarPose(lidar_x, 0.0, 1.95, lidar_yaw);
   const Eigen::Vector2d pole = s.scenario->world->cornerPole(s.scenario->pole_corner);
   const double pole_yaw = std::atan2(-pole.y(), -pole.x()) + rng.uniform(-0.08, 0.08);
-  s.vlidar_local = planarPose(pole.x(), pole.y(), rng.uniform(5.7, 6.3), pole_yaw);
-  s.vlidar_local.rotate(Eigen::AngleAxisd(rng.uniform(-0.006, 0.006), Eigen::Vector3d::UnitY()));
-  s.vlidar_local.rotate(Eigen::AngleAxisd(rng.uniform(-0.006, 0.006), Eigen::Vector3d::UnitX()));
+  const double scanner_height = rng.uniform(5.7, 6.3);
+  const double vlidar_height = rng.uniform(1.6, 1.8);
+  s.vlidar_local = planarPose(pole.x(), pole.y(), vlidar_height, pole_yaw);
+  s.scanner_above_vlidar = scanner_height - vlidar_height;
+  // A residual levelling error of the virtual frame, far below what would tilt the far road.
+  s.vlidar_local.rotate(Eigen::AngleAxisd(rng.uniform(-0.001, 0.001), Eigen::Vector3d::UnitY()));
+  s.vlidar_local.rotate(Eigen::AngleAxisd(rng.uniform(-0.001, 0.001), Eigen::Vector3d::UnitX()));
   const Eigen::Isometry3d vlidar_world = s.local_to_world * s.vlidar_local;
   const double error_x = rng.normal(0.0, 0.35);
   const double error_y = rng.normal(0.0, 0.35);
@@ -488,7 +497,8 @@ FrameScans simulateLidars(const SequenceSetup& s, const TrafficRun& run, const L
   f.i_us = s.base_us + static_cast<std::int64_t>(std::llround(s.inf_t[k] * 1e6));
   auto scanVehicle = [&]()
   { f.veh.result = lidars.vehicle.scan(f.lidar_local, f.veh.boxes, vrng, true, f.v_us * 1e-6); };
-  auto scanInfra = [&]() { f.inf.result = lidars.infrastructure.scan(s.vlidar_local, f.inf.boxes, irng, false, 0.0); };
+  auto scanInfra = [&]()
+  { f.inf.result = lidars.infrastructure.scan(s.vlidar_local, f.inf.boxes, irng, false, 0.0, s.scanner_above_vlidar); };
   if (threads)
   {
     std::thread th(scanInfra);
@@ -794,6 +804,8 @@ SequenceResult synthesizeSequence(const SynthesisOptions& o, int seq, std::uint6
 
   CameraViews views{
       vehicleCameraRig(o.image_width, o.image_height), infrastructureCameraRig(o.image_width, o.image_height), {}};
+  // The roadside camera sits on the pole with the scanner, above the virtual LiDAR frame.
+  views.infrastructure.camera_to_sensor.translation().z() += setup.scanner_above_vlidar;
   if (o.images)
   {
     views.lines = cameraLines(world, setup.location);

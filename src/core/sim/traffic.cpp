@@ -41,6 +41,14 @@ data::ObjectClass objectClassOf(AgentKind kind)
       return data::ObjectClass::kCyclist;
     case AgentKind::kPedestrian:
       return data::ObjectClass::kPedestrian;
+    case AgentKind::kMotorcyclist:
+      return data::ObjectClass::kMotorcyclist;
+    case AgentKind::kTricyclist:
+      return data::ObjectClass::kTricyclist;
+    case AgentKind::kBarrowlist:
+      return data::ObjectClass::kBarrowlist;
+    case AgentKind::kTrafficCone:
+      return data::ObjectClass::kTrafficCone;
   }
   return data::ObjectClass::kCar;
 }
@@ -61,6 +69,15 @@ const char* agentKindName(AgentKind kind)
       return "Cyclist";
     case AgentKind::kPedestrian:
       return "Pedestrian";
+    case AgentKind::kMotorcyclist:
+      return "Motorcyclist";
+    case AgentKind::kTricyclist:
+      return "Tricyclist";
+    case AgentKind::kBarrowlist:
+      return "Barrowlist";
+    case AgentKind::kTrafficCone:
+      // The release's spelling.
+      return "Trafficcone";
   }
   return "Car";
 }
@@ -68,6 +85,9 @@ const char* agentKindName(AgentKind kind)
 void sampleSize(AgentKind kind, Rng& rng, Agent& a)
 {
   a.kind = kind;
+  // Paint from black to white: vehicles spread widest in reflectivity.
+  double refl_lo = 0.05;
+  double refl_hi = 0.6;
   switch (kind)
   {
     case AgentKind::kCar:
@@ -95,19 +115,57 @@ void sampleSize(AgentKind kind, Rng& rng, Agent& a)
       a.v_desired = rng.uniform(7.5, 10.0);
       break;
     case AgentKind::kCyclist:
-      a.l = rng.uniform(1.7, 1.9);
+      a.l = rng.uniform(1.6, 1.85);
       a.w = rng.uniform(0.6, 0.75);
-      a.h = rng.uniform(1.6, 1.8);
+      a.h = rng.uniform(1.55, 1.75);
       a.v_desired = rng.uniform(3.5, 5.5);
+      refl_lo = 0.08;
+      refl_hi = 0.35;
       break;
     case AgentKind::kPedestrian:
-      a.l = rng.uniform(0.5, 0.7);
-      a.w = rng.uniform(0.5, 0.7);
-      a.h = rng.uniform(1.55, 1.85);
+      a.l = rng.uniform(0.45, 0.7);
+      a.w = rng.uniform(0.45, 0.7);
+      a.h = rng.uniform(1.55, 1.8);
       a.v_desired = rng.uniform(1.1, 1.6);
+      refl_lo = 0.08;
+      refl_hi = 0.3;
+      break;
+    case AgentKind::kMotorcyclist:
+      // The reference size: ~1.8 x 0.8 x 1.6 m.
+      a.l = rng.uniform(1.7, 1.95);
+      a.w = rng.uniform(0.7, 0.9);
+      a.h = rng.uniform(1.5, 1.7);
+      a.v_desired = rng.uniform(6.0, 9.0);
+      refl_lo = 0.08;
+      refl_hi = 0.45;
+      break;
+    case AgentKind::kTricyclist:
+      a.l = rng.uniform(2.4, 2.9);
+      a.w = rng.uniform(1.1, 1.35);
+      a.h = rng.uniform(1.5, 1.8);
+      a.v_desired = rng.uniform(4.5, 7.0);
+      refl_lo = 0.08;
+      refl_hi = 0.45;
+      break;
+    case AgentKind::kBarrowlist:
+      a.l = rng.uniform(1.4, 1.8);
+      a.w = rng.uniform(0.7, 0.9);
+      a.h = rng.uniform(1.1, 1.4);
+      a.v_desired = rng.uniform(0.8, 1.2);
+      refl_lo = 0.08;
+      refl_hi = 0.3;
+      break;
+    case AgentKind::kTrafficCone:
+      // The reference size: ~0.3 x 0.3 x 0.4 m; retro-reflective bands.
+      a.l = rng.uniform(0.26, 0.36);
+      a.w = a.l;
+      a.h = rng.uniform(0.35, 0.5);
+      a.v_desired = 0.0;
+      refl_lo = 0.5;
+      refl_hi = 0.9;
       break;
   }
-  a.intensity = static_cast<float>(rng.uniform(30.0, 140.0));
+  a.reflectivity = static_cast<float>(rng.uniform(refl_lo, refl_hi));
 }
 
 TrafficSim::TrafficSim(const Intersection& world, const TrafficConfig& config) : world_(world), config_(config) {}

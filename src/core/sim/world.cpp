@@ -226,7 +226,7 @@ Intersection::Intersection(const IntersectionConfig& config, Rng& rng) : config_
     o.box.l = dx;
     o.box.w = dy;
     o.box.h = h;
-    o.intensity = static_cast<float>(rng.uniform(40.0, 90.0));
+    o.reflectivity = static_cast<float>(rng.uniform(0.15, 0.4));
     occluders_.push_back(o);
   }
   // Walls behind the sidewalks, beyond the corner buildings.
@@ -244,8 +244,68 @@ Intersection::Intersection(const IntersectionConfig& config, Rng& rng) : config_
     o.box.w = 0.3;
     o.box.h = 2.5;
     o.box.yaw = std::atan2(d.y(), d.x());
-    o.intensity = 50.0f;
+    o.reflectivity = 0.2f;
     occluders_.push_back(o);
+  }
+  addStreetscape(rng);
+}
+
+void Intersection::addStreetscape(Rng& rng)
+{
+  const double w = halfWidth();
+  const double end = config_.streetscape_length;
+  if (end <= 0.0)
+  {
+    return;
+  }
+  auto upright = [&](const Eigen::Vector2d& c, double along_size, double across_size, double z0, double h, double yaw,
+                     float reflectivity)
+  {
+    Occluder o;
+    o.box.center = Eigen::Vector3d(c.x(), c.y(), z0 + h / 2.0);
+    o.box.l = along_size;
+    o.box.w = across_size;
+    o.box.h = h;
+    o.box.yaw = yaw;
+    o.reflectivity = reflectivity;
+    occluders_.push_back(o);
+  };
+  for (int arm = 0; arm < 4; ++arm)
+  {
+    const Eigen::Vector2d d = armDirection(arm);
+    const double yaw = std::atan2(d.y(), d.x());
+    for (const double side : {1.0, -1.0})
+    {
+      const Eigen::Vector2d lat = leftOf(d) * side;
+      // Building blocks behind the sidewalk, beyond the corner buildings.
+      const double setback = rng.uniform(6.0, 11.0);
+      for (double along = w + 45.0 + rng.uniform(0.0, 10.0); along < end;)
+      {
+        const double len = rng.uniform(15.0, 40.0);
+        const double depth = rng.uniform(10.0, 20.0);
+        const double h = rng.uniform(6.0, 30.0);
+        const float refl = static_cast<float>(rng.uniform(0.15, 0.45));
+        upright(d * (along + len / 2.0) + lat * (w + setback + depth / 2.0), len, depth, 0.0, h, yaw, refl);
+        along += len + rng.uniform(3.0, 12.0);
+      }
+      // Street trees (trunk and crown) on the sidewalk.
+      if (rng.chance(0.8))
+      {
+        for (double along = w + 9.0 + rng.uniform(0.0, 3.0); along < 0.75 * end; along += rng.uniform(7.0, 11.0))
+        {
+          const double trunk = rng.uniform(2.5, 3.2);
+          const double crown = rng.uniform(2.5, 4.5);
+          const Eigen::Vector2d c = d * along + lat * (w + 3.2);
+          upright(c, 0.3, 0.3, 0.0, trunk, yaw, 0.2f);
+          upright(c, crown, crown, trunk, rng.uniform(2.5, 4.0), yaw, static_cast<float>(rng.uniform(0.15, 0.3)));
+        }
+      }
+      // Light poles between the parking strip and the trees.
+      for (double along = w + 10.0 + rng.uniform(0.0, 8.0); along < 0.75 * end; along += rng.uniform(25.0, 35.0))
+      {
+        upright(d * along + lat * (w + 2.4), 0.25, 0.25, 0.0, rng.uniform(7.0, 9.0), yaw, 0.35f);
+      }
+    }
   }
 }
 
