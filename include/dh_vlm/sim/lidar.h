@@ -35,11 +35,13 @@ struct LidarConfig
   double range_noise = 0.02;    // sigma (m)
   double dropout = 0.02;        // base probability; grows linearly to 3x at max_range
   double sweep_duration = 0.1;  // s, spread of the per-point timestamps
-  // Stored intensity = clamp(intensity_gain * intensity_max * reflectivity * exp(N(0, sigma)),
-  // 0, intensity_max), rounded when integer_intensity: the two sides' files follow different
-  // conventions and their distributions differ in spread.
+  // Stored intensity = clamp(intensity_gain * intensity_max * reflectivity^intensity_gamma *
+  // exp(N(0, sigma)), 0, intensity_max), rounded when integer_intensity: the two sides' files
+  // follow different conventions and their distributions differ in spread (the vehicle
+  // sensor's is compressed, gamma < 1).
   double intensity_max = 255.0;
   double intensity_gain = 1.0;
+  double intensity_gamma = 1.0;
   double intensity_log_sigma = 0.4;
   bool integer_intensity = true;
   float ground_reflectivity = 0.1f;
@@ -58,6 +60,9 @@ struct RayBox
   data::Box3d box;            // world (local frame) box, centre at half height
   float reflectivity = 0.3f;  // 0..1
   bool labelled = true;       // false: occluder (its counts are left at zero)
+  // Share of rays that pass through (tree crowns); decided per ray and box by a hash, so that
+  // it draws nothing from the noise stream.
+  float porosity = 0.0f;
 };
 
 struct ScanResult

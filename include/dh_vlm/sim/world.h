@@ -50,6 +50,7 @@ struct Occluder
 {
   data::Box3d box;
   float reflectivity = 0.25f;  // LiDAR reflectivity, 0..1
+  float porosity = 0.0f;       // share of rays passing through (tree crowns)
 };
 
 struct Route

@@ -17,6 +17,16 @@ double deg(double d)
   return d * M_PI / 180.0;
 }
 
+// Uniform in [0, 1) from a ray and a box index (splitmix64 finaliser).
+double hashUnit(std::uint64_t ray, std::uint64_t box)
+{
+  std::uint64_t x = ray * 0x9E3779B97F4A7C15ULL ^ (box + 0x632BE59BD9B4E019ULL) * 0xC2B2AE3D27D4EB4FULL;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
+  x ^= x >> 31;
+  return static_cast<double>(x >> 11) * (1.0 / 9007199254740992.0);
+}
+
 int binOf(double azimuth, int bins)
 {
   double u = (azimuth + M_PI) / (2.0 * M_PI);
@@ -47,8 +57,9 @@ LidarConfig vehicleLidarConfig()
   c.columns = 1800;
   c.max_range = 200.0;
   c.intensity_max = 255.0;
-  c.intensity_gain = 2.4;
-  c.intensity_log_sigma = 0.35;
+  c.intensity_gain = 0.6;
+  c.intensity_gamma = 0.5;
+  c.intensity_log_sigma = 0.25;
   c.integer_intensity = true;
   return c;
 }
@@ -59,8 +70,8 @@ LidarConfig infrastructureLidarConfig()
   // Beam elevations as a piecewise-linear function of the beam index: most beams a few degrees
   // below the horizon, where a sensor on a 6 m pole sees the road 30..150 m away, a few steep
   // ones for the near road and some above the horizon for facades and trees.
-  const double knots_u[] = {0.0, 0.05, 0.25, 0.5, 0.75, 0.9, 1.0};
-  const double knots_e[] = {-22.0, -19.0, -12.5, -6.7, -4.2, -3.0, 6.0};
+  const double knots_u[] = {0.0, 0.04, 0.13, 0.33, 0.7, 0.92, 1.0};
+  const double knots_e[] = {-22.0, -19.0, -11.0, -5.5, -3.0, -1.6, 6.0};
   const int beams = 128;
   for (int i = 0; i < beams; ++i)
   {
@@ -80,8 +91,8 @@ LidarConfig infrastructureLidarConfig()
   c.max_range = 300.0;
   c.dropout = 0.015;
   c.intensity_max = 1.0;
-  c.intensity_gain = 0.86;
-  c.intensity_log_sigma = 0.9;
+  c.intensity_gain = 0.58;
+  c.intensity_log_sigma = 0.8;
   c.integer_intensity = false;
   return c;
 }
@@ -250,6 +261,10 @@ ScanResult LidarSimulator::scan(const Eigen::Isometry3d& sensor_to_world, const 
         break;
       }
       double t = 0.0;
+      if (boxes[b].porosity > 0.0f && hashUnit(r, b) < boxes[b].porosity)
+      {
+        continue;
+      }
       if (intersectBox(origin, d, boxes[b].box, t) && t >= config_.min_range && t <= config_.max_range)
       {
         if (boxes[b].labelled)
@@ -297,7 +312,8 @@ ScanResult LidarSimulator::scan(const Eigen::Isometry3d& sensor_to_world, const 
     const double range = std::max(config_.min_range, best + noise);
     const Eigen::Vector3d p = offset + dirs_[r] * range;
     out.cloud.points.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()));
-    double value = gain * reflectivity * std::exp(rng.normal(0.0, config_.intensity_log_sigma));
+    double value = gain * std::pow(static_cast<double>(reflectivity), config_.intensity_gamma) *
+                   std::exp(rng.normal(0.0, config_.intensity_log_sigma));
     value = std::clamp(value, 0.0, config_.intensity_max);
     if (config_.integer_intensity)
     {

@@ -16,10 +16,10 @@ constexpr int kEgoArm = 3;
 
 bool isTwoWheeler(AgentKind kind)
 {
-  return kind == AgentKind::kMotorcyclist || kind == AgentKind::kTricyclist;
+  return kind == AgentKind::kMotorcyclist || kind == AgentKind::kTricyclist || kind == AgentKind::kCyclist;
 }
 
-// Motorcyclists and tricyclists ride straight through, between two lanes (or at the kerb side of
+// Motorcyclists, tricyclists and cyclists ride straight through, between two lanes (or at the kerb side of
 // a single lane) with a slow weave, so that they queue beside the cars at a red light instead
 // of behind them.
 void placeOnRoute(const Intersection& w, Agent& a, int arm, int lane, Maneuver m, Rng& rng)
@@ -96,36 +96,32 @@ Agent parkedCar(const Intersection& w, int arm, bool incoming_side, double dist,
   return a;
 }
 
-// Traffic mix of an urban intersection of the release: mostly cars, many motorcyclists, some
-// tricyclists; cyclists keep to the outer lane.
-AgentKind randomVehicleKind(Rng& rng, bool allow_cyclist)
+// Traffic mix of an urban intersection of the release: cars first, then many motorcyclists,
+// some tricyclists and cyclists (every two-wheeler rides between the lanes, see placeOnRoute).
+AgentKind randomVehicleKind(Rng& rng)
 {
   const double u = rng.uniform();
-  if (u < 0.52)
+  if (u < 0.46)
   {
     return AgentKind::kCar;
   }
-  if (u < 0.63)
+  if (u < 0.56)
   {
     return AgentKind::kVan;
   }
-  if (u < 0.69)
+  if (u < 0.61)
   {
     return AgentKind::kTruck;
   }
-  if (u < 0.74)
+  if (u < 0.66)
   {
     return AgentKind::kBus;
   }
-  if (u < 0.87)
+  if (u < 0.86)
   {
     return AgentKind::kMotorcyclist;
   }
-  if (u < 0.93 || !allow_cyclist)
-  {
-    return AgentKind::kTricyclist;
-  }
-  return AgentKind::kCyclist;
+  return u < 0.93 ? AgentKind::kTricyclist : AgentKind::kCyclist;
 }
 
 Maneuver randomManeuver(Rng& rng)
@@ -265,7 +261,7 @@ void addBackground(Scenario& sc, Rng& rng, int queue_max, int pedestrians)
         {
           m = Maneuver::kStraight;
         }
-        Agent a = vehicleOnRoute(w, randomVehicleKind(rng, false), arm, lane, m, d, 0.0, rng);
+        Agent a = vehicleOnRoute(w, randomVehicleKind(rng), arm, lane, m, d, 0.0, rng);
         t.addAgent(a);
         d += a.l + rng.uniform(2.5, 4.0);
       }
@@ -347,7 +343,7 @@ std::unique_ptr<Scenario> unprotectedLeft(Rng& rng, int lanes)
   sc->key_agent = t.addAgent(car);
   if (rng.chance(0.7))
   {
-    const AgentKind kind = randomVehicleKind(rng, false);
+    const AgentKind kind = randomVehicleKind(rng);
     const double gap = rng.uniform(14.0, 22.0);
     const Agent& key = t.agents()[sc->key_agent];
     Agent second = vehicleOnRoute(w, kind, 1, 1, Maneuver::kStraight, key.route.stop_s - key.front() + gap, v, rng);
@@ -440,8 +436,7 @@ std::unique_ptr<Scenario> dense(Rng& rng, int lanes)
         {
           m = Maneuver::kRight;
         }
-        const bool outer = lane == wc.lanes - 1;
-        Agent a = vehicleOnRoute(w, randomVehicleKind(rng, outer), arm, lane, m, d, 0.0, rng);
+        Agent a = vehicleOnRoute(w, randomVehicleKind(rng), arm, lane, m, d, 0.0, rng);
         a.v = green ? a.v_desired * rng.uniform(0.5, 0.8) : stoppableSpeed(a.v_desired * 0.7, d);
         if (!wc.signalised)
         {
@@ -453,8 +448,7 @@ std::unique_ptr<Scenario> dense(Rng& rng, int lanes)
       // Vehicles that already crossed, on the outgoing lanes.
       if (rng.chance(0.6))
       {
-        Agent a =
-            vehicleOnRoute(w, randomVehicleKind(rng, false), (arm + 2) % 4, lane, Maneuver::kStraight, 0.0, 0.0, rng);
+        Agent a = vehicleOnRoute(w, randomVehicleKind(rng), (arm + 2) % 4, lane, Maneuver::kStraight, 0.0, 0.0, rng);
         a.s = a.route.exit_s + rng.uniform(8.0, 50.0);
         a.v = a.v_desired * 0.8;
         a.entered = true;
@@ -546,7 +540,7 @@ void Scenario::spawn(Rng& rng)
     const Maneuver m = randomManeuver(rng);
     const auto lanes = world->lanesFor(m);
     const int lane = lanes[rng.integer(0, static_cast<int>(lanes.size()) - 1)];
-    const AgentKind kind = randomVehicleKind(rng, lane == world->config().lanes - 1);
+    const AgentKind kind = randomVehicleKind(rng);
     Agent a;
     sampleSize(kind, rng, a);
     if (u >= p)

@@ -170,7 +170,7 @@ void buildBoxes(const std::vector<Agent>& agents, const History& hist, double t,
   }
   for (const auto& o : occluders)
   {
-    job.boxes.push_back(RayBox{o.box, o.reflectivity, false});
+    job.boxes.push_back(RayBox{o.box, o.reflectivity, false, o.porosity});
     job.agent_of_box.push_back(-1);
   }
 }

@@ -278,7 +278,7 @@ void Intersection::addStreetscape(Rng& rng)
     {
       const Eigen::Vector2d lat = leftOf(d) * side;
       // Building blocks behind the sidewalk, beyond the corner buildings.
-      const double setback = rng.uniform(6.0, 11.0);
+      const double setback = rng.uniform(9.0, 16.0);
       for (double along = w + 45.0 + rng.uniform(0.0, 10.0); along < end;)
       {
         const double len = rng.uniform(15.0, 40.0);
@@ -298,6 +298,7 @@ void Intersection::addStreetscape(Rng& rng)
           const Eigen::Vector2d c = d * along + lat * (w + 3.2);
           upright(c, 0.3, 0.3, 0.0, trunk, yaw, 0.2f);
           upright(c, crown, crown, trunk, rng.uniform(2.5, 4.0), yaw, static_cast<float>(rng.uniform(0.15, 0.3)));
+          occluders_.back().porosity = 0.6f;
         }
       }
       // Light poles between the parking strip and the trees.
