@@ -106,7 +106,7 @@ TEST(DataCloudStats, ClassCountsAndCarBottoms)
   EXPECT_EQ(s.class_counts.at("TrafficCone"), 1);
   EXPECT_EQ(s.class_counts.at("Motorcyclist"), 1);
   EXPECT_EQ(s.class_counts.at("Scooter"), 1);
-  EXPECT_NEAR(s.car_bottom_z, -1.7, 1e-9);
+  EXPECT_NEAR(s.car_bottom_z, -1.7, 1e-6);  // percentiles are kept in float
   EXPECT_EQ(s.sweeps, 0);
   EXPECT_TRUE(std::isnan(s.range_max));
 }

@@ -4,6 +4,7 @@
 // error and its system_error_offset cancel, and each scenario family yields its conflict.
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/data/alignment.h"
+#include "dh_vlm/data/cloud_stats.h"
 #include "dh_vlm/data/spd_dataset.h"
 #include "dh_vlm/sim/synthesize.h"
 
@@ -390,6 +391,78 @@ TEST_F(SimSynthesize, EachFamilyProducesItsConflict)
   EXPECT_GE(stats_->cooperation_value, 0.3);
 }
 
+// Frame conventions of the release: the road lies ~1.7 m below the level virtual-LiDAR frame
+// (whose calibrated height above the world road agrees) and 1.95 m below the roof LiDAR; the
+// files store uint8 (vehicle) and float 0..1 (infrastructure) intensity.
+TEST_F(SimSynthesize, FrameAndIntensityConventionsOfTheRelease)
+{
+  SpdDataset ds(*dir_);
+  int checked = 0;
+  for (std::size_t i = 0; i < ds.infrastructureFrames().size(); i += 10)
+  {
+    const auto& f = ds.infrastructureFrames()[i];
+    const double height = ds.loadInfrastructureCalib(f).virtuallidar_to_world.translation().z();
+    EXPECT_GE(height, 1.6 - 1e-9);
+    EXPECT_LE(height, 1.8 + 1e-9);
+    dh_vlm::data::CloudStatsAccumulator acc("infrastructure");
+    acc.addCloud(ds.loadInfrastructureCloud(f),
+                 dh_vlm::data::pcdFieldType(ds.resolve("infrastructure-side", f.pointcloud_path), "intensity"));
+    acc.addLabels(ds.loadInfrastructureLidarLabels(f));
+    const auto st = acc.finish();
+    EXPECT_EQ(st.intensity_type, "float32");
+    EXPECT_NEAR(st.ground_z, -height, 0.06) << f.frame_id;
+    if (std::isfinite(st.car_bottom_z))
+    {
+      EXPECT_NEAR(st.car_bottom_z, -height, 0.1) << f.frame_id;
+    }
+    EXPECT_GE(st.intensity_percentiles[0], 0.0);
+    EXPECT_LE(st.intensity_max, 1.0);
+    EXPECT_GT(st.ahead_fraction, 0.999);
+    EXPECT_GT(st.range_max, 150.0);
+    ++checked;
+  }
+  for (std::size_t i = 0; i < ds.vehicleFrames().size(); i += 10)
+  {
+    const auto& f = ds.vehicleFrames()[i];
+    dh_vlm::data::CloudStatsAccumulator acc("vehicle");
+    acc.addCloud(ds.loadVehicleCloud(f),
+                 dh_vlm::data::pcdFieldType(ds.resolve("vehicle-side", f.pointcloud_path), "intensity"));
+    const auto st = acc.finish();
+    EXPECT_EQ(st.intensity_type, "uint8");
+    EXPECT_NEAR(st.ground_z, -1.95, 0.06) << f.frame_id;
+    EXPECT_GT(st.intensity_percentiles[1], 20.0);
+    EXPECT_LE(st.intensity_max, 255.0);
+    EXPECT_LT(st.elevation_min, -24.0);
+    EXPECT_GT(st.elevation_max, 10.0);
+    ++checked;
+  }
+  EXPECT_EQ(checked, 40);
+}
+
+// The new classes of the release's mix appear in the labels: motorcyclists and tricyclists in
+// traffic, barrow pushers on the crosswalks, cones and barrels at the kerbs.
+TEST_F(SimSynthesize, RealClassMixIsLabelled)
+{
+  SpdDataset ds(*dir_);
+  std::map<std::string, int> counts;
+  for (const auto& p : ds.cooperativePairs())
+  {
+    for (const auto& l : ds.loadCooperativeLabels(p))
+    {
+      ++counts[dh_vlm::data::objectClassName(l.type)];
+      if (l.type == dh_vlm::data::ObjectClass::kTrafficCone)
+      {
+        EXPECT_LT(l.box.h, 1.05);
+        EXPECT_LT(l.box.l, 0.65);
+      }
+    }
+  }
+  for (const char* name : {"Car", "Motorcyclist", "TrafficCone", "Pedestrian", "Barrowlist", "Tricyclist"})
+  {
+    EXPECT_GT(counts[name], 0) << name;
+  }
+}
+
 TEST(SimSynthesizeRuns, ByteIdenticalForEqualArguments)
 {
   SynthesisOptions o;
@@ -442,8 +515,14 @@ TEST(SimSynthesizeRuns, ImagesAndCameraCalibration)
       const Eigen::Vector3d c = *calib.lidar_to_camera * l.box.center;
       ASSERT_GT(c.z(), 0.0);
       const Eigen::Vector3d uv = calib.camera_intrinsic->K * c;
-      EXPECT_GE(uv.x() / uv.z(), l.box_2d.xmin - 1.0);
-      EXPECT_LE(uv.x() / uv.z(), l.box_2d.xmax + 1.0);
+      // A box cut by the image border (cones and parked cars at the kerb, since issue 16) has
+      // its centre outside the image, where the clamped 2D box cannot contain it.
+      const double u = uv.x() / uv.z();
+      if (u >= 0.0 && u <= img.cols)
+      {
+        EXPECT_GE(u, l.box_2d.xmin - 1.0);
+        EXPECT_LE(u, l.box_2d.xmax + 1.0);
+      }
       EXPECT_GE(l.box_2d.xmin, 0.0);
       EXPECT_LE(l.box_2d.xmax, 479.0);
     }

@@ -1,5 +1,6 @@
 // Tests of the intersection world, its HD map export, the LiDAR simulator and the traffic
-// rules, each against hand-computed geometry or directly measured outcomes.
+// rules, each against hand-computed geometry or directly measured outcomes; the sensors' frame
+// and intensity conventions and the class sizes.
 #include "dh_vlm/data/hd_map.h"
 #include "dh_vlm/sim/lidar.h"
 #include "dh_vlm/sim/traffic.h"
@@ -7,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 
@@ -115,7 +117,7 @@ TEST(SimLidar, OcclusionAndSurfaces)
   pose.translation() = Eigen::Vector3d(0.0, 0.0, 1.95);
   Rng rng(5);
   const ScanResult r = lidar.scan(pose, boxes, rng, true, 100.0);
-  EXPECT_EQ(r.rays, 32 * 1800);
+  EXPECT_EQ(r.rays, 40 * 1800);
   EXPECT_GT(r.returns[0], 100);
   EXPECT_EQ(r.returns[1], 0);
   EXPECT_EQ(r.visible_rays[1], 0);
@@ -139,25 +141,119 @@ TEST(SimLidar, OcclusionAndSurfaces)
 TEST(SimLidar, InfrastructureFieldOfViewAndFrame)
 {
   const LidarSimulator lidar(infrastructureLidarConfig());
+  // The level virtual-LiDAR frame 1.7 m above the road, the scanner 4.3 m above that.
   Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
-  pose.translation() = Eigen::Vector3d(0.0, 0.0, 6.0);
+  pose.translation() = Eigen::Vector3d(0.0, 0.0, 1.7);
   Rng rng(9);
-  const ScanResult r = lidar.scan(pose, {}, rng, false, 0.0);
+  const ScanResult r = lidar.scan(pose, {}, rng, false, 0.0, 4.3);
   ASSERT_GT(r.cloud.size(), 10000u);
   EXPECT_TRUE(r.cloud.timestamp.empty());
-  // The physical scanner is pitched down: undo that to get its own azimuth and elevation.
-  const Eigen::Matrix3d untilt =
-      Eigen::AngleAxisd(-lidar.config().pitch_down, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  for (const auto& p : r.cloud.points)
+  std::vector<double> ranges;
+  for (std::size_t i = 0; i < r.cloud.size(); ++i)
   {
-    // Ground at z = -6 in the level virtual LiDAR frame ...
-    EXPECT_NEAR(p.z(), -6.0, 0.12);
-    // ... inside the scanner's +-50 degree by -20..+10 degree field of view.
-    const Eigen::Vector3d d = untilt * p.cast<double>().normalized();
-    EXPECT_LE(std::fabs(std::atan2(d.y(), d.x())), 50.0 * M_PI / 180.0 + 1e-3);
-    EXPECT_GE(std::asin(d.z()), -20.0 * M_PI / 180.0 - 1e-3);
-    EXPECT_LE(std::asin(d.z()), 10.0 * M_PI / 180.0 + 1e-3);
+    const Eigen::Vector3d p = r.cloud.points[i].cast<double>();
+    // A flat road appears at z = -1.7 in the virtual frame ...
+    EXPECT_NEAR(p.z(), -1.7, 0.12);
+    // ... ahead, inside the +-47.5 degree field of view, out to 300 m.
+    EXPECT_LE(std::fabs(std::atan2(p.y(), p.x())), 47.5 * M_PI / 180.0 + 1e-3);
+    EXPECT_GT(p.x(), 0.0);
+    ranges.push_back(p.head<2>().norm());
+    // Intensity: float in [0, 1], not a byte scale.
+    EXPECT_GE(r.cloud.intensity[i], 0.0f);
+    EXPECT_LE(r.cloud.intensity[i], 1.0f);
   }
+  std::sort(ranges.begin(), ranges.end());
+  // Long range: the nearest road ~15 m away (steepest beam from 6 m), the median far beyond the
+  // junction, returns past 200 m.
+  EXPECT_GT(ranges[ranges.size() / 20], 13.0);
+  EXPECT_GT(ranges[ranges.size() / 2], 40.0);
+  EXPECT_GT(ranges.back(), 200.0);
+  EXPECT_GE(lidar.config().elevations.size(), 100u);
+}
+
+TEST(SimLidar, VehicleSensorBeamsAndByteIntensity)
+{
+  const LidarConfig c = vehicleLidarConfig();
+  ASSERT_EQ(c.elevations.size(), 40u);
+  const auto [lo, hi] = std::minmax_element(c.elevations.begin(), c.elevations.end());
+  EXPECT_NEAR(*lo * 180.0 / M_PI, -25.0, 1e-9);
+  EXPECT_NEAR(*hi * 180.0 / M_PI, 15.0, 1e-9);
+  const LidarSimulator lidar(c);
+  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+  pose.translation() = Eigen::Vector3d(0.0, 0.0, 1.95);
+  std::vector<RayBox> boxes(1);
+  boxes[0].box.center = Eigen::Vector3d(12.0, 0.0, 0.3);
+  boxes[0].box.l = boxes[0].box.w = 0.3;
+  boxes[0].box.h = 0.4;
+  boxes[0].reflectivity = 0.8f;
+  Rng rng(3);
+  const ScanResult r = lidar.scan(pose, boxes, rng, true, 0.0);
+  ASSERT_GT(r.cloud.size(), 20000u);
+  std::vector<float> ground;
+  for (std::size_t i = 0; i < r.cloud.size(); ++i)
+  {
+    // uint8 convention: whole numbers 0..255.
+    const float v = r.cloud.intensity[i];
+    EXPECT_EQ(v, std::round(v));
+    EXPECT_GE(v, 0.0f);
+    EXPECT_LE(v, 255.0f);
+    const Eigen::Vector3f& p = r.cloud.points[i];
+    if ((p.head<2>() - Eigen::Vector2f(12.0f, 0.0f)).norm() < 0.5f)
+    {
+      continue;  // the cone
+    }
+    // The road 1.95 m below the sensor.
+    EXPECT_NEAR(p.z(), -1.95, 0.12);
+    ground.push_back(v);
+  }
+  std::nth_element(ground.begin(), ground.begin() + ground.size() / 2, ground.end());
+  // Asphalt returns well below the byte scale's top, a cone's reflective bands brighter.
+  EXPECT_GT(ground[ground.size() / 2], 20.0f);
+  EXPECT_LT(ground[ground.size() / 2], 90.0f);
+  EXPECT_GT(r.returns[0], 0);
+}
+
+TEST(SimTraffic, LabelSizesFollowTheClassMeans)
+{
+  struct Expect
+  {
+    AgentKind kind;
+    const char* name;
+    double l, w, h, tol;
+  };
+  // Means the generator aims at (Motorcyclist and Trafficcone from the real release, issue 16).
+  const Expect table[] = {{AgentKind::kCar, "Car", 4.55, 1.85, 1.52, 0.25},
+                          {AgentKind::kMotorcyclist, "Motorcyclist", 1.8, 0.8, 1.6, 0.12},
+                          {AgentKind::kTricyclist, "Tricyclist", 2.65, 1.22, 1.65, 0.15},
+                          {AgentKind::kBarrowlist, "Barrowlist", 1.6, 0.8, 1.25, 0.15},
+                          {AgentKind::kTrafficCone, "Trafficcone", 0.31, 0.31, 0.42, 0.06},
+                          {AgentKind::kPedestrian, "Pedestrian", 0.58, 0.58, 1.68, 0.12}};
+  Rng rng(17);
+  for (const auto& e : table)
+  {
+    double l = 0.0;
+    double w = 0.0;
+    double h = 0.0;
+    const int n = 400;
+    for (int i = 0; i < n; ++i)
+    {
+      Agent a;
+      sampleSize(e.kind, rng, a);
+      l += a.l / n;
+      w += a.w / n;
+      h += a.h / n;
+      EXPECT_GE(a.reflectivity, 0.0f);
+      EXPECT_LE(a.reflectivity, 1.0f);
+    }
+    EXPECT_NEAR(l, e.l, e.tol) << e.name;
+    EXPECT_NEAR(w, e.w, e.tol) << e.name;
+    EXPECT_NEAR(h, e.h, e.tol) << e.name;
+    EXPECT_STREQ(agentKindName(e.kind), e.name);
+    EXPECT_EQ(dh_vlm::data::parseObjectClass(e.name), objectClassOf(e.kind)) << e.name;
+  }
+  Agent cone;
+  cone.kind = AgentKind::kTrafficCone;
+  EXPECT_FALSE(cone.isVehicle());
 }
 
 namespace

@@ -19,23 +19,27 @@ bool isTwoWheeler(AgentKind kind)
   return kind == AgentKind::kMotorcyclist || kind == AgentKind::kTricyclist || kind == AgentKind::kCyclist;
 }
 
-// Motorcyclists, tricyclists and cyclists ride straight through, between two lanes (or at the kerb side of
-// a single lane) with a slow weave, so that they queue beside the cars at a red light instead
-// of behind them.
+// Motorcyclists, tricyclists and cyclists ride straight through at the kerb side of the outer
+// lane with a slow weave, so that they queue beside the cars of the inner lanes at a red light;
+// the margins keep them clear of the parked row and the cones. A single-lane road has no room
+// beside the cars: the agent becomes a car there.
 void placeOnRoute(const Intersection& w, Agent& a, int arm, int lane, Maneuver m, Rng& rng)
 {
+  const int lanes = w.config().lanes;
+  if (isTwoWheeler(a.kind) && lanes < 2)
+  {
+    sampleSize(AgentKind::kCar, rng, a);
+  }
   if (!isTwoWheeler(a.kind))
   {
     a.route = w.route(arm, lane, m);
     a.path = a.route.path;
     return;
   }
-  const int lanes = w.config().lanes;
-  const int base = lanes >= 2 ? std::min(lane, lanes - 2) : 0;
-  a.route = w.route(arm, base, Maneuver::kStraight);
-  // Offset to the right of travel: half a lane (the lane line) or, on one lane, to its kerb side.
-  const double offset = lanes >= 2 ? 0.5 * w.config().lane_width : 0.5 * w.config().lane_width - a.w / 2.0 - 0.05;
-  const double amplitude = 0.12;
+  a.route = w.route(arm, lanes - 1, Maneuver::kStraight);
+  // Offset to the right of travel, towards the kerb.
+  const double offset = 1.0;
+  const double amplitude = 0.1;
   const double phase = rng.uniform(0.0, 2.0 * M_PI);
   const Path2 fine = a.route.path.resampled(1.0);
   std::vector<Eigen::Vector2d> pts;
@@ -224,7 +228,7 @@ void addCones(Scenario& sc, Rng& rng)
     double along = w.stopDistance() + rng.uniform(3.0, 30.0);
     for (int k = 0; k < n; ++k)
     {
-      place(d * along + lat * (w.halfWidth() + 0.35));
+      place(d * along + lat * (w.halfWidth() + 0.6));
       along += rng.uniform(2.0, 4.0);
     }
   }
@@ -235,7 +239,7 @@ void addCones(Scenario& sc, Rng& rng)
     const double side = rng.chance(0.5) ? 1.0 : -1.0;
     const Eigen::Vector2d d = Intersection::armDirection(arm);
     const Eigen::Vector2d lat = Eigen::Vector2d(-d.y(), d.x()) * side;
-    place(d * (w.crosswalkFar() + rng.uniform(0.5, 4.0)) + lat * (w.halfWidth() + rng.uniform(0.3, 1.0)));
+    place(d * (w.crosswalkFar() + rng.uniform(0.5, 4.0)) + lat * (w.halfWidth() + rng.uniform(0.6, 1.2)));
   }
 }
 
