@@ -14,28 +14,72 @@ namespace
 {
 constexpr int kEgoArm = 3;
 
+bool isTwoWheeler(AgentKind kind)
+{
+  return kind == AgentKind::kMotorcyclist || kind == AgentKind::kTricyclist || kind == AgentKind::kCyclist;
+}
+
+// Motorcyclists, tricyclists and cyclists ride straight through at the kerb side of the outer
+// lane with a slow weave, so that they queue beside the cars of the inner lanes at a red light;
+// the margins keep them clear of the parked row and the cones. A single-lane road has no room
+// beside the cars: the agent becomes a car there.
+void placeOnRoute(const Intersection& w, Agent& a, int arm, int lane, Maneuver m, Rng& rng)
+{
+  const int lanes = w.config().lanes;
+  if (isTwoWheeler(a.kind) && lanes < 2)
+  {
+    sampleSize(AgentKind::kCar, rng, a);
+  }
+  if (!isTwoWheeler(a.kind))
+  {
+    a.route = w.route(arm, lane, m);
+    a.path = a.route.path;
+    return;
+  }
+  a.route = w.route(arm, lanes - 1, Maneuver::kStraight);
+  // Offset to the right of travel, towards the kerb.
+  const double offset = 1.0;
+  const double amplitude = 0.1;
+  const double phase = rng.uniform(0.0, 2.0 * M_PI);
+  const Path2 fine = a.route.path.resampled(1.0);
+  std::vector<Eigen::Vector2d> pts;
+  double s = 0.0;
+  for (std::size_t i = 0; i < fine.points().size(); ++i)
+  {
+    if (i > 0)
+    {
+      s += (fine.points()[i] - fine.points()[i - 1]).norm();
+    }
+    const Eigen::Vector2d t = fine.tangentAt(std::min(s, fine.length() - 1e-6));
+    const Eigen::Vector2d right(t.y(), -t.x());
+    pts.push_back(fine.points()[i] + right * (offset + amplitude * std::sin(2.0 * M_PI * s / 25.0 + phase)));
+  }
+  a.path = Path2(pts);
+}
+
 // Vehicle on a route whose front is dist_to_stop before the stop line (negative: past it).
 Agent vehicleOnRoute(const Intersection& w, AgentKind kind, int arm, int lane, Maneuver m, double dist_to_stop,
                      double v, Rng& rng)
 {
   Agent a;
   sampleSize(kind, rng, a);
-  a.route = w.route(arm, lane, m);
-  a.path = a.route.path;
+  placeOnRoute(w, a, arm, lane, m, rng);
   a.s = a.route.stop_s - dist_to_stop - a.l / 2.0;
   a.v = v;
   return a;
 }
 
-Agent pedestrian(const Intersection& w, int arm, int dir, double start, double offset, Rng& rng)
+// A pedestrian (or, with probability barrow_chance, a barrow pusher) on a crosswalk.
+Agent pedestrian(const Intersection& w, int arm, int dir, double start, double offset, Rng& rng,
+                 double barrow_chance = 0.0)
 {
   Agent a;
-  sampleSize(AgentKind::kPedestrian, rng, a);
+  const bool barrow = barrow_chance > 0.0 && rng.chance(barrow_chance);
+  sampleSize(barrow ? AgentKind::kBarrowlist : AgentKind::kPedestrian, rng, a);
   a.path = w.crosswalks()[arm].walk[dir];
   a.kerb_s = w.crosswalks()[arm].kerb_s;
   a.s = a.l / 2.0 + offset;
   a.start_time = start;
-  a.intensity = static_cast<float>(rng.uniform(20.0, 70.0));
   return a;
 }
 
@@ -56,26 +100,32 @@ Agent parkedCar(const Intersection& w, int arm, bool incoming_side, double dist,
   return a;
 }
 
-AgentKind randomVehicleKind(Rng& rng, bool allow_cyclist)
+// Traffic mix of an urban intersection of the release: cars first, then many motorcyclists,
+// some tricyclists and cyclists (every two-wheeler rides between the lanes, see placeOnRoute).
+AgentKind randomVehicleKind(Rng& rng)
 {
   const double u = rng.uniform();
-  if (u < 0.62)
+  if (u < 0.46)
   {
     return AgentKind::kCar;
   }
-  if (u < 0.77)
+  if (u < 0.56)
   {
     return AgentKind::kVan;
   }
-  if (u < 0.85)
+  if (u < 0.61)
   {
     return AgentKind::kTruck;
   }
-  if (u < 0.92 || !allow_cyclist)
+  if (u < 0.66)
   {
     return AgentKind::kBus;
   }
-  return AgentKind::kCyclist;
+  if (u < 0.86)
+  {
+    return AgentKind::kMotorcyclist;
+  }
+  return u < 0.93 ? AgentKind::kTricyclist : AgentKind::kCyclist;
 }
 
 Maneuver randomManeuver(Rng& rng)
@@ -121,6 +171,78 @@ std::unique_ptr<Scenario> makeBase(ScenarioFamily family, IntersectionConfig wc,
   return sc;
 }
 
+// Rows of parked cars on the kerb side of the approaches.
+void addParkedRows(Scenario& sc, Rng& rng, double chance)
+{
+  const Intersection& w = *sc.world;
+  TrafficSim& t = *sc.traffic;
+  for (int arm = 0; arm < 4; ++arm)
+  {
+    for (const bool incoming : {true, false})
+    {
+      if (!rng.chance(chance))
+      {
+        continue;
+      }
+      const int n = rng.integer(3, 7);
+      double dist = w.stopDistance() + rng.uniform(12.0, 30.0);
+      for (int k = 0; k < n; ++k)
+      {
+        Agent a = parkedCar(w, arm, incoming, dist, rng);
+        dist += a.l + rng.uniform(0.8, 2.5);
+        t.addAgent(a);
+      }
+    }
+  }
+}
+
+// Traffic cones and barrels (labelled Trafficcone, static): a line along the road edge of one
+// approach (a work zone) and a few at the junction's kerbs.
+void addCones(Scenario& sc, Rng& rng)
+{
+  const Intersection& w = *sc.world;
+  TrafficSim& t = *sc.traffic;
+  auto place = [&](const Eigen::Vector2d& c)
+  {
+    Agent a;
+    sampleSize(AgentKind::kTrafficCone, rng, a);
+    if (rng.chance(0.3))
+    {
+      a.l = rng.uniform(0.5, 0.6);
+      a.w = a.l;
+      a.h = rng.uniform(0.8, 1.0);
+    }
+    a.path = Path2({c - Eigen::Vector2d(0.5, 0.0), c + Eigen::Vector2d(0.5, 0.0)});
+    a.s = 0.5;
+    a.stalled = true;
+    t.addAgent(a);
+  };
+  const int zones = rng.integer(1, 2);
+  for (int z = 0; z < zones; ++z)
+  {
+    const int arm = rng.integer(0, 3);
+    const double side = rng.chance(0.5) ? 1.0 : -1.0;
+    const Eigen::Vector2d d = Intersection::armDirection(arm);
+    const Eigen::Vector2d lat = Eigen::Vector2d(-d.y(), d.x()) * side;
+    const int n = rng.integer(4, 9);
+    double along = w.stopDistance() + rng.uniform(3.0, 30.0);
+    for (int k = 0; k < n; ++k)
+    {
+      place(d * along + lat * (w.halfWidth() + 0.6));
+      along += rng.uniform(2.0, 4.0);
+    }
+  }
+  const int kerb = rng.integer(2, 5);
+  for (int k = 0; k < kerb; ++k)
+  {
+    const int arm = rng.integer(0, 3);
+    const double side = rng.chance(0.5) ? 1.0 : -1.0;
+    const Eigen::Vector2d d = Intersection::armDirection(arm);
+    const Eigen::Vector2d lat = Eigen::Vector2d(-d.y(), d.x()) * side;
+    place(d * (w.crosswalkFar() + rng.uniform(0.5, 4.0)) + lat * (w.halfWidth() + rng.uniform(0.6, 1.2)));
+  }
+}
+
 // Cross traffic waiting at red on arms 0 and 2, pedestrians on their crosswalks, parked cars.
 void addBackground(Scenario& sc, Rng& rng, int queue_max, int pedestrians)
 {
@@ -143,7 +265,7 @@ void addBackground(Scenario& sc, Rng& rng, int queue_max, int pedestrians)
         {
           m = Maneuver::kStraight;
         }
-        Agent a = vehicleOnRoute(w, randomVehicleKind(rng, false), arm, lane, m, d, 0.0, rng);
+        Agent a = vehicleOnRoute(w, randomVehicleKind(rng), arm, lane, m, d, 0.0, rng);
         t.addAgent(a);
         d += a.l + rng.uniform(2.5, 4.0);
       }
@@ -156,8 +278,10 @@ void addBackground(Scenario& sc, Rng& rng, int queue_max, int pedestrians)
     const int dir = rng.integer(0, 1);
     const double start = rng.uniform(0.0, 6.0);
     const double offset = rng.uniform(0.0, 1.5);
-    t.addAgent(pedestrian(w, arm, dir, start, offset, rng));
+    t.addAgent(pedestrian(w, arm, dir, start, offset, rng, 0.25));
   }
+  addParkedRows(sc, rng, 0.3);
+  addCones(sc, rng);
   const int parked = rng.integer(1, 3);
   for (int k = 0; k < parked; ++k)
   {
@@ -223,7 +347,7 @@ std::unique_ptr<Scenario> unprotectedLeft(Rng& rng, int lanes)
   sc->key_agent = t.addAgent(car);
   if (rng.chance(0.7))
   {
-    const AgentKind kind = randomVehicleKind(rng, false);
+    const AgentKind kind = randomVehicleKind(rng);
     const double gap = rng.uniform(14.0, 22.0);
     const Agent& key = t.agents()[sc->key_agent];
     Agent second = vehicleOnRoute(w, kind, 1, 1, Maneuver::kStraight, key.route.stop_s - key.front() + gap, v, rng);
@@ -316,8 +440,7 @@ std::unique_ptr<Scenario> dense(Rng& rng, int lanes)
         {
           m = Maneuver::kRight;
         }
-        const bool outer = lane == wc.lanes - 1;
-        Agent a = vehicleOnRoute(w, randomVehicleKind(rng, outer), arm, lane, m, d, 0.0, rng);
+        Agent a = vehicleOnRoute(w, randomVehicleKind(rng), arm, lane, m, d, 0.0, rng);
         a.v = green ? a.v_desired * rng.uniform(0.5, 0.8) : stoppableSpeed(a.v_desired * 0.7, d);
         if (!wc.signalised)
         {
@@ -329,8 +452,7 @@ std::unique_ptr<Scenario> dense(Rng& rng, int lanes)
       // Vehicles that already crossed, on the outgoing lanes.
       if (rng.chance(0.6))
       {
-        Agent a =
-            vehicleOnRoute(w, randomVehicleKind(rng, false), (arm + 2) % 4, lane, Maneuver::kStraight, 0.0, 0.0, rng);
+        Agent a = vehicleOnRoute(w, randomVehicleKind(rng), (arm + 2) % 4, lane, Maneuver::kStraight, 0.0, 0.0, rng);
         a.s = a.route.exit_s + rng.uniform(8.0, 50.0);
         a.v = a.v_desired * 0.8;
         a.entered = true;
@@ -345,8 +467,10 @@ std::unique_ptr<Scenario> dense(Rng& rng, int lanes)
     const int dir = rng.integer(0, 1);
     const double start = rng.uniform(0.0, 10.0);
     const double offset = rng.uniform(0.0, 2.0);
-    t.addAgent(pedestrian(w, arm, dir, start, offset, rng));
+    t.addAgent(pedestrian(w, arm, dir, start, offset, rng, 0.25));
   }
+  addParkedRows(*sc, rng, 0.4);
+  addCones(*sc, rng);
   const int parked = rng.integer(1, 4);
   for (int k = 0; k < parked; ++k)
   {
@@ -420,15 +544,14 @@ void Scenario::spawn(Rng& rng)
     const Maneuver m = randomManeuver(rng);
     const auto lanes = world->lanesFor(m);
     const int lane = lanes[rng.integer(0, static_cast<int>(lanes.size()) - 1)];
-    const AgentKind kind = randomVehicleKind(rng, lane == world->config().lanes - 1);
+    const AgentKind kind = randomVehicleKind(rng);
     Agent a;
     sampleSize(kind, rng, a);
     if (u >= p)
     {
       continue;
     }
-    a.route = world->route(arm, lane, m);
-    a.path = a.route.path;
+    placeOnRoute(*world, a, arm, lane, m, rng);
     a.s = a.l / 2.0 + 0.5;
     a.v = a.v_desired * 0.8;
     // Enter only with a clear stretch ahead, so that nobody has to brake hard at once.
