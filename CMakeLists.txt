@@ -17,6 +17,9 @@ find_package(catkin REQUIRED COMPONENTS
   cv_bridge message_generation)
 find_package(Torch REQUIRED)
 find_package(PCL REQUIRED COMPONENTS common io)
+# The readers link common + io only; the perception library adds its components privately.
+set(DH_VLM_PCL_IO_LIBRARIES ${PCL_LIBRARIES})
+find_package(PCL REQUIRED COMPONENTS common io filters segmentation search kdtree)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(nlohmann_json REQUIRED)
 find_package(yaml-cpp REQUIRED)
@@ -34,7 +37,7 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_ros
+  LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_ros
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
                  message_runtime)
 
@@ -56,7 +59,7 @@ dh_vlm_core_library(common)
 dh_vlm_core_library(data)
 target_include_directories(dh_vlm_data SYSTEM PUBLIC ${PCL_INCLUDE_DIRS} ${OpenCV_INCLUDE_DIRS} ${EIGEN3_INCLUDE_DIR})
 target_compile_definitions(dh_vlm_data PUBLIC ${PCL_DEFINITIONS})
-target_link_libraries(dh_vlm_data PUBLIC dh_vlm_common ${PCL_LIBRARIES} ${OpenCV_LIBS} nlohmann_json::nlohmann_json)
+target_link_libraries(dh_vlm_data PUBLIC dh_vlm_common ${DH_VLM_PCL_IO_LIBRARIES} ${OpenCV_LIBS} nlohmann_json::nlohmann_json)
 
 dh_vlm_core_library(sim)
 target_link_libraries(dh_vlm_sim PUBLIC dh_vlm_data)
@@ -73,7 +76,14 @@ target_include_directories(dh_vlm_nn SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
 target_link_libraries(dh_vlm_nn PUBLIC dh_vlm_common ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json yaml-cpp
                                        OpenMP::OpenMP_CXX)
 
-set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn)
+# Perception front end (assignment, tracking, LiDAR detection, agent queries): PCL filters,
+# segmentation and kd-trees stay private to this library so that the readers do not load them.
+dh_vlm_core_library(perception)
+target_include_directories(dh_vlm_perception SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_link_libraries(dh_vlm_perception PUBLIC dh_vlm_data PRIVATE ${PCL_FILTERS_LIBRARIES} ${PCL_SEGMENTATION_LIBRARIES}
+                                                                    ${PCL_SEARCH_LIBRARIES} ${PCL_KDTREE_LIBRARIES} FLANN::FLANN)
+
+set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception)
 
 # ---------------------------------------------------------------- ROS glue (+ nodelets, when they land)
 file(GLOB_RECURSE DH_VLM_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
