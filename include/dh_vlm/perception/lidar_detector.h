@@ -1,0 +1,78 @@
+// Detection from one LiDAR sweep: region-of-interest crop, voxel grid, ground filter,
+// Euclidean clustering of the non-ground points, a fitted rectangle and a size-rule class per
+// cluster. The same defaults serve the vehicle roof LiDAR and the roadside LiDAR.
+#pragma once
+
+#include "dh_vlm/data/types.h"
+#include "dh_vlm/perception/detection.h"
+#include "dh_vlm/perception/ground_filter.h"
+#include "dh_vlm/perception/object_fit.h"
+
+#include <vector>
+
+namespace dh_vlm
+{
+namespace perception
+{
+struct RegionOfInterest
+{
+  // Kept box in the sensor frame (m).
+  double x_min = -100.0, x_max = 100.0;
+  double y_min = -100.0, y_max = 100.0;
+  double z_min = -6.0, z_max = 6.0;
+  // Dropped box around the sensor (m): the roof LiDAR sees its own car; for the roadside frame
+  // it is the pole's foot. An empty box (min >= max) drops nothing.
+  double exclude_x_min = -2.5, exclude_x_max = 2.5;
+  double exclude_y_min = -1.2, exclude_y_max = 1.2;
+};
+
+struct DetectorConfig
+{
+  RegionOfInterest roi;
+  // Voxel edge (m); <= 0 keeps every point.
+  double voxel_size = 0.3;
+  GroundFilterConfig ground;
+  // Euclidean clustering of the non-ground points (m, points after the voxel grid).
+  double cluster_tolerance = 0.7;
+  int min_cluster_points = 10;
+  int max_cluster_points = 3000;
+  RectangleFitConfig fit;
+  ClassRuleConfig classes;
+};
+
+// Point counts at each stage of the latest call.
+struct DetectorStats
+{
+  int input_points = 0;
+  // Points dropped for a non-finite coordinate.
+  int non_finite_points = 0;
+  int roi_points = 0;
+  int voxel_points = 0;
+  int ground_points = 0;
+  int clusters = 0;
+  // Clusters that the size rule rejected (walls, hedges, fragments).
+  int rejected_clusters = 0;
+  int detections = 0;
+};
+
+class LidarDetector
+{
+public:
+  explicit LidarDetector(const DetectorConfig& config = DetectorConfig());
+
+  // Detections in the cloud's frame. Intensity and per-point time are not used. An empty cloud
+  // (or one with no finite point) gives no detection; this never throws on cloud content.
+  std::vector<Detection> detect(const data::PointCloud& cloud, DetectorStats* stats = nullptr) const;
+
+  const DetectorConfig& config() const
+  {
+    return config_;
+  }
+
+private:
+  DetectorConfig config_;
+  GroundFilter ground_filter_;
+};
+
+}  // namespace perception
+}  // namespace dh_vlm

@@ -1,0 +1,56 @@
+// Oriented box of one cluster by search-based rectangle fitting (Zhang et al., "Efficient
+// L-Shape Fitting for Vehicle Detection Using Laser Scanners", closeness criterion), so that a
+// car seen from one corner still gets its heading, and a size/shape rule that names its
+// DAIR-V2X class with per-class probabilities and a score.
+#pragma once
+
+#include "dh_vlm/perception/detection.h"
+
+#include <Eigen/Core>
+
+#include <vector>
+
+namespace dh_vlm
+{
+namespace perception
+{
+struct RectangleFitConfig
+{
+  // Coarse search step over [0, 90) deg, then a fine step around the best coarse angle (deg).
+  double coarse_step_deg = 1.0;
+  double fine_step_deg = 0.1;
+  // Closeness criterion: distances below this count as this (m), so that one point on an edge
+  // cannot dominate.
+  double min_edge_distance = 0.01;
+};
+
+// Box around the points: yaw in (-pi/2, pi/2] along the longer BEV side (l >= w), z from the
+// points' extent, the bottom lowered to ground_z when that is finite and at most
+// max_ground_gap below the lowest point (the ground filter removed the object's lowest
+// centimetres). No finite point gives a zero box at the origin.
+data::Box3d fitRectangle(const std::vector<Eigen::Vector3f>& points, double ground_z,
+                         const RectangleFitConfig& config = RectangleFitConfig(), double max_ground_gap = 0.5);
+
+struct ClassRuleConfig
+{
+  // Log-size tolerances (standard deviations of log l, log w, log h) when the box is smaller
+  // than the class's mean (partial views make boxes small) and when it is larger.
+  double sigma_smaller = 0.45;
+  double sigma_larger = 0.18;
+  double sigma_height = 0.15;
+  // Boxes whose best class is further than this (squared normalised distance) are no object.
+  double max_distance = 25.0;
+  // Points at which the score stops growing with the point count.
+  int full_score_points = 30;
+};
+
+// Mean size (l, w, h in m) of a class (README, synthetic data sizes).
+Eigen::Vector3d classMeanSize(data::ObjectClass cls);
+
+// Fills cls, class_probs and score of `detection` from its box and num_points: a Gaussian in
+// log size per class times a class prior, normalised over the classes. Returns false (class
+// kUnknown, score 0) when no class is within max_distance or the box is not finite.
+bool classifyBySize(Detection& detection, const ClassRuleConfig& config = ClassRuleConfig());
+
+}  // namespace perception
+}  // namespace dh_vlm
