@@ -102,6 +102,11 @@ public:
   {
     return tracks_;
   }
+  // Stamp of the latest processed sweep (s); 0 before the first.
+  double lastStamp() const
+  {
+    return last_stamp_;
+  }
   const TrackerCounters& counters() const
   {
     return counters_;
