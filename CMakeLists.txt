@@ -37,15 +37,15 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_ros
+  LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_ros
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
                  message_runtime)
 
 # ---------------------------------------------------------------- core libraries (no ROS)
 # One shared library per concern, src/core/NAME/*.cpp -> dh_vlm_NAME, dependencies in one
 # direction only (docs/architecture.md): common <- data <- sim; common <- text;
-# common <- nn. Only dh_vlm_nn links libtorch, so that the converter, the generator and the
-# tokenizer tools do not load it.
+# common <- nn; data <- perception <- fusion. Only dh_vlm_nn links libtorch, so that the
+# converter, the generator and the tokenizer tools do not load it.
 function(dh_vlm_core_library name)
   file(GLOB_RECURSE sources CONFIGURE_DEPENDS src/core/${name}/*.cpp)
   add_library(dh_vlm_${name} SHARED ${sources})
@@ -83,7 +83,11 @@ target_include_directories(dh_vlm_perception SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(dh_vlm_perception PUBLIC dh_vlm_data PRIVATE ${PCL_FILTERS_LIBRARIES} ${PCL_SEGMENTATION_LIBRARIES}
                                                                     ${PCL_SEARCH_LIBRARIES} ${PCL_KDTREE_LIBRARIES} FLANN::FLANN)
 
-set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception)
+# V2X query fusion (time compensation, alignment, matching, complement) over the perception types.
+dh_vlm_core_library(fusion)
+target_link_libraries(dh_vlm_fusion PUBLIC dh_vlm_perception)
+
+set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion)
 
 # ---------------------------------------------------------------- ROS glue (+ nodelets, when they land)
 file(GLOB_RECURSE DH_VLM_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
