@@ -139,6 +139,28 @@ TEST(LaneQueries, FrameTransformAndFeatureLayout)
   EXPECT_EQ(moved.feature[f::kInJunction], 1.0f);
 }
 
+TEST(LaneQueries, MapPlaneBelowAPitchedSensor)
+{
+  // A roadside LiDAR 5 m above a road at elevation 100 m, pitched 10 deg down (rotation about
+  // +y), looks at a lane point 20 m ahead on the road.
+  data::HdMap map;
+  map.lanes.push_back(lane("a", {{20, 0}, {21, 0}}));
+  const double pitch = 10.0 * M_PI / 180.0;
+  Eigen::Isometry3d sensor_to_world = Eigen::Isometry3d::Identity();
+  sensor_to_world.linear() = Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  sensor_to_world.translation() = Eigen::Vector3d(0, 0, 105);
+  LaneQueryConfig config;
+  config.sensor_height = 5.0;
+  const LaneQuery q = makeLaneQueries(map, sensor_to_world, config).at(0);
+  // World offset (20, 0, -5) seen in axes turned by the pitch.
+  const Eigen::Vector3d expected(20 * std::cos(pitch) + 5 * std::sin(pitch), 0,
+                                 20 * std::sin(pitch) - 5 * std::cos(pitch));
+  EXPECT_NEAR((q.centerline[0] - expected).norm(), 0.0, 1e-9);
+  // The plane at world z = 0 instead would put the point 100 m lower and far off in x.
+  config.sensor_height = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_GT(std::abs(makeLaneQueries(map, sensor_to_world, config).at(0).centerline[0].x() - expected.x()), 10.0);
+}
+
 TEST(LaneQueries, StopLinesCrosswalksAndBadInput)
 {
   data::HdMap map;

@@ -27,6 +27,7 @@
 #include <Eigen/Geometry>
 
 #include <array>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -67,6 +68,10 @@ struct LaneQueryConfig
   // Height of the map plane in the world frame (m): the map is 2-D, its points are lifted to
   // this z before the transform into the sensor frame.
   double map_z = 0.0;
+  // When finite, the map plane lies this far below the sensor origin instead (m, world z),
+  // and map_z is ignored. DAIR-V2X world z is an elevation: a plane at the wrong height seen
+  // by a pitched sensor (the roadside LiDAR looks down) moves the points in x and y too.
+  double sensor_height = std::numeric_limits<double>::quiet_NaN();
   // At most this many lanes (and as many elements of each kind), nearest first; 0: no limit.
   int max_elements = 0;
 };

@@ -283,6 +283,11 @@ MapQueries makeMapQueries(const data::HdMap& map, const Eigen::Isometry3d& senso
   }
   const Eigen::Isometry3d world_to_sensor = sensor_to_world.inverse();
   const Eigen::Vector2d sensor_xy = sensor_to_world.translation().head<2>();
+  LaneQueryConfig c = config;
+  if (std::isfinite(config.sensor_height))
+  {
+    c.map_z = sensor_to_world.translation().z() - config.sensor_height;
+  }
   MapQueries out;
   for (const data::MapLane& lane : map.lanes)
   {
@@ -292,7 +297,7 @@ MapQueries makeMapQueries(const data::HdMap& map, const Eigen::Isometry3d& senso
       continue;
     }
     const double distance = polylineDistance(sensor_xy, lane.centerline, false);
-    if (!(distance <= config.radius))
+    if (!(distance <= c.radius))
     {
       continue;
     }
@@ -304,17 +309,17 @@ MapQueries makeMapQueries(const data::HdMap& map, const Eigen::Isometry3d& senso
     q.has_traffic_control = lane.has_traffic_control;
     q.length = polylineLength(lane.centerline);
     q.distance = distance;
-    q.centerline = toSensor(resamplePolyline(lane.centerline, kLanePoints), world_to_sensor, config.map_z);
+    q.centerline = toSensor(resamplePolyline(lane.centerline, kLanePoints), world_to_sensor, c.map_z);
     const std::array<float, kLaneFeatureDim> f = laneFeature(q);
     q.feature.assign(f.begin(), f.end());
     out.lanes.push_back(std::move(q));
   }
-  sortAndLimit(out.lanes, config.max_elements, &LaneQuery::lane_id);
-  addElements(map.stop_lines, MapElementKind::kStopLine, false, sensor_xy, world_to_sensor, config, out.stop_lines,
+  sortAndLimit(out.lanes, c.max_elements, &LaneQuery::lane_id);
+  addElements(map.stop_lines, MapElementKind::kStopLine, false, sensor_xy, world_to_sensor, c, out.stop_lines,
               out.skipped_invalid);
-  addElements(map.crosswalks, MapElementKind::kCrosswalk, true, sensor_xy, world_to_sensor, config, out.crosswalks,
+  addElements(map.crosswalks, MapElementKind::kCrosswalk, true, sensor_xy, world_to_sensor, c, out.crosswalks,
               out.skipped_invalid);
-  addElements(map.junctions, MapElementKind::kJunction, true, sensor_xy, world_to_sensor, config, out.junctions,
+  addElements(map.junctions, MapElementKind::kJunction, true, sensor_xy, world_to_sensor, c, out.junctions,
               out.skipped_invalid);
   return out;
 }
