@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <limits>
+#include <random>
 
 namespace dh_vlm
 {
@@ -265,13 +266,15 @@ TEST(QueryFusion, NonFiniteBoxesAreSkippedAndCounted)
   AgentQuery zero_size = car(5, QuerySource::kInfrastructure, {9, 9, -1}, {0, 0, 0}, 0.6);
   zero_size.width = 0.0f;
   in.infrastructure.agents.push_back(zero_size);
+  // Finite, but 1e308 m/s over 0.05 s pushes a centre near the largest double past it.
+  in.infrastructure.agents.push_back(car(7, QuerySource::kInfrastructure, {1.79e308, 0, -1}, {1e308, 0, 0}, 0.6));
   AgentQuery short_feature = car(6, QuerySource::kInfrastructure, {20, 20, -1}, {0, 0, 0}, 0.6);
   short_feature.feature.resize(3);
   in.infrastructure.agents.push_back(short_feature);
   QueryFusion fusion;
   const FusedQueries out = fusion.fuse(in);
   EXPECT_EQ(out.counters[FusionReason::kInvalidVehicleAgent], 1);
-  EXPECT_EQ(out.counters[FusionReason::kInvalidInfrastructureAgent], 3);
+  EXPECT_EQ(out.counters[FusionReason::kInvalidInfrastructureAgent], 4);
   EXPECT_EQ(out.counters[FusionReason::kBadFeatureLength], 1);
   ASSERT_EQ(out.agents.size(), 2u);
   for (const AgentQuery& q : out.agents)
@@ -355,6 +358,63 @@ TEST(QueryFusion, LanesUnionDeduplicatedById)
   // Infrastructure (2, 3, -5) -> vehicle (30 - 3, -10 + 2, -5).
   EXPECT_NEAR((out.lanes[1].centerline[0] - Eigen::Vector3d(27, -8, -5)).norm(), 0.0, 1e-9);
   EXPECT_NEAR(out.lanes[1].feature[perception::lane_feature::kPoints], 0.27, 1e-6);
+}
+
+TEST(QueryFusion, RandomBadInputNeverThrowsAndOutputStaysFinite)
+{
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::uniform_int_distribution<int> pick(0, 19);
+  const double bad[] = {kNaN, std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
+  // One value in twenty is non-finite.
+  auto value = [&](double scale) { return pick(rng) == 0 ? bad[pick(rng) % 3] : scale * u(rng); };
+  const char* classes[] = {"Car", "Truck", "Pedestrian", "Cyclist", "Trafficcone", "bogus"};
+  auto randomAgents = [&](QuerySource source)
+  {
+    std::vector<AgentQuery> agents(pick(rng));
+    for (size_t k = 0; k < agents.size(); ++k)
+    {
+      agents[k] = agent(static_cast<int>(k), source, classes[pick(rng) % 6], {value(40), value(40), value(2)},
+                        1 + std::abs(value(4)), 0.5 + std::abs(value(2)), 1 + std::abs(value(1)), value(M_PI),
+                        {value(10), value(10), 0}, 0.5 + 0.5 * value(1));
+      if (pick(rng) == 0)
+      {
+        agents[k].feature.resize(pick(rng));
+      }
+    }
+    return agents;
+  };
+  QueryFusion fusion;
+  for (int trial = 0; trial < 300; ++trial)
+  {
+    FusionInput in;
+    in.vehicle.stamp = 10 + value(0.1);
+    in.infrastructure.stamp = 10 + value(0.1);
+    in.fusion_time = 10 + value(0.1);
+    in.transform_stamp = 10 + value(0.1);
+    in.ego_velocity = Eigen::Vector3d(value(10), value(1), 0);
+    in.infrastructure_to_vehicle.linear() =
+        Eigen::AngleAxisd(M_PI * u(rng), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    in.infrastructure_to_vehicle.translation() = Eigen::Vector3d(value(30), value(30), value(1));
+    in.vehicle.agents = randomAgents(QuerySource::kVehicle);
+    in.infrastructure.agents = randomAgents(QuerySource::kInfrastructure);
+    FusedQueries out;
+    ASSERT_NO_THROW(out = fusion.fuse(in)) << trial;
+    EXPECT_EQ(static_cast<long>(out.agents.size()),
+              out.counters.fused + out.counters.vehicle_only + out.counters.complemented);
+    for (const AgentQuery& q : out.agents)
+    {
+      ASSERT_TRUE(q.center.allFinite() && q.velocity.allFinite() && std::isfinite(q.yaw) && std::isfinite(q.score))
+          << trial;
+      ASSERT_EQ(q.feature.size(), static_cast<size_t>(kFusedFeatureDim));
+      for (float x : q.feature)
+      {
+        ASSERT_TRUE(std::isfinite(x)) << trial;
+      }
+    }
+  }
+  EXPECT_EQ(fusion.counters().calls, 300);
+  EXPECT_GT(fusion.counters().fused + fusion.counters().complemented, 0);
 }
 
 }  // namespace

@@ -22,6 +22,9 @@
 //  64      vehicle side present (0/1)   65  infrastructure side present (0/1)
 //  66      BEV centre distance of the matched pair / 10 m (0 unless fused)
 //  67      longest time compensation applied to the sides present, |fusion time - stamp| / 1 s
+// Lanes keep the lane layout (perception::kLaneFeatureDim = 32), so the fused agents' and
+// lanes' features differ in length: a fused PerceptionQueries message needs a feature length
+// per kind (its single feature_dim fits only the per-side messages).
 //
 // Bad input never throws; each case skips what it spoils and is counted (FusionCounters):
 //   - fusion time not finite: nothing is fused, the output is empty (kBadFusionTime);
@@ -31,8 +34,10 @@
 //     the vehicle stamp, a non-finite stamp included (kStaleTransform): the whole
 //     infrastructure side (agents and lanes) is skipped, the vehicle side passes through;
 //   - an agent with a non-finite centre, size, yaw, velocity or score, or a size not > 0:
-//     that agent is skipped (kInvalid*Agent);
+//     that agent is skipped (kInvalid*Agent), and so is one whose box overflows when moved
+//     to the fusion time;
 //   - an agent feature not kAgentFeatureDim long: zeros stand in for it (kBadFeatureLength);
+//   - an ego velocity not finite: zero stands in for it (kBadEgoVelocity);
 //   - an empty side (no agents) is no error, only counted (kEmpty*).
 #pragma once
 
@@ -138,6 +143,7 @@ enum class FusionReason
   kEmptyVehicle,
   kEmptyInfrastructure,
   kEgoDropped,
+  kBadEgoVelocity,
   kCount
 };
 constexpr int kNumFusionReasons = static_cast<int>(FusionReason::kCount);

@@ -162,6 +162,8 @@ const char* fusionReasonName(FusionReason reason)
       return "empty_infrastructure";
     case FusionReason::kEgoDropped:
       return "ego_dropped";
+    case FusionReason::kBadEgoVelocity:
+      return "bad_ego_velocity";
     case FusionReason::kCount:
       break;
   }
@@ -246,6 +248,13 @@ FusedQueries QueryFusion::fuse(const FusionInput& in)
     ++n[FusionReason::kEmptyInfrastructure];
   }
 
+  Eigen::Vector3d ego_velocity = in.ego_velocity;
+  if (!ego_velocity.allFinite())
+  {
+    ++n[FusionReason::kBadEgoVelocity];
+    ego_velocity.setZero();
+  }
+
   // Which parts of each side can be used.
   const bool vehicle_stamp_ok = std::isfinite(in.vehicle.stamp);
   const double dt_vehicle = vehicle_stamp_ok ? in.fusion_time - in.vehicle.stamp : 0.0;
@@ -304,9 +313,15 @@ FusedQueries QueryFusion::fuse(const FusionInput& in)
       }
       Prepared p;
       p.query = q;
-      p.query.velocity = q.velocity + in.ego_velocity;
+      p.query.velocity = q.velocity + ego_velocity;
       p.query.center = q.center + p.query.velocity * dt_vehicle;
       p.compensation_s = dt_vehicle;
+      if (!p.query.center.allFinite() || !p.query.velocity.allFinite())
+      {
+        // Finite but absurd velocities can overflow in the extrapolation.
+        ++n[FusionReason::kInvalidVehicleAgent];
+        continue;
+      }
       p.feature = sideFeature(q, p.query, n);
       vehicle.push_back(std::move(p));
     }
@@ -318,7 +333,7 @@ FusedQueries QueryFusion::fuse(const FusionInput& in)
   {
     const Eigen::Isometry3d& T = in.infrastructure_to_vehicle;
     const Eigen::Matrix3d R = T.linear();
-    const Eigen::Vector3d ego_center = Eigen::Vector3d(config_.ego_center_x, 0.0, 0.0) + in.ego_velocity * dt_vehicle;
+    const Eigen::Vector3d ego_center = Eigen::Vector3d(config_.ego_center_x, 0.0, 0.0) + ego_velocity * dt_vehicle;
     for (const AgentQuery& q : in.infrastructure.agents)
     {
       if (!validAgent(q))
@@ -333,6 +348,11 @@ FusedQueries QueryFusion::fuse(const FusionInput& in)
       const Eigen::Vector3d heading = R * Eigen::Vector3d(std::cos(q.yaw), std::sin(q.yaw), 0.0);
       p.query.yaw = static_cast<float>(std::atan2(heading.y(), heading.x()));
       p.compensation_s = dt_infrastructure;
+      if (!p.query.center.allFinite() || !p.query.velocity.allFinite())
+      {
+        ++n[FusionReason::kInvalidInfrastructureAgent];
+        continue;
+      }
       const Eigen::Vector3d e = p.query.center - ego_center;
       if (std::abs(e.x()) <= 0.5 * config_.ego_length + config_.ego_margin &&
           std::abs(e.y()) <= 0.5 * config_.ego_width + config_.ego_margin)
