@@ -6,7 +6,10 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <limits>
 
 namespace dh_vlm
@@ -192,6 +195,50 @@ TEST(LaneQueries, StopLinesCrosswalksAndBadInput)
   Eigen::Isometry3d bad = Eigen::Isometry3d::Identity();
   bad.translation().x() = std::numeric_limits<double>::infinity();
   EXPECT_THROW(makeMapQueries(map, bad), Error);
+}
+
+TEST(LaneQueries, FromAMapFileInTheSpdFormat)
+{
+  // The map as it lies on disk ("(x, y)" strings, mixed boolean spellings), through the reader.
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() /
+      ("dh_vlm_lane_query_" + std::to_string(std::chrono::steady_clock::now().time_since_epoch().count()));
+  std::filesystem::create_directories(dir);
+  const std::string path = (dir / "yizhuang06.json").string();
+  std::ofstream(path) << R"J({
+    "LANE": {"lane_2": {"lane_type": "BIKING", "is_intersection": "False", "has_traffic_control": true,
+                        "turn_direction": "NO_TURN", "centerline": ["(10, 5)", "(20, 5)"]},
+             "lane_1": {"lane_type": "CITY_DRIVING", "is_intersection": 1, "centerline": ["(0, 0)", "(1, 1)"]}},
+    "JUNCTION": {"j1": {"polygon": ["(0, 0)", "(10, 0)", "(10, 10)"]}},
+    "CROSSWALK": {"c1": {"polygon": ["(1, 1)", "(2, 1)", "(2, 2)", "(1, 2)"]}},
+    "STOPLINE": {"s1": {"centerline": ["(5, 5)", "(6, 5)"]}}
+  })J";
+  const data::HdMap map = data::readHdMap(path);
+  std::filesystem::remove_all(dir);
+  Eigen::Isometry3d sensor_to_world = Eigen::Isometry3d::Identity();
+  sensor_to_world.translation() = Eigen::Vector3d(5, 5, 0);
+  const MapQueries q = makeMapQueries(map, sensor_to_world);
+  ASSERT_EQ(q.lanes.size(), 2u);
+  EXPECT_EQ(q.lanes[0].lane_id, "lane_2");  // 5 m away, lane_1 5.66 m
+  namespace f = lane_feature;
+  const std::vector<float>& bike = q.lanes[0].feature;
+  EXPECT_EQ(bike[f::kLaneType + 1], 1.0f);       // BIKING
+  EXPECT_EQ(bike[f::kTurnDirection + 0], 1.0f);  // NO_TURN
+  EXPECT_EQ(bike[f::kInJunction], 0.0f);
+  EXPECT_EQ(bike[f::kTrafficControl], 1.0f);
+  EXPECT_NEAR(bike[f::kPoints + 0], 0.05f, 1e-6);  // world (10, 5) is sensor (5, 0)
+  EXPECT_NEAR(bike[f::kPoints + 2 * (kLanePoints - 1)], 0.15f, 1e-6);
+  const std::vector<float>& city = q.lanes[1].feature;
+  EXPECT_EQ(city[f::kLaneType + 0], 1.0f);
+  EXPECT_EQ(city[f::kTurnDirection + 4], 1.0f);  // absent
+  EXPECT_EQ(city[f::kInJunction], 1.0f);
+  ASSERT_EQ(q.stop_lines.size(), 1u);
+  EXPECT_DOUBLE_EQ(q.stop_lines[0].distance, 0.0);
+  ASSERT_EQ(q.junctions.size(), 1u);
+  EXPECT_NEAR(q.junctions[0].distance, 0.0, 1e-12);  // on its hypotenuse
+  EXPECT_EQ(q.junctions[0].feature[map_element_feature::kKind + 2], 1.0f);
+  ASSERT_EQ(q.crosswalks.size(), 1u);
+  EXPECT_NEAR(q.crosswalks[0].distance, std::hypot(3.0, 3.0), 1e-12);
 }
 
 }  // namespace
