@@ -242,6 +242,15 @@ TEST(QueryFusion, StaleOrBrokenTransformSkipsTheInfrastructure)
   EXPECT_EQ(out.counters[FusionReason::kBadTransform], 1);
   EXPECT_EQ(out.agents.size(), 1u);
 
+  // A scaled matrix is no rigid transform.
+  in.infrastructure_to_vehicle = knownTransform();
+  in.infrastructure_to_vehicle.linear() *= 1.1;
+  EXPECT_EQ(fusion.fuse(in).counters[FusionReason::kBadTransform], 1);
+  // Nor is a reflection.
+  in.infrastructure_to_vehicle = knownTransform();
+  in.infrastructure_to_vehicle.linear().col(2) *= -1.0;
+  EXPECT_EQ(fusion.fuse(in).counters[FusionReason::kBadTransform], 1);
+
   // Within the limit the same input fuses the roadside in.
   in.infrastructure_to_vehicle = knownTransform();
   in.transform_stamp = in.vehicle.stamp + 0.05;
@@ -250,7 +259,7 @@ TEST(QueryFusion, StaleOrBrokenTransformSkipsTheInfrastructure)
   EXPECT_EQ(out.agents.size(), 2u);
   EXPECT_EQ(out.lanes.size(), 1u);
   EXPECT_EQ(fusion.counters()[FusionReason::kStaleTransform], 2);
-  EXPECT_EQ(fusion.counters().calls, 4);
+  EXPECT_EQ(fusion.counters().calls, 6);
 }
 
 TEST(QueryFusion, NonFiniteBoxesAreSkippedAndCounted)

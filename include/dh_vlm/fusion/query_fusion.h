@@ -30,8 +30,9 @@
 //   - fusion time not finite: nothing is fused, the output is empty (kBadFusionTime);
 //   - a side stamp not finite (kBad*Stamp) or more than max_compensation_s from the fusion
 //     time (k*TooOld): that side's agents are skipped, its lanes kept (they do not move);
-//   - transform not finite (kBadTransform), or its stamp more than max_transform_age_s from
-//     the vehicle stamp, a non-finite stamp included (kStaleTransform): the whole
+//   - transform not finite or not a rotation plus translation (kBadTransform), or its stamp
+//     more than max_transform_age_s from the vehicle stamp (from the fusion time when the
+//     vehicle stamp is not finite), a non-finite stamp included (kStaleTransform): the whole
 //     infrastructure side (agents and lanes) is skipped, the vehicle side passes through;
 //   - an agent with a non-finite centre, size, yaw, velocity or score, or a size not > 0:
 //     that agent is skipped (kInvalid*Agent), and so is one whose box overflows when moved

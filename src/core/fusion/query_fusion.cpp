@@ -271,7 +271,11 @@ FusedQueries QueryFusion::fuse(const FusionInput& in)
   }
 
   bool infrastructure_ok = true;  // transform usable: agents and lanes
-  if (!in.infrastructure_to_vehicle.matrix().allFinite())
+  const Eigen::Matrix3d rotation = in.infrastructure_to_vehicle.linear();
+  // A scaled or sheared matrix would scale boxes and velocities without any other symptom.
+  if (!in.infrastructure_to_vehicle.matrix().allFinite() ||
+      !((rotation.transpose() * rotation - Eigen::Matrix3d::Identity()).norm() <= 1e-6) ||
+      !(rotation.determinant() > 0.0))
   {
     ++n[FusionReason::kBadTransform];
     infrastructure_ok = false;
