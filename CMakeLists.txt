@@ -143,7 +143,7 @@ install(PROGRAMS ${DH_VLM_SCRIPTS} DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 if(CATKIN_ENABLE_TESTING)
   set(DH_VLM_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/test/data)
   # Plain gtest on the core: test/core/LIB_NAME_test.cpp -> LIB_NAME_test, linked to dh_vlm_LIB
-  # (common, data, sim, text, nn), no roscore.
+  # (common, data, sim, text, nn, perception, fusion), no roscore.
   file(GLOB DH_VLM_CORE_TESTS CONFIGURE_DEPENDS test/core/*_test.cpp)
   foreach(src ${DH_VLM_CORE_TESTS})
     get_filename_component(name ${src} NAME_WE)
