@@ -11,18 +11,12 @@
 
 #include <torch/torch.h>
 
+#include "dh_vlm/nn/safetensors_header.h"
+
 namespace dh_vlm
 {
 namespace nn
 {
-struct SafetensorsEntry
-{
-  std::string dtype;  // "F32", "F16" or "BF16"
-  std::vector<int64_t> shape;
-  uint64_t begin = 0;  // byte range inside the data block
-  uint64_t end = 0;
-};
-
 // One memory-mapped .safetensors file. Tensors returned by tensor() alias the mapping
 // (copy-on-write, so writing to them never touches the file) and keep it alive.
 class SafetensorsFile

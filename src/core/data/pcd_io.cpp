@@ -14,6 +14,8 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
+#include <vector>
 
 namespace dh_vlm
 {
@@ -97,15 +99,147 @@ const PCLPointField* requireField(const pcl::PCLPointCloud2& cloud, const std::s
   return f;
 }
 
-// PCL reads a header cut short as a valid cloud of zero points, so the DATA line is required.
-void checkHeaderComplete(const std::string& path)
+// What the header claims, read by checkHeader before PCL sees the file.
+struct HeaderClaims
 {
+  std::uint64_t points = 0;
+  std::uint64_t point_step = 0;  // bytes per point: sum of SIZE x COUNT
+  std::uint64_t elements = 0;    // values per point: sum of COUNT
+  std::uint64_t body_bytes = 0;  // file bytes after the DATA line
+};
+
+bool parseHeaderUint(const std::string& token, std::uint64_t max, std::uint64_t* value)
+{
+  if (token.empty() || token.size() > 12 || token.find_first_not_of("0123456789") != std::string::npos)
+    return false;
+  *value = std::stoull(token);
+  return *value <= max;
+}
+
+// PCL's readHeader sizes the point buffer from the header (POINTS x the point size of SIZE and
+// COUNT) before anything is checked, parses numbers leniently (a negative COUNT, "4abc") and
+// stops at the first line it does not know. So the header is checked here first, strictly: the
+// lines PCL knows, each once and in PCL's order, plain integers, and a claimed body that the
+// file's real length can hold (a malformed header must not make us allocate what it claims).
+HeaderClaims checkHeader(const std::string& path)
+{
+  std::error_code ec;
+  const std::uint64_t file_size = std::filesystem::file_size(path, ec);
+  if (ec)
+    throw Error(path, "", "cannot stat file: " + ec.message());
+  constexpr std::size_t kMaxHeaderBytes = 1 << 20;
   std::ifstream in(path, std::ios::binary);
-  std::string line;
-  for (int i = 0; i < 64 && std::getline(in, line); ++i)
-    if (line.rfind("DATA ", 0) == 0)
-      return;
-  throw Error(path, "DATA", "no DATA line: header truncated or not a PCD file");
+  std::string head(static_cast<std::size_t>(std::min<std::uint64_t>(file_size, kMaxHeaderBytes)), '\0');
+  in.read(head.data(), static_cast<std::streamsize>(head.size()));
+  head.resize(static_cast<std::size_t>(in.gcount()));
+
+  const char* const keywords[] = {"VERSION", "FIELDS", "COLUMNS", "SIZE",      "TYPE",
+                                  "COUNT",   "WIDTH",  "HEIGHT",  "VIEWPOINT", "POINTS"};
+  std::map<std::string, std::vector<std::string>> lines;  // keyword -> values
+  std::vector<std::string> order;
+  std::string encoding;
+  std::size_t pos = 0;
+  while (true)
+  {
+    const std::size_t eol = head.find('\n', pos);
+    if (eol == std::string::npos)
+      throw Error(path, "DATA", "no DATA line: header truncated or not a PCD file");
+    std::string line = head.substr(pos, eol - pos);
+    pos = eol + 1;
+    if (!line.empty() && line.back() == '\r')
+      line.pop_back();
+    if (line.empty() || line[0] == '#')
+      continue;
+    std::vector<std::string> tokens;
+    std::size_t t = 0;
+    while (t < line.size())
+    {
+      const std::size_t end = std::min(line.find_first_of(" \t\r", t), line.size());
+      if (end > t)
+        tokens.push_back(line.substr(t, end - t));
+      t = end + 1;
+    }
+    if (std::isspace(static_cast<unsigned char>(line[0])) || tokens.empty())
+      throw Error(path, "header", "line \"" + line + "\" starts with a blank");
+    std::string key = tokens[0];
+    tokens.erase(tokens.begin());
+    if (key == "DATA")
+    {
+      if (tokens.size() != 1 || (tokens[0] != "ascii" && tokens[0] != "binary" && tokens[0] != "binary_compressed"))
+        throw Error(path, "DATA", "expected ascii, binary or binary_compressed, got \"" + line + "\"");
+      encoding = tokens[0];
+      break;
+    }
+    if (key == "COLUMNS")
+      key = "FIELDS";
+    if (std::find(std::begin(keywords), std::end(keywords), key) == std::end(keywords))
+      throw Error(path, "header", "unknown header line \"" + line.substr(0, 80) + "\"");
+    if (lines.count(key) != 0)
+      throw Error(path, key, "given twice");
+    lines[key] = tokens;
+    order.push_back(key);
+  }
+  const auto at = [&](const std::string& key) { return std::find(order.begin(), order.end(), key) - order.begin(); };
+  for (const char* key : {"FIELDS", "SIZE", "TYPE"})
+    if (lines.count(key) == 0)
+      throw Error(path, key, "missing");
+  const bool has_count = lines.count("COUNT") != 0;
+  if (!(at("FIELDS") < at("SIZE") && at("SIZE") < at("TYPE")) || (has_count && at("COUNT") < at("TYPE")) ||
+      (lines.count("POINTS") != 0 && (at("POINTS") < at("TYPE") || (has_count && at("POINTS") < at("COUNT")))))
+    throw Error(path, "header", "lines out of order (FIELDS, SIZE, TYPE, COUNT, then POINTS)");
+  const std::vector<std::string>& names = lines["FIELDS"];
+  if (names.empty())
+    throw Error(path, "FIELDS", "no field names");
+  for (const char* key : {"SIZE", "TYPE", "COUNT"})
+    if (lines.count(key) != 0 && lines[key].size() != names.size())
+      throw Error(path, key,
+                  std::to_string(lines[key].size()) + " values for " + std::to_string(names.size()) + " FIELDS");
+  HeaderClaims claims;
+  for (std::size_t i = 0; i < names.size(); ++i)
+  {
+    std::uint64_t size = 0;
+    if (!parseHeaderUint(lines["SIZE"][i], 8, &size) || (size != 1 && size != 2 && size != 4 && size != 8))
+      throw Error(path, "SIZE", "field \"" + names[i] + "\": expected 1, 2, 4 or 8, got " + lines["SIZE"][i]);
+    const std::string& type = lines["TYPE"][i];
+    if (type.size() != 1 || (type != "F" && type != "U" && type != "I") || (type == "F" && size < 4))
+      throw Error(path, "TYPE", "field \"" + names[i] + "\": " + type + " of size " + std::to_string(size));
+    std::uint64_t count = 1;
+    // Real files have COUNT 1 (or a few, for descriptors); 2^20 bounds the point size.
+    if (lines.count("COUNT") != 0 && (!parseHeaderUint(lines["COUNT"][i], 1 << 20, &count) || count == 0))
+      throw Error(path, "COUNT", "field \"" + names[i] + "\": expected 1 to 2^20, got " + lines["COUNT"][i]);
+    claims.point_step += size * count;
+    claims.elements += count;
+  }
+  constexpr std::uint64_t kMaxUint32 = 0xffffffffULL;
+  std::uint64_t width = 0;
+  std::uint64_t height = 1;
+  std::uint64_t points = 0;
+  for (const auto& [key, dst] :
+       {std::pair<const char*, std::uint64_t*>{"WIDTH", &width}, {"HEIGHT", &height}, {"POINTS", &points}})
+    if (lines.count(key) != 0 && (lines[key].size() != 1 || !parseHeaderUint(lines[key][0], kMaxUint32, dst)))
+      throw Error(path, key, "expected one integer below 2^32");
+  if (lines.count("POINTS") == 0)
+    throw Error(path, "POINTS", "missing");
+  if (lines.count("WIDTH") != 0 && width * height != points)
+    throw Error(path, "POINTS",
+                "WIDTH x HEIGHT = " + std::to_string(width * height) + " but POINTS " + std::to_string(points));
+  claims.points = points;
+  claims.body_bytes = file_size - pos;
+
+  const std::uint64_t claimed = points * claims.point_step;  // < 2^32 x 2^24: no overflow
+  bool fits = true;
+  if (encoding == "binary_compressed")
+    // LZF expands a 3-byte back reference to at most 264 bytes (< 128x overall).
+    fits = claimed <= 128 * claims.body_bytes;
+  else if (encoding == "binary")
+    fits = claimed <= claims.body_bytes;
+  else
+    fits = points * claims.elements <= claims.body_bytes;  // every ascii value takes >= 1 byte
+  if (!fits)
+    throw Error(path, "POINTS",
+                std::to_string(points) + " points of " + std::to_string(claims.point_step) +
+                    " bytes do not fit in the " + std::to_string(claims.body_bytes) + "-byte body");
+  return claims;
 }
 
 // PCL does not reliably reject a body that ends early, so the expected size is checked here.
@@ -146,6 +280,24 @@ void checkBodySize(const std::string& path, const pcl::PCLPointCloud2& header, i
   }
 }
 
+// Runs a PCL reader call; an exception from inside PCL becomes an Error naming the file.
+template <typename Call>
+int pclCall(const std::string& path, const std::string& field, const Call& call)
+{
+  try
+  {
+    return call();
+  }
+  catch (const Error&)
+  {
+    throw;
+  }
+  catch (const std::exception& e)
+  {
+    throw Error(path, field, std::string("PCL could not parse the file: ") + e.what());
+  }
+}
+
 PCLPointField makeField(const std::string& name, std::uint32_t offset, std::uint8_t datatype)
 {
   PCLPointField f;
@@ -161,7 +313,7 @@ PointCloud readPcd(const std::string& path)
 {
   if (!detail::fileExists(path))
     throw Error(path, "", "file not found");
-  checkHeaderComplete(path);
+  checkHeader(path);
   pcl::PCDReader reader;
   pcl::PCLPointCloud2 header;
   Eigen::Vector4f origin;
@@ -169,7 +321,10 @@ PointCloud readPcd(const std::string& path)
   int version = 0;
   int data_type = 0;
   unsigned int data_idx = 0;
-  if (reader.readHeader(path, header, origin, orientation, version, data_type, data_idx) < 0)
+  // PCL indexes the header's FIELDS/SIZE/TYPE/COUNT lists with .at() and throws
+  // std::out_of_range when they differ in length; such exceptions are turned into Errors here.
+  if (pclCall(path, "header",
+              [&] { return reader.readHeader(path, header, origin, orientation, version, data_type, data_idx); }) < 0)
     throw Error(path, "header", "not a readable PCD header");
   // PCL's body reader dereferences the field list unchecked, so a text file with a DATA line
   // but no FIELDS (or no x/y/z) would crash it: reject those before reading the body.
@@ -181,7 +336,7 @@ PointCloud readPcd(const std::string& path)
   checkBodySize(path, header, data_type, data_idx);
 
   pcl::PCLPointCloud2 cloud;
-  if (reader.read(path, cloud, origin, orientation, version) < 0)
+  if (pclCall(path, "DATA", [&] { return reader.read(path, cloud, origin, orientation, version); }) < 0)
     throw Error(path, "DATA", "PCL could not read the point data (truncated or corrupt file)");
   const std::uint64_t n = static_cast<std::uint64_t>(cloud.width) * cloud.height;
   if (cloud.data.size() < n * cloud.point_step)

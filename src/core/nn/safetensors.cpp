@@ -61,7 +61,7 @@ namespace
 {
 size_t elementSize(const std::string& dtype)
 {
-  return dtype == "F32" ? 4 : 2;
+  return safetensorsElementSize(dtype, "", "");
 }
 }  // namespace
 
@@ -88,67 +88,10 @@ SafetensorsFile::SafetensorsFile(const std::string& path) : path_(path), mapping
   if (mapping_->data == MAP_FAILED)
     throw Error(path, "", "mmap failed");
   mapping_->size = size;
-  const auto* bytes = static_cast<const uint8_t*>(mapping_->data);
-  uint64_t header_len = 0;
-  for (int i = 7; i >= 0; --i)
-    header_len = (header_len << 8) | bytes[i];
-  if (header_len > size - 8)
-    throw Error(path, "header",
-                "header length " + std::to_string(header_len) + " exceeds the file size " + std::to_string(size));
-  nlohmann::json header;
-  try
-  {
-    header = nlohmann::json::parse(bytes + 8, bytes + 8 + header_len);
-  }
-  catch (const nlohmann::json::exception& e)
-  {
-    throw Error(path, "header", std::string("not valid JSON: ") + e.what());
-  }
-  if (!header.is_object())
-    throw Error(path, "header", "not a JSON object");
-  const uint64_t data_size = size - 8 - header_len;
-  for (auto it = header.begin(); it != header.end(); ++it)
-  {
-    if (it.key() == "__metadata__")
-    {
-      for (auto m = it->begin(); m != it->end(); ++m)
-        if (m->is_string())
-          metadata_[m.key()] = m->get<std::string>();
-      continue;
-    }
-    SafetensorsEntry e;
-    try
-    {
-      e.dtype = it->at("dtype").get<std::string>();
-      e.shape = it->at("shape").get<std::vector<int64_t>>();
-      const auto off = it->at("data_offsets").get<std::vector<uint64_t>>();
-      if (off.size() != 2)
-        throw Error(path, it.key(), "data_offsets must have two entries");
-      e.begin = off[0];
-      e.end = off[1];
-    }
-    catch (const nlohmann::json::exception& ex)
-    {
-      throw Error(path, it.key(), std::string("malformed entry: ") + ex.what());
-    }
-    safetensorsDtype(e.dtype, path, it.key());
-    uint64_t count = 1;
-    for (int64_t d : e.shape)
-    {
-      if (d < 0)
-        throw Error(path, it.key(), "negative dimension");
-      count *= static_cast<uint64_t>(d);
-    }
-    if (e.end < e.begin || e.end > data_size)
-      throw Error(path, it.key(), "data_offsets out of the data block");
-    if (e.end - e.begin != count * elementSize(e.dtype))
-      throw Error(path, it.key(),
-                  "byte range " + std::to_string(e.end - e.begin) + " does not match shape and dtype (" +
-                      std::to_string(count * elementSize(e.dtype)) + " bytes)");
-    e.begin += 8 + header_len;
-    e.end += 8 + header_len;
-    entries_[it.key()] = e;
-  }
+  // The header parser checks every byte range against the mapping's size (safetensors_header.h).
+  SafetensorsHeader header = parseSafetensorsHeader(static_cast<const uint8_t*>(mapping_->data), size, path);
+  entries_ = std::move(header.entries);
+  metadata_ = std::move(header.metadata);
 }
 
 torch::Tensor SafetensorsFile::tensor(const std::string& name) const
@@ -196,6 +139,8 @@ SafetensorsReader::SafetensorsReader(const std::string& path)
       std::map<std::string, std::string> declared;
       for (auto it = j["weight_map"].begin(); it != j["weight_map"].end(); ++it)
       {
+        if (!it->is_string())
+          throw Error(index.string(), "weight_map." + it.key(), "expected a shard file name");
         const std::string f = it->get<std::string>();
         if (!file_ids.count(f))
         {

@@ -534,7 +534,7 @@ Tokenizer Tokenizer::fromJsonText(const std::string& json_text, const std::strin
   {
     root = Json::parse(json_text);
   }
-  catch (const Json::parse_error& e)
+  catch (const Json::exception& e)  // parse_error, and out_of_range for numbers beyond a double
   {
     throw Error(source, "", std::string("malformed JSON: ") + e.what());
   }
