@@ -5,12 +5,15 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <string>
+#include <vector>
 
 namespace dh_vlm_fuzz
 {
@@ -70,6 +73,27 @@ inline void require(bool ok, const char* what)
     std::fprintf(stderr, "dh_vlm fuzz invariant broken: %s\n", what);
     std::abort();
   }
+}
+
+// Inputs kept from earlier findings: test/data/fuzz_regressions/TARGET/FILE for every TARGET that
+// starts with prefix (e.g. "data_"), files sorted by name.
+inline std::map<std::string, std::vector<std::string>> regressionInputs(const std::string& folder,
+                                                                        const std::string& prefix)
+{
+  std::map<std::string, std::vector<std::string>> out;
+  std::error_code ec;
+  for (const auto& target : std::filesystem::directory_iterator(folder, ec))
+  {
+    const std::string name = target.path().filename().string();
+    if (!target.is_directory() || name.rfind(prefix, 0) != 0)
+      continue;
+    std::vector<std::string>& files = out[name];
+    for (const auto& f : std::filesystem::directory_iterator(target.path()))
+      if (f.is_regular_file())
+        files.push_back(f.path().string());
+    std::sort(files.begin(), files.end());
+  }
+  return out;
 }
 
 }  // namespace dh_vlm_fuzz

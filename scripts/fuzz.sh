@@ -77,6 +77,7 @@ for t in "${targets[@]}"; do
   seeds=()
   [ ! -d "$root/fuzz/seeds/$t" ] || seeds+=("$root/fuzz/seeds/$t")
   echo "fuzz.sh: $t for ${seconds}s (log $log)"
+  started=$SECONDS
   set +e
   # -rss_limit_mb / -malloc_limit_mb: an input that makes a reader allocate what a header claims
   # is a finding. -timeout: a hang is one too. -error_exitcode=77 for crashes.
@@ -85,6 +86,7 @@ for t in "${targets[@]}"; do
     "$corpus" "${seeds[@]}" >"$log" 2>&1
   rc=$?
   set -e
+  ran=$(awk -v s=$((SECONDS - started)) 'BEGIN { printf "%.1f", s / 60 }')
   # libFuzzer's last status line: "#RUNS ... cov: C ft: F corp: N/SIZE ..."
   last=$(grep -E '^#[0-9]+' "$log" | tail -1 || true)
   execs=$(grep -E '^stat::number_of_executed_units:' "$log" | awk '{print $2}' || true)
@@ -100,7 +102,7 @@ for t in "${targets[@]}"; do
   else
     result="ok"
   fi
-  line=$(printf '%-22s %6.1f min  execs %-10s cov %-6s ft %-7s corpus %-12s %s' "$t" "$minutes" "${execs:-?}" \
+  line=$(printf '%-22s %6.1f min  execs %-10s cov %-6s ft %-7s corpus %-12s %s' "$t" "$ran" "${execs:-?}" \
     "${cov:-?}" "${ft:-?}" "${corp:-?}" "$result")
   echo "$line"
   summary+=("$line")

@@ -173,7 +173,9 @@ HeaderClaims checkHeader(const std::string& path)
     if (key == "COLUMNS")
       key = "FIELDS";
     if (std::find(std::begin(keywords), std::end(keywords), key) == std::end(keywords))
-      throw Error(path, "header", "unknown header line \"" + line.substr(0, 80) + "\"");
+      throw Error(path, lines.count("FIELDS") != 0 ? "header" : "FIELDS",
+                  "unknown header line \"" + line.substr(0, 80) + "\"" +
+                      (lines.count("FIELDS") != 0 ? "" : " before FIELDS: not a PCD file"));
     if (lines.count(key) != 0)
       throw Error(path, key, "given twice");
     lines[key] = tokens;
@@ -236,9 +238,9 @@ HeaderClaims checkHeader(const std::string& path)
   else
     fits = points * claims.elements <= claims.body_bytes;  // every ascii value takes >= 1 byte
   if (!fits)
-    throw Error(path, "POINTS",
-                std::to_string(points) + " points of " + std::to_string(claims.point_step) +
-                    " bytes do not fit in the " + std::to_string(claims.body_bytes) + "-byte body");
+    throw Error(path, "DATA",
+                "truncated body: POINTS " + std::to_string(points) + " of " + std::to_string(claims.point_step) +
+                    " bytes do not fit in the " + std::to_string(claims.body_bytes) + " bytes after the header");
   return claims;
 }
 
