@@ -13,6 +13,7 @@
 # land in build-fuzz/findings/TARGET/; once fixed, copy the input to
 # test/data/fuzz_regressions/TARGET/ (test/core/LIB_fuzz_regressions_test.cpp runs it).
 # Needs clang and libFuzzer (Debian: clang, libclang-rt-14-dev or libfuzzer-14-dev).
+# DH_VLM_FUZZ_TIMEOUT: seconds per input before a hang is reported (default 10).
 set -euo pipefail
 export PATH=/usr/bin:/bin:/usr/sbin:/sbin:$PATH
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -25,7 +26,7 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --minutes) minutes=${2:?--minutes needs a value}; shift 2 ;;
     --build-only) build_only=1; shift ;;
-    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     -*) echo "fuzz.sh: unknown option $1" >&2; exit 2 ;;
     *) targets+=("$1"); shift ;;
   esac
@@ -80,8 +81,9 @@ for t in "${targets[@]}"; do
   started=$SECONDS
   set +e
   # -rss_limit_mb / -malloc_limit_mb: an input that makes a reader allocate what a header claims
-  # is a finding. -timeout: a hang is one too. -error_exitcode=77 for crashes.
-  "$build/${t}_fuzz" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=1024 \
+  # is a finding. -timeout (DH_VLM_FUZZ_TIMEOUT, s): a hang is one too; on a host that pauses
+  # processes, replay a timeout input (build-fuzz/TARGET_fuzz -runs=100 FILE) before believing it.
+  "$build/${t}_fuzz" -max_total_time="$seconds" -timeout="${DH_VLM_FUZZ_TIMEOUT:-10}" -rss_limit_mb=2048 -malloc_limit_mb=1024 \
     -max_len=65536 -print_final_stats=1 -artifact_prefix="$findings/" -dict="$dict" \
     "$corpus" "${seeds[@]}" >"$log" 2>&1
   rc=$?

@@ -4,6 +4,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <fstream>
@@ -76,6 +77,21 @@ std::string typeOf(const Json& object, const std::string& file, const std::strin
 // Ids index dense tables; this bound (16 Mi, > 100x Qwen2's 151,665) keeps a typo in a file
 // from allocating gigabytes.
 constexpr int64_t kMaxTokenId = (int64_t{1} << 24) - 1;
+
+// Largest id a file may use: real files number their tokens densely, so ids are also bounded by
+// the number of tokens the file declares (with room for holes). Without that, an 8 KB file with
+// one id near 2^24 made the dense tables take over 1 GB.
+int64_t maxTokenId(const Json& root)
+{
+  std::size_t declared = 0;
+  const Json* model = member(root, "model");
+  if (model != nullptr && model->is_object())
+    if (const Json* vocab = member(*model, "vocab"))
+      declared += vocab->is_object() ? vocab->size() : 0;
+  if (const Json* added = member(root, "added_tokens"))
+    declared += added->is_array() ? added->size() : 0;
+  return std::min<int64_t>(kMaxTokenId, 2 * static_cast<int64_t>(declared) + 1024);
+}
 }  // namespace
 
 struct Tokenizer::Impl
@@ -100,6 +116,7 @@ struct Tokenizer::Impl
   std::vector<RegexSplitter> splitters;
   bool nfc = false;
   bool ignore_merges = false;
+  int64_t max_id = kMaxTokenId;
 
   mutable std::mutex cache_mutex;
   mutable std::unordered_map<std::string, std::vector<int32_t>> cache;
@@ -164,9 +181,10 @@ void Tokenizer::Impl::parseModel(const Json& root)
   for (auto it = vocab->begin(); it != vocab->end(); ++it)
   {
     const std::string field = "model.vocab[\"" + it.key() + "\"]";
-    if (!it.value().is_number_integer() || it.value().get<int64_t>() < 0 || it.value().get<int64_t>() > kMaxTokenId)
+    if (!it.value().is_number_integer() || it.value().get<int64_t>() < 0 || it.value().get<int64_t>() > max_id)
       throw Error(source, field,
-                  "expected an integer id in [0, " + std::to_string(kMaxTokenId) + "], got " + it.value().dump());
+                  "expected an integer id in [0, " + std::to_string(max_id) +
+                      "] (bounded by the number of tokens the file declares), got " + it.value().dump());
     const auto id = static_cast<int32_t>(it.value().get<int64_t>());
     if (static_cast<std::size_t>(id) < id_kind.size() && id_kind[id] != IdKind::kNone)
       throw Error(source, field, "id " + std::to_string(id) + " is also used by " + inQuotes(id_to_token[id]));
@@ -246,8 +264,10 @@ void Tokenizer::Impl::parseAddedTokens(const Json& root)
     if (!entry.is_object())
       throw Error(source, field, "expected an object");
     const Json* id = member(entry, "id");
-    if (id == nullptr || !id->is_number_integer() || id->get<int64_t>() < 0 || id->get<int64_t>() > kMaxTokenId)
-      throw Error(source, field + ".id", "missing or not an integer in [0, " + std::to_string(kMaxTokenId) + "]");
+    if (id == nullptr || !id->is_number_integer() || id->get<int64_t>() < 0 || id->get<int64_t>() > max_id)
+      throw Error(source, field + ".id",
+                  "missing or not an integer in [0, " + std::to_string(max_id) +
+                      "] (bounded by the number of tokens the file declares)");
     const Json* content = member(entry, "content");
     if (content == nullptr || !content->is_string() || content->get<std::string>().empty())
       throw Error(source, field + ".content", "missing, empty or not a string");
@@ -542,6 +562,7 @@ Tokenizer Tokenizer::fromJsonText(const std::string& json_text, const std::strin
     throw Error(source, "", "top level is not a JSON object");
   auto impl = std::make_shared<Impl>();
   impl->source = source;
+  impl->max_id = maxTokenId(root);
   impl->parseModel(root);
   impl->parseAddedTokens(root);
   impl->parseNormalizer(root);
