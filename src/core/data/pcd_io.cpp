@@ -116,6 +116,38 @@ bool parseHeaderUint(const std::string& token, std::uint64_t max, std::uint64_t*
   return *value <= max;
 }
 
+// PCL's readHeader does not stop at the DATA line: it goes on reading lines as header lines
+// (skipping empty ones and comments) until one whose first word it does not know, so a body that
+// starts with "POINTS ..." would resize the point buffer again past every check here. Refuses a
+// body whose first line PCL would take for a header line. head holds the file's first bytes
+// (cut when the file is longer), pos is where the body starts.
+void checkNoHeaderAfterData(const std::string& path, const std::string& head, std::size_t pos, bool cut)
+{
+  const char* const blanks = " \t\n\v\f\r";  // what PCL's istream >> skips
+  const char* const keywords[] = {"VERSION", "FIELDS", "COLUMNS",   "SIZE",   "TYPE", "COUNT",
+                                  "WIDTH",   "HEIGHT", "VIEWPOINT", "POINTS", "DATA"};
+  while (pos < head.size())
+  {
+    const std::size_t eol = std::min(head.find('\n', pos), head.size());
+    const std::string line = head.substr(pos, eol - pos);
+    pos = eol + 1;
+    const std::size_t first = line.find_first_not_of(blanks);
+    if (line.empty() || (first != std::string::npos && line[first] == '#'))
+      continue;  // PCL skips these and reads on
+    if (first == std::string::npos && eol == head.size() && cut)
+      break;  // a blank run reaching past what was read: decided below
+    if (first == std::string::npos)
+      return;  // a blank line ends PCL's header
+    const std::string word = line.substr(first, line.find_first_of(blanks, first) - first);
+    for (const char* key : keywords)
+      if (word.rfind(key, 0) == 0)
+        throw Error(path, "DATA", "the body starts with a header line (\"" + line.substr(0, 40) + "\")");
+    return;
+  }
+  if (cut)
+    throw Error(path, "DATA", "the body starts with over 1 MiB of blank lines and comments");
+}
+
 // PCL's readHeader sizes the point buffer from the header (POINTS x the point size of SIZE and
 // COUNT) before anything is checked, parses numbers leniently (a negative COUNT, "4abc") and
 // stops at the first line it does not know. So the header is checked here first, strictly: the
@@ -227,6 +259,7 @@ HeaderClaims checkHeader(const std::string& path)
                 "WIDTH x HEIGHT = " + std::to_string(width * height) + " but POINTS " + std::to_string(points));
   claims.points = points;
   claims.body_bytes = file_size - pos;
+  checkNoHeaderAfterData(path, head, pos, head.size() < file_size);
 
   const std::uint64_t claimed = points * claims.point_step;  // < 2^32 x 2^24: no overflow
   bool fits = true;
