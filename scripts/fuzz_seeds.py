@@ -5,7 +5,7 @@ the generator's output.
 Sources: the file contents the tests write through writeText(...) in test/core/*.cpp (raw and
 plain string literals), test/data (tokenizer, golden model header), the V2X-Seq-SPD folder that
 `synthesize_spd --out DIR --sequences 1 --frames 3` writes (--spd DIR; trimmed: paths renamed
-to the placeholders that fuzz/data_fuzz_entries.h creates, maps cut to a few elements per
+to the stand-in files that fuzz/data_fuzz_entries.h creates, maps cut to a few elements per
 section, clouds re-encoded small), and small hand-made PCD and safetensors files in every
 encoding and dtype. Deterministic: rerunning gives the same files. Stdlib only.
 """
@@ -173,7 +173,7 @@ def spd_seeds(out, spd):
     info = {}
     for side in ("vehicle-side", "infrastructure-side", "cooperative"):
         info[side] = json.load(open(os.path.join(spd, side, "data_info.json")))
-    # Paths -> the placeholder "p" that fuzzSpdInfo creates on each side (empty stays empty).
+    # Paths -> the stand-in file "p" that fuzzSpdInfo creates on each side (empty stays empty).
     for side in ("vehicle-side", "infrastructure-side"):
         for r in info[side]:
             for k in r:
