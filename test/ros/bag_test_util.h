@@ -3,6 +3,7 @@
 // message counts of a bag, a tf2 buffer filled from a bag, and a transform comparison.
 #pragma once
 
+#include "dh_vlm/ros/dairv2x_bag.h"
 #include "dh_vlm/ros/names.h"
 #include "dh_vlm/sim/synthesize.h"
 
@@ -17,6 +18,7 @@
 #include <unistd.h>
 #include <filesystem>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -103,5 +105,25 @@ inline void expectSameTransform(const Eigen::Isometry3d& expected, const Eigen::
                                            << actual.matrix();
   EXPECT_LT(Eigen::AngleAxisd(d.rotation()).angle(), tol_rad) << what;
 }
+
+// A synthetic SPD sequence of `frames` frames (camera images with `images`) in a temporary
+// folder, and its bag written without images: the data both bag tests start from.
+struct SequenceBag
+{
+  TempDir dir;
+  std::string sequence_id = "0000";
+  std::unique_ptr<dh_vlm::data::SpdDataset> dataset;
+  std::string bag_path;
+  dh_vlm::rosglue::BagSummary summary;
+
+  SequenceBag(const std::string& name, int frames, bool images) : dir(name)
+  {
+    synthesizeSequence((dir.path() / "spd").string(), frames, images);
+    dataset = std::make_unique<dh_vlm::data::SpdDataset>((dir.path() / "spd").string());
+    bag_path = (dir.path() / "example.bag").string();
+    summary =
+        dh_vlm::rosglue::writeSpdSequenceBag(*dataset, sequence_id, bag_path, dh_vlm::rosglue::BagWriterOptions());
+  }
+};
 
 }  // namespace dh_vlm_test

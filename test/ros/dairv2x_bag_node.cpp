@@ -35,28 +35,12 @@ using dh_vlm_test::expectSameTransform;
 constexpr int kFrames = 20;
 
 // The synthetic data set and its bag, written once for all tests of this process.
-class Fixture
+struct Fixture
 {
-public:
-  static Fixture& get()
+  static dh_vlm_test::SequenceBag& get()
   {
-    static Fixture fixture;
-    return fixture;
-  }
-
-  dh_vlm_test::TempDir dir{"dairv2x_bag_node"};
-  std::string sequence_id = "0000";
-  std::unique_ptr<data::SpdDataset> dataset;
-  std::string bag_path;
-  rosglue::BagSummary summary;
-
-private:
-  Fixture()
-  {
-    dh_vlm_test::synthesizeSequence((dir.path() / "spd").string(), kFrames, false);
-    dataset = std::make_unique<data::SpdDataset>((dir.path() / "spd").string());
-    bag_path = (dir.path() / "example.bag").string();
-    summary = rosglue::writeSpdSequenceBag(*dataset, sequence_id, bag_path, rosglue::BagWriterOptions());
+    static dh_vlm_test::SequenceBag bag("dairv2x_bag_node", kFrames, false);
+    return bag;
   }
 };
 
@@ -72,7 +56,7 @@ std::int64_t infraTime(const data::SpdDataset& ds, const data::SpdCooperativePai
 // Live playback through rosbag's player on simulated time.
 TEST(DairV2xBag, PlaybackDeliversEveryMessageAndTheTfTree)
 {
-  Fixture& f = Fixture::get();
+  auto& f = Fixture::get();
   ros::NodeHandle nh;
   ASSERT_TRUE(ros::Time::isSimTime()) << "the .test file sets /use_sim_time";
 

@@ -55,28 +55,12 @@ constexpr int kFrames = 40;
 
 // A synthetic SPD sequence (with small camera images) and its bag without images, made once
 // for all tests of this process.
-class Fixture
+struct Fixture
 {
-public:
-  static Fixture& get()
+  static dh_vlm_test::SequenceBag& get()
   {
-    static Fixture fixture;
-    return fixture;
-  }
-
-  dh_vlm_test::TempDir dir{"dairv2x_bag_test"};
-  std::string sequence_id = "0000";
-  std::unique_ptr<data::SpdDataset> dataset;
-  std::string bag_path;
-  rosglue::BagSummary summary;
-
-private:
-  Fixture()
-  {
-    dh_vlm_test::synthesizeSequence((dir.path() / "spd").string(), kFrames, true);
-    dataset = std::make_unique<data::SpdDataset>((dir.path() / "spd").string());
-    bag_path = (dir.path() / "example.bag").string();
-    summary = rosglue::writeSpdSequenceBag(*dataset, sequence_id, bag_path, rosglue::BagWriterOptions());
+    static dh_vlm_test::SequenceBag bag("dairv2x_bag_test", kFrames, true);
+    return bag;
   }
 };
 
@@ -109,7 +93,7 @@ std::int64_t infraTime(const data::SpdDataset& ds, const data::SpdCooperativePai
 
 TEST(DairV2xBag, TopicCountsMatchTheDataSet)
 {
-  Fixture& f = Fixture::get();
+  auto& f = Fixture::get();
   const data::SpdSequence& seq = f.dataset->sequence(f.sequence_id);
   const std::size_t nv = seq.vehicle_frames.size();
   const std::size_t ni = seq.infrastructure_frames.size();
@@ -195,7 +179,7 @@ double checkTfAtEveryPair(const data::SpdDataset& dataset, const std::string& se
 
 TEST(DairV2xBag, TfLookupEqualsDevkitCorrectedTransformAtEveryPair)
 {
-  Fixture& f = Fixture::get();
+  auto& f = Fixture::get();
   checkTfAtEveryPair(*f.dataset, f.sequence_id, f.bag_path, f.summary);
 }
 
@@ -204,7 +188,7 @@ TEST(DairV2xBag, TfLookupStaysRightWhileTheEgoTurns)
   // A single world-frame correction would only be right while the ego keeps its heading. The
   // synthetic ego drives straight for its first ~10 s, so this uses the hand-built sequence,
   // whose ego turns left within 6 s, to exercise the per-frame treatment.
-  Fixture& f = Fixture::get();
+  auto& f = Fixture::get();
   const fs::path root = f.dir.path() / "hand_spd";
   dh_vlm_test::hand_spd::write(root.string(), 60);
   const data::SpdDataset dataset(root.string());
@@ -221,7 +205,7 @@ TEST(DairV2xBag, TfLookupStaysRightWhileTheEgoTurns)
 
 TEST(DairV2xBag, MessagesCarryTheDataSetContent)
 {
-  Fixture& f = Fixture::get();
+  auto& f = Fixture::get();
   const data::SpdSequence& seq = f.dataset->sequence(f.sequence_id);
   const data::SpdVehicleFrame& v0 = f.dataset->vehicleFrames()[seq.vehicle_frames.front()];
   const data::SpdInfraFrame& i0 = f.dataset->infrastructureFrames()[seq.infrastructure_frames.front()];
@@ -320,7 +304,7 @@ TEST(DairV2xBag, MessagesCarryTheDataSetContent)
 
 TEST(DairV2xBag, MissingFramesAreSkippedAndCountedOrNamed)
 {
-  Fixture& f = Fixture::get();
+  auto& f = Fixture::get();
   const data::SpdSequence& seq = f.dataset->sequence(f.sequence_id);
   // Truncate one vehicle point cloud after the data set was read: the writer hits it.
   const fs::path broken = f.dir.path() / "broken";
@@ -427,7 +411,7 @@ fs::path writeDairV2xC(const fs::path& root)
 
 TEST(DairV2xBag, DairV2xCFramesInTimeOrderWithWorldFrameOffset)
 {
-  Fixture& f = Fixture::get();
+  auto& f = Fixture::get();
   const fs::path root = writeDairV2xC(f.dir.path() / "dair_v2x_c");
   const data::DairV2xCDataset dataset(root.string());
   ASSERT_EQ(dataset.frames().size(), 2u);
@@ -517,7 +501,7 @@ bool someReasonNames(const std::vector<std::string>& reasons, const std::vector<
 
 TEST(DairV2xBag, DairV2xCRootWithoutImagesConvertsWithAndWithoutImages)
 {
-  Fixture& f = Fixture::get();
+  auto& f = Fixture::get();
   const fs::path root = writeDairV2xC(f.dir.path() / "dair_v2x_c_no_images");
   const std::map<std::string, std::size_t> expected = {{rosglue::kVehiclePointsTopic, 2},
                                                        {rosglue::kInfrastructurePointsTopic, 2},
@@ -565,7 +549,7 @@ TEST(DairV2xBag, DairV2xCRootWithoutImagesConvertsWithAndWithoutImages)
 
 TEST(DairV2xBag, SpdRootWithoutImagesConvertsWithAndWithoutImages)
 {
-  Fixture& f = Fixture::get();
+  auto& f = Fixture::get();
   // The fixture's data set with every image file removed; data_info still names them.
   const fs::path root = f.dir.path() / "spd_no_images";
   fs::remove_all(root);
@@ -616,7 +600,7 @@ TEST(DairV2xBag, SpdRootWithoutImagesConvertsWithAndWithoutImages)
 
 TEST(DairV2xBag, SpdImagesAreWrittenAndAMissingOneLeavesOnlyThatImageOut)
 {
-  Fixture& f = Fixture::get();
+  auto& f = Fixture::get();
   const fs::path root = f.dir.path() / "spd_one_image_missing";
   fs::remove_all(root);
   fs::copy(f.dir.path() / "spd", root, fs::copy_options::recursive);
