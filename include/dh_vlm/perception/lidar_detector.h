@@ -40,7 +40,7 @@ struct DetectorConfig
   ClassRuleConfig classes;
 };
 
-// Point counts at each stage of the latest call.
+// Point counts and wall time (ms, steady clock) at each stage of the latest call.
 struct DetectorStats
 {
   int input_points = 0;
@@ -53,6 +53,14 @@ struct DetectorStats
   // Clusters that the size rule rejected (walls, hedges, fragments).
   int rejected_clusters = 0;
   int detections = 0;
+  // Stage times: crop (finite check + ROI), voxel grid, ground filter, clustering (kd-tree and
+  // Euclidean extraction), box fit and classification of every cluster, and the whole call.
+  double crop_ms = 0.0;
+  double voxel_ms = 0.0;
+  double ground_ms = 0.0;
+  double cluster_ms = 0.0;
+  double fit_ms = 0.0;
+  double total_ms = 0.0;
 };
 
 class LidarDetector

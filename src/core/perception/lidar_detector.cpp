@@ -8,16 +8,28 @@
 #include <pcl/search/kdtree.h>
 #include <pcl/segmentation/extract_clusters.h>
 
+#include <chrono>
 #include <cmath>
 
 namespace dh_vlm
 {
 namespace perception
 {
+namespace
+{
+using Clock = std::chrono::steady_clock;
+double msBetween(Clock::time_point a, Clock::time_point b)
+{
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+}  // namespace
+
 LidarDetector::LidarDetector(const DetectorConfig& config) : config_(config), ground_filter_(config.ground) {}
 
 std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, DetectorStats* stats_out) const
 {
+  const Clock::time_point t0 = Clock::now();
   DetectorStats stats;
   stats.input_points = static_cast<int>(cloud.points.size());
   const RegionOfInterest& roi = config_.roi;
@@ -43,9 +55,12 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
     cropped->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
   }
   stats.roi_points = static_cast<int>(cropped->size());
+  const Clock::time_point t_crop = Clock::now();
+  stats.crop_ms = msBetween(t0, t_crop);
   std::vector<Detection> detections;
   if (cropped->empty())
   {
+    stats.total_ms = msBetween(t0, Clock::now());
     if (stats_out)
     {
       *stats_out = stats;
@@ -67,6 +82,8 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
     voxels = cropped;
   }
   stats.voxel_points = static_cast<int>(voxels->size());
+  const Clock::time_point t_voxel = Clock::now();
+  stats.voxel_ms = msBetween(t_crop, t_voxel);
 
   std::vector<Eigen::Vector3f> pts;
   pts.reserve(voxels->size());
@@ -90,6 +107,9 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
     }
   }
 
+  const Clock::time_point t_ground = Clock::now();
+  stats.ground_ms = msBetween(t_voxel, t_ground);
+
   std::vector<pcl::PointIndices> clusters;
   if (!objects->empty())
   {
@@ -104,6 +124,8 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
     extraction.extract(clusters);
   }
   stats.clusters = static_cast<int>(clusters.size());
+  const Clock::time_point t_cluster = Clock::now();
+  stats.cluster_ms = msBetween(t_ground, t_cluster);
 
   std::vector<Eigen::Vector3f> members;
   for (const pcl::PointIndices& cluster : clusters)
@@ -138,6 +160,9 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
     detections.push_back(d);
   }
   stats.detections = static_cast<int>(detections.size());
+  const Clock::time_point t_end = Clock::now();
+  stats.fit_ms = msBetween(t_cluster, t_end);
+  stats.total_ms = msBetween(t0, t_end);
   if (stats_out)
   {
     *stats_out = stats;

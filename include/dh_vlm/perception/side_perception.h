@@ -1,0 +1,125 @@
+// One side's perception (vehicle or infrastructure) in one class: LiDAR detection, tracking and
+// the HD-map queries of every sweep. The Perception nodelet and the evaluation / benchmark
+// tools all run this, so that what is measured is what runs.
+//
+// process() per sweep: detect (lidar_detector.h) -> track (tracker.h) -> agent queries of the
+// confirmed tracks (agent_query.h) -> lane, stop-line, crosswalk and junction queries around the
+// sensor (lane_query.h) when a map is given. Everything comes out in the sensor frame at the
+// sweep stamp; the sensor-to-map pose only places the map.
+#pragma once
+
+#include "dh_vlm/data/hd_map.h"
+#include "dh_vlm/data/types.h"
+#include "dh_vlm/perception/agent_query.h"
+#include "dh_vlm/perception/detection.h"
+#include "dh_vlm/perception/lane_query.h"
+#include "dh_vlm/perception/lidar_detector.h"
+#include "dh_vlm/perception/tracker.h"
+
+#include <Eigen/Geometry>
+
+#include <string>
+#include <vector>
+
+namespace dh_vlm
+{
+namespace perception
+{
+enum class Side
+{
+  kVehicle,
+  kInfrastructure
+};
+
+// "vehicle" / "infrastructure".
+const char* sideName(Side side);
+// Accepts "vehicle" / "veh" and "infrastructure" / "inf" (case-insensitive); throws
+// dh_vlm::Error naming `field` otherwise.
+Side parseSide(const std::string& text, const std::string& field = "side");
+// The agent query source of a side's own queries.
+QuerySource sideSource(Side side);
+
+struct SidePerceptionConfig
+{
+  Side side = Side::kVehicle;
+  DetectorConfig detector;
+  TrackerConfig tracker;
+  LaneQueryConfig lanes;
+  // Also output confirmed tracks without a detection in this sweep (their predicted boxes are
+  // not moved: the box is the last update's).
+  bool include_coasting = false;
+  // Compute the map queries (when a map is given); false skips them (the tools that score
+  // detection only).
+  bool map_queries = true;
+
+  // The defaults of a side (the same detector and tracker defaults for both; only `side`
+  // differs today, so that a side-specific default has one place to go).
+  static SidePerceptionConfig defaults(Side side);
+};
+
+// Wall time of each stage of one process() call (ms, steady clock).
+struct SideTiming
+{
+  double detect_ms = 0.0;
+  double track_ms = 0.0;
+  double queries_ms = 0.0;  // agent queries
+  double map_ms = 0.0;      // map queries
+  double total_ms = 0.0;
+};
+
+struct SideOutput
+{
+  Side side = Side::kVehicle;
+  // Sweep time (s).
+  double stamp = 0.0;
+  // This sweep's detections before tracking (sensor frame).
+  std::vector<Detection> detections;
+  // Queries of the confirmed tracks (sensor frame, velocities relative to the sensor; source =
+  // sideSource(side), track ids stable per side).
+  std::vector<AgentQuery> agents;
+  // Lanes, stop lines, crosswalks and junctions near the sensor (sensor frame); empty without
+  // a map or with map_queries false.
+  MapQueries map;
+  DetectorStats detector;
+  SideTiming timing;
+  // Why the map queries were not made ("" when they were or none were asked for): a
+  // non-finite sensor_to_map pose, say. The agents are still output.
+  std::string map_error;
+};
+
+class SidePerception
+{
+public:
+  explicit SidePerception(const SidePerceptionConfig& config = SidePerceptionConfig());
+
+  // Processes one sweep taken at `stamp` (s). sensor_to_map maps sensor points into the map
+  // frame (p_map = sensor_to_map * p_sensor); it is used for the map queries only. map may be
+  // nullptr (no map queries). Never throws on cloud content, a bad stamp (the tracker skips
+  // and counts it) or a bad pose (map_error says so).
+  SideOutput process(const data::PointCloud& cloud, double stamp, const Eigen::Isometry3d& sensor_to_map,
+                     const data::HdMap* map);
+
+  // Forgets every track (a new sequence).
+  void reset();
+
+  const SidePerceptionConfig& config() const
+  {
+    return config_;
+  }
+  const LidarDetector& detector() const
+  {
+    return detector_;
+  }
+  const Tracker& tracker() const
+  {
+    return tracker_;
+  }
+
+private:
+  SidePerceptionConfig config_;
+  LidarDetector detector_;
+  Tracker tracker_;
+};
+
+}  // namespace perception
+}  // namespace dh_vlm
