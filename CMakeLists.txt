@@ -105,6 +105,8 @@ set(DH_VLM_TOOL_LIBS_bench_ops dh_vlm_nn)
 set(DH_VLM_TOOL_LIBS_bench_synthesize dh_vlm_sim)
 set(DH_VLM_TOOL_LIBS_cloud_stats dh_vlm_data)
 set(DH_VLM_TOOL_LIBS_dairv2x_to_bag dh_vlm_ros)
+set(DH_VLM_TOOL_LIBS_evaluate_perception dh_vlm_fusion)
+set(DH_VLM_TOOL_LIBS_bench_perception dh_vlm_fusion dh_vlm_sim)
 set(DH_VLM_TOOL_LIBS_llm_forward dh_vlm_nn dh_vlm_text)
 set(DH_VLM_TOOL_LIBS_synthesize_spd dh_vlm_sim)
 set(DH_VLM_TOOL_LIBS_tokenize dh_vlm_text)
@@ -156,6 +158,8 @@ if(CATKIN_ENABLE_TESTING)
     endif()
     target_link_libraries(${name} dh_vlm_${lib} gtest_main)
   endforeach()
+  # SidePerception is tested on sweeps that the generator's LiDAR model casts.
+  target_link_libraries(perception_side_perception_test dh_vlm_sim)
 
   # Command-line contract of the tools (test/tools/cli_test.sh): --help lists FLAGS; added to
   # the complete, quick command line ARGS, an unknown flag is refused naming it, and so is the
@@ -185,6 +189,10 @@ if(CATKIN_ENABLE_TESTING)
   dh_vlm_cli_test(bench_llm FLAGS --arch --model --random-weights --dtype --storage --prompt-tokens --gen-tokens
                   --threads --seed --repeat --tune --no-packed --team --no-team --json --kernels MALFORMED
                   --gen-tokens 1.5 ARGS --model ${DH_VLM_TINY_MODEL} --prompt-tokens 4 --gen-tokens 1 --repeat 1)
+  dh_vlm_cli_test(evaluate_perception FLAGS --root --format --split --json --quiet MALFORMED --split bogus
+                  ARGS --root %TMP% --format spd)
+  dh_vlm_cli_test(bench_perception FLAGS --root --sweeps --repeats --fusion-agents --fusion-repeats --seed --json
+                  MALFORMED --sweeps x3 ARGS --root %TMP% --sweeps 1 --repeats 1)
   dh_vlm_cli_test(bench_ops FLAGS --rows --keys --threads MALFORMED --rows 1,x ARGS --rows 1 --keys 4)
 
 

@@ -51,6 +51,10 @@ struct SidePerceptionConfig
   // Compute the map queries (when a map is given); false skips them (the tools that score
   // detection only).
   bool map_queries = true;
+  // Track in the map frame (detections moved there with sensor_to_map) so that the ego's own
+  // motion, turns included, does not enter the tracks' motion model; the output is brought back
+  // into the sensor frame. false: track in the sensor frame (sensor_to_map unused for tracking).
+  bool track_in_map_frame = true;
 
   // The defaults of a side (the same detector and tracker defaults for both; only `side`
   // differs today, so that a side-specific default has one place to go).
@@ -80,6 +84,13 @@ struct SideOutput
   // Lanes, stop lines, crosswalks and junctions near the sensor (sensor frame); empty without
   // a map or with map_queries false.
   MapQueries map;
+  // Over-ground velocity of the sensor (m/s, sensor axes) from this and the previous sweep's
+  // sensor_to_map; zero on the first sweep and when either pose is not usable. QueryFusion's
+  // ego_velocity for the vehicle side.
+  Eigen::Vector3d ego_velocity = Eigen::Vector3d::Zero();
+  // Sweeps so far whose sensor_to_map was not finite; with track_in_map_frame the previous
+  // usable pose stood in for it (identity before the first one).
+  int bad_poses = 0;
   DetectorStats detector;
   SideTiming timing;
   // Why the map queries were not made ("" when they were or none were asked for): a
@@ -93,9 +104,11 @@ public:
   explicit SidePerception(const SidePerceptionConfig& config = SidePerceptionConfig());
 
   // Processes one sweep taken at `stamp` (s). sensor_to_map maps sensor points into the map
-  // frame (p_map = sensor_to_map * p_sensor); it is used for the map queries only. map may be
-  // nullptr (no map queries). Never throws on cloud content, a bad stamp (the tracker skips
-  // and counts it) or a bad pose (map_error says so).
+  // frame (p_map = sensor_to_map * p_sensor); it places the map and, with track_in_map_frame,
+  // the tracks. map may be nullptr (no map queries). Agent velocities are relative to the
+  // sensor (over-ground velocity minus ego_velocity, sensor axes), as QueryFusion expects.
+  // Never throws on cloud content, a bad stamp (the tracker skips and counts it) or a bad pose
+  // (counted in bad_poses; map_error says why the map queries are missing).
   SideOutput process(const data::PointCloud& cloud, double stamp, const Eigen::Isometry3d& sensor_to_map,
                      const data::HdMap* map);
 
@@ -119,6 +132,11 @@ private:
   SidePerceptionConfig config_;
   LidarDetector detector_;
   Tracker tracker_;
+  // The pose the tracks were kept in at the previous sweep, and its stamp.
+  Eigen::Isometry3d last_pose_ = Eigen::Isometry3d::Identity();
+  double last_pose_stamp_ = 0.0;
+  bool has_last_pose_ = false;
+  int bad_poses_ = 0;
 };
 
 }  // namespace perception

@@ -2,10 +2,12 @@
 #include "dh_vlm/perception/side_perception.h"
 
 #include "dh_vlm/common/error.h"
+#include "dh_vlm/data/alignment.h"
 
 #include <algorithm>
 #include <cctype>
 #include <chrono>
+#include <cmath>
 
 namespace dh_vlm
 {
@@ -70,11 +72,68 @@ SideOutput SidePerception::process(const data::PointCloud& cloud, double stamp, 
   out.timing.detect_ms = msSince(t);
 
   t = std::chrono::steady_clock::now();
-  tracker_.update(stamp, out.detections);
+  const bool pose_ok = sensor_to_map.matrix().allFinite();
+  if (!pose_ok)
+  {
+    ++bad_poses_;
+  }
+  // A replayed sequence (time going back) starts the ego motion afresh, as the tracker does.
+  if (has_last_pose_ && std::isfinite(stamp) && stamp < last_pose_stamp_)
+  {
+    has_last_pose_ = false;
+  }
+  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+  if (config_.track_in_map_frame)
+  {
+    pose = pose_ok ? sensor_to_map : (has_last_pose_ ? last_pose_ : Eigen::Isometry3d::Identity());
+  }
+  const Eigen::Matrix3d map_to_sensor_rot = pose.linear().transpose();
+  if (pose_ok && has_last_pose_ && std::isfinite(stamp) && stamp > last_pose_stamp_)
+  {
+    const Eigen::Vector3d v_map = (sensor_to_map.translation() - last_pose_.translation()) / (stamp - last_pose_stamp_);
+    out.ego_velocity = sensor_to_map.linear().transpose() * v_map;
+    if (!out.ego_velocity.allFinite())
+    {
+      out.ego_velocity.setZero();
+    }
+  }
+  if (pose_ok && std::isfinite(stamp))
+  {
+    last_pose_ = sensor_to_map;
+    last_pose_stamp_ = stamp;
+    has_last_pose_ = true;
+  }
+  out.bad_poses = bad_poses_;
+  if (config_.track_in_map_frame)
+  {
+    std::vector<Detection> in_map = out.detections;
+    for (Detection& d : in_map)
+    {
+      d.box = data::transformBox(d.box, pose);
+    }
+    tracker_.update(stamp, in_map);
+  }
+  else
+  {
+    tracker_.update(stamp, out.detections);
+  }
   out.timing.track_ms = msSince(t);
 
   t = std::chrono::steady_clock::now();
-  out.agents = makeAgentQueries(tracker_, sideSource(config_.side), config_.include_coasting);
+  const Eigen::Isometry3d to_sensor = pose.inverse();
+  // Velocities of sensor-frame tracks are relative already; map-frame ones are over ground.
+  const Eigen::Vector3d ego_v = config_.track_in_map_frame ? out.ego_velocity : Eigen::Vector3d::Zero();
+  for (Track track : tracker_.confirmedTracks(config_.include_coasting))
+  {
+    const bool detected_now = track.last_seen == tracker_.lastStamp();
+    if (config_.track_in_map_frame)
+    {
+      track.box = data::transformBox(track.box, to_sensor);
+      const Eigen::Vector3d v = map_to_sensor_rot * Eigen::Vector3d(track.velocity.x(), track.velocity.y(), 0.0);
+      track.velocity = (v - ego_v).head<2>();
+    }
+    out.agents.push_back(makeAgentQuery(track, sideSource(config_.side), detected_now));
+  }
   out.timing.queries_ms = msSince(t);
 
   if (map && config_.map_queries)
@@ -98,6 +157,8 @@ SideOutput SidePerception::process(const data::PointCloud& cloud, double stamp, 
 void SidePerception::reset()
 {
   tracker_.reset();
+  has_last_pose_ = false;
+  last_pose_stamp_ = 0.0;
 }
 
 }  // namespace perception
