@@ -189,7 +189,7 @@ if(CATKIN_ENABLE_TESTING)
   dh_vlm_cli_test(bench_llm FLAGS --arch --model --random-weights --dtype --storage --prompt-tokens --gen-tokens
                   --threads --seed --repeat --tune --no-packed --team --no-team --json --kernels MALFORMED
                   --gen-tokens 1.5 ARGS --model ${DH_VLM_TINY_MODEL} --prompt-tokens 4 --gen-tokens 1 --repeat 1)
-  dh_vlm_cli_test(evaluate_perception FLAGS --root --format --split --json --quiet MALFORMED --split bogus
+  dh_vlm_cli_test(evaluate_perception FLAGS --root --format --split --json --quiet --dump MALFORMED --split bogus
                   ARGS --root %TMP% --format spd)
   dh_vlm_cli_test(bench_perception FLAGS --root --sweeps --repeats --fusion-agents --fusion-repeats --seed --json
                   MALFORMED --sweeps x3 ARGS --root %TMP% --sweeps 1 --repeats 1)

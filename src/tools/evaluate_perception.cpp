@@ -36,9 +36,28 @@ using dh_vlm::perception::EvalBox;
 using dh_vlm::perception::MatchConfig;
 
 constexpr double kCarRange = 50.0;
+// --dump: one JSON line per scored frame (output, frame, predictions, labels) for analysis.
+std::FILE* g_dump = nullptr;
 constexpr double kPedestrianRange = 30.0;
 
 // The evaluators of one output (a side's detections, its tracks, or the fused set).
+nlohmann::json boxesJson(const std::vector<EvalBox>& boxes)
+{
+  nlohmann::json out = nlohmann::json::array();
+  for (const EvalBox& b : boxes)
+  {
+    out.push_back({{"class", dh_vlm::data::objectClassName(b.cls)},
+                   {"score", b.score},
+                   {"id", b.track_id},
+                   {"xyz", {b.box.center.x(), b.box.center.y(), b.box.center.z()}},
+                   {"lwh", {b.box.l, b.box.w, b.box.h}},
+                   {"yaw", b.box.yaw},
+                   {"v", {b.velocity.x(), b.velocity.y()}},
+                   {"subset", b.in_subset}});
+  }
+  return out;
+}
+
 struct Scorer
 {
   std::string name;
@@ -58,10 +77,23 @@ struct Scorer
   }
   void add(const std::string& sequence, const std::vector<EvalBox>& preds, const std::vector<EvalBox>& gts)
   {
+    if (g_dump)
+    {
+      dump(sequence, preds, gts);
+    }
     all.addFrame(sequence, preds, gts);
     car_range.addFrame(sequence, preds, gts);
     pedestrian_range.addFrame(sequence, preds, gts);
     agnostic.addFrame(sequence, preds, gts);
+  }
+  void dump(const std::string& sequence, const std::vector<EvalBox>& preds, const std::vector<EvalBox>& gts) const
+  {
+    const nlohmann::json j = {{"output", name},
+                              {"sequence", sequence},
+                              {"frame", all.frames()},
+                              {"predictions", boxesJson(preds)},
+                              {"labels", boxesJson(gts)}};
+    std::fprintf(g_dump, "%s\n", j.dump().c_str());
   }
 };
 
@@ -550,6 +582,7 @@ int main(int argc, char** argv)
   std::string split = "all";
   bool json = false;
   bool quiet = false;
+  std::string dump_path;
   CLI::App app{"Scores SidePerception per side and QueryFusion on cooperative pairs against the labels.",
                "evaluate_perception"};
   dh_vlm::tools::configureApp(app);
@@ -562,12 +595,21 @@ int main(int argc, char** argv)
       ->capture_default_str();
   app.add_flag("--json", json, "print JSON instead of tables");
   app.add_flag("--quiet", quiet, "no progress lines on stderr");
+  app.add_option("--dump", dump_path, "also write every scored frame's predictions and labels, one JSON line each");
   if (const auto exit_code = dh_vlm::tools::parseCommandLine(app, argc, argv))
   {
     return *exit_code;
   }
   try
   {
+    if (!dump_path.empty())
+    {
+      g_dump = std::fopen(dump_path.c_str(), "w");
+      if (!g_dump)
+      {
+        throw dh_vlm::Error(dump_path, "", "cannot open for writing");
+      }
+    }
     Evaluation ev;
     if (format == "spd")
     {
@@ -645,6 +687,10 @@ int main(int argc, char** argv)
   {
     std::cerr << "evaluate_perception: " << e.what() << std::endl;
     return 1;
+  }
+  if (g_dump)
+  {
+    std::fclose(g_dump);
   }
   return 0;
 }

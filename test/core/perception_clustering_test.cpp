@@ -71,6 +71,41 @@ TEST(EuclideanClusters, MatchesReferenceOnRandomClouds)
   }
 }
 
+TEST(VoxelDownsample, MatchesReferenceAndHandCase)
+{
+  // Two points in voxel (0,0,0) of a 0.5 m grid, one in (-1,0,0), one in (0,0,1): centroids in
+  // voxel order (x index, y, z).
+  const std::vector<Eigen::Vector3f> pts = {{0.1f, 0.1f, 0.1f},
+                                            {0.3f, 0.2f, 0.4f},
+                                            {-0.2f, 0.1f, 0.0f},
+                                            {0.2f, 0.2f, 0.7f},
+                                            {std::numeric_limits<float>::quiet_NaN(), 0.0f, 0.0f}};
+  const auto v = voxelDownsample(pts, 0.5);
+  ASSERT_EQ(v.size(), 3u);
+  EXPECT_TRUE(v[0].isApprox(Eigen::Vector3f(-0.2f, 0.1f, 0.0f)));
+  EXPECT_TRUE(v[1].isApprox(Eigen::Vector3f(0.2f, 0.15f, 0.25f)));
+  EXPECT_TRUE(v[2].isApprox(Eigen::Vector3f(0.2f, 0.2f, 0.7f)));
+  EXPECT_EQ(voxelDownsample(pts, 0.0).size(), 4u);  // no grid: the finite points
+
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-60.0f, 60.0f), z(-3.0f, 3.0f);
+  for (const double leaf : {0.3, 0.7})
+  {
+    std::vector<Eigen::Vector3f> cloud;
+    for (int k = 0; k < 20000; ++k)
+    {
+      // Clumps make voxels with several points; the rest are mostly alone in theirs.
+      const Eigen::Vector3f p(u(rng), u(rng), z(rng));
+      cloud.push_back(p);
+      if (k % 4 == 0)
+      {
+        cloud.push_back(p + Eigen::Vector3f(0.05f, -0.03f, 0.02f));
+      }
+    }
+    EXPECT_EQ(voxelDownsample(cloud, leaf), voxelDownsampleReference(cloud, leaf)) << leaf;
+  }
+}
+
 }  // namespace
 }  // namespace perception
 }  // namespace dh_vlm

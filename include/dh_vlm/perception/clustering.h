@@ -1,8 +1,9 @@
-// Euclidean clustering (the connected components of the graph that links points closer than a
-// tolerance, as PCL's EuclideanClusterExtraction) on a dense BEV grid of tolerance-sized cells:
-// every neighbour of a point lies in its own or one of the 8 adjacent columns, so no kd-tree is
-// built. The detector's hot path; euclideanClustersReference is the plain O(n^2) definition
-// that the tests hold it against.
+// Voxel-grid downsampling and Euclidean clustering (the connected components of the graph that links points closer than
+// a tolerance, as PCL's EuclideanClusterExtraction) on a dense BEV grid of tolerance-sized cells: every neighbour of a
+// point lies in its own or one of the 8 adjacent columns, so no kd-tree is built. Voxel grid: one point per occupied
+// voxel, the centroid of its points, as PCL's VoxelGrid (voxel index floor(p / leaf) per axis), ordered by voxel (x
+// index, then y, then z), found by a counting sort over BEV columns instead of a comparison sort. The detector's hot
+// path; the *Reference functions are the plain definitions that the tests hold them against.
 #pragma once
 
 #include <Eigen/Core>
@@ -21,6 +22,12 @@ struct ClusteringConfig
   int min_points = 10;
   int max_points = 3000;
 };
+
+// Centroids of the occupied voxels of edge `leaf` (m). Non-finite points are skipped; leaf <= 0
+// returns the finite points unchanged.
+std::vector<Eigen::Vector3f> voxelDownsample(const std::vector<Eigen::Vector3f>& points, double leaf);
+// The same through a std::map keyed by voxel index.
+std::vector<Eigen::Vector3f> voxelDownsampleReference(const std::vector<Eigen::Vector3f>& points, double leaf);
 
 // Clusters as lists of point indices: each list ascending, lists ordered by their first index.
 // Non-finite points belong to no cluster.

@@ -36,6 +36,11 @@ struct DetectorConfig
   double cluster_tolerance = 0.7;
   int min_cluster_points = 10;
   int max_cluster_points = 3000;
+  // A cluster whose lowest point lies more than this above the ground below its centre
+  // floats (tree crown, sign, overhang) and is no road user (m).
+  double max_floating_gap = 1.0;
+  // A cluster taller than this (z extent, m) is a facade, pole or tree, not a road user.
+  double max_object_height = 5.0;
   RectangleFitConfig fit;
   ClassRuleConfig classes;
 };
@@ -52,6 +57,9 @@ struct DetectorStats
   int clusters = 0;
   // Clusters that the size rule rejected (walls, hedges, fragments).
   int rejected_clusters = 0;
+  // Clusters dropped before the box fit: floating above the ground, taller than any vehicle.
+  int floating_clusters = 0;
+  int tall_clusters = 0;
   int detections = 0;
   // Stage times: crop (finite check + ROI), voxel grid, ground filter, clustering (kd-tree and
   // Euclidean extraction), box fit and classification of every cluster, and the whole call.

@@ -22,6 +22,9 @@ struct RectangleFitConfig
   // Closeness criterion: distances below this count as this (m), so that one point on an edge
   // cannot dominate.
   double min_edge_distance = 0.01;
+  // The angle search scores at most this many points (an even stride through the cluster);
+  // the box extents use all of them. 0: no limit.
+  int max_search_points = 200;
 };
 
 // Box around the points: yaw in (-pi/2, pi/2] along the longer BEV side (l >= w), z from the
@@ -38,6 +41,10 @@ struct ClassRuleConfig
   double sigma_smaller = 0.45;
   double sigma_larger = 0.18;
   double sigma_height = 0.15;
+  // A box narrower than this (m) shows one face only (a vehicle's side or end seen square
+  // on): its width says nothing about the object's, and its length may be the object's
+  // length or its width, whichever fits the class better.
+  double single_face_width = 0.3;
   // Boxes whose best class is further than this (squared normalised distance) are no object.
   double max_distance = 25.0;
   // Points at which the score stops growing with the point count.

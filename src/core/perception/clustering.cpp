@@ -2,9 +2,11 @@
 #include "dh_vlm/perception/clustering.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <map>
 
 namespace dh_vlm
 {
@@ -30,6 +32,166 @@ std::vector<std::vector<int>> finish(std::vector<std::vector<int>> clusters, con
 }
 
 }  // namespace
+
+std::vector<Eigen::Vector3f> voxelDownsample(const std::vector<Eigen::Vector3f>& points, double leaf)
+{
+  std::vector<Eigen::Vector3f> out;
+  if (!(leaf > 0.0))
+  {
+    for (const Eigen::Vector3f& p : points)
+    {
+      if (p.allFinite())
+      {
+        out.push_back(p);
+      }
+    }
+    return out;
+  }
+  const float inv = static_cast<float>(1.0 / leaf);
+  // Voxel indices as PCL computes them (floor(p * 1/leaf)), then relative to their minimum.
+  struct Cell
+  {
+    std::int64_t x, y, z;
+  };
+  std::vector<Cell> cells;
+  std::vector<int> source;
+  cells.reserve(points.size());
+  source.reserve(points.size());
+  std::int64_t x0 = std::numeric_limits<std::int64_t>::max(), y0 = x0, x1 = std::numeric_limits<std::int64_t>::min(),
+               y1 = x1;
+  for (std::size_t i = 0; i < points.size(); ++i)
+  {
+    const Eigen::Vector3f& p = points[i];
+    if (!p.allFinite())
+    {
+      continue;
+    }
+    const Cell c{static_cast<std::int64_t>(std::floor(p.x() * inv)), static_cast<std::int64_t>(std::floor(p.y() * inv)),
+                 static_cast<std::int64_t>(std::floor(p.z() * inv))};
+    x0 = std::min(x0, c.x);
+    x1 = std::max(x1, c.x);
+    y0 = std::min(y0, c.y);
+    y1 = std::max(y1, c.y);
+    cells.push_back(c);
+    source.push_back(static_cast<int>(i));
+  }
+  if (cells.empty())
+  {
+    return out;
+  }
+  const std::int64_t nx = x1 - x0 + 1, ny = y1 - y0 + 1;
+  std::vector<int> order(cells.size());
+  if (nx * ny <= (std::int64_t(1) << 23))
+  {
+    // Counting sort by BEV column (x index major, y minor).
+    std::vector<int> start(static_cast<std::size_t>(nx * ny) + 1, 0);
+    std::vector<int> column(cells.size());
+    for (std::size_t k = 0; k < cells.size(); ++k)
+    {
+      column[k] = static_cast<int>((cells[k].x - x0) * ny + (cells[k].y - y0));
+      ++start[column[k] + 1];
+    }
+    for (std::size_t c = 1; c < start.size(); ++c)
+    {
+      start[c] += start[c - 1];
+    }
+    for (std::size_t k = 0; k < cells.size(); ++k)
+    {
+      order[start[column[k]]++] = static_cast<int>(k);
+    }
+  }
+  else
+  {
+    for (std::size_t k = 0; k < order.size(); ++k)
+    {
+      order[k] = static_cast<int>(k);
+    }
+    std::sort(order.begin(), order.end(),
+              [&](int a, int b)
+              { return cells[a].x != cells[b].x ? cells[a].x < cells[b].x : cells[a].y < cells[b].y; });
+  }
+  // Within a column: by z index (columns hold few points), then one centroid per run.
+  std::size_t begin = 0;
+  while (begin < order.size())
+  {
+    std::size_t end = begin + 1;
+    while (end < order.size() && cells[order[end]].x == cells[order[begin]].x &&
+           cells[order[end]].y == cells[order[begin]].y)
+    {
+      ++end;
+    }
+    // Insertion sort: stable, no allocation (std::stable_sort's buffer per column cost more
+    // than the rest of the grid), and columns hold a handful of points.
+    for (std::size_t m = begin + 1; m < end; ++m)
+    {
+      const int key = order[m];
+      std::size_t j = m;
+      while (j > begin && cells[order[j - 1]].z > cells[key].z)
+      {
+        order[j] = order[j - 1];
+        --j;
+      }
+      order[j] = key;
+    }
+    std::size_t k = begin;
+    while (k < end)
+    {
+      std::size_t run = k + 1;
+      while (run < end && cells[order[run]].z == cells[order[k]].z)
+      {
+        ++run;
+      }
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (std::size_t m = k; m < run; ++m)
+      {
+        sum += points[source[order[m]]].cast<double>();
+      }
+      out.push_back((sum / static_cast<double>(run - k)).cast<float>());
+      k = run;
+    }
+    begin = end;
+  }
+  return out;
+}
+
+std::vector<Eigen::Vector3f> voxelDownsampleReference(const std::vector<Eigen::Vector3f>& points, double leaf)
+{
+  std::vector<Eigen::Vector3f> out;
+  if (!(leaf > 0.0))
+  {
+    for (const Eigen::Vector3f& p : points)
+    {
+      if (p.allFinite())
+      {
+        out.push_back(p);
+      }
+    }
+    return out;
+  }
+  const float inv = static_cast<float>(1.0 / leaf);
+  std::map<std::array<std::int64_t, 3>, std::pair<Eigen::Vector3d, int>> voxels;
+  for (const Eigen::Vector3f& p : points)
+  {
+    if (!p.allFinite())
+    {
+      continue;
+    }
+    auto& v =
+        voxels[{static_cast<std::int64_t>(std::floor(p.x() * inv)), static_cast<std::int64_t>(std::floor(p.y() * inv)),
+                static_cast<std::int64_t>(std::floor(p.z() * inv))}];
+    if (v.second == 0)
+    {
+      v.first.setZero();
+    }
+    v.first += p.cast<double>();
+    ++v.second;
+  }
+  for (const auto& kv : voxels)
+  {
+    out.push_back((kv.second.first / kv.second.second).cast<float>());
+  }
+  return out;
+}
 
 std::vector<std::vector<int>> euclideanClusters(const std::vector<Eigen::Vector3f>& points,
                                                 const ClusteringConfig& config)

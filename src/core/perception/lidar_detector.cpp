@@ -1,15 +1,13 @@
 // Crop -> voxel grid -> ground filter -> Euclidean clusters -> rectangle + size class
-// (lidar_detector.h). PCL is used here only, never in a header.
+// (lidar_detector.h). The voxel grid and the clustering are this package's (clustering.h):
+// PCL's VoxelGrid and kd-tree clustering took ~80 % of a sweep.
 #include "dh_vlm/perception/lidar_detector.h"
 
-#include <pcl/filters/voxel_grid.h>
-#include <pcl/point_cloud.h>
-#include <pcl/point_types.h>
-#include <pcl/search/kdtree.h>
-#include <pcl/segmentation/extract_clusters.h>
+#include "dh_vlm/perception/clustering.h"
 
 #include <chrono>
 #include <cmath>
+#include <limits>
 
 namespace dh_vlm
 {
@@ -33,8 +31,8 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
   DetectorStats stats;
   stats.input_points = static_cast<int>(cloud.points.size());
   const RegionOfInterest& roi = config_.roi;
-  pcl::PointCloud<pcl::PointXYZ>::Ptr cropped(new pcl::PointCloud<pcl::PointXYZ>);
-  cropped->reserve(cloud.points.size());
+  std::vector<Eigen::Vector3f> cropped;
+  cropped.reserve(cloud.points.size());
   for (const Eigen::Vector3f& p : cloud.points)
   {
     if (!p.allFinite())
@@ -52,13 +50,13 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
     {
       continue;
     }
-    cropped->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+    cropped.push_back(p);
   }
-  stats.roi_points = static_cast<int>(cropped->size());
+  stats.roi_points = static_cast<int>(cropped.size());
   const Clock::time_point t_crop = Clock::now();
   stats.crop_ms = msBetween(t0, t_crop);
   std::vector<Detection> detections;
-  if (cropped->empty())
+  if (cropped.empty())
   {
     stats.total_ms = msBetween(t0, Clock::now());
     if (stats_out)
@@ -68,33 +66,15 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
     return detections;
   }
 
-  pcl::PointCloud<pcl::PointXYZ>::Ptr voxels(new pcl::PointCloud<pcl::PointXYZ>);
-  if (config_.voxel_size > 0.0)
-  {
-    pcl::VoxelGrid<pcl::PointXYZ> grid;
-    grid.setInputCloud(cropped);
-    const float leaf = static_cast<float>(config_.voxel_size);
-    grid.setLeafSize(leaf, leaf, leaf);
-    grid.filter(*voxels);
-  }
-  else
-  {
-    voxels = cropped;
-  }
-  stats.voxel_points = static_cast<int>(voxels->size());
+  const std::vector<Eigen::Vector3f> pts = voxelDownsample(cropped, config_.voxel_size);
+  stats.voxel_points = static_cast<int>(pts.size());
   const Clock::time_point t_voxel = Clock::now();
   stats.voxel_ms = msBetween(t_crop, t_voxel);
 
-  std::vector<Eigen::Vector3f> pts;
-  pts.reserve(voxels->size());
-  for (const pcl::PointXYZ& p : *voxels)
-  {
-    pts.emplace_back(p.x, p.y, p.z);
-  }
   GroundModel ground;
   const std::vector<std::uint8_t> is_ground = ground_filter_.segment(pts, &ground);
-  pcl::PointCloud<pcl::PointXYZ>::Ptr objects(new pcl::PointCloud<pcl::PointXYZ>);
-  objects->reserve(pts.size());
+  std::vector<Eigen::Vector3f> objects;
+  objects.reserve(pts.size());
   for (std::size_t i = 0; i < pts.size(); ++i)
   {
     if (is_ground[i])
@@ -103,44 +83,55 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
     }
     else
     {
-      objects->push_back((*voxels)[i]);
+      objects.push_back(pts[i]);
     }
   }
 
   const Clock::time_point t_ground = Clock::now();
   stats.ground_ms = msBetween(t_voxel, t_ground);
 
-  std::vector<pcl::PointIndices> clusters;
-  if (!objects->empty())
-  {
-    pcl::search::KdTree<pcl::PointXYZ>::Ptr tree(new pcl::search::KdTree<pcl::PointXYZ>);
-    tree->setInputCloud(objects);
-    pcl::EuclideanClusterExtraction<pcl::PointXYZ> extraction;
-    extraction.setClusterTolerance(config_.cluster_tolerance);
-    extraction.setMinClusterSize(config_.min_cluster_points);
-    extraction.setMaxClusterSize(config_.max_cluster_points);
-    extraction.setSearchMethod(tree);
-    extraction.setInputCloud(objects);
-    extraction.extract(clusters);
-  }
+  ClusteringConfig cc;
+  cc.tolerance = config_.cluster_tolerance;
+  cc.min_points = config_.min_cluster_points;
+  cc.max_points = config_.max_cluster_points;
+  const std::vector<std::vector<int>> clusters = euclideanClusters(objects, cc);
   stats.clusters = static_cast<int>(clusters.size());
   const Clock::time_point t_cluster = Clock::now();
   stats.cluster_ms = msBetween(t_ground, t_cluster);
 
   std::vector<Eigen::Vector3f> members;
-  for (const pcl::PointIndices& cluster : clusters)
+  for (const std::vector<int>& cluster : clusters)
   {
     members.clear();
     Eigen::Vector2d centre = Eigen::Vector2d::Zero();
-    for (const int i : cluster.indices)
+    float zmin = std::numeric_limits<float>::infinity(), zmax = -zmin;
+    for (const int i : cluster)
     {
-      const pcl::PointXYZ& p = (*objects)[i];
-      members.emplace_back(p.x, p.y, p.z);
-      centre += Eigen::Vector2d(p.x, p.y);
+      const Eigen::Vector3f& p = objects[i];
+      members.push_back(p);
+      centre += p.head<2>().cast<double>();
+      zmin = std::min(zmin, p.z());
+      zmax = std::max(zmax, p.z());
     }
     centre /= static_cast<double>(members.size());
+    const double ground_z = ground.heightAt(centre.x(), centre.y());
+    // Before the (costlier) box fit: tree crowns, signs and overhangs float above the road,
+    // facades and poles rise higher than any vehicle.
+    if (zmin - ground_z > config_.max_floating_gap)
+    {
+      ++stats.floating_clusters;
+      continue;
+    }
+    if (zmax - zmin > config_.max_object_height)
+    {
+      ++stats.tall_clusters;
+      continue;
+    }
     Detection d;
-    d.box = fitRectangle(members, ground.heightAt(centre.x(), centre.y()), config_.fit);
+    // The box bottom goes down to the lower of the ray's ground and the fitted plane: far
+    // from the sensor the scan takes the lowest points of a vehicle for ground (ground rings
+    // lie metres apart there), which would cut the box short.
+    d.box = fitRectangle(members, std::min(ground_z, ground.planeHeightAt(centre.x(), centre.y())), config_.fit);
     d.num_points = static_cast<int>(members.size());
     const double bottom = d.box.center.z() - d.box.h / 2;
     double sum = 0.0, sum2 = 0.0;

@@ -75,10 +75,21 @@ data::Box3d fitRectangle(const std::vector<Eigen::Vector3f>& points, double grou
   }
   const double d0 = config.min_edge_distance;
   const double coarse = std::max(config.coarse_step_deg, 0.01) * kDegToRad;
+  std::vector<Eigen::Vector2d> subset;
+  const std::vector<Eigen::Vector2d>* search = &pts;
+  if (config.max_search_points > 0 && static_cast<int>(pts.size()) > config.max_search_points)
+  {
+    const double stride = static_cast<double>(pts.size()) / config.max_search_points;
+    for (int k = 0; k < config.max_search_points; ++k)
+    {
+      subset.push_back(pts[static_cast<std::size_t>(k * stride)]);
+    }
+    search = &subset;
+  }
   double best_theta = 0.0, best_score = -1.0;
   for (double theta = 0.0; theta < M_PI / 2; theta += coarse)
   {
-    const double s = closeness(pts, theta, d0);
+    const double s = closeness(*search, theta, d0);
     if (s > best_score)
     {
       best_score = s;
@@ -89,7 +100,7 @@ data::Box3d fitRectangle(const std::vector<Eigen::Vector3f>& points, double grou
   const double centre = best_theta;
   for (double theta = centre - coarse; theta <= centre + coarse; theta += fine)
   {
-    const double s = closeness(pts, theta, d0);
+    const double s = closeness(*search, theta, d0);
     if (s > best_score)
     {
       best_score = s;
@@ -179,15 +190,27 @@ bool classifyBySize(Detection& d, const ClassRuleConfig& config)
   const Eigen::Vector3d size(std::max(b.l, 0.05), std::max(b.w, 0.05), std::max(b.h, 0.05));
   double dist[kNumClasses];
   double best = std::numeric_limits<double>::infinity();
+  auto term = [&](double observed, double mean, bool height)
+  {
+    const double diff = std::log(observed / mean);
+    const double sigma = height ? config.sigma_height : (diff < 0 ? config.sigma_smaller : config.sigma_larger);
+    return (diff / sigma) * (diff / sigma);
+  };
+  const bool single_face = b.w < config.single_face_width;
   for (int i = 0; i < kNumClasses; ++i)
   {
     const Eigen::Vector3d mean = classMeanSize(classAt(i));
-    double sum = 0.0;
-    for (int k = 0; k < 3; ++k)
+    double sum = term(size[2], mean[2], true);
+    if (single_face)
     {
-      const double diff = std::log(size[k] / mean[k]);
-      const double sigma = k == 2 ? config.sigma_height : (diff < 0 ? config.sigma_smaller : config.sigma_larger);
-      sum += (diff / sigma) * (diff / sigma);
+      // One face: its length is the object's length or width; its width is no measurement
+      // unless it is already larger than the class's.
+      sum += std::min(term(size[0], mean[0], false), term(size[0], mean[1], false));
+      sum += size[1] > mean[1] ? term(size[1], mean[1], false) : 0.0;
+    }
+    else
+    {
+      sum += term(size[0], mean[0], false) + term(size[1], mean[1], false);
     }
     dist[i] = sum;
     best = std::min(best, sum);
