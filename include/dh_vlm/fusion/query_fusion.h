@@ -213,6 +213,9 @@ public:
   // Whether two boxes in one frame may be paired: class groups (when required) and the
   // size-normalised gate along `a`'s axes.
   bool gateAllows(const perception::AgentQuery& a, const perception::AgentQuery& b) const;
+  // The same with the classes already parsed (the per-pair hot path of fuse()).
+  bool gateAllows(const perception::AgentQuery& a, data::ObjectClass ca, const perception::AgentQuery& b,
+                  data::ObjectClass cb) const;
 
 private:
   FusionConfig config_;

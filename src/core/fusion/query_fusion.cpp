@@ -42,6 +42,8 @@ struct Prepared
   AgentQuery query;  // output frame, fusion time, over-ground velocity
   std::array<float, perception::kAgentFeatureDim> feature{};
   double compensation_s = 0.0;
+  // Parsed once: the gate runs for every pair.
+  data::ObjectClass cls = data::ObjectClass::kUnknown;
 };
 
 // The side feature with its frame-dependent slots rewritten for `q` (output frame).
@@ -208,14 +210,24 @@ double QueryFusion::gate(data::ObjectClass cls) const
 
 bool QueryFusion::gateAllows(const AgentQuery& a, const AgentQuery& b) const
 {
-  const data::ObjectClass ca = data::parseObjectClass(a.category);
-  const data::ObjectClass cb = data::parseObjectClass(b.category);
+  return gateAllows(a, data::parseObjectClass(a.category), b, data::parseObjectClass(b.category));
+}
+
+bool QueryFusion::gateAllows(const AgentQuery& a, data::ObjectClass ca, const AgentQuery& b, data::ObjectClass cb) const
+{
   if (config_.require_same_group && perception::classGroup(ca) != perception::classGroup(cb))
   {
     return false;
   }
   const double g = gate(ca);
   const Eigen::Vector3d d = b.center - a.center;
+  // No axis gate reaches beyond the larger of these: most pairs end here, before any sin/cos.
+  const double reach = std::max({g * 0.5 * (a.length + b.length), g * 0.5 * (a.width + b.width), config_.min_gate});
+  if (std::abs(d.x()) > reach * 1.5 || std::abs(d.y()) > reach * 1.5)
+  {
+    // |along|, |across| <= reach each put the offset within reach * sqrt(2) in x and in y.
+    return false;
+  }
   const double c = std::cos(a.yaw);
   const double s = std::sin(a.yaw);
   const double along = std::abs(c * d.x() + s * d.y());
@@ -317,6 +329,7 @@ FusedQueries QueryFusion::fuse(const FusionInput& in)
       }
       Prepared p;
       p.query = q;
+      p.cls = data::parseObjectClass(q.category);
       p.query.velocity = q.velocity + ego_velocity;
       p.query.center = q.center + p.query.velocity * dt_vehicle;
       p.compensation_s = dt_vehicle;
@@ -347,6 +360,7 @@ FusedQueries QueryFusion::fuse(const FusionInput& in)
       }
       Prepared p;
       p.query = q;
+      p.cls = data::parseObjectClass(q.category);
       p.query.center = T * (q.center + q.velocity * dt_infrastructure);
       p.query.velocity = R * q.velocity;
       const Eigen::Vector3d heading = R * Eigen::Vector3d(std::cos(q.yaw), std::sin(q.yaw), 0.0);
@@ -377,7 +391,8 @@ FusedQueries QueryFusion::fuse(const FusionInput& in)
     {
       const AgentQuery& a = vehicle[r].query;
       const AgentQuery& b = infrastructure[c].query;
-      cost(r, c) = gateAllows(a, b) ? (a.center - b.center).head<2>().norm() : std::numeric_limits<double>::infinity();
+      cost(r, c) = gateAllows(a, vehicle[r].cls, b, infrastructure[c].cls) ? (a.center - b.center).head<2>().norm()
+                                                                           : std::numeric_limits<double>::infinity();
     }
   }
   const perception::Assignment assignment = perception::solveAssignment(cost);

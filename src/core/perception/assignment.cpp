@@ -88,7 +88,10 @@ std::vector<int> solveDense(const Eigen::MatrixXd& a)
 
 }  // namespace
 
-Assignment solveAssignment(const Eigen::MatrixXd& cost, double max_cost)
+namespace
+{
+// The solver on one matrix as a whole (the dense formulation above).
+Assignment solveWhole(const Eigen::MatrixXd& cost, double max_cost)
 {
   const int rows = static_cast<int>(cost.rows());
   const int cols = static_cast<int>(cost.cols());
@@ -156,6 +159,93 @@ Assignment solveAssignment(const Eigen::MatrixXd& cost, double max_cost)
     result.col_to_row[c] = r;
     result.total_cost += cost(r, c);
     ++result.size;
+  }
+  return result;
+}
+
+}  // namespace
+
+Assignment solveAssignment(const Eigen::MatrixXd& cost, double max_cost)
+{
+  // Gated costs are sparse (the fusion's 100 x 100 has a few allowed pairs per row): the
+  // matching splits into the connected components of the allowed pairs, each solved on its
+  // own small matrix. Maximum pairs then minimum cost is a sum over components, so the result
+  // is the same optimum as the whole matrix gives.
+  const int rows = static_cast<int>(cost.rows());
+  const int cols = static_cast<int>(cost.cols());
+  if (rows * static_cast<long>(cols) <= 16)
+  {
+    return solveWhole(cost, max_cost);
+  }
+  std::vector<int> parent(rows + cols);
+  for (int k = 0; k < rows + cols; ++k)
+  {
+    parent[k] = k;
+  }
+  auto find = [&](int k)
+  {
+    while (parent[k] != k)
+    {
+      parent[k] = parent[parent[k]];
+      k = parent[k];
+    }
+    return k;
+  };
+  for (int r = 0; r < rows; ++r)
+  {
+    for (int c = 0; c < cols; ++c)
+    {
+      const double x = cost(r, c);
+      if (std::isfinite(x) && !(x > max_cost))
+      {
+        const int a = find(r), b = find(rows + c);
+        if (a != b)
+        {
+          parent[a] = b;
+        }
+      }
+    }
+  }
+  std::vector<std::vector<int>> comp_rows(rows + cols), comp_cols(rows + cols);
+  for (int r = 0; r < rows; ++r)
+  {
+    comp_rows[find(r)].push_back(r);
+  }
+  for (int c = 0; c < cols; ++c)
+  {
+    comp_cols[find(rows + c)].push_back(c);
+  }
+  Assignment result;
+  result.row_to_col.assign(rows, -1);
+  result.col_to_row.assign(cols, -1);
+  for (int k = 0; k < rows + cols; ++k)
+  {
+    const std::vector<int>& rs = comp_rows[k];
+    const std::vector<int>& cs = comp_cols[k];
+    if (rs.empty() || cs.empty())
+    {
+      continue;  // a row or column without any allowed pair
+    }
+    Eigen::MatrixXd sub(rs.size(), cs.size());
+    for (std::size_t i = 0; i < rs.size(); ++i)
+    {
+      for (std::size_t j = 0; j < cs.size(); ++j)
+      {
+        sub(i, j) = cost(rs[i], cs[j]);
+      }
+    }
+    const Assignment part = solveWhole(sub, max_cost);
+    for (std::size_t i = 0; i < rs.size(); ++i)
+    {
+      const int j = part.row_to_col[i];
+      if (j >= 0)
+      {
+        result.row_to_col[rs[i]] = cs[j];
+        result.col_to_row[cs[j]] = rs[i];
+      }
+    }
+    result.total_cost += part.total_cost;
+    result.size += part.size;
   }
   return result;
 }
