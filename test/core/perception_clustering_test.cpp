@@ -37,6 +37,21 @@ TEST(EuclideanClusters, HandMadeChainAndGap)
   EXPECT_TRUE(euclideanClusters({}, c).empty());
 }
 
+TEST(EuclideanClusters, ToleranceGrowsWithRange)
+{
+  // Two points 1.0 m apart at 60 m range: apart at 0.7 m, linked with 0.02 m per metre (1.2 m).
+  const std::vector<Eigen::Vector3f> pts = {
+      {60.0f, 0.0f, 0.0f}, {61.0f, 0.0f, 0.0f}, {5.0f, 0.0f, 0.0f}, {5.9f, 0.0f, 0.0f}};
+  ClusteringConfig c;
+  c.min_points = 1;
+  EXPECT_EQ(euclideanClusters(pts, c).size(), 4u);
+  c.tolerance_per_metre = 0.02;
+  const auto clusters = euclideanClusters(pts, c);
+  // Near the sensor the 0.7 m floor still holds: 0.9 m apart stays apart.
+  ASSERT_EQ(clusters.size(), 3u);
+  EXPECT_EQ(clusters[0], (std::vector<int>{0, 1}));
+}
+
 TEST(EuclideanClusters, MatchesReferenceOnRandomClouds)
 {
   std::mt19937 rng(12);
@@ -67,6 +82,7 @@ TEST(EuclideanClusters, MatchesReferenceOnRandomClouds)
     c.tolerance = trial % 2 ? 0.7 : 1.3;
     c.min_points = 1 + trial % 4;
     c.max_points = 20 + 5 * trial;
+    c.tolerance_per_metre = trial % 3 == 1 ? 0.03 : 0.0;
     EXPECT_EQ(euclideanClusters(pts, c), euclideanClustersReference(pts, c)) << "trial " << trial;
   }
 }

@@ -18,6 +18,11 @@ struct ClusteringConfig
 {
   // Points closer than this (m, 3-D distance) are in one cluster.
   double tolerance = 0.7;
+  // Far from the sensor the tolerance grows to this many metres per metre of BEV range (0:
+  // constant): a point's tolerance is max(tolerance, tolerance_per_metre * range), and two
+  // points link when closer than the larger of theirs. Scan lines on a far car's roof, seen
+  // from a roadside pole, lie about a metre apart.
+  double tolerance_per_metre = 0.0;
   // Clusters with fewer or more points are dropped whole (not split), as PCL does.
   int min_points = 10;
   int max_points = 3000;

@@ -41,6 +41,10 @@ struct ClassRuleConfig
   double sigma_smaller = 0.45;
   double sigma_larger = 0.18;
   double sigma_height = 0.15;
+  // Taller than the class's mean: a box is rarely taller than its object (its top is seen, its
+  // bottom goes to the ground), so this is tighter; it keeps tree trunks from passing for
+  // pedestrians.
+  double sigma_height_larger = 0.08;
   // A box narrower than this (m) shows one face only (a vehicle's side or end seen square
   // on): its width says nothing about the object's, and its length may be the object's
   // length or its width, whichever fits the class better.

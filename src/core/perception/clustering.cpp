@@ -197,7 +197,22 @@ std::vector<std::vector<int>> euclideanClusters(const std::vector<Eigen::Vector3
                                                 const ClusteringConfig& config)
 {
   const float tol = static_cast<float>(std::max(config.tolerance, 1e-3));
-  const float tol2 = tol * tol;
+  const float per_metre = static_cast<float>(std::max(config.tolerance_per_metre, 0.0));
+  // Per-point tolerance (squared); the cells must be as wide as the largest.
+  std::vector<float> tol2_of(points.size(), tol * tol);
+  float max_tol = tol;
+  if (per_metre > 0.0f)
+  {
+    for (std::size_t i = 0; i < points.size(); ++i)
+    {
+      if (points[i].allFinite())
+      {
+        const float t = std::max(tol, per_metre * points[i].head<2>().norm());
+        tol2_of[i] = t * t;
+        max_tol = std::max(max_tol, t);
+      }
+    }
+  }
   float xmin = std::numeric_limits<float>::infinity(), ymin = xmin, xmax = -xmin, ymax = -xmin;
   for (const Eigen::Vector3f& p : points)
   {
@@ -216,7 +231,7 @@ std::vector<std::vector<int>> euclideanClusters(const std::vector<Eigen::Vector3
   // Cells at least `tol` wide keep every neighbour within the 3 x 3 columns around a point;
   // wider cells (a huge extent) stay correct, only slower.
   constexpr double kMaxCells = 1 << 24;
-  double cell = tol;
+  double cell = max_tol;
   const double extent_cells = (double(xmax - xmin) / cell + 1) * (double(ymax - ymin) / cell + 1);
   if (extent_cells > kMaxCells)
   {
@@ -279,7 +294,7 @@ std::vector<std::vector<int>> euclideanClusters(const std::vector<Eigen::Vector3
           for (int k = start[c]; k < start[c + 1]; ++k)
           {
             const int j = order[k];
-            if (!visited[j] && (points[j] - p).squaredNorm() <= tol2)
+            if (!visited[j] && (points[j] - p).squaredNorm() <= std::max(tol2_of[i], tol2_of[j]))
             {
               visited[j] = 1;
               queue.push_back(j);
@@ -299,7 +314,12 @@ std::vector<std::vector<int>> euclideanClustersReference(const std::vector<Eigen
 {
   // The same float arithmetic as the grid version, so that pairs at the tolerance agree.
   const float tol = static_cast<float>(std::max(config.tolerance, 1e-3));
-  const float tol2 = tol * tol;
+  const float per_metre = static_cast<float>(std::max(config.tolerance_per_metre, 0.0));
+  auto tol2 = [&](std::size_t i)
+  {
+    const float t = std::max(tol, per_metre * points[i].head<2>().norm());
+    return t * t;
+  };
   std::vector<std::uint8_t> visited(points.size(), 0);
   std::vector<std::vector<int>> clusters;
   for (std::size_t seed = 0; seed < points.size(); ++seed)
@@ -314,7 +334,8 @@ std::vector<std::vector<int>> euclideanClustersReference(const std::vector<Eigen
     {
       for (std::size_t j = 0; j < points.size(); ++j)
       {
-        if (!visited[j] && points[j].allFinite() && (points[j] - points[queue[head]]).squaredNorm() <= tol2)
+        if (!visited[j] && points[j].allFinite() &&
+            (points[j] - points[queue[head]]).squaredNorm() <= std::max(tol2(j), tol2(queue[head])))
         {
           visited[j] = 1;
           queue.push_back(static_cast<int>(j));

@@ -92,6 +92,7 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
 
   ClusteringConfig cc;
   cc.tolerance = config_.cluster_tolerance;
+  cc.tolerance_per_metre = config_.cluster_tolerance_per_metre;
   cc.min_points = config_.min_cluster_points;
   cc.max_points = config_.max_cluster_points;
   const std::vector<std::vector<int>> clusters = euclideanClusters(objects, cc);

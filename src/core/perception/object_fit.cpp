@@ -193,7 +193,8 @@ bool classifyBySize(Detection& d, const ClassRuleConfig& config)
   auto term = [&](double observed, double mean, bool height)
   {
     const double diff = std::log(observed / mean);
-    const double sigma = height ? config.sigma_height : (diff < 0 ? config.sigma_smaller : config.sigma_larger);
+    const double sigma = height ? (diff < 0 ? config.sigma_height : config.sigma_height_larger)
+                                : (diff < 0 ? config.sigma_smaller : config.sigma_larger);
     return (diff / sigma) * (diff / sigma);
   };
   const bool single_face = b.w < config.single_face_width;
