@@ -37,9 +37,9 @@ struct DetectorConfig
   // Tolerance growth with BEV range (m per m, clustering.h): 0.015 joins the roof scan lines of
   // a car 70 m from the roadside pole (~1 m apart) and keeps 0.7 m within 47 m.
   double cluster_tolerance_per_metre = 0.015;
-  // 3, not PCL's usual 10: a traffic cone at 30 m is 2-3 voxels; the size rule and the
-  // floating / height checks reject the clutter that lets through.
-  int min_cluster_points = 3;
+  // 2, not PCL's usual 10: a traffic cone 50 m from the roadside pole is 2 voxels; the size
+  // rule and the floating / height checks reject the clutter that lets through.
+  int min_cluster_points = 2;
   int max_cluster_points = 3000;
   // A cluster whose lowest point lies more than this above the ground below its centre
   // floats (tree crown, sign, overhang) and is no road user (m).

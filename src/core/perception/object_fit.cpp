@@ -198,9 +198,8 @@ bool classifyBySize(Detection& d, const ClassRuleConfig& config)
     return (diff / sigma) * (diff / sigma);
   };
   const bool single_face = b.w < config.single_face_width;
-  for (int i = 0; i < kNumClasses; ++i)
+  auto distance = [&](const Eigen::Vector3d& mean)
   {
-    const Eigen::Vector3d mean = classMeanSize(classAt(i));
     double sum = term(size[2], mean[2], true);
     if (single_face)
     {
@@ -213,8 +212,17 @@ bool classifyBySize(Detection& d, const ClassRuleConfig& config)
     {
       sum += term(size[0], mean[0], false) + term(size[1], mean[1], false);
     }
-    dist[i] = sum;
-    best = std::min(best, sum);
+    return sum;
+  };
+  for (int i = 0; i < kNumClasses; ++i)
+  {
+    dist[i] = distance(classMeanSize(classAt(i)));
+    if (classAt(i) == data::ObjectClass::kTrafficCone)
+    {
+      // The class holds cones and barrels (README: synthetic data sizes).
+      dist[i] = std::min(dist[i], distance(Eigen::Vector3d(0.55, 0.55, 0.9)));
+    }
+    best = std::min(best, dist[i]);
   }
   if (!(best <= config.max_distance))
   {
