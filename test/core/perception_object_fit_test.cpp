@@ -162,6 +162,52 @@ TEST(SizeRule, MeanSizesGiveTheirClassWithScoresInRange)
   EXPECT_EQ(side.cls, data::ObjectClass::kCar);
 }
 
+TEST(CompleteVehicleBox, EndFaceGrowsAwayFromTheSensor)
+{
+  // A car heading along +x, centre (22.275, 0), seen from the origin: only its rear face at
+  // x = 20 shows, a 1.85 m line across x. Completion turns the box and grows it by
+  // 4.55 - 0.05 m away from the sensor: centre (20 + 2.25, 0), 4.55 x 1.85, yaw 0.
+  Detection d;
+  d.cls = data::ObjectClass::kCar;
+  d.box.center = Eigen::Vector3d(20.0, 0.0, -1.0);
+  d.box.l = 1.85;
+  d.box.w = 0.05;
+  d.box.h = 1.5;
+  d.box.yaw = M_PI / 2;
+  ASSERT_TRUE(completeVehicleBox(d));
+  EXPECT_NEAR(d.box.center.x(), 22.25, 1e-9);
+  EXPECT_NEAR(d.box.center.y(), 0.0, 1e-9);
+  EXPECT_NEAR(d.box.l, 4.55, 1e-9);
+  EXPECT_NEAR(d.box.w, 1.85, 1e-9);
+  EXPECT_NEAR(d.box.yaw, 0.0, 1e-9);
+  EXPECT_NEAR(d.box.h, 1.5, 1e-12);
+  // An L view from the front-left (sensor at the origin, car at (10, 10) yaw 0) that saw 3 x
+  // 1.85: the length grows away from the sensor (+x), the width is complete.
+  Detection l;
+  l.cls = data::ObjectClass::kCar;
+  l.box.center = Eigen::Vector3d(10.0, 10.0, -1.0);
+  l.box.l = 3.0;
+  l.box.w = 1.85;
+  ASSERT_TRUE(completeVehicleBox(l));
+  EXPECT_NEAR(l.box.center.x(), 10.0 + (4.55 - 3.0) / 2, 1e-9);
+  EXPECT_NEAR(l.box.center.y(), 10.0, 1e-9);
+  EXPECT_NEAR(l.box.l, 4.55, 1e-9);
+  // Larger boxes and non-vehicles stay as they are.
+  Detection bus = l;
+  bus.cls = data::ObjectClass::kBus;
+  bus.box.l = 12.0;
+  bus.box.w = 2.6;
+  const Eigen::Vector3d bus_centre = bus.box.center;
+  ASSERT_TRUE(completeVehicleBox(bus));
+  EXPECT_NEAR(bus.box.l, 12.0, 1e-12);
+  EXPECT_NEAR((bus.box.center - bus_centre).norm(), 0.0, 1e-12);
+  Detection ped = d;
+  ped.cls = data::ObjectClass::kPedestrian;
+  ped.box.l = 0.3;
+  EXPECT_FALSE(completeVehicleBox(ped));
+  EXPECT_NEAR(ped.box.l, 0.3, 1e-12);
+}
+
 TEST(LidarDetector, HandBuiltSweep)
 {
   std::mt19937 rng(4);

@@ -96,7 +96,8 @@ data::HdMap straightLaneMap()
 TEST(SidePerception, FindsTracksAndMeasuresVelocitiesOnCastSweeps)
 {
   sim::Rng rng(3);
-  SidePerception perception(SidePerceptionConfig::defaults(Side::kVehicle));
+  const SidePerceptionConfig config = SidePerceptionConfig::defaults(Side::kVehicle);
+  SidePerception perception(config);
   const data::HdMap map = straightLaneMap();
   int car_id = -1, pedestrian_id = -1;
   const double t0 = 1000.0;
@@ -107,9 +108,9 @@ TEST(SidePerception, FindsTracksAndMeasuresVelocitiesOnCastSweeps)
     const Scene scene = sceneAt(t);
     out = perception.process(castSweep(scene, t0 + t, rng), t0 + t, scene.sensor_to_world, &map);
     EXPECT_EQ(out.detections.size(), 2u) << "sweep " << k;
-    if (k < 2)
+    if (k + 1 < config.tracker.min_hits)
     {
-      // Birth needs three hits.
+      // Birth needs min_hits hits.
       EXPECT_TRUE(out.agents.empty()) << "sweep " << k;
       continue;
     }

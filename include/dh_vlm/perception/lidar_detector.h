@@ -48,6 +48,9 @@ struct DetectorConfig
   double max_object_height = 5.0;
   RectangleFitConfig fit;
   ClassRuleConfig classes;
+  // Grow vehicle boxes to their class's mean size away from the sensor (object_fit.h): a
+  // partial view's box centre otherwise lies metres from the vehicle's.
+  bool complete_vehicle_boxes = true;
 };
 
 // Point counts and wall time (ms, steady clock) at each stage of the latest call.

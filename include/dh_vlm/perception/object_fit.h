@@ -63,5 +63,13 @@ Eigen::Vector3d classMeanSize(data::ObjectClass cls);
 // kUnknown, score 0) when no class is within max_distance or the box is not finite.
 bool classifyBySize(Detection& detection, const ClassRuleConfig& config = ClassRuleConfig());
 
+// Amodal completion of a vehicle box (Car, Van, Truck, Bus; others unchanged, returns false):
+// the points show only the faces towards the sensor (at the sensor frame's origin), so a box
+// shorter or narrower than the class's mean size grows to it away from the sensor, the seen
+// faces staying where they are. A single face (w < single_face_width) that fits the class's
+// width better than its length is the vehicle's end: the box turns by 90 deg first. The size
+// never shrinks.
+bool completeVehicleBox(Detection& detection, const ClassRuleConfig& config = ClassRuleConfig());
+
 }  // namespace perception
 }  // namespace dh_vlm

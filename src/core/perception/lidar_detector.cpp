@@ -149,6 +149,10 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
       ++stats.rejected_clusters;
       continue;
     }
+    if (config_.complete_vehicle_boxes)
+    {
+      completeVehicleBox(d, config_.classes);
+    }
     detections.push_back(d);
   }
   stats.detections = static_cast<int>(detections.size());

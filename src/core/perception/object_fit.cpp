@@ -253,5 +253,49 @@ bool classifyBySize(Detection& d, const ClassRuleConfig& config)
   return true;
 }
 
+bool completeVehicleBox(Detection& d, const ClassRuleConfig& config)
+{
+  const ClassGroup group = classGroup(d.cls);
+  if (group != ClassGroup::kVehicle && group != ClassGroup::kLargeVehicle)
+  {
+    return false;
+  }
+  data::Box3d& b = d.box;
+  if (!(b.center.allFinite() && std::isfinite(b.l) && std::isfinite(b.w) && std::isfinite(b.yaw)))
+  {
+    return false;
+  }
+  const Eigen::Vector3d mean = classMeanSize(d.cls);
+  if (b.w < config.single_face_width)
+  {
+    const double as_length = std::abs(std::log(std::max(b.l, 0.05) / mean[0]));
+    const double as_width = std::abs(std::log(std::max(b.l, 0.05) / mean[1]));
+    if (as_width < as_length)
+    {
+      // The vehicle's end: its length runs across the seen face.
+      std::swap(b.l, b.w);
+      b.yaw += b.yaw > 0 ? -M_PI / 2 : M_PI / 2;
+    }
+  }
+  const Eigen::Vector2d e1(std::cos(b.yaw), std::sin(b.yaw));
+  const Eigen::Vector2d e2(-std::sin(b.yaw), std::cos(b.yaw));
+  Eigen::Vector2d c = b.center.head<2>();
+  // Grow each axis away from the sensor: the far faces are the unseen ones.
+  const double grow_l = std::max(0.0, mean[0] - b.l);
+  const double grow_w = std::max(0.0, mean[1] - b.w);
+  c += e1 * (c.dot(e1) >= 0 ? 0.5 : -0.5) * grow_l;
+  c += e2 * (c.dot(e2) >= 0 ? 0.5 : -0.5) * grow_w;
+  b.center.x() = c.x();
+  b.center.y() = c.y();
+  b.l += grow_l;
+  b.w += grow_w;
+  if (b.w > b.l)
+  {
+    std::swap(b.l, b.w);
+    b.yaw += b.yaw > 0 ? -M_PI / 2 : M_PI / 2;
+  }
+  return true;
+}
+
 }  // namespace perception
 }  // namespace dh_vlm

@@ -51,6 +51,9 @@ SidePerceptionConfig SidePerceptionConfig::defaults(Side side)
 {
   SidePerceptionConfig config;
   config.side = side;
+  // Two hits confirm a track: at 10 Hz the third sweep's wait cost more recall (a vehicle
+  // coming out of occlusion) than the second hit lets clutter through (evaluate_perception).
+  config.tracker.min_hits = 2;
   return config;
 }
 
