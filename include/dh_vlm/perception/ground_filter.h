@@ -26,8 +26,10 @@ struct GroundFilterConfig
   double global_slope_deg = 10.0;
   double local_slope_deg = 13.0;
   // Points more than this above their cell's ground are non-ground (m); it is also the least
-  // height step that the slope limits allow.
-  double non_ground_height = 0.2;
+  // height step that the slope limits allow. 0.15, not Autoware's 0.2: a 0.42 m cone seen
+  // from the pole keeps enough of itself (evaluate_perception: vehicle-hidden recall
+  // 0.65 -> 0.68 on seed 1, 0.1 gained nothing more).
+  double non_ground_height = 0.15;
   // The plane fit that gives the ground height under the sensor uses the lowest point of each
   // cell of this size (m) within this radius (m).
   double fit_cell_size = 1.0;
