@@ -37,7 +37,7 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_ros
+  LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_dataset dh_vlm_ros
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
                  message_runtime)
 
@@ -87,7 +87,12 @@ target_link_libraries(dh_vlm_perception PUBLIC dh_vlm_data PRIVATE ${PCL_FILTERS
 dh_vlm_core_library(fusion)
 target_link_libraries(dh_vlm_fusion PUBLIC dh_vlm_perception)
 
-set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion)
+# Samples, the QA set and the planning metrics over perception + fusion (no libtorch).
+dh_vlm_core_library(dataset)
+target_link_libraries(dh_vlm_dataset PUBLIC dh_vlm_fusion nlohmann_json::nlohmann_json)
+
+set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion
+                          dh_vlm_dataset)
 
 # ---------------------------------------------------------------- ROS glue (+ nodelets, when they land)
 file(GLOB_RECURSE DH_VLM_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
@@ -103,6 +108,8 @@ add_dependencies(dh_vlm_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPOR
 set(DH_VLM_TOOL_LIBS_bench_llm dh_vlm_nn)
 set(DH_VLM_TOOL_LIBS_bench_ops dh_vlm_nn)
 set(DH_VLM_TOOL_LIBS_bench_synthesize dh_vlm_sim)
+set(DH_VLM_TOOL_LIBS_build_dataset dh_vlm_dataset)
+set(DH_VLM_TOOL_LIBS_make_qa dh_vlm_dataset)
 set(DH_VLM_TOOL_LIBS_cloud_stats dh_vlm_data)
 set(DH_VLM_TOOL_LIBS_dairv2x_to_bag dh_vlm_ros)
 set(DH_VLM_TOOL_LIBS_llm_forward dh_vlm_nn dh_vlm_text)
@@ -145,6 +152,8 @@ if(CATKIN_ENABLE_TESTING)
   # Plain gtest on the core: test/core/LIB_NAME_test.cpp -> LIB_NAME_test, linked to dh_vlm_LIB
   # (common, data, sim, text, nn, perception, fusion), no roscore.
   file(GLOB DH_VLM_CORE_TESTS CONFIGURE_DEPENDS test/core/*_test.cpp)
+  # The dataset tests build their SPD roots with the synthetic generator.
+  set(DH_VLM_TEST_EXTRA_LIBS_dataset dh_vlm_sim)
   foreach(src ${DH_VLM_CORE_TESTS})
     get_filename_component(name ${src} NAME_WE)
     catkin_add_gtest(${name} ${src} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
@@ -154,7 +163,7 @@ if(CATKIN_ENABLE_TESTING)
     if(NOT TARGET dh_vlm_${lib})
       message(FATAL_ERROR "test/core/${name}.cpp: no library dh_vlm_${lib} for its prefix")
     endif()
-    target_link_libraries(${name} dh_vlm_${lib} gtest_main)
+    target_link_libraries(${name} dh_vlm_${lib} ${DH_VLM_TEST_EXTRA_LIBS_${lib}} gtest_main)
   endforeach()
 
   # Command-line contract of the tools (test/tools/cli_test.sh): --help lists FLAGS; added to
@@ -185,6 +194,10 @@ if(CATKIN_ENABLE_TESTING)
   dh_vlm_cli_test(bench_llm FLAGS --arch --model --random-weights --dtype --storage --prompt-tokens --gen-tokens
                   --threads --seed --repeat --tune --no-packed --team --no-team --json --kernels MALFORMED
                   --gen-tokens 1.5 ARGS --model ${DH_VLM_TINY_MODEL} --prompt-tokens 4 --gen-tokens 1 --repeat 1)
+  dh_vlm_cli_test(build_dataset FLAGS --root --out --split --queries --grid-size --grid-resolution --max-samples
+                  --no-point-stats MALFORMED --queries bogus ARGS --root %TMP%/none --out %TMP%/ds)
+  dh_vlm_cli_test(make_qa FLAGS --dataset --out --stride --max-candidates --stats-json MALFORMED --stride x
+                  ARGS --dataset %TMP%/none --out %TMP%/qa.jsonl)
   dh_vlm_cli_test(bench_ops FLAGS --rows --keys --threads MALFORMED --rows 1,x ARGS --rows 1 --keys 4)
 
 

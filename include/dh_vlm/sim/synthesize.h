@@ -67,6 +67,8 @@ struct SequenceStats
   std::string sequence_id;
   std::string scenario;
   std::string location;
+  bool signalised = true;  // traffic signals (else an all-way stop)
+  int lanes = 0;           // lanes per approach
   int frames = 0;
   double agents_per_frame = 0.0;  // active agents (ego excluded) per vehicle frame
   double vehicle_labels_per_frame = 0.0;

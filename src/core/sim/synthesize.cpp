@@ -4,6 +4,7 @@
 
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/data/alignment.h"
+#include "dh_vlm/data/scenario_info.h"
 #include "dh_vlm/data/spd_writer.h"
 #include "dh_vlm/sim/lidar.h"
 #include "dh_vlm/sim/render.h"
@@ -796,6 +797,8 @@ SequenceResult synthesizeSequence(const SynthesisOptions& o, int seq, std::uint6
   ss.sequence_id = setup.sequence_id;
   ss.scenario = scenarioName(family);
   ss.location = setup.location;
+  ss.signalised = world.config().signalised;
+  ss.lanes = world.config().lanes;
   ss.frames = o.frames;
   recordGuardEvents(*setup.scenario, ss);
 
@@ -922,6 +925,13 @@ SynthesisStats synthesizeSpd(const SynthesisOptions& o)
   }
   writer.setSplit(drawSplit(sequence_ids, master));
   writer.finish();
+  // The facts the SPD files cannot carry (family, control), for the QA set and per-family scores.
+  data::ScenarioInfo info;
+  for (const auto& s : stats.per_sequence)
+  {
+    info[s.sequence_id] = data::SequenceScenario{s.scenario, s.signalised ? "signal" : "all_way_stop", s.lanes};
+  }
+  data::writeScenarioInfo(o.out_dir, info);
 
   stats.sequences = o.sequences;
   stats.frames = o.sequences * o.frames;
