@@ -15,9 +15,10 @@ int main(int argc, char** argv)
 {
   using dh_vlm::tools::integerIn;
   dh_vlm::dataset::BuildOptions o;
-  CLI::App app{"Builds DH-VLM samples from a V2X-Seq-SPD root: one per vehicle frame with a cooperative pair. "
-               "Equal arguments give byte-identical output.",
-               "build_dataset"};
+  CLI::App app{
+      "Builds DH-VLM samples from a V2X-Seq-SPD root: one per vehicle frame with a cooperative pair. "
+      "Equal arguments give byte-identical output.",
+      "build_dataset"};
   dh_vlm::tools::configureApp(app);
   app.add_option("--root", o.root, "V2X-Seq-SPD root (vehicle-side/, infrastructure-side/, cooperative/, maps/)")
       ->required();
@@ -80,10 +81,11 @@ int main(int argc, char** argv)
     const auto s = dh_vlm::dataset::buildDataset(o, progress);
     std::printf("samples: %zu from %zu sequences (%zu vehicle frames, %zu without a cooperative pair) -> %s\n",
                 s.samples, s.sequences, s.vehicle_frames, s.frames_without_pair, o.out_dir.c_str());
-    std::printf("queries: %s; per sample: vehicle %.1f, infrastructure %.1f, fused %.1f agents; labelled %.1f "
-                "(%.1f only the roadside sees); occupied cells %.1f\n",
-                queries.c_str(), s.vehicle_agents, s.infrastructure_agents, s.fused_agents, s.gt_agents,
-                s.hidden_agents, s.occupied_cells);
+    std::printf(
+        "queries: %s; per sample: vehicle %.1f, infrastructure %.1f, fused %.1f agents; labelled %.1f "
+        "(%.1f only the roadside sees); occupied cells %.1f\n",
+        queries.c_str(), s.vehicle_agents, s.infrastructure_agents, s.fused_agents, s.gt_agents, s.hidden_agents,
+        s.occupied_cells);
     std::printf("samples without an infrastructure sweep yet: %zu; with all 10 waypoints valid: %zu\n",
                 s.samples_without_infra, s.samples_full_future);
     for (const auto& [family, n] : s.per_scenario)

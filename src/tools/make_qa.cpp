@@ -15,9 +15,10 @@ int main(int argc, char** argv)
   std::string dataset;
   std::string out;
   dh_vlm::dataset::QaOptions o;
-  CLI::App app{"Writes the cooperation-oriented QA set of a sample set (build_dataset output) as JSON lines. "
-               "Deterministic: equal arguments give byte-identical output.",
-               "make_qa"};
+  CLI::App app{
+      "Writes the cooperation-oriented QA set of a sample set (build_dataset output) as JSON lines. "
+      "Deterministic: equal arguments give byte-identical output.",
+      "make_qa"};
   dh_vlm::tools::configureApp(app);
   app.add_option("--dataset", dataset, "sample set folder written by build_dataset")->required();
   app.add_option("--out", out, "output file (JSON lines)")->required();
@@ -70,8 +71,8 @@ int main(int argc, char** argv)
                     ch == st.answer_chars.end() ? 0.0 : ch->second);
       }
       std::printf("%-20s %8zu\n", "total", st.records);
-      std::printf("from %zu samples (%zu without a recommendation) in %.1f s -> %s\n", st.samples,
-                  st.no_recommendation, secs, out.c_str());
+      std::printf("from %zu samples (%zu without a recommendation) in %.1f s -> %s\n", st.samples, st.no_recommendation,
+                  secs, out.c_str());
     }
   }
   catch (const std::exception& e)

@@ -12,9 +12,9 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <filesystem>
 #include <fstream>
-#include <unistd.h>
 
 namespace dh_vlm
 {
@@ -24,7 +24,8 @@ namespace
 {
 std::string tmp(const std::string& name)
 {
-  return (std::filesystem::temp_directory_path() / ("dh_vlm_build_" + name + "_" + std::to_string(::getpid()))).string();
+  return (std::filesystem::temp_directory_path() / ("dh_vlm_build_" + name + "_" + std::to_string(::getpid())))
+      .string();
 }
 
 std::vector<char> fileBytes(const std::string& path)
@@ -212,9 +213,13 @@ TEST_F(BuildTest, PlanningLabelMasksAndFutureAgentsMatchAnIndependentTransform)
       EXPECT_EQ(s.future_agents[step - 1].valid, s.future.valid[step - 1]) << k << " step " << step;
       const std::size_t ahead = k + 5 * static_cast<std::size_t>(step);
       if (ahead <= 58)
+      {
         EXPECT_TRUE(s.future.valid[step - 1]) << k << " step " << step;
+      }
       if (ahead >= 61)
+      {
         EXPECT_FALSE(s.future.valid[step - 1]) << k << " step " << step;
+      }
     }
   }
   // Frame 10, step 2 is frame 20's labels moved into frame 10: check every box.
@@ -233,7 +238,8 @@ TEST_F(BuildTest, PlanningLabelMasksAndFutureAgentsMatchAnIndependentTransform)
   }
   // Ego state: speed against the pose differences around frame 10.
   const double dt = (poses[11].timestamp_us - poses[9].timestamp_us) * 1e-6;
-  const double v = (poses[11].lidar_to_world.translation() - poses[9].lidar_to_world.translation()).head<2>().norm() / dt;
+  const double v =
+      (poses[11].lidar_to_world.translation() - poses[9].lidar_to_world.translation()).head<2>().norm() / dt;
   EXPECT_NEAR(s.ego.speed, v, 1e-9);
 }
 
@@ -335,7 +341,6 @@ TEST(EgoState, ConstantAccelerationAndTurnRate)
 {
   // x = 0.5 a t^2 + v0 t along a heading turning at w: a = 2, v0 = 5, w = 0.1, 10 Hz.
   std::vector<data::TimedPose> poses;
-  Eigen::Vector3d p = Eigen::Vector3d::Zero();
   const double dt = 0.1;
   for (int i = 0; i <= 4; ++i)
   {
@@ -343,7 +348,8 @@ TEST(EgoState, ConstantAccelerationAndTurnRate)
     data::TimedPose tp;
     tp.timestamp_us = static_cast<std::int64_t>(std::llround(t * 1e6));
     // Straight line for the speed, heading turning for the yaw rate (the two are independent here).
-    tp.lidar_to_world = Eigen::Translation3d(5 * t + t * t, 0, 0) * Eigen::AngleAxisd(0.1 * t, Eigen::Vector3d::UnitZ());
+    tp.lidar_to_world =
+        Eigen::Translation3d(5 * t + t * t, 0, 0) * Eigen::AngleAxisd(0.1 * t, Eigen::Vector3d::UnitZ());
     poses.push_back(tp);
   }
   const EgoState e = egoStateAt(poses, 2);
@@ -383,15 +389,16 @@ TEST(LabelQueries, VelocityAgeAndHitsFollowTheTrack)
   // Point statistics: 4 points in the box, two in one 0.3 m voxel.
   data::PointCloud cloud;
   // Box z in [-1.85, -0.15]; (10, 2.3, 0) is above it, (20, 0, 0) far away.
-  cloud.points = {{10, 2.3f, -1.5f}, {10.01f, 2.31f, -1.49f}, {10.2f, 2.1f, -0.5f}, {10, 2.3f, -0.2f}, {10, 2.3f, 0.0f},
-                  {20, 0, 0}};
+  cloud.points = {{10, 2.3f, -1.5f}, {10.01f, 2.31f, -1.49f}, {10.2f, 2.1f, -0.5f},
+                  {10, 2.3f, -0.2f}, {10, 2.3f, 0.0f},        {20, 0, 0}};
   cloud.intensity.assign(cloud.points.size(), 0.0f);
   const BoxPointStats st = boxPointStats(cloud, l.box, 0.3);
   EXPECT_EQ(st.num_points, 3);
   // Heights above the bottom (-1.85): 0.35, 1.35, 1.65.
   const double mean = (0.35 + 1.35 + 1.65) / 3;
   EXPECT_NEAR(st.height_mean, mean, 1e-5);
-  const double var = ((0.35 - mean) * (0.35 - mean) + (1.35 - mean) * (1.35 - mean) + (1.65 - mean) * (1.65 - mean)) / 3;
+  const double var =
+      ((0.35 - mean) * (0.35 - mean) + (1.35 - mean) * (1.35 - mean) + (1.65 - mean) * (1.65 - mean)) / 3;
   EXPECT_NEAR(st.height_std, std::sqrt(var), 1e-5);
   EXPECT_EQ(boxPointStats(cloud, l.box, 0.0).num_points, 4);  // no voxel grid: the duplicate counts
 }

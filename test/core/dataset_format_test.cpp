@@ -7,12 +7,12 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <cstdio>
 #include <cstring>
-#include <functional>
-#include <unistd.h>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <random>
 
 namespace dh_vlm
@@ -89,8 +89,10 @@ Sample filledSample(unsigned seed)
   s.infrastructure_frame_index = 11;
   s.vehicle_stamp = 1.6e9 + u(rng);
   s.infrastructure_stamp = 1.6e9 + u(rng);
-  s.vehicle_lidar_to_world = Eigen::Translation3d(u(rng), u(rng), u(rng)) * Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitZ());
-  s.infrastructure_to_vehicle = Eigen::Translation3d(u(rng), u(rng), u(rng)) * Eigen::AngleAxisd(-1.1, Eigen::Vector3d::UnitZ());
+  s.vehicle_lidar_to_world =
+      Eigen::Translation3d(u(rng), u(rng), u(rng)) * Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitZ());
+  s.infrastructure_to_vehicle =
+      Eigen::Translation3d(u(rng), u(rng), u(rng)) * Eigen::AngleAxisd(-1.1, Eigen::Vector3d::UnitZ());
   s.vehicle.stamp = s.vehicle_stamp;
   s.infrastructure.stamp = s.infrastructure_stamp;
   for (int i = 0; i < 3; ++i)
@@ -236,7 +238,8 @@ void expectSamplesEqual(const Sample& a, const Sample& b)
 
 std::string tempDir(const std::string& name)
 {
-  const std::string d = (std::filesystem::temp_directory_path() / ("dh_vlm_" + name + "_" + std::to_string(::getpid()))).string();
+  const std::string d =
+      (std::filesystem::temp_directory_path() / ("dh_vlm_" + name + "_" + std::to_string(::getpid()))).string();
   std::filesystem::remove_all(d);
   return d;
 }

@@ -124,10 +124,10 @@ TEST(Collision, HeadingsFollowTheWaypoints)
 {
   const std::vector<Eigen::Vector2d> xy = {{1, 0}, {2, 1}, {2, 2}, {2, 2.05}, {2, 2.05}};
   const auto h = trajectoryHeadings(xy);
-  EXPECT_NEAR(h[0], std::atan2(1, 2), 1e-12);   // (0,0) -> (2,1)
-  EXPECT_NEAR(h[1], std::atan2(2, 1), 1e-12);   // (1,0) -> (2,2)
-  EXPECT_NEAR(h[2], M_PI / 2, 1e-12);           // (2,1) -> (2,2.05)
-  EXPECT_NEAR(h[3], M_PI / 2, 1e-12);           // (2,2) -> (2,2.05) is too short: kept
+  EXPECT_NEAR(h[0], std::atan2(1, 2), 1e-12);  // (0,0) -> (2,1)
+  EXPECT_NEAR(h[1], std::atan2(2, 1), 1e-12);  // (1,0) -> (2,2)
+  EXPECT_NEAR(h[2], M_PI / 2, 1e-12);          // (2,1) -> (2,2.05)
+  EXPECT_NEAR(h[3], M_PI / 2, 1e-12);          // (2,2) -> (2,2.05) is too short: kept
   EXPECT_NEAR(h[4], M_PI / 2, 1e-12);
   EXPECT_EQ(trajectoryHeadings({{0, 0}, {0, 0}}), (std::vector<double>{0.0, 0.0}));
 }

@@ -10,11 +10,11 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <filesystem>
 #include <fstream>
 #include <regex>
 #include <set>
-#include <unistd.h>
 
 namespace dh_vlm
 {
@@ -169,7 +169,8 @@ TEST_F(QaSetTest, AnswersAgreeWithTheLabelsTheyCameFrom)
         if (r.type == "presence" || r.type == "counting")
         {
           const double radius = f["radius"];
-          const std::string group = r.type == "presence" ? f["class"].get<std::string>() : f["group"].get<std::string>();
+          const std::string group =
+              r.type == "presence" ? f["class"].get<std::string>() : f["group"].get<std::string>();
           int n = 0;
           for (const GtAgent& a : s.agents)
           {
@@ -181,15 +182,21 @@ TEST_F(QaSetTest, AnswersAgreeWithTheLabelsTheyCameFrom)
             const bool vulnerable = c == data::ObjectClass::kPedestrian || c == data::ObjectClass::kCyclist ||
                                     c == data::ObjectClass::kTricyclist || c == data::ObjectClass::kMotorcyclist ||
                                     c == data::ObjectClass::kBarrowlist;
-            n += (group == "vehicles" ? vehicle : group == "vulnerable" ? vulnerable : data::objectClassName(c) == group)
+            n += (group == "vehicles"     ? vehicle
+                  : group == "vulnerable" ? vulnerable
+                                          : data::objectClassName(c) == group)
                      ? 1
                      : 0;
           }
           EXPECT_EQ(f["count"].get<int>(), n) << r.id << ": " << r.answer;
           if (r.type == "presence")
+          {
             EXPECT_EQ(r.answer.rfind(n > 0 ? "Yes" : "No", 0), 0u) << r.answer;
+          }
           else
+          {
             EXPECT_NE(r.answer.find(" " + std::to_string(n) + " "), std::string::npos) << r.answer;
+          }
         }
         else if (r.type == "in_view_masking" && f.contains("hidden"))
         {
@@ -204,8 +211,12 @@ TEST_F(QaSetTest, AnswersAgreeWithTheLabelsTheyCameFrom)
         else if (r.type == "in_view_masking")
         {
           for (const GtAgent& a : s.agents)
+          {
             if (a.track_id == f["track_id"])
+            {
               EXPECT_EQ(f["visible_to_ego"].get<bool>(), (a.seen_by & kSeenByVehicle) != 0) << r.id;
+            }
+          }
         }
         else if (r.type == "counterfactual")
         {

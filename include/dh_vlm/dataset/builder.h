@@ -69,15 +69,15 @@ struct BuildSummary
   std::size_t sequences = 0;
   std::size_t vehicle_frames = 0;
   std::size_t samples = 0;
-  std::size_t frames_without_pair = 0;        // vehicle frames without a cooperative pair
-  std::size_t samples_without_infra = 0;      // no infrastructure sweep at or before the vehicle's
-  std::size_t samples_full_future = 0;        // all 10 waypoints valid
-  double vehicle_agents = 0.0;                // per sample
-  double infrastructure_agents = 0.0;         // per sample
-  double fused_agents = 0.0;                  // per sample
-  double gt_agents = 0.0;                     // per sample
-  double hidden_agents = 0.0;                 // labelled by the roadside only, per sample
-  double occupied_cells = 0.0;                // per sample
+  std::size_t frames_without_pair = 0;              // vehicle frames without a cooperative pair
+  std::size_t samples_without_infra = 0;            // no infrastructure sweep at or before the vehicle's
+  std::size_t samples_full_future = 0;              // all 10 waypoints valid
+  double vehicle_agents = 0.0;                      // per sample
+  double infrastructure_agents = 0.0;               // per sample
+  double fused_agents = 0.0;                        // per sample
+  double gt_agents = 0.0;                           // per sample
+  double hidden_agents = 0.0;                       // labelled by the roadside only, per sample
+  double occupied_cells = 0.0;                      // per sample
   std::map<std::string, std::size_t> per_scenario;  // samples per family ("" unknown)
   fusion::FusionCounters fusion;
   double seconds = 0.0;

@@ -78,9 +78,9 @@ std::string qaRecordToJson(const QaRecord& record);
 // A candidate ego trajectory of the counterfactual questions.
 struct Candidate
 {
-  std::string maneuver;  // "keep_lane", "turn_left", "turn_right", "keep_heading"
-  std::string profile;   // "keep_speed", "accelerate", "slow_down", "stop", "go"
-  std::string description;  // e.g. "turns left at 6.2 m/s"
+  std::string maneuver;             // "keep_lane", "turn_left", "turn_right", "keep_heading"
+  std::string profile;              // "keep_speed", "accelerate", "slow_down", "stop", "go"
+  std::string description;          // e.g. "turns left at 6.2 m/s"
   std::vector<Eigen::Vector2d> xy;  // 10 waypoints, vehicle_lidar
   bool stops_at_line = false;       // comes to rest before the stop line ahead
   bool crosses_stop_line = false;   // passes the stop line ahead within 5 s

@@ -67,9 +67,9 @@ struct FutureAgents
 // neighbouring frames, one-sided at the sequence ends).
 struct EgoState
 {
-  double speed = 0.0;                                 // m/s
-  double acceleration = 0.0;                          // m/s^2, along the heading
-  double yaw_rate = 0.0;                              // rad/s, about +z
+  double speed = 0.0;                                  // m/s
+  double acceleration = 0.0;                           // m/s^2, along the heading
+  double yaw_rate = 0.0;                               // rad/s, about +z
   Eigen::Vector2d velocity = Eigen::Vector2d::Zero();  // m/s, vehicle_lidar axes, over ground
 };
 
@@ -126,9 +126,9 @@ struct Sample
   EgoState ego;
   data::EgoFuture future;  // planning label: 10 waypoints, mask, command
 
-  std::vector<GtAgent> agents;                          // labelled agents now
+  std::vector<GtAgent> agents;                           // labelled agents now
   std::array<FutureAgents, kFutureSteps> future_agents;  // steps 1..10 at index 0..9
-  BevGrid occupancy;                                    // of `agents`
+  BevGrid occupancy;                                     // of `agents`
 };
 
 // The infrastructure sweeps of a sequence (for the schedule and the temporal window).

@@ -48,8 +48,9 @@ std::optional<ScenarioInfo> readScenarioInfo(const std::string& root)
   const int version = detail::toInt(detail::member(j, "version", path, ""), path, "version");
   if (version != kVersion)
   {
-    throw Error(path, "version", "unsupported version " + std::to_string(version) + " (this build reads " +
-                                     std::to_string(kVersion) + ")");
+    throw Error(
+        path, "version",
+        "unsupported version " + std::to_string(version) + " (this build reads " + std::to_string(kVersion) + ")");
   }
   const detail::Json& seqs = detail::member(j, "sequences", path, "");
   if (!seqs.is_object())

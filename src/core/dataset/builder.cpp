@@ -255,7 +255,8 @@ std::vector<perception::AgentQuery> LabelQuerySource::update(double stamp, const
     auto it = tracks_.find(key);
     // The history continues only from the sweep right before (as a tracker that lost the
     // object would start over after a gap longer than its patience, 1 s).
-    const bool continues = it != tracks_.end() && stamp - it->second.last_seen <= 1.0 && it->second.last_seen == previous;
+    const bool continues =
+        it != tracks_.end() && stamp - it->second.last_seen <= 1.0 && it->second.last_seen == previous;
     if (it == tracks_.end() || !continues)
     {
       History h;
@@ -432,7 +433,8 @@ BuildSummary buildDataset(const BuildOptions& o, const BuildProgress& progress)
       const Eigen::Isometry3d& lidar_to_world = poses[k].lidar_to_world;
       const data::SpdCooperativePair* pair = ds.pairOfVehicleFrame(vf.frame_id);
       // Every infrastructure sweep up to the vehicle's runs through its side in time order.
-      while (next_inf < inf_frames.size() && inf_frames[next_inf]->pointcloud_timestamp_us <= vf.pointcloud_timestamp_us)
+      while (next_inf < inf_frames.size() &&
+             inf_frames[next_inf]->pointcloud_timestamp_us <= vf.pointcloud_timestamp_us)
       {
         const data::SpdInfraFrame& inf = *inf_frames[next_inf];
         std::optional<data::PointCloud> cloud;
@@ -441,8 +443,8 @@ BuildSummary buildDataset(const BuildOptions& o, const BuildProgress& progress)
           cloud = ds.loadInfrastructureCloud(inf);
         }
         inf_side.stamp = seconds(inf.pointcloud_timestamp_us);
-        inf_side.agents = inf_source.update(inf_side.stamp, ds.loadInfrastructureLidarLabels(inf),
-                                            cloud ? &*cloud : nullptr);
+        inf_side.agents =
+            inf_source.update(inf_side.stamp, ds.loadInfrastructureLidarLabels(inf), cloud ? &*cloud : nullptr);
         inf_index = static_cast<int>(next_inf);
         ++next_inf;
         ++done_sweeps;

@@ -64,7 +64,8 @@ int univ2xCollision(const Eigen::Vector2d& xy, const std::vector<GtAgent>& agent
   const double hx = c.ego_length / 2.0;
   const double hy = c.ego_width / 2.0;
   const int n = static_cast<int>(std::lround((c.univ2x_grid_max - c.univ2x_grid_min) / c.univ2x_cell));
-  const auto cellLo = [&](double lo) { return std::max(0, static_cast<int>(std::ceil((lo - c.univ2x_grid_min) / c.univ2x_cell - 0.5))); };
+  const auto cellLo = [&](double lo)
+  { return std::max(0, static_cast<int>(std::ceil((lo - c.univ2x_grid_min) / c.univ2x_cell - 0.5))); };
   const auto cellHi = [&](double hi)
   { return std::min(n - 1, static_cast<int>(std::floor((hi - c.univ2x_grid_min) / c.univ2x_cell - 0.5))); };
   const int ix0 = cellLo(cx - hx), ix1 = cellHi(cx + hx);
@@ -148,8 +149,8 @@ void PlanningMetrics::add(const std::string& family, const data::EgoFuture& trut
 {
   if (planned.size() != static_cast<std::size_t>(kFutureSteps))
   {
-    throw Error("", "planned", "expected " + std::to_string(kFutureSteps) + " waypoints, got " +
-                                   std::to_string(planned.size()));
+    throw Error("", "planned",
+                "expected " + std::to_string(kFutureSteps) + " waypoints, got " + std::to_string(planned.size()));
   }
   for (const auto& p : planned)
   {

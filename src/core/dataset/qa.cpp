@@ -138,11 +138,11 @@ std::string motion(const GtAgent& a)
 
 const std::vector<data::ObjectClass>& allClasses()
 {
-  static const std::vector<data::ObjectClass> c = {
-      data::ObjectClass::kCar,        data::ObjectClass::kVan,          data::ObjectClass::kTruck,
-      data::ObjectClass::kBus,        data::ObjectClass::kPedestrian,   data::ObjectClass::kCyclist,
-      data::ObjectClass::kTricyclist, data::ObjectClass::kMotorcyclist, data::ObjectClass::kBarrowlist,
-      data::ObjectClass::kTrafficCone};
+  static const std::vector<data::ObjectClass> c = {data::ObjectClass::kCar,        data::ObjectClass::kVan,
+                                                   data::ObjectClass::kTruck,      data::ObjectClass::kBus,
+                                                   data::ObjectClass::kPedestrian, data::ObjectClass::kCyclist,
+                                                   data::ObjectClass::kTricyclist, data::ObjectClass::kMotorcyclist,
+                                                   data::ObjectClass::kBarrowlist, data::ObjectClass::kTrafficCone};
   return c;
 }
 
@@ -356,7 +356,8 @@ Topology topology(const data::HdMap& map, const EgoPlace& e)
   std::vector<std::pair<double, int>> groups;
   for (const auto& l : map.lanes)
   {
-    if (l.is_intersection || l.centerline.size() < 2 || (l.centerline.back() - t.junction_centre).norm() > radius + 10.0)
+    if (l.is_intersection || l.centerline.size() < 2 ||
+        (l.centerline.back() - t.junction_centre).norm() > radius + 10.0)
       continue;
     bool into_junction = false;
     for (const auto& id : l.successors)
@@ -482,7 +483,8 @@ std::vector<Route> routes(const data::HdMap* map, const EgoPlace& e)
   if (lane->is_intersection)
   {
     Route r;
-    r.maneuver = lane->turn_direction == "LEFT" ? "turn_left" : (lane->turn_direction == "RIGHT" ? "turn_right" : "keep_lane");
+    r.maneuver =
+        lane->turn_direction == "LEFT" ? "turn_left" : (lane->turn_direction == "RIGHT" ? "turn_right" : "keep_lane");
     r.path = base;
     extend(r.path, lane);
     out.push_back(r);
@@ -566,14 +568,15 @@ std::string maneuverVerb(const std::string& m)
 
 std::string commandManeuver(data::DrivingCommand c)
 {
-  return c == data::DrivingCommand::kLeft ? "turn_left" : (c == data::DrivingCommand::kRight ? "turn_right" : "keep_lane");
+  return c == data::DrivingCommand::kLeft ? "turn_left"
+                                          : (c == data::DrivingCommand::kRight ? "turn_right" : "keep_lane");
 }
 
 // ---------------------------------------------------------------- safety
 struct Verdict
 {
-  int step = -1;     // first colliding step (0..9), -1 none
-  int agent = -1;    // index into that step's agents
+  int step = -1;   // first colliding step (0..9), -1 none
+  int agent = -1;  // index into that step's agents
   int close_step = -1;
   int close_agent = -1;
   int valid_steps = 0;  // steps with valid agent labels
@@ -622,8 +625,8 @@ std::string timeText(int step)
 
 const std::vector<std::string>& qaTypes()
 {
-  static const std::vector<std::string> t = {"scene_description", "traffic_rules",   "presence",
-                                             "counting",          "ego_grounding",   "in_view_masking",
+  static const std::vector<std::string> t = {"scene_description", "traffic_rules", "presence",
+                                             "counting",          "ego_grounding", "in_view_masking",
                                              "counterfactual",    "recommendation"};
   return t;
 }
@@ -756,7 +759,8 @@ std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, 
   for (const auto& a : s.agents)
     if (a.box.center.head<2>().norm() <= o.scene_radius)
       near.push_back(&a);
-  std::stable_sort(near.begin(), near.end(), [](const GtAgent* a, const GtAgent* b)
+  std::stable_sort(near.begin(), near.end(),
+                   [](const GtAgent* a, const GtAgent* b)
                    { return a->box.center.head<2>().norm() < b->box.center.head<2>().norm(); });
   std::map<data::ObjectClass, std::vector<const GtAgent*>> by_class;
   for (const GtAgent* a : near)
@@ -773,8 +777,8 @@ std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, 
     for (const auto& [cls, list] : by_class)
     {
       classes[data::objectClassName(cls)] = list.size();
-      std::string part = counted(static_cast<int>(list.size()), cls) + " (nearest " + where(list[0]->box.center.head<2>()) +
-                         ", " + motion(*list[0]) + ")";
+      std::string part = counted(static_cast<int>(list.size()), cls) + " (nearest " +
+                         where(list[0]->box.center.head<2>()) + ", " + motion(*list[0]) + ")";
       agents_text += (shown++ ? "; " : "") + part;
     }
     if (agents_text.empty())
@@ -820,11 +824,14 @@ std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, 
     else
       rules += "; keep the lane through the junction";
     rules += ".";
-    const std::string q = pick({"Which traffic rules apply to the ego here?", "What rules must the ego follow at this junction?",
-                                "Which right-of-way rules matter for the ego's next move?"},
-                               idOf("traffic_rules", 0));
+    const std::string q =
+        pick({"Which traffic rules apply to the ego here?", "What rules must the ego follow at this junction?",
+              "Which right-of-way rules matter for the ego's next move?"},
+             idOf("traffic_rules", 0));
     add("traffic_rules", 0, q, rules,
-        {{"control", control}, {"command", data::drivingCommandName(s.future.command)}, {"crosswalks", topo.crosswalks}});
+        {{"control", control},
+         {"command", data::drivingCommandName(s.future.command)},
+         {"crosswalks", topo.crosswalks}});
   }
 
   // ---- presence: every class present (up to 3) and two absent ones
@@ -883,12 +890,20 @@ std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, 
     const int veh = countIf(r30, isVehicle);
     const int vru = countIf(r30, isVulnerable);
     const std::string r30s = num(r30, 0);
-    add("counting", n, fill(pick({"How many vehicles are within {r} m of the ego?", "Count the cars, vans, trucks and buses within {r} m."}, idOf("counting", n)), {{"r", r30s}}),
-        "There " + std::string(veh == 1 ? "is " : "are ") + std::to_string(veh) + (veh == 1 ? " vehicle" : " vehicles") +
-            " within " + r30s + " m.",
+    add("counting", n,
+        fill(pick({"How many vehicles are within {r} m of the ego?",
+                   "Count the cars, vans, trucks and buses within {r} m."},
+                  idOf("counting", n)),
+             {{"r", r30s}}),
+        "There " + std::string(veh == 1 ? "is " : "are ") + std::to_string(veh) +
+            (veh == 1 ? " vehicle" : " vehicles") + " within " + r30s + " m.",
         {{"group", "vehicles"}, {"count", veh}, {"radius", r30}});
     ++n;
-    add("counting", n, fill(pick({"How many pedestrians and riders are within {r} m?", "Count the vulnerable road users within {r} m of the ego."}, idOf("counting", n)), {{"r", r30s}}),
+    add("counting", n,
+        fill(pick({"How many pedestrians and riders are within {r} m?",
+                   "Count the vulnerable road users within {r} m of the ego."},
+                  idOf("counting", n)),
+             {{"r", r30s}}),
         "There " + std::string(vru == 1 ? "is " : "are ") + std::to_string(vru) +
             (vru == 1 ? " vulnerable road user" : " vulnerable road users") + " within " + r30s + " m.",
         {{"group", "vulnerable"}, {"count", vru}, {"radius", r30}});
@@ -927,21 +942,25 @@ std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, 
       for (const data::MapLane* l = lane; l && !l->r_neighbor_id.empty() && right < 8; ++right)
         l = map->findLane(l->r_neighbor_id);
       lane_text = "it drives in lane " + std::to_string(left + 1) + " of " + std::to_string(left + right + 1) +
-                  " counted from the left (map lane " + lane->id + (lane->is_intersection ? ", inside the junction" : "") +
-                  ")";
+                  " counted from the left (map lane " + lane->id +
+                  (lane->is_intersection ? ", inside the junction" : "") + ")";
       lane_j = lane->id;
     }
-    const std::string q = pick({"Where is the ego vehicle in the roadside sensor's frame, and which lane is it in?",
-                                "Locate the ego in the infrastructure coordinate system.",
-                                "Ground the ego: give its position and heading seen from the roadside unit, and its lane."},
-                               idOf("ego_grounding", 0));
+    const std::string q =
+        pick({"Where is the ego vehicle in the roadside sensor's frame, and which lane is it in?",
+              "Locate the ego in the infrastructure coordinate system.",
+              "Ground the ego: give its position and heading seen from the roadside unit, and its lane."},
+             idOf("ego_grounding", 0));
     const std::string a = "The ego is at (" + num(p.x(), 1) + ", " + num(p.y(), 1) +
                           ") m in the infrastructure LiDAR frame, heading " + num(yaw, 0) + " deg, " +
                           num(std::hypot(p.x(), p.y()), 0) + " m from the roadside sensor, moving at " +
                           num(s.ego.speed, 1) + " m/s; " + lane_text + ".";
     add("ego_grounding", 0, q, a,
-        {{"x", std::round(p.x() * 10) / 10}, {"y", std::round(p.y() * 10) / 10}, {"yaw_deg", std::round(yaw)},
-         {"speed", std::round(s.ego.speed * 10) / 10}, {"lane_id", lane_j}});
+        {{"x", std::round(p.x() * 10) / 10},
+         {"y", std::round(p.y() * 10) / 10},
+         {"yaw_deg", std::round(yaw)},
+         {"speed", std::round(s.ego.speed * 10) / 10},
+         {"lane_id", lane_j}});
   }
 
   // ---- in-view masking
@@ -963,11 +982,11 @@ std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, 
                                      "List the road users the ego's LiDAR misses within {r} m."},
                                     idOf("in_view_masking", 0)),
                                {{"r", radius}});
-    const std::string a =
-        hidden.empty() ? "None: the ego's own LiDAR sees every labelled agent within " + radius + " m."
-                       : std::to_string(hidden.size()) + (hidden.size() == 1 ? " agent is" : " agents are") +
-                             " hidden from the ego and seen only by the roadside: " + list +
-                             (hidden.size() > 5 ? "; and more." : ".");
+    const std::string a = hidden.empty()
+                              ? "None: the ego's own LiDAR sees every labelled agent within " + radius + " m."
+                              : std::to_string(hidden.size()) + (hidden.size() == 1 ? " agent is" : " agents are") +
+                                    " hidden from the ego and seen only by the roadside: " + list +
+                                    (hidden.size() > 5 ? "; and more." : ".");
     add("in_view_masking", 0, q, a, {{"hidden", ids}, {"count", hidden.size()}, {"radius", o.scene_radius}});
     // Yes/no visibility of up to two hidden agents and the nearest visible one.
     std::vector<const GtAgent*> ask(hidden.begin(), hidden.begin() + std::min<std::size_t>(2, hidden.size()));
@@ -977,8 +996,9 @@ std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, 
     for (const GtAgent* g : ask)
     {
       const std::string id = idOf("in_view_masking", n);
-      const std::string qq = fill(pick({"Can the ego see the {c} {w}?", "Is the {c} {w} visible to the ego's own sensors?"}, id),
-                                  {{"c", className(g->type)}, {"w", where(g->box.center.head<2>())}});
+      const std::string qq =
+          fill(pick({"Can the ego see the {c} {w}?", "Is the {c} {w} visible to the ego's own sensors?"}, id),
+               {{"c", className(g->type)}, {"w", where(g->box.center.head<2>())}});
       const bool vis = g->seen_by & kSeenByVehicle;
       const std::string aa = vis ? std::string("Yes, the ego's LiDAR sees it") +
                                        (g->seen_by & kSeenByInfrastructure ? ", and so does the roadside." : ".")
@@ -1065,8 +1085,8 @@ std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, 
       std::string reason;
       for (std::size_t i = 0; i < cands.size() && reason.empty(); ++i)
       {
-        if (verdicts[i].step >= 0 && (cands[i].profile == "keep_speed" || cands[i].profile == "accelerate" ||
-                                      cands[i].profile == "go"))
+        if (verdicts[i].step >= 0 &&
+            (cands[i].profile == "keep_speed" || cands[i].profile == "accelerate" || cands[i].profile == "go"))
         {
           const GtAgent& g = s.future_agents[verdicts[i].step].agents[verdicts[i].agent];
           reason = ", because if the ego " + cands[i].description + " it would hit the " + className(g.type) +

@@ -349,7 +349,8 @@ std::vector<GtAgent> getGts(In& in)
 
 Json gridJson(const BevGridConfig& g)
 {
-  return {{"x_min", g.x_min}, {"y_min", g.y_min}, {"resolution", g.resolution}, {"width", g.width}, {"height", g.height}};
+  return {
+      {"x_min", g.x_min}, {"y_min", g.y_min}, {"resolution", g.resolution}, {"width", g.width}, {"height", g.height}};
 }
 
 template <typename T>
