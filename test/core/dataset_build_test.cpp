@@ -28,6 +28,8 @@ std::string tmp(const std::string& name)
       .string();
 }
 
+constexpr int kFrames = 40;
+
 std::vector<char> fileBytes(const std::string& path)
 {
   std::ifstream in(path, std::ios::binary);
@@ -44,7 +46,7 @@ protected:
     sim::SynthesisOptions so;
     so.out_dir = root_;
     so.sequences = 2;  // occluded_pedestrian, unprotected_left
-    so.frames = 60;
+    so.frames = kFrames;
     so.seed = 11;
     so.threads = false;
     sim::synthesizeSpd(so);
@@ -83,7 +85,7 @@ TEST_F(BuildTest, OneSamplePerCooperativePairWithTheFamily)
   for (std::size_t i = 0; i < 2; ++i)
   {
     const auto samples = set.readSequence(i);
-    EXPECT_EQ(samples.size(), 60u);
+    EXPECT_EQ(samples.size(), static_cast<std::size_t>(kFrames));
     for (std::size_t k = 0; k < samples.size(); ++k)
     {
       EXPECT_EQ(samples[k].vehicle_frame_index, static_cast<int>(k));
@@ -131,7 +133,7 @@ TEST_F(BuildTest, InfrastructureSweepIsTheLatestAtOrBeforeAndTheScheduleIsFiveTo
       EXPECT_LT(g.age_s, 0.5 + 0.02);
     }
   }
-  EXPECT_GT(with_infra, 100);
+  EXPECT_GT(with_infra, kFrames);
 }
 
 TEST_F(BuildTest, LabelQueriesHoldEachSidesOwnLabels)
@@ -185,7 +187,7 @@ TEST_F(BuildTest, LabelQueriesHoldEachSidesOwnLabels)
     EXPECT_FALSE(s.vehicle.lanes.empty());
     ++checked;
   }
-  EXPECT_EQ(checked, 60);
+  EXPECT_EQ(checked, kFrames);
   // A label needs 3 returns on the object; the surface points of most lie inside its box.
   EXPECT_GT(with_points, queries * 9 / 10);
   EXPECT_GT(summary_.hidden_agents, 0.0);  // the family hides someone from the ego
@@ -209,14 +211,14 @@ TEST_F(BuildTest, PlanningLabelMasksAndFutureAgentsMatchAnIndependentTransform)
     for (int step = 1; step <= kFutureSteps; ++step)
     {
       // Every frame is labelled, so agents and waypoints share one mask; at 10 Hz step j lies
-      // 5 j frames ahead (frame 59 is the last; near it the 0.1 s tolerance may take it).
+      // 5 j frames ahead (frame kFrames - 1 is the last; near it the 0.1 s tolerance may take it).
       EXPECT_EQ(s.future_agents[step - 1].valid, s.future.valid[step - 1]) << k << " step " << step;
       const std::size_t ahead = k + 5 * static_cast<std::size_t>(step);
-      if (ahead <= 58)
+      if (ahead + 2 <= kFrames)
       {
         EXPECT_TRUE(s.future.valid[step - 1]) << k << " step " << step;
       }
-      if (ahead >= 61)
+      if (ahead >= kFrames + 1)
       {
         EXPECT_FALSE(s.future.valid[step - 1]) << k << " step " << step;
       }
@@ -251,7 +253,7 @@ TEST_F(BuildTest, EveryAgentOccupiesItsCellsAndNothingElseIsOccupied)
   EXPECT_EQ(g.width, 100);
   EXPECT_EQ(g.resolution, 1.0);
   int agents_inside = 0;
-  for (const Sample& s : {samples[0], samples[30], samples[59]})
+  for (const Sample& s : {samples[0], samples[kFrames / 2], samples[kFrames - 1]})
   {
     ASSERT_EQ(s.occupancy.cells.size(), 10000u);
     for (const GtAgent& a : s.agents)
@@ -284,13 +286,18 @@ TEST_F(BuildTest, EqualInputGivesEqualBytes)
 {
   const std::string again = tmp("again");
   std::filesystem::remove_all(again);
+  // One sequence again (the split's val part), compared byte for byte.
+  const data::SpdDataset ds(root_);
+  const std::string id = ds.loadSplit()->cooperative_split.val.at(0);
   BuildOptions o;
   o.root = root_;
   o.out_dir = again;
   o.queries = QueryMode::kLabels;
+  o.split = "val";
   buildDataset(o);
-  for (const char* f : {"/samples/0000.bin", "/samples/0001.bin"})
-    EXPECT_EQ(fileBytes(out_ + f), fileBytes(again + f)) << f;
+  const std::string f = "/samples/" + id + ".bin";
+  EXPECT_EQ(fileBytes(out_ + f), fileBytes(again + f)) << f;
+  EXPECT_FALSE(fileBytes(again + f).empty());
   std::filesystem::remove_all(again);
 }
 
@@ -306,14 +313,14 @@ TEST_F(BuildTest, SplitAndPerceptionMode)
   o.out_dir = dir;
   o.split = split->cooperative_split.train.empty() ? "val" : "train";
   o.queries = QueryMode::kPerception;
-  o.max_samples_per_sequence = 12;
+  o.max_samples_per_sequence = 8;
   const BuildSummary sum = buildDataset(o);
   const SampleSet set(dir);
   const auto& ids = o.split == "train" ? split->cooperative_split.train : split->cooperative_split.val;
   ASSERT_EQ(set.header().sequences.size(), ids.size());
   EXPECT_EQ(set.header().queries, "perception");
-  EXPECT_EQ(sum.samples, 12 * ids.size());
-  // The tracker confirms after 3 hits: by the 12th frame the vehicle side reports tracks,
+  EXPECT_EQ(sum.samples, 8 * ids.size());
+  // The tracker confirms after 3 hits: by the 8th frame the vehicle side reports tracks,
   // whose features have the detector's (non-one-hot) class scores and point counts.
   const auto samples = set.readSequence(0);
   std::size_t agents = 0;

@@ -58,10 +58,10 @@ TEST(PlanningMetrics, L2IsTheValueAtEachHorizonOverValidSamples)
   for (int k = 0; k < kFutureSteps; ++k)
     plan.emplace_back(2.0 * (k + 1), 0.1 * (k + 1));
   m.add("a", truth, emptyFuture(), plan);
-  // Plan 2: 3-4-5 error (5 m) everywhere, but its truth is invalid from step 6 on (index 5):
-  // it counts at 1, 2, 3 s only.
+  // Plan 2: 3-4-5 error (5 m) everywhere, but its truth is invalid from step 7 on (index 6):
+  // it counts at 1, 2, 3 s (indices 1, 3, 5) only.
   data::EgoFuture short_truth = truth;
-  for (int k = 5; k < kFutureSteps; ++k)
+  for (int k = 6; k < kFutureSteps; ++k)
     short_truth.valid[k] = 0;
   std::vector<Eigen::Vector2d> plan2;
   for (int k = 0; k < kFutureSteps; ++k)
@@ -94,9 +94,13 @@ TEST(Collision, OrientedBoxTurnsWithTheHeadingTheRasterDoesNot)
   // Heading +x, ego at (10, 0): both miss (gap of 0.175 m).
   EXPECT_EQ(collidingAgent({10, 0}, 0.0, agents, CollisionProtocol::kOriented), -1);
   EXPECT_EQ(collidingAgent({10, 0}, 0.0, agents, CollisionProtocol::kUniV2X), -1);
-  // 0.3 m closer laterally: both hit.
+  // 0.3 m closer laterally (ego y up to 1.225): the oriented box overlaps the car by 0.125 m,
+  // the raster does not: its ego cells have centres up to y = 0.75 and the car's start at 1.25.
   EXPECT_EQ(collidingAgent({10, 0.3}, 0.0, agents, CollisionProtocol::kOriented), 0);
-  EXPECT_EQ(collidingAgent({10, 0.3}, 0.0, agents, CollisionProtocol::kUniV2X), 0);
+  EXPECT_EQ(collidingAgent({10, 0.3}, 0.0, agents, CollisionProtocol::kUniV2X), -1);
+  // 0.6 m (ego y up to 1.525, cell centre 1.25 inside both): both hit.
+  EXPECT_EQ(collidingAgent({10, 0.6}, 0.0, agents, CollisionProtocol::kOriented), 0);
+  EXPECT_EQ(collidingAgent({10, 0.6}, 0.0, agents, CollisionProtocol::kUniV2X), 0);
 }
 
 TEST(Collision, RasterShiftsTheEgoHalfAMetreForwardAndSkipsPedestrians)

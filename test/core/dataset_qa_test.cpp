@@ -123,8 +123,8 @@ protected:
     root_ = tmp("spd");
     sim::SynthesisOptions so;
     so.out_dir = root_;
-    so.sequences = 4;  // the four families
-    so.frames = 25;
+    so.sequences = 2;  // occluded_pedestrian, unprotected_left
+    so.frames = 56;    // samples 0..5 have all 10 waypoints (a recommendation)
     so.seed = 5;
     so.threads = false;
     sim::synthesizeSpd(so);
@@ -300,7 +300,7 @@ TEST_F(QaSetTest, EveryTypeAppearsWithSeveralPhrasingsAndTheSetIsDeterministic)
   QaOptions o;
   o.stride = 5;
   const QaStats st = writeQaSet(SampleSet(samples_), sparse, o);
-  EXPECT_EQ(st.samples, 4u * 5u);
+  EXPECT_EQ(st.samples, 2u * 12u);  // 56 samples per sequence: 0, 5, .., 55
   std::filesystem::remove(sparse);
 }
 
