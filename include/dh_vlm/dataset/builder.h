@@ -10,8 +10,7 @@
 #include "dh_vlm/dataset/sample_io.h"
 #include "dh_vlm/fusion/query_fusion.h"
 #include "dh_vlm/perception/lane_query.h"
-#include "dh_vlm/perception/lidar_detector.h"
-#include "dh_vlm/perception/tracker.h"
+#include "dh_vlm/perception/side_perception.h"
 
 #include <functional>
 #include <map>
@@ -56,8 +55,12 @@ struct BuildOptions
   // the detector's size, their height above the box bottom) from the side's cloud, as the
   // detector would; false leaves them 0 and reads no cloud.
   bool label_point_stats = true;
-  perception::DetectorConfig detector;
-  perception::TrackerConfig tracker;
+  // Perception mode: each side's front end (its map queries are not used: the lanes above
+  // serve both modes). The label queries' voxel grid is the vehicle detector's.
+  perception::SidePerceptionConfig vehicle_perception =
+      perception::SidePerceptionConfig::defaults(perception::Side::kVehicle);
+  perception::SidePerceptionConfig infrastructure_perception =
+      perception::SidePerceptionConfig::defaults(perception::Side::kInfrastructure);
   fusion::FusionConfig fusion;
   data::EgoFutureOptions future;
   // Every sequence at most this many samples (0: all); for quick runs and tests.

@@ -53,16 +53,20 @@ std::uint8_t seenBy(const data::Label& l)
   return kSeenByVehicle;
 }
 
+perception::SidePerceptionConfig withoutMapQueries(perception::SidePerceptionConfig config)
+{
+  config.map_queries = false;
+  return config;
+}
+
 // The side's queries from one sweep, labels or perception.
 class SideSource
 {
 public:
-  SideSource(const BuildOptions& o, perception::QuerySource source)
+  SideSource(const BuildOptions& o, perception::SidePerceptionConfig config)
       : mode_(o.queries),
-        source_(source),
-        labels_(source, o.detector.voxel_size),
-        detector_(o.detector),
-        tracker_(o.tracker),
+        labels_(perception::sideSource(config.side), o.vehicle_perception.detector.voxel_size),
+        perception_(withoutMapQueries(config)),
         point_stats_(o.label_point_stats)
   {
   }
@@ -72,23 +76,21 @@ public:
     return mode_ == QueryMode::kPerception || point_stats_;
   }
 
+  // sensor_to_map: the sensor's pose in the map (world) frame, which the front end tracks in.
   std::vector<perception::AgentQuery> update(double stamp, const std::vector<data::Label>& labels,
-                                             const data::PointCloud* cloud)
+                                             const data::PointCloud* cloud, const Eigen::Isometry3d& sensor_to_map)
   {
     if (mode_ == QueryMode::kLabels)
     {
       return labels_.update(stamp, labels, point_stats_ ? cloud : nullptr);
     }
-    tracker_.update(stamp, detector_.detect(*cloud));
-    return perception::makeAgentQueries(tracker_, source_);
+    return perception_.process(*cloud, stamp, sensor_to_map, nullptr).agents;
   }
 
 private:
   QueryMode mode_;
-  perception::QuerySource source_;
   LabelQuerySource labels_;
-  perception::LidarDetector detector_;
-  perception::Tracker tracker_;
+  perception::SidePerception perception_;
   bool point_stats_;
 };
 
@@ -368,6 +370,7 @@ BuildSummary buildDataset(const BuildOptions& o, const BuildProgress& progress)
   }
   std::size_t done_sweeps = 0;
   std::set<std::string> maps_written;
+  const bool mode_perception = o.queries == QueryMode::kPerception;
 
   for (const auto& seq_id : seq_ids)
   {
@@ -419,8 +422,8 @@ BuildSummary buildDataset(const BuildOptions& o, const BuildProgress& progress)
       }
     }
 
-    SideSource veh_source(o, perception::QuerySource::kVehicle);
-    SideSource inf_source(o, perception::QuerySource::kInfrastructure);
+    SideSource veh_source(o, o.vehicle_perception);
+    SideSource inf_source(o, o.infrastructure_perception);
     fusion::SideQueries inf_side;
     int inf_index = -1;
     std::size_t next_inf = 0;
@@ -443,8 +446,12 @@ BuildSummary buildDataset(const BuildOptions& o, const BuildProgress& progress)
           cloud = ds.loadInfrastructureCloud(inf);
         }
         inf_side.stamp = seconds(inf.pointcloud_timestamp_us);
-        inf_side.agents =
-            inf_source.update(inf_side.stamp, ds.loadInfrastructureLidarLabels(inf), cloud ? &*cloud : nullptr);
+        // The roadside stands still: its calibrated pose is the frame its tracks live in.
+        const Eigen::Isometry3d inf_pose =
+            mode_perception ? data::orthonormalized(ds.loadInfrastructureCalib(inf).virtuallidar_to_world)
+                            : Eigen::Isometry3d::Identity();
+        inf_side.agents = inf_source.update(inf_side.stamp, ds.loadInfrastructureLidarLabels(inf),
+                                            cloud ? &*cloud : nullptr, inf_pose);
         inf_index = static_cast<int>(next_inf);
         ++next_inf;
         ++done_sweeps;
@@ -457,7 +464,8 @@ BuildSummary buildDataset(const BuildOptions& o, const BuildProgress& progress)
         {
           cloud = ds.loadVehicleCloud(vf);
         }
-        veh_side.agents = veh_source.update(t_veh, ds.loadVehicleLidarLabels(vf), cloud ? &*cloud : nullptr);
+        veh_side.agents =
+            veh_source.update(t_veh, ds.loadVehicleLidarLabels(vf), cloud ? &*cloud : nullptr, lidar_to_world);
       }
       ++done_sweeps;
       ++sum.vehicle_frames;
