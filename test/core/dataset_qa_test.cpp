@@ -268,6 +268,10 @@ TEST_F(QaSetTest, EveryTypeAppearsWithSeveralPhrasingsAndTheSetIsDeterministic)
     ASSERT_GT(stats_.per_type.count(type), 0u) << type;
     EXPECT_GT(stats_.per_type.at(type), 0u) << type;
   }
+  std::map<std::string, std::vector<Sample>> samples;
+  const SampleSet set(samples_);
+  for (std::size_t i = 0; i < set.header().sequences.size(); ++i)
+    samples[set.header().sequences[i].sequence_id] = set.readSequence(i);
   std::map<std::string, std::set<std::string>> questions;
   std::ifstream in(qa_);
   std::string line;
@@ -276,8 +280,12 @@ TEST_F(QaSetTest, EveryTypeAppearsWithSeveralPhrasingsAndTheSetIsDeterministic)
   while (std::getline(in, line))
   {
     const auto j = nlohmann::json::parse(line);
-    for (const char* k : {"id", "sequence_id", "vehicle_frame", "type", "question", "answer", "facts"})
+    for (const char* k : {"id", "sequence_id", "vehicle_frame", "sample_index", "type", "question", "answer", "facts"})
       ASSERT_TRUE(j.contains(k)) << k;
+    // The record's scene: the sample at sample_index of its sequence is its vehicle frame.
+    const long index = j["sample_index"];
+    const std::string seq = j["sequence_id"];
+    EXPECT_EQ(samples.at(seq).at(static_cast<std::size_t>(index)).vehicle_frame, j["vehicle_frame"]);
     EXPECT_TRUE(ids.insert(j["id"].get<std::string>()).second) << "duplicate id " << j["id"];
     // The question's first four words tell the phrasing apart.
     std::istringstream words(j["question"].get<std::string>());

@@ -63,6 +63,9 @@ struct QaRecord
   std::string vehicle_frame;
   std::string infrastructure_frame;
   std::string scenario;
+  // The scene the question is about: the sample at this position of its sequence's samples
+  // (SampleSet::readSequence), -1 when the record was made outside a sample set.
+  long sample_index = -1;
   std::string type;
   std::string question;
   std::string answer;
@@ -72,7 +75,7 @@ struct QaRecord
 };
 
 // One JSON line: {"id", "sequence_id", "vehicle_frame", "infrastructure_frame", "scenario",
-// "type", "question", "answer", "facts"}.
+// "sample_index", "type", "question", "answer", "facts"}.
 std::string qaRecordToJson(const QaRecord& record);
 
 // A candidate ego trajectory of the counterfactual questions.

@@ -638,6 +638,7 @@ std::string qaRecordToJson(const QaRecord& r)
             {"vehicle_frame", r.vehicle_frame},
             {"infrastructure_frame", r.infrastructure_frame},
             {"scenario", r.scenario},
+            {"sample_index", r.sample_index},
             {"type", r.type},
             {"question", r.question},
             {"answer", r.answer},
@@ -1152,11 +1153,12 @@ QaStats writeQaSet(const SampleSet& set, const std::string& out_path, const QaOp
     const std::vector<Sample> samples = set.readSequence(i);
     for (std::size_t k = 0; k < samples.size(); k += static_cast<std::size_t>(o.stride))
     {
-      const auto records = generateSampleQa(samples[k], map, info.control, o);
+      auto records = generateSampleQa(samples[k], map, info.control, o);
       ++st.samples;
       bool has_rec = false;
-      for (const auto& r : records)
+      for (auto& r : records)
       {
+        r.sample_index = static_cast<long>(k);
         out << qaRecordToJson(r) << "\n";
         ++st.per_type[r.type];
         st.answer_chars[r.type] += static_cast<double>(r.answer.size());
