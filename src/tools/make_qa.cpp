@@ -52,6 +52,7 @@ int main(int argc, char** argv)
       j["records"] = st.records;
       j["samples"] = st.samples;
       j["no_recommendation"] = st.no_recommendation;
+      j["expert_collides"] = st.expert_collides;
       j["seconds"] = secs;
       for (const auto& type : dh_vlm::dataset::qaTypes())
       {
@@ -71,8 +72,10 @@ int main(int argc, char** argv)
                     ch == st.answer_chars.end() ? 0.0 : ch->second);
       }
       std::printf("%-20s %8zu\n", "total", st.records);
-      std::printf("from %zu samples (%zu without a recommendation) in %.1f s -> %s\n", st.samples, st.no_recommendation,
-                  secs, out.c_str());
+      std::printf(
+          "from %zu samples (%zu without a recommendation, %zu of them because the expert's own future "
+          "collides under the rule) in %.1f s -> %s\n",
+          st.samples, st.no_recommendation, st.expert_collides, secs, out.c_str());
     }
   }
   catch (const std::exception& e)

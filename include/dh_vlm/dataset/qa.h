@@ -108,6 +108,8 @@ struct QaStats
   // Samples without a recommendation: a waypoint past the sequence end, or the expert's own
   // future collides under the rule.
   std::size_t no_recommendation = 0;
+  // ... of which the expert's complete future collides under the rule (label noise, squeezes).
+  std::size_t expert_collides = 0;
 };
 
 // Writes the QA set of a sample set as JSON lines (one record per line) to out_path. progress

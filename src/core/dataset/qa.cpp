@@ -1166,6 +1166,12 @@ QaStats writeQaSet(const SampleSet& set, const std::string& out_path, const QaOp
         has_rec = has_rec || r.type == "recommendation";
       }
       st.no_recommendation += has_rec ? 0 : 1;
+      if (!has_rec && samples[k].future.numValid() == kFutureSteps)
+      {
+        const auto own = trajectoryCollisions(samples[k].future.xy, samples[k].future.yaw, samples[k].future_agents,
+                                              o.protocol, o.collision);
+        st.expert_collides += std::any_of(own.begin(), own.end(), [](int h) { return h >= 0; }) ? 1 : 0;
+      }
     }
     if (progress)
       progress(i + 1, seqs.size());
