@@ -83,7 +83,7 @@ TEST(QaHandCase, KeepSpeedMeetsThePedestrianAtTwoAndAHalfSeconds)
   ASSERT_NE(keep, nullptr);
   EXPECT_EQ(keep->facts["collision_step"], 4);
   EXPECT_EQ(keep->facts["collision_class"], "Pedestrian");
-  EXPECT_NE(keep->answer.find("collides with the pedestrian (hidden from the ego, seen by the roadside) at 2.5 s"),
+  EXPECT_NE(keep->answer.find("collides with the pedestrian (hidden from the ego now, seen by the roadside) at 2.5 s"),
             std::string::npos)
       << keep->answer;
   const QaRecord* stop = find(records, "counterfactual", "stop");

@@ -609,11 +609,16 @@ Verdict assess(const std::vector<Eigen::Vector2d>& xy, const Sample& s, const Qa
   return v;
 }
 
-std::string visibilityNote(const GtAgent& a)
+// What the ego sees of a future agent NOW (the moment the question is asked): a collision
+// partner that only the roadside labels at present is the case cooperation is for.
+std::string visibilityNote(const Sample& s, const GtAgent& future_agent)
 {
-  if (a.seen_by == kSeenByInfrastructure)
-    return " (hidden from the ego, seen by the roadside)";
-  return "";
+  for (const GtAgent& a : s.agents)
+  {
+    if (a.track_id == future_agent.track_id && !a.track_id.empty())
+      return a.seen_by == kSeenByInfrastructure ? " (hidden from the ego now, seen by the roadside)" : "";
+  }
+  return " (not in view of either side now)";
 }
 
 std::string timeText(int step)
@@ -1029,8 +1034,8 @@ std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, 
     if (v.step >= 0)
     {
       const GtAgent& g = s.future_agents[v.step].agents[v.agent];
-      a = "Unsafe: it collides with the " + className(g.type) + visibilityNote(g) + " at " + timeText(v.step) + ", " +
-          where(g.box.center.head<2>()) + " of the ego's current position.";
+      a = "Unsafe: it collides with the " + className(g.type) + visibilityNote(s, g) + " at " + timeText(v.step) +
+          ", " + where(g.box.center.head<2>()) + " of the ego's current position.";
       hit = g.track_id;
       hit_class = data::objectClassName(g.type);
     }
@@ -1042,7 +1047,7 @@ std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, 
       {
         const GtAgent& g = s.future_agents[v.close_step].agents[v.close_agent];
         a += ", though it passes within " + num(o.close_margin, 0) + " m of the " + className(g.type) +
-             visibilityNote(g) + " at " + timeText(v.close_step);
+             visibilityNote(s, g) + " at " + timeText(v.close_step);
       }
       a += ".";
     }
@@ -1084,14 +1089,18 @@ std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, 
       const std::string cmd = commandManeuver(s.future.command);
       const std::string what = cmd == "turn_left" ? "Turn left" : (cmd == "turn_right" ? "Turn right" : "Go straight");
       std::string reason;
-      for (std::size_t i = 0; i < cands.size() && reason.empty(); ++i)
+      // The reason: an unsafe faster option on the commanded route first, then on any route.
+      for (int pass = 0; pass < 2 && reason.empty(); ++pass)
       {
-        if (verdicts[i].step >= 0 &&
-            (cands[i].profile == "keep_speed" || cands[i].profile == "accelerate" || cands[i].profile == "go"))
+        for (std::size_t i = 0; i < cands.size() && reason.empty(); ++i)
         {
-          const GtAgent& g = s.future_agents[verdicts[i].step].agents[verdicts[i].agent];
-          reason = ", because if the ego " + cands[i].description + " it would hit the " + className(g.type) +
-                   visibilityNote(g) + " at " + timeText(verdicts[i].step);
+          if (verdicts[i].step >= 0 && (pass == 1 || cands[i].maneuver == cmd) &&
+              (cands[i].profile == "keep_speed" || cands[i].profile == "accelerate" || cands[i].profile == "go"))
+          {
+            const GtAgent& g = s.future_agents[verdicts[i].step].agents[verdicts[i].agent];
+            reason = ", because if the ego " + cands[i].description + " it would hit the " + className(g.type) +
+                     visibilityNote(s, g) + " at " + timeText(verdicts[i].step);
+          }
         }
       }
       if (reason.empty())
