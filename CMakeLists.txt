@@ -14,7 +14,7 @@ set(DH_VLM_WARNINGS -Wall -Wextra -Werror)
 
 find_package(catkin REQUIRED COMPONENTS
   roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros tf2_eigen rosbag
-  cv_bridge message_generation)
+  cv_bridge message_filters nodelet pluginlib message_generation)
 find_package(Torch REQUIRED)
 find_package(PCL REQUIRED COMPONENTS common io)
 # The readers link common + io only; the perception library adds its components privately.
@@ -38,8 +38,9 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_ros
+            dh_vlm_nodelets
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
-                 message_runtime)
+                 message_filters nodelet message_runtime)
 
 # ---------------------------------------------------------------- core libraries (no ROS)
 # One shared library per concern, src/core/NAME/*.cpp -> dh_vlm_NAME, dependencies in one
@@ -89,14 +90,21 @@ target_link_libraries(dh_vlm_fusion PUBLIC dh_vlm_perception)
 
 set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion)
 
-# ---------------------------------------------------------------- ROS glue (+ nodelets, when they land)
+# ---------------------------------------------------------------- ROS glue and nodelets
+# src/ros: conversions, the bag writer and the ROS wrappers of the core classes, each built from
+# (nh, private nh); src/nodelets: the nodelet shells over those wrappers (nodelet_plugins.xml).
 file(GLOB_RECURSE DH_VLM_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
 add_library(dh_vlm_ros SHARED ${DH_VLM_ROS_SOURCES})
 target_include_directories(dh_vlm_ros PUBLIC include)
 target_include_directories(dh_vlm_ros SYSTEM PUBLIC ${catkin_INCLUDE_DIRS})
 target_compile_options(dh_vlm_ros PRIVATE ${DH_VLM_WARNINGS})
-target_link_libraries(dh_vlm_ros PUBLIC dh_vlm_data ${catkin_LIBRARIES})
+target_link_libraries(dh_vlm_ros PUBLIC dh_vlm_data dh_vlm_fusion ${catkin_LIBRARIES})
 add_dependencies(dh_vlm_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
+
+file(GLOB DH_VLM_NODELET_SOURCES CONFIGURE_DEPENDS src/nodelets/*.cpp)
+add_library(dh_vlm_nodelets SHARED ${DH_VLM_NODELET_SOURCES})
+target_compile_options(dh_vlm_nodelets PRIVATE ${DH_VLM_WARNINGS})
+target_link_libraries(dh_vlm_nodelets PUBLIC dh_vlm_ros)
 
 # ---------------------------------------------------------------- tools: src/tools/NAME.cpp -> NAME
 # Each tool links the libraries it uses and no more (the converter must not load libtorch).
@@ -123,7 +131,7 @@ foreach(src ${DH_VLM_TOOL_SOURCES})
 endforeach()
 
 # ---------------------------------------------------------------- install (colcon has no devel space)
-install(TARGETS ${DH_VLM_CORE_LIBRARIES} dh_vlm_ros
+install(TARGETS ${DH_VLM_CORE_LIBRARIES} dh_vlm_ros dh_vlm_nodelets
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
@@ -131,6 +139,7 @@ if(DH_VLM_TOOLS)
   install(TARGETS ${DH_VLM_TOOLS} RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 endif()
 install(DIRECTORY include/dh_vlm/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
+install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
 foreach(dir launch config rviz)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir})
     install(DIRECTORY ${dir} DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})

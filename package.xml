@@ -26,6 +26,9 @@
   <depend>tf2</depend>
   <depend>tf2_ros</depend>
   <depend>tf2_eigen</depend>
+  <depend>message_filters</depend>
+  <depend>nodelet</depend>
+  <depend>pluginlib</depend>
   <depend>rosbag</depend>
   <depend>cv_bridge</depend>
   <depend>eigen</depend>
@@ -47,5 +50,10 @@
   <test_depend>rostest</test_depend>
   <test_depend>roslaunch</test_depend>
   <test_depend>gtest</test_depend>
+
+  <export>
+    <!-- dh_vlm/Perception, dh_vlm/QueryFusion (lib/libdh_vlm_nodelets.so). -->
+    <nodelet plugin="${prefix}/nodelet_plugins.xml"/>
+  </export>
 
 </package>

@@ -23,5 +23,6 @@ float32 height
 float32 yaw
 # Velocity of the box centre (m/s, header frame).
 geometry_msgs/Vector3 velocity
-# Learned query feature (unitless; length = PerceptionQueries.feature_dim).
+# Query feature (unitless; layout of agent_query.h on a side's queries, of query_fusion.h on
+# fused ones; length = PerceptionQueries.agent_feature_dim).
 float32[] feature

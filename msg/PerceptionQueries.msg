@@ -1,16 +1,24 @@
-# Perception output of one agent (vehicle or infrastructure) for one LiDAR sweep:
-# agent queries Q_A and lane queries Q_L. Sent over V2X by the vehicle.
+# Perception output of one agent (vehicle or infrastructure) for one LiDAR sweep: agent
+# queries Q_A and lane queries Q_L; or the fused set of both sides (QueryFusion). Sent over
+# V2X by the vehicle.
 
-# stamp: sensor time of the sweep (s); frame_id: frame of every pose below
-# (vehicle_lidar, infrastructure_lidar, or world after fusion).
+# stamp: sensor time of the sweep (s; on fused queries the vehicle sweep time); frame_id: frame
+# of every pose below (vehicle_lidar or infrastructure_lidar for one side; vehicle_lidar at
+# the vehicle stamp after fusion: ego-centric).
 std_msgs/Header header
+# Time the agent boxes hold for (s): header.stamp for one side; the fusion time after fusion
+# (the boxes of both sides moved there with their velocities).
+time boxes_stamp
 # Who produced the queries.
 uint8 SOURCE_VEHICLE=0
 uint8 SOURCE_INFRASTRUCTURE=1
 uint8 SOURCE_FUSED=2
 uint8 source
-# Length of every feature vector below (unitless count).
-uint32 feature_dim
+# Length of every agent feature (unitless count): 32 (agent_query.h kAgentFeatureDim) for one
+# side, 68 (query_fusion.h kFusedFeatureDim) after fusion.
+uint32 agent_feature_dim
+# Length of every lane feature (unitless count): 32 (lane_query.h kLaneFeatureDim).
+uint32 lane_feature_dim
 # Agent queries (boxes + features), header frame.
 AgentQuery[] agents
 # Lane queries (map polylines + features), header frame.

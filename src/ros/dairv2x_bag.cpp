@@ -29,6 +29,9 @@ namespace
 // Two calibrations count as the same when they differ by less than this (m, rad).
 constexpr double kSameTranslation = 1e-3;
 constexpr double kSameRotation = 1e-4;
+// Height of the vehicle roof LiDAR above the road (m; docs/architecture.md, "Frames"): places
+// the map's rviz lines at road height.
+constexpr double kVehicleLidarHeight = 1.95;
 
 bool sameTransform(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
 {
@@ -416,6 +419,30 @@ void writeStaticTransforms(BagRecorder& bag, SpdSequenceJob& job, const SpdSeque
   bag.write(kTfStaticTopic, stamp, tfMessage(statics), true);
 }
 
+// The sequence's HD map on /map and its line lists on /map/markers, latched, once at the start,
+// so that the bag replays without the data set. A sequence without a map file gets a warning
+// and neither topic.
+void writeMap(BagRecorder& bag, SpdSequenceJob& job, const SpdSequenceCalibration& calib, const ros::Time& stamp)
+{
+  const std::string& location = job.sequence.intersection_loc;
+  if (location.empty() || !job.dataset.hasMap(location))
+  {
+    job.summary.warnings.push_back("sequence " + job.summary.sequence_id + ": no HD map" +
+                                   (location.empty() ? std::string(" (no intersection_loc)")
+                                                     : " maps/" + location + ".json") +
+                                   ": no " + kMapTopic + " topic");
+    return;
+  }
+  const data::HdMap map = job.dataset.loadMap(location);
+  const std_msgs::Header header = makeHeader(stamp, kWorldFrame);
+  bag.write(kMapTopic, stamp, toHdMapMsg(map, header), true);
+  // World z is an elevation in the releases: draw the lines at the road below the ego's first
+  // LiDAR pose rather than at z = 0.
+  const double road_z = calib.firstVehicle()->lidarToWorld().translation().z() - kVehicleLidarHeight;
+  bag.write(kMapMarkersTopic, stamp, toMapMarkers(map, header, road_z), true);
+  job.summary.map_location = location;
+}
+
 void writeVehicleFrames(BagRecorder& bag, SpdSequenceJob& job, const SpdSequenceCalibration& calib, const EgoTrack& ego)
 {
   const std::vector<data::SystemErrorOffset> offsets = spdOffsetsPerVehicleFrame(job.dataset, job.sequence);
@@ -545,7 +572,9 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
   decideInfrastructurePoseStatic(job, calib, sequence_id);
 
   BagRecorder bag(bag_path, summary);
-  writeStaticTransforms(bag, job, calib, sequence_id, sequenceStartStamp(job));
+  const ros::Time start = sequenceStartStamp(job);
+  writeStaticTransforms(bag, job, calib, sequence_id, start);
+  writeMap(bag, job, calib, start);
   writeVehicleFrames(bag, job, calib, ego);
   writeInfrastructureFrames(bag, job, calib);
   bag.close();

@@ -1,5 +1,6 @@
 // dairv2x_to_bag: converts V2X-Seq-SPD sequences or a DAIR-V2X-C root into rosbags (point
-// clouds, optional images, tf tree, ground-truth boxes, ego future path, driving command).
+// clouds, optional images, tf tree, ground-truth boxes, ego future path, driving command, the
+// SPD sequence's HD map).
 // The conversion itself lives in dh_vlm_ros (dh_vlm/ros/dairv2x_bag.h); this file is the
 // command line, the progress bar and the closing summary.
 #include "cli.h"
@@ -128,6 +129,10 @@ void printSummary(const BagSummary& s)
   std::printf("  frames: %zu vehicle, %zu infrastructure, %zu cooperative; %zu skipped\n", s.vehicle_frames,
               s.infrastructure_frames, s.cooperative_frames, s.skipped_frames);
   std::printf("  duration: %.3f s (%.6f .. %.6f)\n", s.durationSeconds(), s.start.toSec(), s.end.toSec());
+  if (!s.map_location.empty())
+  {
+    std::printf("  map: %s (latched /map, /map/markers)\n", s.map_location.c_str());
+  }
   std::printf("  %-36s %10s %12s\n", "topic", "messages", "bytes");
   std::uint64_t total = 0;
   for (const auto& [topic, stats] : s.topics)

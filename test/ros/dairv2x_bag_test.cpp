@@ -21,6 +21,7 @@
 #include "dh_vlm/ros/names.h"
 
 #include <dh_vlm/DrivingCommand.h>
+#include <dh_vlm/HdMap.h>
 #include <gtest/gtest.h>
 #include <nav_msgs/Path.h>
 #include <rosbag/bag.h>
@@ -113,6 +114,8 @@ TEST(DairV2xBag, TopicCountsMatchTheDataSet)
       {rosglue::kVehicleCommandTopic, nv},
       {rosglue::kGroundTruthObjectsTopic, nv},
       {rosglue::kGroundTruthEgoFutureTopic, nv},
+      {rosglue::kMapTopic, 1},
+      {rosglue::kMapMarkersTopic, 1},
   };
   EXPECT_EQ(counts, expected);
   // The converter's own summary agrees with what is in the file.
@@ -300,6 +303,159 @@ TEST(DairV2xBag, MessagesCarryTheDataSetContent)
     }
   }
   EXPECT_TRUE(seen_vehicle && seen_infra && seen_markers && seen_path && seen_command);
+}
+
+// Segments (point pairs) a LINE_LIST of these polylines holds, counted from the map.
+std::size_t segmentPoints(const std::vector<const std::vector<Eigen::Vector2d>*>& lines, bool closed)
+{
+  std::size_t n = 0;
+  for (const auto* line : lines)
+  {
+    if (line->size() >= 2)
+    {
+      n += 2 * (closed && line->size() > 2 ? line->size() : line->size() - 1);
+    }
+  }
+  return n;
+}
+
+TEST(DairV2xBag, MapTopicsAreLatchedAndRoundTripTheMapFile)
+{
+  auto& f = Fixture::get();
+  const data::SpdSequence& seq = f.dataset->sequence(f.sequence_id);
+  ASSERT_FALSE(seq.intersection_loc.empty());
+  const data::HdMap expected = f.dataset->loadMap(seq.intersection_loc);
+  ASSERT_FALSE(expected.lanes.empty());
+  ASSERT_FALSE(expected.crosswalks.empty());
+  EXPECT_EQ(f.summary.map_location, seq.intersection_loc);
+
+  rosbag::Bag bag(f.bag_path, rosbag::bagmode::Read);
+  std::size_t maps = 0;
+  for (const rosbag::MessageInstance& m : rosbag::View(bag, rosbag::TopicQuery(std::string(rosglue::kMapTopic))))
+  {
+    ++maps;
+    // Latched, so that a node started after the first second of playback still gets it.
+    EXPECT_EQ(m.getConnectionHeader()->at("latching"), "1");
+    EXPECT_EQ(m.getTime(), f.summary.start);
+    const auto msg = m.instantiate<dh_vlm::HdMap>();
+    ASSERT_TRUE(msg);
+    EXPECT_EQ(msg->header.frame_id, rosglue::kWorldFrame);
+    EXPECT_EQ(msg->location, seq.intersection_loc);
+    // Back in core types it is the map file, element for element.
+    const data::HdMap back = rosglue::fromHdMapMsg(*msg);
+    ASSERT_EQ(back.lanes.size(), expected.lanes.size());
+    for (std::size_t i = 0; i < back.lanes.size(); ++i)
+    {
+      const data::MapLane& a = back.lanes[i];
+      const data::MapLane& b = expected.lanes[i];
+      EXPECT_EQ(a.id, b.id);
+      EXPECT_EQ(a.lane_type, b.lane_type);
+      EXPECT_EQ(a.turn_direction, b.turn_direction);
+      EXPECT_EQ(a.is_intersection, b.is_intersection);
+      EXPECT_EQ(a.has_traffic_control, b.has_traffic_control);
+      EXPECT_EQ(a.centerline, b.centerline) << a.id;
+      EXPECT_EQ(a.left_boundary, b.left_boundary) << a.id;
+      EXPECT_EQ(a.right_boundary, b.right_boundary) << a.id;
+      EXPECT_EQ(a.predecessors, b.predecessors) << a.id;
+      EXPECT_EQ(a.successors, b.successors) << a.id;
+      EXPECT_EQ(a.l_neighbor_id, b.l_neighbor_id) << a.id;
+      EXPECT_EQ(a.r_neighbor_id, b.r_neighbor_id) << a.id;
+    }
+    const std::pair<const std::vector<data::MapPolygon>*, const std::vector<data::MapPolygon>*> kinds[] = {
+        {&back.stop_lines, &expected.stop_lines},
+        {&back.crosswalks, &expected.crosswalks},
+        {&back.junctions, &expected.junctions}};
+    for (const auto& [a, b] : kinds)
+    {
+      ASSERT_EQ(a->size(), b->size());
+      for (std::size_t i = 0; i < a->size(); ++i)
+      {
+        EXPECT_EQ((*a)[i].id, (*b)[i].id);
+        EXPECT_EQ((*a)[i].points, (*b)[i].points) << (*a)[i].id;
+      }
+    }
+  }
+  EXPECT_EQ(maps, 1u);
+
+  // The rviz line lists: one LINE_LIST per kind with every segment of the map, at the road
+  // height below the ego's first LiDAR pose.
+  const double road_z =
+      f.dataset->loadVehicleCalib(f.dataset->vehicleFrames()[seq.vehicle_frames.front()]).lidarToWorld().translation().z() -
+      1.95;
+  std::vector<const std::vector<Eigen::Vector2d>*> centerlines, boundaries, stop_lines, crosswalks, junctions;
+  for (const auto& lane : expected.lanes)
+  {
+    centerlines.push_back(&lane.centerline);
+    boundaries.push_back(&lane.left_boundary);
+    boundaries.push_back(&lane.right_boundary);
+  }
+  for (const auto& p : expected.stop_lines)
+  {
+    stop_lines.push_back(&p.points);
+  }
+  for (const auto& p : expected.crosswalks)
+  {
+    crosswalks.push_back(&p.points);
+  }
+  for (const auto& p : expected.junctions)
+  {
+    junctions.push_back(&p.points);
+  }
+  const std::map<std::string, std::size_t> expected_points = {
+      {"lane_centerlines", segmentPoints(centerlines, false)}, {"lane_boundaries", segmentPoints(boundaries, false)},
+      {"stop_lines", segmentPoints(stop_lines, false)},        {"crosswalks", segmentPoints(crosswalks, true)},
+      {"junctions", segmentPoints(junctions, true)}};
+  std::size_t marker_messages = 0;
+  for (const rosbag::MessageInstance& m :
+       rosbag::View(bag, rosbag::TopicQuery(std::string(rosglue::kMapMarkersTopic))))
+  {
+    ++marker_messages;
+    EXPECT_EQ(m.getConnectionHeader()->at("latching"), "1");
+    const auto msg = m.instantiate<visualization_msgs::MarkerArray>();
+    ASSERT_TRUE(msg);
+    std::map<std::string, std::size_t> points;
+    for (const auto& marker : msg->markers)
+    {
+      EXPECT_EQ(marker.type, visualization_msgs::Marker::LINE_LIST);
+      EXPECT_EQ(marker.header.frame_id, rosglue::kWorldFrame);
+      points[marker.ns] += marker.points.size();
+      for (const auto& p : marker.points)
+      {
+        ASSERT_NEAR(p.z, road_z, 1e-9);
+      }
+    }
+    std::map<std::string, std::size_t> nonzero;
+    for (const auto& [ns, n] : expected_points)
+    {
+      if (n > 0)
+      {
+        nonzero[ns] = n;
+      }
+    }
+    EXPECT_EQ(points, nonzero);
+  }
+  EXPECT_EQ(marker_messages, 1u);
+}
+
+bool someReasonNames(const std::vector<std::string>& reasons, const std::vector<std::string>& parts);
+
+TEST(DairV2xBag, SequenceWithoutMapFileWarnsAndWritesNoMapTopics)
+{
+  auto& f = Fixture::get();
+  const fs::path root = f.dir.path() / "spd_no_map";
+  fs::remove_all(root);
+  fs::copy(f.dir.path() / "spd", root, fs::copy_options::recursive);
+  fs::remove_all(root / "maps");
+  const data::SpdDataset dataset(root.string());
+  const std::string bag_path = (f.dir.path() / "spd_no_map.bag").string();
+  const rosglue::BagSummary s =
+      rosglue::writeSpdSequenceBag(dataset, f.sequence_id, bag_path, rosglue::BagWriterOptions());
+  EXPECT_TRUE(s.map_location.empty());
+  EXPECT_TRUE(someReasonNames(s.warnings, {"no HD map", dataset.sequence(f.sequence_id).intersection_loc}));
+  const auto counts = countTopics(bag_path);
+  EXPECT_EQ(counts.count(rosglue::kMapTopic), 0u);
+  EXPECT_EQ(counts.count(rosglue::kMapMarkersTopic), 0u);
+  EXPECT_EQ(counts.at(rosglue::kVehiclePointsTopic), dataset.sequence(f.sequence_id).vehicle_frames.size());
 }
 
 TEST(DairV2xBag, MissingFramesAreSkippedAndCountedOrNamed)

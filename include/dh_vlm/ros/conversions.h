@@ -1,12 +1,19 @@
-// Conversions between the ROS-free core types (dh_vlm::data) and ROS messages: rigid
-// transforms, point clouds, images, ground-truth box markers, the ego's future path and the
-// driving command. The only place where core structs meet message types.
+// Conversions between the ROS-free core types (dh_vlm::data, perception, fusion) and ROS
+// messages: rigid transforms, point clouds, images, ground-truth box markers, the ego's future
+// path, the driving command, HD maps (dh_vlm/HdMap and its rviz line lists) and perception
+// queries (dh_vlm/PerceptionQueries, boxes as markers). The only place where core structs meet
+// message types.
 #pragma once
 
+#include "dh_vlm/data/hd_map.h"
 #include "dh_vlm/data/planning_labels.h"
 #include "dh_vlm/data/types.h"
+#include "dh_vlm/perception/agent_query.h"
+#include "dh_vlm/perception/lane_query.h"
 
 #include <dh_vlm/DrivingCommand.h>
+#include <dh_vlm/HdMap.h>
+#include <dh_vlm/PerceptionQueries.h>
 #include <geometry_msgs/Transform.h>
 #include <geometry_msgs/TransformStamped.h>
 #include <nav_msgs/Path.h>
@@ -65,6 +72,57 @@ nav_msgs::Path toPath(const data::EgoFuture& future, const std_msgs::Header& hea
 
 dh_vlm::DrivingCommand toDrivingCommandMsg(data::DrivingCommand command, double ego_speed_mps,
                                            const std_msgs::Header& header);
+
+// ---------------------------------------------------------------- HD maps
+// data::HdMap <-> dh_vlm/HdMap, lossless (points get z = 0). header.frame_id should be the
+// world frame (the map's coordinates). fromHdMapMsg throws dh_vlm::Error naming the field
+// ("lanes[3].centerline[7]", "stop_lines[0].id", ...) on a non-finite coordinate or an empty id.
+dh_vlm::HdMap toHdMapMsg(const data::HdMap& map, const std_msgs::Header& header);
+data::HdMap fromHdMapMsg(const dh_vlm::HdMap& msg);
+
+// The map for rviz: one LINE_LIST marker per kind in header.frame_id (namespaces
+// "lane_centerlines" (grey), "lane_boundaries" (white), "stop_lines" (red), "crosswalks"
+// (yellow, closed rings), "junctions" (blue, closed rings); id 0 each). Kinds without elements
+// are left out; z = z_offset (m) so that the lines lie at road height under a frame whose z = 0
+// is not the road.
+visualization_msgs::MarkerArray toMapMarkers(const data::HdMap& map, const std_msgs::Header& header,
+                                             double z_offset = 0.0);
+
+// ---------------------------------------------------------------- perception queries
+// The content of one dh_vlm/PerceptionQueries message in core types (the message's header
+// stays with the caller).
+struct PerceptionQueriesData
+{
+  perception::QuerySource source = perception::QuerySource::kVehicle;
+  // Time the agent boxes hold for (PerceptionQueries.boxes_stamp).
+  ros::Time boxes_stamp;
+  // Length of every agent / lane feature: perception::kAgentFeatureDim for one side,
+  // fusion::kFusedFeatureDim for fused agents; perception::kLaneFeatureDim for lanes.
+  int agent_feature_dim = perception::kAgentFeatureDim;
+  int lane_feature_dim = perception::kLaneFeatureDim;
+  std::vector<perception::AgentQuery> agents;
+  std::vector<perception::LaneQuery> lanes;
+};
+
+// Both directions validate and throw dh_vlm::Error naming the message (its frame and stamp) and
+// the field: a feature whose length is not the declared dim ("agents[2].feature"), a
+// non-finite value in a box, velocity, score, centreline point or feature, a negative dim, a
+// source outside 0..2. Nothing is clamped or dropped silently.
+dh_vlm::PerceptionQueries toPerceptionQueriesMsg(const PerceptionQueriesData& queries, const std_msgs::Header& header);
+PerceptionQueriesData fromPerceptionQueriesMsg(const dh_vlm::PerceptionQueries& msg);
+
+// How toAgentMarkers colours boxes.
+enum class AgentColoring
+{
+  kByClass,  // classColor of the category
+  kBySource  // vehicle blue, infrastructure orange, fused green
+};
+
+// Agent boxes for rviz, in header.frame_id: DELETEALL, then per agent its 12 edges as a
+// LINE_LIST (namespace "boxes") and a TEXT_VIEW_FACING "Class #id" ("ids"; "Class" when the
+// track id is -1). Ids are the agent index.
+visualization_msgs::MarkerArray toAgentMarkers(const std::vector<perception::AgentQuery>& agents,
+                                               const std_msgs::Header& header, AgentColoring coloring);
 
 }  // namespace rosglue
 }  // namespace dh_vlm

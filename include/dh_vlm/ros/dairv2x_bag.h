@@ -1,7 +1,7 @@
 // DAIR-V2X / V2X-Seq-SPD -> rosbag conversion (the library behind `dairv2x_to_bag`, reused by
 // the bag tests): point clouds at their own sensor times, optional camera images, the tf tree of
-// docs/architecture.md ("Frames") on /tf and /tf_static, ground-truth boxes, the ego's future path and the
-// driving command.
+// docs/architecture.md ("Frames") on /tf and /tf_static, ground-truth boxes, the ego's future path, the
+// driving command and (SPD) the sequence's HD map, latched on /map and /map/markers.
 //
 // Where the system_error_offset goes. The devkits define the corrected infrastructure ->
 // vehicle LiDAR transform T_i2v; the tf tree must reproduce it in a lookup
@@ -77,6 +77,9 @@ struct BagSummary
   // SPD: world -> infrastructure_lidar on /tf_static (true) or per sweep on /tf (false, when
   // virtuallidar_to_world varies within the sequence).
   bool infrastructure_pose_static = true;
+  // SPD: the map written on /map and /map/markers (maps/{location}.json stem); empty when the
+  // sequence has none (a warning says so) and for DAIR-V2X-C, which ships no maps.
+  std::string map_location;
   std::vector<std::string> skip_reasons;
   std::vector<std::string> warnings;
   ros::Time start;  // first and last message time

@@ -25,6 +25,17 @@ constexpr const char* kGroundTruthObjectsTopic = "/ground_truth/objects";
 constexpr const char* kGroundTruthEgoFutureTopic = "/ground_truth/ego_future";
 constexpr const char* kTfTopic = "/tf";
 constexpr const char* kTfStaticTopic = "/tf_static";
+// The sequence's HD map (dh_vlm/HdMap, frame world) and its rviz line lists, both latched.
+constexpr const char* kMapTopic = "/map";
+constexpr const char* kMapMarkersTopic = "/map/markers";
+
+// Perception and fusion outputs (perception.launch remaps the nodelets' ~queries / ~markers).
+constexpr const char* kVehicleQueriesTopic = "/vehicle/perception/queries";
+constexpr const char* kVehicleQueryMarkersTopic = "/vehicle/perception/markers";
+constexpr const char* kInfrastructureQueriesTopic = "/infrastructure/perception/queries";
+constexpr const char* kInfrastructureQueryMarkersTopic = "/infrastructure/perception/markers";
+constexpr const char* kFusedQueriesTopic = "/infrastructure/fused_queries";
+constexpr const char* kFusedQueryMarkersTopic = "/infrastructure/fused_queries/markers";
 
 }  // namespace rosglue
 }  // namespace dh_vlm
