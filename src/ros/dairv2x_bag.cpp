@@ -427,10 +427,10 @@ void writeMap(BagRecorder& bag, SpdSequenceJob& job, const SpdSequenceCalibratio
   const std::string& location = job.sequence.intersection_loc;
   if (location.empty() || !job.dataset.hasMap(location))
   {
-    job.summary.warnings.push_back("sequence " + job.summary.sequence_id + ": no HD map" +
-                                   (location.empty() ? std::string(" (no intersection_loc)")
-                                                     : " maps/" + location + ".json") +
-                                   ": no " + kMapTopic + " topic");
+    job.summary.warnings.push_back(
+        "sequence " + job.summary.sequence_id + ": no HD map" +
+        (location.empty() ? std::string(" (no intersection_loc)") : " maps/" + location + ".json") + ": no " +
+        kMapTopic + " topic");
     return;
   }
   const data::HdMap map = job.dataset.loadMap(location);

@@ -56,11 +56,7 @@ const char* filterFailureName(tf2_ros::filter_failure_reasons::FilterFailureReas
 }  // namespace
 
 QueryFusionRos::QueryFusionRos(ros::NodeHandle nh, ros::NodeHandle pnh)
-  : nh_(nh)
-  , pnh_(pnh)
-  , buffer_()
-  , listener_(buffer_, nh_)
-  , fusion_(readFusionConfig(pnh))
+    : nh_(nh), pnh_(pnh), buffer_(), listener_(buffer_, nh_), fusion_(readFusionConfig(pnh))
 {
   fixed_frame_ = requireParam<std::string>(pnh_, "fixed_frame");
   vehicle_frame_ = requireParam<std::string>(pnh_, "vehicle_frame");
@@ -131,8 +127,8 @@ void QueryFusionRos::connectionChanged()
   if (wanted && !subscribed_)
   {
     infrastructure_sub_.subscribe(pnh_, "infrastructure_queries", static_cast<std::uint32_t>(queue_size_));
-    vehicle_sub_ = pnh_.subscribe("vehicle_queries", static_cast<std::uint32_t>(queue_size_),
-                                  &QueryFusionRos::onVehicle, this);
+    vehicle_sub_ =
+        pnh_.subscribe("vehicle_queries", static_cast<std::uint32_t>(queue_size_), &QueryFusionRos::onVehicle, this);
     subscribed_ = true;
   }
   else if (!wanted && subscribed_)
@@ -213,9 +209,9 @@ Eigen::Vector3d QueryFusionRos::egoVelocity(const std::string& vehicle_frame, co
     }
   }
   ++counters_.ego_velocity_unavailable;
-  ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": no second pose of " << vehicle_frame << " within "
-                                                            << ego_velocity_dt_ << " s of " << stamp
-                                                            << ": ego velocity taken as zero");
+  ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
+                                            << ": no second pose of " << vehicle_frame << " within " << ego_velocity_dt_
+                                            << " s of " << stamp << ": ego velocity taken as zero");
   return Eigen::Vector3d::Zero();
 }
 
@@ -266,9 +262,8 @@ void QueryFusionRos::onInfrastructure(const dh_vlm::PerceptionQueries::ConstPtr&
   {
     ++counters_.missing_tf;
     ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": no transform " << vehicle_frame_ << " (" << tv
-                                                              << ") <- " << msg->header.frame_id << " (" << ti
-                                                              << "): " << e.what() << "; " << counters_.missing_tf
-                                                              << " so far");
+                                                              << ") <- " << msg->header.frame_id << " (" << ti << "): "
+                                                              << e.what() << "; " << counters_.missing_tf << " so far");
     return;
   }
   input.transform_stamp = tv.toSec();
@@ -302,8 +297,8 @@ void QueryFusionRos::onInfrastructure(const dh_vlm::PerceptionQueries::ConstPtr&
   }
   if (markers_pub_.getNumSubscribers() > 0)
   {
-    markers_pub_.publish(
-        boost::make_shared<visualization_msgs::MarkerArray>(toAgentMarkers(out.agents, header, AgentColoring::kBySource)));
+    markers_pub_.publish(boost::make_shared<visualization_msgs::MarkerArray>(
+        toAgentMarkers(out.agents, header, AgentColoring::kBySource)));
   }
   ++counters_.published;
   logCountersThrottled();

@@ -379,9 +379,11 @@ TEST(DairV2xBag, MapTopicsAreLatchedAndRoundTripTheMapFile)
 
   // The rviz line lists: one LINE_LIST per kind with every segment of the map, at the road
   // height below the ego's first LiDAR pose.
-  const double road_z =
-      f.dataset->loadVehicleCalib(f.dataset->vehicleFrames()[seq.vehicle_frames.front()]).lidarToWorld().translation().z() -
-      1.95;
+  const double road_z = f.dataset->loadVehicleCalib(f.dataset->vehicleFrames()[seq.vehicle_frames.front()])
+                            .lidarToWorld()
+                            .translation()
+                            .z() -
+                        1.95;
   std::vector<const std::vector<Eigen::Vector2d>*> centerlines, boundaries, stop_lines, crosswalks, junctions;
   for (const auto& lane : expected.lanes)
   {
@@ -401,13 +403,13 @@ TEST(DairV2xBag, MapTopicsAreLatchedAndRoundTripTheMapFile)
   {
     junctions.push_back(&p.points);
   }
-  const std::map<std::string, std::size_t> expected_points = {
-      {"lane_centerlines", segmentPoints(centerlines, false)}, {"lane_boundaries", segmentPoints(boundaries, false)},
-      {"stop_lines", segmentPoints(stop_lines, false)},        {"crosswalks", segmentPoints(crosswalks, true)},
-      {"junctions", segmentPoints(junctions, true)}};
+  const std::map<std::string, std::size_t> expected_points = {{"lane_centerlines", segmentPoints(centerlines, false)},
+                                                              {"lane_boundaries", segmentPoints(boundaries, false)},
+                                                              {"stop_lines", segmentPoints(stop_lines, false)},
+                                                              {"crosswalks", segmentPoints(crosswalks, true)},
+                                                              {"junctions", segmentPoints(junctions, true)}};
   std::size_t marker_messages = 0;
-  for (const rosbag::MessageInstance& m :
-       rosbag::View(bag, rosbag::TopicQuery(std::string(rosglue::kMapMarkersTopic))))
+  for (const rosbag::MessageInstance& m : rosbag::View(bag, rosbag::TopicQuery(std::string(rosglue::kMapMarkersTopic))))
   {
     ++marker_messages;
     EXPECT_EQ(m.getConnectionHeader()->at("latching"), "1");

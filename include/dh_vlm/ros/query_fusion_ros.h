@@ -87,7 +87,8 @@ private:
   void connectionChanged();
   void onVehicle(const dh_vlm::PerceptionQueries::ConstPtr& msg);
   void onInfrastructure(const dh_vlm::PerceptionQueries::ConstPtr& msg);
-  void onTfFailure(const dh_vlm::PerceptionQueries::ConstPtr& msg, tf2_ros::filter_failure_reasons::FilterFailureReason reason);
+  void onTfFailure(const dh_vlm::PerceptionQueries::ConstPtr& msg,
+                   tf2_ros::filter_failure_reasons::FilterFailureReason reason);
   Eigen::Vector3d egoVelocity(const std::string& vehicle_frame, const ros::Time& stamp);
   void logCountersThrottled();
 

@@ -1,0 +1,111 @@
+// ROS wrapper of one side's perception (perception::SidePerception), behind the
+// dh_vlm/Perception nodelet. Built from (nh, private nh); parameters are read once here
+// (config/perception.yaml, namespaces perception_vehicle / perception_infrastructure).
+//
+// Each sweep on input_topic (sensor_msgs/PointCloud2, x y z [intensity] [timestamp]) goes
+// through SidePerception: detector -> tracker -> agent queries, and lane queries from the HD map
+// placed with the tf pose map_frame <- target_frame at the sweep stamp. Outputs: ~queries
+// (dh_vlm/PerceptionQueries, frame target_frame at the sweep stamp, source = the side,
+// agent_feature_dim 32, lane_feature_dim 32) and ~markers (boxes coloured by class with
+// "Class #track" text). The map comes from map_topic (dh_vlm/HdMap, latched /map from the bag)
+// or from map_file (maps/{location}.json), or is off (map_source none).
+//
+// Fallbacks, each counted (counters()) and logged as a throttled warning:
+//  - a cloud that fails conversion (missing x/y/z, wrong types): dropped (bad_clouds);
+//  - target_frame differs from the cloud's frame and the transform is not there within
+//    tf_timeout: the sweep is dropped (missing_tf);
+//  - no map yet, or no pose in map_frame within tf_timeout: agents without lanes
+//    (sweeps_without_map);
+//  - a map message that fails validation or is not in map_frame: ignored, the previous map kept
+//    (bad_maps).
+// A missing or invalid parameter (side, input_topic, map_source, ...) throws dh_vlm::Error
+// naming it: the nodelet refuses to start.
+// Lazy: input_topic is subscribed only while ~queries or ~markers has a subscriber.
+#pragma once
+
+#include "dh_vlm/perception/side_perception.h"
+#include "dh_vlm/ros/conversions.h"
+
+#include <dh_vlm/HdMap.h>
+#include <ros/ros.h>
+#include <sensor_msgs/PointCloud2.h>
+#include <tf2_ros/buffer.h>
+#include <tf2_ros/transform_listener.h>
+
+#include <memory>
+#include <mutex>
+#include <string>
+
+namespace dh_vlm
+{
+namespace rosglue
+{
+struct PerceptionRosCounters
+{
+  long clouds = 0;
+  long bad_clouds = 0;
+  long missing_tf = 0;
+  long sweeps_without_map = 0;
+  long bad_maps = 0;
+  long maps = 0;
+  long published = 0;
+};
+
+// The core configuration of a side from the private parameters (detector/..., ground/...,
+// tracker/..., lanes/..., include_coasting), over SidePerceptionConfig::defaults(side): a field
+// without a parameter keeps the core default. Throws dh_vlm::Error naming a parameter of the
+// wrong type.
+perception::SidePerceptionConfig readSidePerceptionConfig(const ros::NodeHandle& pnh, perception::Side side);
+
+class PerceptionRos
+{
+public:
+  PerceptionRos(ros::NodeHandle nh, ros::NodeHandle pnh);
+  ~PerceptionRos();
+
+  PerceptionRos(const PerceptionRos&) = delete;
+  PerceptionRos& operator=(const PerceptionRos&) = delete;
+
+  PerceptionRosCounters counters() const;
+
+private:
+  enum class MapSource
+  {
+    kTopic,
+    kFile,
+    kNone
+  };
+
+  void connectionChanged();
+  void onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg);
+  void onMap(const dh_vlm::HdMap::ConstPtr& msg);
+
+  ros::NodeHandle nh_;
+  ros::NodeHandle pnh_;
+  // Parameters.
+  perception::Side side_ = perception::Side::kVehicle;
+  std::string input_topic_;
+  std::string target_frame_;  // empty: the cloud's own frame
+  std::string map_frame_;
+  MapSource map_source_ = MapSource::kTopic;
+  int queue_size_ = 1;
+  double tf_timeout_s_ = 0.1;
+
+  tf2_ros::Buffer buffer_;
+  tf2_ros::TransformListener listener_;
+  ros::Subscriber cloud_sub_;
+  ros::Subscriber map_sub_;
+  ros::Publisher queries_pub_;
+  ros::Publisher markers_pub_;
+
+  std::mutex connect_mutex_;
+  // Guards map_ and counters_; perception_ is used by the cloud callback only (one
+  // subscription: its callbacks do not overlap).
+  mutable std::mutex state_mutex_;
+  std::shared_ptr<const data::HdMap> map_;
+  PerceptionRosCounters counters_;
+  perception::SidePerception perception_;
+};
+
+}  // namespace rosglue
+}  // namespace dh_vlm

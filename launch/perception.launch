@@ -1,0 +1,45 @@
+<?xml version="1.0"?>
+<!-- Perception of both sides and the V2X query fusion, in two nodelet managers as on two
+     machines: infrastructure_manager runs the roadside Perception and QueryFusion (zero-copy
+     between them), vehicle_manager the vehicle's Perception. Parameters: config/perception.yaml.
+     Needs a clock and tf (play_dairv2x.launch perception:=true, or a live system).
+     Every nodelet is lazy: nothing runs until someone subscribes an output (rviz, the VLMs).
+     roslaunch dh_vlm perception.launch [config:=FILE] [map_source:=topic|file|none] [map_file:=FILE] -->
+<launch>
+  <arg name="config" default="$(find dh_vlm)/config/perception.yaml" doc="nodelet parameters"/>
+  <arg name="map_source" default="topic" doc="topic (latched /map from the bag), file (map_file) or none"/>
+  <arg name="map_file" default="" doc="maps/{location}.json with map_source:=file"/>
+  <arg name="manager_output" default="screen"/>
+
+  <rosparam command="load" file="$(arg config)"/>
+  <param name="perception_vehicle/map_source" value="$(arg map_source)"/>
+  <param name="perception_vehicle/map_file" value="$(arg map_file)"/>
+  <param name="perception_infrastructure/map_source" value="$(arg map_source)"/>
+  <param name="perception_infrastructure/map_file" value="$(arg map_file)"/>
+
+  <!-- Roadside unit. -->
+  <node pkg="nodelet" type="nodelet" name="infrastructure_manager" args="manager" output="$(arg manager_output)"
+        required="true"/>
+  <node pkg="nodelet" type="nodelet" name="perception_infrastructure" required="true"
+        args="load dh_vlm/Perception infrastructure_manager" output="screen">
+    <remap from="~queries" to="/infrastructure/perception/queries"/>
+    <remap from="~markers" to="/infrastructure/perception/markers"/>
+  </node>
+  <node pkg="nodelet" type="nodelet" name="query_fusion" required="true"
+        args="load dh_vlm/QueryFusion infrastructure_manager" output="screen">
+    <remap from="~infrastructure_queries" to="/infrastructure/perception/queries"/>
+    <!-- Over the V2X link once it exists; for now the vehicle's topic directly. -->
+    <remap from="~vehicle_queries" to="/vehicle/perception/queries"/>
+    <remap from="~fused_queries" to="/infrastructure/fused_queries"/>
+    <remap from="~markers" to="/infrastructure/fused_queries/markers"/>
+  </node>
+
+  <!-- Vehicle. -->
+  <node pkg="nodelet" type="nodelet" name="vehicle_manager" args="manager" output="$(arg manager_output)"
+        required="true"/>
+  <node pkg="nodelet" type="nodelet" name="perception_vehicle" required="true"
+        args="load dh_vlm/Perception vehicle_manager" output="screen">
+    <remap from="~queries" to="/vehicle/perception/queries"/>
+    <remap from="~markers" to="/vehicle/perception/markers"/>
+  </node>
+</launch>
