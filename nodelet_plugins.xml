@@ -12,7 +12,7 @@
   <class name="dh_vlm/QueryFusion" type="dh_vlm::QueryFusionNodelet" base_class_type="nodelet::Nodelet">
     <description>
       V2X query fusion: infrastructure queries (~infrastructure_queries) with the latest vehicle
-      queries (~vehicle_queries), aligned through tf2 (vehicle_lidar at the vehicle stamp <-
+      queries (~vehicle_queries), aligned through tf2 (vehicle_lidar at the vehicle stamp from
       infrastructure_lidar at the infrastructure stamp), matched, fused and complemented;
       publishes ~fused_queries (frame vehicle_lidar at the vehicle stamp) and ~markers coloured
       by source. A missing transform is a throttled warning and a counter.

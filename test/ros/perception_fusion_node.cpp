@@ -136,6 +136,7 @@ TEST(PerceptionFusion, FusedQueriesAtInfrastructureRateWithRoadsideOnlyAgents)
   std::size_t roadside_only_labels = 0;
   std::size_t roadside_only_found = 0;
   std::size_t complemented = 0;
+  std::size_t matched = 0;
   ros::Time previous;
   for (const auto& msg : fused)
   {
@@ -153,6 +154,7 @@ TEST(PerceptionFusion, FusedQueriesAtInfrastructureRateWithRoadsideOnlyAgents)
     for (const auto& a : msg->agents)
     {
       complemented += a.source == dh_vlm::AgentQuery::SOURCE_INFRASTRUCTURE ? 1 : 0;
+      matched += a.source == dh_vlm::AgentQuery::SOURCE_FUSED ? 1 : 0;
     }
     const data::SpdCooperativePair* pair = f.dataset->pairOfVehicleFrame(frame->second->frame_id);
     if (pair == nullptr)
@@ -181,15 +183,19 @@ TEST(PerceptionFusion, FusedQueriesAtInfrastructureRateWithRoadsideOnlyAgents)
   // The bag's latched /map reached both Perceptions.
   EXPECT_GE(with_lanes, fused.size() * 8 / 10);
   EXPECT_GT(complemented, 0u);
+  // Both sides see the cars near the ego: some pairs must match (a wrong transform matches none).
+  EXPECT_GT(matched, 0u);
   ASSERT_GT(roadside_only_labels, 0u) << "the synthetic sequence has agents only the roadside sees";
-  // Tracks need 3 hits, and the detector does not find every roadside-only agent; what matters
-  // here is that they come through the fusion, in the right place, as INFRASTRUCTURE.
-  EXPECT_GE(roadside_only_found, 3u) << roadside_only_found << " of " << roadside_only_labels
-                                     << " roadside-only labels matched by a complemented agent within 2 m";
+  // Tracks need 3 hits and the detector does not find every roadside-only agent (56 % of them on
+  // this sequence when written); what matters here is that they come through the fusion, in
+  // the right place, as INFRASTRUCTURE: at least a quarter of them.
+  EXPECT_GE(4 * roadside_only_found, roadside_only_labels)
+      << roadside_only_found << " of " << roadside_only_labels
+      << " roadside-only labels matched by a complemented agent within 2 m";
   std::printf(
-      "[ perception_fusion ] %zu fused messages for %zu infrastructure sweeps; %zu complemented agents; "
-      "%zu of %zu roadside-only labels matched within 2 m\n",
-      fused.size(), ni, complemented, roadside_only_found, roadside_only_labels);
+      "[ perception_fusion ] %zu fused messages for %zu infrastructure sweeps; %zu complemented, %zu fused "
+      "agents; %zu of %zu roadside-only labels matched within 2 m\n",
+      fused.size(), ni, complemented, matched, roadside_only_found, roadside_only_labels);
 }
 
 // Copies every parameter of `from` (a namespace) to `to`.
@@ -258,6 +264,8 @@ TEST(PerceptionFusion, MissingTransformIsCountedAndNeverFused)
     msg.agent_feature_dim = 32;
     msg.lane_feature_dim = 32;
     in.publish(msg);
+    // Spaced so that the subscription's own queue (queue_size) does not drop them first.
+    ros::WallDuration(0.02).sleep();
   }
   // Each message pushed out of the tf filter's queue is counted; none is fused.
   EXPECT_TRUE(waitFor([&]() { return fusion.counters().missing_tf >= sent - queue_size; }, 10.0))
