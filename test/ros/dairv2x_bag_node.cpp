@@ -2,7 +2,7 @@
 // synthetic SPD sequence (sim::synthesizeSpd) with the library behind dairv2x_to_bag, plays
 // the bag with rosbag's own player (as `rosbag play --clock` does, /use_sim_time set by the
 // .test file) and checks what live subscribers and a tf2_ros listener receive, /tf_static
-// included (latched). What needs no master (counts, tf lookups and contents read back through
+// and the map topics included (latched). What needs no master (counts, tf lookups and contents read back through
 // the rosbag API, skipped frames, roots without images) is the plain gtest dairv2x_bag_test.
 #include "bag_test_util.h"
 #include "dh_vlm/data/spd_dataset.h"
@@ -63,9 +63,10 @@ TEST(DairV2xBag, PlaybackDeliversEveryMessageAndTheTfTree)
   std::mutex mutex;
   std::map<std::string, std::size_t> received;
   std::vector<ros::Subscriber> subscribers;
-  for (const char* topic : {rosglue::kVehiclePointsTopic, rosglue::kInfrastructurePointsTopic,
-                            rosglue::kVehicleCommandTopic, rosglue::kGroundTruthObjectsTopic,
-                            rosglue::kGroundTruthEgoFutureTopic, rosglue::kTfTopic, rosglue::kTfStaticTopic})
+  for (const char* topic :
+       {rosglue::kVehiclePointsTopic, rosglue::kInfrastructurePointsTopic, rosglue::kVehicleCommandTopic,
+        rosglue::kGroundTruthObjectsTopic, rosglue::kGroundTruthEgoFutureTopic, rosglue::kTfTopic,
+        rosglue::kTfStaticTopic, rosglue::kMapTopic, rosglue::kMapMarkersTopic})
   {
     const std::string name = topic;
     subscribers.push_back(
