@@ -2,8 +2,9 @@
 // synthetic SPD sequence (sim::synthesizeSpd) with the library behind dairv2x_to_bag, plays
 // the bag with rosbag's own player (as `rosbag play --clock` does, /use_sim_time set by the
 // .test file) and checks what live subscribers and a tf2_ros listener receive, /tf_static
-// and the map topics included (latched). What needs no master (counts, tf lookups and contents read back through
-// the rosbag API, skipped frames, roots without images) is the plain gtest dairv2x_bag_test.
+// and the map topics included (latched). What needs no master (counts, tf lookups and contents
+// read back through the rosbag API, skipped frames, roots without images) is the plain gtest
+// dairv2x_bag_test.
 #include "bag_test_util.h"
 #include "dh_vlm/data/spd_dataset.h"
 #include "dh_vlm/ros/conversions.h"

@@ -227,6 +227,15 @@ TEST(PerceptionFusion, MissingOrInvalidRequiredParameterRefusesToLoad)
   ros::param::set("/bad_map_perception/map_file", std::string("/nonexistent/maps/x.json"));
   EXPECT_FALSE(loader.load("/bad_map_perception", "dh_vlm/Perception", remappings, argv));
 
+  // The map from a file (maps/{location}.json) instead of the topic.
+  auto& f = Fixture::get();
+  const std::string map_file =
+      (f.dir.path() / "spd" / "maps" / (f.dataset->sequence(f.sequence_id).intersection_loc + ".json")).string();
+  copyParams("/perception_infrastructure", "/file_map_perception");
+  ros::param::set("/file_map_perception/map_source", std::string("file"));
+  ros::param::set("/file_map_perception/map_file", map_file);
+  EXPECT_TRUE(loader.load("/file_map_perception", "dh_vlm/Perception", remappings, argv)) << map_file;
+
   copyParams("/query_fusion", "/good_fusion");
   EXPECT_TRUE(loader.load("/good_fusion", "dh_vlm/QueryFusion", remappings, argv));
   copyParams("/query_fusion", "/bad_fusion");
@@ -237,7 +246,7 @@ TEST(PerceptionFusion, MissingOrInvalidRequiredParameterRefusesToLoad)
   EXPECT_FALSE(loader.load("/no_frame_fusion", "dh_vlm/QueryFusion", remappings, argv));
   const auto loaded = loader.listLoadedNodelets();
   EXPECT_EQ(std::set<std::string>(loaded.begin(), loaded.end()),
-            (std::set<std::string>{"/good_perception", "/good_fusion"}));
+            (std::set<std::string>{"/good_perception", "/file_map_perception", "/good_fusion"}));
 }
 
 TEST(PerceptionFusion, MissingTransformIsCountedAndNeverFused)
