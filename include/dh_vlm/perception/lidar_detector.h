@@ -34,10 +34,23 @@ struct DetectorConfig
   GroundFilterConfig ground;
   // Euclidean clustering of the non-ground points (m, points after the voxel grid).
   double cluster_tolerance = 0.7;
-  int min_cluster_points = 10;
+  // Tolerance growth with BEV range (m per m, clustering.h): 0.015 joins the roof scan lines of
+  // a car 70 m from the roadside pole (~1 m apart) and keeps 0.7 m within 47 m.
+  double cluster_tolerance_per_metre = 0.015;
+  // 2, not PCL's usual 10: a traffic cone 50 m from the roadside pole is 2 voxels; the size
+  // rule and the floating / height checks reject the clutter that lets through.
+  int min_cluster_points = 2;
   int max_cluster_points = 3000;
+  // A cluster whose lowest point lies more than this above the ground below its centre
+  // floats (tree crown, sign, overhang) and is no road user (m).
+  double max_floating_gap = 1.0;
+  // A cluster taller than this (z extent, m) is a facade, pole or tree, not a road user.
+  double max_object_height = 5.0;
   RectangleFitConfig fit;
   ClassRuleConfig classes;
+  // Grow vehicle boxes to their class's mean size away from the sensor (object_fit.h): a
+  // partial view's box centre otherwise lies metres from the vehicle's.
+  bool complete_vehicle_boxes = true;
 };
 
 // Point counts and wall time (ms, steady clock) at each stage of the latest call.
@@ -52,6 +65,9 @@ struct DetectorStats
   int clusters = 0;
   // Clusters that the size rule rejected (walls, hedges, fragments).
   int rejected_clusters = 0;
+  // Clusters dropped before the box fit: floating above the ground, taller than any vehicle.
+  int floating_clusters = 0;
+  int tall_clusters = 0;
   int detections = 0;
   // Stage times: crop (finite check + ROI), voxel grid, ground filter, clustering (kd-tree and
   // Euclidean extraction), box fit and classification of every cluster, and the whole call.

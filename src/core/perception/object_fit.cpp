@@ -75,10 +75,21 @@ data::Box3d fitRectangle(const std::vector<Eigen::Vector3f>& points, double grou
   }
   const double d0 = config.min_edge_distance;
   const double coarse = std::max(config.coarse_step_deg, 0.01) * kDegToRad;
+  std::vector<Eigen::Vector2d> subset;
+  const std::vector<Eigen::Vector2d>* search = &pts;
+  if (config.max_search_points > 0 && static_cast<int>(pts.size()) > config.max_search_points)
+  {
+    const double stride = static_cast<double>(pts.size()) / config.max_search_points;
+    for (int k = 0; k < config.max_search_points; ++k)
+    {
+      subset.push_back(pts[static_cast<std::size_t>(k * stride)]);
+    }
+    search = &subset;
+  }
   double best_theta = 0.0, best_score = -1.0;
   for (double theta = 0.0; theta < M_PI / 2; theta += coarse)
   {
-    const double s = closeness(pts, theta, d0);
+    const double s = closeness(*search, theta, d0);
     if (s > best_score)
     {
       best_score = s;
@@ -89,7 +100,7 @@ data::Box3d fitRectangle(const std::vector<Eigen::Vector3f>& points, double grou
   const double centre = best_theta;
   for (double theta = centre - coarse; theta <= centre + coarse; theta += fine)
   {
-    const double s = closeness(pts, theta, d0);
+    const double s = closeness(*search, theta, d0);
     if (s > best_score)
     {
       best_score = s;
@@ -179,18 +190,39 @@ bool classifyBySize(Detection& d, const ClassRuleConfig& config)
   const Eigen::Vector3d size(std::max(b.l, 0.05), std::max(b.w, 0.05), std::max(b.h, 0.05));
   double dist[kNumClasses];
   double best = std::numeric_limits<double>::infinity();
+  auto term = [&](double observed, double mean, bool height)
+  {
+    const double diff = std::log(observed / mean);
+    const double sigma = height ? (diff < 0 ? config.sigma_height : config.sigma_height_larger)
+                                : (diff < 0 ? config.sigma_smaller : config.sigma_larger);
+    return (diff / sigma) * (diff / sigma);
+  };
+  const bool single_face = b.w < config.single_face_width;
+  auto distance = [&](const Eigen::Vector3d& mean)
+  {
+    double sum = term(size[2], mean[2], true);
+    if (single_face)
+    {
+      // One face: its length is the object's length or width; its width is no measurement
+      // unless it is already larger than the class's.
+      sum += std::min(term(size[0], mean[0], false), term(size[0], mean[1], false));
+      sum += size[1] > mean[1] ? term(size[1], mean[1], false) : 0.0;
+    }
+    else
+    {
+      sum += term(size[0], mean[0], false) + term(size[1], mean[1], false);
+    }
+    return sum;
+  };
   for (int i = 0; i < kNumClasses; ++i)
   {
-    const Eigen::Vector3d mean = classMeanSize(classAt(i));
-    double sum = 0.0;
-    for (int k = 0; k < 3; ++k)
+    dist[i] = distance(classMeanSize(classAt(i)));
+    if (classAt(i) == data::ObjectClass::kTrafficCone)
     {
-      const double diff = std::log(size[k] / mean[k]);
-      const double sigma = k == 2 ? config.sigma_height : (diff < 0 ? config.sigma_smaller : config.sigma_larger);
-      sum += (diff / sigma) * (diff / sigma);
+      // The class holds cones and barrels (README: synthetic data sizes).
+      dist[i] = std::min(dist[i], distance(Eigen::Vector3d(0.55, 0.55, 0.9)));
     }
-    dist[i] = sum;
-    best = std::min(best, sum);
+    best = std::min(best, dist[i]);
   }
   if (!(best <= config.max_distance))
   {
@@ -218,6 +250,50 @@ bool classifyBySize(Detection& d, const ClassRuleConfig& config)
   const double fit = std::exp(-0.5 * best / 3.0);
   const double support = std::min(1.0, std::sqrt(std::max(d.num_points, 0) / double(config.full_score_points)));
   d.score = std::clamp(d.class_probs[arg] * fit * support, 0.0, 1.0);
+  return true;
+}
+
+bool completeVehicleBox(Detection& d, const ClassRuleConfig& config)
+{
+  const ClassGroup group = classGroup(d.cls);
+  if (group != ClassGroup::kVehicle && group != ClassGroup::kLargeVehicle)
+  {
+    return false;
+  }
+  data::Box3d& b = d.box;
+  if (!(b.center.allFinite() && std::isfinite(b.l) && std::isfinite(b.w) && std::isfinite(b.yaw)))
+  {
+    return false;
+  }
+  const Eigen::Vector3d mean = classMeanSize(d.cls);
+  if (b.w < config.single_face_width)
+  {
+    const double as_length = std::abs(std::log(std::max(b.l, 0.05) / mean[0]));
+    const double as_width = std::abs(std::log(std::max(b.l, 0.05) / mean[1]));
+    if (as_width < as_length)
+    {
+      // The vehicle's end: its length runs across the seen face.
+      std::swap(b.l, b.w);
+      b.yaw += b.yaw > 0 ? -M_PI / 2 : M_PI / 2;
+    }
+  }
+  const Eigen::Vector2d e1(std::cos(b.yaw), std::sin(b.yaw));
+  const Eigen::Vector2d e2(-std::sin(b.yaw), std::cos(b.yaw));
+  Eigen::Vector2d c = b.center.head<2>();
+  // Grow each axis away from the sensor: the far faces are the unseen ones.
+  const double grow_l = std::max(0.0, mean[0] - b.l);
+  const double grow_w = std::max(0.0, mean[1] - b.w);
+  c += e1 * (c.dot(e1) >= 0 ? 0.5 : -0.5) * grow_l;
+  c += e2 * (c.dot(e2) >= 0 ? 0.5 : -0.5) * grow_w;
+  b.center.x() = c.x();
+  b.center.y() = c.y();
+  b.l += grow_l;
+  b.w += grow_w;
+  if (b.w > b.l)
+  {
+    std::swap(b.l, b.w);
+    b.yaw += b.yaw > 0 ? -M_PI / 2 : M_PI / 2;
+  }
   return true;
 }
 
