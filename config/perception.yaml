@@ -15,7 +15,7 @@ perception_vehicle:
   side: vehicle                      # vehicle | infrastructure
   input_topic: /vehicle/lidar/points # sensor_msgs/PointCloud2
   target_frame: ""                   # frame of the queries; "" = the cloud's own (vehicle_lidar)
-  map_frame: world                   # frame of the HD map
+  map_frame: world                   # frame of the HD map; the tracks are kept in it too
   map_source: topic                  # topic (latched dh_vlm/HdMap) | file (maps/{location}.json) | none
   map_topic: /map
   map_file: ""                       # with map_source file
@@ -46,7 +46,6 @@ query_fusion:
   vehicle_frame: vehicle_lidar       # output frame, at the vehicle stamp (ego-centric)
   queue_size: 10                     # infrastructure messages waiting for tf (messages)
   max_vehicle_age_s: 0.5             # older vehicle queries are not fused (infrastructure-only output)
-  ego_velocity_dt: 0.1               # ego velocity from two poses this far apart (s)
   fusion_time: vehicle               # boxes at the vehicle stamp | infrastructure stamp
   # Core fusion tuning (fusion::FusionConfig; these are its defaults).
   fusion:

@@ -21,7 +21,9 @@ float32 width
 float32 height
 # Heading about +z, 0 along +x of the header frame (rad).
 float32 yaw
-# Velocity of the box centre (m/s, header frame).
+# Velocity of the box centre (m/s, header frame axes): relative to the producing sensor on one
+# side's queries (over ground = velocity + PerceptionQueries.sensor_velocity), over ground on
+# fused ones.
 geometry_msgs/Vector3 velocity
 # Query feature (unitless; layout of agent_query.h on a side's queries, of query_fusion.h on
 # fused ones; length = PerceptionQueries.agent_feature_dim).

@@ -14,6 +14,10 @@ uint8 SOURCE_VEHICLE=0
 uint8 SOURCE_INFRASTRUCTURE=1
 uint8 SOURCE_FUSED=2
 uint8 source
+# Over-ground velocity of the producing sensor at header.stamp (m/s, header frame axes): the
+# ego's on vehicle and fused queries, zero for the roadside LiDAR. A side's agent velocities
+# are relative to it; fused agent velocities are over ground.
+geometry_msgs/Vector3 sensor_velocity
 # Length of every agent feature (unitless count): 32 (agent_query.h kAgentFeatureDim) for one
 # side, 68 (query_fusion.h kFusedFeatureDim) after fusion.
 uint32 agent_feature_dim

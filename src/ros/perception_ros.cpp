@@ -8,6 +8,8 @@
 
 #include <boost/make_shared.hpp>
 
+#include <limits>
+
 namespace dh_vlm
 {
 namespace rosglue
@@ -58,6 +60,7 @@ perception::SidePerceptionConfig readSidePerceptionConfig(const ros::NodeHandle&
   optionalParam(pnh, "lanes/sensor_height", l.sensor_height);
   optionalParam(pnh, "lanes/max_elements", l.max_elements);
   optionalParam(pnh, "include_coasting", c.include_coasting);
+  optionalParam(pnh, "track_in_map_frame", c.track_in_map_frame);
   return c;
 }
 
@@ -109,7 +112,7 @@ PerceptionRos::PerceptionRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   {
     throw Error("", pnh_.resolveName("map_source"), "'" + map_source + "': expected topic, file or none");
   }
-  if (map_source_ != MapSource::kNone && map_frame_.empty())
+  if (map_frame_.empty())
   {
     throw Error("", pnh_.resolveName("map_frame"), "empty frame id");
   }
@@ -216,35 +219,39 @@ void PerceptionRos::onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg)
     }
   }
 
+  // The sweep's pose in the map frame places the map and the tracks (SidePerception tracks in
+  // the map frame, so that the ego's own motion stays out of the tracks' motion model). Without
+  // it the pose is passed as non-finite: SidePerception counts it and keeps the previous one.
+  Eigen::Isometry3d sensor_to_map;
+  sensor_to_map.matrix().setConstant(std::numeric_limits<double>::quiet_NaN());
+  std::string no_map_reason;
+  try
+  {
+    sensor_to_map = fromTransformMsg(buffer_.lookupTransform(map_frame_, frame, stamp, timeout).transform);
+  }
+  catch (const tf2::TransformException& e)
+  {
+    const long n = count(&PerceptionRosCounters::missing_pose);
+    no_map_reason = std::string("no transform ") + map_frame_ + " <- " + frame + ": " + e.what();
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": sweep at " << stamp << ": " << no_map_reason
+                                                              << " (the previous pose tracks); " << n << " so far");
+  }
   std::shared_ptr<const data::HdMap> map;
   {
     std::lock_guard<std::mutex> lock(state_mutex_);
     map = map_;
   }
-  Eigen::Isometry3d sensor_to_map = Eigen::Isometry3d::Identity();
-  std::string no_map_reason;
   if (map_source_ == MapSource::kNone)
   {
     map.reset();
   }
-  else if (!map)
+  else if (!map || !no_map_reason.empty())
   {
-    no_map_reason = "no HD map received yet";
-  }
-  else
-  {
-    try
+    if (!map)
     {
-      sensor_to_map = fromTransformMsg(buffer_.lookupTransform(map_frame_, frame, stamp, timeout).transform);
+      no_map_reason = "no HD map received yet";
     }
-    catch (const tf2::TransformException& e)
-    {
-      no_map_reason = std::string("no transform ") + map_frame_ + " <- " + frame + ": " + e.what();
-      map.reset();
-    }
-  }
-  if (!no_map_reason.empty())
-  {
+    map.reset();
     const long n = count(&PerceptionRosCounters::sweeps_without_map);
     ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": sweep at " << stamp << " without lane queries: "
                                                               << no_map_reason << "; " << n << " so far");
@@ -259,6 +266,7 @@ void PerceptionRos::onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg)
   PerceptionQueriesData q;
   q.source = perception::sideSource(side_);
   q.boxes_stamp = stamp;
+  q.sensor_velocity = out.ego_velocity;
   q.agent_feature_dim = perception::kAgentFeatureDim;
   q.lane_feature_dim = perception::kLaneFeatureDim;
   q.agents = out.agents;

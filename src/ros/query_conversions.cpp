@@ -67,6 +67,7 @@ void validate(const PerceptionQueriesData& q, const std::string& context)
   {
     throw Error(context, "source", "unknown source " + std::to_string(static_cast<int>(q.source)));
   }
+  requireFinite(finite(q.sensor_velocity), context, "sensor_velocity");
   for (std::size_t i = 0; i < q.agents.size(); ++i)
   {
     const perception::AgentQuery& a = q.agents[i];
@@ -140,6 +141,9 @@ dh_vlm::PerceptionQueries toPerceptionQueriesMsg(const PerceptionQueriesData& qu
   dh_vlm::PerceptionQueries msg;
   msg.header = header;
   msg.boxes_stamp = queries.boxes_stamp;
+  msg.sensor_velocity.x = queries.sensor_velocity.x();
+  msg.sensor_velocity.y = queries.sensor_velocity.y();
+  msg.sensor_velocity.z = queries.sensor_velocity.z();
   msg.source = static_cast<std::uint8_t>(queries.source);
   msg.agent_feature_dim = static_cast<std::uint32_t>(queries.agent_feature_dim);
   msg.lane_feature_dim = static_cast<std::uint32_t>(queries.lane_feature_dim);
@@ -198,6 +202,7 @@ PerceptionQueriesData fromPerceptionQueriesMsg(const dh_vlm::PerceptionQueries& 
   PerceptionQueriesData q;
   q.source = static_cast<perception::QuerySource>(msg.source);
   q.boxes_stamp = msg.boxes_stamp;
+  q.sensor_velocity = Eigen::Vector3d(msg.sensor_velocity.x, msg.sensor_velocity.y, msg.sensor_velocity.z);
   q.agent_feature_dim = static_cast<int>(msg.agent_feature_dim);
   q.lane_feature_dim = static_cast<int>(msg.lane_feature_dim);
   q.agents.reserve(msg.agents.size());

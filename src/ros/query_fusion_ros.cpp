@@ -62,7 +62,6 @@ QueryFusionRos::QueryFusionRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   vehicle_frame_ = requireParam<std::string>(pnh_, "vehicle_frame");
   queue_size_ = requireParam<int>(pnh_, "queue_size");
   max_vehicle_age_s_ = requireParam<double>(pnh_, "max_vehicle_age_s");
-  ego_velocity_dt_ = requireParam<double>(pnh_, "ego_velocity_dt");
   const std::string fusion_time = requireParam<std::string>(pnh_, "fusion_time");
   if (fusion_time == "vehicle")
   {
@@ -84,10 +83,9 @@ QueryFusionRos::QueryFusionRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   {
     throw Error("", pnh_.resolveName("queue_size"), "must be >= 1, got " + std::to_string(queue_size_));
   }
-  if (!(max_vehicle_age_s_ >= 0.0) || !(ego_velocity_dt_ > 0.0))
+  if (!(max_vehicle_age_s_ >= 0.0))
   {
-    throw Error("", pnh_.resolveName(max_vehicle_age_s_ >= 0.0 ? "ego_velocity_dt" : "max_vehicle_age_s"),
-                "must be a positive number of seconds");
+    throw Error("", pnh_.resolveName("max_vehicle_age_s"), "must be >= 0 s");
   }
 
   tf_filter_ = std::make_unique<tf2_ros::MessageFilter<dh_vlm::PerceptionQueries>>(
@@ -183,38 +181,6 @@ void QueryFusionRos::onTfFailure(const dh_vlm::PerceptionQueries::ConstPtr& msg,
                                             << counters_.missing_tf << " so far");
 }
 
-Eigen::Vector3d QueryFusionRos::egoVelocity(const std::string& vehicle_frame, const ros::Time& stamp)
-{
-  // The earlier pose seen from the later one: the ego moved from its origin to ours in dt.
-  const ros::Duration dt(ego_velocity_dt_);
-  for (const auto& [from, to] : {std::make_pair(stamp - dt, stamp), std::make_pair(stamp, stamp + dt)})
-  {
-    try
-    {
-      const geometry_msgs::TransformStamped t =
-          buffer_.lookupTransform(vehicle_frame, to, vehicle_frame, from, fixed_frame_);
-      Eigen::Vector3d v = -fromTransformMsg(t.transform).translation() / ego_velocity_dt_;
-      if (to != stamp)
-      {
-        // Forward difference: the displacement is in the later frame's axes; rotate it into
-        // the frame at `stamp`.
-        const geometry_msgs::TransformStamped r =
-            buffer_.lookupTransform(vehicle_frame, stamp, vehicle_frame, to, fixed_frame_);
-        v = fromTransformMsg(r.transform).linear() * v;
-      }
-      return v;
-    }
-    catch (const tf2::TransformException&)
-    {
-    }
-  }
-  ++counters_.ego_velocity_unavailable;
-  ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
-                                            << ": no second pose of " << vehicle_frame << " within " << ego_velocity_dt_
-                                            << " s of " << stamp << ": ego velocity taken as zero");
-  return Eigen::Vector3d::Zero();
-}
-
 void QueryFusionRos::onInfrastructure(const dh_vlm::PerceptionQueries::ConstPtr& msg)
 {
   std::lock_guard<std::mutex> lock(state_mutex_);
@@ -269,7 +235,8 @@ void QueryFusionRos::onInfrastructure(const dh_vlm::PerceptionQueries::ConstPtr&
   input.transform_stamp = tv.toSec();
   const ros::Time fusion_stamp = fusion_time_ == FusionTime::kVehicle ? tv : ti;
   input.fusion_time = fusion_stamp.toSec();
-  input.ego_velocity = egoVelocity(vehicle_frame_, tv);
+  // The velocity the vehicle's agent velocities are relative to (zero without a vehicle side).
+  input.ego_velocity = have_vehicle ? latest_vehicle_->data.sensor_velocity : Eigen::Vector3d::Zero();
 
   const fusion::FusedQueries fused = fusion_.fuse(input);
   counters_.fusion.add(fused.counters);
@@ -277,6 +244,7 @@ void QueryFusionRos::onInfrastructure(const dh_vlm::PerceptionQueries::ConstPtr&
   PerceptionQueriesData out;
   out.source = perception::QuerySource::kFused;
   out.boxes_stamp = fusion_stamp;
+  out.sensor_velocity = input.ego_velocity;
   out.agent_feature_dim = fusion::kFusedFeatureDim;
   out.lane_feature_dim = perception::kLaneFeatureDim;
   out.agents = fused.agents;

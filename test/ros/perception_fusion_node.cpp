@@ -13,6 +13,7 @@
 #include "dh_vlm/ros/names.h"
 #include "dh_vlm/ros/query_fusion_ros.h"
 
+#include <dh_vlm/DrivingCommand.h>
 #include <dh_vlm/PerceptionQueries.h>
 #include <gtest/gtest.h>
 #include <nodelet/loader.h>
@@ -132,6 +133,21 @@ TEST(PerceptionFusion, FusedQueriesAtInfrastructureRateWithRoadsideOnlyAgents)
     const data::SpdVehicleFrame& frame = f.dataset->vehicleFrames()[i];
     vehicle_by_stamp[rosglue::timeFromMicroseconds(frame.pointcloud_timestamp_us)] = &frame;
   }
+  // The ego's speed at each vehicle sweep, as the bag's driving command carries it (from the
+  // data set's poses, independent of the nodelets).
+  std::map<ros::Time, double> ego_speed;
+  {
+    rosbag::Bag bag(f.bag_path, rosbag::bagmode::Read);
+    for (const rosbag::MessageInstance& m :
+         rosbag::View(bag, rosbag::TopicQuery(std::string(rosglue::kVehicleCommandTopic))))
+    {
+      const auto command = m.instantiate<dh_vlm::DrivingCommand>();
+      ASSERT_TRUE(command);
+      ego_speed[command->header.stamp] = command->ego_speed;
+    }
+  }
+  std::size_t infrastructure_only = 0;
+  std::size_t speed_mismatches = 0;
   std::size_t with_lanes = 0;
   std::size_t roadside_only_labels = 0;
   std::size_t roadside_only_found = 0;
@@ -150,7 +166,18 @@ TEST(PerceptionFusion, FusedQueriesAtInfrastructureRateWithRoadsideOnlyAgents)
     ASSERT_NO_THROW(rosglue::fromPerceptionQueriesMsg(*msg));
     with_lanes += msg->lanes.empty() ? 0 : 1;
     const auto frame = vehicle_by_stamp.find(msg->header.stamp);
-    ASSERT_NE(frame, vehicle_by_stamp.end()) << "fused stamp " << msg->header.stamp << " is no vehicle sweep time";
+    if (frame == vehicle_by_stamp.end())
+    {
+      // No vehicle queries yet: infrastructure-only output at the roadside stamp.
+      ++infrastructure_only;
+      continue;
+    }
+    // The ego's velocity that the vehicle's agent velocities are relative to came along.
+    const double speed = std::hypot(msg->sensor_velocity.x, msg->sensor_velocity.y);
+    if (std::abs(speed - ego_speed.at(msg->header.stamp)) > 0.5)
+    {
+      ++speed_mismatches;
+    }
     for (const auto& a : msg->agents)
     {
       complemented += a.source == dh_vlm::AgentQuery::SOURCE_INFRASTRUCTURE ? 1 : 0;
@@ -180,14 +207,18 @@ TEST(PerceptionFusion, FusedQueriesAtInfrastructureRateWithRoadsideOnlyAgents)
       }
     }
   }
+  // Only before the first vehicle queries arrive.
+  EXPECT_LE(infrastructure_only, 2u);
+  // The first vehicle sweep has no previous pose (zero velocity).
+  EXPECT_LE(speed_mismatches, 1u);
   // The bag's latched /map reached both Perceptions.
   EXPECT_GE(with_lanes, fused.size() * 8 / 10);
   EXPECT_GT(complemented, 0u);
   // Both sides see the cars near the ego: some pairs must match (a wrong transform matches none).
   EXPECT_GT(matched, 0u);
   ASSERT_GT(roadside_only_labels, 0u) << "the synthetic sequence has agents only the roadside sees";
-  // Tracks need 3 hits and the detector does not find every roadside-only agent (56 % of them on
-  // this sequence when written); what matters here is that they come through the fusion, in
+  // Tracks need 3 hits and the detector does not find every roadside-only agent (about half of them on
+  // this sequence when written, 48-58 %); what matters here is that they come through the fusion, in
   // the right place, as INFRASTRUCTURE: at least a quarter of them.
   EXPECT_GE(4 * roadside_only_found, roadside_only_labels)
       << roadside_only_found << " of " << roadside_only_labels

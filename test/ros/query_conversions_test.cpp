@@ -107,6 +107,7 @@ TEST(QueryConversions, SideQueriesRoundTripWithTheirFeatureLengths)
   rosglue::PerceptionQueriesData q;
   q.source = perception::QuerySource::kInfrastructure;
   q.boxes_stamp = ros::Time(1626155100, 100000000);
+  q.sensor_velocity = Eigen::Vector3d(5.5, -0.25, 0.125);
   q.agents = {agent(3, perception::kAgentFeatureDim, perception::QuerySource::kInfrastructure),
               agent(7, perception::kAgentFeatureDim, perception::QuerySource::kInfrastructure)};
   q.lanes = {lane("lane_12"), lane("lane_13")};
@@ -125,6 +126,8 @@ TEST(QueryConversions, SideQueriesRoundTripWithTheirFeatureLengths)
   const rosglue::PerceptionQueriesData back = rosglue::fromPerceptionQueriesMsg(msg);
   EXPECT_EQ(back.source, q.source);
   EXPECT_EQ(back.boxes_stamp, q.boxes_stamp);
+  EXPECT_EQ(msg.sensor_velocity.x, 5.5);
+  EXPECT_EQ(back.sensor_velocity, q.sensor_velocity);
   EXPECT_EQ(back.agent_feature_dim, 32);
   EXPECT_EQ(back.lane_feature_dim, 32);
   ASSERT_EQ(back.agents.size(), 2u);
@@ -228,7 +231,14 @@ TEST(QueryConversions, NonFiniteValuesAreErrorsNamingTheField)
     msg.lanes[0].feature = bad.lanes[0].feature;
     expectError([&]() { rosglue::fromPerceptionQueriesMsg(msg); }, {field, "not finite"});
   }
+  rosglue::PerceptionQueriesData moving;
+  moving.sensor_velocity.y() = kNaN;
+  expectError([&]() { rosglue::toPerceptionQueriesMsg(moving, header("vehicle_lidar")); },
+              {"sensor_velocity", "not finite"});
   dh_vlm::PerceptionQueries msg;
+  msg.sensor_velocity.z = kNaN;
+  expectError([&]() { rosglue::fromPerceptionQueriesMsg(msg); }, {"sensor_velocity", "not finite"});
+  msg.sensor_velocity.z = 0.0;
   msg.source = 7;
   expectError([&]() { rosglue::fromPerceptionQueriesMsg(msg); }, {"source", "unknown source 7"});
 }

@@ -96,6 +96,9 @@ struct PerceptionQueriesData
   perception::QuerySource source = perception::QuerySource::kVehicle;
   // Time the agent boxes hold for (PerceptionQueries.boxes_stamp).
   ros::Time boxes_stamp;
+  // Over-ground velocity of the producing sensor (m/s, header frame axes;
+  // PerceptionQueries.sensor_velocity).
+  Eigen::Vector3d sensor_velocity = Eigen::Vector3d::Zero();
   // Length of every agent / lane feature: perception::kAgentFeatureDim for one side,
   // fusion::kFusedFeatureDim for fused agents; perception::kLaneFeatureDim for lanes.
   int agent_feature_dim = perception::kAgentFeatureDim;
@@ -106,7 +109,8 @@ struct PerceptionQueriesData
 
 // Both directions validate and throw dh_vlm::Error naming the message (its frame and stamp) and
 // the field: a feature whose length is not the declared dim ("agents[2].feature"), a
-// non-finite value in a box, velocity, score, centreline point or feature, a negative dim, a
+// non-finite value in a box, velocity, score, centreline point or feature or in
+// sensor_velocity, a negative dim, a
 // source outside 0..2. Nothing is clamped or dropped silently.
 dh_vlm::PerceptionQueries toPerceptionQueriesMsg(const PerceptionQueriesData& queries, const std_msgs::Header& header);
 PerceptionQueriesData fromPerceptionQueriesMsg(const dh_vlm::PerceptionQueries& msg);

@@ -1,12 +1,15 @@
 // ROS wrapper of one side's perception (perception::SidePerception), behind the
 // dh_vlm/Perception nodelet. Built from (nh, private nh); parameters are read once here
 // (config/perception.yaml, namespaces perception_vehicle / perception_infrastructure).
+// map_frame is required even with map_source none: the tracks are kept in it.
 //
 // Each sweep on input_topic (sensor_msgs/PointCloud2, x y z [intensity] [timestamp]) goes
-// through SidePerception: detector -> tracker -> agent queries, and lane queries from the HD map
-// placed with the tf pose map_frame <- target_frame at the sweep stamp. Outputs: ~queries
-// (dh_vlm/PerceptionQueries, frame target_frame at the sweep stamp, source = the side,
-// agent_feature_dim 32, lane_feature_dim 32) and ~markers (boxes coloured by class with
+// through SidePerception: detector -> tracker (in the map frame) -> agent queries, and lane
+// queries from the HD map, both placed with the tf pose map_frame <- target_frame at the sweep
+// stamp. Outputs: ~queries (dh_vlm/PerceptionQueries, frame target_frame at the sweep stamp,
+// source = the side, agent velocities relative to the sensor, sensor_velocity = the sensor's
+// over-ground velocity from consecutive poses, agent_feature_dim 32, lane_feature_dim 32) and
+// ~markers (boxes coloured by class with
 // "Class #track" text). The map comes from map_topic (dh_vlm/HdMap, latched /map from the bag)
 // or from map_file (maps/{location}.json), or is off (map_source none).
 //
@@ -14,8 +17,9 @@
 //  - a cloud that fails conversion (missing x/y/z, wrong types): dropped (bad_clouds);
 //  - target_frame differs from the cloud's frame and the transform is not there within
 //    tf_timeout: the sweep is dropped (missing_tf);
-//  - no map yet, or no pose in map_frame within tf_timeout: agents without lanes
-//    (sweeps_without_map);
+//  - no pose in map_frame within tf_timeout: SidePerception tracks with the previous pose
+//    (missing_pose) and the sweep has no lanes;
+//  - no map yet: agents without lanes (sweeps_without_map, with the case above);
 //  - a map message that fails validation or is not in map_frame: ignored, the previous map kept
 //    (bad_maps).
 // A missing or invalid parameter (side, input_topic, map_source, ...) throws dh_vlm::Error
@@ -45,6 +49,7 @@ struct PerceptionRosCounters
   long clouds = 0;
   long bad_clouds = 0;
   long missing_tf = 0;
+  long missing_pose = 0;
   long sweeps_without_map = 0;
   long bad_maps = 0;
   long maps = 0;
@@ -52,7 +57,7 @@ struct PerceptionRosCounters
 };
 
 // The core configuration of a side from the private parameters (detector/..., ground/...,
-// tracker/..., lanes/..., include_coasting), over SidePerceptionConfig::defaults(side): a field
+// tracker/..., lanes/..., include_coasting, track_in_map_frame), over SidePerceptionConfig::defaults(side): a field
 // without a parameter keeps the core default. Throws dh_vlm::Error naming a parameter of the
 // wrong type.
 perception::SidePerceptionConfig readSidePerceptionConfig(const ros::NodeHandle& pnh, perception::Side side);

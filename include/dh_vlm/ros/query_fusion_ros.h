@@ -7,12 +7,13 @@
 // until the fixed frame and the vehicle frame are known at its stamp, then is fused with the
 // latest vehicle message received (the vehicle's queries come over V2X, late): the transform
 // vehicle_lidar (vehicle stamp) <- infrastructure_lidar (infrastructure stamp) is looked up
-// through the fixed frame (world), the ego's over-ground velocity from two vehicle poses
-// ego_velocity_dt apart, and core QueryFusion runs.
+// through the fixed frame (world), the ego's over-ground velocity is the vehicle message's
+// sensor_velocity (what its agent velocities are relative to), and core QueryFusion runs.
 //
 // Outputs, one per infrastructure message (the infrastructure rate): ~fused_queries (source
 // FUSED, frame vehicle_frame at the vehicle stamp: ego-centric; boxes at the fusion time,
-// boxes_stamp; agent_feature_dim 68, lane_feature_dim 32) and ~markers (boxes coloured by
+// boxes_stamp; velocities over ground, sensor_velocity the ego's; agent_feature_dim 68,
+// lane_feature_dim 32) and ~markers (boxes coloured by
 // source: vehicle blue, infrastructure orange, fused green).
 //
 // Fallbacks, each counted (counters()) and logged as a throttled warning, never an exception
@@ -23,7 +24,6 @@
 //  - no vehicle message yet, or the latest further than max_vehicle_age_s from the
 //    infrastructure stamp: fused with an empty vehicle side, the output frame vehicle_frame at
 //    the infrastructure stamp (infrastructure_only);
-//  - no second ego pose for the velocity: zero ego velocity (ego_velocity_unavailable);
 //  - the core's own skip reasons (fusion::FusionCounters).
 // Lazy: the inputs are subscribed only while an output has a subscriber.
 #pragma once
@@ -54,7 +54,6 @@ struct QueryFusionRosCounters
   long bad_messages = 0;
   long missing_tf = 0;
   long infrastructure_only = 0;
-  long ego_velocity_unavailable = 0;
   long published = 0;
   fusion::FusionCounters fusion;  // summed over every fusion call
 };
@@ -89,7 +88,6 @@ private:
   void onInfrastructure(const dh_vlm::PerceptionQueries::ConstPtr& msg);
   void onTfFailure(const dh_vlm::PerceptionQueries::ConstPtr& msg,
                    tf2_ros::filter_failure_reasons::FilterFailureReason reason);
-  Eigen::Vector3d egoVelocity(const std::string& vehicle_frame, const ros::Time& stamp);
   void logCountersThrottled();
 
   ros::NodeHandle nh_;
@@ -99,7 +97,6 @@ private:
   std::string vehicle_frame_;
   int queue_size_ = 10;
   double max_vehicle_age_s_ = 1.0;
-  double ego_velocity_dt_ = 0.1;
   FusionTime fusion_time_ = FusionTime::kVehicle;
 
   tf2_ros::Buffer buffer_;
