@@ -217,9 +217,9 @@ TEST(PerceptionFusion, FusedQueriesAtInfrastructureRateWithRoadsideOnlyAgents)
   // Both sides see the cars near the ego: some pairs must match (a wrong transform matches none).
   EXPECT_GT(matched, 0u);
   ASSERT_GT(roadside_only_labels, 0u) << "the synthetic sequence has agents only the roadside sees";
-  // Tracks need 3 hits and the detector does not find every roadside-only agent (about half of them on
-  // this sequence when written, 48-58 %); what matters here is that they come through the fusion, in
-  // the right place, as INFRASTRUCTURE: at least a quarter of them.
+  // Tracks need a few hits and the detector does not find every roadside-only agent (48-58 %
+  // of them on this sequence when written); what matters here is that they come through the
+  // fusion, in the right place, as INFRASTRUCTURE: at least a quarter of them.
   EXPECT_GE(4 * roadside_only_found, roadside_only_labels)
       << roadside_only_found << " of " << roadside_only_labels
       << " roadside-only labels matched by a complemented agent within 2 m";
