@@ -9,7 +9,8 @@
 #   detector/cluster_tolerance, detector/min_cluster_points, detector/max_cluster_points,
 #   detector/ground/{cell_size,global_slope_deg,local_slope_deg,non_ground_height},
 #   tracker/{vehicle,large_vehicle,pedestrian,rider,static}_gate, tracker/min_hits,
-#   tracker/max_unseen_s, include_coasting.
+#   tracker/max_unseen_s, include_coasting, track_in_map_frame (default true: tracks kept in
+#   map_frame so that the ego's motion stays out of them).
 
 perception_vehicle:
   side: vehicle                      # vehicle | infrastructure

@@ -2,7 +2,8 @@
 # queries Q_A and lane queries Q_L; or the fused set of both sides (QueryFusion). Sent over
 # V2X by the vehicle.
 
-# stamp: sensor time of the sweep (s; on fused queries the vehicle sweep time); frame_id: frame
+# stamp: sensor time of the sweep (s; on fused queries the vehicle sweep time, or the
+# infrastructure sweep time when no vehicle queries were recent enough); frame_id: frame
 # of every pose below (vehicle_lidar or infrastructure_lidar for one side; vehicle_lidar at
 # the vehicle stamp after fusion: ego-centric).
 std_msgs/Header header
