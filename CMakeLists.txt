@@ -30,6 +30,8 @@ find_package(Eigen3 REQUIRED)
 find_package(PkgConfig REQUIRED)
 # Command-line parsing of every tool (Debian libcli11-dev, header-only).
 find_package(CLI11 REQUIRED)
+# SHA-256 of the DH-VLM model fingerprint (libcrypto only; Debian libssl-dev).
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 pkg_check_modules(PCRE2 REQUIRED libpcre2-8)
 
 add_message_files(DIRECTORY msg)
@@ -37,7 +39,8 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_ros
+  LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_model
+            dh_vlm_ros
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
                  message_runtime)
 
@@ -87,7 +90,12 @@ target_link_libraries(dh_vlm_perception PUBLIC dh_vlm_data PRIVATE ${PCL_FILTERS
 dh_vlm_core_library(fusion)
 target_link_libraries(dh_vlm_fusion PUBLIC dh_vlm_perception)
 
-set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion)
+# DH-VLM model (heads, guidance codec, prompts, infrastructure and ego models) on the engine.
+dh_vlm_core_library(model)
+target_link_libraries(dh_vlm_model PUBLIC dh_vlm_nn dh_vlm_perception dh_vlm_text PRIVATE OpenSSL::Crypto)
+
+set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion
+                          dh_vlm_model)
 
 # ---------------------------------------------------------------- ROS glue (+ nodelets, when they land)
 file(GLOB_RECURSE DH_VLM_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
@@ -143,7 +151,7 @@ install(PROGRAMS ${DH_VLM_SCRIPTS} DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 if(CATKIN_ENABLE_TESTING)
   set(DH_VLM_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/test/data)
   # Plain gtest on the core: test/core/LIB_NAME_test.cpp -> LIB_NAME_test, linked to dh_vlm_LIB
-  # (common, data, sim, text, nn, perception, fusion), no roscore.
+  # (common, data, sim, text, nn, perception, fusion, model), no roscore.
   file(GLOB DH_VLM_CORE_TESTS CONFIGURE_DEPENDS test/core/*_test.cpp)
   foreach(src ${DH_VLM_CORE_TESTS})
     get_filename_component(name ${src} NAME_WE)

@@ -36,6 +36,7 @@
   <depend>libicu-dev</depend>
   <depend>yaml-cpp</depend>
   <depend>libcli11-dev</depend>
+  <depend>libssl-dev</depend>
   <!-- libtorch (Debian libtorch-dev) has no rosdep key; scripts/setup.sh installs it. -->
 
   <build_depend>message_generation</build_depend>

@@ -16,7 +16,7 @@ packages=(
   libpcl-dev libpcl-ros-dev libopencv-dev libcv-bridge-dev libeigen3-dev
   libtorch-dev libopenblas0-pthread nlohmann-json3-dev libpcre2-dev libyaml-cpp-dev
   libgtest-dev googletest
-  libicu-dev libcli11-dev
+  libicu-dev libcli11-dev libssl-dev
   xvfb xauth imagemagick
 )
 
