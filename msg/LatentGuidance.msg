@@ -13,16 +13,18 @@ time source_stamp
 string model_fingerprint
 # Indices of the transformer layers HLA aggregated (0-based layer index).
 uint16[] layer_indices
-# Number of latent values carried (count).
+# Number of latent values carried: M vectors of width H give M * H (count).
 uint32 dim
 # Payload encoding.
 uint8 ENCODING_FLOAT32=0
 uint8 ENCODING_FLOAT16=1
 uint8 ENCODING_INT8=2
 uint8 encoding
-# Dequantisation scale for ENCODING_INT8: value = scale * int8 (unitless); 1 otherwise.
+# Dequantisation scale for ENCODING_INT8 with M = 1: value = scale * int8 (unitless); for
+# M > 1 the M per-vector scales lead the payload and this is 0; 1 for the float encodings.
 float32 scale
-# Little-endian latent values, dim elements in the given encoding (bytes).
+# Little-endian latent values, dim elements in the given encoding, vector after vector; for
+# ENCODING_INT8 with M > 1 preceded by M float32 scales (bytes). Layout: model/guidance_codec.h.
 uint8[] payload
 # Integrity tag over sequence, source_stamp, fingerprint, layers, dim, encoding,
 # scale and payload (CRC-32, unitless); the receiver drops mismatches.

@@ -103,8 +103,8 @@ enum class GuidanceRejection
   LayerMismatch,        // layer_indices differ from the expected ones
   WrongDim,             // dim != M H
   WrongPayloadSize,     // payload bytes != guidancePayloadBytes(M, H, encoding)
-  BadScale,             // int8 scale not finite, negative, or not 0 for M > 1
-  NonFinite,            // a decoded value (or per-vector scale) is NaN or Inf
+  BadScale,             // int8: a scale (field or per-vector) not finite or negative, or the field not 0 for M > 1
+  NonFinite,            // a decoded value is NaN or Inf
 };
 const char* rejectionName(GuidanceRejection reason);
 

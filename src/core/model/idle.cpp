@@ -1,0 +1,116 @@
+// IDLE: vehicle latent MLP, guidance adapter and multi-head cross-attention (paper eq. 6-8).
+#include "dh_vlm/model/idle.h"
+
+#include <cmath>
+#include <limits>
+
+#include "dh_vlm/common/error.h"
+
+namespace dh_vlm
+{
+namespace model
+{
+namespace F = torch::nn::functional;
+
+void IdleConfig::validate() const
+{
+  if (ego_hidden <= 0)
+    throw Error("", "idle.ego_hidden", "must be positive, got " + std::to_string(ego_hidden));
+  if (infra_hidden <= 0)
+    throw Error("", "idle.infra_hidden", "must be positive, got " + std::to_string(infra_hidden));
+  if (num_heads <= 0 || ego_hidden % num_heads != 0)
+    throw Error("", "idle.num_heads",
+                std::to_string(num_heads) + " heads do not divide the ego width " + std::to_string(ego_hidden));
+  if (mlp_hidden < 0)
+    throw Error("", "idle.mlp_hidden", "must be >= 0 (0: ego width), got " + std::to_string(mlp_hidden));
+  if (!(eps > 0))
+    throw Error("", "idle.eps", "must be positive");
+}
+
+namespace
+{
+QueryProjectorConfig adapterConfig(const IdleConfig& c)
+{
+  c.validate();
+  QueryProjectorConfig a;
+  a.in_dim = c.infra_hidden;
+  a.hidden_dim = c.mlp_hidden > 0 ? c.mlp_hidden : c.ego_hidden;
+  a.out_dim = c.ego_hidden;
+  a.eps = c.eps;
+  return a;
+}
+}  // namespace
+
+Idle::Idle(const IdleConfig& config, HeadWeights& weights)
+  : config_(config), adapter_(adapterConfig(config), weights, "idle.adapter")
+{
+  const int64_t he = config_.ego_hidden, d = config_.mlp_hidden > 0 ? config_.mlp_hidden : he;
+  veh_fc1_w_ = weights.declare("idle.veh_mlp.fc1.weight", {d, he});
+  veh_fc1_b_ = weights.declare("idle.veh_mlp.fc1.bias", {d}, HeadInit::Zeros);
+  veh_fc2_w_ = weights.declare("idle.veh_mlp.fc2.weight", {he, d});
+  veh_fc2_b_ = weights.declare("idle.veh_mlp.fc2.bias", {he}, HeadInit::Zeros);
+  q_w_ = weights.declare("idle.attn.q.weight", {he, he});
+  q_b_ = weights.declare("idle.attn.q.bias", {he}, HeadInit::Zeros);
+  k_w_ = weights.declare("idle.attn.k.weight", {he, he});
+  k_b_ = weights.declare("idle.attn.k.bias", {he}, HeadInit::Zeros);
+  v_w_ = weights.declare("idle.attn.v.weight", {he, he});
+  v_b_ = weights.declare("idle.attn.v.bias", {he}, HeadInit::Zeros);
+  o_w_ = weights.declare("idle.attn.o.weight", {he, he});
+  o_b_ = weights.declare("idle.attn.o.bias", {he}, HeadInit::Zeros);
+}
+
+torch::Tensor Idle::vehicleLatent(const torch::Tensor& states) const
+{
+  checkShape(states, "idle", "states", {-1, -1, config_.ego_hidden});
+  return F::linear(torch::gelu(F::linear(states, veh_fc1_w_, veh_fc1_b_)), veh_fc2_w_, veh_fc2_b_);  // [B, P, He]
+}
+
+torch::Tensor Idle::adapt(const torch::Tensor& z_inf) const
+{
+  checkShape(z_inf, "idle", "z_inf", {-1, -1, config_.infra_hidden});
+  return adapter_.forward(z_inf);  // [B, M, He]
+}
+
+torch::Tensor Idle::crossAttention(const torch::Tensor& queries, const torch::Tensor& keys,
+                                   const torch::Tensor& key_valid, torch::Tensor* attention) const
+{
+  const int64_t he = config_.ego_hidden, nh = config_.num_heads, hd = he / nh;
+  checkShape(queries, "idle", "queries", {-1, -1, he});
+  checkShape(keys, "idle", "keys", {queries.size(0), -1, he});
+  const int64_t b = queries.size(0), p = queries.size(1), m = keys.size(1);
+  torch::Tensor valid = key_valid;
+  checkMask(valid, "idle", "guidance_valid", b, m);
+  if (!valid.defined())
+    valid = torch::ones({b, m}, torch::kBool);
+  const torch::Tensor any = valid.any(1);  // [B]: samples with guidance
+  // Samples without any key get a uniform (finite) softmax that is then zeroed, not NaN.
+  const torch::Tensor usable = valid.logical_or(any.logical_not().unsqueeze(1));  // [B, M]
+
+  const torch::Tensor q = F::linear(queries, q_w_, q_b_).view({b, p, nh, hd}).transpose(1, 2);  // [B, nh, P, hd]
+  const torch::Tensor k = F::linear(keys, k_w_, k_b_).view({b, m, nh, hd}).transpose(1, 2);     // [B, nh, M, hd]
+  const torch::Tensor v = F::linear(keys, v_w_, v_b_).view({b, m, nh, hd}).transpose(1, 2);     // [B, nh, M, hd]
+  torch::Tensor scores = torch::matmul(q, k.transpose(-1, -2)) / std::sqrt(static_cast<double>(hd));  // [B, nh, P, M]
+  scores = scores.masked_fill(usable.logical_not().view({b, 1, 1, m}), -std::numeric_limits<float>::infinity());
+  const torch::Tensor has = any.to(torch::kFloat32);
+  const torch::Tensor attn = torch::softmax(scores, -1) * has.view({b, 1, 1, 1});  // [B, nh, P, M]
+  if (attention)
+    *attention = attn;
+  const torch::Tensor ctx = torch::matmul(attn, v).transpose(1, 2).reshape({b, p, he});  // [B, P, He]
+  return F::linear(ctx, o_w_, o_b_) * has.view({b, 1, 1});                              // [B, P, He]
+}
+
+IdleOutput Idle::forward(const torch::Tensor& states, const torch::Tensor& z_inf,
+                         const torch::Tensor& guidance_valid) const
+{
+  IdleOutput out;
+  out.z_veh = vehicleLatent(states);  // [B, P, He]
+  out.guidance = adapt(z_inf);        // [B, M, He]
+  if (z_inf.size(0) != states.size(0))
+    throw Error("", "idle: z_inf", "batch " + std::to_string(z_inf.size(0)) + ", states have " +
+                                       std::to_string(states.size(0)));
+  out.refined = out.z_veh + crossAttention(out.z_veh, out.guidance, guidance_valid, &out.attention);
+  return out;
+}
+
+}  // namespace model
+}  // namespace dh_vlm
