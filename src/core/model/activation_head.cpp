@@ -93,7 +93,7 @@ torch::Tensor ActivationHead::forward(const torch::Tensor& latent, const torch::
   if (n == 0 || !v.any(1).all().item<bool>())
     throw Error("", "activation: valid", "a batch row has no valid latent token");
   const torch::Tensor w = v.to(torch::kFloat32).unsqueeze(-1);                                      // [B, N, 1]
-  const torch::Tensor x = torch::where(v.unsqueeze(-1), latent, torch::zeros({}, latent.options()));  // [B, N, He]
+  const torch::Tensor x = torch::where(v.unsqueeze(-1), latent, 0.0);  // [B, N, He]
   const torch::Tensor mean = (x * w).sum(1) / w.sum(1);                                             // [B, He]
   torch::Tensor g = F::linear(nn::rmsNorm(mean, norm_w_, config_.eps), fc_w_, fc_b_);
   g = torch::gelu(g).view({b, config_.channels, config_.coarseY(), config_.coarseX()});  // [B, C, cy, cx]

@@ -1,6 +1,8 @@
 // Hierarchical Latent Aggregation (paper eq. 2-3).
 #include "dh_vlm/model/hla.h"
 
+#include <limits>
+
 #include "dh_vlm/common/error.h"
 
 namespace dh_vlm
@@ -52,7 +54,7 @@ HlaOutput pool(const std::vector<torch::Tensor>& layer_states, const torch::Tens
   {
     // Padding is zeroed before anything reads it, so that even NaN there cannot leak through
     // 0 * NaN into the pooled vector or its gradient.
-    const torch::Tensor h = torch::where(keep, layer_states[s], torch::zeros({}, layer_states[s].options()));  // [B, T, H]
+    const torch::Tensor h = torch::where(keep, layer_states[s], 0.0);  // [B, T, H]
     torch::Tensor scores = torch::matmul(queries, h.transpose(1, 2));  // [M, H] x [B, H, T] -> [B, M, T]
     scores = scores.masked_fill(score_mask.logical_not(), -std::numeric_limits<float>::infinity());
     const torch::Tensor beta = torch::softmax(scores, -1);  // [B, M, T]

@@ -52,7 +52,7 @@ torch::Tensor TemporalAggregator::forward(const torch::Tensor& entries, const to
     throw Error("", "temporal: ages", "ages must lie in 0.." + std::to_string(config_.max_age) + " (frames)");
 
   const auto keep = v.unsqueeze(-1).unsqueeze(-1);  // [B, K, 1, 1]
-  const torch::Tensor z = torch::where(keep, entries, torch::zeros({}, entries.options()));  // [B, K, M, H]
+  const torch::Tensor z = torch::where(keep, entries, 0.0);  // [B, K, M, H]
   const double inv_sqrt_h = 1.0 / std::sqrt(static_cast<double>(config_.hidden));
   torch::Tensor scores = torch::matmul(z, content_query_) * inv_sqrt_h;  // [B, K, M]
   scores = scores + age_bias_.index({used_ages}).unsqueeze(-1);          // + c[age] [B, K, 1]
