@@ -140,7 +140,8 @@ TEST(ModelGuidanceCodec, EveryRejectionHasItsReason)
 {
   const LatentGuidance good = encodeGuidance(model_test::randn({1, 8}, 6), GuidanceEncoding::Float32, meta());
   ASSERT_TRUE(decodeGuidance(good, expect(1, 8)).ok());
-  auto check = [](const GuidanceDecodeResult& r, GuidanceRejection want, const std::string& text) {
+  auto check = [](const GuidanceDecodeResult& r, GuidanceRejection want, const std::string& text)
+  {
     EXPECT_EQ(r.rejection, want) << rejectionName(r.rejection) << ": " << r.reason;
     EXPECT_FALSE(r.ok());
     EXPECT_FALSE(r.z.defined());
@@ -169,7 +170,9 @@ TEST(ModelGuidanceCodec, EveryRejectionHasItsReason)
   check(decodeGuidance(good, expect(1, 8, {2, 4, 7})), GuidanceRejection::LayerMismatch, "layer_indices");
   EXPECT_TRUE(decodeGuidance(good, expect(1, 8, {})).ok());  // layers unchecked when not given
   check(decodeGuidance(good, expect(1, 16)), GuidanceRejection::WrongDim, "dim");
-  check(decodeGuidance(good, expect(2, 4)), GuidanceRejection::WrongDim, "dim");
+  check(decodeGuidance(good, expect(2, 8)), GuidanceRejection::WrongDim, "dim");
+  // M and H apart are not on the wire (only M H): the fingerprint covers them, since it hashes
+  // the HLA config; an equal product with the same fingerprint cannot happen.
   {
     LatentGuidance m = good;
     m.payload.pop_back();
@@ -220,13 +223,22 @@ TEST(ModelGuidanceCodec, EncoderRefusesBadLatents)
   EXPECT_NE(errorOf([&] { encodeGuidance(z, GuidanceEncoding::Float32, meta()); }).find("NaN"), std::string::npos);
   EXPECT_NE(errorOf([&] { encodeGuidance(torch::zeros({4}), GuidanceEncoding::Float32, meta()); }).find("z_inf"),
             std::string::npos);
-  EXPECT_NE(errorOf([&] { encodeGuidance(torch::zeros({1, 4}, torch::kDouble), GuidanceEncoding::Int8, meta()); })
+  EXPECT_NE(errorOf(
+                [&] {
+                  encodeGuidance(torch::zeros({1, 4}, torch::kDouble), GuidanceEncoding::Int8, meta());
+                })
                 .find("z_inf"),
             std::string::npos);
-  EXPECT_NE(errorOf([&] { encodeGuidance(torch::zeros({1, 4}), GuidanceEncoding::Int8, meta({70000})); })
+  EXPECT_NE(errorOf(
+                [&] {
+                  encodeGuidance(torch::zeros({1, 4}), GuidanceEncoding::Int8, meta({70000}));
+                })
                 .find("layer_indices"),
             std::string::npos);
-  EXPECT_NE(errorOf([&] { encodeGuidance(torch::zeros({1, 4}), static_cast<GuidanceEncoding>(9), meta()); })
+  EXPECT_NE(errorOf(
+                [&] {
+                  encodeGuidance(torch::zeros({1, 4}), static_cast<GuidanceEncoding>(9), meta());
+                })
                 .find("encoding"),
             std::string::npos);
   EXPECT_EQ(parseEncoding("float16"), GuidanceEncoding::Float16);

@@ -65,7 +65,10 @@ TEST(ModelProjector, MatchesHandComputation)
     }
   EXPECT_NE(errorOf([&] { proj.forward(torch::zeros({2, 4})); }).find("agent_projector: input"), std::string::npos);
   HeadWeights w2reg;
-  EXPECT_NE(errorOf([&] { QueryProjector(QueryProjectorConfig{0, 0, 3}, w2reg, "lane_projector"); })
+  EXPECT_NE(errorOf(
+                [&] {
+                  QueryProjector(QueryProjectorConfig{0, 0, 3}, w2reg, "lane_projector");
+                })
                 .find("lane_projector.in_dim"),
             std::string::npos);
 }
@@ -141,6 +144,10 @@ TEST(ModelActivation, GridShapeGradientAndPadding)
   ActivationConfig bad = small;
   bad.resolution_m = 0.7;
   EXPECT_NE(errorOf([&] { bad.validate(); }).find("activation.size_x_m"), std::string::npos);
-  EXPECT_NE(errorOf([&] { head.forward(latent, torch::zeros({2, 3}, torch::kBool)); }).find("no valid latent"),
+  EXPECT_NE(errorOf(
+                [&] {
+                  head.forward(latent, torch::zeros({2, 3}, torch::kBool));
+                })
+                .find("no valid latent"),
             std::string::npos);
 }

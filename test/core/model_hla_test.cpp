@@ -15,7 +15,8 @@ struct Fixture
 {
   HeadWeights weights;
   Hla hla;
-  Fixture(int64_t hidden, std::vector<int64_t> layers, int64_t m) : hla(HlaConfig{hidden, std::move(layers), m}, weights)
+  Fixture(int64_t hidden, std::vector<int64_t> layers, int64_t m)
+      : hla(HlaConfig{hidden, std::move(layers), m}, weights)
   {
     model_test::fillNormal(weights.at("hla.queries"), 11, 0.5);
     model_test::fillNormal(weights.at("hla.layer_logits"), 12, 1.0);
@@ -97,7 +98,9 @@ TEST(ModelHla, AlphaIsSoftmaxOfLayerLogitsAndSumsToOne)
     EXPECT_GT(alpha[s].item<float>(), 0.0f);
   }
   // beta sums to one over the valid tokens, per layer and latent.
-  const HlaOutput out = f.hla.forward(model_test::randn({2, 4, 5, 8}, 3), torch::tensor({1, 1, 0, 1, 0}).to(torch::kBool).view({1, 5}).expand({2, 5}).contiguous());
+  const HlaOutput out =
+      f.hla.forward(model_test::randn({2, 4, 5, 8}, 3),
+                    torch::tensor({1, 1, 0, 1, 0}).to(torch::kBool).view({1, 5}).expand({2, 5}).contiguous());
   EXPECT_TRUE(torch::allclose(out.beta.sum(-1), torch::ones({2, 4, 1})));
 }
 
@@ -116,13 +119,18 @@ TEST(ModelHla, PaddingIsNeverPooled)
   dirty.index_put_({1, 1, 1}, std::numeric_limits<float>::infinity());
   const HlaOutput out = f.hla.forward(dirty, valid);
   EXPECT_TRUE(torch::equal(out.z, z0));
-  EXPECT_EQ(out.beta.index({0, torch::indexing::Slice(), torch::indexing::Slice(), torch::indexing::Slice(3, 6)}).abs().sum().item<float>(), 0.0f);
+  EXPECT_EQ(out.beta.index({0, torch::indexing::Slice(), torch::indexing::Slice(), torch::indexing::Slice(3, 6)})
+                .abs()
+                .sum()
+                .item<float>(),
+            0.0f);
   // Nor does it reach the gradient.
   torch::Tensor x = dirty.clone().requires_grad_(true);
   f.weights.setTrainable(".*", true);
   f.hla.forward(x, valid).z.sum().backward();
   EXPECT_TRUE(torch::isfinite(x.grad()).all().item<bool>());
-  EXPECT_EQ(x.grad().index({0, torch::indexing::Slice(), torch::indexing::Slice(3, 6)}).abs().sum().item<float>(), 0.0f);
+  EXPECT_EQ(x.grad().index({0, torch::indexing::Slice(), torch::indexing::Slice(3, 6)}).abs().sum().item<float>(),
+            0.0f);
   EXPECT_TRUE(torch::isfinite(f.weights.at("hla.queries").grad()).all().item<bool>());
   EXPECT_GT(f.weights.at("hla.layer_logits").grad().abs().sum().item<float>(), 0.0f);
 }
@@ -160,12 +168,22 @@ TEST(ModelHla, RejectsBadConfigAndInputs)
   EXPECT_NE(errorOf([&] { Hla(HlaConfig{8, {1}, 0}, w); }).find("hla.num_latents"), std::string::npos);
   EXPECT_NE(errorOf([] { HlaConfig{8, {1, 12}, 1}.validate(12); }).find("outside 0..11"), std::string::npos);
   Fixture f(8, {1, 2}, 1);
-  EXPECT_NE(errorOf([&] { f.hla.forward(model_test::randn({1, 3, 4, 8}, 1), {}); }).find("hla: states"),
+  EXPECT_NE(errorOf(
+                [&] {
+                  f.hla.forward(model_test::randn({1, 3, 4, 8}, 1), {});
+                })
+                .find("hla: states"),
             std::string::npos);
-  EXPECT_NE(errorOf([&] { f.hla.forward(model_test::randn({1, 2, 4, 8}, 1), torch::zeros({1, 4}, torch::kBool)); })
+  EXPECT_NE(errorOf(
+                [&] {
+                  f.hla.forward(model_test::randn({1, 2, 4, 8}, 1), torch::zeros({1, 4}, torch::kBool));
+                })
                 .find("no valid token"),
             std::string::npos);
-  EXPECT_NE(errorOf([&] { f.hla.forward(model_test::randn({1, 2, 4, 8}, 1), torch::ones({1, 3}, torch::kBool)); })
+  EXPECT_NE(errorOf(
+                [&] {
+                  f.hla.forward(model_test::randn({1, 2, 4, 8}, 1), torch::ones({1, 3}, torch::kBool));
+                })
                 .find("hla: valid"),
             std::string::npos);
 }

@@ -189,18 +189,30 @@ TEST(ModelIdle, RejectsBadShapes)
   HeadWeights w;
   EXPECT_NE(errorOf([&] { Idle(IdleConfig{10, 4, 4, 0}, w); }).find("idle.num_heads"), std::string::npos);
   Fixture f(IdleConfig{8, 6, 2, 0});
-  EXPECT_NE(errorOf([&] { f.idle.forward(model_test::randn({1, 2, 7}, 1), model_test::randn({1, 1, 6}, 1)); })
+  EXPECT_NE(errorOf(
+                [&] {
+                  f.idle.forward(model_test::randn({1, 2, 7}, 1), model_test::randn({1, 1, 6}, 1));
+                })
                 .find("idle: states"),
             std::string::npos);
-  EXPECT_NE(errorOf([&] { f.idle.forward(model_test::randn({1, 2, 8}, 1), model_test::randn({1, 1, 5}, 1)); })
+  EXPECT_NE(errorOf(
+                [&] {
+                  f.idle.forward(model_test::randn({1, 2, 8}, 1), model_test::randn({1, 1, 5}, 1));
+                })
                 .find("idle: z_inf"),
             std::string::npos);
-  EXPECT_NE(errorOf([&] { f.idle.forward(model_test::randn({1, 2, 8}, 1), model_test::randn({2, 1, 6}, 1)); })
+  EXPECT_NE(errorOf(
+                [&] {
+                  f.idle.forward(model_test::randn({1, 2, 8}, 1), model_test::randn({2, 1, 6}, 1));
+                })
                 .find("batch"),
             std::string::npos);
-  EXPECT_NE(errorOf([&] {
-              f.idle.forward(model_test::randn({1, 2, 8}, 1), model_test::randn({1, 2, 6}, 1),
-                             torch::ones({1, 3}, torch::kBool));
-            }).find("guidance_valid"),
+  EXPECT_NE(errorOf(
+                [&]
+                {
+                  f.idle.forward(model_test::randn({1, 2, 8}, 1), model_test::randn({1, 2, 6}, 1),
+                                 torch::ones({1, 3}, torch::kBool));
+                })
+                .find("guidance_valid"),
             std::string::npos);
 }

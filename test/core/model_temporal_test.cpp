@@ -65,13 +65,15 @@ TEST(ModelTemporal, OneToKEntriesMatchHandComputation)
     EXPECT_TRUE(torch::allclose(gamma.sum(1), torch::ones({1, 2})));
     for (int64_t m = 0; m < 2; ++m)
     {
-      const auto ref = reference(entries, ages, f.weights.at("temporal.content_query"),
-                                 f.weights.at("temporal.age_bias"), m);
+      const auto ref =
+          reference(entries, ages, f.weights.at("temporal.content_query"), f.weights.at("temporal.age_bias"), m);
       for (int64_t h = 0; h < 6; ++h)
         EXPECT_NEAR(z[0][m][h].item<float>(), ref[h], 1e-5) << "k " << k;
     }
     if (k == 1)  // a single entry (the start of a sequence) comes back unchanged
+    {
       EXPECT_TRUE(torch::allclose(z[0], entries[0], 0, 1e-7));
+    }
   }
 }
 
@@ -129,22 +131,38 @@ TEST(ModelTemporal, GradientReachesBothWeights)
 TEST(ModelTemporal, RejectsBadInputs)
 {
   Fixture f(4);
-  EXPECT_NE(errorOf([&] { f.g.forward(model_test::randn({1, 6, 1, 4}, 1), torch::zeros({1, 6}, torch::kLong), {}); })
+  EXPECT_NE(errorOf(
+                [&] {
+                  f.g.forward(model_test::randn({1, 6, 1, 4}, 1), torch::zeros({1, 6}, torch::kLong), {});
+                })
                 .find("expected 1..5"),
             std::string::npos);
-  EXPECT_NE(errorOf([&] { f.g.forward(model_test::randn({1, 2, 1, 4}, 1), torch::tensor({11, 0}).view({1, 2}), {}); })
+  EXPECT_NE(errorOf(
+                [&] {
+                  f.g.forward(model_test::randn({1, 2, 1, 4}, 1), torch::tensor({11, 0}).view({1, 2}), {});
+                })
                 .find("0..10"),
             std::string::npos);
-  EXPECT_NE(errorOf([&] {
-              f.g.forward(model_test::randn({1, 2, 1, 4}, 1), torch::tensor({1, 0}).view({1, 2}),
-                          torch::zeros({1, 2}, torch::kBool));
-            }).find("no valid entry"),
+  EXPECT_NE(errorOf(
+                [&]
+                {
+                  f.g.forward(model_test::randn({1, 2, 1, 4}, 1), torch::tensor({1, 0}).view({1, 2}),
+                              torch::zeros({1, 2}, torch::kBool));
+                })
+                .find("no valid entry"),
             std::string::npos);
-  EXPECT_NE(errorOf([&] { f.g.forward(model_test::randn({1, 2, 1, 4}, 1), torch::tensor({1, 0}).view({2, 1}), {}); })
+  EXPECT_NE(errorOf(
+                [&] {
+                  f.g.forward(model_test::randn({1, 2, 1, 4}, 1), torch::tensor({1, 0}).view({2, 1}), {});
+                })
                 .find("temporal: ages"),
             std::string::npos);
   HeadWeights w;
-  EXPECT_NE(errorOf([&] { TemporalAggregator(TemporalConfig{4, 5, 3}, w); }).find("temporal.max_age"),
+  EXPECT_NE(errorOf(
+                [&] {
+                  TemporalAggregator(TemporalConfig{4, 5, 3}, w);
+                })
+                .find("temporal.max_age"),
             std::string::npos);
 }
 
@@ -185,7 +203,8 @@ TEST(ModelTemporalWindow, FeedsTheAggregator)
   win.push(13, all[2]);
   const TemporalBatch b = win.gather(13);
   const torch::Tensor z = f.g.forward(b.entries, b.ages, b.valid);
-  const auto ref = reference(all, {3, 1, 0}, f.weights.at("temporal.content_query"), f.weights.at("temporal.age_bias"), 0);
+  const auto ref =
+      reference(all, {3, 1, 0}, f.weights.at("temporal.content_query"), f.weights.at("temporal.age_bias"), 0);
   for (int64_t h = 0; h < 4; ++h)
     EXPECT_NEAR(z[0][0][h].item<float>(), ref[h], 1e-5);
 }

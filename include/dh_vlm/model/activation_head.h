@@ -20,13 +20,13 @@ namespace model
 {
 struct ActivationConfig
 {
-  int64_t hidden = 0;         // ego LLM width He
-  double x_min_m = -50.0;     // grid origin (m, vehicle_lidar)
+  int64_t hidden = 0;      // ego LLM width He
+  double x_min_m = -50.0;  // grid origin (m, vehicle_lidar)
   double y_min_m = -50.0;
-  double size_x_m = 100.0;    // extent (m)
+  double size_x_m = 100.0;  // extent (m)
   double size_y_m = 100.0;
-  double resolution_m = 1.0;  // cell size (m)
-  int64_t channels = 16;      // C
+  double resolution_m = 1.0;    // cell size (m)
+  int64_t channels = 16;        // C
   int64_t upsample_stages = 3;  // U
   double eps = 1e-6;
 

@@ -101,7 +101,7 @@ enum class GuidanceRejection
   UnknownEncoding,      // encoding not 0, 1 or 2
   FingerprintMismatch,  // model_fingerprint differs from the expected one
   LayerMismatch,        // layer_indices differ from the expected ones
-  WrongDim,             // dim != M H
+  WrongDim,             // dim != M H (M and H apart are covered by the fingerprint, which hashes HLA's config)
   WrongPayloadSize,     // payload bytes != guidancePayloadBytes(M, H, encoding)
   BadScale,             // int8: a scale (field or per-vector) not finite or negative, or the field not 0 for M > 1
   NonFinite,            // a decoded value is NaN or Inf

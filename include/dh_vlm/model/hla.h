@@ -23,9 +23,9 @@ namespace model
 {
 struct HlaConfig
 {
-  int64_t hidden = 0;                 // infrastructure LLM width H
-  std::vector<int64_t> layers;        // S as 0-based tap indices (ForwardOptions::taps), strictly increasing
-  int64_t num_latents = 1;            // M
+  int64_t hidden = 0;           // infrastructure LLM width H
+  std::vector<int64_t> layers;  // S as 0-based tap indices (ForwardOptions::taps), strictly increasing
+  int64_t num_latents = 1;      // M
   // Throws dh_vlm::Error("", "hla.<field>", ...); num_layers (> 0) also bounds the layer indices.
   void validate(int64_t num_layers = 0) const;
 };

@@ -19,9 +19,9 @@ struct PlannerConfig
   int64_t hidden = 0;      // ego LLM width He
   int64_t mlp_hidden = 0;  // 0: He
   int64_t waypoints = 10;
-  double step_s = 0.5;     // time between waypoints (s); metadata for consumers
-  double eps = 1e-6;       // RMSNorm epsilon
-  void validate() const;   // throws dh_vlm::Error("", "planner.<field>", ...)
+  double step_s = 0.5;    // time between waypoints (s); metadata for consumers
+  double eps = 1e-6;      // RMSNorm epsilon
+  void validate() const;  // throws dh_vlm::Error("", "planner.<field>", ...)
 };
 
 struct PlannerOutput

@@ -50,7 +50,7 @@ public:
 private:
   QueryProjectorConfig config_;
   std::string name_;
-  torch::Tensor norm_w_;        // [in]
+  torch::Tensor norm_w_;         // [in]
   torch::Tensor fc1_w_, fc1_b_;  // [hid, in], [hid]
   torch::Tensor fc2_w_, fc2_b_;  // [out, hid], [out]
 };

@@ -24,10 +24,10 @@ namespace model
 {
 struct TemporalConfig
 {
-  int64_t hidden = 0;       // H
-  int64_t window = 5;       // k: entries kept
-  int64_t max_age = 10;     // oldest usable entry (frames); older ones are dropped
-  void validate() const;    // throws dh_vlm::Error("", "temporal.<field>", ...)
+  int64_t hidden = 0;     // H
+  int64_t window = 5;     // k: entries kept
+  int64_t max_age = 10;   // oldest usable entry (frames); older ones are dropped
+  void validate() const;  // throws dh_vlm::Error("", "temporal.<field>", ...)
 };
 
 // Weights: temporal.content_query [H] (zeros), temporal.age_bias [max_age + 1] (zeros).

@@ -92,14 +92,14 @@ torch::Tensor ActivationHead::forward(const torch::Tensor& latent, const torch::
     v = torch::ones({b, n}, torch::kBool);
   if (n == 0 || !v.any(1).all().item<bool>())
     throw Error("", "activation: valid", "a batch row has no valid latent token");
-  const torch::Tensor w = v.to(torch::kFloat32).unsqueeze(-1);                                      // [B, N, 1]
+  const torch::Tensor w = v.to(torch::kFloat32).unsqueeze(-1);         // [B, N, 1]
   const torch::Tensor x = torch::where(v.unsqueeze(-1), latent, 0.0);  // [B, N, He]
-  const torch::Tensor mean = (x * w).sum(1) / w.sum(1);                                             // [B, He]
+  const torch::Tensor mean = (x * w).sum(1) / w.sum(1);                // [B, He]
   torch::Tensor g = F::linear(nn::rmsNorm(mean, norm_w_, config_.eps), fc_w_, fc_b_);
   g = torch::gelu(g).view({b, config_.channels, config_.coarseY(), config_.coarseX()});  // [B, C, cy, cx]
   for (size_t i = 0; i < up_w_.size(); ++i)
   {
-    g = torch::upsample_nearest2d(g, {g.size(2) * 2, g.size(3) * 2});                  // [B, C, 2h, 2w]
+    g = torch::upsample_nearest2d(g, {g.size(2) * 2, g.size(3) * 2});  // [B, C, 2h, 2w]
     g = torch::gelu(F::conv2d(g, up_w_[i], F::Conv2dFuncOptions().bias(up_b_[i]).padding(1)));
   }
   g = F::conv2d(g, out_w_, F::Conv2dFuncOptions().bias(out_b_));  // [B, 1, cy 2^U, cx 2^U]

@@ -40,7 +40,8 @@ float bitsFloat(uint32_t b)
 
 const std::array<uint32_t, 256>& crcTable()
 {
-  static const std::array<uint32_t, 256> table = [] {
+  static const std::array<uint32_t, 256> table = []
+  {
     std::array<uint32_t, 256> t{};
     for (uint32_t i = 0; i < 256; ++i)
     {
@@ -201,8 +202,8 @@ size_t guidanceSerializedBytes(const LatentGuidance& msg)
 {
   // header (seq u32, stamp 2 u32, frame_id u32 + chars), sequence, source_stamp, fingerprint,
   // layer_indices, dim, encoding, scale, payload, integrity_tag.
-  return 4 + 8 + 4 + msg.frame_id.size() + 4 + 8 + 4 + msg.model_fingerprint.size() + 4 +
-         2 * msg.layer_indices.size() + 4 + 1 + 4 + 4 + msg.payload.size() + 4;
+  return 4 + 8 + 4 + msg.frame_id.size() + 4 + 8 + 4 + msg.model_fingerprint.size() + 4 + 2 * msg.layer_indices.size() +
+         4 + 1 + 4 + 4 + msg.payload.size() + 4;
 }
 
 size_t guidanceMessageBytes(int64_t num_latents, int64_t dim, GuidanceEncoding encoding, size_t num_layers,
@@ -215,9 +216,10 @@ LatentGuidance encodeGuidance(const torch::Tensor& z_inf, GuidanceEncoding encod
 {
   if (!z_inf.defined() || z_inf.dim() != 2 || z_inf.scalar_type() != torch::kFloat32 || z_inf.size(0) < 1 ||
       z_inf.size(1) < 1)
-    throw Error("", "z_inf", "expected float32 [M, H] with M, H >= 1, got " +
-                                 std::string(z_inf.defined() ? c10::toString(z_inf.scalar_type()) : "undefined") +
-                                 " " + (z_inf.defined() ? c10::str(z_inf.sizes()) : std::string()));
+    throw Error("", "z_inf",
+                "expected float32 [M, H] with M, H >= 1, got " +
+                    std::string(z_inf.defined() ? c10::toString(z_inf.scalar_type()) : "undefined") + " " +
+                    (z_inf.defined() ? c10::str(z_inf.sizes()) : std::string()));
   const torch::Tensor z = z_inf.detach().to(torch::kCPU).contiguous();
   const int64_t m = z.size(0), h = z.size(1);
   if (m * h > int64_t{0xFFFFFFFF})
@@ -253,8 +255,9 @@ LatentGuidance encodeGuidance(const torch::Tensor& z_inf, GuidanceEncoding encod
       {
         const c10::Half v(p[i]);  // round to nearest even
         if (std::isinf(static_cast<float>(v)))
-          throw Error("", "z_inf", "value " + std::to_string(p[i]) + " at index " + std::to_string(i) +
-                                       " is outside the float16 range (|z| <= 65504); use float32 or int8");
+          throw Error("", "z_inf",
+                      "value " + std::to_string(p[i]) + " at index " + std::to_string(i) +
+                          " is outside the float16 range (|z| <= 65504); use float32 or int8");
         msg.payload.push_back(static_cast<uint8_t>(v.x & 0xff));
         msg.payload.push_back(static_cast<uint8_t>(v.x >> 8));
       }
@@ -320,8 +323,8 @@ GuidanceDecodeResult decodeGuidance(const LatentGuidance& msg, const GuidanceExp
   {
     std::vector<int64_t> got(msg.layer_indices.begin(), msg.layer_indices.end());
     if (got != expected.layer_indices)
-      return reject(GuidanceRejection::LayerMismatch, "layer_indices: " + layersText(got) + ", expected " +
-                                                          layersText(expected.layer_indices));
+      return reject(GuidanceRejection::LayerMismatch,
+                    "layer_indices: " + layersText(got) + ", expected " + layersText(expected.layer_indices));
   }
   const int64_t m = expected.num_latents, h = expected.dim;
   if (static_cast<int64_t>(msg.dim) != m * h)

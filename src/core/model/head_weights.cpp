@@ -194,8 +194,9 @@ void checkMask(const torch::Tensor& mask, const std::string& head, const std::st
   if (mask.scalar_type() != torch::kBool)
     throw Error("", field, std::string("expected a bool mask, got ") + c10::toString(mask.scalar_type()));
   if (mask.dim() != 2 || mask.size(0) != batch || mask.size(1) != n)
-    throw Error("", field,
-                "mask shape " + shapeOf(mask) + ", expected [" + std::to_string(batch) + ", " + std::to_string(n) + "]");
+    throw Error(
+        "", field,
+        "mask shape " + shapeOf(mask) + ", expected [" + std::to_string(batch) + ", " + std::to_string(n) + "]");
 }
 
 }  // namespace model

@@ -23,8 +23,9 @@ void HlaConfig::validate(int64_t num_layers) const
       throw Error("", "hla.layers",
                   "layer " + std::to_string(layers[i]) + " outside 0.." + std::to_string(num_layers - 1));
     if (i > 0 && layers[i] <= layers[i - 1])
-      throw Error("", "hla.layers", "layers must be strictly increasing (" + std::to_string(layers[i - 1]) +
-                                        " then " + std::to_string(layers[i]) + ")");
+      throw Error("", "hla.layers",
+                  "layers must be strictly increasing (" + std::to_string(layers[i - 1]) + " then " +
+                      std::to_string(layers[i]) + ")");
   }
 }
 
@@ -43,10 +44,10 @@ torch::Tensor Hla::alpha() const
 namespace
 {
 // layer_states: |S| tensors [B, T, H]; valid [B, T] bool (defined).
-HlaOutput pool(const std::vector<torch::Tensor>& layer_states, const torch::Tensor& valid,
-               const torch::Tensor& queries, const torch::Tensor& alpha)
+HlaOutput pool(const std::vector<torch::Tensor>& layer_states, const torch::Tensor& valid, const torch::Tensor& queries,
+               const torch::Tensor& alpha)
 {
-  const auto keep = valid.unsqueeze(-1);  // [B, T, 1]
+  const auto keep = valid.unsqueeze(-1);       // [B, T, 1]
   const auto score_mask = valid.unsqueeze(1);  // [B, 1, T]
   std::vector<torch::Tensor> betas;
   torch::Tensor z;
@@ -58,7 +59,7 @@ HlaOutput pool(const std::vector<torch::Tensor>& layer_states, const torch::Tens
     torch::Tensor scores = torch::matmul(queries, h.transpose(1, 2));  // [M, H] x [B, H, T] -> [B, M, T]
     scores = scores.masked_fill(score_mask.logical_not(), -std::numeric_limits<float>::infinity());
     const torch::Tensor beta = torch::softmax(scores, -1);  // [B, M, T]
-    const torch::Tensor pooled = torch::matmul(beta, h);   // [B, M, H]
+    const torch::Tensor pooled = torch::matmul(beta, h);    // [B, M, H]
     z = s == 0 ? alpha[0] * pooled : z + alpha[static_cast<int64_t>(s)] * pooled;
     betas.push_back(beta);
   }
@@ -90,8 +91,9 @@ HlaOutput Hla::forward(const std::map<int64_t, torch::Tensor>& taps, const torch
       throw Error("", "hla: taps", "layer " + std::to_string(layer) + " of the layer set was not tapped");
     checkShape(it->second, "hla", "tap of layer " + std::to_string(layer), {-1, -1, config_.hidden});
     if (!layer_states.empty() && it->second.sizes() != layer_states.front().sizes())
-      throw Error("", "hla: taps", "tap of layer " + std::to_string(layer) + " has shape " + shapeOf(it->second) +
-                                       ", the first one " + shapeOf(layer_states.front()));
+      throw Error("", "hla: taps",
+                  "tap of layer " + std::to_string(layer) + " has shape " + shapeOf(it->second) + ", the first one " +
+                      shapeOf(layer_states.front()));
     layer_states.push_back(it->second);
   }
   const int64_t b = layer_states.front().size(0), t = layer_states.front().size(1);

@@ -42,7 +42,7 @@ QueryProjectorConfig adapterConfig(const IdleConfig& c)
 }  // namespace
 
 Idle::Idle(const IdleConfig& config, HeadWeights& weights)
-  : config_(config), adapter_(adapterConfig(config), weights, "idle.adapter")
+    : config_(config), adapter_(adapterConfig(config), weights, "idle.adapter")
 {
   const int64_t he = config_.ego_hidden, d = config_.mlp_hidden > 0 ? config_.mlp_hidden : he;
   veh_fc1_w_ = weights.declare("idle.veh_mlp.fc1.weight", {d, he});
@@ -86,9 +86,9 @@ torch::Tensor Idle::crossAttention(const torch::Tensor& queries, const torch::Te
   // Samples without any key get a uniform (finite) softmax that is then zeroed, not NaN.
   const torch::Tensor usable = valid.logical_or(any.logical_not().unsqueeze(1));  // [B, M]
 
-  const torch::Tensor q = F::linear(queries, q_w_, q_b_).view({b, p, nh, hd}).transpose(1, 2);  // [B, nh, P, hd]
-  const torch::Tensor k = F::linear(keys, k_w_, k_b_).view({b, m, nh, hd}).transpose(1, 2);     // [B, nh, M, hd]
-  const torch::Tensor v = F::linear(keys, v_w_, v_b_).view({b, m, nh, hd}).transpose(1, 2);     // [B, nh, M, hd]
+  const torch::Tensor q = F::linear(queries, q_w_, q_b_).view({b, p, nh, hd}).transpose(1, 2);        // [B, nh, P, hd]
+  const torch::Tensor k = F::linear(keys, k_w_, k_b_).view({b, m, nh, hd}).transpose(1, 2);           // [B, nh, M, hd]
+  const torch::Tensor v = F::linear(keys, v_w_, v_b_).view({b, m, nh, hd}).transpose(1, 2);           // [B, nh, M, hd]
   torch::Tensor scores = torch::matmul(q, k.transpose(-1, -2)) / std::sqrt(static_cast<double>(hd));  // [B, nh, P, M]
   scores = scores.masked_fill(usable.logical_not().view({b, 1, 1, m}), -std::numeric_limits<float>::infinity());
   const torch::Tensor has = any.to(torch::kFloat32);
@@ -96,7 +96,7 @@ torch::Tensor Idle::crossAttention(const torch::Tensor& queries, const torch::Te
   if (attention)
     *attention = attn;
   const torch::Tensor ctx = torch::matmul(attn, v).transpose(1, 2).reshape({b, p, he});  // [B, P, He]
-  return F::linear(ctx, o_w_, o_b_) * has.view({b, 1, 1});                              // [B, P, He]
+  return F::linear(ctx, o_w_, o_b_) * has.view({b, 1, 1});                               // [B, P, He]
 }
 
 IdleOutput Idle::forward(const torch::Tensor& states, const torch::Tensor& z_inf,
@@ -106,8 +106,8 @@ IdleOutput Idle::forward(const torch::Tensor& states, const torch::Tensor& z_inf
   out.z_veh = vehicleLatent(states);  // [B, P, He]
   out.guidance = adapt(z_inf);        // [B, M, He]
   if (z_inf.size(0) != states.size(0))
-    throw Error("", "idle: z_inf", "batch " + std::to_string(z_inf.size(0)) + ", states have " +
-                                       std::to_string(states.size(0)));
+    throw Error("", "idle: z_inf",
+                "batch " + std::to_string(z_inf.size(0)) + ", states have " + std::to_string(states.size(0)));
   out.refined = out.z_veh + crossAttention(out.z_veh, out.guidance, guidance_valid, &out.attention);
   return out;
 }

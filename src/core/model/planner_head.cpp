@@ -41,7 +41,7 @@ PlannerOutput PlannerHead::forward(const torch::Tensor& state) const
   const torch::Tensor h = torch::gelu(F::linear(nn::rmsNorm(state, norm_w_, config_.eps), fc1_w_, fc1_b_));  // [B, D]
   PlannerOutput out;
   out.offsets = F::linear(h, fc2_w_, fc2_b_).view({state.size(0), config_.waypoints, 2});  // [B, N, 2]
-  out.waypoints = out.offsets.cumsum(1);                                                  // [B, N, 2]
+  out.waypoints = out.offsets.cumsum(1);                                                   // [B, N, 2]
   return out;
 }
 

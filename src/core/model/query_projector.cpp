@@ -21,7 +21,7 @@ void QueryProjectorConfig::validate(const std::string& name) const
 }
 
 QueryProjector::QueryProjector(const QueryProjectorConfig& config, HeadWeights& weights, const std::string& name)
-  : config_(config), name_(name)
+    : config_(config), name_(name)
 {
   config_.validate(name);
   const int64_t in = config_.in_dim, hid = config_.hiddenDim(), out = config_.out_dim;
@@ -37,9 +37,9 @@ torch::Tensor QueryProjector::forward(const torch::Tensor& x) const
   if (!x.defined() || x.dim() < 1 || x.size(-1) != config_.in_dim || x.scalar_type() != torch::kFloat32)
     throw Error("", name_ + ": input",
                 "expected float32 [..., " + std::to_string(config_.in_dim) + "], got " + shapeOf(x));
-  torch::Tensor h = nn::rmsNorm(x, norm_w_, config_.eps);                      // [..., in]
-  h = torch::gelu(torch::nn::functional::linear(h, fc1_w_, fc1_b_));           // [..., hid]
-  return torch::nn::functional::linear(h, fc2_w_, fc2_b_);                     // [..., out]
+  torch::Tensor h = nn::rmsNorm(x, norm_w_, config_.eps);             // [..., in]
+  h = torch::gelu(torch::nn::functional::linear(h, fc1_w_, fc1_b_));  // [..., hid]
+  return torch::nn::functional::linear(h, fc2_w_, fc2_b_);            // [..., out]
 }
 
 }  // namespace model

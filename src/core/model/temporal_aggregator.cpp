@@ -34,12 +34,11 @@ torch::Tensor TemporalAggregator::forward(const torch::Tensor& entries, const to
   checkShape(entries, "temporal", "entries", {-1, -1, -1, config_.hidden});
   const int64_t b = entries.size(0), k = entries.size(1);
   if (k == 0 || k > config_.window)
-    throw Error("", "temporal: entries",
-                std::to_string(k) + " entries, expected 1.." + std::to_string(config_.window));
+    throw Error("", "temporal: entries", std::to_string(k) + " entries, expected 1.." + std::to_string(config_.window));
   if (!ages.defined() || ages.scalar_type() != torch::kLong || ages.dim() != 2 || ages.size(0) != b ||
       ages.size(1) != k)
-    throw Error("", "temporal: ages", "expected int64 [" + std::to_string(b) + ", " + std::to_string(k) + "], got " +
-                                          shapeOf(ages));
+    throw Error("", "temporal: ages",
+                "expected int64 [" + std::to_string(b) + ", " + std::to_string(k) + "], got " + shapeOf(ages));
   torch::Tensor v = valid;
   checkMask(v, "temporal", "valid", b, k);
   if (!v.defined())
@@ -51,7 +50,7 @@ torch::Tensor TemporalAggregator::forward(const torch::Tensor& entries, const to
   if (used_ages.min().item<int64_t>() < 0 || used_ages.max().item<int64_t>() > config_.max_age)
     throw Error("", "temporal: ages", "ages must lie in 0.." + std::to_string(config_.max_age) + " (frames)");
 
-  const auto keep = v.unsqueeze(-1).unsqueeze(-1);  // [B, K, 1, 1]
+  const auto keep = v.unsqueeze(-1).unsqueeze(-1);           // [B, K, 1, 1]
   const torch::Tensor z = torch::where(keep, entries, 0.0);  // [B, K, M, H]
   const double inv_sqrt_h = 1.0 / std::sqrt(static_cast<double>(config_.hidden));
   torch::Tensor scores = torch::matmul(z, content_query_) * inv_sqrt_h;  // [B, K, M]
@@ -94,9 +93,9 @@ bool TemporalWindow::empty(int64_t current) const
 TemporalBatch TemporalWindow::gather(int64_t current) const
 {
   if (!entries_.empty() && current < entries_.back().first)
-    throw Error("", "temporal window: current",
-                "frame " + std::to_string(current) + " is before the newest entry " +
-                    std::to_string(entries_.back().first));
+    throw Error(
+        "", "temporal window: current",
+        "frame " + std::to_string(current) + " is before the newest entry " + std::to_string(entries_.back().first));
   std::vector<torch::Tensor> zs;
   std::vector<int64_t> ages;
   for (const auto& [frame, z] : entries_)
@@ -106,8 +105,9 @@ TemporalBatch TemporalWindow::gather(int64_t current) const
       ages.push_back(current - frame);
     }
   if (zs.empty())
-    throw Error("", "temporal window", "no entry within max_age = " + std::to_string(config_.max_age) +
-                                           " frames of frame " + std::to_string(current));
+    throw Error(
+        "", "temporal window",
+        "no entry within max_age = " + std::to_string(config_.max_age) + " frames of frame " + std::to_string(current));
   const int64_t k = static_cast<int64_t>(zs.size());
   return {torch::stack(zs, 0).unsqueeze(0), torch::tensor(ages, torch::kLong).view({1, k}),
           torch::ones({1, k}, torch::kBool)};
