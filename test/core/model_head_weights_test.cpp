@@ -83,6 +83,10 @@ TEST(ModelHeadWeights, DeclaresEveryWeightOnceWithItsShape)
   EXPECT_EQ(a.w.at("hla.layer_logits").sizes(), (std::vector<int64_t>{3}));
   EXPECT_EQ(a.w.at("idle.adapter.fc1.weight").sizes(), (std::vector<int64_t>{8, 8}));
   EXPECT_NE(errorOf([&] { a.w.declare("hla.queries", {1, 8}); }).find("declared twice"), std::string::npos);
+  // Freshly declared weights of one shape are not copies of each other, and are reproducible.
+  EXPECT_FALSE(torch::equal(a.w.at("idle.attn.q.weight"), a.w.at("idle.attn.k.weight")));
+  AllHeads again;
+  EXPECT_TRUE(torch::equal(a.w.at("idle.attn.q.weight"), again.w.at("idle.attn.q.weight")));
   EXPECT_NE(errorOf([&] { a.w.at("hla.query"); }).find("hla.query"), std::string::npos);
   EXPECT_NE(errorOf([&] { a.w.declare("x", {2, 0}); }).find("non-positive"), std::string::npos);
   // Parameter counts: the sum of the shapes' products.

@@ -160,6 +160,17 @@ TEST(ModelHla, TapsOverloadPicksTheLayerSet)
   EXPECT_NE(errorOf([&] { f.hla.forward(taps, {}); }).find("layer 3"), std::string::npos);
 }
 
+TEST(ModelHla, AcceptsEngineStatesInBfloat16)
+{
+  Fixture f(8, {0, 1}, 1);
+  const torch::Tensor states = model_test::randn({1, 2, 4, 8}, 4).to(torch::kBFloat16);
+  const torch::Tensor z = f.hla.forward(states, {}).z;
+  EXPECT_EQ(z.scalar_type(), torch::kFloat32);
+  EXPECT_TRUE(torch::equal(z, f.hla.forward(states.to(torch::kFloat32), {}).z));
+  EXPECT_NE(errorOf([&] { f.hla.forward(states.to(torch::kLong), {}); }).find("float32, bfloat16 or float16"),
+            std::string::npos);
+}
+
 TEST(ModelHla, RejectsBadConfigAndInputs)
 {
   HeadWeights w;

@@ -36,7 +36,7 @@ struct HeadWeightSpec
 class HeadWeights
 {
 public:
-  // Declares a tensor (filled by its init with seed 0, requires_grad off); a second
+  // Declares a tensor (filled by its init, seeded by a hash of its name, requires_grad off); a second
   // declaration of the same name is an error naming it.
   torch::Tensor declare(const std::string& name, std::vector<int64_t> shape, HeadInit init = HeadInit::Normal,
                         double std = 0.02);
@@ -82,10 +82,12 @@ private:
 // Shapes of a tensor and a spec as "[a, b]" (for messages).
 std::string shapeOf(const torch::Tensor& t);
 
-// Checks a tensor argument: defined, float32, `dims` dimensions, and each size equal to the
-// expected one where that is >= 0. Errors are dh_vlm::Error("", "<head>: <arg>", ...).
-void checkShape(const torch::Tensor& t, const std::string& head, const std::string& arg,
-                const std::vector<int64_t>& expected);
+// Checks a tensor argument: defined, floating (float32, bfloat16 or float16: the engine's
+// states in any compute dtype), `expected.size()` dimensions, and each size equal to the
+// expected one where that is >= 0; returns it as float32 (the same tensor when it is).
+// Errors are dh_vlm::Error("", "<head>: <arg>", ...).
+torch::Tensor checkShape(const torch::Tensor& t, const std::string& head, const std::string& arg,
+                         const std::vector<int64_t>& expected);
 // Checks an optional bool mask against [B, N] (undefined is accepted: all valid).
 void checkMask(const torch::Tensor& mask, const std::string& head, const std::string& arg, int64_t batch, int64_t n);
 

@@ -58,7 +58,7 @@ public:
   // alpha = softmax(w) [|S|].
   torch::Tensor alpha() const;
 
-  // states [B, |S|, T, H] float32 (layer s = config.layers[s]); valid [B, T] bool, undefined =
+  // states [B, |S|, T, H] (layer s = config.layers[s]); valid [B, T] bool, undefined =
   // all valid. Every batch row needs a valid token (error otherwise). Differentiable.
   HlaOutput forward(const torch::Tensor& states, const torch::Tensor& valid) const;
   // Same over the taps of a forward (layer -> [B, T, H]); a layer of S missing from taps is an

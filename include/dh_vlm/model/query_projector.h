@@ -44,7 +44,7 @@ public:
   {
     return name_;
   }
-  // x [..., in] float32 -> [..., out]; differentiable.
+  // x [..., in] (any floating dtype, computed in float32) -> [..., out] float32; differentiable.
   torch::Tensor forward(const torch::Tensor& x) const;
 
 private:

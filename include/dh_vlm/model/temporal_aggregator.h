@@ -49,7 +49,7 @@ public:
     return age_bias_;
   }
 
-  // entries [B, K, M, H] float32, ages [B, K] int64 in 0..max_age, valid [B, K] bool
+  // entries [B, K, M, H], ages [B, K] int64 in 0..max_age, valid [B, K] bool
   // (undefined = all valid); every row needs a valid entry, K <= window. Returns z [B, M, H];
   // weights (optional out) gamma [B, K, M]. Differentiable.
   torch::Tensor forward(const torch::Tensor& entries, const torch::Tensor& ages, const torch::Tensor& valid,

@@ -84,17 +84,17 @@ ActivationHead::ActivationHead(const ActivationConfig& config, HeadWeights& weig
 
 torch::Tensor ActivationHead::forward(const torch::Tensor& latent, const torch::Tensor& valid) const
 {
-  checkShape(latent, "activation", "latent", {-1, -1, config_.hidden});
-  const int64_t b = latent.size(0), n = latent.size(1);
+  const torch::Tensor lat = checkShape(latent, "activation", "latent", {-1, -1, config_.hidden});
+  const int64_t b = lat.size(0), n = lat.size(1);
   torch::Tensor v = valid;
   checkMask(v, "activation", "valid", b, n);
   if (!v.defined())
     v = torch::ones({b, n}, torch::kBool);
   if (n == 0 || !v.any(1).all().item<bool>())
     throw Error("", "activation: valid", "a batch row has no valid latent token");
-  const torch::Tensor w = v.to(torch::kFloat32).unsqueeze(-1);         // [B, N, 1]
-  const torch::Tensor x = torch::where(v.unsqueeze(-1), latent, 0.0);  // [B, N, He]
-  const torch::Tensor mean = (x * w).sum(1) / w.sum(1);                // [B, He]
+  const torch::Tensor w = v.to(torch::kFloat32).unsqueeze(-1);      // [B, N, 1]
+  const torch::Tensor x = torch::where(v.unsqueeze(-1), lat, 0.0);  // [B, N, He]
+  const torch::Tensor mean = (x * w).sum(1) / w.sum(1);             // [B, He]
   torch::Tensor g = F::linear(nn::rmsNorm(mean, norm_w_, config_.eps), fc_w_, fc_b_);
   g = torch::gelu(g).view({b, config_.channels, config_.coarseY(), config_.coarseX()});  // [B, C, cy, cx]
   for (size_t i = 0; i < up_w_.size(); ++i)

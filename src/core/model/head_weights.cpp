@@ -23,6 +23,16 @@ std::string shapeText(const std::vector<int64_t>& shape)
   return s.str();
 }
 
+// FNV-1a of the name: a stable per-tensor seed, so that tensors of one shape declared side by
+// side (IDLE's q, k, v, o) do not start equal.
+uint64_t nameSeed(const std::string& name)
+{
+  uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : name)
+    h = (h ^ c) * 1099511628211ull;
+  return h;
+}
+
 void fill(torch::Tensor& t, const HeadWeightSpec& spec, at::Generator& gen)
 {
   switch (spec.init)
@@ -56,7 +66,7 @@ torch::Tensor HeadWeights::declare(const std::string& name, std::vector<int64_t>
   torch::Tensor t = torch::empty(shape, torch::kFloat32);
   {
     torch::NoGradGuard no_grad;
-    auto gen = at::make_generator<at::CPUGeneratorImpl>(0);
+    auto gen = at::make_generator<at::CPUGeneratorImpl>(nameSeed(name));
     fill(t, spec, gen);
   }
   specs_.push_back(spec);
@@ -164,14 +174,15 @@ int64_t HeadWeights::parameterCount(const std::string& regex) const
   return n;
 }
 
-void checkShape(const torch::Tensor& t, const std::string& head, const std::string& arg,
-                const std::vector<int64_t>& expected)
+torch::Tensor checkShape(const torch::Tensor& t, const std::string& head, const std::string& arg,
+                         const std::vector<int64_t>& expected)
 {
   const std::string field = head + ": " + arg;
   if (!t.defined())
     throw Error("", field, "tensor is undefined");
-  if (t.scalar_type() != torch::kFloat32)
-    throw Error("", field, std::string("expected float32, got ") + c10::toString(t.scalar_type()));
+  const auto type = t.scalar_type();
+  if (type != torch::kFloat32 && type != torch::kBFloat16 && type != torch::kHalf)
+    throw Error("", field, std::string("expected a float32, bfloat16 or float16 tensor, got ") + c10::toString(type));
   bool ok = t.dim() == static_cast<int64_t>(expected.size());
   for (size_t i = 0; ok && i < expected.size(); ++i)
     ok = expected[i] < 0 || t.size(static_cast<int64_t>(i)) == expected[i];
@@ -184,6 +195,7 @@ void checkShape(const torch::Tensor& t, const std::string& head, const std::stri
     s << "]";
     throw Error("", field, s.str());
   }
+  return t.to(torch::kFloat32);
 }
 
 void checkMask(const torch::Tensor& mask, const std::string& head, const std::string& arg, int64_t batch, int64_t n)

@@ -70,8 +70,8 @@ HlaOutput pool(const std::vector<torch::Tensor>& layer_states, const torch::Tens
 HlaOutput Hla::forward(const torch::Tensor& states, const torch::Tensor& valid) const
 {
   const int64_t n_layers = static_cast<int64_t>(config_.layers.size());
-  checkShape(states, "hla", "states", {-1, n_layers, -1, config_.hidden});
-  std::vector<torch::Tensor> layer_states = states.unbind(1);
+  const torch::Tensor st = checkShape(states, "hla", "states", {-1, n_layers, -1, config_.hidden});
+  std::vector<torch::Tensor> layer_states = st.unbind(1);
   torch::Tensor v = valid;
   checkMask(v, "hla", "valid", states.size(0), states.size(2));
   if (!v.defined())
@@ -89,12 +89,13 @@ HlaOutput Hla::forward(const std::map<int64_t, torch::Tensor>& taps, const torch
     auto it = taps.find(layer);
     if (it == taps.end())
       throw Error("", "hla: taps", "layer " + std::to_string(layer) + " of the layer set was not tapped");
-    checkShape(it->second, "hla", "tap of layer " + std::to_string(layer), {-1, -1, config_.hidden});
+    torch::Tensor tap =
+        checkShape(it->second, "hla", "tap of layer " + std::to_string(layer), {-1, -1, config_.hidden});
     if (!layer_states.empty() && it->second.sizes() != layer_states.front().sizes())
       throw Error("", "hla: taps",
                   "tap of layer " + std::to_string(layer) + " has shape " + shapeOf(it->second) + ", the first one " +
                       shapeOf(layer_states.front()));
-    layer_states.push_back(it->second);
+    layer_states.push_back(tap);
   }
   const int64_t b = layer_states.front().size(0), t = layer_states.front().size(1);
   torch::Tensor v = valid;

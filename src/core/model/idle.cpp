@@ -61,22 +61,21 @@ Idle::Idle(const IdleConfig& config, HeadWeights& weights)
 
 torch::Tensor Idle::vehicleLatent(const torch::Tensor& states) const
 {
-  checkShape(states, "idle", "states", {-1, -1, config_.ego_hidden});
-  return F::linear(torch::gelu(F::linear(states, veh_fc1_w_, veh_fc1_b_)), veh_fc2_w_, veh_fc2_b_);  // [B, P, He]
+  const torch::Tensor x = checkShape(states, "idle", "states", {-1, -1, config_.ego_hidden});
+  return F::linear(torch::gelu(F::linear(x, veh_fc1_w_, veh_fc1_b_)), veh_fc2_w_, veh_fc2_b_);  // [B, P, He]
 }
 
 torch::Tensor Idle::adapt(const torch::Tensor& z_inf) const
 {
-  checkShape(z_inf, "idle", "z_inf", {-1, -1, config_.infra_hidden});
-  return adapter_.forward(z_inf);  // [B, M, He]
+  return adapter_.forward(checkShape(z_inf, "idle", "z_inf", {-1, -1, config_.infra_hidden}));  // [B, M, He]
 }
 
 torch::Tensor Idle::crossAttention(const torch::Tensor& queries, const torch::Tensor& keys,
                                    const torch::Tensor& key_valid, torch::Tensor* attention) const
 {
   const int64_t he = config_.ego_hidden, nh = config_.num_heads, hd = he / nh;
-  checkShape(queries, "idle", "queries", {-1, -1, he});
-  checkShape(keys, "idle", "keys", {queries.size(0), -1, he});
+  const torch::Tensor qx = checkShape(queries, "idle", "queries", {-1, -1, he});
+  const torch::Tensor kx = checkShape(keys, "idle", "keys", {queries.size(0), -1, he});
   const int64_t b = queries.size(0), p = queries.size(1), m = keys.size(1);
   torch::Tensor valid = key_valid;
   checkMask(valid, "idle", "guidance_valid", b, m);
@@ -86,9 +85,9 @@ torch::Tensor Idle::crossAttention(const torch::Tensor& queries, const torch::Te
   // Samples without any key get a uniform (finite) softmax that is then zeroed, not NaN.
   const torch::Tensor usable = valid.logical_or(any.logical_not().unsqueeze(1));  // [B, M]
 
-  const torch::Tensor q = F::linear(queries, q_w_, q_b_).view({b, p, nh, hd}).transpose(1, 2);        // [B, nh, P, hd]
-  const torch::Tensor k = F::linear(keys, k_w_, k_b_).view({b, m, nh, hd}).transpose(1, 2);           // [B, nh, M, hd]
-  const torch::Tensor v = F::linear(keys, v_w_, v_b_).view({b, m, nh, hd}).transpose(1, 2);           // [B, nh, M, hd]
+  const torch::Tensor q = F::linear(qx, q_w_, q_b_).view({b, p, nh, hd}).transpose(1, 2);             // [B, nh, P, hd]
+  const torch::Tensor k = F::linear(kx, k_w_, k_b_).view({b, m, nh, hd}).transpose(1, 2);             // [B, nh, M, hd]
+  const torch::Tensor v = F::linear(kx, v_w_, v_b_).view({b, m, nh, hd}).transpose(1, 2);             // [B, nh, M, hd]
   torch::Tensor scores = torch::matmul(q, k.transpose(-1, -2)) / std::sqrt(static_cast<double>(hd));  // [B, nh, P, M]
   scores = scores.masked_fill(usable.logical_not().view({b, 1, 1, m}), -std::numeric_limits<float>::infinity());
   const torch::Tensor has = any.to(torch::kFloat32);

@@ -37,8 +37,8 @@ PlannerHead::PlannerHead(const PlannerConfig& config, HeadWeights& weights) : co
 
 PlannerOutput PlannerHead::forward(const torch::Tensor& state) const
 {
-  checkShape(state, "planner", "state", {-1, config_.hidden});
-  const torch::Tensor h = torch::gelu(F::linear(nn::rmsNorm(state, norm_w_, config_.eps), fc1_w_, fc1_b_));  // [B, D]
+  const torch::Tensor x = checkShape(state, "planner", "state", {-1, config_.hidden});
+  const torch::Tensor h = torch::gelu(F::linear(nn::rmsNorm(x, norm_w_, config_.eps), fc1_w_, fc1_b_));  // [B, D]
   PlannerOutput out;
   out.offsets = F::linear(h, fc2_w_, fc2_b_).view({state.size(0), config_.waypoints, 2});  // [B, N, 2]
   out.waypoints = out.offsets.cumsum(1);                                                   // [B, N, 2]

@@ -34,12 +34,12 @@ QueryProjector::QueryProjector(const QueryProjectorConfig& config, HeadWeights& 
 
 torch::Tensor QueryProjector::forward(const torch::Tensor& x) const
 {
-  if (!x.defined() || x.dim() < 1 || x.size(-1) != config_.in_dim || x.scalar_type() != torch::kFloat32)
+  if (!x.defined() || x.dim() < 1 || x.size(-1) != config_.in_dim || !x.is_floating_point())
     throw Error("", name_ + ": input",
-                "expected float32 [..., " + std::to_string(config_.in_dim) + "], got " + shapeOf(x));
-  torch::Tensor h = nn::rmsNorm(x, norm_w_, config_.eps);             // [..., in]
-  h = torch::gelu(torch::nn::functional::linear(h, fc1_w_, fc1_b_));  // [..., hid]
-  return torch::nn::functional::linear(h, fc2_w_, fc2_b_);            // [..., out]
+                "expected a floating tensor [..., " + std::to_string(config_.in_dim) + "], got " + shapeOf(x));
+  torch::Tensor h = nn::rmsNorm(x.to(torch::kFloat32), norm_w_, config_.eps);  // [..., in]
+  h = torch::gelu(torch::nn::functional::linear(h, fc1_w_, fc1_b_));           // [..., hid]
+  return torch::nn::functional::linear(h, fc2_w_, fc2_b_);                     // [..., out]
 }
 
 }  // namespace model

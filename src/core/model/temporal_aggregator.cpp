@@ -31,7 +31,7 @@ TemporalAggregator::TemporalAggregator(const TemporalConfig& config, HeadWeights
 torch::Tensor TemporalAggregator::forward(const torch::Tensor& entries, const torch::Tensor& ages,
                                           const torch::Tensor& valid, torch::Tensor* weights) const
 {
-  checkShape(entries, "temporal", "entries", {-1, -1, -1, config_.hidden});
+  const torch::Tensor ex = checkShape(entries, "temporal", "entries", {-1, -1, -1, config_.hidden});
   const int64_t b = entries.size(0), k = entries.size(1);
   if (k == 0 || k > config_.window)
     throw Error("", "temporal: entries", std::to_string(k) + " entries, expected 1.." + std::to_string(config_.window));
@@ -50,8 +50,8 @@ torch::Tensor TemporalAggregator::forward(const torch::Tensor& entries, const to
   if (used_ages.min().item<int64_t>() < 0 || used_ages.max().item<int64_t>() > config_.max_age)
     throw Error("", "temporal: ages", "ages must lie in 0.." + std::to_string(config_.max_age) + " (frames)");
 
-  const auto keep = v.unsqueeze(-1).unsqueeze(-1);           // [B, K, 1, 1]
-  const torch::Tensor z = torch::where(keep, entries, 0.0);  // [B, K, M, H]
+  const auto keep = v.unsqueeze(-1).unsqueeze(-1);      // [B, K, 1, 1]
+  const torch::Tensor z = torch::where(keep, ex, 0.0);  // [B, K, M, H]
   const double inv_sqrt_h = 1.0 / std::sqrt(static_cast<double>(config_.hidden));
   torch::Tensor scores = torch::matmul(z, content_query_) * inv_sqrt_h;  // [B, K, M]
   scores = scores + age_bias_.index({used_ages}).unsqueeze(-1);          // + c[age] [B, K, 1]
@@ -69,17 +69,17 @@ TemporalWindow::TemporalWindow(const TemporalConfig& config) : config_(config)
 
 bool TemporalWindow::push(int64_t frame, const torch::Tensor& z)
 {
-  checkShape(z, "temporal window", "z", {-1, config_.hidden});
-  if (!entries_.empty() && z.sizes() != entries_.back().second.sizes())
+  const torch::Tensor zf = checkShape(z, "temporal window", "z", {-1, config_.hidden});
+  if (!entries_.empty() && zf.sizes() != entries_.back().second.sizes())
     throw Error("", "temporal window: z",
-                "shape " + shapeOf(z) + " differs from the window's " + shapeOf(entries_.back().second));
+                "shape " + shapeOf(zf) + " differs from the window's " + shapeOf(entries_.back().second));
   bool reset = false;
   if (!entries_.empty() && frame <= entries_.back().first)
   {
     entries_.clear();
     reset = true;
   }
-  entries_.emplace_back(frame, z);
+  entries_.emplace_back(frame, zf);
   while (static_cast<int64_t>(entries_.size()) > config_.window)
     entries_.pop_front();
   return reset;
