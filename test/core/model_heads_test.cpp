@@ -106,12 +106,12 @@ TEST(ModelPlanner, WaypointsAccumulateTheRegressedOffsets)
 TEST(ModelActivation, GridShapeGradientAndPadding)
 {
   ActivationConfig c;
-  c.hidden = 8;  // 100 m x 100 m at 1 m, C = 16, 3 stages: coarse 13 x 13
+  c.hidden = 8;  // 100 m x 100 m at 1 m, C = 8, 3 stages: coarse 13 x 13
   HeadWeights w;
   ActivationHead head(c, w);
   EXPECT_EQ(c.cellsX(), 100);
   EXPECT_EQ(c.coarseY(), 13);
-  EXPECT_EQ(w.at("activation.fc.weight").sizes(), (std::vector<int64_t>{16 * 13 * 13, 8}));
+  EXPECT_EQ(w.at("activation.fc.weight").sizes(), (std::vector<int64_t>{8 * 13 * 13, 8}));
   w.initRandom(3);
   w.setTrainable(".*", true);
   torch::Tensor latent = model_test::randn({2, 3, 8}, 60);

@@ -26,7 +26,7 @@ struct ActivationConfig
   double size_x_m = 100.0;  // extent (m)
   double size_y_m = 100.0;
   double resolution_m = 1.0;    // cell size (m)
-  int64_t channels = 16;        // C
+  int64_t channels = 8;         // C (8: about 1.5 ms per frame on one core at 100 x 100, 16: about 3-4 ms)
   int64_t upsample_stages = 3;  // U
   double eps = 1e-6;
 

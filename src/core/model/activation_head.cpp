@@ -51,7 +51,7 @@ void ActivationConfig::validate() const
   if (!(resolution_m > 0) || !std::isfinite(resolution_m))
     throw Error("", "activation.resolution_m", "must be positive");
   if (!std::isfinite(x_min_m) || !std::isfinite(y_min_m))
-    throw Error("", "activation.x_min_m", "grid origin must be finite");
+    throw Error("", std::isfinite(x_min_m) ? "activation.y_min_m" : "activation.x_min_m", "grid origin must be finite");
   if (channels <= 0)
     throw Error("", "activation.channels", "must be positive, got " + std::to_string(channels));
   if (upsample_stages < 0 || upsample_stages > 8)

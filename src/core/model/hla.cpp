@@ -49,15 +49,17 @@ HlaOutput pool(const std::vector<torch::Tensor>& layer_states, const torch::Tens
 {
   const auto keep = valid.unsqueeze(-1);       // [B, T, 1]
   const auto score_mask = valid.unsqueeze(1);  // [B, 1, T]
+  const bool padded = !valid.all().item<bool>();
   std::vector<torch::Tensor> betas;
   torch::Tensor z;
   for (size_t s = 0; s < layer_states.size(); ++s)
   {
     // Padding is zeroed before anything reads it, so that even NaN there cannot leak through
-    // 0 * NaN into the pooled vector or its gradient.
-    const torch::Tensor h = torch::where(keep, layer_states[s], 0.0);  // [B, T, H]
+    // 0 * NaN into the pooled vector or its gradient (no copy without padding).
+    const torch::Tensor h = padded ? torch::where(keep, layer_states[s], 0.0) : layer_states[s];  // [B, T, H]
     torch::Tensor scores = torch::matmul(queries, h.transpose(1, 2));  // [M, H] x [B, H, T] -> [B, M, T]
-    scores = scores.masked_fill(score_mask.logical_not(), -std::numeric_limits<float>::infinity());
+    if (padded)
+      scores = scores.masked_fill(score_mask.logical_not(), -std::numeric_limits<float>::infinity());
     const torch::Tensor beta = torch::softmax(scores, -1);  // [B, M, T]
     const torch::Tensor pooled = torch::matmul(beta, h);    // [B, M, H]
     z = s == 0 ? alpha[0] * pooled : z + alpha[static_cast<int64_t>(s)] * pooled;
