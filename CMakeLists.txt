@@ -30,6 +30,8 @@ find_package(Eigen3 REQUIRED)
 find_package(PkgConfig REQUIRED)
 # Command-line parsing of every tool (Debian libcli11-dev, header-only).
 find_package(CLI11 REQUIRED)
+# SHA-256 of the DH-VLM model fingerprint (libcrypto only; Debian libssl-dev).
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 pkg_check_modules(PCRE2 REQUIRED libpcre2-8)
 
 add_message_files(DIRECTORY msg)
@@ -37,8 +39,8 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_dataset dh_vlm_ros
-            dh_vlm_nodelets
+  LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_dataset
+            dh_vlm_model dh_vlm_ros dh_vlm_nodelets
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
                  message_filters nodelet message_runtime)
 
@@ -92,8 +94,12 @@ target_link_libraries(dh_vlm_fusion PUBLIC dh_vlm_perception)
 dh_vlm_core_library(dataset)
 target_link_libraries(dh_vlm_dataset PUBLIC dh_vlm_fusion nlohmann_json::nlohmann_json)
 
+# DH-VLM model (heads, guidance codec, prompts, infrastructure and ego models) on the engine.
+dh_vlm_core_library(model)
+target_link_libraries(dh_vlm_model PUBLIC dh_vlm_nn dh_vlm_perception dh_vlm_text PRIVATE OpenSSL::Crypto)
+
 set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion
-                          dh_vlm_dataset)
+                          dh_vlm_dataset dh_vlm_model)
 
 # ---------------------------------------------------------------- ROS glue and nodelets
 # src/ros: conversions, the bag writer and the ROS wrappers of the core classes, each built from
@@ -161,7 +167,7 @@ install(PROGRAMS ${DH_VLM_SCRIPTS} DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 if(CATKIN_ENABLE_TESTING)
   set(DH_VLM_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/test/data)
   # Plain gtest on the core: test/core/LIB_NAME_test.cpp -> LIB_NAME_test, linked to dh_vlm_LIB
-  # (common, data, sim, text, nn, perception, fusion), no roscore.
+  # (common, data, sim, text, nn, perception, fusion, model), no roscore.
   file(GLOB DH_VLM_CORE_TESTS CONFIGURE_DEPENDS test/core/*_test.cpp)
   # The dataset tests build their SPD roots with the synthetic generator.
   set(DH_VLM_TEST_EXTRA_LIBS_dataset dh_vlm_sim)
