@@ -1,0 +1,82 @@
+// Configuration of one DH-VLM model (infrastructure or ego): the backbone's shapes, the
+// tokenizer, the prompt caps and every head's shape, read from and written to our YAML
+// (config/models/dhvlm-*.yaml, and dhvlm.yaml inside a model folder, model_folder.h).
+//
+// YAML keys (paths relative to the YAML file; [] marks a role-specific block):
+//   name: dhvlm-ego-tiny
+//   role: infrastructure | ego
+//   backbone: dhvlm-ego-tiny-llm.yaml   # nn config: our YAML or a Hugging Face folder / config.json
+//   tokenizer: dhvlm_tokenizer/tokenizer.json
+//   prompt: {max_agents: 32, max_lanes: 16}        # feature widths follow the role
+//   projector_hidden: 0                            # agent/lane projector width after fc1 (0: LLM width)
+//   [infrastructure] hla: {layers: default | final | [tap, ...], latents: M}
+//                    temporal: {window: k, max_age: frames}
+//                    advice_max_tokens: 160
+//   [ego] idle: {heads: 4, mlp_hidden: 0, guidance_dim: H_inf, guidance_tokens: M}
+//         planner: {mlp_hidden: 0, waypoints: 10, step_s: 0.5}
+//         activation: {x_min_m, y_min_m, size_x_m, size_y_m, resolution_m, channels, upsample_stages}
+//         guidance_fingerprint: ""               # of the infrastructure model trained with ("" none yet)
+//         guidance_layers: []                    # its layer set, as carried by the guidance
+// Layer indices are 0-based taps (nn::ForwardOptions::taps): paper layer l in 1..L-1 is tap
+// l-1. "default" picks 8 taps evenly from the paper's 1..L-1 (all of them when L-1 < 8);
+// "final" is tap L-1 alone (the ablation "final layer only").
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "dh_vlm/model/activation_head.h"
+#include "dh_vlm/model/hla.h"
+#include "dh_vlm/model/idle.h"
+#include "dh_vlm/model/planner_head.h"
+#include "dh_vlm/model/scene_prompt.h"
+#include "dh_vlm/model/temporal_aggregator.h"
+#include "dh_vlm/nn/model_config.h"
+
+namespace dh_vlm
+{
+namespace model
+{
+constexpr int kDefaultLayerCount = 8;  // |S|
+
+struct DhVlmConfig
+{
+  std::string name = "dhvlm";
+  Role role = Role::kEgo;
+  nn::ModelConfig llm;       // backbone shapes
+  std::string backbone;      // where llm came from (resolved; informational)
+  std::string tokenizer;     // tokenizer.json (resolved path)
+  PromptConfig prompt;       // feature widths set from the role
+  int64_t projector_hidden = 0;
+  // Infrastructure.
+  HlaConfig hla;
+  TemporalConfig temporal;
+  int64_t advice_max_tokens = 160;
+  // Ego.
+  IdleConfig idle;
+  int64_t guidance_tokens = 1;  // M of the z_inf it takes
+  PlannerConfig planner;
+  ActivationConfig activation;
+  std::string guidance_fingerprint;
+  std::vector<int64_t> guidance_layers;
+
+  // Fills the widths that follow from llm and role (hidden sizes, feature widths) and checks
+  // every block; throws dh_vlm::Error(source, field, ...).
+  void finalize(const std::string& source);
+};
+
+// `count` taps spread evenly over the paper's layers 1..L-1 (taps 0..L-2), increasing.
+std::vector<int64_t> defaultLayerSet(int64_t num_layers, int64_t count = kDefaultLayerCount);
+
+// Defaults for a role on a backbone (what `--llm DIR` and the benchmark's Qwen2.5 shapes use).
+DhVlmConfig defaultDhVlmConfig(Role role, const nn::ModelConfig& llm, const std::string& tokenizer);
+
+// Reads our YAML (see above); the backbone config is read from the file it names.
+DhVlmConfig loadDhVlmConfig(const std::string& path);
+// Writes our YAML with `backbone` and `tokenizer` as given (relative to the written file).
+void saveDhVlmConfig(const DhVlmConfig& config, const std::string& path, const std::string& backbone,
+                     const std::string& tokenizer);
+
+}  // namespace model
+}  // namespace dh_vlm
