@@ -108,6 +108,7 @@ add_dependencies(dh_vlm_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPOR
 
 # ---------------------------------------------------------------- tools: src/tools/NAME.cpp -> NAME
 # Each tool links the libraries it uses and no more (the converter must not load libtorch).
+set(DH_VLM_TOOL_LIBS_bench_dhvlm dh_vlm_model)
 set(DH_VLM_TOOL_LIBS_bench_llm dh_vlm_nn)
 set(DH_VLM_TOOL_LIBS_bench_ops dh_vlm_nn)
 set(DH_VLM_TOOL_LIBS_bench_synthesize dh_vlm_sim)
@@ -193,6 +194,10 @@ if(CATKIN_ENABLE_TESTING)
   dh_vlm_cli_test(bench_llm FLAGS --arch --model --random-weights --dtype --storage --prompt-tokens --gen-tokens
                   --threads --seed --repeat --tune --no-packed --team --no-team --json --kernels MALFORMED
                   --gen-tokens 1.5 ARGS --model ${DH_VLM_TINY_MODEL} --prompt-tokens 4 --gen-tokens 1 --repeat 1)
+  dh_vlm_cli_test(bench_dhvlm FLAGS --infra-arch --ego-arch --infra-model --ego-model --random-weights --agents --lanes
+                  --gen-tokens --dtype --infra-storage --ego-storage --threads --repeat --seed --json MALFORMED --agents x3
+                  ARGS --infra-arch tiny --ego-arch tiny --random-weights --agents 4 --lanes 2 --gen-tokens 2 --repeat 1
+                  --json)
   dh_vlm_cli_test(bench_ops FLAGS --rows --keys --threads MALFORMED --rows 1,x ARGS --rows 1 --keys 4)
 
 

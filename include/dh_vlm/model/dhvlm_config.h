@@ -44,10 +44,10 @@ struct DhVlmConfig
 {
   std::string name = "dhvlm";
   Role role = Role::kEgo;
-  nn::ModelConfig llm;       // backbone shapes
-  std::string backbone;      // where llm came from (resolved; informational)
-  std::string tokenizer;     // tokenizer.json (resolved path)
-  PromptConfig prompt;       // feature widths set from the role
+  nn::ModelConfig llm;    // backbone shapes
+  std::string backbone;   // where llm came from (resolved; informational)
+  std::string tokenizer;  // tokenizer.json (resolved path)
+  PromptConfig prompt;    // feature widths set from the role
   int64_t projector_hidden = 0;
   // Infrastructure.
   HlaConfig hla;

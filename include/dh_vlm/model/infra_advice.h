@@ -22,15 +22,15 @@ namespace dh_vlm
 namespace model
 {
 constexpr int kAdviceWaypoints = 10;
-constexpr double kAdviceDt = 0.5;              // s between waypoints
+constexpr double kAdviceDt = 0.5;               // s between waypoints
 constexpr double kAdviceMaxCoordinate = 200.0;  // m
 
 // Mirrors msg/InfraAdvice.msg (text, suggested waypoints, their step) in the core.
 struct InfraAdvice
 {
-  std::string text;                       // the sentence (without "advice: ")
+  std::string text;                        // the sentence (without "advice: ")
   std::vector<Eigen::Vector2d> waypoints;  // kAdviceWaypoints points (m, vehicle_lidar at the vehicle stamp)
-  double dt = kAdviceDt;                  // s
+  double dt = kAdviceDt;                   // s
 };
 
 // The two-line text form (no trailing newline). Throws dh_vlm::Error naming the field when

@@ -91,8 +91,8 @@ struct SceneInput
 
 struct PromptConfig
 {
-  int max_agents = 32;       // nearest kept
-  int max_lanes = 16;        // nearest kept
+  int max_agents = 32;        // nearest kept
+  int max_lanes = 16;         // nearest kept
   int agent_feature_dim = 0;  // kFusedFeatureDim (infrastructure) or kAgentFeatureDim (ego)
   int lane_feature_dim = perception::kLaneFeatureDim;
 };

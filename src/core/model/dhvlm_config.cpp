@@ -192,7 +192,8 @@ DhVlmConfig loadDhVlmConfig(const std::string& path)
   ac.size_y_m = get<double>(child(a, "size_y_m"), path, "activation.size_y_m", ac.size_y_m);
   ac.resolution_m = get<double>(child(a, "resolution_m"), path, "activation.resolution_m", ac.resolution_m);
   ac.channels = get<int64_t>(child(a, "channels"), path, "activation.channels", ac.channels);
-  ac.upsample_stages = get<int64_t>(child(a, "upsample_stages"), path, "activation.upsample_stages", ac.upsample_stages);
+  ac.upsample_stages =
+      get<int64_t>(child(a, "upsample_stages"), path, "activation.upsample_stages", ac.upsample_stages);
   c.guidance_fingerprint = get<std::string>(n["guidance_fingerprint"], path, "guidance_fingerprint", "");
   c.guidance_layers = get<std::vector<int64_t>>(n["guidance_layers"], path, "guidance_layers", {});
   c.finalize(path);
@@ -208,17 +209,15 @@ void saveDhVlmConfig(const DhVlmConfig& c, const std::string& path, const std::s
   e << YAML::Key << "role" << YAML::Value << roleName(c.role);
   e << YAML::Key << "backbone" << YAML::Value << backbone;
   e << YAML::Key << "tokenizer" << YAML::Value << tokenizer;
-  e << YAML::Key << "prompt" << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key << "max_agents"
-    << YAML::Value << c.prompt.max_agents << YAML::Key << "max_lanes" << YAML::Value << c.prompt.max_lanes
-    << YAML::EndMap;
+  e << YAML::Key << "prompt" << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key << "max_agents" << YAML::Value
+    << c.prompt.max_agents << YAML::Key << "max_lanes" << YAML::Value << c.prompt.max_lanes << YAML::EndMap;
   e << YAML::Key << "projector_hidden" << YAML::Value << c.projector_hidden;
   if (c.role == Role::kInfrastructure)
   {
     e << YAML::Key << "hla" << YAML::Value << YAML::BeginMap << YAML::Key << "layers" << YAML::Value << YAML::Flow
       << c.hla.layers << YAML::Key << "latents" << YAML::Value << c.hla.num_latents << YAML::EndMap;
-    e << YAML::Key << "temporal" << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key << "window"
-      << YAML::Value << c.temporal.window << YAML::Key << "max_age" << YAML::Value << c.temporal.max_age
-      << YAML::EndMap;
+    e << YAML::Key << "temporal" << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key << "window" << YAML::Value
+      << c.temporal.window << YAML::Key << "max_age" << YAML::Value << c.temporal.max_age << YAML::EndMap;
     e << YAML::Key << "advice_max_tokens" << YAML::Value << c.advice_max_tokens;
   }
   else

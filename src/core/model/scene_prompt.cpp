@@ -80,7 +80,7 @@ Role parseRole(const std::string& name, const std::string& source)
 }
 
 PromptBuilder::PromptBuilder(Role role, text::Tokenizer tokenizer, const PromptConfig& config)
-  : role_(role), tokenizer_(std::move(tokenizer)), config_(config)
+    : role_(role), tokenizer_(std::move(tokenizer)), config_(config)
 {
   if (config_.max_agents < 0)
     throw Error("", "max_agents", "negative");
@@ -161,8 +161,8 @@ ScenePrompt PromptBuilder::build(const SceneInput& scene) const
       throw Error("", "grounding", "the infrastructure prompt needs the ego pose in its frame");
     const EgoGrounding& g = *scene.grounding;
     head += "roadside. ego pose in the roadside frame: x " + fixed(finiteOrThrow(g.x, "grounding.x"), 1) + " m, y " +
-            fixed(finiteOrThrow(g.y, "grounding.y"), 1) + " m, yaw " +
-            fixed(finiteOrThrow(g.yaw, "grounding.yaw"), 2) + " rad.";
+            fixed(finiteOrThrow(g.y, "grounding.y"), 1) + " m, yaw " + fixed(finiteOrThrow(g.yaw, "grounding.yaw"), 2) +
+            " rad.";
   }
   else
   {
@@ -176,14 +176,14 @@ ScenePrompt PromptBuilder::build(const SceneInput& scene) const
           fixed(finiteOrThrow(scene.ego.acceleration, "ego.acceleration"), 1) + " m/s2, yaw rate " +
           fixed(finiteOrThrow(scene.ego.yaw_rate, "ego.yaw_rate"), 2) + " rad/s.\nagents:";
   const std::string middle = "\nlanes:";
-  const std::string tail = role_ == Role::kInfrastructure ?
-                               "\nadvise the ego vehicle.<|im_end|>\n<|im_start|>assistant\n" :
-                               "\nplan the ego trajectory.<|im_end|>\n<|im_start|>assistant\n";
+  const std::string tail = role_ == Role::kInfrastructure
+                               ? "\nadvise the ego vehicle.<|im_end|>\n<|im_start|>assistant\n"
+                               : "\nplan the ego trajectory.<|im_end|>\n<|im_start|>assistant\n";
   p.head = encode(tokenizer_, head);
   p.middle = encode(tokenizer_, middle);
   p.tail = encode(tokenizer_, tail);
-  p.text = head + "<agents:" + std::to_string(agents.size()) + ">" + middle + "<lanes:" +
-           std::to_string(lanes.size()) + ">" + tail;
+  p.text = head + "<agents:" + std::to_string(agents.size()) + ">" + middle + "<lanes:" + std::to_string(lanes.size()) +
+           ">" + tail;
 
   PromptLayout& L = p.layout;
   L.agents_begin = static_cast<int64_t>(p.head.size());
@@ -199,7 +199,8 @@ std::vector<nn::Segment> promptSegments(const ScenePrompt& prompt, const torch::
                                         const torch::Tensor& lane_tokens)
 {
   const PromptLayout& L = prompt.layout;
-  if (L.agents_count > 0 && (!agent_tokens.defined() || agent_tokens.dim() != 2 || agent_tokens.size(0) != L.agents_count))
+  if (L.agents_count > 0 &&
+      (!agent_tokens.defined() || agent_tokens.dim() != 2 || agent_tokens.size(0) != L.agents_count))
     throw Error("", "agent_tokens", "expected [" + std::to_string(L.agents_count) + ", hidden]");
   if (L.lanes_count > 0 && (!lane_tokens.defined() || lane_tokens.dim() != 2 || lane_tokens.size(0) != L.lanes_count))
     throw Error("", "lane_tokens", "expected [" + std::to_string(L.lanes_count) + ", hidden]");
@@ -227,8 +228,7 @@ PromptBatch assembleBatch(const std::vector<ScenePrompt>& prompts, const std::ve
       (!appended.empty() && appended.size() != prompts.size()))
     throw Error("", "agent_tokens", "one entry per prompt expected");
   const int64_t h = weights.config().hidden_size;
-  auto textRows = [&](const std::vector<int64_t>& ids)
-  { return weights.embed(torch::tensor(ids, torch::kInt64)); };
+  auto textRows = [&](const std::vector<int64_t>& ids) { return weights.embed(torch::tensor(ids, torch::kInt64)); };
   std::vector<torch::Tensor> rows;
   PromptBatch batch;
   int64_t t_max = 0;
@@ -241,7 +241,8 @@ PromptBatch assembleBatch(const std::vector<ScenePrompt>& prompts, const std::ve
       parts.push_back(textRows(p.head));
     if (p.layout.agents_count > 0)
     {
-      if (agent_tokens[b].dim() != 2 || agent_tokens[b].size(0) != p.layout.agents_count || agent_tokens[b].size(1) != h)
+      if (agent_tokens[b].dim() != 2 || agent_tokens[b].size(0) != p.layout.agents_count ||
+          agent_tokens[b].size(1) != h)
         throw Error("", "agent_tokens[" + std::to_string(b) + "]", "wrong shape");
       parts.push_back(agent_tokens[b]);
     }
@@ -271,8 +272,8 @@ PromptBatch assembleBatch(const std::vector<ScenePrompt>& prompts, const std::ve
   for (int64_t b = 0; b < bsz; ++b)
   {
     const int64_t n = batch.lengths[static_cast<size_t>(b)];
-    padded.push_back(n < t_max ? torch::cat({rows[static_cast<size_t>(b)], torch::zeros({t_max - n, h})}, 0) :
-                                 rows[static_cast<size_t>(b)]);
+    padded.push_back(n < t_max ? torch::cat({rows[static_cast<size_t>(b)], torch::zeros({t_max - n, h})}, 0)
+                               : rows[static_cast<size_t>(b)]);
     batch.valid[b].narrow(0, 0, n).fill_(true);
   }
   batch.embeds = torch::stack(padded, 0);

@@ -1,0 +1,13 @@
+# Backbone of the default tiny ego model (dhvlm-ego-tiny.yaml): small enough for two passes
+# in the 10 Hz budget on two cores (bench_dhvlm). Random until the training issue ships weights.
+name: dhvlm-ego-tiny-llm
+hidden_size: 192
+num_hidden_layers: 6
+num_attention_heads: 6
+num_key_value_heads: 2
+intermediate_size: 512
+vocab_size: 2048
+rope_theta: 1000000.0
+rms_norm_eps: 1.0e-6
+tie_word_embeddings: true
+max_position_embeddings: 4096
