@@ -6,7 +6,7 @@ num_hidden_layers: 6
 num_attention_heads: 6
 num_key_value_heads: 2
 intermediate_size: 512
-vocab_size: 2048
+vocab_size: 1152
 rope_theta: 1000000.0
 rms_norm_eps: 1.0e-6
 tie_word_embeddings: true

@@ -1,8 +1,12 @@
 #!/usr/bin/env python3
-"""Writes corpus.txt, the training text of the DH-VLM tiny models' tokenizer: prompt text in
+"""Writes the training text of the DH-VLM tiny models' tokenizer to stdout: prompt text in
 the layout of include/dh_vlm/model/scene_prompt.h and advice in the form of
-include/dh_vlm/model/infra_advice.h, with seeded random numbers. Deterministic (seed 7).
-Usage: python3 make_corpus.py > corpus.txt"""
+include/dh_vlm/model/infra_advice.h with seeded random numbers (deterministic, seed 7),
+followed by test/data/tokenizer/corpus.txt (a copy of the design notes: general English for
+the advice sentences). Usage (from this folder):
+  python3 make_corpus.py > /tmp/corpus.txt
+  train_bpe --corpus /tmp/corpus.txt --vocab-size 2048 --out tokenizer.json"""
+import os
 import random
 
 rng = random.Random(7)
@@ -50,4 +54,7 @@ for i in range(400):
             y += rng.uniform(-0.4, 0.4)
             pts.append(f"({num(x)}, {num(y)})")
         lines.append("advice: " + rng.choice(sentences) + "\nwaypoints: " + " ".join(pts) + "<|im_end|>")
+here = os.path.dirname(os.path.abspath(__file__))
+with open(os.path.join(here, "..", "..", "..", "test", "data", "tokenizer", "corpus.txt")) as f:
+    lines.append(f.read())
 print("\n".join(lines))
