@@ -4,7 +4,7 @@
 #include <gtest/gtest.h>
 
 #include "dh_vlm/common/error.h"
-#include "model_test_util.h"
+#include "model_scene_fixtures.h"
 
 namespace dh_vlm
 {

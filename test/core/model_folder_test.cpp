@@ -6,7 +6,7 @@
 #include <fstream>
 
 #include "dh_vlm/common/error.h"
-#include "model_test_util.h"
+#include "model_scene_fixtures.h"
 
 namespace fs = std::filesystem;
 

@@ -8,7 +8,7 @@
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/model/infra_advice.h"
 #include "dh_vlm/model/scene_prompt.h"
-#include "model_test_util.h"
+#include "model_scene_fixtures.h"
 
 namespace dh_vlm
 {
