@@ -1,5 +1,5 @@
-// Shared fixtures of the model tests (prompt, ego, infra, folder): small configurations
-// built in code, so that every test runs in well under a second, and synthetic scenes.
+// Fixtures of the prompt, ego, infra and folder tests (h4): small model configurations built in
+// code, so that every test runs in well under a second, and synthetic scenes.
 #pragma once
 
 #include <random>
