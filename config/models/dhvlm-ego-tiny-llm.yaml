@@ -1,11 +1,12 @@
 # Backbone of the default tiny ego model (dhvlm-ego-tiny.yaml): small enough for two passes
-# in the 10 Hz budget on two cores (bench_dhvlm). Random until the training issue ships weights.
+# in the 10 Hz budget on two cores without AVX-512 (bench_dhvlm; the shape of tiny.yaml and of
+# the golden folder, with this tokenizer's vocabulary). Random until the training issue ships weights.
 name: dhvlm-ego-tiny-llm
-hidden_size: 192
-num_hidden_layers: 6
-num_attention_heads: 6
+hidden_size: 128
+num_hidden_layers: 4
+num_attention_heads: 4
 num_key_value_heads: 2
-intermediate_size: 512
+intermediate_size: 384
 vocab_size: 1152
 rope_theta: 1000000.0
 rms_norm_eps: 1.0e-6

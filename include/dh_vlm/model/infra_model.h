@@ -60,7 +60,8 @@ public:
   // One frame: resets `state`, runs the prompt with taps S (the cache then holds the prompt),
   // HLA, pushes z~ into `window` under `frame` and returns G over the window. No grad.
   InfraStep step(const SceneInput& scene, int64_t frame, nn::RunState& state, TemporalWindow& window) const;
-  // T_inf from the step's cache: decoding continues after the prompt (no recompute), sampling
+  // T_inf from the step's cache (truncated back to the prompt first, so that advice can be
+  // drawn again from one step): decoding continues after the prompt (no recompute), sampling
   // restricted to the tokenizer's ids, stopping at <|im_end|> or <|endoftext|> or after
   // options.max_new_tokens (0: config advice_max_tokens); the text is parsed.
   InfraAdviceOutput advise(const InfraStep& step, nn::RunState& state, nn::GenerationOptions options = {}) const;

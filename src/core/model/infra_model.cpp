@@ -53,8 +53,9 @@ InfraStep InfraModel::step(const SceneInput& scene, int64_t frame, nn::RunState&
 InfraAdviceOutput InfraModel::advise(const InfraStep& step, nn::RunState& state, nn::GenerationOptions options) const
 {
   torch::NoGradGuard no_grad;
-  if (state.cache.length() != step.prompt.layout.length)
+  if (state.cache.length() < step.prompt.layout.length)
     throw Error(config_.name, "state", "the cache does not hold this step's prompt (run step on it first)");
+  state.cache.truncate(step.prompt.layout.length);  // an earlier advice from this step is dropped
   if (options.max_new_tokens <= 0)
     options.max_new_tokens = config_.advice_max_tokens;
   if (options.stop_tokens.empty())
