@@ -109,6 +109,7 @@ add_dependencies(dh_vlm_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPOR
 # ---------------------------------------------------------------- tools: src/tools/NAME.cpp -> NAME
 # Each tool links the libraries it uses and no more (the converter must not load libtorch).
 set(DH_VLM_TOOL_LIBS_bench_dhvlm dh_vlm_model)
+set(DH_VLM_TOOL_LIBS_dhvlm_new_model dh_vlm_model)
 set(DH_VLM_TOOL_LIBS_bench_llm dh_vlm_nn)
 set(DH_VLM_TOOL_LIBS_bench_ops dh_vlm_nn)
 set(DH_VLM_TOOL_LIBS_bench_synthesize dh_vlm_sim)
@@ -198,6 +199,9 @@ if(CATKIN_ENABLE_TESTING)
                   --gen-tokens --dtype --infra-storage --ego-storage --threads --repeat --seed --json MALFORMED --agents x3
                   ARGS --infra-arch tiny --ego-arch tiny --random-weights --agents 4 --lanes 2 --gen-tokens 2 --repeat 1
                   --json)
+  dh_vlm_cli_test(dhvlm_new_model FLAGS --config --llm --guidance-dim --seed --out MALFORMED --seed x4 ARGS --config
+                  ${CMAKE_CURRENT_SOURCE_DIR}/config/models/dhvlm-ego-tiny.yaml --llm ${DH_VLM_TEST_DATA_DIR}/golden/qwen2-tiny
+                  --out %TMP%/ego)
   dh_vlm_cli_test(bench_ops FLAGS --rows --keys --threads MALFORMED --rows 1,x ARGS --rows 1 --keys 4)
 
 

@@ -74,7 +74,8 @@ std::string findConfig(const std::string& name, const std::string& flag)
 model::DhVlmConfig archConfig(const std::string& arch, model::Role role, const std::string& flag)
 {
   if (arch == "tiny")
-    return model::loadDhVlmConfig(findConfig(role == model::Role::kInfrastructure ? "dhvlm-infra-tiny.yaml" : "dhvlm-ego-tiny.yaml", flag));
+    return model::loadDhVlmConfig(
+        findConfig(role == model::Role::kInfrastructure ? "dhvlm-infra-tiny.yaml" : "dhvlm-ego-tiny.yaml", flag));
   if (arch == "qwen2.5-7b" || arch == "qwen2.5-0.5b")
   {
     const nn::ModelConfig llm = nn::loadModelConfig(findConfig(arch + ".yaml", flag));
