@@ -31,13 +31,13 @@ struct AllHeads
   PlannerHead planner;
   ActivationHead activation;
   explicit AllHeads(std::vector<int64_t> layers = {1, 2, 4}, int64_t window = 5)
-    : agents(QueryProjectorConfig{6, 0, 8}, w, "agent_projector")
-    , lanes(QueryProjectorConfig{4, 0, 8}, w, "lane_projector")
-    , hla(HlaConfig{8, layers, 1}, w)
-    , temporal(TemporalConfig{8, window, 10}, w)
-    , idle(IdleConfig{8, 8, 2, 0}, w)
-    , planner(PlannerConfig{8, 0, 10}, w)
-    , activation(activationConfig(), w)
+      : agents(QueryProjectorConfig{6, 0, 8}, w, "agent_projector"),
+        lanes(QueryProjectorConfig{4, 0, 8}, w, "lane_projector"),
+        hla(HlaConfig{8, layers, 1}, w),
+        temporal(TemporalConfig{8, window, 10}, w),
+        idle(IdleConfig{8, 8, 2, 0}, w),
+        planner(PlannerConfig{8, 0, 10}, w),
+        activation(activationConfig(), w)
   {
   }
   static ActivationConfig activationConfig()
@@ -83,6 +83,10 @@ TEST(ModelHeadWeights, DeclaresEveryWeightOnceWithItsShape)
   EXPECT_EQ(a.w.at("hla.layer_logits").sizes(), (std::vector<int64_t>{3}));
   EXPECT_EQ(a.w.at("idle.adapter.fc1.weight").sizes(), (std::vector<int64_t>{8, 8}));
   EXPECT_NE(errorOf([&] { a.w.declare("hla.queries", {1, 8}); }).find("declared twice"), std::string::npos);
+  // Freshly declared weights of one shape are not copies of each other, and are reproducible.
+  EXPECT_FALSE(torch::equal(a.w.at("idle.attn.q.weight"), a.w.at("idle.attn.k.weight")));
+  AllHeads again;
+  EXPECT_TRUE(torch::equal(a.w.at("idle.attn.q.weight"), again.w.at("idle.attn.q.weight")));
   EXPECT_NE(errorOf([&] { a.w.at("hla.query"); }).find("hla.query"), std::string::npos);
   EXPECT_NE(errorOf([&] { a.w.declare("x", {2, 0}); }).find("non-positive"), std::string::npos);
   // Parameter counts: the sum of the shapes' products.

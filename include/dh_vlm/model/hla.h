@@ -23,9 +23,9 @@ namespace model
 {
 struct HlaConfig
 {
-  int64_t hidden = 0;                 // infrastructure LLM width H
-  std::vector<int64_t> layers;        // S as 0-based tap indices (ForwardOptions::taps), strictly increasing
-  int64_t num_latents = 1;            // M
+  int64_t hidden = 0;           // infrastructure LLM width H
+  std::vector<int64_t> layers;  // S as 0-based tap indices (ForwardOptions::taps), strictly increasing
+  int64_t num_latents = 1;      // M
   // Throws dh_vlm::Error("", "hla.<field>", ...); num_layers (> 0) also bounds the layer indices.
   void validate(int64_t num_layers = 0) const;
 };
@@ -58,7 +58,7 @@ public:
   // alpha = softmax(w) [|S|].
   torch::Tensor alpha() const;
 
-  // states [B, |S|, T, H] float32 (layer s = config.layers[s]); valid [B, T] bool, undefined =
+  // states [B, |S|, T, H] (layer s = config.layers[s]); valid [B, T] bool, undefined =
   // all valid. Every batch row needs a valid token (error otherwise). Differentiable.
   HlaOutput forward(const torch::Tensor& states, const torch::Tensor& valid) const;
   // Same over the taps of a forward (layer -> [B, T, H]); a layer of S missing from taps is an

@@ -44,13 +44,13 @@ public:
   {
     return name_;
   }
-  // x [..., in] float32 -> [..., out]; differentiable.
+  // x [..., in] (any floating dtype, computed in float32) -> [..., out] float32; differentiable.
   torch::Tensor forward(const torch::Tensor& x) const;
 
 private:
   QueryProjectorConfig config_;
   std::string name_;
-  torch::Tensor norm_w_;        // [in]
+  torch::Tensor norm_w_;         // [in]
   torch::Tensor fc1_w_, fc1_b_;  // [hid, in], [hid]
   torch::Tensor fc2_w_, fc2_b_;  // [out, hid], [out]
 };

@@ -24,10 +24,10 @@ namespace model
 {
 struct TemporalConfig
 {
-  int64_t hidden = 0;       // H
-  int64_t window = 5;       // k: entries kept
-  int64_t max_age = 10;     // oldest usable entry (frames); older ones are dropped
-  void validate() const;    // throws dh_vlm::Error("", "temporal.<field>", ...)
+  int64_t hidden = 0;     // H
+  int64_t window = 5;     // k: entries kept
+  int64_t max_age = 10;   // oldest usable entry (frames); older ones are dropped
+  void validate() const;  // throws dh_vlm::Error("", "temporal.<field>", ...)
 };
 
 // Weights: temporal.content_query [H] (zeros), temporal.age_bias [max_age + 1] (zeros).
@@ -49,7 +49,7 @@ public:
     return age_bias_;
   }
 
-  // entries [B, K, M, H] float32, ages [B, K] int64 in 0..max_age, valid [B, K] bool
+  // entries [B, K, M, H], ages [B, K] int64 in 0..max_age, valid [B, K] bool
   // (undefined = all valid); every row needs a valid entry, K <= window. Returns z [B, M, H];
   // weights (optional out) gamma [B, K, M]. Differentiable.
   torch::Tensor forward(const torch::Tensor& entries, const torch::Tensor& ages, const torch::Tensor& valid,
