@@ -171,7 +171,7 @@ TEST(ModelFolder, ConfigErrorsNameTheField)
   write("role: pilot\n" + base);
   EXPECT_THROW(loadDhVlmConfig(yaml.string()), Error);
   write("role: infrastructure\n" + base + "hla: {layers: final}\n");
-  EXPECT_EQ(loadDhVlmConfig(yaml.string()).hla.layers, (std::vector<int64_t>{5}));
+  EXPECT_EQ(loadDhVlmConfig(yaml.string()).hla.layers, (std::vector<int64_t>{3}));  // 4 layers: tap 3
   EXPECT_THROW(loadEgoModel((dir.path / "nothing").string()), Error);
   // A heads file of another model is refused by the loader (shapes differ).
   auto ego = newEgoModel(test::smallEgoConfig(), "", 1);
