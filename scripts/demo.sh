@@ -2,7 +2,8 @@
 # The dh_vlm demo on shipped defaults: builds if needed, generates a synthetic V2X-Seq-SPD
 # sequence (synthesize_spd: a pedestrian steps out behind a bus that hides it from the
 # vehicle), converts it to a bag with dairv2x_to_bag and plays it in rviz
-# (play_dairv2x.launch). Everything lands in out/demo/.
+# (play_dairv2x.launch) with the perception front end on both sides and the V2X query
+# fusion running on it (perception:=true). Everything lands in out/demo/.
 #
 #   scripts/demo.sh              interactive: rviz opens, the bag loops; close rviz to end
 #   scripts/demo.sh --headless   no display needed: runs under xvfb-run, waits until rviz shows
@@ -62,7 +63,7 @@ bag=$(find "$out/bags" -name '*.bag' | sort | head -n 1)
 
 if [ "$headless" -eq 0 ]; then
   echo "demo: playing $bag in rviz (looping; close rviz to end)"
-  roslaunch dh_vlm play_dairv2x.launch bag:="$bag" loop:=true
+  roslaunch dh_vlm play_dairv2x.launch bag:="$bag" loop:=true perception:=true
   echo "demo: bag: $bag"
   exit 0
 fi
@@ -87,7 +88,7 @@ export bag shot port
 headless_run() {
   xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
   set -u
-  roslaunch -p "$port" dh_vlm play_dairv2x.launch bag:="$bag" loop:=true rate:=0.5 > "$ROS_HOME/roslaunch.out" 2>&1 &
+  roslaunch -p "$port" dh_vlm play_dairv2x.launch bag:="$bag" loop:=true rate:=0.5 perception:=true > "$ROS_HOME/roslaunch.out" 2>&1 &
   launch=$!
   stop() {
     kill -INT "$launch" 2> /dev/null
@@ -112,7 +113,8 @@ headless_run() {
     stop
     exit 1
   fi
-  sleep 4
+  # A few more seconds for the first tracks to be confirmed and fused.
+  sleep 8
   import -window root "$shot"
   rc=$?
   stop
