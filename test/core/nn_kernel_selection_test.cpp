@@ -102,16 +102,18 @@ TEST(NnComputePath, RuleFollowsTheCpuFeatureTable)
   KernelSelector s(o);
   const KernelChoice layer = s.choose(w, torch::Tensor());
   EXPECT_EQ(layer.packed, cpuHasAvx512());
-  // Used where not packed: a small matrix's one row by GEMV, more rows by oneDNN; a large
-  // matrix by oneDNN throughout.
-  EXPECT_EQ(layer.one_row, Kernel::Mv);
-  EXPECT_EQ(layer.few_rows, Kernel::Onednn);
+  // Used where not packed: without AVX-512 but with AVX2 + FMA, one and a few rows by the AVX2
+  // kernel; otherwise a small matrix's one row by GEMV, more rows by oneDNN, a large matrix by
+  // oneDNN throughout.
+  const bool avx2 = !cpuHasAvx512() && cpuHasAvx2Fma();
+  EXPECT_EQ(layer.one_row, avx2 ? Kernel::FewRowAvx2 : Kernel::Mv);
+  EXPECT_EQ(layer.few_rows, avx2 ? Kernel::FewRowAvx2 : Kernel::Onednn);
   EXPECT_EQ(layer.many_rows, Kernel::Onednn);
-  EXPECT_EQ(s.choose(torch::zeros({4096, 1024}), torch::Tensor()).one_row, Kernel::Onednn);
+  EXPECT_EQ(s.choose(torch::zeros({4096, 1024}), torch::Tensor()).one_row, avx2 ? Kernel::FewRowAvx2 : Kernel::Onednn);
   const KernelChoice head = s.choose(w, torch::Tensor(), /*vocabulary_head=*/true);
   EXPECT_FALSE(head.packed);
-  EXPECT_EQ(head.one_row, cpuHasAvx512() ? Kernel::FewRowF32 : Kernel::Mv);
-  EXPECT_EQ(head.few_rows, cpuHasAvx512() ? Kernel::FewRowF32 : Kernel::Linear);
+  EXPECT_EQ(head.one_row, cpuHasAvx512() ? Kernel::FewRowF32 : avx2 ? Kernel::FewRowAvx2 : Kernel::Mv);
+  EXPECT_EQ(head.few_rows, cpuHasAvx512() ? Kernel::FewRowF32 : avx2 ? Kernel::FewRowAvx2 : Kernel::Linear);
   EXPECT_EQ(head.many_rows, Kernel::Linear);
   EXPECT_EQ(head.gflops[0], 0.0);  // nothing timed
   // bf16 weights with fp32 compute: packed (widened) and the widening head kernel.
@@ -195,4 +197,35 @@ TEST(NnComputePath, ParseDtype)
   {
     EXPECT_NE(std::string(e.what()).find("--dtype: unknown dtype 'int8'"), std::string::npos);
   }
+}
+
+TEST(NnComputePath, Avx2FewRowKernelEqualsTorchLinear)
+{
+  if (!cpuHasAvx2Fma())
+    GTEST_SKIP() << "no AVX2 + FMA on this CPU";
+  torch::NoGradGuard ng;
+  torch::manual_seed(3);
+  // k not a multiple of 8 (the scalar tail), row counts across the groups of 4, with and
+  // without bias; the reference is torch::linear in double precision.
+  for (int64_t k : {37, 64, 203})
+    for (int64_t m : {1, 3, 4, 5, 8, 9})
+    {
+      const torch::Tensor w = torch::randn({53, k});
+      const torch::Tensor x = torch::randn({m, k});
+      const torch::Tensor b = torch::randn({53});
+      const torch::Tensor ref = torch::linear(x.to(torch::kFloat64), w.to(torch::kFloat64), b.to(torch::kFloat64));
+      const torch::Tensor y = fewRowGemmF32Avx2(x, w, b);
+      ASSERT_EQ(y.sizes(), ref.sizes());
+      EXPECT_LT((y.to(torch::kFloat64) - ref).abs().max().item<double>(), 1e-4) << "k " << k << " m " << m;
+      const torch::Tensor y0 = fewRowGemmF32Avx2(x, w, torch::Tensor());
+      EXPECT_LT((y0.to(torch::kFloat64) - (ref - b.to(torch::kFloat64))).abs().max().item<double>(), 1e-4);
+    }
+  // Dispatch: past kAvx2FewRows rows applyLinear falls back to oneDNN with the same result.
+  KernelChoice c;
+  c.one_row = c.few_rows = Kernel::FewRowAvx2;
+  c.many_rows = Kernel::Onednn;
+  const torch::Tensor w = torch::randn({40, 24});
+  const torch::Tensor x = torch::randn({kAvx2FewRows + 3, 24});
+  EXPECT_TRUE(torch::allclose(applyLinear(x, w, torch::Tensor(), c), torch::linear(x, w), 1e-4, 1e-5));
+  EXPECT_THROW(fewRowGemmF32Avx2(x, w.to(torch::kBFloat16), torch::Tensor()), c10::Error);
 }

@@ -11,5 +11,7 @@ namespace nn
 bool cpuHasAvx512();
 // AVX512-BF16 (vdpbf16ps) on top of AVX-512F: bf16 compute. /proc/cpuinfo's avx512_bf16.
 bool cpuHasBf16();
+// AVX2 + FMA: the fp32 few-row kernel of hosts without AVX-512 (fewRowGemmF32Avx2).
+bool cpuHasAvx2Fma();
 }  // namespace nn
 }  // namespace dh_vlm

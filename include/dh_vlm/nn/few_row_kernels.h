@@ -21,5 +21,15 @@ torch::Tensor fewRowGemmF32(const torch::Tensor& x, const torch::Tensor& w, cons
 // AVX512-BF16.
 torch::Tensor fewRowGemmBf16(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b);
 
+// Most input rows the AVX2 kernel below is chosen for: it streams W once per 4 rows, so past
+// a few rows oneDNN's blocked GEMM is the better choice.
+constexpr int64_t kAvx2FewRows = 8;
+// fp32 compute on an fp32 W for hosts without AVX-512 (AVX2 + FMA): each weight row is read
+// once per group of 4 input rows and dotted with them while it is in registers, so that a
+// decode step or the ego's second pass runs at memory bandwidth (oneDNN reorders for every
+// call there: 5-15x slower on 4 rows, docs/benchmarks.md). Any row count and k; x any float
+// dtype. Throws c10::Error without AVX2 + FMA or for a non-fp32 W.
+torch::Tensor fewRowGemmF32Avx2(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b);
+
 }  // namespace nn
 }  // namespace dh_vlm

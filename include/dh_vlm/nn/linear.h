@@ -1,5 +1,5 @@
 // One linear map y = x W^T (+ b) of the decoder, dispatched to the kernel chosen for its
-// weight (kernel_selection.h): libtorch's GEMMs, the few-row AVX-512 kernels, or the
+// weight (kernel_selection.h): libtorch's GEMMs, the few-row AVX-512 and AVX2 kernels, or the
 // packed-panel GEMM, with 16-bit weights converted or widened for the compute dtype.
 #pragma once
 
@@ -18,6 +18,7 @@ enum class Kernel
   Onednn,      // torch::mkldnn_linear on the dense weight (oneDNN fp32/bf16 GEMM)
   FewRowF32,   // fewRowGemmF32: fp32 compute on fp32 or bf16 weights, <= kFewRows rows
   FewRowBf16,  // fewRowGemmBf16: bf16 compute on bf16 weights, <= kFewRows rows
+  FewRowAvx2,  // fewRowGemmF32Avx2: fp32 on fp32 weights without AVX-512, <= kAvx2FewRows rows (oneDNN past)
 };
 const char* kernelName(Kernel k);
 

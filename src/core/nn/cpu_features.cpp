@@ -15,6 +15,12 @@ bool cpuHasAvx512()
   return has;
 }
 
+bool cpuHasAvx2Fma()
+{
+  static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return has;
+}
+
 bool cpuHasBf16()
 {
   // GCC 12's __builtin_cpu_supports has no avx512bf16 key; the kernel's flags do.

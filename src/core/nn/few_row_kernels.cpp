@@ -323,5 +323,61 @@ torch::Tensor fewRowGemmBf16(const torch::Tensor& x2, const torch::Tensor& w, co
   return y;
 }
 
+namespace
+{
+// y[r, n] for r < m (m <= 4) and n in [n0, n1): the four accumulators stay in registers while
+// one weight row streams through.
+__attribute__((target("avx2,fma"))) void f32DotRowsAvx2(const float* w, const float* x, float* y, int64_t k, int64_t m,
+                                                        int64_t y_stride, int64_t n0, int64_t n1)
+{
+  const int64_t k8 = k / 8 * 8;
+  for (int64_t n = n0; n < n1; ++n)
+  {
+    const float* wr = w + n * k;
+    __m256 acc[4] = {_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps()};
+    for (int64_t i = 0; i < k8; i += 8)
+    {
+      const __m256 wv = _mm256_loadu_ps(wr + i);
+      for (int64_t r = 0; r < m; ++r)
+        acc[r] = _mm256_fmadd_ps(wv, _mm256_loadu_ps(x + r * k + i), acc[r]);
+    }
+    for (int64_t r = 0; r < m; ++r)
+    {
+      const __m128 h = _mm_add_ps(_mm256_castps256_ps128(acc[r]), _mm256_extractf128_ps(acc[r], 1));
+      const __m128 q = _mm_add_ps(h, _mm_movehl_ps(h, h));
+      float sum = _mm_cvtss_f32(_mm_add_ss(q, _mm_shuffle_ps(q, q, 1)));
+      for (int64_t i = k8; i < k; ++i)
+        sum += wr[i] * x[r * k + i];
+      y[r * y_stride + n] = sum;
+    }
+  }
+}
+}  // namespace
+
+torch::Tensor fewRowGemmF32Avx2(const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
+{
+  if (!cpuHasAvx2Fma() || w.scalar_type() != torch::kFloat32 || !w.is_contiguous() || x2.dim() != 2 ||
+      x2.size(1) != w.size(1))
+    throw c10::Error({__func__, __FILE__, __LINE__},
+                     "few_row_f32_avx2 needs AVX2 + FMA, a contiguous fp32 weight [n, k] and x [m, k]");
+  const int64_t n = w.size(0), k = w.size(1), m = x2.size(0);
+  const torch::Tensor xf = x2.to(torch::kFloat32).contiguous();
+  torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
+  const float* xp = xf.data_ptr<float>();
+  const float* wp = w.data_ptr<float>();
+  float* yp = y.data_ptr<float>();
+  // Grain: about 64 KB of weights per task, so that two threads share the rows evenly.
+  const int64_t grain = std::max<int64_t>(1, (int64_t{16} << 10) / std::max<int64_t>(k, 1));
+  for (int64_t r0 = 0; r0 < m; r0 += 4)
+  {
+    const int64_t rows = std::min<int64_t>(4, m - r0);
+    at::parallel_for(0, n, grain,
+                     [&](int64_t a, int64_t e) { f32DotRowsAvx2(wp, xp + r0 * k, yp + r0 * n, k, rows, n, a, e); });
+  }
+  if (b.defined())
+    y += b.to(torch::kFloat32);
+  return y;
+}
+
 }  // namespace nn
 }  // namespace dh_vlm

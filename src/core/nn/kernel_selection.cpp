@@ -71,6 +71,12 @@ KernelChoice KernelSelector::rule(const torch::Tensor& weight, bool vocabulary_h
   {
     c.one_row = Kernel::Mv;
   }
+  // Without AVX-512, one row and a few rows of an fp32 matrix (decode, the ego's second pass)
+  // stream the weights with the AVX2 kernel: oneDNN reorders per call and OpenBLAS's GEMV
+  // runs on one thread (docs/benchmarks.md).
+  if (!cpuHasAvx512() && cpuHasAvx2Fma() && compute_ == torch::kFloat32 && weight.scalar_type() == torch::kFloat32 &&
+      !c.packed)
+    c.one_row = c.few_rows = Kernel::FewRowAvx2;
   if (vocabulary_head)
   {
     const torch::ScalarType w = weight.scalar_type();

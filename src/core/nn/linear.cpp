@@ -22,6 +22,8 @@ const char* kernelName(Kernel k)
       return "few_row_f32";
     case Kernel::FewRowBf16:
       return "few_row_bf16";
+    case Kernel::FewRowAvx2:
+      return "few_row_f32_avx2";
   }
   return "?";
 }
@@ -48,6 +50,8 @@ torch::Tensor runKernel(Kernel kernel, const torch::Tensor& x2, const torch::Ten
       return fewRowGemmBf16(x2, w, b);
     case Kernel::FewRowF32:
       return fewRowGemmF32(x2, w, b);
+    case Kernel::FewRowAvx2:
+      return fewRowGemmF32Avx2(x2, w, b);
     case Kernel::Linear:
     default:
       return torch::linear(x2, w, b);
@@ -83,6 +87,9 @@ torch::Tensor applyLinear(const torch::Tensor& x, const torch::Tensor& weight, c
   const bool few_row = k == Kernel::FewRowBf16 || k == Kernel::FewRowF32;
   if (few_row && rows > kFewRows)
     k = Kernel::Linear;
+  if (k == Kernel::FewRowAvx2 &&
+      (rows > kAvx2FewRows || weight.scalar_type() != torch::kFloat32 || choice.compute != torch::kFloat32))
+    k = Kernel::Onednn;
   // 16-bit storage is converted to the compute dtype per call (one matrix at a time), except
   // where the fp32 few-row kernel widens bf16 weights itself.
   const bool widened = k == Kernel::FewRowF32 && weight.scalar_type() == torch::kBFloat16;
