@@ -9,6 +9,7 @@
 
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/fusion/query_fusion.h"
+#include "dh_vlm/nn/yaml_file.h"
 
 namespace fs = std::filesystem;
 
@@ -128,21 +129,7 @@ DhVlmConfig defaultDhVlmConfig(Role role, const nn::ModelConfig& llm, const std:
 
 DhVlmConfig loadDhVlmConfig(const std::string& path)
 {
-  YAML::Node n;
-  try
-  {
-    n = YAML::LoadFile(path);
-  }
-  catch (const YAML::BadFile&)
-  {
-    throw Error(path, "", "cannot open");
-  }
-  catch (const YAML::Exception& e)
-  {
-    throw Error(path, "", std::string("not valid YAML: ") + e.what());
-  }
-  if (!n.IsMap())
-    throw Error(path, "", "top level is not a mapping");
+  YAML::Node n = nn::loadYamlMapping(path);  // non-const: operator[] of a missing key stays chainable
   DhVlmConfig c;
   c.name = get<std::string>(n["name"], path, "name", fs::path(path).stem().string());
   if (!n["role"])

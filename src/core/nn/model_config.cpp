@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "dh_vlm/common/error.h"
+#include "dh_vlm/nn/yaml_file.h"
 
 namespace dh_vlm
 {
@@ -133,21 +134,7 @@ ModelConfig loadHfConfig(const std::string& path)
 
 ModelConfig loadYamlConfig(const std::string& path)
 {
-  YAML::Node n;
-  try
-  {
-    n = YAML::LoadFile(path);
-  }
-  catch (const YAML::BadFile&)
-  {
-    throw Error(path, "", "cannot open");
-  }
-  catch (const YAML::Exception& e)
-  {
-    throw Error(path, "", std::string("not valid YAML: ") + e.what());
-  }
-  if (!n.IsMap())
-    throw Error(path, "", "top level is not a mapping");
+  YAML::Node n = loadYamlMapping(path);  // non-const: operator[] of a missing key stays chainable
   ModelConfig c;
   c.name = yamlField<std::string>(n, path, "name", false, fs::path(path).stem().string());
   c.hidden_size = yamlField<int64_t>(n, path, "hidden_size", true, 0);
