@@ -40,7 +40,7 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_dataset
-            dh_vlm_model dh_vlm_ros dh_vlm_nodelets
+            dh_vlm_model dh_vlm_training dh_vlm_ros dh_vlm_nodelets
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
                  message_filters nodelet message_runtime)
 
@@ -98,8 +98,13 @@ target_link_libraries(dh_vlm_dataset PUBLIC dh_vlm_fusion nlohmann_json::nlohman
 dh_vlm_core_library(model)
 target_link_libraries(dh_vlm_model PUBLIC dh_vlm_nn dh_vlm_perception dh_vlm_text PRIVATE OpenSSL::Crypto)
 
+# Training and what evaluation shares with it: samples -> model inputs, the stages' losses,
+# the optimiser loop with checkpoints (dataset + model).
+dh_vlm_core_library(training)
+target_link_libraries(dh_vlm_training PUBLIC dh_vlm_dataset dh_vlm_model)
+
 set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion
-                          dh_vlm_dataset dh_vlm_model)
+                          dh_vlm_dataset dh_vlm_model dh_vlm_training)
 
 # ---------------------------------------------------------------- ROS glue and nodelets
 # src/ros: conversions, the bag writer and the ROS wrappers of the core classes, each built from
@@ -157,7 +162,7 @@ if(DH_VLM_TOOLS)
 endif()
 install(DIRECTORY include/dh_vlm/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
 install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
-foreach(dir launch config rviz)
+foreach(dir launch config rviz models)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir})
     install(DIRECTORY ${dir} DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
   endif()

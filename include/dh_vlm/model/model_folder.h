@@ -26,6 +26,10 @@ namespace dh_vlm
 namespace model
 {
 void saveModelFolder(const DhVlmModel& model, const std::string& folder);
+// The shipped default model folder of a role: models/infra-tiny or models/ego-tiny, found by
+// findPackagePath (common/package_paths.h, $DH_VLM_MODELS_DIR first). Every tool and nodelet
+// defaults to these.
+std::string defaultModelFolder(Role role);
 // Role of a model folder (its dhvlm.yaml).
 Role modelFolderRole(const std::string& folder);
 // Loads a folder (backbone matrices in `storage`); the role must match.

@@ -4,6 +4,7 @@
 #include <filesystem>
 
 #include "dh_vlm/common/error.h"
+#include "dh_vlm/common/package_paths.h"
 
 namespace fs = std::filesystem;
 
@@ -78,6 +79,11 @@ int64_t setHeads(HeadWeights& h, const std::string& regex, bool on)
 }
 
 }  // namespace
+
+std::string defaultModelFolder(Role role)
+{
+  return findPackagePath(role == Role::kInfrastructure ? "models/infra-tiny" : "models/ego-tiny", "DH_VLM_MODELS_DIR");
+}
 
 void saveModelFolder(const DhVlmModel& m, const std::string& folder)
 {

@@ -1,0 +1,16 @@
+// Locating the package's own files (config/, models/) from a tool or a nodelet: the shipped
+// defaults must be found in a source checkout (devel or build folders below it) and in an
+// install space (share/dh_vlm/...), without ROS and without the caller knowing which.
+#pragma once
+
+#include <string>
+
+namespace dh_vlm
+{
+// `relative` (e.g. "models/ego-tiny") under, in this order: $env_var (a folder standing in for
+// the relative path's first component, e.g. DH_VLM_MODELS_DIR for "models/..."), then every
+// folder above the running executable, as P/relative and P/share/dh_vlm/relative. Throws
+// dh_vlm::Error naming `relative` and the variable when none exists.
+std::string findPackagePath(const std::string& relative, const std::string& env_var);
+
+}  // namespace dh_vlm

@@ -1,0 +1,45 @@
+// Package file lookup (package_paths.h).
+#include "dh_vlm/common/package_paths.h"
+
+#include <cstdlib>
+#include <filesystem>
+#include <vector>
+
+#include "dh_vlm/common/error.h"
+
+namespace dh_vlm
+{
+namespace fs = std::filesystem;
+
+std::string findPackagePath(const std::string& relative, const std::string& env_var)
+{
+  std::vector<fs::path> candidates;
+  const fs::path rel(relative);
+  if (const char* env = env_var.empty() ? nullptr : std::getenv(env_var.c_str()))
+  {
+    // The variable names the folder of the first component: DH_VLM_MODELS_DIR=/x finds
+    // "models/ego-tiny" as /x/ego-tiny.
+    fs::path rest;
+    for (auto it = std::next(rel.begin()); it != rel.end(); ++it)
+      rest /= *it;
+    candidates.push_back(fs::path(env) / rest);
+  }
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec)
+  {
+    for (fs::path p = exe.parent_path(); !p.empty() && p != p.root_path(); p = p.parent_path())
+    {
+      candidates.push_back(p / rel);
+      candidates.push_back(p / "share" / "dh_vlm" / rel);
+    }
+  }
+  for (const auto& c : candidates)
+  {
+    if (fs::exists(c, ec))
+      return c.string();
+  }
+  throw Error("", relative, "not found in $" + env_var + " nor in a folder above the executable (or its share/dh_vlm)");
+}
+
+}  // namespace dh_vlm
