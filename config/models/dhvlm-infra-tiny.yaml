@@ -9,5 +9,5 @@ prompt: {max_agents: 32, max_lanes: 16}
 projector_hidden: 0
 # Taps (0-based; paper layer l = tap l - 1): default = 8 evenly over paper layers 1..11.
 hla: {layers: default, latents: 1}
-temporal: {window: 5, max_age: 10}
+temporal: {window: 5, max_age: 20}
 advice_max_tokens: 160

@@ -1,0 +1,56 @@
+# Training recipe of the shipped tiny models (models/infra-tiny, models/ego-tiny), trained from
+# scratch by scripts/train_default_models.sh on this 2-core CPU (keys: include/dh_vlm/training/
+# train_config.h). From-scratch tiny backbones take larger rates than the paper's fine-tuning
+# of pretrained Qwen2.5 (config/training/qwen2.5.yaml); AdamW weight decay 0.03 as the paper.
+stage1:  # infrastructure backbone + projectors, LM loss on the QA answers
+  learning_rate: 1.0e-3
+  min_lr_ratio: 0.1
+  weight_decay: 0.03
+  warmup_steps: 50
+  steps: 400
+  batch_size: 8
+  grad_clip: 1.0
+  seed: 1
+  checkpoint_every: 50
+  log_every: 10
+  validate_every: 100
+  val_samples: 64
+  max_answer_tokens: 128
+stage2:  # ego backbone + projectors + planner + activation head
+  learning_rate: 1.0e-3
+  min_lr_ratio: 0.05
+  weight_decay: 0.03
+  warmup_steps: 50
+  steps: 800
+  batch_size: 16
+  grad_clip: 1.0
+  seed: 2
+  checkpoint_every: 100
+  log_every: 10
+  validate_every: 250
+  val_samples: 128
+  waypoint_weight: 1.0
+  collision_weight: 0.5
+  collision_margin_m: 0.5
+  activation_weight: 1.0
+  activation_pos_weight: 10.0
+stage3:  # HLA + G + IDLE + planning query, both backbones frozen
+  learning_rate: 1.0e-3
+  min_lr_ratio: 0.05
+  weight_decay: 0.03
+  warmup_steps: 50
+  steps: 500
+  batch_size: 16
+  grad_clip: 1.0
+  seed: 3
+  checkpoint_every: 100
+  log_every: 10
+  validate_every: 250
+  val_samples: 128
+  waypoint_weight: 1.0
+  collision_weight: 0.5
+  collision_margin_m: 0.5
+  activation_weight: 1.0
+  activation_pos_weight: 10.0
+  ratio: 5
+  max_guidance_age_s: 0.5

@@ -1,0 +1,57 @@
+// Losses of the three training stages and the target tensors they take from samples
+// (dataset/sample.h). All differentiable in the predictions; targets carry no grad.
+//
+//   lmLoss         stage 1: causal LM cross-entropy on the answer tokens only
+//   waypointLoss   stages 2, 3: masked L1 between planned and true waypoints (UniV2X's
+//                  planning loss), mean over the valid (sample, step, axis) entries
+//   collisionLoss  stages 2, 3: the collision-aware term: for each valid step, each
+//                  ground-truth agent at that step, hinge on the signed distance from the
+//                  planned waypoint to the agent's BEV box grown by the ego's half width and
+//                  a margin: relu(margin + ego_half_width - sdf), mean over the batch's steps
+//   activationLoss stages 2, 3: BCE with logits against the BEV occupancy, occupied cells
+//                  weighted by pos_weight (they are a few percent of the grid)
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "dh_vlm/dataset/sample.h"
+
+namespace dh_vlm
+{
+namespace training
+{
+// logits [B, T, V] of prompt + answer (InfraModel::lmBatch); answer b's tokens start at
+// position answer_begin[b] and are answers[b]. Each answer token t is predicted by the logits
+// at t - 1. Returns the mean over answer tokens; *tokens (optional) gets their count and
+// *correct (optional) how many the argmax predicts.
+torch::Tensor lmLoss(const torch::Tensor& logits, const std::vector<int64_t>& answer_begin,
+                     const std::vector<std::vector<int64_t>>& answers, int64_t* tokens = nullptr,
+                     int64_t* correct = nullptr);
+
+struct PlanningTargets
+{
+  torch::Tensor xy;     // [B, N, 2] true waypoints (m, vehicle_lidar)
+  torch::Tensor valid;  // [B, N] float 0/1
+  // Ground-truth agents at each future step, padded: boxes [B, N, A, 5] (x, y, l, w, yaw),
+  // mask [B, N, A] float (0 where padding or the step's labels are invalid).
+  torch::Tensor agent_boxes;
+  torch::Tensor agent_mask;
+  torch::Tensor occupancy;  // [B, Y, X] float 0/1 (row-major by y, as the activation head)
+};
+// From samples; the occupancy grid must be cells_y x cells_x (error naming the sample
+// otherwise).
+PlanningTargets planningTargets(const std::vector<const dataset::Sample*>& samples, int64_t cells_y, int64_t cells_x);
+
+torch::Tensor waypointLoss(const torch::Tensor& planned, const PlanningTargets& t);
+// Signed distance of points p [..., 2] to boxes [..., 5] (x, y, l, w, yaw), broadcast:
+// negative inside. Exact for rectangles (the reference the test checks by hand).
+torch::Tensor boxSignedDistance(const torch::Tensor& p, const torch::Tensor& boxes);
+torch::Tensor collisionLoss(const torch::Tensor& planned, const PlanningTargets& t, double ego_half_width,
+                            double margin);
+torch::Tensor activationLoss(const torch::Tensor& logits, const PlanningTargets& t, double pos_weight);
+
+}  // namespace training
+}  // namespace dh_vlm

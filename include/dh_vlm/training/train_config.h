@@ -1,0 +1,67 @@
+// Hyper-parameters of one training stage (paper §4.1), read from our YAML
+// (config/training/*.yaml): one file holds the three stages' blocks, each block fills a
+// StageConfig over the defaults below.
+//
+//   stage1: {learning_rate: 1.0e-5, warmup_steps: 100, steps: 2000, batch_size: 8, ...}
+//   stage2: {...}
+//   stage3: {...}
+//
+// Keys of a block (all optional): learning_rate, min_lr_ratio (cosine floor as a fraction of
+// learning_rate), weight_decay (AdamW, 0.03), beta1, beta2, eps, warmup_steps (linear from 0),
+// steps (optimiser steps in all), batch_size, grad_clip (global L2 norm; 0: off), seed,
+// checkpoint_every, log_every, validate_every (steps; validation also runs at the end of each
+// epoch and of the run), val_samples (validation subset size), max_answer_tokens (stage 1:
+// longer answers are cut), waypoint_weight, collision_weight, collision_margin_m,
+// activation_weight, activation_pos_weight (BCE weight of occupied cells), ratio (stage 3:
+// communication ratio of the guidance schedule), max_guidance_age_s (stage 3: older scheduled
+// guidance trains the ego-only fallback instead).
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+namespace dh_vlm
+{
+namespace training
+{
+struct StageConfig
+{
+  int stage = 1;
+  double learning_rate = 1e-4;
+  double min_lr_ratio = 0.1;
+  double weight_decay = 0.03;
+  double beta1 = 0.9;
+  double beta2 = 0.999;
+  double eps = 1e-8;
+  int64_t warmup_steps = 100;
+  int64_t steps = 1000;
+  int64_t batch_size = 8;
+  double grad_clip = 1.0;
+  uint64_t seed = 0;
+  int64_t checkpoint_every = 100;
+  int64_t log_every = 10;
+  int64_t validate_every = 0;  // 0: only at epoch ends and the end
+  int64_t val_samples = 64;
+  int64_t max_answer_tokens = 160;
+  double waypoint_weight = 1.0;
+  double collision_weight = 0.5;
+  double collision_margin_m = 0.5;
+  double activation_weight = 1.0;
+  double activation_pos_weight = 10.0;
+  int ratio = 5;
+  double max_guidance_age_s = 0.5;
+
+  // Throws dh_vlm::Error(source, "stageN.<field>", ...) for a value out of range.
+  void validate(const std::string& source) const;
+};
+
+// Reads block "stage<stage>" of `path` over the defaults (an absent block: the defaults).
+// Unknown keys are an error naming them (a typo must not silently keep a default).
+StageConfig loadStageConfig(const std::string& path, int stage);
+
+// Learning rate at optimiser step `step` (0-based): linear warm-up from lr / warmup to lr over
+// warmup_steps, then cosine from lr down to lr * min_lr_ratio at `steps`.
+double learningRateAt(const StageConfig& config, int64_t step);
+
+}  // namespace training
+}  // namespace dh_vlm
