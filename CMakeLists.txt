@@ -179,6 +179,7 @@ if(CATKIN_ENABLE_TESTING)
   file(GLOB DH_VLM_CORE_TESTS CONFIGURE_DEPENDS test/core/*_test.cpp)
   # The dataset tests build their SPD roots with the synthetic generator.
   set(DH_VLM_TEST_EXTRA_LIBS_dataset dh_vlm_sim)
+  set(DH_VLM_TEST_EXTRA_LIBS_training dh_vlm_sim)
   foreach(src ${DH_VLM_CORE_TESTS})
     get_filename_component(name ${src} NAME_WE)
     catkin_add_gtest(${name} ${src} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
@@ -202,6 +203,9 @@ if(CATKIN_ENABLE_TESTING)
                                       ${ARGN})
   endfunction()
   set(DH_VLM_TEST_TOKENIZER_DIR ${DH_VLM_TEST_DATA_DIR}/tokenizer)
+  dh_vlm_cli_test(train_dhvlm FLAGS --stage --config --data --val-data --qa --val-qa --out --model-config --init --llm
+                  --tokenizer --infra --ego --seed --steps --threads --resume --stop-after --write-corpus
+                  MALFORMED --stage 7 ARGS --data %TMP% --stage 2 --config %TMP%/c.yaml --out %TMP%/o)
   dh_vlm_cli_test(synthesize_spd FLAGS --out --sequences --frames --seed --scenario --lanes --images --min-points
                   --single-thread MALFORMED --frames abc ARGS --out %TMP%/spd --sequences 1 --frames 1)
   dh_vlm_cli_test(bench_synthesize FLAGS --sequences --frames --scenario --out MALFORMED --sequences x1

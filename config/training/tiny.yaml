@@ -7,7 +7,7 @@ stage1:  # infrastructure backbone + projectors, LM loss on the QA answers
   min_lr_ratio: 0.1
   weight_decay: 0.03
   warmup_steps: 50
-  steps: 400
+  steps: 250
   batch_size: 8
   grad_clip: 1.0
   seed: 1
@@ -21,13 +21,13 @@ stage2:  # ego backbone + projectors + planner + activation head
   min_lr_ratio: 0.05
   weight_decay: 0.03
   warmup_steps: 50
-  steps: 800
+  steps: 400
   batch_size: 16
   grad_clip: 1.0
   seed: 2
   checkpoint_every: 100
   log_every: 10
-  validate_every: 250
+  validate_every: 100
   val_samples: 128
   waypoint_weight: 1.0
   collision_weight: 0.5
@@ -39,13 +39,13 @@ stage3:  # HLA + G + IDLE + planning query, both backbones frozen
   min_lr_ratio: 0.05
   weight_decay: 0.03
   warmup_steps: 50
-  steps: 500
+  steps: 300
   batch_size: 16
   grad_clip: 1.0
   seed: 3
   checkpoint_every: 100
   log_every: 10
-  validate_every: 250
+  validate_every: 100
   val_samples: 128
   waypoint_weight: 1.0
   collision_weight: 0.5

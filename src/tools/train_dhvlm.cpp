@@ -116,6 +116,10 @@ int main(int argc, char** argv)
   app.add_option("--steps", steps, "override the config's step count")->check(CLI::PositiveNumber);
   app.add_option("--threads", threads, "compute threads")->check(CLI::Range(1, 256));
   app.add_flag("--resume", resume, "continue from OUT/checkpoint");
+  long long stop_after = 0;
+  app.add_option("--stop-after", stop_after,
+                 "end this run after N more steps with a checkpoint (resume later with --resume)")
+      ->check(CLI::PositiveNumber);
   app.add_option("--write-corpus", corpus, "write the tokenizer corpus of --data (and --qa) to FILE and exit");
   if (const auto code = dh_vlm::tools::parseCommandLine(app, argc, argv))
     return *code;
@@ -190,6 +194,8 @@ int main(int argc, char** argv)
       trained += p.tensor.numel();
     if (resume)
       trainer.resume();
+    if (stop_after > 0)
+      trainer.stopAt(trainer.step() + stop_after);
     std::cerr << "train_dhvlm: stage " << stage << ", " << trained << " trainable parameters, steps " << trainer.step()
               << " -> " << sc.steps << ", batch " << sc.batch_size << ", " << train.all.size() << " samples\n";
     const auto t0 = std::chrono::steady_clock::now();
@@ -199,6 +205,13 @@ int main(int argc, char** argv)
       training::trainStage2(*ego, trainer, in);
     else
       training::trainStage3(*infra, *ego, trainer, in);
+    if (!trainer.complete())
+    {
+      trainer.writeLossCurve();
+      std::cout << "train_dhvlm: stage " << stage << " stopped at step " << trainer.step() << " of " << sc.steps
+                << " with a checkpoint in " << out << "/checkpoint (continue with --resume)\n";
+      return 0;
+    }
     if (stage == 3)
     {
       ego->setGuidanceSource(infra->fingerprint(), infra->config().hla.layers);

@@ -52,6 +52,16 @@ public:
   }
   bool finished() const
   {
+    return step_ >= config_.steps || (stop_at_ > 0 && step_ >= stop_at_);
+  }
+  // Ends this run at step `step` (< config.steps) with a checkpoint, to be resumed later (a
+  // run split over sessions); the schedule stays that of config.steps.
+  void stopAt(int64_t step)
+  {
+    stop_at_ = step;
+  }
+  bool complete() const
+  {
     return step_ >= config_.steps;
   }
   const StageConfig& config() const
@@ -89,6 +99,7 @@ private:
   std::unique_ptr<torch::optim::AdamW> optimizer_;
   int64_t step_ = 0;
   int64_t start_step_ = 0;
+  int64_t stop_at_ = 0;
   std::chrono::steady_clock::time_point start_;
   double elapsed_before_ = 0.0;
   // Log rows since the start (or resume) for the curve; std::vector of (step, loss).

@@ -154,6 +154,8 @@ bool Trainer::validationDue(size_t n) const
 {
   if (step_ >= config_.steps)
     return true;
+  if (stop_at_ > 0 && step_ >= stop_at_)
+    return false;
   if (config_.validate_every > 0 && step_ % config_.validate_every == 0)
     return true;
   return step_ > 0 && epochOf(step_, n) != epochOf(step_ - 1, n);
@@ -222,7 +224,7 @@ void Trainer::update(const torch::Tensor& loss, const std::map<std::string, doub
     window_tokens_ = 0;
     window_start_ = now;
   }
-  if (step_ % config_.checkpoint_every == 0 || step_ == config_.steps)
+  if (step_ % config_.checkpoint_every == 0 || step_ == config_.steps || step_ == stop_at_)
   {
     saveCheckpoint();
     writeLossCurve();
