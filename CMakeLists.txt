@@ -40,7 +40,7 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_dataset
-            dh_vlm_model dh_vlm_training dh_vlm_ros dh_vlm_nodelets
+            dh_vlm_model dh_vlm_training dh_vlm_evaluation dh_vlm_ros dh_vlm_nodelets
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
                  message_filters nodelet message_runtime)
 
@@ -103,8 +103,13 @@ target_link_libraries(dh_vlm_model PUBLIC dh_vlm_nn dh_vlm_perception dh_vlm_tex
 dh_vlm_core_library(training)
 target_link_libraries(dh_vlm_training PUBLIC dh_vlm_dataset dh_vlm_model)
 
+# Open-loop planning evaluation (the modes, the schedule, metrics, bandwidth, latency, the
+# activation figure) over the training library's sample -> model inputs.
+dh_vlm_core_library(evaluation)
+target_link_libraries(dh_vlm_evaluation PUBLIC dh_vlm_training)
+
 set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion
-                          dh_vlm_dataset dh_vlm_model dh_vlm_training)
+                          dh_vlm_dataset dh_vlm_model dh_vlm_training dh_vlm_evaluation)
 
 # ---------------------------------------------------------------- ROS glue and nodelets
 # src/ros: conversions, the bag writer and the ROS wrappers of the core classes, each built from
@@ -134,6 +139,7 @@ set(DH_VLM_TOOL_LIBS_make_qa dh_vlm_dataset)
 set(DH_VLM_TOOL_LIBS_cloud_stats dh_vlm_data)
 set(DH_VLM_TOOL_LIBS_dairv2x_to_bag dh_vlm_ros)
 set(DH_VLM_TOOL_LIBS_evaluate_perception dh_vlm_fusion)
+set(DH_VLM_TOOL_LIBS_evaluate_planning dh_vlm_evaluation)
 set(DH_VLM_TOOL_LIBS_bench_perception dh_vlm_fusion dh_vlm_sim)
 set(DH_VLM_TOOL_LIBS_llm_forward dh_vlm_nn dh_vlm_text)
 set(DH_VLM_TOOL_LIBS_synthesize_spd dh_vlm_sim)
