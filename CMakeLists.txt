@@ -232,6 +232,9 @@ if(CATKIN_ENABLE_TESTING)
                   ARGS --dataset %TMP%/none --out %TMP%/qa.jsonl)
   dh_vlm_cli_test(evaluate_perception FLAGS --root --format --split --json --quiet --dump MALFORMED --split bogus
                   ARGS --root %TMP% --format spd)
+  dh_vlm_cli_test(evaluate_planning FLAGS --root --dataset --split --queries --mode --ratio --encoding
+                  --max-guidance-age --infra-model --ego-model --max-samples --advice-tokens --threads --json
+                  --activation-png MALFORMED --ratio x5 ARGS --dataset %TMP%/none --mode constant-velocity)
   dh_vlm_cli_test(bench_perception FLAGS --root --sweeps --repeats --fusion-agents --fusion-repeats --seed --json
                   MALFORMED --sweeps x3 ARGS --root %TMP% --sweeps 1 --repeats 1)
   dh_vlm_cli_test(bench_dhvlm FLAGS --infra-arch --ego-arch --infra-model --ego-model --random-weights --agents --lanes

@@ -1,6 +1,8 @@
 // Activation figure (activation_figure.h).
 #include "dh_vlm/evaluation/activation_figure.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <vector>
 
@@ -19,14 +21,15 @@ namespace
 {
 constexpr int kBanner = 28;  // px of title above each panel
 
-// A point (m, vehicle_lidar) in panel pixels: x forward up, y left to the left.
+// A point (m, vehicle_lidar) in map pixels: x forward up, y left to the left (drawing on the map
+// alone clips what lies outside the grid).
 cv::Point toPixel(const Eigen::Vector2d& p, const dataset::BevGridConfig& g, int scale)
 {
   const double x_max = g.x_min + g.resolution * g.width;
   const double y_max = g.y_min + g.resolution * g.height;
   const double px_per_m = scale / g.resolution;
   return cv::Point(static_cast<int>(std::lround((y_max - p.y()) * px_per_m)),
-                   kBanner + static_cast<int>(std::lround((x_max - p.x()) * px_per_m)));
+                   static_cast<int>(std::lround((x_max - p.x()) * px_per_m)));
 }
 
 void drawBox(cv::Mat& img, const data::Box3d& box, const dataset::BevGridConfig& g, int scale, const cv::Scalar& colour,
@@ -56,18 +59,18 @@ cv::Mat panel(const torch::Tensor& prob, const dataset::Sample& sample, const da
   cv::applyColorMap(gray, colour, cv::COLORMAP_VIRIDIS);
   cv::Mat big;
   cv::resize(colour, big, cv::Size(g.height * scale, g.width * scale), 0, 0, cv::INTER_NEAREST);
-  cv::Mat img(big.rows + kBanner, big.cols, CV_8UC3, cv::Scalar(32, 32, 32));
-  big.copyTo(img(cv::Rect(0, kBanner, big.cols, big.rows)));
   for (const auto& agent : sample.agents)
   {
     const bool roadside_only = agent.seen_by == dataset::kSeenByInfrastructure;
-    drawBox(img, agent.box, g, scale, roadside_only ? cv::Scalar(255, 0, 255) : cv::Scalar(255, 255, 255),
+    drawBox(big, agent.box, g, scale, roadside_only ? cv::Scalar(255, 0, 255) : cv::Scalar(255, 255, 255),
             roadside_only ? 2 : 1);
   }
   data::Box3d ego;
   ego.l = 4.084;
   ego.w = 1.85;
-  drawBox(img, ego, g, scale, cv::Scalar(255, 255, 0), 2);
+  drawBox(big, ego, g, scale, cv::Scalar(255, 255, 0), 2);
+  cv::Mat img(big.rows + kBanner, big.cols, CV_8UC3, cv::Scalar(32, 32, 32));
+  big.copyTo(img(cv::Rect(0, kBanner, big.cols, big.rows)));
   cv::putText(img, title, cv::Point(6, kBanner - 8), cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(255, 255, 255), 1,
               cv::LINE_AA);
   return img;
@@ -82,9 +85,9 @@ void writeActivationFigure(const ActivationExample& example, const dataset::BevG
   if (scale < 1)
     throw Error(path, "scale", "must be at least 1");
   char buf[160];
-  std::snprintf(buf, sizeof(buf), "ego-only: %.1f%% of mass on roadside-only", 100.0 * example.mass_ego_only.share);
+  std::snprintf(buf, sizeof(buf), "ego-only: %.1f%% on roadside-only boxes", 100.0 * example.mass_ego_only.share);
   const cv::Mat left = panel(example.ego_only, example.sample, grid, scale, buf);
-  std::snprintf(buf, sizeof(buf), "cooperative: %.1f%% of mass on roadside-only",
+  std::snprintf(buf, sizeof(buf), "cooperative: %.1f%% on roadside-only boxes",
                 100.0 * example.mass_cooperative.share);
   const cv::Mat right = panel(example.cooperative, example.sample, grid, scale, buf);
   cv::Mat gap(left.rows, 8, CV_8UC3, cv::Scalar(0, 0, 0));

@@ -27,17 +27,71 @@ std::string bpsText(const ModeResult& r)
 constexpr int kUniV2X = static_cast<int>(dataset::CollisionProtocol::kUniV2X);
 constexpr int kOriented = static_cast<int>(dataset::CollisionProtocol::kOriented);
 
+// PlanningMetrics averages all five horizons, an empty one (no sample with a valid truth at t,
+// e.g. sequences shorter than 5 s) as 0. The report shows such a horizon as n/a and averages
+// the horizons that have samples, marked with a '*' (JSON: null and "avg" over the counted ones).
+double l2Average(const dataset::MetricsRow& m, bool* partial = nullptr)
+{
+  double sum = 0.0;
+  int n = 0;
+  for (int h = 0; h < dataset::kHorizons; ++h)
+    if (m.counted[h] > 0)
+    {
+      sum += m.l2[h];
+      ++n;
+    }
+  if (partial != nullptr)
+    *partial = n < dataset::kHorizons;
+  return n > 0 ? sum / n : 0.0;
+}
+
+double collisionAverage(const dataset::MetricsRow& m, int protocol, bool* partial = nullptr)
+{
+  double sum = 0.0;
+  int n = 0;
+  for (int h = 0; h < dataset::kHorizons; ++h)
+    if (m.collision_counted[h] > 0)
+    {
+      sum += m.collision[protocol][h];
+      ++n;
+    }
+  if (partial != nullptr)
+    *partial = n < dataset::kHorizons;
+  return n > 0 ? sum / n : 0.0;
+}
+
+std::string avgText(double v, bool partial, double scale = 1.0)
+{
+  return fmt("%.2f", scale * v) + (partial ? "*" : "");
+}
+
 // | L2 1..5 avg | collision 1..5 avg (protocol p, %) |
 std::string metricCells(const dataset::MetricsRow& m, int protocol)
 {
   std::string s;
+  bool partial = false;
   for (int h = 0; h < dataset::kHorizons; ++h)
-    s += " " + fmt("%.2f", m.l2[h]) + " |";
-  s += " " + fmt("%.2f", m.l2_avg) + " |";
+    s += " " + (m.counted[h] > 0 ? fmt("%.2f", m.l2[h]) : std::string("n/a")) + " |";
+  const double l2 = l2Average(m, &partial);
+  s += " " + avgText(l2, partial) + " |";
   for (int h = 0; h < dataset::kHorizons; ++h)
-    s += " " + fmt("%.2f", 100.0 * m.collision[protocol][h]) + " |";
-  s += " " + fmt("%.2f", 100.0 * m.collision_avg[protocol]) + " |";
+    s += " " + (m.collision_counted[h] > 0 ? fmt("%.2f", 100.0 * m.collision[protocol][h]) : std::string("n/a")) +
+         " |";
+  const double col = collisionAverage(m, protocol, &partial);
+  s += " " + avgText(col, partial, 100.0) + " |";
   return s;
+}
+
+bool anyPartial(const EvaluationReport& rep)
+{
+  for (const auto& r : rep.modes)
+  {
+    const dataset::MetricsRow m = r.metrics.overall();
+    for (int h = 0; h < dataset::kHorizons; ++h)
+      if (m.counted[h] == 0 || m.collision_counted[h] == 0)
+        return true;
+  }
+  return false;
 }
 
 const char* kTableHead =
@@ -49,15 +103,19 @@ nlohmann::json rowJson(const dataset::MetricsRow& m)
 {
   nlohmann::json j;
   j["samples"] = m.samples;
-  j["l2_m"] = {{"1s", m.l2[0]}, {"2s", m.l2[1]}, {"3s", m.l2[2]}, {"4s", m.l2[3]}, {"5s", m.l2[4]}, {"avg", m.l2_avg}};
+  const char* names[dataset::kHorizons] = {"1s", "2s", "3s", "4s", "5s"};
+  for (int h = 0; h < dataset::kHorizons; ++h)
+    j["l2_m"][names[h]] = m.counted[h] > 0 ? nlohmann::json(m.l2[h]) : nlohmann::json(nullptr);
+  j["l2_m"]["avg"] = l2Average(m);
   j["l2_counted"] = m.counted;
   j["collision_counted"] = m.collision_counted;
   for (int p = 0; p < dataset::kNumProtocols; ++p)
   {
-    const auto& c = m.collision[p];
     const char* name = dataset::collisionProtocolName(static_cast<dataset::CollisionProtocol>(p));
-    j["collision_rate"][name] = {{"1s", c[0]},        {"2s", c[1]}, {"3s", c[2]}, {"4s", c[3]}, {"5s", c[4]},
-                                 {"avg", m.collision_avg[p]}};
+    for (int h = 0; h < dataset::kHorizons; ++h)
+      j["collision_rate"][name][names[h]] =
+          m.collision_counted[h] > 0 ? nlohmann::json(m.collision[p][h]) : nlohmann::json(nullptr);
+    j["collision_rate"][name]["avg"] = collisionAverage(m, p);
     j["collision_excluded_gt_colliding"][name] = m.excluded[p];
   }
   return j;
@@ -113,6 +171,8 @@ std::string markdownReport(const EvaluationReport& rep, const RunInfo& info)
   o << kTableHead;
   for (const auto& r : rep.modes)
     o << "| " << modeName(r.mode) << " |" << metricCells(r.metrics.overall(), kUniV2X) << " " << bpsText(r) << " |\n";
+  if (anyPartial(rep))
+    o << "\nn/a: no sample has a valid ground truth at that horizon; * average over the horizons with samples.\n";
   o << "\nCollision, oriented protocol (every labelled agent, ego box turned with the trajectory, exact overlap):\n\n";
   o << kTableHead;
   for (const auto& r : rep.modes)
@@ -128,9 +188,14 @@ std::string markdownReport(const EvaluationReport& rep, const RunInfo& info)
       families[f].emplace_back(r.mode, row);
   for (const auto& [f, rows] : families)
     for (const auto& [mode, row] : rows)
-      o << "| " << familyName(f) << " | " << modeName(mode) << " | " << row.samples << " | " << fmt("%.2f", row.l2_avg)
-        << " | " << fmt("%.2f", row.l2[2]) << " | " << fmt("%.2f", 100.0 * row.collision_avg[kUniV2X]) << " | "
-        << fmt("%.2f", 100.0 * row.collision_avg[kOriented]) << " |\n";
+    {
+      bool pl = false, pu = false, po = false;
+      const double l2 = l2Average(row, &pl), cu = collisionAverage(row, kUniV2X, &pu),
+                   co = collisionAverage(row, kOriented, &po);
+      o << "| " << familyName(f) << " | " << modeName(mode) << " | " << row.samples << " | " << avgText(l2, pl)
+        << " | " << (row.counted[2] > 0 ? fmt("%.2f", row.l2[2]) : std::string("n/a")) << " | "
+        << avgText(cu, pu, 100.0) << " | " << avgText(co, po, 100.0) << " |\n";
+    }
 
   // Schedule and fallbacks.
   o << "\n### Guidance and fallbacks\n\n";
