@@ -102,7 +102,7 @@ int main(int argc, char** argv)
   dh_vlm::tools::configureApp(app);
   std::string root, dataset_dir, split = "test", queries = "perception", modes_text = "all", encoding = "f32";
   std::string infra_dir, ego_dir, png;
-  long long ratio = 5, max_samples = 0, threads = 2, advice_tokens = 0;
+  long long ratio = 5, max_samples = 0, threads = 1, advice_tokens = 0;
   double max_age = 0.5;
   bool json = false;
   auto* root_opt = app.add_option("--root", root, "V2X-Seq-SPD root: samples are built from its --split");
@@ -133,7 +133,8 @@ int main(int argc, char** argv)
   app.add_option("--advice-tokens", advice_tokens, "infra-advice: tokens generated at most (0: the model's config)")
       ->check(dh_vlm::tools::integerIn(0, 100000))
       ->capture_default_str();
-  app.add_option("--threads", threads, "compute threads (>= 1)")
+  app.add_option("--threads", threads,
+                 "compute threads (>= 1; 1 by default: on a busy 2-core host more threads are slower)")
       ->check(dh_vlm::tools::integerIn(1, 256))
       ->capture_default_str();
   app.add_flag("--json", json, "one JSON object instead of the markdown tables");
@@ -154,6 +155,12 @@ int main(int argc, char** argv)
     std::cerr << "evaluate_planning: error: " << e.what() << "\nRun with --help for more information.\n";
     return dh_vlm::tools::kUsageError;
   }
+  if (!png.empty() && std::find(modes.begin(), modes.end(), ev::Mode::kCooperative) == modes.end())
+  {
+    std::cerr << "evaluate_planning: error: --activation-png needs cooperative mode\nRun with --help for more "
+                 "information.\n";
+    return dh_vlm::tools::kUsageError;
+  }
   if (root.empty() == dataset_dir.empty())
   {
     std::cerr << "evaluate_planning: error: give one of --root and --dataset\nRun with --help for more information.\n";
@@ -166,8 +173,6 @@ int main(int argc, char** argv)
     auto wants = [&](ev::Mode m) { return std::find(modes.begin(), modes.end(), m) != modes.end(); };
     const bool need_ego = wants(ev::Mode::kCooperative) || wants(ev::Mode::kEgoOnly);
     const bool need_infra = wants(ev::Mode::kCooperative) || wants(ev::Mode::kInfraAdvice);
-    if (!png.empty() && !wants(ev::Mode::kCooperative))
-      throw dh_vlm::Error("", "--activation-png", "needs cooperative mode");
 
     // ---- samples
     ev::RunInfo info;

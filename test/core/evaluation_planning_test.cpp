@@ -283,7 +283,8 @@ std::vector<dataset::Sample> modelSamples()
   return out;
 }
 
-EvaluationReport runCoop(const SmallModels& m, model::GuidanceEncoding enc, std::vector<Mode> modes = {Mode::kCooperative})
+EvaluationReport runCoop(const SmallModels& m, model::GuidanceEncoding enc,
+                         std::vector<Mode> modes = {Mode::kCooperative})
 {
   EvaluatorOptions o;
   o.modes = std::move(modes);
@@ -339,9 +340,9 @@ TEST(PlanningEvaluatorModels, CooperativeCountsMessagesFallbacksAndPlansOnTheDec
     {
       const auto slot = dataset::scheduledGuidance(samples[i], info, 5);
       const bool use = z.count(slot.infrastructure_frame_index) && slot.age_s <= 0.4;
-      const model::EgoOutput out = use ? m.ego->runCooperative(training::egoScene(samples[i]),
-                                                               z.at(slot.infrastructure_frame_index), es)
-                                       : m.ego->runEgoOnly(training::egoScene(samples[i]), es);
+      const model::EgoOutput out =
+          use ? m.ego->runCooperative(training::egoScene(samples[i]), z.at(slot.infrastructure_frame_index), es)
+              : m.ego->runEgoOnly(training::egoScene(samples[i]), es);
       std::vector<Eigen::Vector2d> wp;
       for (int k = 0; k < 10; ++k)
         wp.emplace_back(out.plan.waypoints[0][k][0].item<double>(), out.plan.waypoints[0][k][1].item<double>());
@@ -371,8 +372,8 @@ TEST(PlanningEvaluatorModels, CooperativeCountsMessagesFallbacksAndPlansOnTheDec
 TEST(PlanningEvaluatorModels, UnparsableAdviceFallsBackToConstantVelocity)
 {
   SmallModels m;
-  const EvaluationReport r = runCoop(m, model::GuidanceEncoding::Float32,
-                                     {Mode::kEgoOnly, Mode::kInfraAdvice, Mode::kConstantVelocity});
+  const EvaluationReport r =
+      runCoop(m, model::GuidanceEncoding::Float32, {Mode::kEgoOnly, Mode::kInfraAdvice, Mode::kConstantVelocity});
   ASSERT_EQ(r.modes.size(), 3u);
   // A random model's 8 tokens are no advice: every sweep fails to parse, every frame plans with
   // constant velocity (the documented fallback) and scores as that mode does.

@@ -83,7 +83,7 @@ const char* guidanceUseName(GuidanceUse use);
 
 struct SequenceSchedule
 {
-  std::map<int, std::size_t> inputs;        // scheduled sweep -> sample feeding it (guidanceInputs)
+  std::map<int, std::size_t> inputs;         // scheduled sweep -> sample feeding it (guidanceInputs)
   std::vector<dataset::GuidanceSlot> slots;  // per sample
   std::vector<GuidanceUse> use;              // per sample
 };
@@ -138,10 +138,10 @@ std::vector<dataset::GtAgent> roadsideOnlyAgents(const dataset::Sample& sample, 
 
 struct ActivationMass
 {
-  std::size_t cells = 0;      // grid cells the roadside-only agents occupy (rasterizeOccupancy)
-  double share = 0.0;         // sum of sigmoid on those cells / sum over the grid
-  double mean_on = 0.0;       // mean sigmoid on those cells
-  double mean_off = 0.0;      // mean sigmoid on the other cells
+  std::size_t cells = 0;  // grid cells the roadside-only agents occupy (rasterizeOccupancy)
+  double share = 0.0;     // sum of sigmoid on those cells / sum over the grid
+  double mean_on = 0.0;   // mean sigmoid on those cells
+  double mean_off = 0.0;  // mean sigmoid on the other cells
 };
 // probabilities [cellsY, cellsX] (sigmoid of the logits), agents in vehicle_lidar.
 ActivationMass activationMass(const torch::Tensor& probabilities, const std::vector<dataset::GtAgent>& agents,
@@ -185,9 +185,7 @@ struct ModeResult
   std::size_t guided_frames = 0;
   std::map<std::string, std::size_t> fallbacks;
   BandwidthSummary bandwidth;  // cooperative: guidance messages; infra-advice: advice text
-  explicit ModeResult(Mode m, const dataset::CollisionConfig& c) : mode(m), metrics(c)
-  {
-  }
+  explicit ModeResult(Mode m, const dataset::CollisionConfig& c) : mode(m), metrics(c) {}
 };
 
 struct EvaluationReport
@@ -200,7 +198,7 @@ struct EvaluationReport
   std::map<std::string, std::size_t> rejections;  // rejectionName -> count
   std::size_t advice_generated = 0;
   std::size_t advice_parse_failures = 0;
-  std::vector<std::string> advice_errors;  // the first few parser messages
+  std::vector<std::string> advice_errors;       // the first few parser messages
   std::map<std::string, LatencyStats> latency;  // stage name -> stats (ms per frame)
   ActivationExample activation;
   // Mean over cooperative frames with roadside-only agents in the grid (track_activation).

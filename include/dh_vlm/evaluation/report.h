@@ -28,16 +28,16 @@ std::vector<ParameterCount> parameterCounts(const model::InfraModel* infra, cons
 // What the run was, for the report's header.
 struct RunInfo
 {
-  std::string source;   // the SPD root or the sample folder
-  std::string split;    // test, ...
-  std::string queries;  // labels | perception
+  std::string source;                  // the SPD root or the sample folder
+  std::string split;                   // test, ...
+  std::string queries;                 // labels | perception
   std::string infra_model, ego_model;  // folders ("" when not loaded)
   int ratio = 5;
   std::string encoding;  // float32 | float16 | int8
   double max_guidance_age_s = 0.5;
   std::vector<ParameterCount> params;
-  double peak_rss_mb = 0.0;  // getrusage max RSS of the process
-  double seconds = 0.0;      // wall time of the whole run (loading included)
+  double peak_rss_mb = 0.0;    // getrusage max RSS of the process
+  double seconds = 0.0;        // wall time of the whole run (loading included)
   double build_seconds = 0.0;  // of that, building the samples (--root)
   std::string activation_png;  // written figure, "" if none
 };

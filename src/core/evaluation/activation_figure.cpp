@@ -87,8 +87,7 @@ void writeActivationFigure(const ActivationExample& example, const dataset::BevG
   char buf[160];
   std::snprintf(buf, sizeof(buf), "ego-only: %.1f%% on roadside-only boxes", 100.0 * example.mass_ego_only.share);
   const cv::Mat left = panel(example.ego_only, example.sample, grid, scale, buf);
-  std::snprintf(buf, sizeof(buf), "cooperative: %.1f%% on roadside-only boxes",
-                100.0 * example.mass_cooperative.share);
+  std::snprintf(buf, sizeof(buf), "cooperative: %.1f%% on roadside-only boxes", 100.0 * example.mass_cooperative.share);
   const cv::Mat right = panel(example.cooperative, example.sample, grid, scale, buf);
   cv::Mat gap(left.rows, 8, CV_8UC3, cv::Scalar(0, 0, 0));
   cv::Mat out;

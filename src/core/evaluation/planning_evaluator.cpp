@@ -244,7 +244,8 @@ BandwidthSummary summarizeBandwidth(const std::vector<std::size_t>& message_byte
     b.bits_per_second = 8.0 * b.bytes_per_second;
   }
   b.mean_message_bytes = meter.meanBytes();
-  b.nominal_bits_per_second = meter.messages() > 0 ? meter.bitsPerSecond(dataset::guidanceRate(vehicle_hz, ratio)) : 0.0;
+  b.nominal_bits_per_second =
+      meter.messages() > 0 ? meter.bitsPerSecond(dataset::guidanceRate(vehicle_hz, ratio)) : 0.0;
   return b;
 }
 
@@ -336,7 +337,7 @@ struct PlanningEvaluator::SweepResult
 
 PlanningEvaluator::PlanningEvaluator(EvaluatorOptions options, const model::InfraModel* infra,
                                      const model::EgoModel* ego)
-  : options_(std::move(options)), infra_(infra), ego_(ego)
+    : options_(std::move(options)), infra_(infra), ego_(ego)
 {
   if (options_.modes.empty())
     throw Error("", "--mode", "no mode given");
@@ -352,8 +353,7 @@ PlanningEvaluator::PlanningEvaluator(EvaluatorOptions options, const model::Infr
     results_.emplace_back(m, options_.collision);
   }
   const bool need_ego = want_[static_cast<int>(Mode::kCooperative)] || want_[static_cast<int>(Mode::kEgoOnly)];
-  const bool need_infra =
-      want_[static_cast<int>(Mode::kCooperative)] || want_[static_cast<int>(Mode::kInfraAdvice)];
+  const bool need_infra = want_[static_cast<int>(Mode::kCooperative)] || want_[static_cast<int>(Mode::kInfraAdvice)];
   if (need_ego && ego_ == nullptr)
     throw Error("", "--ego-model", "the chosen modes need an ego model");
   if (need_infra && infra_ == nullptr)
@@ -392,8 +392,7 @@ void PlanningEvaluator::timed(const std::string& stage, double ms)
   latency_[stage].push_back(ms);
 }
 
-void PlanningEvaluator::addSequence(const std::vector<dataset::Sample>& samples,
-                                    const dataset::SequenceInfo& sequence)
+void PlanningEvaluator::addSequence(const std::vector<dataset::Sample>& samples, const dataset::SequenceInfo& sequence)
 {
   torch::NoGradGuard no_grad;
   for (const auto& s : samples)
@@ -575,8 +574,8 @@ void PlanningEvaluator::addSequence(const std::vector<dataset::Sample>& samples,
       {
         const dataset::Sample& src = samples[schedule.inputs.at(j)];
         const double shift = std::max(0.0, s.vehicle_stamp - src.vehicle_stamp);
-        r->metrics.add(s, retimeAdvice(sr->advice, sr->advice_dt, src.vehicle_lidar_to_world, s.vehicle_lidar_to_world,
-                                       shift));
+        r->metrics.add(
+            s, retimeAdvice(sr->advice, sr->advice_dt, src.vehicle_lidar_to_world, s.vehicle_lidar_to_world, shift));
         ++r->guided_frames;
       }
       else

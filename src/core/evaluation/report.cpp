@@ -75,8 +75,7 @@ std::string metricCells(const dataset::MetricsRow& m, int protocol)
   const double l2 = l2Average(m, &partial);
   s += " " + avgText(l2, partial) + " |";
   for (int h = 0; h < dataset::kHorizons; ++h)
-    s += " " + (m.collision_counted[h] > 0 ? fmt("%.2f", 100.0 * m.collision[protocol][h]) : std::string("n/a")) +
-         " |";
+    s += " " + (m.collision_counted[h] > 0 ? fmt("%.2f", 100.0 * m.collision[protocol][h]) : std::string("n/a")) + " |";
   const double col = collisionAverage(m, protocol, &partial);
   s += " " + avgText(col, partial, 100.0) + " |";
   return s;
@@ -192,9 +191,9 @@ std::string markdownReport(const EvaluationReport& rep, const RunInfo& info)
       bool pl = false, pu = false, po = false;
       const double l2 = l2Average(row, &pl), cu = collisionAverage(row, kUniV2X, &pu),
                    co = collisionAverage(row, kOriented, &po);
-      o << "| " << familyName(f) << " | " << modeName(mode) << " | " << row.samples << " | " << avgText(l2, pl)
-        << " | " << (row.counted[2] > 0 ? fmt("%.2f", row.l2[2]) : std::string("n/a")) << " | "
-        << avgText(cu, pu, 100.0) << " | " << avgText(co, po, 100.0) << " |\n";
+      o << "| " << familyName(f) << " | " << modeName(mode) << " | " << row.samples << " | " << avgText(l2, pl) << " | "
+        << (row.counted[2] > 0 ? fmt("%.2f", row.l2[2]) : std::string("n/a")) << " | " << avgText(cu, pu, 100.0)
+        << " | " << avgText(co, po, 100.0) << " |\n";
     }
 
   // Schedule and fallbacks.
@@ -210,8 +209,8 @@ std::string markdownReport(const EvaluationReport& rep, const RunInfo& info)
       o << ". " << rep.guidance_messages << " messages, " << fmt("%.0f", r.bandwidth.mean_message_bytes)
         << " bytes each on average, " << r.bandwidth.bytes << " bytes over " << fmt("%.1f", r.bandwidth.seconds)
         << " s: " << fmt("%.4g", r.bandwidth.bits_per_second) << " bits/s ("
-        << fmt("%.4g", r.bandwidth.bytes_per_second) << " bytes/s; nominal at 10 Hz / ratio: "
-        << fmt("%.4g", r.bandwidth.nominal_bits_per_second) << " bits/s).";
+        << fmt("%.4g", r.bandwidth.bytes_per_second)
+        << " bytes/s; nominal at 10 Hz / ratio: " << fmt("%.4g", r.bandwidth.nominal_bits_per_second) << " bits/s).";
       if (!rep.rejections.empty())
       {
         o << " Refused:";
@@ -224,9 +223,8 @@ std::string markdownReport(const EvaluationReport& rep, const RunInfo& info)
     {
       o << "- infra-advice: " << rep.advice_generated << " advice texts, " << rep.advice_parse_failures
         << " failed to parse ("
-        << fmt("%.1f", rep.advice_generated ? 100.0 * rep.advice_parse_failures / rep.advice_generated : 0.0)
-        << " %); " << r.guided_frames << " / " << r.frames
-        << " frames scored on advice, the rest on constant velocity:";
+        << fmt("%.1f", rep.advice_generated ? 100.0 * rep.advice_parse_failures / rep.advice_generated : 0.0) << " %); "
+        << r.guided_frames << " / " << r.frames << " frames scored on advice, the rest on constant velocity:";
       for (const auto& [why, n] : r.fallbacks)
         o << " " << why << " " << n;
       o << ". Text: " << fmt("%.4g", r.bandwidth.bits_per_second) << " bits/s.\n";
