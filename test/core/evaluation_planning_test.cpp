@@ -166,6 +166,38 @@ TEST(PlanningEvaluator, LatencyMedianAndP90)
   EXPECT_EQ(latencyStats({}).count, 0u);
 }
 
+TEST(PlanningEvaluator, ReportRowsInThePaperLayout)
+{
+  // The hand case above: one constant-velocity row with L2 0.5, 1, 1.5, 4, 5 (avg 2.4); with sample
+  // b's truth cut from 3.5 s and sample a's from 4.5 s, 5 s has no sample: n/a, and the average
+  // is over the four counted horizons, marked.
+  dataset::Sample a = sampleWith("fam_a", line(3, 0), {3, 1}, 0.0);
+  dataset::Sample b = sampleWith("fam_b", line(2, 0), {2, 0}, 0.1);
+  for (int k = 6; k < kFutureSteps; ++k)
+    b.future.valid[k] = 0;
+  PlanningEvaluator full(cvOnly(), nullptr, nullptr);
+  full.addSequence({a, b}, sequenceInfo(0));
+  RunInfo info;
+  info.source = "hand";
+  const std::string md = markdownReport(full.report(), info);
+  EXPECT_NE(md.find("| constant-velocity | 0.50 | 1.00 | 1.50 | 4.00 | 5.00 | 2.40 | 0.00 | 0.00 | 0.00 | 0.00 | "
+                    "0.00 | 0.00 | 0 |"),
+            std::string::npos)
+      << md;
+  for (int k = 8; k < kFutureSteps; ++k)
+    a.future.valid[k] = 0;
+  PlanningEvaluator cut(cvOnly(), nullptr, nullptr);
+  cut.addSequence({a, b}, sequenceInfo(0));
+  const EvaluationReport r = cut.report();
+  const std::string md2 = markdownReport(r, info);
+  EXPECT_NE(md2.find("| constant-velocity | 0.50 | 1.00 | 1.50 | 4.00 | n/a | 1.75* |"), std::string::npos) << md2;
+  const nlohmann::json j = jsonReport(r, info);
+  const auto& l2 = j["modes"][0]["overall"]["l2_m"];
+  EXPECT_TRUE(l2["5s"].is_null());
+  EXPECT_NEAR(l2["avg"].get<double>(), 1.75, 1e-12);
+  EXPECT_EQ(j["modes"][0]["mode"], "constant-velocity");
+}
+
 // Infrastructure indices of consecutive vehicle frames: -1, 0, 0, 1, 2, 4, 6, 6, 10, 11 (sweep j
 // at 0.1 j s; vehicle stamps below, each after its own sweep). At 5:1 sweeps 0, 5, 10 are
 // scheduled; sweep 0 is fed by sample 1, sweep 5 by none, sweep 10 by sample 8; sample 9 (own
