@@ -418,6 +418,11 @@ TEST(PlanningEvaluatorModels, UnparsableAdviceFallsBackToConstantVelocity)
   EXPECT_DOUBLE_EQ(adv.metrics.overall().l2_avg, r.modes[2].metrics.overall().l2_avg);
   EXPECT_EQ(r.modes[0].frames, 10u);
   EXPECT_EQ(r.guidance_messages, 0u);  // no cooperative mode: nothing encoded
+  // Ego-only alone runs no infrastructure model at all.
+  const EvaluationReport e = runCoop(m, model::GuidanceEncoding::Float32, {Mode::kEgoOnly});
+  EXPECT_EQ(e.modes[0].frames, 10u);
+  EXPECT_EQ(e.latency.count("infra_step"), 0u);
+  EXPECT_DOUBLE_EQ(e.modes[0].metrics.overall().l2_avg, r.modes[0].metrics.overall().l2_avg);
 }
 
 TEST(PlanningEvaluatorModels, RefusesAMismatchedPairAndMissingModels)

@@ -490,7 +490,7 @@ void PlanningEvaluator::addSequence(const std::vector<dataset::Sample>& samples,
     const GuidanceUse use = schedule.use[i];
     const int j = schedule.slots[i].infrastructure_frame_index;
     const SweepResult* sr = nullptr;
-    if (use == GuidanceUse::kGuidance)
+    if (use == GuidanceUse::kGuidance && (coop || advice))
       sr = &sweeps.at(j);
     if (ModeResult* r = result(Mode::kConstantVelocity))
     {
