@@ -40,7 +40,7 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_dataset
-            dh_vlm_model dh_vlm_training dh_vlm_ros dh_vlm_nodelets
+            dh_vlm_model dh_vlm_training dh_vlm_evaluation dh_vlm_ros dh_vlm_nodelets
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
                  message_filters nodelet message_runtime)
 
@@ -103,8 +103,13 @@ target_link_libraries(dh_vlm_model PUBLIC dh_vlm_nn dh_vlm_perception dh_vlm_tex
 dh_vlm_core_library(training)
 target_link_libraries(dh_vlm_training PUBLIC dh_vlm_dataset dh_vlm_model)
 
+# Open-loop planning evaluation (the modes, the schedule, metrics, bandwidth, latency, the
+# activation figure) over the training library's sample -> model inputs.
+dh_vlm_core_library(evaluation)
+target_link_libraries(dh_vlm_evaluation PUBLIC dh_vlm_training)
+
 set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion
-                          dh_vlm_dataset dh_vlm_model dh_vlm_training)
+                          dh_vlm_dataset dh_vlm_model dh_vlm_training dh_vlm_evaluation)
 
 # ---------------------------------------------------------------- ROS glue and nodelets
 # src/ros: conversions, the bag writer and the ROS wrappers of the core classes, each built from
@@ -134,6 +139,7 @@ set(DH_VLM_TOOL_LIBS_make_qa dh_vlm_dataset)
 set(DH_VLM_TOOL_LIBS_cloud_stats dh_vlm_data)
 set(DH_VLM_TOOL_LIBS_dairv2x_to_bag dh_vlm_ros)
 set(DH_VLM_TOOL_LIBS_evaluate_perception dh_vlm_fusion)
+set(DH_VLM_TOOL_LIBS_evaluate_planning dh_vlm_evaluation)
 set(DH_VLM_TOOL_LIBS_bench_perception dh_vlm_fusion dh_vlm_sim)
 set(DH_VLM_TOOL_LIBS_llm_forward dh_vlm_nn dh_vlm_text)
 set(DH_VLM_TOOL_LIBS_synthesize_spd dh_vlm_sim)
@@ -231,6 +237,9 @@ if(CATKIN_ENABLE_TESTING)
                   ARGS --dataset %TMP%/none --out %TMP%/qa.jsonl)
   dh_vlm_cli_test(evaluate_perception FLAGS --root --format --split --json --quiet --dump MALFORMED --split bogus
                   ARGS --root %TMP% --format spd)
+  dh_vlm_cli_test(evaluate_planning FLAGS --root --dataset --split --queries --mode --ratio --encoding
+                  --max-guidance-age --infra-model --ego-model --max-samples --advice-tokens --threads --json
+                  --activation-png MALFORMED --ratio x5 ARGS --dataset %TMP%/none --mode constant-velocity)
   dh_vlm_cli_test(bench_perception FLAGS --root --sweeps --repeats --fusion-agents --fusion-repeats --seed --json
                   MALFORMED --sweeps x3 ARGS --root %TMP% --sweeps 1 --repeats 1)
   dh_vlm_cli_test(bench_dhvlm FLAGS --infra-arch --ego-arch --infra-model --ego-model --random-weights --agents --lanes
