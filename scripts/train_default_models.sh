@@ -107,6 +107,7 @@ for s in 1 2 3; do cp "stage$s/loss.png" "$models/stage${s}_loss.png"; done
 du -sh "$models/infra-tiny" "$models/ego-tiny"
 if [ "$evaluate" = 1 ]; then
   step "evaluate_planning on the test split ..."
-  DH_VLM_MODELS_DIR=$models run evaluate_planning --dataset samples_test --mode all | tee evaluate_test.md
+  DH_VLM_MODELS_DIR=$models run evaluate_planning --dataset samples_test --split all --mode all \
+    --activation-png "$work/activation_test.png" | tee evaluate_test.md
 fi
 step "done in $(( $(date +%s) - start )) s"

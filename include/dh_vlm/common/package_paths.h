@@ -7,9 +7,9 @@
 
 namespace dh_vlm
 {
-// `relative` (e.g. "models/ego-tiny") under, in this order: $DH_VLM_PACKAGE_DIR (a package
-// root, e.g. a source checkout, for tools run from elsewhere), $env_var (a folder standing in for
-// the relative path's first component, e.g. DH_VLM_MODELS_DIR for "models/..."), then every
+// `relative` (e.g. "models/ego-tiny") under, in this order: $env_var (a folder standing in for
+// the relative path's first component, e.g. DH_VLM_MODELS_DIR for "models/..."), then
+// $DH_VLM_PACKAGE_DIR (a package root, e.g. a source checkout, for tools run from elsewhere), then every
 // folder above the running executable, as P/relative and P/share/dh_vlm/relative. Throws
 // dh_vlm::Error naming `relative` and the variable when none exists.
 std::string findPackagePath(const std::string& relative, const std::string& env_var);

@@ -15,8 +15,6 @@ std::string findPackagePath(const std::string& relative, const std::string& env_
 {
   std::vector<fs::path> candidates;
   const fs::path rel(relative);
-  if (const char* root = std::getenv("DH_VLM_PACKAGE_DIR"))
-    candidates.push_back(fs::path(root) / rel);
   if (const char* env = env_var.empty() ? nullptr : std::getenv(env_var.c_str()))
   {
     // The variable names the folder of the first component: DH_VLM_MODELS_DIR=/x finds
@@ -26,6 +24,8 @@ std::string findPackagePath(const std::string& relative, const std::string& env_
       rest /= *it;
     candidates.push_back(fs::path(env) / rest);
   }
+  if (const char* root = std::getenv("DH_VLM_PACKAGE_DIR"))
+    candidates.push_back(fs::path(root) / rel);
   std::error_code ec;
   const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
   if (!ec)
