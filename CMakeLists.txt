@@ -14,7 +14,7 @@ set(DH_VLM_WARNINGS -Wall -Wextra -Werror)
 
 find_package(catkin REQUIRED COMPONENTS
   roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros tf2_eigen rosbag
-  cv_bridge message_filters nodelet pluginlib message_generation)
+  cv_bridge message_filters nodelet pluginlib diagnostic_updater message_generation)
 find_package(Torch REQUIRED)
 find_package(PCL REQUIRED COMPONENTS common io)
 # The readers link common + io only; the perception library adds its components privately.
@@ -40,9 +40,10 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_dataset
-            dh_vlm_model dh_vlm_training dh_vlm_ros dh_vlm_nodelets
+            dh_vlm_model dh_vlm_training dh_vlm_cooperative dh_vlm_ros dh_vlm_nodelets dh_vlm_ros_cooperative
+            dh_vlm_cooperative_nodelets
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
-                 message_filters nodelet message_runtime)
+                 message_filters nodelet diagnostic_updater message_runtime)
 
 # ---------------------------------------------------------------- core libraries (no ROS)
 # One shared library per concern, src/core/NAME/*.cpp -> dh_vlm_NAME, dependencies in one
@@ -103,13 +104,18 @@ target_link_libraries(dh_vlm_model PUBLIC dh_vlm_nn dh_vlm_perception dh_vlm_tex
 dh_vlm_core_library(training)
 target_link_libraries(dh_vlm_training PUBLIC dh_vlm_dataset dh_vlm_model)
 
+# The cooperative pipeline's ROS-free parts (guidance acceptance, worker, safety check, the
+# planner head on its own, ego state, sweep schedule, stream statistics): model + dataset.
+dh_vlm_core_library(cooperative)
+target_link_libraries(dh_vlm_cooperative PUBLIC dh_vlm_dataset dh_vlm_model)
+
 set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion
-                          dh_vlm_dataset dh_vlm_model dh_vlm_training)
+                          dh_vlm_dataset dh_vlm_model dh_vlm_training dh_vlm_cooperative)
 
 # ---------------------------------------------------------------- ROS glue and nodelets
 # src/ros: conversions, the bag writer and the ROS wrappers of the core classes, each built from
 # (nh, private nh); src/nodelets: the nodelet shells over those wrappers (nodelet_plugins.xml).
-file(GLOB_RECURSE DH_VLM_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
+file(GLOB DH_VLM_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
 add_library(dh_vlm_ros SHARED ${DH_VLM_ROS_SOURCES})
 target_include_directories(dh_vlm_ros PUBLIC include)
 target_include_directories(dh_vlm_ros SYSTEM PUBLIC ${catkin_INCLUDE_DIRS})
@@ -122,6 +128,18 @@ add_library(dh_vlm_nodelets SHARED ${DH_VLM_NODELET_SOURCES})
 target_compile_options(dh_vlm_nodelets PRIVATE ${DH_VLM_WARNINGS})
 target_link_libraries(dh_vlm_nodelets PUBLIC dh_vlm_ros)
 
+# The cooperative wrappers (InfraVlm, EgoVlm, Planner) and their nodelets link the model
+# (libtorch): libraries of their own, so that dh_vlm_ros users (the bag converter, Perception,
+# QueryFusion) do not load it.
+file(GLOB DH_VLM_ROS_COOPERATIVE_SOURCES CONFIGURE_DEPENDS src/ros/cooperative/*.cpp)
+add_library(dh_vlm_ros_cooperative SHARED ${DH_VLM_ROS_COOPERATIVE_SOURCES})
+target_compile_options(dh_vlm_ros_cooperative PRIVATE ${DH_VLM_WARNINGS})
+target_link_libraries(dh_vlm_ros_cooperative PUBLIC dh_vlm_ros dh_vlm_cooperative)
+file(GLOB DH_VLM_COOPERATIVE_NODELET_SOURCES CONFIGURE_DEPENDS src/nodelets/cooperative/*.cpp)
+add_library(dh_vlm_cooperative_nodelets SHARED ${DH_VLM_COOPERATIVE_NODELET_SOURCES})
+target_compile_options(dh_vlm_cooperative_nodelets PRIVATE ${DH_VLM_WARNINGS})
+target_link_libraries(dh_vlm_cooperative_nodelets PUBLIC dh_vlm_ros_cooperative)
+
 # ---------------------------------------------------------------- tools: src/tools/NAME.cpp -> NAME
 # Each tool links the libraries it uses and no more (the converter must not load libtorch).
 set(DH_VLM_TOOL_LIBS_bench_dhvlm dh_vlm_model)
@@ -133,6 +151,7 @@ set(DH_VLM_TOOL_LIBS_build_dataset dh_vlm_dataset)
 set(DH_VLM_TOOL_LIBS_make_qa dh_vlm_dataset)
 set(DH_VLM_TOOL_LIBS_cloud_stats dh_vlm_data)
 set(DH_VLM_TOOL_LIBS_dairv2x_to_bag dh_vlm_ros)
+set(DH_VLM_TOOL_LIBS_evaluate_bag dh_vlm_ros dh_vlm_dataset)
 set(DH_VLM_TOOL_LIBS_evaluate_perception dh_vlm_fusion)
 set(DH_VLM_TOOL_LIBS_bench_perception dh_vlm_fusion dh_vlm_sim)
 set(DH_VLM_TOOL_LIBS_llm_forward dh_vlm_nn dh_vlm_text)
@@ -153,7 +172,7 @@ foreach(src ${DH_VLM_TOOL_SOURCES})
 endforeach()
 
 # ---------------------------------------------------------------- install (colcon has no devel space)
-install(TARGETS ${DH_VLM_CORE_LIBRARIES} dh_vlm_ros dh_vlm_nodelets
+install(TARGETS ${DH_VLM_CORE_LIBRARIES} dh_vlm_ros dh_vlm_nodelets dh_vlm_ros_cooperative dh_vlm_cooperative_nodelets
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})

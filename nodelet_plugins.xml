@@ -1,3 +1,4 @@
+<class_libraries>
 <!-- Nodelets of dh_vlm (docs/architecture.md, "Nodelets"): thin shells over the ROS wrappers in
      src/ros, which are thin shells over the core classes. -->
 <library path="lib/libdh_vlm_nodelets">
@@ -19,3 +20,30 @@
     </description>
   </class>
 </library>
+<!-- The cooperative nodelets link the model (libtorch): a library of their own, so that loading
+     Perception or QueryFusion does not load libtorch. -->
+<library path="lib/libdh_vlm_cooperative_nodelets">
+  <class name="dh_vlm/InfraVlm" type="dh_vlm::InfraVlmNodelet" base_class_type="nodelet::Nodelet">
+    <description>
+      Infrastructure model: fused queries (~fused_queries) + command + ego grounding from tf2 ->
+      InfraModel (HLA, temporal window) on 1 in `ratio` infrastructure sweeps, on a worker thread
+      (stale inputs dropped) -> ~guidance (dh_vlm/LatentGuidance) and ~advice (dh_vlm/InfraAdvice).
+    </description>
+  </class>
+  <class name="dh_vlm/EgoVlm" type="dh_vlm::EgoVlmNodelet" base_class_type="nodelet::Nodelet">
+    <description>
+      Ego model: vehicle queries (~queries) + command -> pass 1 -> IDLE with the freshest accepted
+      guidance (~guidance; fingerprint, tag and age checked) -> pass 2, or ego-only without it ->
+      ~planning_latent (dh_vlm/PlanningLatent) and ~activation_map (nav_msgs/OccupancyGrid).
+    </description>
+  </class>
+  <class name="dh_vlm/Planner" type="dh_vlm::PlannerNodelet" base_class_type="nodelet::Nodelet">
+    <description>
+      Planner: PlanningLatent + the sweep's vehicle queries -> the ego model's planner head ->
+      safety check (kinematic limits, footprint against the perceived boxes at constant velocity;
+      braking fallback) -> ~trajectory (dh_vlm/Trajectory), ~path (nav_msgs/Path), ~markers.
+    </description>
+  </class>
+</library>
+
+</class_libraries>

@@ -27,6 +27,7 @@
   <depend>tf2_ros</depend>
   <depend>tf2_eigen</depend>
   <depend>message_filters</depend>
+  <depend>diagnostic_updater</depend>
   <depend>nodelet</depend>
   <depend>pluginlib</depend>
   <depend>rosbag</depend>

@@ -10,6 +10,10 @@ std_msgs/Header header
 # Time the agent boxes hold for (s): header.stamp for one side; the fusion time after fusion
 # (the boxes of both sides moved there with their velocities).
 time boxes_stamp
+# Sensor time of the infrastructure sweep in these queries (s): header.stamp on infrastructure
+# queries, the fused infrastructure sweep's on fused ones (the stamp the infrastructure model's
+# guidance names as its source_stamp), zero on vehicle queries.
+time infrastructure_stamp
 # Who produced the queries.
 uint8 SOURCE_VEHICLE=0
 uint8 SOURCE_INFRASTRUCTURE=1

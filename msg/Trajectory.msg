@@ -4,10 +4,14 @@
 std_msgs/Header header
 # Time between consecutive waypoints (s); 0.5 s in the paper's protocol.
 float32 dt
-# Waypoint positions, waypoint i at header.stamp + (i+1)*dt (m, header frame).
+# Waypoint positions to drive, waypoint i at header.stamp + (i+1)*dt (m, header frame): the
+# model's when the safety check passed, the braking fallback's otherwise.
 geometry_msgs/Point[] waypoints
 # Heading at each waypoint about +z (rad, header frame); same length as waypoints.
 float32[] yaw
+# The planner head's own waypoints (m, header frame), whatever the safety check said (what the
+# open-loop metrics score).
+geometry_msgs/Point[] model_waypoints
 # Planning mode.
 uint8 MODE_EGO_ONLY=0
 uint8 MODE_COOPERATIVE=1
@@ -16,3 +20,17 @@ uint8 mode
 float32 guidance_age
 # Sequence number of the guidance used (LatentGuidance.sequence); 0 in ego-only mode.
 uint32 guidance_sequence
+# Safety check of model_waypoints (cooperative/safety_check.h): the first failed check.
+uint8 SAFETY_OK=0
+uint8 SAFETY_NON_FINITE=1
+uint8 SAFETY_SPEED=2
+uint8 SAFETY_ACCELERATION=3
+uint8 SAFETY_CURVATURE=4
+uint8 SAFETY_COLLISION=5
+uint8 safety
+# Human-readable reason of the failure (empty when SAFETY_OK).
+string safety_reason
+# true: waypoints are the braking fallback (safety != SAFETY_OK).
+bool fallback
+# Whether the fallback itself passes the check (true when no fallback was needed).
+bool fallback_safe

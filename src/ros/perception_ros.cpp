@@ -276,7 +276,12 @@ void PerceptionRos::onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg)
   header.frame_id = frame;
   try
   {
-    queries_pub_.publish(boost::make_shared<dh_vlm::PerceptionQueries>(toPerceptionQueriesMsg(q, header)));
+    auto queries = boost::make_shared<dh_vlm::PerceptionQueries>(toPerceptionQueriesMsg(q, header));
+    if (side_ == perception::Side::kInfrastructure)
+    {
+      queries->infrastructure_stamp = stamp;
+    }
+    queries_pub_.publish(queries);
   }
   catch (const Error& e)
   {

@@ -255,6 +255,8 @@ void QueryFusionRos::onInfrastructure(const dh_vlm::PerceptionQueries::ConstPtr&
   try
   {
     auto fused_msg = boost::make_shared<dh_vlm::PerceptionQueries>(toPerceptionQueriesMsg(out, header));
+    // What the infrastructure model's guidance names as the sweep it describes.
+    fused_msg->infrastructure_stamp = ti;
     fused_pub_.publish(fused_msg);
   }
   catch (const Error& e)

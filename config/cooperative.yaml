@@ -1,0 +1,42 @@
+# Parameters of the cooperative nodelets (launch/cooperative_pipeline.launch loads this file at
+# the root namespace: each top-level key is one nodelet's private namespace). Every key listed
+# here is required: a nodelet started without it refuses to start, naming it. Units: m, s,
+# m/s, rad as the names say; frames as in docs/architecture.md.
+
+infra_vlm:
+  model: ""                        # infrastructure model folder; "" = the shipped models/infra-tiny
+  fixed_frame: world               # frame through which the ego grounding is looked up
+  infrastructure_frame: infrastructure_lidar
+  ratio: 5                         # the model runs on sweep index % ratio == 0 (1 in 5: 2 Hz at 10 Hz sweeps)
+  encoding: float16                # guidance payload: float32 | float16 | int8
+  tf_timeout: 0.05                 # wait for the ego grounding transform (s)
+  command_max_age: 1.0             # a command older than this at the vehicle stamp is not used (STRAIGHT) (s)
+  advice: true                     # also generate the text advice (after the guidance is sent), when subscribed
+  advice_max_tokens: 0             # 0: the model config's advice_max_tokens
+  threads: 1                       # torch intra-op threads of this process
+  queue_size: 2                    # input and output queues (messages)
+
+ego_vlm:
+  model: ""                        # ego model folder; "" = the shipped models/ego-tiny
+  fixed_frame: world               # frame of the vehicle_lidar pose (yaw rate)
+  max_guidance_age: 0.5            # guidance older than this at the vehicle sweep stamp is stale (s)
+  guidance_history: 8              # accepted guidance messages kept (messages)
+  tf_timeout: 0.02                 # wait for the sweep's pose (s)
+  command_max_age: 1.0             # (s)
+  threads: 1
+  queue_size: 2
+
+planner:
+  model: ""                        # the same ego model folder as ego_vlm (its planner head); "" = models/ego-tiny
+  min_score: 0.0                   # perceived agents below this score are not obstacles
+  queue_size: 5                    # also sizes the latent/queries synchroniser (x4)
+  safety:
+    max_speed: 25.0                # m/s
+    max_acceleration: 4.0          # m/s^2
+    max_deceleration: 8.0          # m/s^2
+    max_curvature: 0.25            # 1/m
+    curvature_min_speed: 1.0       # m/s: slower segments are not checked for curvature
+    ego_length: 4.084              # m
+    ego_width: 1.85                # m
+    margin: 0.3                    # m on every side of the ego footprint
+    brake_deceleration: 4.0        # m/s^2 of the braking fallback

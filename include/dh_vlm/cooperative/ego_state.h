@@ -1,0 +1,100 @@
+// Live ego state for the prompts (model::EgoState) and the sweep schedule of the infrastructure
+// model, as the ROS pipeline computes them frame by frame (no future frames, unlike the data
+// set's central differences):
+//   - speed: the measured over-ground speed at the sweep (PerceptionQueries.sensor_velocity,
+//     BEV norm);
+//   - acceleration: the change of that speed since the previous sweep / the time between them;
+//   - yaw rate: the change of the vehicle_lidar heading in the fixed frame since the previous
+//     sweep / the time (0 without a pose).
+// The first sweep (or the first after time went backwards, a bag loop) has acceleration and
+// yaw rate 0.
+#pragma once
+
+#include "dh_vlm/data/planning_labels.h"
+#include "dh_vlm/model/scene_prompt.h"
+
+#include <Eigen/Geometry>
+
+#include <cstdint>
+#include <deque>
+#include <mutex>
+#include <optional>
+#include <utility>
+
+namespace dh_vlm
+{
+namespace cooperative
+{
+class EgoStateEstimator
+{
+public:
+  // stamp (s); speed (m/s); lidar_to_world: the vehicle_lidar pose in the fixed frame, when known.
+  model::EgoState update(double stamp, double speed, const std::optional<Eigen::Isometry3d>& lidar_to_world);
+  void reset()
+  {
+    last_.reset();
+  }
+
+private:
+  struct Last
+  {
+    double stamp;
+    double speed;
+    std::optional<double> yaw;
+  };
+  std::optional<Last> last_;
+};
+
+// Counts the infrastructure sweeps of one stream from start-up (index 0 = the first sweep seen)
+// and says which ones the infrastructure model runs on: index % ratio == 0, the rule of
+// dataset::scheduledGuidance. A stamp not after the previous one starts the count again (a bag
+// loop or restart: a new sequence). A repeated stamp is the same sweep (not counted twice).
+class SweepSchedule
+{
+public:
+  explicit SweepSchedule(int ratio);  // ratio >= 1, else dh_vlm::Error("", "ratio", ...)
+
+  struct Tick
+  {
+    int64_t index = 0;       // sweep index in the current sequence
+    bool scheduled = false;  // index % ratio == 0
+    bool restarted = false;  // this sweep started a new sequence (index 0 after an earlier one)
+    bool repeated = false;   // same stamp as the previous sweep: not a new sweep
+  };
+  Tick next(double stamp);
+  int ratio() const
+  {
+    return ratio_;
+  }
+
+private:
+  int ratio_;
+  std::optional<double> last_stamp_;
+  int64_t index_ = -1;
+};
+
+}  // namespace cooperative
+}  // namespace dh_vlm
+
+namespace dh_vlm
+{
+namespace cooperative
+{
+// The driving commands received (stamp, command), to look up the one that applies at a sweep:
+// the latest with stamp <= the sweep stamp and at most max_age_s older. Thread-safe.
+class CommandHistory
+{
+public:
+  explicit CommandHistory(double max_age_s, std::size_t capacity = 64) : max_age_s_(max_age_s), capacity_(capacity) {}
+  void add(double stamp, data::DrivingCommand command);
+  std::optional<data::DrivingCommand> at(double stamp) const;
+
+private:
+  double max_age_s_;
+  std::size_t capacity_;
+  mutable std::mutex mutex_;
+  std::deque<std::pair<double, data::DrivingCommand>> commands_;  // ascending stamp
+};
+
+}  // namespace cooperative
+}  // namespace dh_vlm

@@ -1,0 +1,128 @@
+// ROS wrapper of the infrastructure model (model::InfraModel), behind the dh_vlm/InfraVlm
+// nodelet. Built from (nh, private nh); parameters read once here (config/cooperative.yaml,
+// namespace infra_vlm; a missing one is a start-up error naming it).
+//
+// Inputs: ~fused_queries (dh_vlm/PerceptionQueries from QueryFusion: vehicle_lidar at the
+// vehicle stamp, infrastructure_stamp = the fused infrastructure sweep), ~command
+// (dh_vlm/DrivingCommand: the vehicle's route command, which the vehicle shares with its
+// queries; in a converted bag /vehicle/command), and tf2.
+//
+// Schedule: every fused message is one infrastructure sweep; SweepSchedule counts them from
+// start-up (a stamp going backwards, a bag loop, restarts the count and the temporal window),
+// and the model runs on sweep index % ratio == 0, the rule of dataset::scheduledGuidance (1 in
+// 5 sweeps, 2 Hz for 10 Hz sweeps). The temporal window is keyed by index / ratio (consecutive
+// scheduled sweeps are one window frame apart, so that k = 5 of them fit in the aggregator's
+// max_age); a dropped sweep (missing tf, model busy) leaves a gap of ages, not a shifted slot.
+//
+// Scene (as training::infraScene builds it): the fused agents and lanes; the command that
+// applied at the vehicle stamp (CommandHistory; STRAIGHT and counted when none within
+// command_max_age); the ego state from the queries' sensor_velocity and the vehicle_lidar
+// pose in fixed_frame at consecutive stamps (EgoStateEstimator); the ego grounding: the
+// vehicle_lidar origin and heading at the vehicle stamp in infrastructure_lidar at the
+// infrastructure stamp, from tf2 (frame skipped and counted as missing_tf without it).
+//
+// Work: the scheduled messages go to a LatestWorker (the model never runs in the manager's
+// callback queue; an input still pending when the next arrives is dropped and counted). Per
+// run: InfraModel::step -> encodeGuidance (encoding) -> ~guidance (dh_vlm/LatentGuidance,
+// header.stamp = publication time, source_stamp = the infrastructure sweep stamp, sequence
+// counting from 1), then, when advice is on, InfraModel::advise -> ~advice (dh_vlm/InfraAdvice,
+// waypoints in vehicle_lidar at the vehicle stamp, as the model writes them) and
+// ~advice_markers (the text above the ego and the suggested waypoints as a line, for rviz).
+// Diagnostics (diagnostic_updater, 1 Hz): guidance rate, latency from the infrastructure stamp
+// to publication (p50/p90/p99), model time, drops and every skip counter.
+#pragma once
+
+#include "dh_vlm/cooperative/ego_state.h"
+#include "dh_vlm/cooperative/latest_worker.h"
+#include "dh_vlm/cooperative/pipeline_stats.h"
+#include "dh_vlm/model/guidance_codec.h"
+#include "dh_vlm/model/infra_model.h"
+
+#include <diagnostic_updater/diagnostic_updater.h>
+#include <dh_vlm/DrivingCommand.h>
+#include <dh_vlm/PerceptionQueries.h>
+#include <ros/ros.h>
+#include <tf2_ros/buffer.h>
+#include <tf2_ros/transform_listener.h>
+
+#include <atomic>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+
+namespace dh_vlm
+{
+namespace rosglue
+{
+struct InfraVlmCounters
+{
+  long messages = 0;         // fused messages received
+  long bad_messages = 0;     // failed validation
+  long scheduled = 0;        // sweeps with index % ratio == 0
+  long dropped = 0;          // scheduled inputs replaced before the worker took them
+  long missing_tf = 0;       // no grounding transform
+  long missing_command = 0;  // planned with STRAIGHT
+  long restarts = 0;         // time went backwards
+  long model_errors = 0;
+  long guidance = 0;  // published
+  long advice = 0;
+  long advice_unparsed = 0;
+};
+
+class InfraVlmRos
+{
+public:
+  InfraVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh);
+  ~InfraVlmRos();
+  InfraVlmRos(const InfraVlmRos&) = delete;
+  InfraVlmRos& operator=(const InfraVlmRos&) = delete;
+
+  InfraVlmCounters counters() const;
+
+private:
+  struct Job
+  {
+    dh_vlm::PerceptionQueries::ConstPtr msg;
+    cooperative::SweepSchedule::Tick tick;
+  };
+  void onFused(const dh_vlm::PerceptionQueries::ConstPtr& msg);
+  void onCommand(const dh_vlm::DrivingCommand::ConstPtr& msg);
+  void run(Job& job);
+  void diagnose(diagnostic_updater::DiagnosticStatusWrapper& status);
+
+  ros::NodeHandle nh_, pnh_;
+  // Parameters.
+  std::string model_folder_;
+  std::string fixed_frame_, infrastructure_frame_;
+  int ratio_ = 5;
+  model::GuidanceEncoding encoding_ = model::GuidanceEncoding::Float16;
+  double tf_timeout_s_ = 0.05;
+  bool advice_ = true;
+  int advice_max_tokens_ = 0;
+
+  std::unique_ptr<model::InfraModel> model_;
+  std::string fingerprint_;
+  std::optional<nn::RunState> state_;             // worker thread only
+  std::optional<model::TemporalWindow> window_;  // worker thread only
+  cooperative::EgoStateEstimator ego_state_;  // worker thread only
+  cooperative::CommandHistory commands_;
+  cooperative::SweepSchedule schedule_;  // callback only
+  uint32_t sequence_ = 0;                // worker thread only
+
+  tf2_ros::Buffer buffer_;
+  tf2_ros::TransformListener listener_;
+  ros::Subscriber fused_sub_, command_sub_;
+  ros::Publisher guidance_pub_, advice_pub_, advice_markers_pub_;
+  diagnostic_updater::Updater updater_;
+  ros::Timer diag_timer_;
+  cooperative::StreamStats guidance_stats_;
+  cooperative::StreamStats model_ms_;  // "latency" = model wall time (s)
+
+  mutable std::mutex mutex_;  // counters_
+  InfraVlmCounters counters_;
+  std::unique_ptr<cooperative::LatestWorker<Job>> worker_;  // last: stopped first
+};
+
+}  // namespace rosglue
+}  // namespace dh_vlm

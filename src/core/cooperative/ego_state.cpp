@@ -1,0 +1,108 @@
+// Live ego state and the infrastructure sweep schedule (see include/dh_vlm/cooperative/ego_state.h).
+#include "dh_vlm/cooperative/ego_state.h"
+
+#include "dh_vlm/common/error.h"
+
+#include <cmath>
+
+namespace dh_vlm
+{
+namespace cooperative
+{
+model::EgoState EgoStateEstimator::update(double stamp, double speed,
+                                          const std::optional<Eigen::Isometry3d>& lidar_to_world)
+{
+  model::EgoState s;
+  s.speed = std::isfinite(speed) ? speed : 0.0;
+  std::optional<double> yaw;
+  if (lidar_to_world)
+  {
+    const Eigen::Vector3d x = lidar_to_world->linear() * Eigen::Vector3d::UnitX();
+    yaw = std::atan2(x.y(), x.x());
+  }
+  if (last_ && stamp > last_->stamp)
+  {
+    const double dt = stamp - last_->stamp;
+    s.acceleration = (s.speed - last_->speed) / dt;
+    if (yaw && last_->yaw)
+    {
+      s.yaw_rate = std::atan2(std::sin(*yaw - *last_->yaw), std::cos(*yaw - *last_->yaw)) / dt;
+    }
+  }
+  if (!last_ || stamp != last_->stamp)
+  {
+    last_ = Last{stamp, s.speed, yaw};
+  }
+  return s;
+}
+
+SweepSchedule::SweepSchedule(int ratio) : ratio_(ratio)
+{
+  if (ratio < 1)
+  {
+    throw Error("", "ratio", "must be >= 1, got " + std::to_string(ratio));
+  }
+}
+
+SweepSchedule::Tick SweepSchedule::next(double stamp)
+{
+  Tick t;
+  if (last_stamp_ && stamp == *last_stamp_)
+  {
+    t.index = index_;
+    t.repeated = true;
+    t.scheduled = false;
+    return t;
+  }
+  if (last_stamp_ && stamp < *last_stamp_)
+  {
+    index_ = -1;
+    t.restarted = true;
+  }
+  ++index_;
+  last_stamp_ = stamp;
+  t.index = index_;
+  t.scheduled = index_ % ratio_ == 0;
+  return t;
+}
+
+}  // namespace cooperative
+}  // namespace dh_vlm
+
+namespace dh_vlm
+{
+namespace cooperative
+{
+void CommandHistory::add(double stamp, data::DrivingCommand command)
+{
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!commands_.empty() && stamp < commands_.back().first)
+  {
+    commands_.clear();  // time went backwards: a bag loop
+  }
+  commands_.emplace_back(stamp, command);
+  while (commands_.size() > capacity_)
+  {
+    commands_.pop_front();
+  }
+}
+
+std::optional<data::DrivingCommand> CommandHistory::at(double stamp) const
+{
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (auto it = commands_.rbegin(); it != commands_.rend(); ++it)
+  {
+    if (it->first <= stamp)
+    {
+      if (stamp - it->first <= max_age_s_)
+      {
+        return it->second;
+      }
+      return std::nullopt;
+    }
+  }
+  return std::nullopt;
+}
+
+}  // namespace cooperative
+}  // namespace dh_vlm
