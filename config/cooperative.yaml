@@ -11,7 +11,8 @@ infra_vlm:
   encoding: float16                # guidance payload: float32 | float16 | int8
   tf_timeout: 0.05                 # wait for the ego grounding transform (s)
   command_max_age: 1.0             # a command older than this at the vehicle stamp is not used (STRAIGHT) (s)
-  advice: true                     # also generate the text advice (after the guidance is sent), when subscribed
+  generate_advice: true            # also generate the text advice (after the guidance is sent), when subscribed
+  advice_every: 4                  # advice on every 4th guidance (it runs on the model's worker after the guidance)
   advice_max_tokens: 0             # 0: the model config's advice_max_tokens
   threads: 1                       # torch intra-op threads of this process
   queue_size: 2                    # input and output queues (messages)

@@ -25,7 +25,8 @@
 // callback queue; an input still pending when the next arrives is dropped and counted). Per
 // run: InfraModel::step -> encodeGuidance (encoding) -> ~guidance (dh_vlm/LatentGuidance,
 // header.stamp = publication time, source_stamp = the infrastructure sweep stamp, sequence
-// counting from 1), then, when advice is on, InfraModel::advise -> ~advice (dh_vlm/InfraAdvice,
+// counting from 1), then, when advice is on, on every advice_every-th guidance (generation continues the
+// step's KV cache on the same worker, so it delays the next sweep), InfraModel::advise -> ~advice (dh_vlm/InfraAdvice,
 // waypoints in vehicle_lidar at the vehicle stamp, as the model writes them) and
 // ~advice_markers (the text above the ego and the suggested waypoints as a line, for rviz).
 // Diagnostics (diagnostic_updater, 1 Hz): guidance rate, latency from the infrastructure stamp
@@ -100,6 +101,7 @@ private:
   double tf_timeout_s_ = 0.05;
   bool advice_ = true;
   int advice_max_tokens_ = 0;
+  int advice_every_ = 4;
 
   std::unique_ptr<model::InfraModel> model_;
   std::string fingerprint_;

@@ -57,7 +57,8 @@ InfraVlmRos::InfraVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   ratio_ = schedule_.ratio();
   encoding_ = model::parseEncoding(requireParam<std::string>(pnh_, "encoding"));
   tf_timeout_s_ = requireParam<double>(pnh_, "tf_timeout");
-  advice_ = requireParam<bool>(pnh_, "advice");
+  advice_ = requireParam<bool>(pnh_, "generate_advice");
+  advice_every_ = positiveInt(pnh_, "advice_every");
   advice_max_tokens_ = requireParam<int>(pnh_, "advice_max_tokens");
   const int threads = positiveInt(pnh_, "threads");
   const int queue = positiveInt(pnh_, "queue_size");
@@ -241,7 +242,10 @@ void InfraVlmRos::run(Job& job)
   model_ms_.add(out->header.stamp.toSec(), model_s);
   count(&InfraVlmCounters::guidance);
 
-  if (!advice_ || (advice_pub_.getNumSubscribers() == 0 && advice_markers_pub_.getNumSubscribers() == 0))
+  // Advice runs on the same worker after the guidance is out (it continues the step's KV
+  // cache), so it delays the next scheduled sweep: only every advice_every-th guidance.
+  if (!advice_ || (meta.sequence - 1) % static_cast<uint32_t>(advice_every_) != 0 ||
+      (advice_pub_.getNumSubscribers() == 0 && advice_markers_pub_.getNumSubscribers() == 0))
   {
     return;
   }
