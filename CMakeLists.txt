@@ -249,6 +249,8 @@ if(CATKIN_ENABLE_TESTING)
     target_compile_definitions(${name} PRIVATE DH_VLM_TEST_DATA_DIR="${DH_VLM_TEST_DATA_DIR}")
     target_link_libraries(${name} dh_vlm_ros dh_vlm_sim gtest_main)
   endforeach()
+  # The guidance conversions are checked against the codec that signs and verifies.
+  target_link_libraries(guidance_conversions_test dh_vlm_model)
 
   # ROS-level tests that need a master (playback, latching, subscriptions): test/ros/NAME.test
   # (+ optional NAME_node.cpp gtest executable it starts, linked like the plain ones above).

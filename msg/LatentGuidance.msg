@@ -2,9 +2,9 @@
 # Its serialized size is what the communication cost (bits per second) counts.
 
 # stamp: time the guidance was published (s); frame_id: infrastructure_lidar
-# (the latent is not spatial, the frame names the producer).
+# (the latent is not spatial, the frame names the producer). Both are authenticated; seq is not.
 std_msgs/Header header
-# Monotonic sequence number of the guidance stream (count).
+# Monotonic sequence number of the guidance stream (count); receivers accept each once.
 uint32 sequence
 # Sensor stamp of the infrastructure frame the guidance describes (s).
 time source_stamp
@@ -26,6 +26,8 @@ float32 scale
 # Little-endian latent values, dim elements in the given encoding, vector after vector; for
 # ENCODING_INT8 with M > 1 preceded by M float32 scales (bytes). Layout: model/guidance_codec.h.
 uint8[] payload
-# Integrity tag over sequence, source_stamp, fingerprint, layers, dim, encoding,
-# scale and payload (CRC-32, unitless); the receiver drops mismatches.
-uint32 integrity_tag
+# Authentication tag: HMAC-SHA256 with the shared V2X key over header.stamp,
+# header.frame_id and every field above, in this order (canonical bytes:
+# model/guidance_codec.h); exactly 32 bytes (the receiver refuses another length). Receivers
+# drop mismatches and replays (sequence window, source_stamp horizon).
+uint8[] auth_tag

@@ -263,16 +263,28 @@ int main(int argc, char** argv)
     meta.model_fingerprint = infra->fingerprint();
     meta.layer_indices = infra->config().hla.layers;
     meta.source_stamp = model::GuidanceStamp::fromSec(1.0);
+    // A bench-only key (the link is simulated here; the nodelets read theirs from a key file).
+    const model::GuidanceKey key = model::makeGuidanceKey(std::vector<uint8_t>(32, 0xb5));
     model::LatentGuidance sent;
     for (auto enc : {model::GuidanceEncoding::Float32, model::GuidanceEncoding::Float16, model::GuidanceEncoding::Int8})
     {
-      const model::LatentGuidance g = model::encodeGuidance(step.z_inf, enc, meta);
+      const model::LatentGuidance g = model::encodeGuidance(step.z_inf, enc, meta, key);
       bytes[model::encodingName(enc)] = {{"payload", g.payload.size()}, {"message", model::guidanceSerializedBytes(g)}};
       if (enc == model::GuidanceEncoding::Float16)
         sent = g;
     }
     ego->setGuidanceSource(meta.model_fingerprint, meta.layer_indices);
-    const model::GuidanceDecodeResult received = ego->decode(sent);
+    // Signing (encode + HMAC) and verifying (HMAC + checks + decode + replay window) one
+    // float16 message; a fresh verifier per run so that the replay window accepts it.
+    const double sign_ms =
+        best(reps_ego, [&] { sent = model::encodeGuidance(step.z_inf, model::GuidanceEncoding::Float16, meta, key); });
+    model::GuidanceDecodeResult received;
+    const double verify_ms = best(reps_ego,
+                                  [&]
+                                  {
+                                    model::GuidanceVerifier verifier(key, ego->guidanceExpectation());
+                                    received = verifier.verify(sent);
+                                  });
     if (!received.ok())
       throw dh_vlm::Error("", "guidance", "the ego refused the infrastructure's guidance: " + received.reason);
     const model::EgoOutput coop = ego->runCooperative(ego_scene, received.z, ego_state);
@@ -301,6 +313,8 @@ int main(int argc, char** argv)
     j["ego_idle_pass2_over_pass1"] = (idle_ms + pass2_ms) / pass1_ms;
     j["ego_only_frame_ms"] = ego_only_ms;
     j["guidance_bytes"] = bytes;
+    j["guidance_sign_ms"] = sign_ms;
+    j["guidance_verify_ms"] = verify_ms;
     j["guidance_dim"] = step.z_inf.numel();
     j["params"] = {{"infra_backbone", infra->backboneParameters()},
                    {"infra_projectors", headCount(*infra, "(agent|lane)_projector\\..*")},

@@ -107,15 +107,19 @@ TEST(ModelEgo, GuidanceAcceptedOnlyFromTheTrainedInfrastructureModel)
   meta.model_fingerprint = std::string(64, 'a');
   meta.layer_indices = {1, 2, 3};
   const torch::Tensor z = torch::randn({1, 64});
+  const GuidanceKey key = makeGuidanceKey(std::vector<uint8_t>(16, 7));
   ego->setGuidanceSource(meta.model_fingerprint, meta.layer_indices);
-  const GuidanceDecodeResult ok = ego->decode(encodeGuidance(z, GuidanceEncoding::Float32, meta));
+  const GuidanceDecodeResult ok = ego->decode(encodeGuidance(z, GuidanceEncoding::Float32, meta, key));
   ASSERT_TRUE(ok.ok()) << ok.reason;
   EXPECT_TRUE(torch::equal(ok.z, z));
+  // The receiver's full check (tag, content, replay) against the ego's expectation.
+  GuidanceVerifier verifier(key, ego->guidanceExpectation());
+  EXPECT_TRUE(verifier.verify(encodeGuidance(z, GuidanceEncoding::Float32, meta, key)).ok());
   meta.model_fingerprint = std::string(64, 'b');
-  EXPECT_EQ(ego->decode(encodeGuidance(z, GuidanceEncoding::Float32, meta)).rejection,
+  EXPECT_EQ(ego->decode(encodeGuidance(z, GuidanceEncoding::Float32, meta, key)).rejection,
             GuidanceRejection::FingerprintMismatch);
   meta.model_fingerprint = std::string(64, 'a');
-  EXPECT_NE(ego->decode(encodeGuidance(torch::randn({1, 32}), GuidanceEncoding::Float32, meta)).rejection,
+  EXPECT_NE(ego->decode(encodeGuidance(torch::randn({1, 32}), GuidanceEncoding::Float32, meta, key)).rejection,
             GuidanceRejection::None);
   nn::RunState state = ego->plan().newState();
   EXPECT_THROW(

@@ -1,18 +1,20 @@
 // Conversions between the ROS-free core types (dh_vlm::data, perception, fusion) and ROS
 // messages: rigid transforms, point clouds, images, ground-truth box markers, the ego's future
-// path, the driving command, HD maps (dh_vlm/HdMap and its rviz line lists) and perception
-// queries (dh_vlm/PerceptionQueries, boxes as markers). The only place where core structs meet
-// message types.
+// path, the driving command, HD maps (dh_vlm/HdMap and its rviz line lists), perception
+// queries (dh_vlm/PerceptionQueries, boxes as markers) and latent guidance
+// (dh_vlm/LatentGuidance). The only place where core structs meet message types.
 #pragma once
 
 #include "dh_vlm/data/hd_map.h"
 #include "dh_vlm/data/planning_labels.h"
 #include "dh_vlm/data/types.h"
+#include "dh_vlm/model/guidance_message.h"
 #include "dh_vlm/perception/agent_query.h"
 #include "dh_vlm/perception/lane_query.h"
 
 #include <dh_vlm/DrivingCommand.h>
 #include <dh_vlm/HdMap.h>
+#include <dh_vlm/LatentGuidance.h>
 #include <dh_vlm/PerceptionQueries.h>
 #include <geometry_msgs/Transform.h>
 #include <geometry_msgs/TransformStamped.h>
@@ -127,6 +129,15 @@ enum class AgentColoring
 // track id is -1). Ids are the agent index.
 visualization_msgs::MarkerArray toAgentMarkers(const std::vector<perception::AgentQuery>& agents,
                                                const std_msgs::Header& header, AgentColoring coloring);
+
+// ---------------------------------------------------------------- latent guidance
+// model::LatentGuidance <-> dh_vlm/LatentGuidance, field for field (header.stamp and frame_id
+// are the core's stamp and frame_id; header.seq is left 0, ROS's own). No checks of content
+// or tag here (GuidanceVerifier does them with the key) except the one the core type cannot
+// hold: fromLatentGuidanceMsg throws dh_vlm::Error naming the message and "auth_tag" when the
+// tag is not exactly 32 bytes.
+dh_vlm::LatentGuidance toLatentGuidanceMsg(const model::LatentGuidance& guidance);
+model::LatentGuidance fromLatentGuidanceMsg(const dh_vlm::LatentGuidance& msg);
 
 }  // namespace rosglue
 }  // namespace dh_vlm

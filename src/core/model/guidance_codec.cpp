@@ -1,12 +1,21 @@
-// Guidance codec: float32 / float16 / int8 payloads, CRC-32 tag, checked decoding.
+// Guidance codec: float32 / float16 / int8 payloads, HMAC-SHA256 tag, checked decoding, the
+// replay window of the receiver.
 #include "dh_vlm/model/guidance_codec.h"
 
+#include <sys/stat.h>
+
+#include <algorithm>
 #include <array>
+#include <cerrno>
 #include <cmath>
 #include <cstring>
+#include <fstream>
 #include <sstream>
 
 #include <c10/util/Half.h>
+#include <openssl/crypto.h>
+#include <openssl/evp.h>
+#include <openssl/hmac.h>
 
 #include "dh_vlm/common/error.h"
 
@@ -38,27 +47,46 @@ float bitsFloat(uint32_t b)
   return f;
 }
 
-const std::array<uint32_t, 256>& crcTable()
+void putU16(std::vector<uint8_t>& out, uint16_t v)
 {
-  static const std::array<uint32_t, 256> table = []
-  {
-    std::array<uint32_t, 256> t{};
-    for (uint32_t i = 0; i < 256; ++i)
-    {
-      uint32_t c = i;
-      for (int k = 0; k < 8; ++k)
-        c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-      t[i] = c;
-    }
-    return t;
-  }();
-  return table;
+  out.push_back(static_cast<uint8_t>(v));
+  out.push_back(static_cast<uint8_t>(v >> 8));
+}
+void putBytes(std::vector<uint8_t>& out, const uint8_t* data, size_t size)
+{
+  putU32(out, static_cast<uint32_t>(size));
+  out.insert(out.end(), data, data + size);
+}
+void putString(std::vector<uint8_t>& out, const std::string& s)
+{
+  putBytes(out, reinterpret_cast<const uint8_t*>(s.data()), s.size());
 }
 
-uint32_t crcU32(uint32_t crc, uint32_t v)
+constexpr char kSigningContext[] = "DHVLM-GUIDANCE-1";  // 16 bytes, no terminator signed
+constexpr size_t kMinKeyBytes = 16;
+constexpr uint32_t kMaxWindow = 64;
+
+std::string hexOf(const uint8_t* data, size_t size)
 {
-  uint8_t b[4] = {uint8_t(v), uint8_t(v >> 8), uint8_t(v >> 16), uint8_t(v >> 24)};
-  return crc32(b, 4, crc);
+  static const char* digits = "0123456789abcdef";
+  std::string out;
+  for (size_t i = 0; i < size; ++i)
+  {
+    out.push_back(digits[data[i] >> 4]);
+    out.push_back(digits[data[i] & 15]);
+  }
+  return out;
+}
+
+int hexDigit(char c)
+{
+  if (c >= '0' && c <= '9')
+    return c - '0';
+  if (c >= 'a' && c <= 'f')
+    return c - 'a' + 10;
+  if (c >= 'A' && c <= 'F')
+    return c - 'A' + 10;
+  return -1;
 }
 
 std::string layersText(const std::vector<int64_t>& layers)
@@ -127,6 +155,12 @@ const char* rejectionName(GuidanceRejection reason)
       return "bad_scale";
     case GuidanceRejection::NonFinite:
       return "non_finite";
+    case GuidanceRejection::Replayed:
+      return "replayed";
+    case GuidanceRejection::OutOfWindow:
+      return "out_of_window";
+    case GuidanceRejection::StaleSource:
+      return "stale_source";
   }
   return "?";
 }
@@ -148,39 +182,115 @@ GuidanceStamp GuidanceStamp::fromSec(double seconds)
   return s;
 }
 
-double GuidanceStamp::toSec() const
+std::array<uint8_t, 32> hmacSha256(const uint8_t* key, size_t key_size, const uint8_t* data, size_t size)
 {
-  return static_cast<double>(sec) + 1e-9 * static_cast<double>(nsec);
+  std::array<uint8_t, 32> out{};
+  unsigned int len = 0;
+  static const uint8_t empty = 0;
+  if (!HMAC(EVP_sha256(), key_size ? key : &empty, static_cast<int>(key_size), size ? data : &empty, size, out.data(),
+            &len) ||
+      len != out.size())
+    throw Error("", "auth_tag", "OpenSSL HMAC-SHA256 failed");
+  return out;
 }
 
-uint32_t crc32(const uint8_t* data, size_t size, uint32_t crc)
+std::vector<uint8_t> guidanceSigningBytes(const LatentGuidance& msg)
 {
-  const auto& table = crcTable();
-  uint32_t c = crc ^ 0xFFFFFFFFu;
-  for (size_t i = 0; i < size; ++i)
-    c = table[(c ^ data[i]) & 0xff] ^ (c >> 8);
-  return c ^ 0xFFFFFFFFu;
-}
-
-uint32_t guidanceTag(const LatentGuidance& msg)
-{
-  uint32_t c = 0;
-  c = crcU32(c, msg.sequence);
-  c = crcU32(c, msg.source_stamp.sec);
-  c = crcU32(c, msg.source_stamp.nsec);
-  c = crcU32(c, static_cast<uint32_t>(msg.model_fingerprint.size()));
-  c = crc32(reinterpret_cast<const uint8_t*>(msg.model_fingerprint.data()), msg.model_fingerprint.size(), c);
-  c = crcU32(c, static_cast<uint32_t>(msg.layer_indices.size()));
+  std::vector<uint8_t> b(kSigningContext, kSigningContext + sizeof(kSigningContext) - 1);
+  b.reserve(sizeof(kSigningContext) + 64 + msg.frame_id.size() + msg.model_fingerprint.size() +
+            2 * msg.layer_indices.size() + msg.payload.size());
+  putU32(b, msg.stamp.sec);
+  putU32(b, msg.stamp.nsec);
+  putString(b, msg.frame_id);
+  putU32(b, msg.sequence);
+  putU32(b, msg.source_stamp.sec);
+  putU32(b, msg.source_stamp.nsec);
+  putString(b, msg.model_fingerprint);
+  putU32(b, static_cast<uint32_t>(msg.layer_indices.size()));
   for (uint16_t l : msg.layer_indices)
+    putU16(b, l);
+  putU32(b, msg.dim);
+  b.push_back(msg.encoding);
+  putU32(b, floatBits(msg.scale));
+  putBytes(b, msg.payload.data(), msg.payload.size());
+  return b;
+}
+
+std::array<uint8_t, 32> guidanceTag(const LatentGuidance& msg, const GuidanceKey& key)
+{
+  if (key.bytes.empty())
+    throw Error("", "guidance key", "empty key");
+  const std::vector<uint8_t> b = guidanceSigningBytes(msg);
+  return hmacSha256(key.bytes.data(), key.bytes.size(), b.data(), b.size());
+}
+
+bool guidanceTagValid(const LatentGuidance& msg, const GuidanceKey& key)
+{
+  const std::array<uint8_t, 32> want = guidanceTag(msg, key);
+  return CRYPTO_memcmp(want.data(), msg.auth_tag.data(), want.size()) == 0;
+}
+
+GuidanceKey makeGuidanceKey(std::vector<uint8_t> bytes)
+{
+  if (bytes.size() < kMinKeyBytes)
+    throw Error("", "guidance key",
+                std::to_string(bytes.size()) + " bytes; at least " + std::to_string(kMinKeyBytes) + " are required");
+  GuidanceKey key;
+  unsigned char digest[EVP_MAX_MD_SIZE];
+  unsigned int len = 0;
+  if (EVP_Digest(bytes.data(), bytes.size(), digest, &len, EVP_sha256(), nullptr) != 1)
+    throw Error("", "guidance key", "OpenSSL SHA-256 failed");
+  key.id = "sha256:" + hexOf(digest, 8);
+  key.bytes = std::move(bytes);
+  return key;
+}
+
+GuidanceKey loadGuidanceKey(const std::string& path, bool* world_readable)
+{
+  std::ifstream in(path);
+  if (!in)
+    throw Error(path, "", "cannot open the guidance key file: " + std::string(std::strerror(errno)));
+  std::vector<uint8_t> bytes;
+  std::string line;
+  int line_no = 0, pending = -1;
+  while (std::getline(in, line))
   {
-    uint8_t b[2] = {uint8_t(l), uint8_t(l >> 8)};
-    c = crc32(b, 2, c);
+    ++line_no;
+    const size_t first = line.find_first_not_of(" \t\r\f\v");
+    if (first == std::string::npos || line[first] == '#')
+      continue;
+    for (size_t i = first; i < line.size(); ++i)
+    {
+      const char c = line[i];
+      if (c == ' ' || c == '\t' || c == '\r' || c == '\f' || c == '\v')
+        continue;
+      const int d = hexDigit(c);
+      if (d < 0)
+        throw Error(path, "line " + std::to_string(line_no),
+                    "character " + std::to_string(i + 1) + " is not a hex digit (the key file holds hex text)");
+      if (pending < 0)
+        pending = d;
+      else
+      {
+        bytes.push_back(static_cast<uint8_t>(pending << 4 | d));
+        pending = -1;
+      }
+    }
   }
-  c = crcU32(c, msg.dim);
-  c = crc32(&msg.encoding, 1, c);
-  c = crcU32(c, floatBits(msg.scale));
-  c = crcU32(c, static_cast<uint32_t>(msg.payload.size()));
-  return crc32(msg.payload.data(), msg.payload.size(), c);
+  if (in.bad())
+    throw Error(path, "", "read error");
+  if (pending >= 0)
+    throw Error(path, "", "odd number of hex digits (two per key byte)");
+  if (bytes.size() < kMinKeyBytes)
+    throw Error(path, "",
+                "key of " + std::to_string(bytes.size()) + " bytes; at least " + std::to_string(kMinKeyBytes) + " (" +
+                    std::to_string(2 * kMinKeyBytes) + " hex digits) are required");
+  if (world_readable)
+  {
+    struct stat st;
+    *world_readable = ::stat(path.c_str(), &st) == 0 && (st.st_mode & S_IROTH);
+  }
+  return makeGuidanceKey(std::move(bytes));
 }
 
 size_t guidancePayloadBytes(int64_t num_latents, int64_t dim, GuidanceEncoding encoding)
@@ -201,19 +311,22 @@ size_t guidancePayloadBytes(int64_t num_latents, int64_t dim, GuidanceEncoding e
 size_t guidanceSerializedBytes(const LatentGuidance& msg)
 {
   // header (seq u32, stamp 2 u32, frame_id u32 + chars), sequence, source_stamp, fingerprint,
-  // layer_indices, dim, encoding, scale, payload, integrity_tag.
+  // layer_indices, dim, encoding, scale, payload, auth_tag (u32 length + 32 bytes).
   return 4 + 8 + 4 + msg.frame_id.size() + 4 + 8 + 4 + msg.model_fingerprint.size() + 4 + 2 * msg.layer_indices.size() +
-         4 + 1 + 4 + 4 + msg.payload.size() + 4;
+         4 + 1 + 4 + 4 + msg.payload.size() + 4 + kGuidanceTagBytes;
 }
 
 size_t guidanceMessageBytes(int64_t num_latents, int64_t dim, GuidanceEncoding encoding, size_t num_layers,
                             size_t fingerprint_chars, size_t frame_id_chars)
 {
-  return 53 + frame_id_chars + fingerprint_chars + 2 * num_layers + guidancePayloadBytes(num_latents, dim, encoding);
+  return 85 + frame_id_chars + fingerprint_chars + 2 * num_layers + guidancePayloadBytes(num_latents, dim, encoding);
 }
 
-LatentGuidance encodeGuidance(const torch::Tensor& z_inf, GuidanceEncoding encoding, const GuidanceMeta& meta)
+LatentGuidance encodeGuidance(const torch::Tensor& z_inf, GuidanceEncoding encoding, const GuidanceMeta& meta,
+                              const GuidanceKey& key)
 {
+  if (key.bytes.empty())
+    throw Error("", "guidance key", "empty key; cannot sign guidance");
   if (!z_inf.defined() || z_inf.dim() != 2 || z_inf.scalar_type() != torch::kFloat32 || z_inf.size(0) < 1 ||
       z_inf.size(1) < 1)
     throw Error("", "z_inf",
@@ -295,7 +408,7 @@ LatentGuidance encodeGuidance(const torch::Tensor& z_inf, GuidanceEncoding encod
     default:
       throw Error("", "encoding", "unknown guidance encoding " + std::to_string(static_cast<int>(encoding)));
   }
-  msg.integrity_tag = guidanceTag(msg);
+  msg.auth_tag = guidanceTag(msg, key);
   return msg;
 }
 
@@ -303,14 +416,6 @@ GuidanceDecodeResult decodeGuidance(const LatentGuidance& msg, const GuidanceExp
 {
   if (expected.num_latents < 1 || expected.dim < 1)
     throw Error("", "guidance expectation", "num_latents and dim must be positive");
-  const uint32_t tag = guidanceTag(msg);
-  if (tag != msg.integrity_tag)
-  {
-    std::ostringstream s;
-    s << "integrity_tag: CRC-32 0x" << std::hex << msg.integrity_tag << " in the message, 0x" << tag
-      << " computed over its fields";
-    return reject(GuidanceRejection::BadTag, s.str());
-  }
   if (msg.encoding > static_cast<uint8_t>(GuidanceEncoding::Int8))
     return reject(GuidanceRejection::UnknownEncoding,
                   "encoding: unknown value " + std::to_string(msg.encoding) + " (0 float32, 1 float16, 2 int8)");
@@ -391,6 +496,130 @@ GuidanceDecodeResult decodeGuidance(const LatentGuidance& msg, const GuidanceExp
   GuidanceDecodeResult ok;
   ok.z = z;
   return ok;
+}
+
+uint64_t GuidanceCounters::totalRejected() const
+{
+  uint64_t n = 0;
+  for (uint64_t r : rejected)
+    n += r;
+  return n;
+}
+
+GuidanceVerifier::GuidanceVerifier(GuidanceKey key, GuidanceExpectation expected, ReplayWindowConfig cfg)
+    : key_(std::move(key)), expected_(std::move(expected)), cfg_(cfg)
+{
+  if (key_.bytes.size() < kMinKeyBytes)
+    throw Error("", "guidance key",
+                std::to_string(key_.bytes.size()) + " bytes; at least " + std::to_string(kMinKeyBytes) + " required");
+  if (cfg_.window < 1 || cfg_.window > kMaxWindow)
+    throw Error("", "replay window", "window " + std::to_string(cfg_.window) + " outside 1..64");
+  if (!(cfg_.source_horizon_s >= 0) || !std::isfinite(cfg_.source_horizon_s))
+    throw Error("", "replay window", "source_horizon_s must be finite and >= 0");
+  if (cfg_.max_streams < 1)
+    throw Error("", "replay window", "max_streams must be >= 1");
+  if (expected_.num_latents < 1 || expected_.dim < 1)
+    throw Error("", "guidance expectation", "num_latents and dim must be positive");
+}
+
+GuidanceCounters GuidanceVerifier::counters() const
+{
+  std::lock_guard<std::mutex> lock(mutex_);
+  return counters_;
+}
+
+void GuidanceVerifier::reset()
+{
+  std::lock_guard<std::mutex> lock(mutex_);
+  streams_.clear();
+}
+
+GuidanceDecodeResult GuidanceVerifier::verify(const LatentGuidance& msg)
+{
+  // Tag and content checks need no state: outside the lock.
+  GuidanceDecodeResult result;
+  if (!guidanceTagValid(msg, key_))
+    result = reject(GuidanceRejection::BadTag, "auth_tag: HMAC-SHA256 does not match the message under key " + key_.id +
+                                                   " (forged, corrupted or another key)");
+  else
+    result = decodeGuidance(msg, expected_);
+
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++counters_.received;
+  if (!result.ok())
+  {
+    ++counters_.rejected[static_cast<size_t>(result.rejection)];
+    return result;
+  }
+  const auto id = std::make_pair(msg.frame_id, msg.model_fingerprint);
+  const double source = msg.source_stamp.toSec();
+  const uint64_t use = counters_.accepted + 1;
+  auto it = streams_.find(id);
+  auto fail = [&](GuidanceRejection r, const std::string& reason)
+  {
+    ++counters_.rejected[static_cast<size_t>(r)];
+    return reject(r, reason);
+  };
+  if (it == streams_.end())
+  {
+    if (streams_.size() >= cfg_.max_streams)
+    {
+      auto oldest =
+          std::min_element(streams_.begin(), streams_.end(),
+                           [](const auto& a, const auto& b) { return a.second.last_use < b.second.last_use; });
+      streams_.erase(oldest);
+    }
+    streams_[id] = Stream{msg.sequence, 1, source, -1.0, use};
+  }
+  else
+  {
+    Stream& st = it->second;
+    if (source < st.newest_source - cfg_.source_horizon_s)
+      return fail(GuidanceRejection::StaleSource,
+                  "source_stamp: " + std::to_string(source) + " s is " + std::to_string(st.newest_source - source) +
+                      " s older than the newest accepted guidance of this stream (" + std::to_string(st.newest_source) +
+                      " s); horizon " + std::to_string(cfg_.source_horizon_s) + " s");
+    if (source <= st.restart_floor)
+      return fail(GuidanceRejection::StaleSource, "source_stamp: " + std::to_string(source) +
+                                                      " s is from before the producer restarted its sequence "
+                                                      "numbers (its newest stamp then: " +
+                                                      std::to_string(st.restart_floor) + " s)");
+    if (msg.sequence > st.newest)
+    {
+      const uint64_t shift = msg.sequence - st.newest;
+      st.seen = shift >= 64 ? 1 : (st.seen << shift) | 1;
+      st.newest = msg.sequence;
+    }
+    else
+    {
+      const uint64_t behind = st.newest - msg.sequence;
+      if (behind >= cfg_.window)
+      {
+        if (!(cfg_.accept_producer_restart && source > st.newest_source))
+          return fail(GuidanceRejection::OutOfWindow, "sequence: " + std::to_string(msg.sequence) + " is " +
+                                                          std::to_string(behind) + " behind the newest accepted (" +
+                                                          std::to_string(st.newest) + "), outside the window of " +
+                                                          std::to_string(cfg_.window));
+        // A restarted producer (its newest source stamp): begin the window again.
+        ++counters_.producer_restarts;
+        st.restart_floor = st.newest_source;
+        st.newest = msg.sequence;
+        st.seen = 1;
+      }
+      else
+      {
+        const uint64_t bit = uint64_t{1} << behind;
+        if (st.seen & bit)
+          return fail(GuidanceRejection::Replayed,
+                      "sequence: " + std::to_string(msg.sequence) + " was accepted before (replayed or duplicated)");
+        st.seen |= bit;
+      }
+    }
+    st.newest_source = std::max(st.newest_source, source);
+    st.last_use = use;
+  }
+  ++counters_.accepted;
+  return result;
 }
 
 }  // namespace model
