@@ -40,7 +40,7 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_dataset
-            dh_vlm_model dh_vlm_training dh_vlm_ros dh_vlm_nodelets
+            dh_vlm_model dh_vlm_training dh_vlm_v2x dh_vlm_ros dh_vlm_nodelets
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
                  message_filters nodelet message_runtime)
 
@@ -103,8 +103,12 @@ target_link_libraries(dh_vlm_model PUBLIC dh_vlm_nn dh_vlm_perception dh_vlm_tex
 dh_vlm_core_library(training)
 target_link_libraries(dh_vlm_training PUBLIC dh_vlm_dataset dh_vlm_model)
 
+# The V2X link model (loss, latency, jitter, bandwidth, byte rates) behind dh_vlm/V2xChannel.
+dh_vlm_core_library(v2x)
+target_link_libraries(dh_vlm_v2x PUBLIC dh_vlm_common)
+
 set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion
-                          dh_vlm_dataset dh_vlm_model dh_vlm_training)
+                          dh_vlm_dataset dh_vlm_model dh_vlm_training dh_vlm_v2x)
 
 # ---------------------------------------------------------------- ROS glue and nodelets
 # src/ros: conversions, the bag writer and the ROS wrappers of the core classes, each built from
@@ -183,7 +187,7 @@ if(CATKIN_ENABLE_TESTING)
     catkin_add_gtest(${name} ${src} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
     target_compile_options(${name} PRIVATE ${DH_VLM_WARNINGS})
     target_compile_definitions(${name} PRIVATE DH_VLM_TEST_DATA_DIR="${DH_VLM_TEST_DATA_DIR}")
-    string(REGEX MATCH "^[a-z]+" lib ${name})
+    string(REGEX MATCH "^[a-z0-9]+" lib ${name})
     if(NOT TARGET dh_vlm_${lib})
       message(FATAL_ERROR "test/core/${name}.cpp: no library dh_vlm_${lib} for its prefix")
     endif()
