@@ -14,7 +14,8 @@ set(DH_VLM_WARNINGS -Wall -Wextra -Werror)
 
 find_package(catkin REQUIRED COMPONENTS
   roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros tf2_eigen rosbag
-  cv_bridge message_filters nodelet pluginlib message_generation)
+  cv_bridge message_filters nodelet pluginlib message_generation topic_tools dynamic_reconfigure diagnostic_updater
+  diagnostic_msgs)
 find_package(Torch REQUIRED)
 find_package(PCL REQUIRED COMPONENTS common io)
 # The readers link common + io only; the perception library adds its components privately.
@@ -36,13 +37,15 @@ pkg_check_modules(PCRE2 REQUIRED libpcre2-8)
 
 add_message_files(DIRECTORY msg)
 generate_messages(DEPENDENCIES std_msgs geometry_msgs)
+# Run-time settings of the V2X channel nodelet (rqt_reconfigure).
+generate_dynamic_reconfigure_options(cfg/V2xChannel.cfg)
 
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_dataset
             dh_vlm_model dh_vlm_training dh_vlm_v2x dh_vlm_ros dh_vlm_nodelets
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
-                 message_filters nodelet message_runtime)
+                 message_filters nodelet message_runtime topic_tools dynamic_reconfigure diagnostic_updater)
 
 # ---------------------------------------------------------------- core libraries (no ROS)
 # One shared library per concern, src/core/NAME/*.cpp -> dh_vlm_NAME, dependencies in one
@@ -118,8 +121,8 @@ add_library(dh_vlm_ros SHARED ${DH_VLM_ROS_SOURCES})
 target_include_directories(dh_vlm_ros PUBLIC include)
 target_include_directories(dh_vlm_ros SYSTEM PUBLIC ${catkin_INCLUDE_DIRS})
 target_compile_options(dh_vlm_ros PRIVATE ${DH_VLM_WARNINGS})
-target_link_libraries(dh_vlm_ros PUBLIC dh_vlm_data dh_vlm_fusion ${catkin_LIBRARIES})
-add_dependencies(dh_vlm_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
+target_link_libraries(dh_vlm_ros PUBLIC dh_vlm_data dh_vlm_fusion dh_vlm_v2x ${catkin_LIBRARIES})
+add_dependencies(dh_vlm_ros ${PROJECT_NAME}_generate_messages_cpp ${PROJECT_NAME}_gencfg ${catkin_EXPORTED_TARGETS})
 
 file(GLOB DH_VLM_NODELET_SOURCES CONFIGURE_DEPENDS src/nodelets/*.cpp)
 add_library(dh_vlm_nodelets SHARED ${DH_VLM_NODELET_SOURCES})

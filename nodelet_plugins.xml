@@ -18,4 +18,13 @@
       by source. A missing transform is a throttled warning and a counter.
     </description>
   </class>
+  <class name="dh_vlm/V2xChannel" type="dh_vlm::V2xChannelNodelet" base_class_type="nodelet::Nodelet">
+    <description>
+      Simulated V2X link: relays any message type (topic_tools::ShapeShifter) from ~uplink_in to
+      ~uplink_out (vehicle queries to the infrastructure) and ~downlink_in to ~downlink_out
+      (guidance to the vehicle) with configurable loss (optionally bursty), latency, jitter,
+      bandwidth and queue bound, adjustable at run time with dynamic_reconfigure; counts the
+      serialised bytes into bits per second (~stats, /diagnostics).
+    </description>
+  </class>
 </library>

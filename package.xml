@@ -29,6 +29,10 @@
   <depend>message_filters</depend>
   <depend>nodelet</depend>
   <depend>pluginlib</depend>
+  <depend>topic_tools</depend>
+  <depend>dynamic_reconfigure</depend>
+  <depend>diagnostic_updater</depend>
+  <depend>diagnostic_msgs</depend>
   <depend>rosbag</depend>
   <depend>cv_bridge</depend>
   <depend>eigen</depend>
@@ -53,7 +57,7 @@
   <test_depend>gtest</test_depend>
 
   <export>
-    <!-- dh_vlm/Perception, dh_vlm/QueryFusion (lib/libdh_vlm_nodelets.so). -->
+    <!-- dh_vlm/Perception, dh_vlm/QueryFusion, dh_vlm/V2xChannel (lib/libdh_vlm_nodelets.so). -->
     <nodelet plugin="${prefix}/nodelet_plugins.xml"/>
   </export>
 

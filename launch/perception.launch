@@ -4,12 +4,18 @@
      between them), vehicle_manager the vehicle's Perception. Parameters: config/perception.yaml.
      Needs a clock and tf (play_dairv2x.launch perception:=true, or a live system).
      Every nodelet is lazy: nothing runs until someone subscribes an output (rviz, the VLMs).
-     roslaunch dh_vlm perception.launch [config:=FILE] [map_source:=topic|file|none] [map_file:=FILE] -->
+     With v2x:=true (default) the vehicle's queries reach QueryFusion over the simulated V2X
+     link (launch/v2x_channel.launch: /vehicle/perception/queries -> /infrastructure/vehicle_queries,
+     its latency and loss); v2x:=false feeds them directly.
+     roslaunch dh_vlm perception.launch [config:=FILE] [map_source:=topic|file|none] [map_file:=FILE]
+                                        [v2x:=true|false] [v2x_config:=FILE] -->
 <launch>
   <arg name="config" default="$(find dh_vlm)/config/perception.yaml" doc="nodelet parameters"/>
   <arg name="map_source" default="topic" doc="topic (latched /map from the bag), file (map_file) or none"/>
   <arg name="map_file" default="" doc="maps/{location}.json with map_source:=file"/>
   <arg name="manager_output" default="screen"/>
+  <arg name="v2x" default="true" doc="carry the vehicle queries over the V2X channel"/>
+  <arg name="v2x_config" default="$(find dh_vlm)/config/v2x_channel.yaml" doc="V2X channel parameters"/>
 
   <rosparam command="load" file="$(arg config)"/>
   <param name="perception_vehicle/map_source" value="$(arg map_source)"/>
@@ -28,8 +34,9 @@
   <node pkg="nodelet" type="nodelet" name="query_fusion" required="true"
         args="load dh_vlm/QueryFusion infrastructure_manager" output="screen">
     <remap from="~infrastructure_queries" to="/infrastructure/perception/queries"/>
-    <!-- Over the V2X link once it exists; for now the vehicle's topic directly. -->
-    <remap from="~vehicle_queries" to="/vehicle/perception/queries"/>
+    <!-- Over the V2X link (v2x:=true), else the vehicle's topic directly. -->
+    <remap from="~vehicle_queries"
+           to="$(eval '/infrastructure/vehicle_queries' if arg('v2x') else '/vehicle/perception/queries')"/>
     <remap from="~fused_queries" to="/infrastructure/fused_queries"/>
     <remap from="~markers" to="/infrastructure/fused_queries/markers"/>
   </node>
@@ -42,4 +49,10 @@
     <remap from="~queries" to="/vehicle/perception/queries"/>
     <remap from="~markers" to="/vehicle/perception/markers"/>
   </node>
+
+  <!-- The air between them. -->
+  <include if="$(arg v2x)" file="$(find dh_vlm)/launch/v2x_channel.launch">
+    <arg name="config" value="$(arg v2x_config)"/>
+    <arg name="manager_output" value="$(arg manager_output)"/>
+  </include>
 </launch>

@@ -17,6 +17,8 @@ packages=(
   libtorch-dev libopenblas0-pthread nlohmann-json3-dev libpcre2-dev libyaml-cpp-dev
   libgtest-dev googletest
   libicu-dev libcli11-dev libssl-dev
+  libtopic-tools-dev libdynamic-reconfigure-config-init-mutex-dev python3-dynamic-reconfigure
+  libdiagnostic-updater-dev
   xvfb xauth imagemagick
 )
 

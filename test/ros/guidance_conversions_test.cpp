@@ -14,6 +14,8 @@
 namespace
 {
 using namespace dh_vlm;
+using dh_vlm::rosglue::fromLatentGuidanceMsg;
+using dh_vlm::rosglue::toLatentGuidanceMsg;
 
 model::LatentGuidance signedGuidance(const model::GuidanceKey& key)
 {

@@ -37,5 +37,13 @@ constexpr const char* kInfrastructureQueryMarkersTopic = "/infrastructure/percep
 constexpr const char* kFusedQueriesTopic = "/infrastructure/fused_queries";
 constexpr const char* kFusedQueryMarkersTopic = "/infrastructure/fused_queries/markers";
 
+// The V2X link (launch/v2x_channel.launch remaps the V2xChannel's ~uplink_* / ~downlink_*):
+// the vehicle's queries after the link (QueryFusion's input), the guidance before it (the
+// infrastructure VLM's output) and after it (the ego VLM's input), the channel's statistics.
+constexpr const char* kVehicleQueriesOverV2xTopic = "/infrastructure/vehicle_queries";
+constexpr const char* kGuidanceTopic = "/v2x/guidance";
+constexpr const char* kVehicleGuidanceTopic = "/vehicle/v2x/guidance";
+constexpr const char* kV2xStatsTopic = "/v2x_channel/stats";
+
 }  // namespace rosglue
 }  // namespace dh_vlm

@@ -1,0 +1,263 @@
+// rostest node (test/ros/v2x_channel.test): messages through a running dh_vlm/V2xChannel.
+// Measured on the steady clock: the configured latency (0.2 s) on both directions within a
+// loaded host's tolerance, every message delivered once and in order at loss 0, nothing
+// delivered after dynamic_reconfigure sets loss 1, a latency change taking effect, and the
+// ~stats topic counting serialised bytes; and the nodelet refusing to load without a required
+// parameter or with one out of range.
+#include "dh_vlm/ros/names.h"
+
+#include <dh_vlm/V2xChannelStats.h>
+#include <dynamic_reconfigure/Reconfigure.h>
+#include <gtest/gtest.h>
+#include <nodelet/loader.h>
+#include <ros/ros.h>
+#include <std_msgs/String.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <map>
+#include <mutex>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace
+{
+using Clock = std::chrono::steady_clock;
+
+double seconds(Clock::time_point a, Clock::time_point b)
+{
+  return std::chrono::duration<double>(b - a).count();
+}
+
+// Publishes numbered strings on `in`, records when each arrives on `out`.
+class Probe
+{
+public:
+  Probe(ros::NodeHandle& nh, const std::string& in, const std::string& out)
+  {
+    pub_ = nh.advertise<std_msgs::String>(in, 100);
+    sub_ = nh.subscribe<std_msgs::String>(out, 100,
+                                          [this](const std_msgs::String::ConstPtr& m)
+                                          {
+                                            std::lock_guard<std::mutex> lock(mutex_);
+                                            arrived_.emplace_back(m->data, Clock::now());
+                                          });
+  }
+  bool connected() const
+  {
+    return pub_.getNumSubscribers() > 0 && sub_.getNumPublishers() > 0;
+  }
+  void send(const std::string& text)
+  {
+    std_msgs::String m;
+    m.data = text;
+    sent_[text] = Clock::now();
+    pub_.publish(m);
+  }
+  // Delays of the arrivals so far, in arrival order, and the texts.
+  std::vector<std::pair<std::string, double>> arrivals()
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    std::vector<std::pair<std::string, double>> out;
+    for (const auto& [text, when] : arrived_)
+      out.emplace_back(text, seconds(sent_.at(text), when));
+    return out;
+  }
+  void clear()
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    arrived_.clear();
+  }
+
+private:
+  ros::Publisher pub_;
+  ros::Subscriber sub_;
+  std::mutex mutex_;
+  std::map<std::string, Clock::time_point> sent_;
+  std::vector<std::pair<std::string, Clock::time_point>> arrived_;
+};
+
+void waitFor(double s)
+{
+  std::this_thread::sleep_for(std::chrono::duration<double>(s));
+}
+
+bool setDoubles(const std::map<std::string, double>& values)
+{
+  dynamic_reconfigure::Reconfigure srv;
+  for (const auto& [name, v] : values)
+  {
+    dynamic_reconfigure::DoubleParameter p;
+    p.name = name;
+    p.value = v;
+    srv.request.config.doubles.push_back(p);
+  }
+  return ros::service::call("/v2x_channel/set_parameters", srv);
+}
+
+double median(std::vector<double> v)
+{
+  std::sort(v.begin(), v.end());
+  return v.empty() ? -1 : v[v.size() / 2];
+}
+}  // namespace
+
+TEST(V2xChannel, LatencyLossAndReconfigure)
+{
+  ros::NodeHandle nh;
+  using namespace dh_vlm::rosglue;
+  Probe up(nh, kVehicleQueriesTopic, kVehicleQueriesOverV2xTopic);
+  Probe down(nh, kGuidanceTopic, kVehicleGuidanceTopic);
+  dh_vlm::V2xChannelStats::ConstPtr last_stats;
+  std::mutex stats_mutex;
+  ros::Subscriber stats_sub = nh.subscribe<dh_vlm::V2xChannelStats>(dh_vlm::rosglue::kV2xStatsTopic, 10,
+                                                                    [&](const dh_vlm::V2xChannelStats::ConstPtr& s)
+                                                                    {
+                                                                      std::lock_guard<std::mutex> lock(stats_mutex);
+                                                                      last_stats = s;
+                                                                    });
+  ASSERT_TRUE(ros::service::waitForService("/v2x_channel/set_parameters", ros::Duration(20.0)));
+  // The outputs are advertised on the first message: prime each direction once.
+  const auto deadline = Clock::now() + std::chrono::seconds(20);
+  int primes = 0;
+  while (!(up.connected() && down.connected()) && Clock::now() < deadline)
+  {
+    up.send("prime" + std::to_string(primes));
+    down.send("prime" + std::to_string(primes));
+    ++primes;
+    waitFor(0.3);
+  }
+  ASSERT_TRUE(up.connected() && down.connected());
+  waitFor(1.5);  // the primes delivered, a stats report after them
+  up.clear();
+  down.clear();
+  dh_vlm::V2xChannelStats before;
+  {
+    std::lock_guard<std::mutex> lock(stats_mutex);
+    ASSERT_TRUE(last_stats);
+    before = *last_stats;
+  }
+
+  // 1. Loss 0, latency 0.2 s (config of the .test): 20 messages per direction, 50 ms apart.
+  for (int i = 0; i < 20; ++i)
+  {
+    up.send("u" + std::to_string(i));
+    down.send("d" + std::to_string(i));
+    waitFor(0.05);
+  }
+  waitFor(0.8);
+  for (Probe* p : {&up, &down})
+  {
+    const auto got = p->arrivals();
+    ASSERT_EQ(got.size(), 20u);
+    std::vector<double> delays;
+    for (size_t i = 0; i < got.size(); ++i)
+    {
+      EXPECT_EQ(got[i].first.substr(1), std::to_string(i));  // FIFO, each once
+      EXPECT_GE(got[i].second, 0.2 - 0.002);                 // never early
+      delays.push_back(got[i].second);
+    }
+    EXPECT_NEAR(median(delays), 0.2, 0.05);  // loaded host: scheduling adds a few ms
+    std::printf("[ v2x_channel ] latency 0.2 s configured: median %.4f s, max %.4f s over %zu messages\n",
+                median(delays), *std::max_element(delays.begin(), delays.end()), delays.size());
+  }
+  {
+    // Stats: 20 more strings per direction, each 4 (length) + text bytes on the wire.
+    waitFor(1.2);
+    std::lock_guard<std::mutex> lock(stats_mutex);
+    EXPECT_EQ(last_stats->uplink.messages_in - before.uplink.messages_in, 20u);
+    EXPECT_EQ(last_stats->uplink.messages_out - before.uplink.messages_out, 20u);
+    EXPECT_EQ(last_stats->downlink.messages_out - before.downlink.messages_out, 20u);
+    EXPECT_EQ(last_stats->downlink.messages_lost, 0u);
+    uint64_t bytes = 0;
+    for (int i = 0; i < 20; ++i)
+      bytes += 4 + ("u" + std::to_string(i)).size();
+    EXPECT_EQ(last_stats->uplink.bytes_in - before.uplink.bytes_in, bytes);
+    EXPECT_EQ(last_stats->uplink.bytes_out - before.uplink.bytes_out, bytes);
+    EXPECT_NEAR(last_stats->latency, 0.2, 1e-9);
+  }
+
+  // 2. Loss 1 through dynamic_reconfigure: nothing comes out.
+  ASSERT_TRUE(setDoubles({{"loss", 1.0}}));
+  up.clear();
+  down.clear();
+  for (int i = 0; i < 20; ++i)
+  {
+    up.send("x" + std::to_string(i));
+    down.send("y" + std::to_string(i));
+    waitFor(0.02);
+  }
+  waitFor(0.8);
+  EXPECT_EQ(up.arrivals().size(), 0u);
+  EXPECT_EQ(down.arrivals().size(), 0u);
+
+  // 3. Back to loss 0 with latency 0.05 s: delivered again, at the new latency.
+  ASSERT_TRUE(setDoubles({{"loss", 0.0}, {"latency", 0.05}}));
+  for (int i = 0; i < 10; ++i)
+  {
+    down.send("z" + std::to_string(i));
+    waitFor(0.05);
+  }
+  waitFor(0.5);
+  const auto got = down.arrivals();
+  ASSERT_EQ(got.size(), 10u);
+  std::vector<double> delays;
+  for (const auto& g : got)
+  {
+    EXPECT_GE(g.second, 0.05 - 0.002);
+    delays.push_back(g.second);
+  }
+  EXPECT_NEAR(median(delays), 0.05, 0.04);
+  std::printf("[ v2x_channel ] latency 0.05 s after reconfigure: median %.4f s, max %.4f s\n", median(delays),
+              *std::max_element(delays.begin(), delays.end()));
+  {
+    waitFor(1.2);
+    std::lock_guard<std::mutex> lock(stats_mutex);
+    EXPECT_EQ(last_stats->downlink.messages_lost, 20u);
+    EXPECT_EQ(last_stats->uplink.messages_lost, 20u);
+    EXPECT_NEAR(last_stats->latency, 0.05, 1e-9);
+  }
+}
+
+TEST(V2xChannel, MissingOrInvalidParameterRefusesToLoad)
+{
+  auto copy = [](const std::string& to)
+  {
+    XmlRpc::XmlRpcValue value;
+    ASSERT_TRUE(ros::param::get("/v2x_channel", value));
+    ros::param::set(to, value);
+  };
+  nodelet::Loader loader(false);
+  const nodelet::M_string remappings;
+  const nodelet::V_string argv;
+  EXPECT_FALSE(loader.load("/empty_channel", "dh_vlm/V2xChannel", remappings, argv));
+  copy("/good_channel");
+  EXPECT_TRUE(loader.load("/good_channel", "dh_vlm/V2xChannel", remappings, argv));
+  copy("/no_loss_channel");
+  ros::param::del("/no_loss_channel/loss");
+  EXPECT_FALSE(loader.load("/no_loss_channel", "dh_vlm/V2xChannel", remappings, argv));
+  copy("/bad_loss_channel");
+  ros::param::set("/bad_loss_channel/loss", 1.5);
+  EXPECT_FALSE(loader.load("/bad_loss_channel", "dh_vlm/V2xChannel", remappings, argv));
+  copy("/bad_burst_channel");
+  ros::param::set("/bad_burst_channel/burst_enter", 0.2);
+  ros::param::set("/bad_burst_channel/burst_exit", 0.0);
+  EXPECT_FALSE(loader.load("/bad_burst_channel", "dh_vlm/V2xChannel", remappings, argv));
+  const auto loaded = loader.listLoadedNodelets();
+  EXPECT_EQ(std::set<std::string>(loaded.begin(), loaded.end()), (std::set<std::string>{"/good_channel"}));
+}
+
+int main(int argc, char** argv)
+{
+  testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "v2x_channel_test");
+  ros::AsyncSpinner spinner(2);
+  spinner.start();
+  const int r = RUN_ALL_TESTS();
+  spinner.stop();
+  ros::shutdown();
+  return r;
+}
