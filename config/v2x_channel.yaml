@@ -13,6 +13,10 @@ v2x_channel:
   burst_enter: 0.0           # Gilbert-Elliott p(good -> bad) per message; 0: independent losses
   burst_exit: 1.0            # p(bad -> good) per message
   burst_loss: 1.0            # drop probability in the bad state
+  # Types of the two directions: known ones make the direction lazy (its input is subscribed
+  # only while its output has a subscriber); "" carries any type, subscribed from the start.
+  uplink_type: dh_vlm/PerceptionQueries   # /vehicle/perception/queries -> /infrastructure/vehicle_queries
+  downlink_type: dh_vlm/LatentGuidance    # /v2x/guidance -> /vehicle/v2x/guidance
   seed: 1                    # uplink seed; the downlink uses seed + 1
   queue_size: 10             # subscriber and publisher queues (messages)
   stats_window: 1.0          # window of the bits-per-second and latency figures (s)

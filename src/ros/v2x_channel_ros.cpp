@@ -4,7 +4,10 @@
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/ros/params.h"
 
+#include <dh_vlm/LatentGuidance.h>
+#include <dh_vlm/PerceptionQueries.h>
 #include <dh_vlm/V2xChannelStats.h>
+#include <std_msgs/String.h>
 
 #include <boost/make_shared.hpp>
 
@@ -30,6 +33,30 @@ void requireWithin(const ros::NodeHandle& pnh, const char* name, double v, doubl
     s << v << " is outside " << lo << ".." << hi << " (cfg/V2xChannel.cfg)";
     throw Error("", pnh.resolveName(name), s.str());
   }
+}
+
+struct KnownType
+{
+  std::string md5, datatype, definition;
+};
+template <class M>
+KnownType knownTypeOf()
+{
+  namespace mt = ros::message_traits;
+  return KnownType{mt::MD5Sum<M>::value(), mt::DataType<M>::value(), mt::Definition<M>::value()};
+}
+// The types a direction can be declared with (and so be lazy); "" is generic.
+bool knownType(const std::string& name, KnownType& out)
+{
+  if (name == "dh_vlm/PerceptionQueries")
+    out = knownTypeOf<dh_vlm::PerceptionQueries>();
+  else if (name == "dh_vlm/LatentGuidance")
+    out = knownTypeOf<dh_vlm::LatentGuidance>();
+  else if (name == "std_msgs/String")
+    out = knownTypeOf<std_msgs::String>();
+  else
+    return false;
+  return true;
 }
 
 v2x::ChannelConfig fromReconfigure(const dh_vlm::V2xChannelConfig& c)
@@ -107,10 +134,29 @@ V2xChannelRos::V2xChannelRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   }
 
   const char* names[2] = {"uplink", "downlink"};
+  std::string types[2];
+  for (int i = 0; i < 2; ++i)
+  {
+    types[i] = requireParam<std::string>(pnh_, std::string(names[i]) + "_type");
+  }
   for (int i = 0; i < 2; ++i)
   {
     auto link = std::make_unique<Link>(stats_window_s_);
     link->name = names[i];
+    KnownType known;
+    if (!types[i].empty())
+    {
+      if (!knownType(types[i], known))
+      {
+        throw Error("", pnh_.resolveName(link->name + "_type"),
+                    "'" + types[i] +
+                        "' is not a type this nodelet knows (dh_vlm/PerceptionQueries, dh_vlm/LatentGuidance, "
+                        "std_msgs/String); leave it empty to carry any type");
+      }
+      link->lazy = true;
+      link->md5 = known.md5;
+      link->datatype = known.datatype;
+    }
     link->model = std::make_unique<v2x::ChannelModel>(settings_, static_cast<uint64_t>(seed) + i);
     link->input_topic = pnh_.resolveName(link->name + "_in");
     link->output_topic = pnh_.resolveName(link->name + "_out");
@@ -127,11 +173,27 @@ V2xChannelRos::V2xChannelRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   reconfigure_->setCallback([this](dh_vlm::V2xChannelConfig& c, uint32_t level) { onReconfigure(c, level); });
 
   delivery_ = std::thread([this] { deliveryLoop(); });
-  for (int i = 0; i < 2; ++i)
   {
-    links_[i]->sub = pnh_.subscribe<topic_tools::ShapeShifter>(
-        links_[i]->name + "_in", static_cast<uint32_t>(queue_size_),
-        [this, i](const topic_tools::ShapeShifter::ConstPtr& msg) { onMessage(i, msg); });
+    // The lock keeps a connect callback from running before the publisher is stored.
+    std::lock_guard<std::mutex> connect_lock(connect_mutex_);
+    for (int i = 0; i < 2; ++i)
+    {
+      Link& link = *links_[i];
+      if (!link.lazy)
+      {
+        subscribeInput(link, i);
+        continue;
+      }
+      KnownType known;
+      knownType(types[i], known);
+      const ros::SubscriberStatusCallback changed = [this, i](const ros::SingleSubscriberPublisher&)
+      { connectionChanged(i); };
+      ros::AdvertiseOptions opts(link.name + "_out", static_cast<uint32_t>(queue_size_), known.md5, known.datatype,
+                                 known.definition, changed, changed);
+      std::lock_guard<std::mutex> lock(mutex_);
+      link.pub = pnh_.advertise(opts);
+      link.advertised = true;
+    }
   }
   timer_ = nh_.createSteadyTimer(ros::WallDuration(stats_period), &V2xChannelRos::onTimer, this);
 }
@@ -139,9 +201,14 @@ V2xChannelRos::V2xChannelRos(ros::NodeHandle nh, ros::NodeHandle pnh)
 V2xChannelRos::~V2xChannelRos()
 {
   timer_.stop();
-  for (auto& link : links_)
   {
-    link->sub.shutdown();
+    std::lock_guard<std::mutex> connect_lock(connect_mutex_);
+    closing_ = true;
+    for (auto& link : links_)
+    {
+      link->sub.shutdown();
+      link->subscribed = false;
+    }
   }
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -151,6 +218,34 @@ V2xChannelRos::~V2xChannelRos()
   if (delivery_.joinable())
   {
     delivery_.join();
+  }
+}
+
+void V2xChannelRos::subscribeInput(Link& link, int index)
+{
+  link.sub = pnh_.subscribe<topic_tools::ShapeShifter>(link.name + "_in", static_cast<uint32_t>(queue_size_),
+                                                       [this, index](const topic_tools::ShapeShifter::ConstPtr& msg)
+                                                       { onMessage(index, msg); });
+}
+
+void V2xChannelRos::connectionChanged(int index)
+{
+  std::lock_guard<std::mutex> connect_lock(connect_mutex_);
+  if (closing_)
+  {
+    return;
+  }
+  Link& link = *links_[index];
+  const bool wanted = link.pub.getNumSubscribers() > 0;
+  if (wanted && !link.subscribed)
+  {
+    subscribeInput(link, index);
+    link.subscribed = true;
+  }
+  else if (!wanted && link.subscribed)
+  {
+    link.sub.shutdown();
+    link.subscribed = false;
   }
 }
 

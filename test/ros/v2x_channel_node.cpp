@@ -3,7 +3,8 @@
 // loaded host's tolerance, every message delivered once and in order at loss 0, nothing
 // delivered after dynamic_reconfigure sets loss 1, a latency change taking effect, and the
 // ~stats topic counting serialised bytes; and the nodelet refusing to load without a required
-// parameter or with one out of range.
+// parameter or with one out of range; the lazy (typed) uplink subscribing its input only while
+// its output has a subscriber.
 #include "dh_vlm/ros/names.h"
 
 #include <dh_vlm/V2xChannelStats.h>
@@ -109,6 +110,18 @@ TEST(V2xChannel, LatencyLossAndReconfigure)
 {
   ros::NodeHandle nh;
   using namespace dh_vlm::rosglue;
+  // The uplink is declared std_msgs/String (lazy): with nobody on its output, it does not
+  // subscribe its input; the generic downlink does from the start.
+  {
+    ros::Publisher up_in = nh.advertise<std_msgs::String>(kVehicleQueriesTopic, 1);
+    ros::Publisher down_in = nh.advertise<std_msgs::String>(kGuidanceTopic, 1);
+    const auto until = Clock::now() + std::chrono::seconds(10);
+    while (down_in.getNumSubscribers() == 0 && Clock::now() < until)
+      waitFor(0.05);
+    ASSERT_EQ(down_in.getNumSubscribers(), 1u);
+    waitFor(0.5);
+    EXPECT_EQ(up_in.getNumSubscribers(), 0u);
+  }
   Probe up(nh, kVehicleQueriesTopic, kVehicleQueriesOverV2xTopic);
   Probe down(nh, kGuidanceTopic, kVehicleGuidanceTopic);
   dh_vlm::V2xChannelStats::ConstPtr last_stats;
@@ -242,6 +255,9 @@ TEST(V2xChannel, MissingOrInvalidParameterRefusesToLoad)
   copy("/bad_loss_channel");
   ros::param::set("/bad_loss_channel/loss", 1.5);
   EXPECT_FALSE(loader.load("/bad_loss_channel", "dh_vlm/V2xChannel", remappings, argv));
+  copy("/bad_type_channel");
+  ros::param::set("/bad_type_channel/uplink_type", std::string("sensor_msgs/Imu"));
+  EXPECT_FALSE(loader.load("/bad_type_channel", "dh_vlm/V2xChannel", remappings, argv));
   copy("/bad_burst_channel");
   ros::param::set("/bad_burst_channel/burst_enter", 0.2);
   ros::param::set("/bad_burst_channel/burst_exit", 0.0);

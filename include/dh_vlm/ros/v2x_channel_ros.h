@@ -8,9 +8,16 @@
 //   downlink ~downlink_in -> ~downlink_out  infrastructure -> vehicle (latent guidance)
 // (launch/v2x_channel.launch remaps them to /vehicle/perception/queries ->
 // /infrastructure/vehicle_queries and /v2x/guidance -> /vehicle/v2x/guidance). Messages are
-// carried as topic_tools::ShapeShifter, so any type passes unchanged; the output is advertised
-// with the input's type when its first message arrives. A message's size is its ROS
-// serialisation length, what the bits-per-second figures count.
+// carried as topic_tools::ShapeShifter, so any type passes unchanged. A message's size is its
+// ROS serialisation length, what the bits-per-second figures count.
+//
+// Laziness: with ~uplink_type / ~downlink_type naming a type the nodelet knows
+// (dh_vlm/PerceptionQueries, dh_vlm/LatentGuidance, std_msgs/String; config/v2x_channel.yaml
+// names the first two), the output is advertised at start-up with that type and the input is
+// subscribed only while the output has a subscriber, so that the perception upstream stays
+// idle as long as nobody downstream listens. With an empty type the direction is generic: the
+// input is subscribed from the start and the output advertised with the type of its first
+// message. Either way a message of another type than the output's is dropped and counted.
 //
 // Timing: the link model runs on the steady (wall) clock from the moment a message is
 // received: latency and jitter are wall seconds whatever /use_sim_time says (with rosbag play
@@ -20,7 +27,6 @@
 // Outputs besides the relayed topics: ~stats (dh_vlm/V2xChannelStats, every stats_period) and
 // a diagnostic_updater status on /diagnostics (messages in/out/lost/queue-dropped, bits per
 // second per direction, measured latency, the settings in force).
-// Not lazy: both inputs are subscribed from the start (the output type is not known before).
 #pragma once
 
 #include "dh_vlm/v2x/channel.h"
@@ -72,7 +78,9 @@ private:
     ros::Subscriber sub;
     ros::Publisher pub;
     bool advertised = false;
-    std::string md5, datatype;  // of the first message, the output's type
+    bool lazy = false;          // a known type: the input follows the output's subscribers
+    bool subscribed = false;    // lazy links only
+    std::string md5, datatype;  // the output's type (known, or of the first message)
     uint64_t type_mismatch = 0;
     std::unique_ptr<v2x::ChannelModel> model;
     v2x::ByteRate in_rate, out_rate;
@@ -96,6 +104,8 @@ private:
 
   double now() const;  // steady seconds since construction
   void onMessage(int link, const topic_tools::ShapeShifter::ConstPtr& msg);
+  void subscribeInput(Link& link, int index);
+  void connectionChanged(int index);
   void deliveryLoop();
   void onReconfigure(dh_vlm::V2xChannelConfig& config, uint32_t level);
   void onTimer(const ros::SteadyTimerEvent&);
@@ -108,6 +118,8 @@ private:
   double stats_window_s_ = 1.0;
   Clock::time_point start_;
 
+  std::mutex connect_mutex_;  // the lazy links' subscriptions, closing_
+  bool closing_ = false;
   std::mutex mutex_;  // links_, queue_, settings_
   std::condition_variable wake_;
   bool stopping_ = false;
