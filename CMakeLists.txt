@@ -14,7 +14,7 @@ set(DH_VLM_WARNINGS -Wall -Wextra -Werror)
 
 find_package(catkin REQUIRED COMPONENTS
   roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros tf2_eigen rosbag
-  cv_bridge message_filters nodelet pluginlib message_generation topic_tools dynamic_reconfigure diagnostic_updater
+  cv_bridge message_filters nodelet pluginlib message_generation roslib topic_tools dynamic_reconfigure diagnostic_updater
   diagnostic_msgs)
 find_package(Torch REQUIRED)
 find_package(PCL REQUIRED COMPONENTS common io)
@@ -271,6 +271,8 @@ if(CATKIN_ENABLE_TESTING)
     target_link_libraries(${name} dh_vlm_ros dh_vlm_sim ${GTEST_LIBRARIES} gtest)
     add_dependencies(tests ${name})
   endforeach()
+  # The channel's test node also checks ros/guidance_params.h, which uses the model library.
+  target_link_libraries(v2x_channel_node dh_vlm_model)
   file(GLOB DH_VLM_ROSTESTS CONFIGURE_DEPENDS test/ros/*.test)
   foreach(t ${DH_VLM_ROSTESTS})
     add_rostest(${t})

@@ -29,6 +29,7 @@
   <depend>message_filters</depend>
   <depend>nodelet</depend>
   <depend>pluginlib</depend>
+  <depend>roslib</depend>
   <depend>topic_tools</depend>
   <depend>dynamic_reconfigure</depend>
   <depend>diagnostic_updater</depend>

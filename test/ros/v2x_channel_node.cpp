@@ -5,6 +5,7 @@
 // ~stats topic counting serialised bytes; and the nodelet refusing to load without a required
 // parameter or with one out of range; the lazy (typed) uplink subscribing its input only while
 // its output has a subscriber.
+#include "dh_vlm/ros/guidance_params.h"
 #include "dh_vlm/ros/names.h"
 
 #include <dh_vlm/V2xChannelStats.h>
@@ -264,6 +265,39 @@ TEST(V2xChannel, MissingOrInvalidParameterRefusesToLoad)
   EXPECT_FALSE(loader.load("/bad_burst_channel", "dh_vlm/V2xChannel", remappings, argv));
   const auto loaded = loader.listLoadedNodelets();
   EXPECT_EQ(std::set<std::string>(loaded.begin(), loaded.end()), (std::set<std::string>{"/good_channel"}));
+}
+
+// The guidance-security parameters the VLM nodelets read (ros/guidance_params.h).
+TEST(GuidanceParams, KeyFileAndReplayWindow)
+{
+  using namespace dh_vlm;
+  ros::NodeHandle pnh("/guidance_params_test");
+  EXPECT_THROW(rosglue::loadGuidanceKeyParam(pnh), Error);  // not set
+  pnh.setParam("guidance_key_file", std::string("config/v2x_demo.key"));
+  const model::GuidanceKey key = rosglue::loadGuidanceKeyParam(pnh);  // relative to the package
+  EXPECT_EQ(key.bytes.size(), 32u);
+  EXPECT_EQ(key.id.rfind("sha256:", 0), 0u);
+  pnh.setParam("guidance_key_file", std::string("/nonexistent/v2x.key"));
+  try
+  {
+    rosglue::loadGuidanceKeyParam(pnh);
+    ADD_FAILURE() << "a missing key file was accepted";
+  }
+  catch (const Error& e)
+  {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/v2x.key"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("guidance_key_file"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(rosglue::readReplayWindowParams(pnh).window, 32u);  // defaults
+  pnh.setParam("replay_window", 8);
+  pnh.setParam("replay_source_horizon", 0.5);
+  pnh.setParam("accept_producer_restart", false);
+  const model::ReplayWindowConfig cfg = rosglue::readReplayWindowParams(pnh);
+  EXPECT_EQ(cfg.window, 8u);
+  EXPECT_DOUBLE_EQ(cfg.source_horizon_s, 0.5);
+  EXPECT_FALSE(cfg.accept_producer_restart);
+  pnh.setParam("replay_window", 65);
+  EXPECT_THROW(rosglue::readReplayWindowParams(pnh), Error);
 }
 
 int main(int argc, char** argv)

@@ -115,7 +115,7 @@ enum class GuidanceRejection
   // GuidanceVerifier only, after every check above:
   Replayed,     // this stream's sequence number was accepted before (within the window)
   OutOfWindow,  // sequence number further behind the newest accepted than the window reaches
-  StaleSource,  // source_stamp older than the newest accepted one by more than the horizon
+  StaleSource,  // source_stamp older than the newest accepted by more than the horizon, or from before a restart
 };
 constexpr int kNumGuidanceRejections = static_cast<int>(GuidanceRejection::StaleSource) + 1;
 const char* rejectionName(GuidanceRejection reason);

@@ -20,7 +20,7 @@ T requireParam(const ros::NodeHandle& pnh, const std::string& name)
   T value{};
   if (!pnh.hasParam(name))
   {
-    throw Error("", pnh.resolveName(name), "required parameter is not set (see config/perception.yaml)");
+    throw Error("", pnh.resolveName(name), "required parameter is not set (see the nodelet's config/*.yaml)");
   }
   if (!pnh.getParam(name, value))
   {
