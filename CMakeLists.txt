@@ -14,7 +14,8 @@ set(DH_VLM_WARNINGS -Wall -Wextra -Werror)
 
 find_package(catkin REQUIRED COMPONENTS
   roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros tf2_eigen rosbag
-  cv_bridge message_filters nodelet pluginlib diagnostic_updater message_generation)
+  cv_bridge message_filters nodelet pluginlib message_generation roslib topic_tools dynamic_reconfigure diagnostic_updater
+  diagnostic_msgs)
 find_package(Torch REQUIRED)
 find_package(PCL REQUIRED COMPONENTS common io)
 # The readers link common + io only; the perception library adds its components privately.
@@ -36,14 +37,16 @@ pkg_check_modules(PCRE2 REQUIRED libpcre2-8)
 
 add_message_files(DIRECTORY msg)
 generate_messages(DEPENDENCIES std_msgs geometry_msgs)
+# Run-time settings of the V2X channel nodelet (rqt_reconfigure).
+generate_dynamic_reconfigure_options(cfg/V2xChannel.cfg)
 
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_dataset
-            dh_vlm_model dh_vlm_training dh_vlm_cooperative dh_vlm_ros dh_vlm_nodelets dh_vlm_ros_cooperative
+            dh_vlm_model dh_vlm_training dh_vlm_v2x dh_vlm_cooperative dh_vlm_ros dh_vlm_nodelets dh_vlm_ros_cooperative
             dh_vlm_cooperative_nodelets
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
-                 message_filters nodelet diagnostic_updater message_runtime)
+                 message_filters nodelet message_runtime topic_tools dynamic_reconfigure diagnostic_updater)
 
 # ---------------------------------------------------------------- core libraries (no ROS)
 # One shared library per concern, src/core/NAME/*.cpp -> dh_vlm_NAME, dependencies in one
@@ -104,13 +107,17 @@ target_link_libraries(dh_vlm_model PUBLIC dh_vlm_nn dh_vlm_perception dh_vlm_tex
 dh_vlm_core_library(training)
 target_link_libraries(dh_vlm_training PUBLIC dh_vlm_dataset dh_vlm_model)
 
+# The V2X link model (loss, latency, jitter, bandwidth, byte rates) behind dh_vlm/V2xChannel.
+dh_vlm_core_library(v2x)
+target_link_libraries(dh_vlm_v2x PUBLIC dh_vlm_common)
+
 # The cooperative pipeline's ROS-free parts (guidance acceptance, worker, safety check, the
 # planner head on its own, ego state, sweep schedule, stream statistics): model + dataset.
 dh_vlm_core_library(cooperative)
 target_link_libraries(dh_vlm_cooperative PUBLIC dh_vlm_dataset dh_vlm_model)
 
 set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion
-                          dh_vlm_dataset dh_vlm_model dh_vlm_training dh_vlm_cooperative)
+                          dh_vlm_dataset dh_vlm_model dh_vlm_training dh_vlm_v2x dh_vlm_cooperative)
 
 # ---------------------------------------------------------------- ROS glue and nodelets
 # src/ros: conversions, the bag writer and the ROS wrappers of the core classes, each built from
@@ -120,8 +127,8 @@ add_library(dh_vlm_ros SHARED ${DH_VLM_ROS_SOURCES})
 target_include_directories(dh_vlm_ros PUBLIC include)
 target_include_directories(dh_vlm_ros SYSTEM PUBLIC ${catkin_INCLUDE_DIRS})
 target_compile_options(dh_vlm_ros PRIVATE ${DH_VLM_WARNINGS})
-target_link_libraries(dh_vlm_ros PUBLIC dh_vlm_data dh_vlm_fusion ${catkin_LIBRARIES})
-add_dependencies(dh_vlm_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
+target_link_libraries(dh_vlm_ros PUBLIC dh_vlm_data dh_vlm_fusion dh_vlm_v2x ${catkin_LIBRARIES})
+add_dependencies(dh_vlm_ros ${PROJECT_NAME}_generate_messages_cpp ${PROJECT_NAME}_gencfg ${catkin_EXPORTED_TARGETS})
 
 file(GLOB DH_VLM_NODELET_SOURCES CONFIGURE_DEPENDS src/nodelets/*.cpp)
 add_library(dh_vlm_nodelets SHARED ${DH_VLM_NODELET_SOURCES})
@@ -202,7 +209,7 @@ if(CATKIN_ENABLE_TESTING)
     catkin_add_gtest(${name} ${src} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
     target_compile_options(${name} PRIVATE ${DH_VLM_WARNINGS})
     target_compile_definitions(${name} PRIVATE DH_VLM_TEST_DATA_DIR="${DH_VLM_TEST_DATA_DIR}")
-    string(REGEX MATCH "^[a-z]+" lib ${name})
+    string(REGEX MATCH "^[a-z0-9]+" lib ${name})
     if(NOT TARGET dh_vlm_${lib})
       message(FATAL_ERROR "test/core/${name}.cpp: no library dh_vlm_${lib} for its prefix")
     endif()
@@ -268,6 +275,8 @@ if(CATKIN_ENABLE_TESTING)
     target_compile_definitions(${name} PRIVATE DH_VLM_TEST_DATA_DIR="${DH_VLM_TEST_DATA_DIR}")
     target_link_libraries(${name} dh_vlm_ros dh_vlm_sim gtest_main)
   endforeach()
+  # The guidance conversions are checked against the codec that signs and verifies.
+  target_link_libraries(guidance_conversions_test dh_vlm_model)
 
   # ROS-level tests that need a master (playback, latching, subscriptions): test/ros/NAME.test
   # (+ optional NAME_node.cpp gtest executable it starts, linked like the plain ones above).
@@ -281,6 +290,8 @@ if(CATKIN_ENABLE_TESTING)
     target_link_libraries(${name} dh_vlm_ros dh_vlm_sim ${GTEST_LIBRARIES} gtest)
     add_dependencies(tests ${name})
   endforeach()
+  # The channel's test node also checks ros/guidance_params.h, which uses the model library.
+  target_link_libraries(v2x_channel_node dh_vlm_model)
   file(GLOB DH_VLM_ROSTESTS CONFIGURE_DEPENDS test/ros/*.test)
   foreach(t ${DH_VLM_ROSTESTS})
     add_rostest(${t})

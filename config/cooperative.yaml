@@ -9,6 +9,7 @@ infra_vlm:
   infrastructure_frame: infrastructure_lidar
   ratio: 5                         # the model runs on sweep index % ratio == 0 (1 in 5: 2 Hz at 10 Hz sweeps)
   encoding: float16                # guidance payload: float32 | float16 | int8
+  guidance_key_file: config/v2x_demo.key  # HMAC key (relative: to the package; the demo key is public)
   tf_timeout: 0.05                 # wait for the ego grounding transform (s)
   command_max_age: 1.0             # a command older than this at the vehicle stamp is not used (STRAIGHT) (s)
   generate_advice: true            # also generate the text advice (after the guidance is sent), when subscribed
@@ -22,6 +23,10 @@ ego_vlm:
   fixed_frame: world               # frame of the vehicle_lidar pose (yaw rate)
   max_guidance_age: 0.5            # guidance older than this at the vehicle sweep stamp is stale (s)
   guidance_history: 8              # accepted guidance messages kept (messages)
+  guidance_key_file: config/v2x_demo.key  # the infrastructure's key
+  replay_window: 32                # sequence numbers accepted once each up to this far behind the newest
+  replay_source_horizon: 1.0       # source stamps older than the newest accepted by more are refused (s)
+  accept_producer_restart: true    # a restarted infrastructure (sequence from 1, newer stamps) is accepted
   tf_timeout: 0.02                 # wait for the sweep's pose (s)
   command_max_age: 1.0             # (s)
   threads: 1

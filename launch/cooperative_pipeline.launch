@@ -35,9 +35,14 @@
        (dh_vlm/nn/runtime.h). -->
   <env name="OPENBLAS_NUM_THREADS" value="1"/>
 
+  <!-- Both managers, perception, fusion and the V2X channel (v2x_channel.launch: vehicle queries
+       up to QueryFusion, /v2x/guidance down to /vehicle/v2x/guidance). -->
   <include file="$(find dh_vlm)/launch/perception.launch">
     <arg name="manager_output" value="$(arg manager_output)"/>
+    <arg name="v2x" value="true"/>
   </include>
+  <param name="v2x_channel/loss" type="double" value="$(arg loss)"/>
+  <param name="v2x_channel/latency" type="double" value="$(arg latency)"/>
 
   <rosparam command="load" file="$(arg config)"/>
   <param name="infra_vlm/model" value="$(arg infra_model)"/>
@@ -74,8 +79,6 @@
     <remap from="~markers" to="/vehicle/planning/markers"/>
   </node>
 
-  <!-- V2X link until the V2xChannel nodelet exists: guidance straight to the vehicle. -->
-  <node pkg="topic_tools" type="relay" name="v2x_guidance_relay" args="/v2x/guidance /vehicle/v2x/guidance"/>
 
   <node pkg="rosbag" type="play" name="player" output="screen"
         args="--clock --quiet --rate=$(arg rate) --delay=$(arg start_delay) $(arg loop_flag) $(arg bag)"/>

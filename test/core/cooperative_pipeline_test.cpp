@@ -31,22 +31,27 @@ model::GuidanceExpectation expectation()
   return e;
 }
 
+model::GuidanceKey key(uint8_t fill = 7)
+{
+  return model::makeGuidanceKey(std::vector<uint8_t>(32, fill));
+}
+
 model::LatentGuidance guidance(double source_stamp, uint32_t sequence, float value = 1.0f,
-                               const std::string& fingerprint = std::string(64, 'a'))
+                               const std::string& fingerprint = std::string(64, 'a'), uint8_t key_fill = 7)
 {
   model::GuidanceMeta meta;
   meta.sequence = sequence;
   meta.source_stamp = model::GuidanceStamp::fromSec(source_stamp);
   meta.model_fingerprint = fingerprint;
   meta.layer_indices = {1, 3};
-  return model::encodeGuidance(torch::full({1, 4}, value), model::GuidanceEncoding::Float32, meta);
+  return model::encodeGuidance(torch::full({1, 4}, value), model::GuidanceEncoding::Float32, meta, key(key_fill));
 }
 
 TEST(GuidanceGate, PicksTheFreshestGuidanceAtOrBeforeTheFrame)
 {
   GuidanceGateConfig c;
   c.max_age_s = 0.5;
-  GuidanceGate gate(expectation(), c);
+  GuidanceGate gate(key(), expectation(), c);
   ASSERT_TRUE(gate.offer(guidance(100.0, 1, 1.0f)).ok());
   ASSERT_TRUE(gate.offer(guidance(100.5, 2, 2.0f)).ok());
   // Frame at 100.4: guidance 2 describes a later instant and must not be used; 1 is 0.4 s old.
@@ -76,36 +81,46 @@ TEST(GuidanceGate, PicksTheFreshestGuidanceAtOrBeforeTheFrame)
   EXPECT_EQ(n.frames_ego_only.at("only_newer"), 1);
 }
 
-TEST(GuidanceGate, RejectsForeignAndCorruptedGuidanceAndCountsThem)
+TEST(GuidanceGate, RejectsForgedForeignCorruptedAndReplayedGuidanceAndCountsThem)
 {
-  GuidanceGate gate(expectation(), GuidanceGateConfig{});
+  GuidanceGate gate(key(), expectation(), GuidanceGateConfig{});
   EXPECT_EQ(gate.select(10.0).reason, FallbackReason::NoGuidance);
   EXPECT_EQ(gate.offer(guidance(10.0, 1, 1.0f, std::string(64, 'b'))).rejection,
             model::GuidanceRejection::FingerprintMismatch);
   model::LatentGuidance corrupted = guidance(10.0, 2);
   corrupted.payload[0] ^= 0x40;
-  EXPECT_FALSE(gate.offer(corrupted).ok());
+  EXPECT_EQ(gate.offer(corrupted).rejection, model::GuidanceRejection::BadTag);
+  // Signed with another key: forged.
+  EXPECT_EQ(gate.offer(guidance(10.0, 3, 1.0f, std::string(64, 'a'), 9)).rejection, model::GuidanceRejection::BadTag);
   EXPECT_FALSE(gate.select(10.1).choice);  // nothing accepted
+  ASSERT_TRUE(gate.offer(guidance(10.0, 4)).ok());
+  EXPECT_EQ(gate.offer(guidance(10.0, 4)).rejection, model::GuidanceRejection::Replayed);
   const GuidanceGateCounters n = gate.counters();
-  EXPECT_EQ(n.received, 2);
-  EXPECT_EQ(n.accepted, 0);
+  EXPECT_EQ(n.received, 5);
+  EXPECT_EQ(n.accepted, 1);
   long rejected = 0;
   for (const auto& kv : n.rejected)
   {
     rejected += kv.second;
   }
-  EXPECT_EQ(rejected, 2);
+  EXPECT_EQ(rejected, 4);
+  EXPECT_EQ(n.rejected.at(model::rejectionName(model::GuidanceRejection::BadTag)), 2);
   EXPECT_EQ(n.rejected.at(model::rejectionName(model::GuidanceRejection::FingerprintMismatch)), 1);
 }
 
-TEST(GuidanceGate, AStreamRestartClearsTheHistory)
+TEST(GuidanceGate, AFrameClockJumpingBackResetsHistoryAndReplayState)
 {
-  GuidanceGate gate(expectation(), GuidanceGateConfig{});
+  GuidanceGate gate(key(), expectation(), GuidanceGateConfig{});
   ASSERT_TRUE(gate.offer(guidance(200.0, 7)).ok());
-  ASSERT_TRUE(gate.offer(guidance(100.0, 1)).ok());  // a bag loop
+  EXPECT_TRUE(gate.select(200.2).choice);
+  // The same sequence replayed (a bag loop): before the frames' clock jumps back the old source
+  // stamp is refused by the replay horizon ...
+  EXPECT_EQ(gate.offer(guidance(100.0, 1)).rejection, model::GuidanceRejection::StaleSource);
+  // ... the first frame of the new loop resets both, and the loop's guidance is accepted again.
+  EXPECT_EQ(gate.select(100.05).reason, FallbackReason::NoGuidance);
   EXPECT_EQ(gate.counters().restarts, 1);
-  // 200.0 is gone: a frame at 200.2 finds only 100.0, stale.
-  EXPECT_EQ(gate.select(200.2).reason, FallbackReason::Stale);
+  ASSERT_TRUE(gate.offer(guidance(100.0, 1)).ok());
+  EXPECT_TRUE(gate.select(100.1).choice);
 }
 
 TEST(SafetyCheck, AcceptsAConstantSpeedStraightPlan)

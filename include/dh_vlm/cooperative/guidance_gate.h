@@ -1,5 +1,6 @@
 // The ego's one place of guidance acceptance (issue 14): every LatentGuidance the vehicle
-// receives is checked and decoded on arrival (fingerprint, layers, size, encoding, tag), the
+// receives is verified and decoded on arrival by model::GuidanceVerifier (HMAC-SHA256 tag with
+// the shared key, fingerprint, layers, size, encoding, values, replay window), the
 // accepted ones are kept with their source stamps, and each vehicle frame asks for the
 // freshest one that describes a moment at or before it:
 //   usable(frame) = accepted, source_stamp <= frame stamp, frame stamp - source_stamp <= max_age_s.
@@ -7,6 +8,8 @@
 // processed but describes a later instant) is never used for that frame. Every outcome is
 // counted: rejections by reason, frames cooperative / without guidance / with only stale or only
 // newer guidance.
+// When the frames' clock jumps back by more than restart_gap_s (a bag loop), the history and
+// the verifier's replay state are reset, so that the replayed sequence's guidance is accepted.
 //
 // Thread-safe: offer() runs in the subscriber callback, select() on the model's worker thread.
 #pragma once
@@ -74,15 +77,23 @@ struct GuidanceGateCounters
 class GuidanceGate
 {
 public:
-  GuidanceGate(model::GuidanceExpectation expected, GuidanceGateConfig config);
+  GuidanceGate(model::GuidanceKey key, model::GuidanceExpectation expected, GuidanceGateConfig config,
+               model::ReplayWindowConfig replay = {});
 
-  // Checks and decodes one received message; an accepted one joins the history. Never throws
-  // on message content.
+  // Verifies and decodes one received message; an accepted one joins the history. Never
+  // throws on message content.
   model::GuidanceDecodeResult offer(const model::LatentGuidance& msg);
   // The guidance for the vehicle frame at frame_stamp (s).
   GuidanceSelection select(double frame_stamp);
 
   GuidanceGateCounters counters() const;
+  model::GuidanceCounters verifierCounters() const
+  {
+    return verifier_.counters();
+  }
+  // A message that could not even be converted (e.g. a tag of the wrong length): counted
+  // under `reason`.
+  void countMalformed(const std::string& reason);
   const GuidanceGateConfig& config() const
   {
     return config_;
@@ -95,8 +106,9 @@ private:
     uint32_t sequence;
     torch::Tensor z;
   };
-  model::GuidanceExpectation expected_;
+  model::GuidanceVerifier verifier_;
   GuidanceGateConfig config_;
+  double last_frame_ = -1.0;
   mutable std::mutex mutex_;
   std::deque<Entry> history_;  // ascending source_stamp
   GuidanceGateCounters counters_;

@@ -5,8 +5,9 @@
 // stamp), ~guidance (dh_vlm/LatentGuidance as received over V2X), ~command
 // (dh_vlm/DrivingCommand), tf2 (the vehicle_lidar pose in fixed_frame for the yaw rate).
 //
-// Guidance acceptance lives in one place, cooperative::GuidanceGate: each message is checked
-// on arrival (fingerprint and layers the ego model was trained with, size, encoding, tag) and
+// Guidance acceptance lives in one place, cooperative::GuidanceGate: each message is verified
+// on arrival (HMAC-SHA256 tag with the key of guidance_key_file, fingerprint and layers the ego
+// model was trained with, size, encoding, values, replay window: ros/guidance_params.h) and
 // kept; a frame uses the freshest accepted one with source_stamp <= the sweep stamp and age
 // (sweep stamp - source_stamp) <= max_guidance_age. A guidance that describes a later instant
 // than the frame is never used for it.

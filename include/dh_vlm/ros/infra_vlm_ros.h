@@ -23,7 +23,8 @@
 //
 // Work: the scheduled messages go to a LatestWorker (the model never runs in the manager's
 // callback queue; an input still pending when the next arrives is dropped and counted). Per
-// run: InfraModel::step -> encodeGuidance (encoding) -> ~guidance (dh_vlm/LatentGuidance,
+// run: InfraModel::step -> encodeGuidance (encoding, HMAC-SHA256 with the key of
+// guidance_key_file) -> ~guidance (dh_vlm/LatentGuidance,
 // header.stamp = publication time, source_stamp = the infrastructure sweep stamp, sequence
 // counting from 1), then, when advice is on, on every advice_every-th guidance (generation continues the
 // step's KV cache on the same worker, so it delays the next sweep), InfraModel::advise -> ~advice (dh_vlm/InfraAdvice,
@@ -105,6 +106,7 @@ private:
 
   std::unique_ptr<model::InfraModel> model_;
   std::string fingerprint_;
+  model::GuidanceKey key_;  // guidance_key_file (ros/guidance_params.h)
   std::optional<nn::RunState> state_;             // worker thread only
   std::optional<model::TemporalWindow> window_;  // worker thread only
   cooperative::EgoStateEstimator ego_state_;  // worker thread only

@@ -26,8 +26,9 @@ const char* fallbackReasonName(FallbackReason reason)
   return "unknown";
 }
 
-GuidanceGate::GuidanceGate(model::GuidanceExpectation expected, GuidanceGateConfig config)
-    : expected_(std::move(expected)), config_(config)
+GuidanceGate::GuidanceGate(model::GuidanceKey key, model::GuidanceExpectation expected, GuidanceGateConfig config,
+                           model::ReplayWindowConfig replay)
+    : verifier_(std::move(key), std::move(expected), replay), config_(config)
 {
   if (!(config_.max_age_s >= 0.0) || !std::isfinite(config_.max_age_s))
   {
@@ -41,7 +42,7 @@ GuidanceGate::GuidanceGate(model::GuidanceExpectation expected, GuidanceGateConf
 
 model::GuidanceDecodeResult GuidanceGate::offer(const model::LatentGuidance& msg)
 {
-  model::GuidanceDecodeResult r = model::decodeGuidance(msg, expected_);
+  model::GuidanceDecodeResult r = verifier_.verify(msg);
   std::lock_guard<std::mutex> lock(mutex_);
   ++counters_.received;
   if (!r.ok())
@@ -74,6 +75,13 @@ GuidanceSelection GuidanceGate::select(double frame_stamp)
 {
   std::lock_guard<std::mutex> lock(mutex_);
   ++counters_.frames;
+  if (last_frame_ >= 0.0 && frame_stamp < last_frame_ - config_.restart_gap_s)
+  {
+    history_.clear();
+    verifier_.reset();
+    ++counters_.restarts;
+  }
+  last_frame_ = frame_stamp;
   GuidanceSelection s;
   const Entry* best = nullptr;
   for (auto it = history_.rbegin(); it != history_.rend(); ++it)
@@ -124,6 +132,13 @@ GuidanceSelection GuidanceGate::select(double frame_stamp)
     ++counters_.frames_ego_only[fallbackReasonName(s.reason)];
   }
   return s;
+}
+
+void GuidanceGate::countMalformed(const std::string& reason)
+{
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++counters_.received;
+  ++counters_.rejected[reason];
 }
 
 GuidanceGateCounters GuidanceGate::counters() const

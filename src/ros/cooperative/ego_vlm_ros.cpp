@@ -6,6 +6,7 @@
 #include "dh_vlm/nn/runtime.h"
 #include "dh_vlm/ros/conversions.h"
 #include "dh_vlm/ros/cooperative_guidance.h"
+#include "dh_vlm/ros/guidance_params.h"
 #include "dh_vlm/ros/params.h"
 
 #include <dh_vlm/PlanningLatent.h>
@@ -58,6 +59,8 @@ EgoVlmRos::EgoVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   const int threads = requireParam<int>(pnh_, "threads");
   const int queue = requireParam<int>(pnh_, "queue_size");
   const cooperative::GuidanceGateConfig gate_config = gateConfig(pnh_);
+  model::GuidanceKey key = loadGuidanceKeyParam(pnh_);
+  const model::ReplayWindowConfig replay = readReplayWindowParams(pnh_);
   if (threads < 1 || queue < 1)
   {
     throw Error("", pnh_.resolveName(threads < 1 ? "threads" : "queue_size"), "must be >= 1");
@@ -85,7 +88,8 @@ EgoVlmRos::EgoVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
                                         << " names no infrastructure model (guidance_fingerprint empty): every "
                                            "guidance will be rejected, planning is ego-only");
   }
-  gate_ = std::make_unique<cooperative::GuidanceGate>(expected, gate_config);
+  ROS_INFO_STREAM(pnh_.getNamespace() << ": guidance key " << key.id);
+  gate_ = std::make_unique<cooperative::GuidanceGate>(std::move(key), expected, gate_config, replay);
   ROS_INFO_STREAM(pnh_.getNamespace() << ": ego model " << model_->config().name << " from " << model_folder_
                                       << ", accepts guidance of " << expected.model_fingerprint.substr(0, 12)
                                       << "... up to " << gate_config.max_age_s << " s old");
@@ -142,7 +146,18 @@ void EgoVlmRos::onCommand(const dh_vlm::DrivingCommand::ConstPtr& msg)
 
 void EgoVlmRos::onGuidance(const dh_vlm::LatentGuidance::ConstPtr& msg)
 {
-  const model::GuidanceDecodeResult r = gate_->offer(fromLatentGuidanceMsg(*msg));
+  model::LatentGuidance g;
+  try
+  {
+    g = fromLatentGuidanceMsg(*msg);
+  }
+  catch (const Error& e)
+  {
+    gate_->countMalformed("malformed");
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": guidance dropped: " << e.what());
+    return;
+  }
+  const model::GuidanceDecodeResult r = gate_->offer(g);
   if (!r.ok())
   {
     ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": guidance " << msg->sequence

@@ -6,6 +6,7 @@
 #include "dh_vlm/nn/runtime.h"
 #include "dh_vlm/ros/conversions.h"
 #include "dh_vlm/ros/cooperative_guidance.h"
+#include "dh_vlm/ros/guidance_params.h"
 #include "dh_vlm/ros/params.h"
 
 #include <dh_vlm/InfraAdvice.h>
@@ -60,6 +61,7 @@ InfraVlmRos::InfraVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   advice_ = requireParam<bool>(pnh_, "generate_advice");
   advice_every_ = positiveInt(pnh_, "advice_every");
   advice_max_tokens_ = requireParam<int>(pnh_, "advice_max_tokens");
+  key_ = loadGuidanceKeyParam(pnh_);
   const int threads = positiveInt(pnh_, "threads");
   const int queue = positiveInt(pnh_, "queue_size");
   if (!(tf_timeout_s_ >= 0.0))
@@ -227,15 +229,16 @@ void InfraVlmRos::run(Job& job)
   torch::NoGradGuard no_grad;
   const model::InfraStep step = model_->step(scene, job.tick.index / ratio_, *state_, *window_);
   model::GuidanceMeta meta;
-  meta.stamp = model::GuidanceStamp::fromSec(ros::Time::now().toSec());
+  const ros::Time sent = ros::Time::now();
+  meta.stamp = model::GuidanceStamp{sent.sec, sent.nsec};
   meta.frame_id = infrastructure_frame_;
   meta.sequence = ++sequence_;
   meta.source_stamp = model::GuidanceStamp{ti.sec, ti.nsec};
   meta.model_fingerprint = fingerprint_;
   meta.layer_indices = model_->config().hla.layers;
-  const model::LatentGuidance g = model::encodeGuidance(step.z_inf, encoding_, meta);
+  // The tag covers the header stamp too: nothing of the message changes after signing.
+  const model::LatentGuidance g = model::encodeGuidance(step.z_inf, encoding_, meta, key_);
   auto out = boost::make_shared<dh_vlm::LatentGuidance>(toLatentGuidanceMsg(g));
-  out->header.stamp = ros::Time::now();
   guidance_pub_.publish(out);
   const double model_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   guidance_stats_.add(out->header.stamp.toSec(), (out->header.stamp - ti).toSec());
