@@ -292,6 +292,8 @@ if(CATKIN_ENABLE_TESTING)
   endforeach()
   # The channel's test node also checks ros/guidance_params.h, which uses the model library.
   target_link_libraries(v2x_channel_node dh_vlm_model)
+  # The cooperative rostest writes models and loads the model nodelets in-process.
+  target_link_libraries(cooperative_pipeline_node dh_vlm_ros_cooperative)
   file(GLOB DH_VLM_ROSTESTS CONFIGURE_DEPENDS test/ros/*.test)
   foreach(t ${DH_VLM_ROSTESTS})
     add_rostest(${t})

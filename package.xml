@@ -27,7 +27,6 @@
   <depend>tf2_ros</depend>
   <depend>tf2_eigen</depend>
   <depend>message_filters</depend>
-  <depend>diagnostic_updater</depend>
   <depend>nodelet</depend>
   <depend>pluginlib</depend>
   <depend>roslib</depend>

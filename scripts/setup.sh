@@ -10,7 +10,7 @@ packages=(
   build-essential cmake pkg-config
   ros-base-dev catkin colcon python3-colcon-ros python3-catkin-pkg
   libnodeletlib-dev libnodelet-dev pluginlib-dev librviz-dev rviz
-  libtf2-ros-dev libtf2-eigen-dev libtf2-geometry-msgs-dev libmessage-filters-dev libdiagnostic-updater-dev
+  libtf2-ros-dev libtf2-eigen-dev libtf2-geometry-msgs-dev libmessage-filters-dev
   librosbag-dev python3-rosbag python3-rostest python3-roslaunch rosbash
   ros-message-generation ros-message-runtime ros-visualization-msgs ros-nav-msgs
   libpcl-dev libpcl-ros-dev libopencv-dev libcv-bridge-dev libeigen3-dev
