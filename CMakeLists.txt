@@ -14,7 +14,8 @@ set(DH_VLM_WARNINGS -Wall -Wextra -Werror)
 
 find_package(catkin REQUIRED COMPONENTS
   roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros tf2_eigen rosbag
-  cv_bridge message_filters nodelet pluginlib message_generation)
+  cv_bridge message_filters nodelet pluginlib message_generation roslib topic_tools dynamic_reconfigure diagnostic_updater
+  diagnostic_msgs)
 find_package(Torch REQUIRED)
 find_package(PCL REQUIRED COMPONENTS common io)
 # The readers link common + io only; the perception library adds its components privately.
@@ -36,13 +37,20 @@ pkg_check_modules(PCRE2 REQUIRED libpcre2-8)
 
 add_message_files(DIRECTORY msg)
 generate_messages(DEPENDENCIES std_msgs geometry_msgs)
+# Run-time settings of the V2X channel nodelet (rqt_reconfigure).
+generate_dynamic_reconfigure_options(cfg/V2xChannel.cfg)
 
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_dataset
+<<<<<<< HEAD
             dh_vlm_model dh_vlm_training dh_vlm_evaluation dh_vlm_ros dh_vlm_nodelets
+=======
+            dh_vlm_model dh_vlm_training dh_vlm_v2x dh_vlm_cooperative dh_vlm_ros dh_vlm_nodelets dh_vlm_ros_cooperative
+            dh_vlm_cooperative_nodelets
+>>>>>>> h3
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
-                 message_filters nodelet message_runtime)
+                 message_filters nodelet message_runtime topic_tools dynamic_reconfigure diagnostic_updater)
 
 # ---------------------------------------------------------------- core libraries (no ROS)
 # One shared library per concern, src/core/NAME/*.cpp -> dh_vlm_NAME, dependencies in one
@@ -103,6 +111,7 @@ target_link_libraries(dh_vlm_model PUBLIC dh_vlm_nn dh_vlm_perception dh_vlm_tex
 dh_vlm_core_library(training)
 target_link_libraries(dh_vlm_training PUBLIC dh_vlm_dataset dh_vlm_model)
 
+<<<<<<< HEAD
 # Open-loop planning evaluation (the modes, the schedule, metrics, bandwidth, latency, the
 # activation figure) over the training library's sample -> model inputs.
 dh_vlm_core_library(evaluation)
@@ -110,22 +119,47 @@ target_link_libraries(dh_vlm_evaluation PUBLIC dh_vlm_training)
 
 set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion
                           dh_vlm_dataset dh_vlm_model dh_vlm_training dh_vlm_evaluation)
+=======
+# The V2X link model (loss, latency, jitter, bandwidth, byte rates) behind dh_vlm/V2xChannel.
+dh_vlm_core_library(v2x)
+target_link_libraries(dh_vlm_v2x PUBLIC dh_vlm_common)
+
+# The cooperative pipeline's ROS-free parts (guidance acceptance, worker, safety check, the
+# planner head on its own, ego state, sweep schedule, stream statistics): model + dataset.
+dh_vlm_core_library(cooperative)
+target_link_libraries(dh_vlm_cooperative PUBLIC dh_vlm_dataset dh_vlm_model)
+
+set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion
+                          dh_vlm_dataset dh_vlm_model dh_vlm_training dh_vlm_v2x dh_vlm_cooperative)
+>>>>>>> h3
 
 # ---------------------------------------------------------------- ROS glue and nodelets
 # src/ros: conversions, the bag writer and the ROS wrappers of the core classes, each built from
 # (nh, private nh); src/nodelets: the nodelet shells over those wrappers (nodelet_plugins.xml).
-file(GLOB_RECURSE DH_VLM_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
+file(GLOB DH_VLM_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
 add_library(dh_vlm_ros SHARED ${DH_VLM_ROS_SOURCES})
 target_include_directories(dh_vlm_ros PUBLIC include)
 target_include_directories(dh_vlm_ros SYSTEM PUBLIC ${catkin_INCLUDE_DIRS})
 target_compile_options(dh_vlm_ros PRIVATE ${DH_VLM_WARNINGS})
-target_link_libraries(dh_vlm_ros PUBLIC dh_vlm_data dh_vlm_fusion ${catkin_LIBRARIES})
-add_dependencies(dh_vlm_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
+target_link_libraries(dh_vlm_ros PUBLIC dh_vlm_data dh_vlm_fusion dh_vlm_v2x ${catkin_LIBRARIES})
+add_dependencies(dh_vlm_ros ${PROJECT_NAME}_generate_messages_cpp ${PROJECT_NAME}_gencfg ${catkin_EXPORTED_TARGETS})
 
 file(GLOB DH_VLM_NODELET_SOURCES CONFIGURE_DEPENDS src/nodelets/*.cpp)
 add_library(dh_vlm_nodelets SHARED ${DH_VLM_NODELET_SOURCES})
 target_compile_options(dh_vlm_nodelets PRIVATE ${DH_VLM_WARNINGS})
 target_link_libraries(dh_vlm_nodelets PUBLIC dh_vlm_ros)
+
+# The cooperative wrappers (InfraVlm, EgoVlm, Planner) and their nodelets link the model
+# (libtorch): libraries of their own, so that dh_vlm_ros users (the bag converter, Perception,
+# QueryFusion) do not load it.
+file(GLOB DH_VLM_ROS_COOPERATIVE_SOURCES CONFIGURE_DEPENDS src/ros/cooperative/*.cpp)
+add_library(dh_vlm_ros_cooperative SHARED ${DH_VLM_ROS_COOPERATIVE_SOURCES})
+target_compile_options(dh_vlm_ros_cooperative PRIVATE ${DH_VLM_WARNINGS})
+target_link_libraries(dh_vlm_ros_cooperative PUBLIC dh_vlm_ros dh_vlm_cooperative)
+file(GLOB DH_VLM_COOPERATIVE_NODELET_SOURCES CONFIGURE_DEPENDS src/nodelets/cooperative/*.cpp)
+add_library(dh_vlm_cooperative_nodelets SHARED ${DH_VLM_COOPERATIVE_NODELET_SOURCES})
+target_compile_options(dh_vlm_cooperative_nodelets PRIVATE ${DH_VLM_WARNINGS})
+target_link_libraries(dh_vlm_cooperative_nodelets PUBLIC dh_vlm_ros_cooperative)
 
 # ---------------------------------------------------------------- tools: src/tools/NAME.cpp -> NAME
 # Each tool links the libraries it uses and no more (the converter must not load libtorch).
@@ -138,6 +172,7 @@ set(DH_VLM_TOOL_LIBS_build_dataset dh_vlm_dataset)
 set(DH_VLM_TOOL_LIBS_make_qa dh_vlm_dataset)
 set(DH_VLM_TOOL_LIBS_cloud_stats dh_vlm_data)
 set(DH_VLM_TOOL_LIBS_dairv2x_to_bag dh_vlm_ros)
+set(DH_VLM_TOOL_LIBS_evaluate_bag dh_vlm_ros dh_vlm_dataset)
 set(DH_VLM_TOOL_LIBS_evaluate_perception dh_vlm_fusion)
 set(DH_VLM_TOOL_LIBS_evaluate_planning dh_vlm_evaluation)
 set(DH_VLM_TOOL_LIBS_bench_perception dh_vlm_fusion dh_vlm_sim)
@@ -160,7 +195,7 @@ foreach(src ${DH_VLM_TOOL_SOURCES})
 endforeach()
 
 # ---------------------------------------------------------------- install (colcon has no devel space)
-install(TARGETS ${DH_VLM_CORE_LIBRARIES} dh_vlm_ros dh_vlm_nodelets
+install(TARGETS ${DH_VLM_CORE_LIBRARIES} dh_vlm_ros dh_vlm_nodelets dh_vlm_ros_cooperative dh_vlm_cooperative_nodelets
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
@@ -191,7 +226,7 @@ if(CATKIN_ENABLE_TESTING)
     catkin_add_gtest(${name} ${src} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
     target_compile_options(${name} PRIVATE ${DH_VLM_WARNINGS})
     target_compile_definitions(${name} PRIVATE DH_VLM_TEST_DATA_DIR="${DH_VLM_TEST_DATA_DIR}")
-    string(REGEX MATCH "^[a-z]+" lib ${name})
+    string(REGEX MATCH "^[a-z0-9]+" lib ${name})
     if(NOT TARGET dh_vlm_${lib})
       message(FATAL_ERROR "test/core/${name}.cpp: no library dh_vlm_${lib} for its prefix")
     endif()
@@ -263,6 +298,8 @@ if(CATKIN_ENABLE_TESTING)
     target_compile_definitions(${name} PRIVATE DH_VLM_TEST_DATA_DIR="${DH_VLM_TEST_DATA_DIR}")
     target_link_libraries(${name} dh_vlm_ros dh_vlm_sim gtest_main)
   endforeach()
+  # The guidance conversions are checked against the codec that signs and verifies.
+  target_link_libraries(guidance_conversions_test dh_vlm_model)
 
   # ROS-level tests that need a master (playback, latching, subscriptions): test/ros/NAME.test
   # (+ optional NAME_node.cpp gtest executable it starts, linked like the plain ones above).
@@ -276,6 +313,10 @@ if(CATKIN_ENABLE_TESTING)
     target_link_libraries(${name} dh_vlm_ros dh_vlm_sim ${GTEST_LIBRARIES} gtest)
     add_dependencies(tests ${name})
   endforeach()
+  # The channel's test node also checks ros/guidance_params.h, which uses the model library.
+  target_link_libraries(v2x_channel_node dh_vlm_model)
+  # The cooperative rostest writes models and loads the model nodelets in-process.
+  target_link_libraries(cooperative_pipeline_node dh_vlm_ros_cooperative)
   file(GLOB DH_VLM_ROSTESTS CONFIGURE_DEPENDS test/ros/*.test)
   foreach(t ${DH_VLM_ROSTESTS})
     add_rostest(${t})
