@@ -363,7 +363,8 @@ TEST(PlanningEvaluatorModels, CooperativeCountsMessagesFallbacksAndPlansOnTheDec
       meta.model_fingerprint = m.infra->fingerprint();
       meta.layer_indices = m.infra->config().hla.layers;
       meta.stamp = meta.source_stamp = model::GuidanceStamp::fromSec(info.infrastructure_frames[j].stamp);
-      const model::LatentGuidance msg = model::encodeGuidance(st.z_inf, enc, meta);
+      const model::LatentGuidance msg =
+          model::encodeGuidance(st.z_inf, enc, meta, model::makeGuidanceKey(std::vector<uint8_t>(16, 7)));
       bytes += model::guidanceSerializedBytes(msg);
       z[j] = raw ? st.z_inf : m.ego->decode(msg).z;
     }

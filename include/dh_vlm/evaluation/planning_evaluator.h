@@ -36,6 +36,7 @@
 #include <array>
 #include <cstddef>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -228,6 +229,11 @@ private:
   EvaluatorOptions options_;
   const model::InfraModel* infra_;
   const model::EgoModel* ego_;
+  // Guidance is signed and verified as on the link (HMAC-SHA256 with an evaluation-only key,
+  // the receiver's GuidanceVerifier with its replay window, reset per sequence), so that the
+  // bytes counted are those of authenticated messages and a refusal is the deployed one.
+  model::GuidanceKey key_;
+  std::unique_ptr<model::GuidanceVerifier> verifier_;
   bool want_[kNumModes] = {false, false, false, false};
   std::vector<ModeResult> results_;
   std::size_t sequences_ = 0, samples_ = 0;

@@ -376,6 +376,9 @@ PlanningEvaluator::PlanningEvaluator(EvaluatorOptions options, const model::Infr
                   "the ego was trained with infrastructure model '" + e.model_fingerprint + "', not with '" +
                       infra_->config().name + "' (fingerprint '" + fp +
                       "'): every message would be refused; give the matching pair");
+    const std::string k = "dh_vlm evaluate_planning guidance key";
+    key_ = model::makeGuidanceKey(std::vector<uint8_t>(k.begin(), k.end()));
+    verifier_ = std::make_unique<model::GuidanceVerifier>(key_, e);
   }
 }
 
@@ -395,6 +398,8 @@ void PlanningEvaluator::timed(const std::string& stage, double ms)
 void PlanningEvaluator::addSequence(const std::vector<dataset::Sample>& samples, const dataset::SequenceInfo& sequence)
 {
   torch::NoGradGuard no_grad;
+  if (verifier_)
+    verifier_->reset();  // each sequence's stamps start afresh
   for (const auto& s : samples)
   {
     if (s.sequence_id != sequence.sequence_id)
@@ -435,9 +440,9 @@ void PlanningEvaluator::addSequence(const std::vector<dataset::Sample>& samples,
         ++guidance_messages_;
         try
         {
-          const model::LatentGuidance msg = model::encodeGuidance(step.z_inf, options_.encoding, meta);
+          const model::LatentGuidance msg = model::encodeGuidance(step.z_inf, options_.encoding, meta, key_);
           guidance_bytes_.push_back(model::guidanceSerializedBytes(msg));
-          const model::GuidanceDecodeResult got = ego_->decode(msg);
+          const model::GuidanceDecodeResult got = verifier_->verify(msg);
           if (got.ok())
           {
             sr.guidance = true;
