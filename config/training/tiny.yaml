@@ -54,3 +54,7 @@ stage3:  # HLA + G + IDLE + planning query, both backbones frozen
   activation_pos_weight: 10.0
   ratio: 5
   max_guidance_age_s: 0.5
+  # Beyond the paper's stage-3 set: fine-tune the shared planner head on both paths (the
+  # frozen planner kept the cooperative path behind ego-only; stages.h).
+  train_planner: true
+  ego_only_weight: 1.0

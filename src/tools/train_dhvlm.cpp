@@ -188,9 +188,9 @@ int main(int argc, char** argv)
       training::initPlanningQuery(*ego);
     }
     const auto stage_enum = static_cast<model::TrainingStage>(stage);
-    training::Trainer trainer(training::stageParameters(stage_enum, infra.get(), ego.get()), sc, out);
+    training::Trainer trainer(training::stageParameters(stage_enum, infra.get(), ego.get(), sc.train_planner), sc, out);
     int64_t trained = 0;
-    for (const auto& p : training::stageParameters(stage_enum, infra.get(), ego.get()))
+    for (const auto& p : training::stageParameters(stage_enum, infra.get(), ego.get(), sc.train_planner))
       trained += p.tensor.numel();
     if (resume)
       trainer.resume();

@@ -14,6 +14,10 @@
 //            scheduled sweep are computed once and cached (InfraTapCache); HLA and G run on
 //            them each step. Only samples whose scheduled guidance exists and is no older than
 //            max_guidance_age_s train here (the others plan ego-only, stage 2's path).
+//            Optionally (StageConfig::train_planner, on in the tiny recipe) the planner head
+//            is fine-tuned too, on the cooperative loss plus ego_only_weight times the
+//            ego-only path's: with the paper's set alone the frozen planner, fitted to pass-1
+//            states, kept the cooperative path 4 % behind ego-only in L2 on our test set.
 //            Before training, the planning query starts as the embedding of the prompt's last
 //            token (the newline of the assistant header), so that pass 2 starts near the
 //            ego-only planning state the planner was trained on.
@@ -66,7 +70,9 @@ QaTokens qaTokens(const text::Tokenizer& tokenizer, const QaItem& item, int64_t 
 
 // The stage's trainable tensors by name (after model::applyTrainingStage): "infra." / "ego."
 // + "backbone." / "heads." + the tensor's own name.
-std::vector<NamedTensor> stageParameters(model::TrainingStage stage, model::InfraModel* infra, model::EgoModel* ego);
+// With train_planner (stage 3 only), the ego's planner.* joins the trainable set.
+std::vector<NamedTensor> stageParameters(model::TrainingStage stage, model::InfraModel* infra, model::EgoModel* ego,
+                                         bool train_planner = false);
 
 // The frozen infrastructure's tapped states [|S|, T, H] of every scheduled sweep of a store.
 class InfraTapCache

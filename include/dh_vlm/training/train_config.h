@@ -14,7 +14,8 @@
 // longer answers are cut), waypoint_weight, collision_weight, collision_margin_m,
 // activation_weight, activation_pos_weight (BCE weight of occupied cells), ratio (stage 3:
 // communication ratio of the guidance schedule), max_guidance_age_s (stage 3: older scheduled
-// guidance trains the ego-only fallback instead).
+// guidance trains the ego-only fallback instead), train_planner and ego_only_weight (stage 3,
+// below).
 #pragma once
 
 #include <cstdint>
@@ -50,6 +51,11 @@ struct StageConfig
   double activation_pos_weight = 10.0;
   int ratio = 5;
   double max_guidance_age_s = 0.5;
+  // Stage 3 beyond the paper's parameter set: also fine-tune the planner head (shared by the
+  // cooperative and the ego-only path), with the ego-only path's planning loss at
+  // ego_only_weight beside the cooperative one so that the shared head keeps serving both.
+  bool train_planner = false;
+  double ego_only_weight = 0.0;
 
   // Throws dh_vlm::Error(source, "stageN.<field>", ...) for a value out of range.
   void validate(const std::string& source) const;

@@ -181,9 +181,16 @@ QaTokens qaTokens(const text::Tokenizer& tokenizer, const QaItem& item, int64_t 
   return t;
 }
 
-std::vector<NamedTensor> stageParameters(model::TrainingStage stage, model::InfraModel* infra, model::EgoModel* ego)
+std::vector<NamedTensor> stageParameters(model::TrainingStage stage, model::InfraModel* infra, model::EgoModel* ego,
+                                         bool train_planner)
 {
   model::applyTrainingStage(stage, infra, ego);
+  if (train_planner)
+  {
+    if (stage != model::TrainingStage::kLatent || !ego)
+      throw Error("", "train_planner", "only for stage 3 with an ego model");
+    ego->heads().setTrainable("planner\\..*", true);
+  }
   std::vector<NamedTensor> out;
   auto add = [&](const std::string& prefix, const std::vector<std::pair<std::string, torch::Tensor>>& named)
   {
@@ -539,7 +546,8 @@ void trainStage3(model::InfraModel& infra, model::EgoModel& ego, Trainer& traine
       PlanningTargets t;
       int64_t tok = 0;
       const model::EgoTrainOutput o = forward(val_store, val_cache, chunk, &t, &tok);
-      loss += planningLoss(o.cooperative.waypoints, o.activation_coop, t, c).total.item<double>();
+      loss += planningLoss(o.cooperative.waypoints, o.activation_coop, t, c).total.item<double>() +
+              c.ego_only_weight * planningLoss(o.ego_only.waypoints, o.activation_ego, t, c).total.item<double>();
       l2 += meanL2(o.cooperative.waypoints, t);
       l2_ego += meanL2(o.ego_only.waypoints, t);
       ++batches;
@@ -556,7 +564,19 @@ void trainStage3(model::InfraModel& infra, model::EgoModel& ego, Trainer& traine
     int64_t tokens = 0;
     const model::EgoTrainOutput o = forward(*in.train, cache, items, &t, &tokens);
     const PlanningLossParts p = planningLoss(o.cooperative.waypoints, o.activation_coop, t, c);
-    trainer.update(p.total, {{"waypoint", p.waypoint}, {"collision", p.collision}, {"activation", p.activation}},
+    torch::Tensor total = p.total;
+    double ego_wp = 0.0;
+    if (c.ego_only_weight > 0)
+    {
+      const PlanningLossParts e = planningLoss(o.ego_only.waypoints, o.activation_ego, t, c);
+      total = total + c.ego_only_weight * e.total;
+      ego_wp = e.waypoint;
+    }
+    trainer.update(total,
+                   {{"waypoint", p.waypoint},
+                    {"collision", p.collision},
+                    {"activation", p.activation},
+                    {"ego_only_waypoint", ego_wp}},
                    tokens);
     if (trainer.validationDue(items_all.size()))
       validate();

@@ -41,6 +41,8 @@ void StageConfig::validate(const std::string& source) const
   need(activation_pos_weight > 0, "activation_pos_weight", "must be > 0");
   need(ratio >= 1, "ratio", "must be >= 1");
   need(max_guidance_age_s > 0, "max_guidance_age_s", "must be > 0");
+  need(ego_only_weight >= 0, "ego_only_weight", "must be >= 0");
+  need(!train_planner || stage == 3, "train_planner", "only for stage 3");
 }
 
 StageConfig loadStageConfig(const std::string& path, int stage)
@@ -78,6 +80,8 @@ StageConfig loadStageConfig(const std::string& path, int stage)
         {"activation_pos_weight", [&](const YAML::Node& v) { c.activation_pos_weight = v.as<double>(); }},
         {"ratio", [&](const YAML::Node& v) { c.ratio = v.as<int>(); }},
         {"max_guidance_age_s", [&](const YAML::Node& v) { c.max_guidance_age_s = v.as<double>(); }},
+        {"train_planner", [&](const YAML::Node& v) { c.train_planner = v.as<bool>(); }},
+        {"ego_only_weight", [&](const YAML::Node& v) { c.ego_only_weight = v.as<double>(); }},
     };
     for (const auto& kv : n)
     {
