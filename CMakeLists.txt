@@ -43,12 +43,8 @@ generate_dynamic_reconfigure_options(cfg/V2xChannel.cfg)
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion dh_vlm_dataset
-<<<<<<< HEAD
-            dh_vlm_model dh_vlm_training dh_vlm_evaluation dh_vlm_ros dh_vlm_nodelets
-=======
-            dh_vlm_model dh_vlm_training dh_vlm_v2x dh_vlm_cooperative dh_vlm_ros dh_vlm_nodelets dh_vlm_ros_cooperative
-            dh_vlm_cooperative_nodelets
->>>>>>> h3
+            dh_vlm_model dh_vlm_training dh_vlm_evaluation dh_vlm_v2x dh_vlm_cooperative dh_vlm_ros dh_vlm_nodelets
+            dh_vlm_ros_cooperative dh_vlm_cooperative_nodelets
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs visualization_msgs tf2 tf2_ros
                  message_filters nodelet message_runtime topic_tools dynamic_reconfigure diagnostic_updater)
 
@@ -111,15 +107,11 @@ target_link_libraries(dh_vlm_model PUBLIC dh_vlm_nn dh_vlm_perception dh_vlm_tex
 dh_vlm_core_library(training)
 target_link_libraries(dh_vlm_training PUBLIC dh_vlm_dataset dh_vlm_model)
 
-<<<<<<< HEAD
 # Open-loop planning evaluation (the modes, the schedule, metrics, bandwidth, latency, the
 # activation figure) over the training library's sample -> model inputs.
 dh_vlm_core_library(evaluation)
 target_link_libraries(dh_vlm_evaluation PUBLIC dh_vlm_training)
 
-set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion
-                          dh_vlm_dataset dh_vlm_model dh_vlm_training dh_vlm_evaluation)
-=======
 # The V2X link model (loss, latency, jitter, bandwidth, byte rates) behind dh_vlm/V2xChannel.
 dh_vlm_core_library(v2x)
 target_link_libraries(dh_vlm_v2x PUBLIC dh_vlm_common)
@@ -130,8 +122,7 @@ dh_vlm_core_library(cooperative)
 target_link_libraries(dh_vlm_cooperative PUBLIC dh_vlm_dataset dh_vlm_model)
 
 set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vlm_nn dh_vlm_perception dh_vlm_fusion
-                          dh_vlm_dataset dh_vlm_model dh_vlm_training dh_vlm_v2x dh_vlm_cooperative)
->>>>>>> h3
+                          dh_vlm_dataset dh_vlm_model dh_vlm_training dh_vlm_evaluation dh_vlm_v2x dh_vlm_cooperative)
 
 # ---------------------------------------------------------------- ROS glue and nodelets
 # src/ros: conversions, the bag writer and the ROS wrappers of the core classes, each built from
