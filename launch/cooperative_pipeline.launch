@@ -40,6 +40,8 @@
   <include file="$(find dh_vlm)/launch/perception.launch">
     <arg name="manager_output" value="$(arg manager_output)"/>
     <arg name="v2x" value="true"/>
+    <!-- The vehicle outlives the roadside unit: it then plans ego-only. -->
+    <arg name="infrastructure_required" value="false"/>
   </include>
   <param name="v2x_channel/loss" type="double" value="$(arg loss)"/>
   <param name="v2x_channel/latency" type="double" value="$(arg latency)"/>
@@ -52,7 +54,7 @@
   <param name="planner/model" value="$(arg ego_model)"/>
 
   <!-- Roadside unit. -->
-  <node pkg="nodelet" type="nodelet" name="infra_vlm" required="true"
+  <node pkg="nodelet" type="nodelet" name="infra_vlm" required="false"
         args="load dh_vlm/InfraVlm infrastructure_manager" output="screen">
     <remap from="~fused_queries" to="/infrastructure/fused_queries"/>
     <remap from="~command" to="/vehicle/command"/>

@@ -15,6 +15,8 @@
   <arg name="map_file" default="" doc="maps/{location}.json with map_source:=file"/>
   <arg name="manager_output" default="screen"/>
   <arg name="v2x" default="true" doc="carry the vehicle queries over the V2X channel"/>
+  <arg name="infrastructure_required" default="true"
+       doc="false: the launch goes on when the roadside manager dies (the vehicle plans ego-only)"/>
   <arg name="v2x_config" default="$(find dh_vlm)/config/v2x_channel.yaml" doc="V2X channel parameters"/>
 
   <rosparam command="load" file="$(arg config)"/>
@@ -25,13 +27,13 @@
 
   <!-- Roadside unit. -->
   <node pkg="nodelet" type="nodelet" name="infrastructure_manager" args="manager" output="$(arg manager_output)"
-        required="true"/>
-  <node pkg="nodelet" type="nodelet" name="perception_infrastructure" required="true"
+        required="$(arg infrastructure_required)"/>
+  <node pkg="nodelet" type="nodelet" name="perception_infrastructure" required="$(arg infrastructure_required)"
         args="load dh_vlm/Perception infrastructure_manager" output="screen">
     <remap from="~queries" to="/infrastructure/perception/queries"/>
     <remap from="~markers" to="/infrastructure/perception/markers"/>
   </node>
-  <node pkg="nodelet" type="nodelet" name="query_fusion" required="true"
+  <node pkg="nodelet" type="nodelet" name="query_fusion" required="$(arg infrastructure_required)"
         args="load dh_vlm/QueryFusion infrastructure_manager" output="screen">
     <remap from="~infrastructure_queries" to="/infrastructure/perception/queries"/>
     <!-- Over the V2X link (v2x:=true), else the vehicle's topic directly. -->
