@@ -16,6 +16,7 @@
 #include "bag_test_util.h"
 #include "dh_vlm/data/spd_dataset.h"
 #include "dh_vlm/model/model_folder.h"
+#include "dh_vlm/ros/conversions.h"
 #include "dh_vlm/ros/names.h"
 
 #include <diagnostic_msgs/DiagnosticArray.h>
@@ -295,7 +296,7 @@ TEST(CooperativePipeline, MissingRequiredParameterRefusesToLoad)
   nodelet::Loader loader(false);
   const nodelet::M_string remappings;
   const nodelet::V_string argv;
-  for (const std::string& name : {"infra_vlm", "ego_vlm", "planner"})
+  for (const std::string name : {"infra_vlm", "ego_vlm", "planner"})
   {
     const std::string type = name == "infra_vlm" ? "dh_vlm/InfraVlm" : name == "ego_vlm" ? "dh_vlm/EgoVlm" : "dh_vlm/Planner";
     const std::string model = name == "infra_vlm" ? models.infra : models.ego;
