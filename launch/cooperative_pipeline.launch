@@ -57,6 +57,7 @@
   <node pkg="nodelet" type="nodelet" name="infra_vlm" required="false"
         args="load dh_vlm/InfraVlm infrastructure_manager" output="screen">
     <remap from="~fused_queries" to="/infrastructure/fused_queries"/>
+    <remap from="~infrastructure_queries" to="/infrastructure/perception/queries"/>
     <remap from="~command" to="/vehicle/command"/>
     <remap from="~guidance" to="/v2x/guidance"/>
     <remap from="~advice" to="/infrastructure/advice"/>

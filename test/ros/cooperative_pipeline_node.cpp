@@ -180,6 +180,7 @@ TEST(CooperativePipeline, PlansAtTheVehicleRateFallsBackWithoutGuidanceAndReject
   const nodelet::V_string argv;
   ASSERT_TRUE(loader.load("/infra_vlm", "dh_vlm/InfraVlm",
                           {{"/infra_vlm/fused_queries", rosglue::kFusedQueriesTopic},
+                           {"/infra_vlm/infrastructure_queries", rosglue::kInfrastructureQueriesTopic},
                            {"/infra_vlm/command", rosglue::kVehicleCommandTopic},
                            {"/infra_vlm/guidance", rosglue::kGuidanceTopic}},
                           argv));

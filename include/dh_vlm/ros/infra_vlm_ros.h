@@ -3,14 +3,19 @@
 // namespace infra_vlm; a missing one is a start-up error naming it).
 //
 // Inputs: ~fused_queries (dh_vlm/PerceptionQueries from QueryFusion: vehicle_lidar at the
-// vehicle stamp, infrastructure_stamp = the fused infrastructure sweep), ~command
+// vehicle stamp, infrastructure_stamp = the fused infrastructure sweep),
+// ~infrastructure_queries (the roadside Perception's output, only counted: one per sweep),
+// ~command
 // (dh_vlm/DrivingCommand: the vehicle's route command, which the vehicle shares with its
 // queries; in a converted bag /vehicle/command), and tf2.
 //
-// Schedule: every fused message is one infrastructure sweep; SweepSchedule counts them from
+// Schedule: SweepSchedule counts the infrastructure sweeps on ~infrastructure_queries from
 // start-up (a stamp going backwards, a bag loop, restarts the count and the temporal window),
-// and the model runs on sweep index % ratio == 0, the rule of dataset::scheduledGuidance (1 in
-// 5 sweeps, 2 Hz for 10 Hz sweeps). The temporal window is keyed by index / ratio (consecutive
+// and the model runs on the fused queries of sweep index % ratio == 0, the rule of
+// dataset::scheduledGuidance (1 in 5 sweeps, 2 Hz for 10 Hz sweeps). The sweeps are counted
+// where they are produced, not on the fused output, because fusion loses some (the first
+// sweeps, before the vehicle's tf exists), which would shift the count; a fused message of a
+// sweep not counted is skipped and counted (unknown_sweep). The temporal window is keyed by index / ratio (consecutive
 // scheduled sweeps are one window frame apart, so that k = 5 of them fit in the aggregator's
 // max_age); a dropped sweep (missing tf, model busy) leaves a gap of ages, not a shifted slot.
 //
@@ -48,6 +53,7 @@
 #include <tf2_ros/transform_listener.h>
 
 #include <atomic>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -59,7 +65,9 @@ namespace rosglue
 {
 struct InfraVlmCounters
 {
+  long sweeps = 0;           // infrastructure sweeps counted
   long messages = 0;         // fused messages received
+  long unknown_sweep = 0;    // fused messages of sweeps not counted
   long bad_messages = 0;     // failed validation
   long scheduled = 0;        // sweeps with index % ratio == 0
   long dropped = 0;          // scheduled inputs replaced before the worker took them
@@ -89,6 +97,7 @@ private:
     cooperative::SweepSchedule::Tick tick;
   };
   void onFused(const dh_vlm::PerceptionQueries::ConstPtr& msg);
+  void onSweep(const dh_vlm::PerceptionQueries::ConstPtr& msg);
   void onCommand(const dh_vlm::DrivingCommand::ConstPtr& msg);
   void run(Job& job);
   void diagnose(diagnostic_updater::DiagnosticStatusWrapper& status);
@@ -116,7 +125,8 @@ private:
 
   tf2_ros::Buffer buffer_;
   tf2_ros::TransformListener listener_;
-  ros::Subscriber fused_sub_, command_sub_;
+  ros::Subscriber fused_sub_, command_sub_, sweep_sub_;
+  std::map<ros::Time, cooperative::SweepSchedule::Tick> ticks_;  // by sweep stamp, guarded by mutex_
   ros::Publisher guidance_pub_, advice_pub_, advice_markers_pub_;
   diagnostic_updater::Updater updater_;
   ros::Timer diag_timer_;

@@ -101,6 +101,7 @@ InfraVlmRos::InfraVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
         ROS_ERROR_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": frame failed: " << e.what());
       });
   command_sub_ = pnh_.subscribe("command", 10, &InfraVlmRos::onCommand, this);
+  sweep_sub_ = pnh_.subscribe("infrastructure_queries", 20, &InfraVlmRos::onSweep, this);
   fused_sub_ = pnh_.subscribe("fused_queries", static_cast<uint32_t>(queue), &InfraVlmRos::onFused, this);
 
   updater_.setHardwareID("dh_vlm_infrastructure");
@@ -137,18 +138,39 @@ void InfraVlmRos::onCommand(const dh_vlm::DrivingCommand::ConstPtr& msg)
   }
 }
 
+void InfraVlmRos::onSweep(const dh_vlm::PerceptionQueries::ConstPtr& msg)
+{
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++counters_.sweeps;
+  const cooperative::SweepSchedule::Tick tick = schedule_.next(msg->header.stamp.toSec());
+  if (tick.restarted)
+  {
+    ++counters_.restarts;
+    ticks_.clear();
+  }
+  ticks_[msg->header.stamp] = tick;
+  while (ticks_.size() > 64)
+  {
+    ticks_.erase(ticks_.begin());
+  }
+}
+
 void InfraVlmRos::onFused(const dh_vlm::PerceptionQueries::ConstPtr& msg)
 {
   std::lock_guard<std::mutex> lock(mutex_);
   ++counters_.messages;
-  // An infrastructure-only fused output (no vehicle queries) carries the infrastructure stamp
-  // in infrastructure_stamp too; a message without one (an old producer) uses its header stamp.
+  // The sweep the fused queries hold (infrastructure_stamp; an infrastructure-only output
+  // carries it too; an old producer without it: the header stamp).
   const ros::Time ti = msg->infrastructure_stamp.isZero() ? msg->header.stamp : msg->infrastructure_stamp;
-  const cooperative::SweepSchedule::Tick tick = schedule_.next(ti.toSec());
-  if (tick.restarted)
+  const auto it = ticks_.find(ti);
+  if (it == ticks_.end())
   {
-    ++counters_.restarts;
+    ++counters_.unknown_sweep;
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": fused queries of sweep " << ti
+                                                              << " not counted on ~infrastructure_queries: skipped");
+    return;
   }
+  const cooperative::SweepSchedule::Tick tick = it->second;
   if (!tick.scheduled)
   {
     return;
@@ -345,7 +367,9 @@ void InfraVlmRos::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status)
   status.add("latency p99 (s)", g.latency_p99_s);
   status.add("model time p50 (s)", m.latency_p50_s);
   status.add("model time p90 (s)", m.latency_p90_s);
+  status.add("infrastructure sweeps", c.sweeps);
   status.add("fused messages", c.messages);
+  status.add("fused of uncounted sweeps", c.unknown_sweep);
   status.add("scheduled sweeps", c.scheduled);
   status.add("dropped (worker busy)", c.dropped);
   status.add("missing tf", c.missing_tf);
