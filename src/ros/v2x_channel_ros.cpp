@@ -172,7 +172,6 @@ V2xChannelRos::V2xChannelRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   reconfigure_->updateConfig(initial);
   reconfigure_->setCallback([this](dh_vlm::V2xChannelConfig& c, uint32_t level) { onReconfigure(c, level); });
 
-  delivery_ = std::thread([this] { deliveryLoop(); });
   {
     // The lock keeps a connect callback from running before the publisher is stored.
     std::lock_guard<std::mutex> connect_lock(connect_mutex_);
@@ -196,6 +195,9 @@ V2xChannelRos::V2xChannelRos(ros::NodeHandle nh, ros::NodeHandle pnh)
     }
   }
   timer_ = nh_.createSteadyTimer(ros::WallDuration(stats_period), &V2xChannelRos::onTimer, this);
+  // Last, so that nothing can throw with the thread running (messages received before it
+  // starts wait in the queue, which it looks at first).
+  delivery_ = std::thread([this] { deliveryLoop(); });
 }
 
 V2xChannelRos::~V2xChannelRos()

@@ -272,6 +272,8 @@ TEST(GuidanceParams, KeyFileAndReplayWindow)
 {
   using namespace dh_vlm;
   ros::NodeHandle pnh("/guidance_params_test");
+  for (const char* name : {"guidance_key_file", "replay_window", "replay_source_horizon", "accept_producer_restart"})
+    pnh.deleteParam(name);                                  // a master reused from an earlier run
   EXPECT_THROW(rosglue::loadGuidanceKeyParam(pnh), Error);  // not set
   pnh.setParam("guidance_key_file", std::string("config/v2x_demo.key"));
   const model::GuidanceKey key = rosglue::loadGuidanceKeyParam(pnh);  // relative to the package
