@@ -109,9 +109,10 @@ Eigen::Isometry3d lookup(const tf2::BufferCore& tf, const std::string& target, c
 
 int main(int argc, char** argv)
 {
-  CLI::App app{"Open-loop planning metrics of trajectories recorded off the cooperative pipeline against the "
-               "converted bag's ground truth",
-               "evaluate_bag"};
+  CLI::App app{
+      "Open-loop planning metrics of trajectories recorded off the cooperative pipeline against the "
+      "converted bag's ground truth",
+      "evaluate_bag"};
   dh_vlm::tools::configureApp(app);
   std::string bag_path, truth_path, waypoints = "model";
   double tolerance = 0.1;
@@ -119,8 +120,9 @@ int main(int argc, char** argv)
   app.add_option("--bag", bag_path, "bag recorded off the pipeline (/vehicle/trajectory, optionally /v2x/guidance)")
       ->required();
   app.add_option("--truth", truth_path, "the converted bag it was played from (dairv2x_to_bag)")->required();
-  app.add_option("--waypoints", waypoints, "score the planner head's waypoints (model) or the driven ones after the "
-                                           "safety check (driven)")
+  app.add_option("--waypoints", waypoints,
+                 "score the planner head's waypoints (model) or the driven ones after the "
+                 "safety check (driven)")
       ->check(CLI::IsMember({"model", "driven"}));
   app.add_option("--tolerance", tolerance, "max time between a future step and its ground-truth objects (s)")
       ->check(CLI::Range(0.0, 1.0));
@@ -331,10 +333,11 @@ int main(int argc, char** argv)
       std::cout << j.dump() << "\n";
       return 0;
     }
-    std::printf("evaluate_bag: %ld trajectories, %ld matched to ground truth (%zu truth frames), %.0f %% cooperative, "
-                "%ld safety fallbacks; scoring the %s waypoints\n",
-                trajectories, matched, futures.size(), 100.0 * j["cooperative_share"].get<double>(), fallbacks,
-                waypoints.c_str());
+    std::printf(
+        "evaluate_bag: %ld trajectories, %ld matched to ground truth (%zu truth frames), %.0f %% cooperative, "
+        "%ld safety fallbacks; scoring the %s waypoints\n",
+        trajectories, matched, futures.size(), 100.0 * j["cooperative_share"].get<double>(), fallbacks,
+        waypoints.c_str());
     std::printf("  L2 (m)           1s %.3f  2s %.3f  3s %.3f  4s %.3f  5s %.3f  avg %.3f\n", row.l2[0], row.l2[1],
                 row.l2[2], row.l2[3], row.l2[4], row.l2_avg);
     for (int p = 0; p < dataset::kNumProtocols; ++p)

@@ -1,12 +1,12 @@
 // The cooperative pipeline's ROS-free parts: guidance acceptance and freshness (GuidanceGate),
 // the safety check and its braking fallback (hand-computed cases), the sweep schedule against
 // dataset::scheduledGuidance's rule, the live ego state, the latest-input worker, percentiles.
+#include "dh_vlm/common/error.h"
 #include "dh_vlm/cooperative/ego_state.h"
 #include "dh_vlm/cooperative/guidance_gate.h"
 #include "dh_vlm/cooperative/latest_worker.h"
 #include "dh_vlm/cooperative/pipeline_stats.h"
 #include "dh_vlm/cooperative/safety_check.h"
-#include "dh_vlm/common/error.h"
 
 #include <gtest/gtest.h>
 
@@ -71,7 +71,7 @@ TEST(GuidanceGate, PicksTheFreshestGuidanceAtOrBeforeTheFrame)
   EXPECT_FALSE(s.choice);
   EXPECT_EQ(s.reason, FallbackReason::Stale);
   // Before any guidance's source stamp: only newer ones.
-  s = gate.select(99.0);
+  s = gate.select(99.6);  // back by less than restart_gap_s: not a bag loop
   EXPECT_FALSE(s.choice);
   EXPECT_EQ(s.reason, FallbackReason::OnlyNewer);
   const GuidanceGateCounters n = gate.counters();

@@ -19,9 +19,9 @@
 #include "dh_vlm/ros/conversions.h"
 #include "dh_vlm/ros/names.h"
 
-#include <diagnostic_msgs/DiagnosticArray.h>
 #include <dh_vlm/LatentGuidance.h>
 #include <dh_vlm/Trajectory.h>
+#include <diagnostic_msgs/DiagnosticArray.h>
 #include <gtest/gtest.h>
 #include <nodelet/loader.h>
 #include <ros/package.h>
@@ -125,54 +125,54 @@ TEST(CooperativePipeline, PlansAtTheVehicleRateFallsBackWithoutGuidanceAndReject
                                                                 std::lock_guard<std::mutex> lock(mutex);
                                                                 guidance.push_back(m);
                                                               });
-  ros::Subscriber relay = nh.subscribe<dh_vlm::LatentGuidance>(
-      rosglue::kVehicleGuidanceTopic, 100,
-      [&](const dh_vlm::LatentGuidance::ConstPtr& m)
-      {
-        std::lock_guard<std::mutex> lock(mutex);
-        if (m->source_stamp >= cut_from && m->source_stamp < cut_to)
-        {
-          withheld.insert(m->sequence);
-          auto forged = boost::make_shared<dh_vlm::LatentGuidance>(*m);
-          forged->auth_tag[0] ^= 0x01;
-          to_ego.publish(forged);
-          ++forged_sent;
-          if (first_accepted)
-          {
-            to_ego.publish(first_accepted);
-            ++replayed_sent;
-          }
-          return;
-        }
-        if (!first_accepted)
-        {
-          first_accepted = m;
-        }
-        to_ego.publish(m);
-      });
+  ros::Subscriber relay =
+      nh.subscribe<dh_vlm::LatentGuidance>(rosglue::kVehicleGuidanceTopic, 100,
+                                           [&](const dh_vlm::LatentGuidance::ConstPtr& m)
+                                           {
+                                             std::lock_guard<std::mutex> lock(mutex);
+                                             if (m->source_stamp >= cut_from && m->source_stamp < cut_to)
+                                             {
+                                               withheld.insert(m->sequence);
+                                               auto forged = boost::make_shared<dh_vlm::LatentGuidance>(*m);
+                                               forged->auth_tag[0] ^= 0x01;
+                                               to_ego.publish(forged);
+                                               ++forged_sent;
+                                               if (first_accepted)
+                                               {
+                                                 to_ego.publish(first_accepted);
+                                                 ++replayed_sent;
+                                               }
+                                               return;
+                                             }
+                                             if (!first_accepted)
+                                             {
+                                               first_accepted = m;
+                                             }
+                                             to_ego.publish(m);
+                                           });
   ros::Subscriber traj = nh.subscribe<dh_vlm::Trajectory>("/test/trajectory", 1000,
                                                           [&](const dh_vlm::Trajectory::ConstPtr& m)
                                                           {
                                                             std::lock_guard<std::mutex> lock(mutex);
                                                             trajectories.push_back(m);
                                                           });
-  ros::Subscriber diag = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
-      "/diagnostics", 100,
-      [&](const diagnostic_msgs::DiagnosticArray::ConstPtr& m)
-      {
-        std::lock_guard<std::mutex> lock(mutex);
-        for (const auto& s : m->status)
-        {
-          if (s.name.find("EgoVlm") == std::string::npos)
-          {
-            continue;
-          }
-          for (const auto& kv : s.values)
-          {
-            ego_diagnostics[kv.key] = std::atof(kv.value.c_str());
-          }
-        }
-      });
+  ros::Subscriber diag =
+      nh.subscribe<diagnostic_msgs::DiagnosticArray>("/diagnostics", 100,
+                                                     [&](const diagnostic_msgs::DiagnosticArray::ConstPtr& m)
+                                                     {
+                                                       std::lock_guard<std::mutex> lock(mutex);
+                                                       for (const auto& s : m->status)
+                                                       {
+                                                         if (s.name.find("EgoVlm") == std::string::npos)
+                                                         {
+                                                           continue;
+                                                         }
+                                                         for (const auto& kv : s.values)
+                                                         {
+                                                           ego_diagnostics[kv.key] = std::atof(kv.value.c_str());
+                                                         }
+                                                       }
+                                                     });
   ros::AsyncSpinner spinner(4);
   spinner.start();
 
@@ -227,8 +227,8 @@ TEST(CooperativePipeline, PlansAtTheVehicleRateFallsBackWithoutGuidanceAndReject
     {
       EXPECT_GE(t->guidance_age, 0.0f);
       EXPECT_LE(t->guidance_age, 0.5f + 1e-4f);
-      EXPECT_FALSE(withheld.count(t->guidance_sequence)) << "frame " << t->header.stamp << " used forged guidance "
-                                                         << t->guidance_sequence;
+      EXPECT_FALSE(withheld.count(t->guidance_sequence))
+          << "frame " << t->header.stamp << " used forged guidance " << t->guidance_sequence;
     }
     else
     {
@@ -285,10 +285,11 @@ TEST(CooperativePipeline, PlansAtTheVehicleRateFallsBackWithoutGuidanceAndReject
     EXPECT_GE(ego_diagnostics["guidance rejected: replayed"] + ego_diagnostics["guidance rejected: stale_source"],
               static_cast<double>(replayed_sent));
   }
-  std::printf("[ cooperative_pipeline ] %zu trajectories for %zu sweeps; %zu guidance for %zu scheduled sweeps; "
-              "cooperative before/inside/after the cut %d/%d/%d (ego-only inside %d); %ld forged, %ld replayed\n",
-              trajectories.size(), vehicle_stamps.size(), guidance.size(), scheduled.size(), coop_before, coop_inside,
-              coop_after, ego_inside, forged_sent, replayed_sent);
+  std::printf(
+      "[ cooperative_pipeline ] %zu trajectories for %zu sweeps; %zu guidance for %zu scheduled sweeps; "
+      "cooperative before/inside/after the cut %d/%d/%d (ego-only inside %d); %ld forged, %ld replayed\n",
+      trajectories.size(), vehicle_stamps.size(), guidance.size(), scheduled.size(), coop_before, coop_inside,
+      coop_after, ego_inside, forged_sent, replayed_sent);
 }
 
 TEST(CooperativePipeline, MissingRequiredParameterRefusesToLoad)
@@ -299,7 +300,9 @@ TEST(CooperativePipeline, MissingRequiredParameterRefusesToLoad)
   const nodelet::V_string argv;
   for (const std::string name : {"infra_vlm", "ego_vlm", "planner"})
   {
-    const std::string type = name == "infra_vlm" ? "dh_vlm/InfraVlm" : name == "ego_vlm" ? "dh_vlm/EgoVlm" : "dh_vlm/Planner";
+    const std::string type = name == "infra_vlm" ? "dh_vlm/InfraVlm"
+                             : name == "ego_vlm" ? "dh_vlm/EgoVlm"
+                                                 : "dh_vlm/Planner";
     const std::string model = name == "infra_vlm" ? models.infra : models.ego;
     copyParams("/" + name, "/good_" + name);
     ros::param::set("/good_" + name + "/model", model);

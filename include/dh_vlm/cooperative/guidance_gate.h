@@ -31,7 +31,7 @@ namespace cooperative
 {
 struct GuidanceGateConfig
 {
-  double max_age_s = 0.5;  // s: older guidance is stale for a frame
+  double max_age_s = 0.5;   // s: older guidance is stale for a frame
   std::size_t history = 8;  // accepted guidance messages kept (newest)
   // A source stamp this far before the newest accepted one (s) means the stream restarted (a
   // bag loop): the history is cleared.
@@ -42,9 +42,9 @@ struct GuidanceGateConfig
 enum class FallbackReason
 {
   None,
-  NoGuidance,      // nothing accepted yet (or the history was cleared)
-  Stale,           // the freshest usable one is older than max_age_s
-  OnlyNewer,       // every accepted guidance describes a later instant than the frame
+  NoGuidance,  // nothing accepted yet (or the history was cleared)
+  Stale,       // the freshest usable one is older than max_age_s
+  OnlyNewer,   // every accepted guidance describes a later instant than the frame
 };
 const char* fallbackReasonName(FallbackReason reason);  // "none", "no_guidance", "stale", "only_newer"
 

@@ -13,9 +13,9 @@ namespace cooperative
 {
 struct StreamSummary
 {
-  std::size_t events = 0;     // in the window
-  long total = 0;             // since start
-  double rate_hz = 0.0;       // (events - 1) / (last - first event time) over the window
+  std::size_t events = 0;  // in the window
+  long total = 0;          // since start
+  double rate_hz = 0.0;    // (events - 1) / (last - first event time) over the window
   double latency_p50_s = 0.0;
   double latency_p90_s = 0.0;
   double latency_p99_s = 0.0;

@@ -51,7 +51,7 @@ struct Obstacle
   double length = 0.0;
   double width = 0.0;
   Eigen::Vector2d velocity = Eigen::Vector2d::Zero();  // m/s over ground
-  int id = -1;                                        // track id (reports)
+  int id = -1;                                         // track id (reports)
 };
 
 enum class SafetyIssue
@@ -68,8 +68,8 @@ const char* safetyIssueName(SafetyIssue issue);  // "none", "non_finite", "speed
 struct SafetyResult
 {
   SafetyIssue issue = SafetyIssue::None;
-  int step = -1;      // waypoint index of the failure
-  int obstacle = -1;  // index into the obstacles (Collision)
+  int step = -1;       // waypoint index of the failure
+  int obstacle = -1;   // index into the obstacles (Collision)
   std::string reason;  // empty when ok
   bool ok() const
   {

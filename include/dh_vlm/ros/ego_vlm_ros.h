@@ -30,10 +30,10 @@
 #include "dh_vlm/cooperative/pipeline_stats.h"
 #include "dh_vlm/model/ego_model.h"
 
-#include <diagnostic_updater/diagnostic_updater.h>
 #include <dh_vlm/DrivingCommand.h>
 #include <dh_vlm/LatentGuidance.h>
 #include <dh_vlm/PerceptionQueries.h>
+#include <diagnostic_updater/diagnostic_updater.h>
 #include <ros/ros.h>
 #include <tf2_ros/buffer.h>
 #include <tf2_ros/transform_listener.h>

@@ -45,9 +45,9 @@
 #include "dh_vlm/model/guidance_codec.h"
 #include "dh_vlm/model/infra_model.h"
 
-#include <diagnostic_updater/diagnostic_updater.h>
 #include <dh_vlm/DrivingCommand.h>
 #include <dh_vlm/PerceptionQueries.h>
+#include <diagnostic_updater/diagnostic_updater.h>
 #include <ros/ros.h>
 #include <tf2_ros/buffer.h>
 #include <tf2_ros/transform_listener.h>
@@ -115,10 +115,10 @@ private:
 
   std::unique_ptr<model::InfraModel> model_;
   std::string fingerprint_;
-  model::GuidanceKey key_;  // guidance_key_file (ros/guidance_params.h)
-  std::optional<nn::RunState> state_;             // worker thread only
+  model::GuidanceKey key_;                       // guidance_key_file (ros/guidance_params.h)
+  std::optional<nn::RunState> state_;            // worker thread only
   std::optional<model::TemporalWindow> window_;  // worker thread only
-  cooperative::EgoStateEstimator ego_state_;  // worker thread only
+  cooperative::EgoStateEstimator ego_state_;     // worker thread only
   cooperative::CommandHistory commands_;
   cooperative::SweepSchedule schedule_;  // callback only
   uint32_t sequence_ = 0;                // worker thread only

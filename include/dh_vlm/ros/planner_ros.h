@@ -25,9 +25,9 @@
 #include "dh_vlm/cooperative/planner_head_file.h"
 #include "dh_vlm/cooperative/safety_check.h"
 
-#include <diagnostic_updater/diagnostic_updater.h>
 #include <dh_vlm/PerceptionQueries.h>
 #include <dh_vlm/PlanningLatent.h>
+#include <diagnostic_updater/diagnostic_updater.h>
 #include <message_filters/subscriber.h>
 #include <message_filters/time_synchronizer.h>
 #include <ros/ros.h>

@@ -12,7 +12,7 @@
 //
 // Outputs, one per infrastructure message (the infrastructure rate): ~fused_queries (source
 // FUSED, frame vehicle_frame at the vehicle stamp: ego-centric; boxes at the fusion time,
-// boxes_stamp; velocities over ground, sensor_velocity the ego's; agent_feature_dim 68,
+// boxes_stamp; infrastructure_stamp the fused sweep's; velocities over ground, sensor_velocity the ego's; agent_feature_dim 68,
 // lane_feature_dim 32) and ~markers (boxes coloured by
 // source: vehicle blue, infrastructure orange, fused green).
 //

@@ -76,7 +76,7 @@ std::vector<Eigen::Vector2d> PlannerHeadFile::plan(const std::vector<float>& sta
   torch::NoGradGuard no_grad;
   const torch::Tensor s =
       torch::from_blob(const_cast<float*>(state.data()), {1, hidden()}, torch::kFloat32).clone();  // [1, He]
-  const torch::Tensor w = head_->forward(s).waypoints[0].contiguous();                           // [N, 2]
+  const torch::Tensor w = head_->forward(s).waypoints[0].contiguous();                             // [N, 2]
   std::vector<Eigen::Vector2d> out(static_cast<std::size_t>(w.size(0)));
   const float* p = w.data_ptr<float>();
   for (std::size_t k = 0; k < out.size(); ++k)

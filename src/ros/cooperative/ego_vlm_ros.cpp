@@ -160,8 +160,8 @@ void EgoVlmRos::onGuidance(const dh_vlm::LatentGuidance::ConstPtr& msg)
   const model::GuidanceDecodeResult r = gate_->offer(g);
   if (!r.ok())
   {
-    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": guidance " << msg->sequence
-                                                              << " rejected: " << r.reason);
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
+                                              << ": guidance " << msg->sequence << " rejected: " << r.reason);
   }
 }
 
@@ -204,9 +204,9 @@ void EgoVlmRos::run(dh_vlm::PerceptionQueries::ConstPtr& msg_ptr)
   catch (const tf2::TransformException& e)
   {
     count(&EgoVlmCounters::missing_pose);
-    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": no pose of " << msg.header.frame_id << " in "
-                                                              << fixed_frame_ << " at " << stamp
-                                                              << " (yaw rate 0): " << e.what());
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
+                                              << ": no pose of " << msg.header.frame_id << " in " << fixed_frame_
+                                              << " at " << stamp << " (yaw rate 0): " << e.what());
   }
   model::SceneInput scene;
   scene.ego = ego_state_.update(stamp.toSec(), q.sensor_velocity.head<2>().norm(), pose);

@@ -82,10 +82,9 @@ InfraVlmRos::InfraVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   fingerprint_ = model_->fingerprint();
   state_.emplace(model_->plan().newState());
   window_.emplace(model_->newWindow());
-  ROS_INFO_STREAM(pnh_.getNamespace() << ": infrastructure model " << model_->config().name << " from "
-                                      << model_folder_ << " (fingerprint " << fingerprint_.substr(0, 12)
-                                      << "...), guidance on 1 in " << ratio_ << " sweeps, "
-                                      << model::encodingName(encoding_));
+  ROS_INFO_STREAM(pnh_.getNamespace() << ": infrastructure model " << model_->config().name << " from " << model_folder_
+                                      << " (fingerprint " << fingerprint_.substr(0, 12) << "...), guidance on 1 in "
+                                      << ratio_ << " sweeps, " << model::encodingName(encoding_));
 
   guidance_pub_ = pnh_.advertise<dh_vlm::LatentGuidance>("guidance", queue);
   advice_pub_ = pnh_.advertise<dh_vlm::InfraAdvice>("advice", queue);
@@ -213,7 +212,8 @@ void InfraVlmRos::run(Job& job)
   {
     // Ego grounding: vehicle_lidar (vehicle stamp) in infrastructure_lidar (infrastructure stamp).
     const Eigen::Isometry3d vehicle_to_infra = fromTransformMsg(
-        buffer_.lookupTransform(infrastructure_frame_, ti, vehicle_frame, tv, fixed_frame_, ros::Duration(tf_timeout_s_))
+        buffer_
+            .lookupTransform(infrastructure_frame_, ti, vehicle_frame, tv, fixed_frame_, ros::Duration(tf_timeout_s_))
             .transform);
     const Eigen::Vector3d x_axis = vehicle_to_infra.linear() * Eigen::Vector3d::UnitX();
     scene.grounding = model::EgoGrounding{vehicle_to_infra.translation().x(), vehicle_to_infra.translation().y(),
@@ -222,9 +222,9 @@ void InfraVlmRos::run(Job& job)
   catch (const tf2::TransformException& e)
   {
     count(&InfraVlmCounters::missing_tf);
-    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": scheduled sweep at " << ti
-                                                              << " skipped: no ego grounding " << infrastructure_frame_
-                                                              << " <- " << vehicle_frame << ": " << e.what());
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
+                                              << ": scheduled sweep at " << ti << " skipped: no ego grounding "
+                                              << infrastructure_frame_ << " <- " << vehicle_frame << ": " << e.what());
     return;
   }
   std::optional<Eigen::Isometry3d> pose;

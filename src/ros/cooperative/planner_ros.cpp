@@ -82,9 +82,8 @@ PlannerRos::PlannerRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(
   updater_.setHardwareID("dh_vlm_vehicle");
   updater_.add("Planner", this, &PlannerRos::diagnose);
   diag_timer_ = nh_.createTimer(ros::Duration(1.0), [this](const ros::TimerEvent&) { updater_.force_update(); });
-  ROS_INFO_STREAM(pnh_.getNamespace() << ": planner head of " << head_->modelName() << " ("
-                                      << head_->config().waypoints << " waypoints, " << head_->config().step_s
-                                      << " s)");
+  ROS_INFO_STREAM(pnh_.getNamespace() << ": planner head of " << head_->modelName() << " (" << head_->config().waypoints
+                                      << " waypoints, " << head_->config().step_s << " s)");
 }
 
 PlannerCounters PlannerRos::counters() const
@@ -102,9 +101,9 @@ void PlannerRos::onPair(const dh_vlm::PlanningLatent::ConstPtr& latent,
   {
     if (latent->num_tokens != 1 || latent->data.size() != latent->dim)
     {
-      throw Error("", "PlanningLatent", "num_tokens " + std::to_string(latent->num_tokens) + ", dim " +
-                                            std::to_string(latent->dim) + ", " + std::to_string(latent->data.size()) +
-                                            " values: expected one token of dim values");
+      throw Error("", "PlanningLatent",
+                  "num_tokens " + std::to_string(latent->num_tokens) + ", dim " + std::to_string(latent->dim) + ", " +
+                      std::to_string(latent->data.size()) + " values: expected one token of dim values");
     }
     planned = head_->plan(latent->data);
     const PerceptionQueriesData q = fromPerceptionQueriesMsg(*queries);
@@ -128,13 +127,14 @@ void PlannerRos::onPair(const dh_vlm::PlanningLatent::ConstPtr& latent,
   {
     std::lock_guard<std::mutex> lock(mutex_);
     ++counters_.bad_messages;
-    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": frame at " << latent->header.stamp
-                                                              << " not planned: " << e.what());
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
+                                              << ": frame at " << latent->header.stamp << " not planned: " << e.what());
     return;
   }
   const double dt = head_->config().step_s;
   const int n = static_cast<int>(planned.size());
-  const cooperative::SafetyResult check = cooperative::checkTrajectory(planned, dt, latent->ego_speed, obstacles, safety_);
+  const cooperative::SafetyResult check =
+      cooperative::checkTrajectory(planned, dt, latent->ego_speed, obstacles, safety_);
   std::vector<Eigen::Vector2d> drive = planned;
   bool fallback_safe = true;
   if (!check.ok())
@@ -257,9 +257,9 @@ void PlannerRos::onPair(const dh_vlm::PlanningLatent::ConstPtr& latent,
     {
       ++counters_.fallback_unsafe;
     }
-    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": plan at " << latent->header.stamp
-                                                              << " failed the safety check (" << check.reason
-                                                              << "): braking fallback");
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
+                                              << ": plan at " << latent->header.stamp << " failed the safety check ("
+                                              << check.reason << "): braking fallback");
   }
 }
 
