@@ -269,6 +269,27 @@ TEST_F(StagesTest, Stage3TrainsHlaTemporalIdleAndTheQueryWithBothBackbonesFrozen
   fs::remove_all(out);
 }
 
+TEST_F(StagesTest, Stage3PlannerFineTuningIsOptInAndOnlyInStage3)
+{
+  auto i = infra();
+  auto e = ego();
+  auto names = [](const std::vector<NamedTensor>& p)
+  {
+    std::set<std::string> out;
+    for (const auto& t : p)
+      out.insert(t.name);
+    return out;
+  };
+  const auto paper = names(stageParameters(model::TrainingStage::kLatent, i.get(), e.get()));
+  const auto tuned = names(stageParameters(model::TrainingStage::kLatent, i.get(), e.get(), true));
+  EXPECT_FALSE(paper.count("ego.heads.planner.fc2.weight"));
+  EXPECT_TRUE(tuned.count("ego.heads.planner.fc2.weight"));
+  EXPECT_TRUE(tuned.count("ego.heads.idle.veh_mlp.fc1.weight"));
+  EXPECT_GT(tuned.size(), paper.size());
+  EXPECT_FALSE(tuned.count("ego.backbone.model.embed_tokens.weight"));
+  EXPECT_THROW(stageParameters(model::TrainingStage::kEgo, nullptr, e.get(), true), Error);
+}
+
 TEST_F(StagesTest, ResumeContinuesBitIdentically)
 {
   const std::string a = tmp("resume_a"), b = tmp("resume_b");

@@ -15,9 +15,10 @@
 // dataset::scheduledGuidance (1 in 5 sweeps, 2 Hz for 10 Hz sweeps). The sweeps are counted
 // where they are produced, not on the fused output, because fusion loses some (the first
 // sweeps, before the vehicle's tf exists), which would shift the count; a fused message of a
-// sweep not counted is skipped and counted (unknown_sweep). The temporal window is keyed by index / ratio (consecutive
-// scheduled sweeps are one window frame apart, so that k = 5 of them fit in the aggregator's
-// max_age); a dropped sweep (missing tf, model busy) leaves a gap of ages, not a shifted slot.
+// sweep not counted is skipped and counted (unknown_sweep). The temporal window is keyed by the sweep index itself,
+// as training and evaluate_planning key it (ages 0, 5, 10, ... at 5:1; the shipped model's
+// temporal.max_age is 20, so k = 5 scheduled sweeps fit); a dropped sweep (missing tf, model
+// busy) leaves a gap of ages, not a shifted slot.
 //
 // Scene (as training::infraScene builds it): the fused agents and lanes; the command that
 // applied at the vehicle stamp (CommandHistory; STRAIGHT and counted when none within

@@ -249,7 +249,7 @@ void InfraVlmRos::run(Job& job)
   scene.lanes = std::move(q.lanes);
 
   torch::NoGradGuard no_grad;
-  const model::InfraStep step = model_->step(scene, job.tick.index / ratio_, *state_, *window_);
+  const model::InfraStep step = model_->step(scene, job.tick.index, *state_, *window_);
   model::GuidanceMeta meta;
   const ros::Time sent = ros::Time::now();
   meta.stamp = model::GuidanceStamp{sent.sec, sent.nsec};
