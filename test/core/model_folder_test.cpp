@@ -131,7 +131,7 @@ TEST(ModelFolder, DefaultTinyConfigsBuildWithRandomWeights)
 {
   const DhVlmConfig ic = loadDhVlmConfig(test::configDir() + "/dhvlm-infra-tiny.yaml");
   EXPECT_EQ(ic.role, Role::kInfrastructure);
-  EXPECT_EQ(ic.llm.num_hidden_layers, 12);
+  EXPECT_EQ(ic.llm.num_hidden_layers, 9);  // 8 intermediate layers for HLA
   EXPECT_EQ(ic.hla.layers.size(), 8u);
   EXPECT_EQ(ic.prompt.agent_feature_dim, fusion::kFusedFeatureDim);
   const DhVlmConfig ec = loadDhVlmConfig(test::configDir() + "/dhvlm-ego-tiny.yaml");
@@ -145,6 +145,28 @@ TEST(ModelFolder, DefaultTinyConfigsBuildWithRandomWeights)
   // The prompt text is what the tokenizer was trained on: few tokens per prompt.
   const ScenePrompt p = ego->buildPrompt(test::scene(0, 0, perception::kAgentFeatureDim, false, 1));
   EXPECT_LT(p.layout.length, 60);
+}
+
+TEST(ModelFolder, ShippedDefaultModelsLoadAndPair)
+{
+  // models/infra-tiny and models/ego-tiny (scripts/train_default_models.sh): they load, the ego
+  // accepts exactly this infrastructure model's guidance, and one cooperative frame runs.
+  const std::string root = std::string(DH_VLM_TEST_DATA_DIR) + "/../../models";
+  auto infra = loadInfraModel(root + "/infra-tiny");
+  auto ego = loadEgoModel(root + "/ego-tiny");
+  EXPECT_EQ(infra->config().llm.num_hidden_layers, 9);
+  EXPECT_EQ(ego->guidanceExpectation().model_fingerprint, infra->fingerprint());
+  EXPECT_EQ(ego->guidanceExpectation().dim, infra->config().llm.hidden_size);
+  infra->buildPlan(nn::ComputeOptions{});
+  ego->buildPlan(nn::ComputeOptions{});
+  nn::RunState is = infra->plan().newState(), es = ego->plan().newState();
+  TemporalWindow w = infra->newWindow();
+  SceneInput s = test::scene(3, 2, fusion::kFusedFeatureDim, true, 1);
+  const InfraStep step = infra->step(s, 0, is, w);
+  ASSERT_EQ(step.z_inf.dim(), 2);
+  const EgoOutput out = ego->runCooperative(test::scene(3, 2, perception::kAgentFeatureDim, false, 1), step.z_inf, es);
+  EXPECT_TRUE(out.cooperative);
+  EXPECT_TRUE(torch::isfinite(out.plan.waypoints).all().item<bool>());
 }
 
 TEST(ModelFolder, ConfigErrorsNameTheField)
