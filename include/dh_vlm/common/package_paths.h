@@ -10,7 +10,8 @@ namespace dh_vlm
 // `relative` (e.g. "models/ego-tiny") under, in this order: $env_var (a folder standing in for
 // the relative path's first component, e.g. DH_VLM_MODELS_DIR for "models/..."), then
 // $DH_VLM_PACKAGE_DIR (a package root, e.g. a source checkout, for tools run from elsewhere), then every
-// folder above the running executable, as P/relative and P/share/dh_vlm/relative. Throws
+// folder above this library (libdh_vlm_common.so: nodelets run in nodelet's own executable) and
+// above the running executable, as P/relative and P/share/dh_vlm/relative. Throws
 // dh_vlm::Error naming `relative` and the variable when none exists.
 std::string findPackagePath(const std::string& relative, const std::string& env_var);
 

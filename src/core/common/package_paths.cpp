@@ -1,6 +1,8 @@
 // Package file lookup (package_paths.h).
 #include "dh_vlm/common/package_paths.h"
 
+#include <dlfcn.h>
+
 #include <cstdlib>
 #include <filesystem>
 #include <vector>
@@ -27,10 +29,18 @@ std::string findPackagePath(const std::string& relative, const std::string& env_
   if (const char* root = std::getenv("DH_VLM_PACKAGE_DIR"))
     candidates.push_back(fs::path(root) / rel);
   std::error_code ec;
+  // Folders above this library (a nodelet runs inside /usr/lib/nodelet/nodelet, so the
+  // executable alone says nothing about where the package is), then above the executable.
+  std::vector<fs::path> starts;
+  Dl_info info;
+  if (dladdr(reinterpret_cast<void*>(&findPackagePath), &info) != 0 && info.dli_fname != nullptr)
+    starts.push_back(fs::absolute(fs::path(info.dli_fname), ec));
   const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
   if (!ec)
+    starts.push_back(exe);
+  for (const fs::path& start : starts)
   {
-    for (fs::path p = exe.parent_path(); !p.empty() && p != p.root_path(); p = p.parent_path())
+    for (fs::path p = start.parent_path(); !p.empty() && p != p.root_path(); p = p.parent_path())
     {
       candidates.push_back(p / rel);
       candidates.push_back(p / "share" / "dh_vlm" / rel);
@@ -41,7 +51,9 @@ std::string findPackagePath(const std::string& relative, const std::string& env_
     if (fs::exists(c, ec))
       return c.string();
   }
-  throw Error("", relative, "not found in $" + env_var + " nor in a folder above the executable (or its share/dh_vlm)");
+  throw Error("", relative,
+              "not found in $" + env_var +
+                  " nor in a folder above the dh_vlm libraries or the executable (or its share/dh_vlm)");
 }
 
 }  // namespace dh_vlm
