@@ -19,6 +19,8 @@ packages=(
   libicu-dev libcli11-dev libssl-dev
   libtopic-tools-dev libdynamic-reconfigure-config-init-mutex-dev python3-dynamic-reconfigure
   libdiagnostic-updater-dev
+  # Python messages of our dependencies: rostopic echo / pub of the dh_vlm messages
+  python3-geometry-msgs python3-sensor-msgs python3-nav-msgs python3-visualization-msgs python3-diagnostic-msgs
   xvfb xauth imagemagick
 )
 
