@@ -24,6 +24,7 @@
 
 #include "cli.h"
 #include "dh_vlm/common/error.h"
+#include "dh_vlm/common/package_paths.h"
 #include "dh_vlm/fusion/query_fusion.h"
 #include "dh_vlm/model/guidance_codec.h"
 #include "dh_vlm/model/model_folder.h"
@@ -49,41 +50,20 @@ double peakRssMb()
   return static_cast<double>(u.ru_maxrss) / 1024.0;
 }
 
-// config/models/NAME: $DH_VLM_CONFIG_DIR, or config/models (or share/dh_vlm/config/models)
-// in a folder above the executable.
-std::string findConfig(const std::string& name, const std::string& flag)
-{
-  if (fs::exists(name) && fs::is_regular_file(name))
-    return name;
-  std::vector<fs::path> dirs;
-  if (const char* env = std::getenv("DH_VLM_CONFIG_DIR"))
-    dirs.emplace_back(env);
-  const fs::path exe = fs::read_symlink("/proc/self/exe");
-  for (fs::path p = exe.parent_path(); !p.empty() && p != p.root_path(); p = p.parent_path())
-  {
-    dirs.push_back(p / "config" / "models");
-    dirs.push_back(p / "share" / "dh_vlm" / "config" / "models");
-  }
-  for (const auto& d : dirs)
-    if (fs::exists(d / name))
-      return (d / name).string();
-  throw dh_vlm::Error("", flag, "no config/models/" + name + " found (set DH_VLM_CONFIG_DIR)");
-}
-
 // tiny: our YAML; a Qwen2.5 shape: its backbone YAML with the role's defaults; a path: our YAML.
 model::DhVlmConfig archConfig(const std::string& arch, model::Role role, const std::string& flag)
 {
   if (arch == "tiny")
-    return model::loadDhVlmConfig(
-        findConfig(role == model::Role::kInfrastructure ? "dhvlm-infra-tiny.yaml" : "dhvlm-ego-tiny.yaml", flag));
+    return model::loadDhVlmConfig(dh_vlm::findModelConfig(
+        role == model::Role::kInfrastructure ? "dhvlm-infra-tiny.yaml" : "dhvlm-ego-tiny.yaml", flag));
   if (arch == "qwen2.5-7b" || arch == "qwen2.5-0.5b")
   {
-    const nn::ModelConfig llm = nn::loadModelConfig(findConfig(arch + ".yaml", flag));
+    const nn::ModelConfig llm = nn::loadModelConfig(dh_vlm::findModelConfig(arch + ".yaml", flag));
     model::DhVlmConfig c;
     c.name = std::string("dhvlm-") + model::roleName(role) + "-" + arch;
     c.role = role;
     c.llm = llm;
-    c.tokenizer = findConfig("dhvlm_tokenizer/tokenizer.json", flag);
+    c.tokenizer = dh_vlm::findModelConfig("dhvlm_tokenizer/tokenizer.json", flag);
     c.hla.layers = model::defaultLayerSet(llm.num_hidden_layers);
     c.idle.infra_hidden = 1;  // set from the infrastructure model below
     c.finalize(arch);

@@ -23,6 +23,7 @@
 
 #include "cli.h"
 #include "dh_vlm/common/error.h"
+#include "dh_vlm/common/package_paths.h"
 #include "dh_vlm/nn/compute_options.h"
 #include "dh_vlm/nn/cpu_features.h"
 #include "dh_vlm/nn/qwen2_plan.h"
@@ -43,28 +44,6 @@ double peakRssMb()
   struct rusage u;
   getrusage(RUSAGE_SELF, &u);
   return static_cast<double>(u.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
-}
-
-// config/models/<arch>.yaml: $DH_VLM_CONFIG_DIR, the install share folder, or the source
-// tree above the executable (devel builds).
-std::string findArchConfig(const std::string& arch)
-{
-  if (fs::exists(arch) && fs::is_regular_file(arch))
-    return arch;
-  const std::string file = arch + ".yaml";
-  std::vector<fs::path> dirs;
-  if (const char* env = std::getenv("DH_VLM_CONFIG_DIR"))
-    dirs.emplace_back(env);
-  const fs::path exe = fs::read_symlink("/proc/self/exe");
-  for (fs::path p = exe.parent_path(); !p.empty() && p != p.root_path(); p = p.parent_path())
-  {
-    dirs.push_back(p / "config" / "models");
-    dirs.push_back(p / "share" / "dh_vlm" / "config" / "models");
-  }
-  for (const auto& d : dirs)
-    if (fs::exists(d / file))
-      return (d / file).string();
-  throw dh_vlm::Error("", "--arch", "no config/models/" + file + " found (set DH_VLM_CONFIG_DIR)");
 }
 
 std::vector<int64_t> randomTokens(int64_t n, int64_t vocab, uint64_t seed)
@@ -167,7 +146,9 @@ int main(int argc, char** argv)
       }
       else
       {
-        nn::Qwen2Weights weights(nn::loadModelConfig(findArchConfig(arch)), options.storage);
+        nn::Qwen2Weights weights(
+            nn::loadModelConfig(fs::is_regular_file(arch) ? arch : dh_vlm::findModelConfig(arch + ".yaml", "--arch")),
+            options.storage);
         weights.initRandom(seed);
         model = std::make_shared<const nn::Qwen2Plan>(std::move(weights), options);
       }

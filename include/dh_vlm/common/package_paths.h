@@ -15,4 +15,9 @@ namespace dh_vlm
 // dh_vlm::Error naming `relative` and the variable when none exists.
 std::string findPackagePath(const std::string& relative, const std::string& env_var);
 
+// A model config the tools name by file (e.g. "dhvlm-ego-tiny.yaml", "tiny.yaml"): `name` itself
+// when it is a file, else $DH_VLM_CONFIG_DIR/name (that variable names the config/models folder),
+// else config/models/name by findPackagePath. Errors name `flag` (the tool's option).
+std::string findModelConfig(const std::string& name, const std::string& flag);
+
 }  // namespace dh_vlm

@@ -56,4 +56,25 @@ std::string findPackagePath(const std::string& relative, const std::string& env_
                   " nor in a folder above the dh_vlm libraries or the executable (or its share/dh_vlm)");
 }
 
+std::string findModelConfig(const std::string& name, const std::string& flag)
+{
+  std::error_code ec;
+  if (fs::is_regular_file(name, ec))
+    return name;
+  if (const char* env = std::getenv("DH_VLM_CONFIG_DIR"))
+  {
+    const fs::path p = fs::path(env) / name;
+    if (fs::exists(p, ec))
+      return p.string();
+  }
+  try
+  {
+    return findPackagePath("config/models/" + name, "");
+  }
+  catch (const Error&)
+  {
+    throw Error("", flag, "no config/models/" + name + " found (set DH_VLM_CONFIG_DIR)");
+  }
+}
+
 }  // namespace dh_vlm
