@@ -188,10 +188,12 @@ int main(int argc, char** argv)
       training::initPlanningQuery(*ego);
     }
     const auto stage_enum = static_cast<model::TrainingStage>(stage);
-    training::Trainer trainer(training::stageParameters(stage_enum, infra.get(), ego.get(), sc.train_planner), sc, out);
+    std::vector<training::NamedTensor> params =
+        training::stageParameters(stage_enum, infra.get(), ego.get(), sc.train_planner);
     int64_t trained = 0;
-    for (const auto& p : training::stageParameters(stage_enum, infra.get(), ego.get(), sc.train_planner))
+    for (const auto& p : params)
       trained += p.tensor.numel();
+    training::Trainer trainer(std::move(params), sc, out);
     if (resume)
       trainer.resume();
     if (stop_after > 0)
