@@ -6,7 +6,9 @@
 # (they are independent), stage 3, then the models are copied into the repository and
 # evaluate_planning scores them on the test split.
 #
-#   scripts/train_default_models.sh [--work DIR] [--models DIR] [--no-eval]
+#   scripts/train_default_models.sh [--work DIR] [--models DIR] [--no-eval] [--data-only]
+#
+# --data-only stops after the data and the tokenizer (to prepare them while code changes).
 #
 # Resumable: every step leaves a DIR/<step>.done marker and is skipped once done; a training
 # stage that was interrupted continues from its checkpoint (train_dhvlm --resume), so after a
@@ -19,12 +21,14 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 work=${DH_VLM_TRAIN_DIR:-$HOME/.cache/dh_vlm/train_default}
 models=$root/models
 evaluate=1
+data_only=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --work) work=$2; shift 2 ;;
     --models) models=$2; shift 2 ;;
     --no-eval) evaluate=0; shift ;;
-    -h | --help) sed -n '2,16p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --data-only) data_only=1; shift ;;
+    -h | --help) sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "train_default_models: unknown argument '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -57,9 +61,9 @@ once() {
 
 # ------------------------------------------------------------------ data
 synth() { run synthesize_spd --out "spd_$1" --sequences "$2" --frames "$3" --seed "$4" --scenario mix > "spd_$1.json" 2> "spd_$1.log"; }
-once spd_train synth train 24 100 101
+once spd_train synth train 64 100 101
 once spd_val synth val 4 60 303
-once spd_test synth test 8 100 202
+once spd_test synth test 16 100 202
 samples() { run build_dataset --root "spd_$1" --out "samples_$1" --queries perception > "samples_$1.log" 2>&1; }
 qa() { run make_qa --dataset "samples_$1" --out "qa_$1.jsonl" > "qa_$1.log" 2>&1; }
 for s in train val test; do once "samples_$s" samples "$s"; done
@@ -68,6 +72,7 @@ for s in train val; do once "qa_$s" qa "$s"; done
 # ------------------------------------------------------------------ tokenizer
 once corpus run train_dhvlm --data samples_train --qa qa_train.jsonl --write-corpus corpus.txt
 once tokenizer run train_bpe --corpus corpus.txt --vocab-size 1152 --out tokenizer.json
+if [ "$data_only" = 1 ]; then step "data ready in $work"; exit 0; fi
 
 # ------------------------------------------------------------------ stages 1 and 2 (independent), then 3
 train_stage() {

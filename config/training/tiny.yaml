@@ -7,7 +7,7 @@ stage1:  # infrastructure backbone + projectors, LM loss on the QA answers
   min_lr_ratio: 0.1
   weight_decay: 0.03
   warmup_steps: 50
-  steps: 250
+  steps: 800
   batch_size: 8
   grad_clip: 1.0
   seed: 1
@@ -15,7 +15,10 @@ stage1:  # infrastructure backbone + projectors, LM loss on the QA answers
   log_every: 10
   validate_every: 100
   val_samples: 64
-  max_answer_tokens: 128
+  # An advice answer (maneuver + ten waypoints) is about 125 tokens; it must fit whole, and it
+  # is 2.5 % of the set: repeated, about a fifth of the pairs seen are advice.
+  max_answer_tokens: 192
+  qa_repeat: {recommendation: 10}
 stage2:  # ego backbone + projectors + planner + activation head
   learning_rate: 1.0e-3
   min_lr_ratio: 0.05
@@ -54,7 +57,9 @@ stage3:  # HLA + G + IDLE + planning query, both backbones frozen
   activation_pos_weight: 10.0
   ratio: 5
   max_guidance_age_s: 0.5
-  # Beyond the paper's stage-3 set: fine-tune the shared planner head on both paths (the
-  # frozen planner kept the cooperative path behind ego-only; stages.h).
-  train_planner: true
-  ego_only_weight: 1.0
+  # The paper's stage-3 set: the planner stays as stage 2 left it, so ego-only is stage 2's
+  # plan, and the cooperative path starts there too (its residual projections start at zero,
+  # ego_model.h) and learns only what the guidance adds. train_planner / ego_only_weight
+  # (stages.h) fine-tune the shared planner on both paths instead.
+  train_planner: false
+  ego_only_weight: 0.0

@@ -210,7 +210,7 @@ int main(int argc, char** argv)
     const double pass1_ms = best(reps_ego, [&] { p1 = ego->pass1(ego_scene, ego_state); });
     const double idle_ms = best(reps_ego, [&] { refined = ego->refine(p1, z_stand_in); });
     const double pass2_ms = best(reps_ego, [&] { s2 = ego->pass2(p1, refined.refined, ego_state); });
-    const double heads_ms = best(reps_ego, [&] { ego->headsCooperative(s2); });
+    const double heads_ms = best(reps_ego, [&] { ego->headsCooperative(p1, s2); });
     const double coop_ms = best(reps_ego, [&] { ego->runCooperative(ego_scene, z_stand_in, ego_state); });
     const double ego_only_ms = best(reps_ego, [&] { ego->runEgoOnly(ego_scene, ego_state); });
     const double ego_peak_rss = peakRssMb();

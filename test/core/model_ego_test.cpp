@@ -24,6 +24,16 @@ double maxDiff(const torch::Tensor& a, const torch::Tensor& b)
   return (a - b).abs().max().item<double>();
 }
 
+// The cooperative residual projections start at zero; tests that need the guidance to reach
+// the heads give them values, as stage 3 would.
+void randomiseResidual(EgoModel& ego, uint64_t seed)
+{
+  torch::NoGradGuard ng;
+  auto gen = at::detail::createCPUGenerator(seed);
+  for (auto& [name, t] : ego.heads().named("coop_residual\\..*"))
+    t.copy_(torch::randn(t.sizes(), gen) * 0.2);
+}
+
 TEST(ModelEgo, Pass2ByPrefixReuseEqualsFullRecompute)
 {
   const auto ego = smallEgo();
@@ -59,6 +69,7 @@ TEST(ModelEgo, Pass2ByPrefixReuseEqualsFullRecompute)
 TEST(ModelEgo, InferenceAgreesWithBatchedTrainingForward)
 {
   const auto ego = smallEgo(2);
+  randomiseResidual(*ego, 2);
   const SceneInput s0 = test::scene(6, 3, perception::kAgentFeatureDim, false, 21);
   const SceneInput s1 = test::scene(2, 1, perception::kAgentFeatureDim, false, 22);  // shorter: padded
   const torch::Tensor z = torch::randn({2, 1, 64});
@@ -90,12 +101,26 @@ TEST(ModelEgo, BothModesShareThePlanner)
   // Ego-only reads the pass-1 state of the last prompt token.
   EXPECT_TRUE(torch::equal(e.planning_state, p1.hidden[p1.prompt.layout.length - 1]));
   const torch::Tensor s2 = ego->pass2(p1, ego->refine(p1, torch::randn({1, 64})).refined, state);
-  const EgoOutput c = ego->headsCooperative(s2);
-  EXPECT_TRUE(torch::equal(c.planning_state, s2[3]));
+  // Untrained residual (zeros): cooperative plans exactly as ego-only, activation included.
+  const EgoOutput c0 = ego->headsCooperative(p1, s2);
+  EXPECT_TRUE(torch::equal(c0.planning_state, e.planning_state));
+  EXPECT_TRUE(torch::equal(c0.plan.waypoints, e.plan.waypoints));
+  EXPECT_TRUE(torch::equal(c0.activation, e.activation));
+  // Trained: the pass-1 state plus W s + b of the planning query's pass-2 state (row P = 3).
+  randomiseResidual(*ego, 3);
+  const EgoOutput c = ego->headsCooperative(p1, s2);
+  const torch::Tensor w = ego->heads().at("coop_residual.plan.weight"), b = ego->heads().at("coop_residual.plan.bias");
+  EXPECT_LT(maxDiff(c.planning_state, p1.hidden[p1.prompt.layout.length - 1] + w.matmul(s2[3]) + b), 1e-5);
+  const torch::Tensor wl = ego->heads().at("coop_residual.latent.weight");
+  const torch::Tensor bl = ego->heads().at("coop_residual.latent.bias");
+  EXPECT_LT(maxDiff(c.latent, p1.summary + s2.narrow(0, 0, 3).matmul(wl.t()) + bl), 1e-5);
+  EXPECT_GT(maxDiff(c.plan.waypoints, e.plan.waypoints), 1e-6);
+  // Pass-2 states of another length are refused, naming them.
+  EXPECT_THROW(ego->headsCooperative(p1, s2.narrow(0, 0, 3)), Error);
   // One planner: changing its output bias shifts both modes' first offset by the same amount.
   torch::Tensor bias = ego->heads().at("planner.fc2.bias");
   bias[0] += 1.5;
-  const EgoOutput e2 = ego->headsEgoOnly(p1), c2 = ego->headsCooperative(s2);
+  const EgoOutput e2 = ego->headsEgoOnly(p1), c2 = ego->headsCooperative(p1, s2);
   EXPECT_NEAR((e2.plan.offsets - e.plan.offsets)[0][0][0].item<double>(), 1.5, 1e-5);
   EXPECT_NEAR((c2.plan.offsets - c.plan.offsets)[0][0][0].item<double>(), 1.5, 1e-5);
 }
@@ -142,8 +167,8 @@ TEST(ModelEgo, StageThreeTrainsHlaAndIdleOnly)
   const std::vector<torch::Tensor> params = applyTrainingStage(TrainingStage::kLatent, infra.get(), ego.get());
   EXPECT_EQ(infra->weights().trainableParameters().size(), 0u);
   EXPECT_EQ(ego->weights().trainableParameters().size(), 0u);
-  const int64_t expected =
-      infra->heads().parameterCount("(hla|temporal)\\..*") + ego->heads().parameterCount("(idle|plan_query)\\..*");
+  const int64_t expected = infra->heads().parameterCount("(hla|temporal)\\..*") +
+                           ego->heads().parameterCount("(idle|plan_query|coop_residual)\\..*");
   int64_t got = 0;
   for (const auto& p : params)
     got += p.numel();
@@ -156,14 +181,27 @@ TEST(ModelEgo, StageThreeTrainsHlaAndIdleOnly)
     ep.push_back(
         ego->buildPrompt(test::scene(2 + static_cast<int>(i), 1, perception::kAgentFeatureDim, false, 50 + i)));
   }
-  const HlaOutput h = infra->hlaBatch(ip);  // z~ [2, 1, 64]
-  // G over a two-entry window per sample (this frame and a frame-old copy of the other).
-  const torch::Tensor entries = torch::stack({h.z.flip(0), h.z}, 1);  // [2, 2, 1, 64]
   const torch::Tensor ages = torch::tensor({1, 0, 1, 0}, torch::kInt64).reshape({2, 2});
-  const torch::Tensor z_inf = infra->temporal().forward(entries, ages, torch::Tensor());
-  const EgoTrainOutput out = ego->trainForward(ep, z_inf);
-  const torch::Tensor loss = out.cooperative.waypoints.pow(2).sum() + out.activation_coop.sigmoid().sum();
-  loss.backward();
+  auto backward = [&]()
+  {
+    for (const auto& p : params)
+      if (p.grad().defined())
+        p.mutable_grad().zero_();
+    const HlaOutput h = infra->hlaBatch(ip);  // z~ [2, 1, 64]
+    // G over a two-entry window per sample (this frame and a frame-old copy of the other).
+    const torch::Tensor entries = torch::stack({h.z.flip(0), h.z}, 1);  // [2, 2, 1, 64]
+    const EgoTrainOutput out = ego->trainForward(ep, infra->temporal().forward(entries, ages, torch::Tensor()));
+    (out.cooperative.waypoints.pow(2).sum() + out.activation_coop.sigmoid().sum()).backward();
+  };
+  // At the zero-initialised residual only the residual itself learns from the first step: the
+  // cooperative output does not yet depend on anything before it.
+  backward();
+  EXPECT_TRUE(anyNonZeroGrad(ego->heads().named("coop_residual\\.plan\\..*")));
+  EXPECT_TRUE(anyNonZeroGrad(ego->heads().named("coop_residual\\.latent\\..*")));
+  EXPECT_FALSE(anyNonZeroGrad(ego->heads().named("idle\\..*")));
+  EXPECT_FALSE(anyNonZeroGrad(infra->heads().named("hla\\..*")));
+  randomiseResidual(*ego, 7);  // as after some stage-3 steps
+  backward();
   for (const auto& [name, t] : infra->weights().named(".*"))
     EXPECT_FALSE(t.grad().defined() && t.grad().abs().sum().item<double>() > 0) << name;
   for (const auto& [name, t] : ego->weights().named(".*"))

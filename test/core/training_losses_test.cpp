@@ -54,6 +54,24 @@ TEST(StageConfigFile, ReadsABlockOverTheDefaultsAndRefusesUnknownKeys)
   }
   std::ofstream(path) << "stage3: {warmup_steps: 50, steps: 10}\n";
   EXPECT_THROW(loadStageConfig(path, 3), Error);
+  // Stage 1's per-type repetition: a mapping of counts >= 1, and only in stage 1.
+  std::ofstream(path) << "stage1: {qa_repeat: {recommendation: 10, counting: 2}}\n"
+                         "stage2: {qa_repeat: {recommendation: 2}}\n";
+  const StageConfig r = loadStageConfig(path, 1);
+  EXPECT_EQ(r.qa_repeat, (std::map<std::string, int64_t>{{"counting", 2}, {"recommendation", 10}}));
+  EXPECT_THROW(loadStageConfig(path, 2), Error);
+  std::ofstream(path) << "stage1: {qa_repeat: {recommendation: 0}}\n";
+  try
+  {
+    loadStageConfig(path, 1);
+    FAIL();
+  }
+  catch (const Error& e)
+  {
+    EXPECT_NE(std::string(e.what()).find("stage1.qa_repeat.recommendation"), std::string::npos) << e.what();
+  }
+  std::ofstream(path) << "stage1: {qa_repeat: 3}\n";
+  EXPECT_THROW(loadStageConfig(path, 1), Error);
   std::filesystem::remove_all(dir);
 }
 

@@ -208,6 +208,17 @@ TEST_F(StagesTest, Stage1LowersTheAnswerLossAndTrainsOnlyTheInfrastructureBackbo
   fs::remove_all(out);
 }
 
+TEST(QaPool, RepeatsTheListedTypesInFileOrder)
+{
+  std::vector<QaItem> qa(4);
+  qa[0].type = "counting";
+  qa[1].type = "recommendation";
+  qa[2].type = "presence";
+  qa[3].type = "recommendation";
+  EXPECT_EQ(qaPool(qa, {}), (std::vector<size_t>{0, 1, 2, 3}));
+  EXPECT_EQ(qaPool(qa, {{"recommendation", 3}}), (std::vector<size_t>{0, 1, 1, 1, 2, 3, 3, 3}));
+}
+
 TEST_F(StagesTest, Stage2LowersThePlanningLossAndLeavesTheLatentPathAlone)
 {
   auto m = ego();
@@ -263,7 +274,8 @@ TEST_F(StagesTest, Stage3TrainsHlaTemporalIdleAndTheQueryWithBothBackbonesFrozen
   const auto di = changed(si, snapshot(*i));
   const auto de = changed(se, snapshot(*e));
   EXPECT_TRUE(allMatch(di, "heads\\.(hla|temporal)\\..*"));
-  EXPECT_TRUE(allMatch(de, "heads\\.(idle|plan_query)\\..*"));
+  EXPECT_TRUE(allMatch(de, "heads\\.(idle|plan_query|coop_residual)\\..*"));
+  EXPECT_TRUE(de.count("heads.coop_residual.plan.weight"));
   EXPECT_TRUE(de.count("heads.plan_query.embedding"));
   EXPECT_FALSE(de.empty());
   fs::remove_all(out);

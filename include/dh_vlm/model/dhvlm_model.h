@@ -6,7 +6,7 @@
 // Head tensor names of both roles (HeadWeights, one safetensors file): agent_projector.*,
 // lane_projector.* (QueryProjector); infrastructure: hla.*, temporal.*; ego: idle.*,
 // planner.*, activation.*, plan_query.embedding [1, He] (the learned planning-query token of
-// pass 2).
+// pass 2), coop_residual.{plan,latent}.* (ego_model.h).
 #pragma once
 
 #include <memory>

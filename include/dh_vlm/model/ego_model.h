@@ -3,10 +3,18 @@
 // last prompt token) with the infrastructure guidance z_inf; pass 2 appends the refined latent
 // tokens and the learned planning query after the cached prefix and computes only those
 // (prefix reuse; equal to a full recompute of prompt + appended tokens, tested). The planner
-// reads the planning query's pass-2 final-norm state (cooperative) or the pass-1 state of the
-// last prompt token (ego-only); the same PlannerHead serves both. The activation head reads
-// the pass-2 states of the latent tokens (cooperative) or the pass-1 states at the summary
-// positions (ego-only): P tokens either way.
+// reads the pass-1 state of the last prompt token (ego-only) or, cooperative, that state plus
+// a learned projection of the planning query's pass-2 final-norm state; the same PlannerHead
+// serves both. The activation head reads the pass-1 states at the summary positions
+// (ego-only) or, cooperative, those plus a projection of the latent tokens' pass-2 states: P
+// tokens either way.
+//
+// The two projections (coop_residual.plan.*, coop_residual.latent.*, [He, He] + [He]) start
+// at zero, so a freshly added cooperative path plans exactly as ego-only and stage 3 can only
+// add what the guidance tells (as zero-initialised adapters do). Without them the pass-2
+// planning state is a different function of the scene, which the frozen planner had never
+// seen: the cooperative path then started worse than ego-only, and 300 stage-3 steps left it
+// behind (1.26 m against 1.18 m on validation for the tiny models).
 #pragma once
 
 #include <string>
@@ -86,7 +94,8 @@ public:
   // Pass 2: truncates the cache to the prompt (so it may run again on one pass 1), appends
   // refined [P, He] and the planning query, returns their final-norm states [P + 1, He].
   torch::Tensor pass2(const EgoPass1& p1, const torch::Tensor& refined, nn::RunState& state) const;
-  EgoOutput headsCooperative(const torch::Tensor& pass2_states) const;
+  // Cooperative heads on pass2's states [P + 1, He] over the pass-1 states of the same prompt.
+  EgoOutput headsCooperative(const EgoPass1& p1, const torch::Tensor& pass2_states) const;
   EgoOutput headsEgoOnly(const EgoPass1& p1) const;
   // All of it: cooperative with z_inf [M, H_inf], or ego-only.
   EgoOutput runCooperative(const SceneInput& scene, const torch::Tensor& z_inf, nn::RunState& state) const;
@@ -103,6 +112,9 @@ private:
   PlannerHead planner_;
   ActivationHead activation_;
   torch::Tensor plan_query_;  // [1, He]
+  // Zero-initialised residual projections of the pass-2 states (header comment).
+  torch::Tensor res_plan_w_, res_plan_b_;      // [He, He], [He]
+  torch::Tensor res_latent_w_, res_latent_b_;  // [He, He], [He]
 };
 
 }  // namespace model

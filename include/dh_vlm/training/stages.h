@@ -61,6 +61,8 @@ struct QaItem
 // records whose sample has no infrastructure sweep are left out (no infrastructure prompt).
 // Errors name the file and line.
 std::vector<QaItem> loadQa(const std::string& path, const SampleStore& store);
+// Stage 1's epoch: QA indices, each repeated repeat[type] times (absent: once), in file order.
+std::vector<size_t> qaPool(const std::vector<QaItem>& qa, const std::map<std::string, int64_t>& repeat);
 
 struct QaTokens
 {

@@ -19,6 +19,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <string>
 
 namespace dh_vlm
@@ -56,6 +57,10 @@ struct StageConfig
   // ego_only_weight beside the cooperative one so that the shared head keeps serving both.
   bool train_planner = false;
   double ego_only_weight = 0.0;
+  // Stage 1: each QA pair of a listed type appears this many times per epoch (e.g.
+  // {recommendation: 10}): the advice answers are rare (a few % of the set) and the longest,
+  // and the advice parser needs all of their format.
+  std::map<std::string, int64_t> qa_repeat;
 
   // Throws dh_vlm::Error(source, "stageN.<field>", ...) for a value out of range.
   void validate(const std::string& source) const;

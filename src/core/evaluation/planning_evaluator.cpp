@@ -534,7 +534,7 @@ void PlanningEvaluator::addSequence(const std::vector<dataset::Sample>& samples,
         {
           const auto t1 = Clock::now();
           const model::IdleOutput refined = ego_->refine(p1, sr->z);
-          const model::EgoOutput out = ego_->headsCooperative(ego_->pass2(p1, refined.refined, ego_state));
+          const model::EgoOutput out = ego_->headsCooperative(p1, ego_->pass2(p1, refined.refined, ego_state));
           const double rest_ms = msSince(t1);
           timed("ego_refine_pass2_heads", rest_ms);
           timed("ego_cooperative_frame", pass1_ms + rest_ms);

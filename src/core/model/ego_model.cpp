@@ -29,6 +29,11 @@ EgoModel::EgoModel(DhVlmConfig config, nn::Qwen2Weights backbone, text::Tokenize
       activation_(config_.activation, heads_),
       plan_query_(heads_.declare("plan_query.embedding", {1, config_.llm.hidden_size}, HeadInit::Normal, 0.02))
 {
+  const int64_t he = config_.llm.hidden_size;
+  res_plan_w_ = heads_.declare("coop_residual.plan.weight", {he, he}, HeadInit::Zeros);
+  res_plan_b_ = heads_.declare("coop_residual.plan.bias", {he}, HeadInit::Zeros);
+  res_latent_w_ = heads_.declare("coop_residual.latent.weight", {he, he}, HeadInit::Zeros);
+  res_latent_b_ = heads_.declare("coop_residual.latent.bias", {he}, HeadInit::Zeros);
 }
 
 GuidanceExpectation EgoModel::guidanceExpectation() const
@@ -87,15 +92,19 @@ torch::Tensor EgoModel::pass2(const EgoPass1& p1, const torch::Tensor& refined, 
       .hidden[0];  // [P + 1, He]
 }
 
-EgoOutput EgoModel::headsCooperative(const torch::Tensor& s) const
+EgoOutput EgoModel::headsCooperative(const EgoPass1& p1, const torch::Tensor& s) const
 {
   torch::NoGradGuard no_grad;
+  const int64_t p = s.size(0) - 1;
+  if (p != p1.summary.size(0))
+    throw Error(config_.name, "pass2_states",
+                "has " + std::to_string(s.size(0)) + " rows, pass 1 has " + std::to_string(p1.summary.size(0)) +
+                    " summary positions (+ 1 planning query expected)");
   EgoOutput o;
   o.cooperative = true;
-  const int64_t p = s.size(0) - 1;
-  o.planning_state = s[p];
+  o.planning_state = p1.hidden[p1.prompt.layout.last()] + torch::nn::functional::linear(s[p], res_plan_w_, res_plan_b_);
   o.plan = planner_.forward(o.planning_state.unsqueeze(0));
-  o.latent = s.narrow(0, 0, p);
+  o.latent = p1.summary + torch::nn::functional::linear(s.narrow(0, 0, p), res_latent_w_, res_latent_b_);
   o.activation = activation_.forward(o.latent.unsqueeze(0));
   return o;
 }
@@ -115,7 +124,7 @@ EgoOutput EgoModel::runCooperative(const SceneInput& scene, const torch::Tensor&
 {
   const EgoPass1 p1 = pass1(scene, state);
   const IdleOutput r = refine(p1, z_inf);
-  return headsCooperative(pass2(p1, r.refined, state));
+  return headsCooperative(p1, pass2(p1, r.refined, state));
 }
 
 EgoOutput EgoModel::runEgoOnly(const SceneInput& scene, nn::RunState& state) const
@@ -159,8 +168,10 @@ EgoTrainOutput EgoModel::trainForward(const std::vector<ScenePrompt>& prompts, c
     latent.push_back(h2[b].narrow(0, t, p));
     plan_state.push_back(h2[b][t + p]);
   }
-  out.cooperative = planner_.forward(torch::stack(plan_state, 0));
-  out.activation_coop = activation_.forward(torch::stack(latent, 0));
+  namespace F = torch::nn::functional;
+  const torch::Tensor plan_coop = torch::stack(last, 0) + F::linear(torch::stack(plan_state, 0), res_plan_w_, res_plan_b_);
+  out.cooperative = planner_.forward(plan_coop);  // [B, He] -> [B, N, 2]
+  out.activation_coop = activation_.forward(s1 + F::linear(torch::stack(latent, 0), res_latent_w_, res_latent_b_));
   return out;
 }
 

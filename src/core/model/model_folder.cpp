@@ -152,7 +152,7 @@ std::vector<torch::Tensor> applyTrainingStage(TrainingStage stage, InfraModel* i
     if (stage == TrainingStage::kEgo)
       setHeads(ego->heads(), "((agent|lane)_projector|planner|activation)\\..*", true);
     if (stage == TrainingStage::kLatent)
-      setHeads(ego->heads(), "(idle|plan_query)\\..*", true);
+      setHeads(ego->heads(), "(idle|plan_query|coop_residual)\\..*", true);
     if (backbone)
       collect(ego->weights().trainableParameters());
     collect(ego->heads().trainableParameters());

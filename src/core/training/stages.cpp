@@ -245,6 +245,17 @@ LmBatchResult lmStep(const model::InfraModel& infra, const SampleStore& store, c
 }
 }  // namespace
 
+std::vector<size_t> qaPool(const std::vector<QaItem>& qa, const std::map<std::string, int64_t>& repeat)
+{
+  std::vector<size_t> pool;
+  for (size_t i = 0; i < qa.size(); ++i)
+  {
+    const auto it = repeat.find(qa[i].type);
+    pool.insert(pool.end(), static_cast<size_t>(it == repeat.end() ? 1 : it->second), i);
+  }
+  return pool;
+}
+
 void trainStage1(model::InfraModel& infra, Trainer& trainer, const StageInputs& in)
 {
   if (!in.train || !in.qa || in.qa->empty())
@@ -273,15 +284,18 @@ void trainStage1(model::InfraModel& infra, Trainer& trainer, const StageInputs& 
     trainer.logValidation({{"loss", loss_sum / std::max<int64_t>(tokens, 1)},
                            {"token_accuracy", static_cast<double>(correct) / std::max<int64_t>(tokens, 1)}});
   };
+  const std::vector<size_t> pool = qaPool(*in.qa, c.qa_repeat);
   if (trainer.step() == 0)
     validate();
   while (!trainer.finished())
   {
-    const std::vector<QaItem> items = pick(*in.qa, trainer.batchIndices(trainer.step(), in.qa->size()));
+    std::vector<QaItem> items;
+    for (size_t k : trainer.batchIndices(trainer.step(), pool.size()))
+      items.push_back((*in.qa)[pool[k]]);
     const LmBatchResult r = lmStep(infra, *in.train, items, c.max_answer_tokens);
     trainer.update(r.loss, {{"token_accuracy", static_cast<double>(r.correct) / std::max<int64_t>(r.answer_tokens, 1)}},
                    r.tokens);
-    if (trainer.validationDue(in.qa->size()))
+    if (trainer.validationDue(pool.size()))
       validate();
   }
 }

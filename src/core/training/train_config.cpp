@@ -43,6 +43,10 @@ void StageConfig::validate(const std::string& source) const
   need(max_guidance_age_s > 0, "max_guidance_age_s", "must be > 0");
   need(ego_only_weight >= 0, "ego_only_weight", "must be >= 0");
   need(!train_planner || stage == 3, "train_planner", "only for stage 3");
+  need(qa_repeat.empty() || stage == 1, "qa_repeat", "only for stage 1");
+  for (const auto& kv : qa_repeat)
+    if (kv.second < 1)
+      throw Error(source, b + "qa_repeat." + kv.first, "must be >= 1");
 }
 
 StageConfig loadStageConfig(const std::string& path, int stage)
@@ -82,6 +86,14 @@ StageConfig loadStageConfig(const std::string& path, int stage)
         {"max_guidance_age_s", [&](const YAML::Node& v) { c.max_guidance_age_s = v.as<double>(); }},
         {"train_planner", [&](const YAML::Node& v) { c.train_planner = v.as<bool>(); }},
         {"ego_only_weight", [&](const YAML::Node& v) { c.ego_only_weight = v.as<double>(); }},
+        {"qa_repeat",
+         [&](const YAML::Node& v)
+         {
+           if (!v.IsMap())
+             throw Error(path, block + ".qa_repeat", "must be a mapping from QA type to a count");
+           for (const auto& e : v)
+             c.qa_repeat[e.first.as<std::string>()] = e.second.as<int64_t>();
+         }},
     };
     for (const auto& kv : n)
     {

@@ -230,7 +230,7 @@ void EgoVlmRos::run(dh_vlm::PerceptionQueries::ConstPtr& msg_ptr)
   if (sel.choice)
   {
     const model::IdleOutput refined = model_->refine(p1, sel.choice->z);
-    out = model_->headsCooperative(model_->pass2(p1, refined.refined[0], *state_));
+    out = model_->headsCooperative(p1, model_->pass2(p1, refined.refined[0], *state_));
   }
   else
   {
