@@ -1,6 +1,6 @@
 # The ego model's planning latent handed from the ego VLM to the planner: the state the planner
-# head reads (the planning query's pass-2 final-norm state when cooperative, the pass-1 state
-# of the last prompt token when ego-only; model/ego_model.h), num_tokens = 1.
+# head reads (the pass-1 state of the last prompt token when ego-only; cooperative, that plus
+# the projected pass-2 state of the planning query; model/ego_model.h), num_tokens = 1.
 
 # stamp: sensor time of the vehicle sweep it was computed from (s); frame_id: vehicle_lidar.
 std_msgs/Header header

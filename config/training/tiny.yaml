@@ -24,7 +24,7 @@ stage2:  # ego backbone + projectors + planner + activation head
   min_lr_ratio: 0.05
   weight_decay: 0.03
   warmup_steps: 50
-  steps: 400
+  steps: 600
   batch_size: 16
   grad_clip: 1.0
   seed: 2
@@ -42,7 +42,7 @@ stage3:  # HLA + G + IDLE + planning query, both backbones frozen
   min_lr_ratio: 0.05
   weight_decay: 0.03
   warmup_steps: 50
-  steps: 300
+  steps: 900
   batch_size: 16
   grad_clip: 1.0
   seed: 3
