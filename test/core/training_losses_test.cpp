@@ -102,6 +102,7 @@ PlanningTargets oneSampleTargets()
   t.agent_boxes = torch::zeros({1, 10, 1, 5});
   t.agent_mask = torch::zeros({1, 10, 1});
   t.occupancy = torch::zeros({1, 2, 2});
+  t.roadside_only = torch::zeros({1, 2, 2});
   return t;
 }
 
@@ -137,6 +138,10 @@ TEST(PlanningLosses, ActivationBceWeightsOccupiedCells)
   const torch::Tensor logits = torch::zeros({1, 2, 2});
   // Every logit 0: each cell costs log 2; the occupied one pos_weight times that.
   EXPECT_NEAR(activationLoss(logits, t, 3.0).item<double>(), (3.0 + 3.0) * std::log(2.0) / 4.0, 1e-6);
+  // The occupied cell is a roadside-only agent's: with roadside weight 2 it costs 3 x more.
+  t.roadside_only[0][0][0] = 1.0f;
+  EXPECT_NEAR(activationLoss(logits, t, 3.0).item<double>(), (3.0 + 3.0) * std::log(2.0) / 4.0, 1e-6);
+  EXPECT_NEAR(activationLoss(logits, t, 3.0, 2.0).item<double>(), (3.0 * 3.0 + 3.0) * std::log(2.0) / 4.0, 1e-6);
 }
 
 TEST(LmLoss, CrossEntropyOfTheAnswerTokensOnly)

@@ -219,6 +219,31 @@ TEST(QaPool, RepeatsTheListedTypesInFileOrder)
   EXPECT_EQ(qaPool(qa, {{"recommendation", 3}}), (std::vector<size_t>{0, 1, 1, 1, 2, 3, 3, 3}));
 }
 
+TEST_F(StagesTest, RoadsideOnlyCellsAreOccupiedCellsOfRoadsideOnlyAgents)
+{
+  // One occluded_pedestrian sequence: the roadside labels agents the vehicle does not.
+  std::vector<const dataset::Sample*> all;
+  for (const auto& i : store_->all)
+    all.push_back(&store_->at(i));
+  const auto e = ego();
+  const int64_t cy = e->activation().config().cellsY(), cx = e->activation().config().cellsX();
+  const PlanningTargets t = planningTargets(all, cy, cx);
+  // A subset of the occupancy, never empty over the sequence, and empty in the frames without
+  // a roadside-only agent.
+  EXPECT_EQ((t.roadside_only > t.occupancy).sum().item<int64_t>(), 0);
+  EXPECT_GT(t.roadside_only.sum().item<double>(), 0.0);
+  for (size_t b = 0; b < all.size(); ++b)
+  {
+    bool any = false;
+    for (const auto& a : all[b]->agents)
+      any = any || a.seen_by == dataset::kSeenByInfrastructure;
+    if (!any)
+    {
+      EXPECT_EQ(t.roadside_only[static_cast<int64_t>(b)].sum().item<double>(), 0.0) << b;
+    }
+  }
+}
+
 TEST_F(StagesTest, Stage2LowersThePlanningLossAndLeavesTheLatentPathAlone)
 {
   auto m = ego();

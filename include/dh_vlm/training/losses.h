@@ -9,7 +9,9 @@
 //                  planned waypoint to the agent's BEV box grown by the ego's half width and
 //                  a margin: relu(margin + ego_half_width - sdf), mean over the batch's steps
 //   activationLoss stages 2, 3: BCE with logits against the BEV occupancy, occupied cells
-//                  weighted by pos_weight (they are a few percent of the grid)
+//                  weighted by pos_weight (they are a few percent of the grid); optionally
+//                  the cells of roadside-only agents weighted (1 + roadside_weight) on top,
+//                  for stage 3, whose cooperative path exists to add exactly those
 #pragma once
 
 #include <cstdint>
@@ -40,6 +42,9 @@ struct PlanningTargets
   torch::Tensor agent_boxes;
   torch::Tensor agent_mask;
   torch::Tensor occupancy;  // [B, Y, X] float 0/1 (row-major by y, as the activation head)
+  // [B, Y, X] float 0/1: the cells of the agents only the roadside labelled (seen_by ==
+  // kSeenByInfrastructure), rasterised as occupancy is.
+  torch::Tensor roadside_only;
 };
 // From samples; the occupancy grid must be cells_y x cells_x (error naming the sample
 // otherwise).
@@ -51,7 +56,10 @@ torch::Tensor waypointLoss(const torch::Tensor& planned, const PlanningTargets& 
 torch::Tensor boxSignedDistance(const torch::Tensor& p, const torch::Tensor& boxes);
 torch::Tensor collisionLoss(const torch::Tensor& planned, const PlanningTargets& t, double ego_half_width,
                             double margin);
-torch::Tensor activationLoss(const torch::Tensor& logits, const PlanningTargets& t, double pos_weight);
+// roadside_weight 0 is the plain pos-weighted BCE; > 0 multiplies the per-cell loss by
+// (1 + roadside_weight) on t.roadside_only cells.
+torch::Tensor activationLoss(const torch::Tensor& logits, const PlanningTargets& t, double pos_weight,
+                             double roadside_weight = 0.0);
 
 }  // namespace training
 }  // namespace dh_vlm

@@ -50,6 +50,9 @@ struct StageConfig
   double collision_margin_m = 0.5;
   double activation_weight = 1.0;
   double activation_pos_weight = 10.0;
+  // Stage 3: extra weight of the cells of roadside-only agents in the activation loss
+  // (losses.h); 0 is the plain loss.
+  double activation_roadside_weight = 0.0;
   int ratio = 5;
   double max_guidance_age_s = 0.5;
   // Stage 3 beyond the paper's parameter set: also fine-tune the planner head (shared by the

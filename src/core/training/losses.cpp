@@ -64,11 +64,13 @@ PlanningTargets planningTargets(const std::vector<const dataset::Sample*>& sampl
   t.agent_boxes.select(3, 0).fill_(1e4);
   t.agent_mask = torch::zeros({bsz, n, a});
   t.occupancy = torch::zeros({bsz, cells_y, cells_x});
+  t.roadside_only = torch::zeros({bsz, cells_y, cells_x});
   auto xy = t.xy.accessor<float, 3>();
   auto valid = t.valid.accessor<float, 2>();
   auto boxes = t.agent_boxes.accessor<float, 4>();
   auto mask = t.agent_mask.accessor<float, 3>();
   auto occ = t.occupancy.accessor<float, 3>();
+  auto road = t.roadside_only.accessor<float, 3>();
   for (int64_t b = 0; b < bsz; ++b)
   {
     const dataset::Sample& s = *samples[static_cast<size_t>(b)];
@@ -98,9 +100,17 @@ PlanningTargets planningTargets(const std::vector<const dataset::Sample*>& sampl
       throw Error(s.sequence_id, "sample " + s.vehicle_frame + ": occupancy",
                   "grid is " + std::to_string(g.config.width) + " x " + std::to_string(g.config.height) +
                       " cells, the activation head has " + std::to_string(cells_x) + " x " + std::to_string(cells_y));
+    std::vector<dataset::GtAgent> hidden;
+    for (const auto& a : s.agents)
+      if (a.seen_by == dataset::kSeenByInfrastructure)
+        hidden.push_back(a);
+    const dataset::BevGrid r = dataset::rasterizeOccupancy(hidden, g.config);
     for (int64_t y = 0; y < cells_y; ++y)
       for (int64_t x = 0; x < cells_x; ++x)
+      {
         occ[b][y][x] = g.at(static_cast<int>(x), static_cast<int>(y)) ? 1.0f : 0.0f;
+        road[b][y][x] = r.at(static_cast<int>(x), static_cast<int>(y)) ? 1.0f : 0.0f;
+      }
   }
   return t;
 }
@@ -140,11 +150,14 @@ torch::Tensor collisionLoss(const torch::Tensor& planned, const PlanningTargets&
   return hinge.sum() / t.valid.sum().clamp_min(1.0);
 }
 
-torch::Tensor activationLoss(const torch::Tensor& logits, const PlanningTargets& t, double pos_weight)
+torch::Tensor activationLoss(const torch::Tensor& logits, const PlanningTargets& t, double pos_weight,
+                             double roadside_weight)
 {
   namespace F = torch::nn::functional;
-  return F::binary_cross_entropy_with_logits(
-      logits, t.occupancy, F::BinaryCrossEntropyWithLogitsFuncOptions().pos_weight(torch::tensor({pos_weight})));
+  auto options = F::BinaryCrossEntropyWithLogitsFuncOptions().pos_weight(torch::tensor({pos_weight}));
+  if (roadside_weight > 0.0)
+    options = options.weight(1.0 + roadside_weight * t.roadside_only);
+  return F::binary_cross_entropy_with_logits(logits, t.occupancy, options);
 }
 
 }  // namespace training

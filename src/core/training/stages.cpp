@@ -70,7 +70,7 @@ PlanningLossParts planningLoss(const torch::Tensor& waypoints, const torch::Tens
   PlanningLossParts p;
   const torch::Tensor wp = waypointLoss(waypoints, t);
   const torch::Tensor col = collisionLoss(waypoints, t, kEgoHalfWidth, c.collision_margin_m);
-  const torch::Tensor act = activationLoss(activation, t, c.activation_pos_weight);
+  const torch::Tensor act = activationLoss(activation, t, c.activation_pos_weight, c.activation_roadside_weight);
   p.total = c.waypoint_weight * wp + c.collision_weight * col + c.activation_weight * act;
   p.waypoint = wp.item<double>();
   p.collision = col.item<double>();

@@ -39,6 +39,8 @@ void StageConfig::validate(const std::string& source) const
        "loss weights must be >= 0");
   need(collision_margin_m >= 0, "collision_margin_m", "must be >= 0");
   need(activation_pos_weight > 0, "activation_pos_weight", "must be > 0");
+  need(activation_roadside_weight >= 0, "activation_roadside_weight", "must be >= 0");
+  need(activation_roadside_weight == 0 || stage == 3, "activation_roadside_weight", "only for stage 3");
   need(ratio >= 1, "ratio", "must be >= 1");
   need(max_guidance_age_s > 0, "max_guidance_age_s", "must be > 0");
   need(ego_only_weight >= 0, "ego_only_weight", "must be >= 0");
@@ -82,6 +84,7 @@ StageConfig loadStageConfig(const std::string& path, int stage)
         {"collision_margin_m", [&](const YAML::Node& v) { c.collision_margin_m = v.as<double>(); }},
         {"activation_weight", [&](const YAML::Node& v) { c.activation_weight = v.as<double>(); }},
         {"activation_pos_weight", [&](const YAML::Node& v) { c.activation_pos_weight = v.as<double>(); }},
+        {"activation_roadside_weight", [&](const YAML::Node& v) { c.activation_roadside_weight = v.as<double>(); }},
         {"ratio", [&](const YAML::Node& v) { c.ratio = v.as<int>(); }},
         {"max_guidance_age_s", [&](const YAML::Node& v) { c.max_guidance_age_s = v.as<double>(); }},
         {"train_planner", [&](const YAML::Node& v) { c.train_planner = v.as<bool>(); }},
