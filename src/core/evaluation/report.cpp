@@ -151,6 +151,7 @@ std::vector<ParameterCount> parameterCounts(const model::InfraModel* infra, cons
     out.push_back({"ego", "planner", heads(*ego, "planner\\..*")});
     out.push_back({"ego", "activation", heads(*ego, "activation\\..*")});
     out.push_back({"ego", "plan_query", heads(*ego, "plan_query\\..*")});
+    out.push_back({"ego", "coop_residual", heads(*ego, "coop_residual\\..*")});
     out.push_back({"ego", "total", ego->backboneParameters() + heads(*ego, ".*")});
   }
   return out;
