@@ -298,6 +298,7 @@ struct SmallModels
     infra->buildPlan(nn::ComputeOptions());
     ego->buildPlan(nn::ComputeOptions());
     ego->setGuidanceSource(infra->fingerprint(), infra->config().hla.layers);
+    model::test::randomiseCooperativeResidual(*ego, 13);
   }
 };
 

@@ -24,16 +24,6 @@ double maxDiff(const torch::Tensor& a, const torch::Tensor& b)
   return (a - b).abs().max().item<double>();
 }
 
-// The cooperative residual projections start at zero; tests that need the guidance to reach
-// the heads give them values, as stage 3 would.
-void randomiseResidual(EgoModel& ego, uint64_t seed)
-{
-  torch::NoGradGuard ng;
-  auto gen = at::detail::createCPUGenerator(seed);
-  for (auto& [name, t] : ego.heads().named("coop_residual\\..*"))
-    t.copy_(torch::randn(t.sizes(), gen) * 0.2);
-}
-
 TEST(ModelEgo, Pass2ByPrefixReuseEqualsFullRecompute)
 {
   const auto ego = smallEgo();
@@ -69,7 +59,7 @@ TEST(ModelEgo, Pass2ByPrefixReuseEqualsFullRecompute)
 TEST(ModelEgo, InferenceAgreesWithBatchedTrainingForward)
 {
   const auto ego = smallEgo(2);
-  randomiseResidual(*ego, 2);
+  test::randomiseCooperativeResidual(*ego, 2);
   const SceneInput s0 = test::scene(6, 3, perception::kAgentFeatureDim, false, 21);
   const SceneInput s1 = test::scene(2, 1, perception::kAgentFeatureDim, false, 22);  // shorter: padded
   const torch::Tensor z = torch::randn({2, 1, 64});
@@ -107,7 +97,7 @@ TEST(ModelEgo, BothModesShareThePlanner)
   EXPECT_TRUE(torch::equal(c0.plan.waypoints, e.plan.waypoints));
   EXPECT_TRUE(torch::equal(c0.activation, e.activation));
   // Trained: the pass-1 state plus W s + b of the planning query's pass-2 state (row P = 3).
-  randomiseResidual(*ego, 3);
+  test::randomiseCooperativeResidual(*ego, 3);
   const EgoOutput c = ego->headsCooperative(p1, s2);
   const torch::Tensor w = ego->heads().at("coop_residual.plan.weight"), b = ego->heads().at("coop_residual.plan.bias");
   EXPECT_LT(maxDiff(c.planning_state, p1.hidden[p1.prompt.layout.length - 1] + w.matmul(s2[3]) + b), 1e-5);
@@ -200,7 +190,7 @@ TEST(ModelEgo, StageThreeTrainsHlaAndIdleOnly)
   EXPECT_TRUE(anyNonZeroGrad(ego->heads().named("coop_residual\\.latent\\..*")));
   EXPECT_FALSE(anyNonZeroGrad(ego->heads().named("idle\\..*")));
   EXPECT_FALSE(anyNonZeroGrad(infra->heads().named("hla\\..*")));
-  randomiseResidual(*ego, 7);  // as after some stage-3 steps
+  test::randomiseCooperativeResidual(*ego, 7);  // as after some stage-3 steps
   backward();
   for (const auto& [name, t] : infra->weights().named(".*"))
     EXPECT_FALSE(t.grad().defined() && t.grad().abs().sum().item<double>() > 0) << name;

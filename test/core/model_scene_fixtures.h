@@ -113,6 +113,17 @@ inline SceneInput scene(int agents, int lanes, int feature_dim, bool grounding, 
   return s;
 }
 
+// The cooperative residual projections start at zero (ego_model.h), so a fresh model plans
+// the same with and without guidance; tests that need the guidance to reach the heads give
+// them seeded values, as stage 3 would.
+inline void randomiseCooperativeResidual(EgoModel& ego, uint64_t seed)
+{
+  torch::NoGradGuard ng;
+  auto gen = at::detail::createCPUGenerator(seed);
+  for (auto& [name, t] : ego.heads().named("coop_residual\\..*"))
+    t.copy_(torch::randn(t.sizes(), gen) * 0.2);
+}
+
 }  // namespace test
 }  // namespace model
 }  // namespace dh_vlm
