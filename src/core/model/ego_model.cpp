@@ -169,7 +169,8 @@ EgoTrainOutput EgoModel::trainForward(const std::vector<ScenePrompt>& prompts, c
     plan_state.push_back(h2[b][t + p]);
   }
   namespace F = torch::nn::functional;
-  const torch::Tensor plan_coop = torch::stack(last, 0) + F::linear(torch::stack(plan_state, 0), res_plan_w_, res_plan_b_);
+  const torch::Tensor plan_coop =
+      torch::stack(last, 0) + F::linear(torch::stack(plan_state, 0), res_plan_w_, res_plan_b_);
   out.cooperative = planner_.forward(plan_coop);  // [B, He] -> [B, N, 2]
   out.activation_coop = activation_.forward(s1 + F::linear(torch::stack(latent, 0), res_latent_w_, res_latent_b_));
   return out;
