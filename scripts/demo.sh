@@ -147,6 +147,12 @@ headless_run() {
   fi
   timeout 60 rostopic echo -n 3 /vehicle/planned_path/header > /dev/null 2>&1 || true
   sleep 3
+  # rviz is a required node: when it crashes (software GL) roslaunch takes the whole pipeline
+  # down with it, recording included, and this try has failed.
+  if ! kill -0 "$launch" 2> /dev/null; then
+    echo "demo: the pipeline ended early (a required node died); see $ROS_HOME/roslaunch.out" >&2
+    exit 1
+  fi
   import -window root "$shot"
   rc=$?
   # Let the bag play to its end (the player exits), then stop the pipeline.
@@ -155,7 +161,13 @@ headless_run() {
     sleep 0.5
   done
   sleep 2
+  alive=1
+  kill -0 "$launch" 2> /dev/null || alive=0
   stop
+  if [ "$alive" -eq 0 ] || [ ! -f "$record" ]; then
+    echo "demo: the pipeline ended before the bag did, or left no recording; see $ROS_HOME/roslaunch.out" >&2
+    exit 1
+  fi
   exit $rc
 '
 }
