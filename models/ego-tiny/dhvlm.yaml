@@ -8,5 +8,5 @@ projector_hidden: 0
 idle: {heads: 4, mlp_hidden: 0, guidance_dim: 128, guidance_tokens: 1}
 planner: {mlp_hidden: 0, waypoints: 10, step_s: 0.5}
 activation: {x_min_m: -50, y_min_m: -50, size_x_m: 100, size_y_m: 100, resolution_m: 1, channels: 16, upsample_stages: 3}
-guidance_fingerprint: a130446629b8003abc3f82e7b6a7b9f7fe22eeae57b3e1700ae7d542df1971b5
+guidance_fingerprint: 0a4b0962a7a1b3930a3ed8f179de91ecf27e6478e795e2afaa8a7d9037182cd8
 guidance_layers: [0, 1, 2, 3, 4, 5, 6, 7]
