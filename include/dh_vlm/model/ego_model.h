@@ -108,6 +108,11 @@ public:
                               const torch::Tensor& guidance_valid = {}) const;
 
 private:
+  // The cooperative states (header comment): base [.., He] + W pass2 [.., He] + b, one formula
+  // for inference and training.
+  torch::Tensor cooperativePlanState(const torch::Tensor& base, const torch::Tensor& pass2) const;
+  torch::Tensor cooperativeLatent(const torch::Tensor& base, const torch::Tensor& pass2) const;
+
   Idle idle_;
   PlannerHead planner_;
   ActivationHead activation_;

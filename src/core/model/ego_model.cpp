@@ -92,6 +92,16 @@ torch::Tensor EgoModel::pass2(const EgoPass1& p1, const torch::Tensor& refined, 
       .hidden[0];  // [P + 1, He]
 }
 
+torch::Tensor EgoModel::cooperativePlanState(const torch::Tensor& base, const torch::Tensor& pass2) const
+{
+  return base + torch::nn::functional::linear(pass2, res_plan_w_, res_plan_b_);
+}
+
+torch::Tensor EgoModel::cooperativeLatent(const torch::Tensor& base, const torch::Tensor& pass2) const
+{
+  return base + torch::nn::functional::linear(pass2, res_latent_w_, res_latent_b_);
+}
+
 EgoOutput EgoModel::headsCooperative(const EgoPass1& p1, const torch::Tensor& s) const
 {
   torch::NoGradGuard no_grad;
@@ -102,9 +112,9 @@ EgoOutput EgoModel::headsCooperative(const EgoPass1& p1, const torch::Tensor& s)
                     " summary positions (+ 1 planning query expected)");
   EgoOutput o;
   o.cooperative = true;
-  o.planning_state = p1.hidden[p1.prompt.layout.last()] + torch::nn::functional::linear(s[p], res_plan_w_, res_plan_b_);
+  o.planning_state = cooperativePlanState(p1.hidden[p1.prompt.layout.last()], s[p]);
   o.plan = planner_.forward(o.planning_state.unsqueeze(0));
-  o.latent = p1.summary + torch::nn::functional::linear(s.narrow(0, 0, p), res_latent_w_, res_latent_b_);
+  o.latent = cooperativeLatent(p1.summary, s.narrow(0, 0, p));
   o.activation = activation_.forward(o.latent.unsqueeze(0));
   return o;
 }
@@ -168,11 +178,9 @@ EgoTrainOutput EgoModel::trainForward(const std::vector<ScenePrompt>& prompts, c
     latent.push_back(h2[b].narrow(0, t, p));
     plan_state.push_back(h2[b][t + p]);
   }
-  namespace F = torch::nn::functional;
-  const torch::Tensor plan_coop =
-      torch::stack(last, 0) + F::linear(torch::stack(plan_state, 0), res_plan_w_, res_plan_b_);
-  out.cooperative = planner_.forward(plan_coop);  // [B, He] -> [B, N, 2]
-  out.activation_coop = activation_.forward(s1 + F::linear(torch::stack(latent, 0), res_latent_w_, res_latent_b_));
+  // [B, He] -> [B, N, 2]; [B, P, He] -> [B, cellsY, cellsX]
+  out.cooperative = planner_.forward(cooperativePlanState(torch::stack(last, 0), torch::stack(plan_state, 0)));
+  out.activation_coop = activation_.forward(cooperativeLatent(s1, torch::stack(latent, 0)));
   return out;
 }
 
