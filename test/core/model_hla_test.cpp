@@ -147,6 +147,26 @@ TEST(ModelHla, DefaultInitIsMeanOfValidTokensAveragedOverLayers)
   EXPECT_TRUE(torch::allclose(z[0][0], expect[0], 1e-6, 1e-6));
 }
 
+// M > 1 equal queries would pool one vector and get one gradient forever; the default init
+// must make them differ (and stay small: every latent starts near the mean).
+TEST(ModelHla, DefaultInitOfSeveralLatentsBreaksTheSymmetry)
+{
+  HeadWeights weights;
+  Hla hla(HlaConfig{16, {0, 1}, 3}, weights);
+  const torch::Tensor q = hla.queries();  // [3, 16]
+  EXPECT_LT(q.abs().max().item<float>(), 0.2f);
+  for (int64_t a = 0; a < 3; ++a)
+    for (int64_t b = a + 1; b < 3; ++b)
+      EXPECT_GT((q[a] - q[b]).abs().max().item<float>(), 1e-3f) << a << " " << b;
+
+  const torch::Tensor states = model_test::randn({1, 2, 6, 16}, 3);
+  const torch::Tensor z = hla.forward(states, torch::Tensor()).z;  // [1, 3, 16]
+  const torch::Tensor mean = states.mean(2).mean(1);                // [1, 16]
+  for (int64_t m = 0; m < 3; ++m)
+    EXPECT_LT((z[0][m] - mean[0]).abs().max().item<float>(), 0.5f) << m;
+  EXPECT_GT((z[0][0] - z[0][1]).abs().max().item<float>(), 1e-4f);
+}
+
 TEST(ModelHla, TapsOverloadPicksTheLayerSet)
 {
   Fixture f(8, {1, 3}, 1);

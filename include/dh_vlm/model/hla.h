@@ -7,7 +7,8 @@
 // layer weights w_l are per layer), and we follow it. M > 1 latents use M such queries, each
 // shared across layers, and share alpha. Also as in eq. 2, the score is the raw dot product
 // (no 1/sqrt(H) temperature, no normalisation of h): q is initialised to zero, so that HLA
-// starts as the mean of the valid tokens of each layer, and w to zero (uniform alpha).
+// starts as the mean of the valid tokens of each layer, and w to zero (uniform alpha). With
+// M > 1 the queries start as N(0, 0.02) draws instead: equal queries would stay equal.
 #pragma once
 
 #include <map>
@@ -37,7 +38,7 @@ struct HlaOutput
   torch::Tensor beta;   // token weights [B, |S|, M, T] (0 at padding; sum 1 over T)
 };
 
-// Weights: hla.queries [M, H] (zeros), hla.layer_logits [|S|] (zeros).
+// Weights: hla.queries [M, H] (zeros; N(0, 0.02) for M > 1), hla.layer_logits [|S|] (zeros).
 class Hla
 {
 public:

@@ -32,7 +32,10 @@ void HlaConfig::validate(int64_t num_layers) const
 Hla::Hla(const HlaConfig& config, HeadWeights& weights) : config_(config)
 {
   config_.validate();
-  queries_ = weights.declare("hla.queries", {config_.num_latents, config_.hidden}, HeadInit::Zeros);
+  // M > 1 queries that start equal pool the same vector, get the same gradient and stay equal:
+  // they start as small distinct draws instead (scores ~ 0, so still close to the mean).
+  queries_ = weights.declare("hla.queries", {config_.num_latents, config_.hidden},
+                             config_.num_latents > 1 ? HeadInit::Normal : HeadInit::Zeros);
   layer_logits_ = weights.declare("hla.layer_logits", {static_cast<int64_t>(config_.layers.size())}, HeadInit::Zeros);
 }
 
