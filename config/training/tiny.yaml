@@ -42,7 +42,7 @@ stage3:  # HLA + G + IDLE + planning query, both backbones frozen
   min_lr_ratio: 0.05
   weight_decay: 0.03
   warmup_steps: 50
-  steps: 1800
+  steps: 2400
   batch_size: 16
   grad_clip: 1.0
   seed: 3

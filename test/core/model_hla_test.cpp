@@ -161,7 +161,7 @@ TEST(ModelHla, DefaultInitOfSeveralLatentsBreaksTheSymmetry)
 
   const torch::Tensor states = model_test::randn({1, 2, 6, 16}, 3);
   const torch::Tensor z = hla.forward(states, torch::Tensor()).z;  // [1, 3, 16]
-  const torch::Tensor mean = states.mean(2).mean(1);                // [1, 16]
+  const torch::Tensor mean = states.mean(2).mean(1);               // [1, 16]
   for (int64_t m = 0; m < 3; ++m)
     EXPECT_LT((z[0][m] - mean[0]).abs().max().item<float>(), 0.5f) << m;
   EXPECT_GT((z[0][0] - z[0][1]).abs().max().item<float>(), 1e-4f);
