@@ -32,15 +32,25 @@ int32_t requireToken(const text::Tokenizer& tok, const std::string& s)
   return id;
 }
 
-// Validation items: the first n of the store (or of the training store), in order.
-std::vector<std::pair<size_t, size_t>> firstItems(const std::vector<std::pair<size_t, size_t>>& all, int64_t n)
+// Validation items: n of them spread evenly over the set, not the first sequence only.
+template <typename T>
+std::vector<T> spreadItems(const std::vector<T>& all, int64_t n)
 {
-  // Evenly spread over the set rather than the first sequence only.
-  std::vector<std::pair<size_t, size_t>> out;
-  const size_t count = std::min<size_t>(all.size(), static_cast<size_t>(n));
+  std::vector<T> out;
+  const size_t count = std::min<size_t>(all.size(), static_cast<size_t>(std::max<int64_t>(n, 0)));
   for (size_t i = 0; i < count; ++i)
     out.push_back(all[i * all.size() / count]);
   return out;
+}
+
+// Calls fn(chunk) on consecutive chunks of at most `batch` items (the validation batches).
+template <typename T, typename Fn>
+void forEachChunk(const std::vector<T>& items, int64_t batch, Fn fn)
+{
+  const size_t step = static_cast<size_t>(std::max<int64_t>(batch, 1));
+  for (size_t b = 0; b < items.size(); b += step)
+    fn(std::vector<T>(items.begin() + static_cast<long>(b),
+                      items.begin() + static_cast<long>(std::min(items.size(), b + step))));
 }
 
 template <typename T>
@@ -263,24 +273,20 @@ void trainStage1(model::InfraModel& infra, Trainer& trainer, const StageInputs& 
   const StageConfig& c = trainer.config();
   const std::vector<QaItem>& val_pool = in.val_qa && !in.val_qa->empty() ? *in.val_qa : *in.qa;
   const SampleStore& val_store = in.val_qa && !in.val_qa->empty() && in.val ? *in.val : *in.train;
-  std::vector<QaItem> val_items;
-  for (int64_t i = 0; i < std::min<int64_t>(c.val_samples, static_cast<int64_t>(val_pool.size())); ++i)
-    val_items.push_back(val_pool[static_cast<size_t>(i) * val_pool.size() /
-                                 static_cast<size_t>(std::min<int64_t>(c.val_samples, val_pool.size()))]);
+  const std::vector<QaItem> val_items = spreadItems(val_pool, c.val_samples);
   auto validate = [&]()
   {
     torch::NoGradGuard ng;
     double loss_sum = 0;
     int64_t tokens = 0, correct = 0;
-    for (size_t b = 0; b < val_items.size(); b += static_cast<size_t>(c.batch_size))
-    {
-      std::vector<QaItem> chunk(val_items.begin() + static_cast<long>(b),
-                                val_items.begin() + static_cast<long>(std::min(val_items.size(), b + c.batch_size)));
-      const LmBatchResult r = lmStep(infra, val_store, chunk, c.max_answer_tokens);
-      loss_sum += r.loss.item<double>() * static_cast<double>(r.answer_tokens);
-      tokens += r.answer_tokens;
-      correct += r.correct;
-    }
+    forEachChunk(val_items, c.batch_size,
+                 [&](const std::vector<QaItem>& chunk)
+                 {
+                   const LmBatchResult r = lmStep(infra, val_store, chunk, c.max_answer_tokens);
+                   loss_sum += r.loss.item<double>() * static_cast<double>(r.answer_tokens);
+                   tokens += r.answer_tokens;
+                   correct += r.correct;
+                 });
     trainer.logValidation({{"loss", loss_sum / std::max<int64_t>(tokens, 1)},
                            {"token_accuracy", static_cast<double>(correct) / std::max<int64_t>(tokens, 1)}});
   };
@@ -309,7 +315,7 @@ void trainStage2(model::EgoModel& ego, Trainer& trainer, const StageInputs& in)
   const StageConfig& c = trainer.config();
   const int64_t cy = ego.activation().config().cellsY(), cx = ego.activation().config().cellsX();
   const SampleStore& val_store = in.val ? *in.val : *in.train;
-  const auto val_items = firstItems(val_store.all, c.val_samples);
+  const auto val_items = spreadItems(val_store.all, c.val_samples);
   auto forward = [&](const SampleStore& store, const std::vector<std::pair<size_t, size_t>>& items,
                      PlanningTargets* targets, int64_t* tokens)
   {
@@ -325,18 +331,16 @@ void trainStage2(model::EgoModel& ego, Trainer& trainer, const StageInputs& in)
     torch::NoGradGuard ng;
     double loss = 0, l2 = 0;
     int64_t batches = 0;
-    for (size_t b = 0; b < val_items.size(); b += static_cast<size_t>(c.batch_size))
-    {
-      std::vector<std::pair<size_t, size_t>> chunk(
-          val_items.begin() + static_cast<long>(b),
-          val_items.begin() + static_cast<long>(std::min(val_items.size(), b + c.batch_size)));
-      PlanningTargets t;
-      int64_t tok = 0;
-      const model::EgoTrainOutput o = forward(val_store, chunk, &t, &tok);
-      loss += planningLoss(o.ego_only.waypoints, o.activation_ego, t, c).total.item<double>();
-      l2 += meanL2(o.ego_only.waypoints, t);
-      ++batches;
-    }
+    forEachChunk(val_items, c.batch_size,
+                 [&](const std::vector<std::pair<size_t, size_t>>& chunk)
+                 {
+                   PlanningTargets t;
+                   int64_t tok = 0;
+                   const model::EgoTrainOutput o = forward(val_store, chunk, &t, &tok);
+                   loss += planningLoss(o.ego_only.waypoints, o.activation_ego, t, c).total.item<double>();
+                   l2 += meanL2(o.ego_only.waypoints, t);
+                   ++batches;
+                 });
     trainer.logValidation(
         {{"loss", loss / std::max<int64_t>(batches, 1)}, {"l2_m", l2 / std::max<int64_t>(batches, 1)}});
   };
@@ -532,7 +536,7 @@ void trainStage3(model::InfraModel& infra, model::EgoModel& ego, Trainer& traine
     val_cache_own = std::make_unique<InfraTapCache>(infra, *in.val, c.ratio);
   const InfraTapCache& val_cache = in.val ? *val_cache_own : cache;
   const auto val_items =
-      firstItems(cooperativeItems(val_store, val_cache, c.ratio, c.max_guidance_age_s), c.val_samples);
+      spreadItems(cooperativeItems(val_store, val_cache, c.ratio, c.max_guidance_age_s), c.val_samples);
 
   auto forward = [&](const SampleStore& store, const InfraTapCache& tc,
                      const std::vector<std::pair<size_t, size_t>>& items, PlanningTargets* targets, int64_t* tokens)
@@ -552,20 +556,19 @@ void trainStage3(model::InfraModel& infra, model::EgoModel& ego, Trainer& traine
     torch::NoGradGuard ng;
     double loss = 0, l2 = 0, l2_ego = 0;
     int64_t batches = 0;
-    for (size_t b = 0; b < val_items.size(); b += static_cast<size_t>(c.batch_size))
-    {
-      std::vector<std::pair<size_t, size_t>> chunk(
-          val_items.begin() + static_cast<long>(b),
-          val_items.begin() + static_cast<long>(std::min(val_items.size(), b + c.batch_size)));
-      PlanningTargets t;
-      int64_t tok = 0;
-      const model::EgoTrainOutput o = forward(val_store, val_cache, chunk, &t, &tok);
-      loss += planningLoss(o.cooperative.waypoints, o.activation_coop, t, c).total.item<double>() +
-              c.ego_only_weight * planningLoss(o.ego_only.waypoints, o.activation_ego, t, c).total.item<double>();
-      l2 += meanL2(o.cooperative.waypoints, t);
-      l2_ego += meanL2(o.ego_only.waypoints, t);
-      ++batches;
-    }
+    forEachChunk(val_items, c.batch_size,
+                 [&](const std::vector<std::pair<size_t, size_t>>& chunk)
+                 {
+                   PlanningTargets t;
+                   int64_t tok = 0;
+                   const model::EgoTrainOutput o = forward(val_store, val_cache, chunk, &t, &tok);
+                   loss += planningLoss(o.cooperative.waypoints, o.activation_coop, t, c).total.item<double>() +
+                           c.ego_only_weight *
+                               planningLoss(o.ego_only.waypoints, o.activation_ego, t, c).total.item<double>();
+                   l2 += meanL2(o.cooperative.waypoints, t);
+                   l2_ego += meanL2(o.ego_only.waypoints, t);
+                   ++batches;
+                 });
     const double n = static_cast<double>(std::max<int64_t>(batches, 1));
     trainer.logValidation({{"loss", loss / n}, {"l2_m", l2 / n}, {"l2_ego_only_m", l2_ego / n}});
   };
