@@ -344,7 +344,7 @@ TEST(BuildErrors, BadRootSplitAndMode)
   EXPECT_EQ(parseQueryMode("perception"), QueryMode::kPerception);
 }
 
-TEST(EgoState, ConstantAccelerationAndTurnRate)
+TEST(EgoState, BackwardDifferencesOfConstantAccelerationAndTurnRate)
 {
   // x = 0.5 a t^2 + v0 t along a heading turning at w: a = 2, v0 = 5, w = 0.1, 10 Hz.
   std::vector<data::TimedPose> poses;
@@ -359,12 +359,27 @@ TEST(EgoState, ConstantAccelerationAndTurnRate)
         Eigen::Translation3d(5 * t + t * t, 0, 0) * Eigen::AngleAxisd(0.1 * t, Eigen::Vector3d::UnitZ());
     poses.push_back(tp);
   }
+  // Backward differences only (nothing after pose k may be read), computed by hand from
+  // x(t) = 5 t + t^2 (steps of 0.1 s):
+  //   speed at t = 0.2 over [0.1, 0.2]: (x(0.2) - x(0.1)) / 0.1 = (1.04 - 0.51) / 0.1 = 5.3
+  //   speed at t = 0.1 over [0, 0.1]: 0.51 / 0.1 = 5.1, so acceleration (5.3 - 5.1) / 0.1 = 2
+  //   yaw rate (0.02 - 0.01) / 0.1 = 0.1.
   const EgoState e = egoStateAt(poses, 2);
-  // Central difference of x(t) = 5 t + t^2 at t = 0.2: 5 + 2 * 0.2 = 5.4 (exact for a parabola).
-  EXPECT_NEAR(e.velocity.x() * std::cos(0.02) - e.velocity.y() * std::sin(0.02), 5.4, 1e-9);
-  EXPECT_NEAR(e.speed, 5.4, 1e-9);
+  EXPECT_NEAR(e.velocity.x() * std::cos(0.02) - e.velocity.y() * std::sin(0.02), 5.3, 1e-9);
+  EXPECT_NEAR(e.speed, 5.3, 1e-9);
   EXPECT_NEAR(e.acceleration, 2.0, 1e-9);
   EXPECT_NEAR(e.yaw_rate, 0.1, 1e-9);
+  // Moving pose k + 1 changes nothing at k: the state does not look ahead.
+  std::vector<data::TimedPose> moved = poses;
+  moved[3].lidar_to_world = Eigen::Translation3d(100, -7, 0) * Eigen::AngleAxisd(1.0, Eigen::Vector3d::UnitZ());
+  const EgoState m = egoStateAt(moved, 2);
+  EXPECT_EQ(m.speed, e.speed);
+  EXPECT_EQ(m.acceleration, e.acceleration);
+  EXPECT_EQ(m.yaw_rate, e.yaw_rate);
+  // First pose: nothing known yet; second: speed and yaw rate, no acceleration.
+  EXPECT_EQ(egoStateAt(poses, 0).speed, 0.0);
+  EXPECT_NEAR(egoStateAt(poses, 1).speed, 5.1, 1e-9);
+  EXPECT_EQ(egoStateAt(poses, 1).acceleration, 0.0);
   EXPECT_EQ(egoStateAt({poses[0]}, 0).speed, 0.0);
 }
 

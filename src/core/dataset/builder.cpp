@@ -307,35 +307,41 @@ std::vector<perception::AgentQuery> LabelQuerySource::update(double stamp, const
 // ---------------------------------------------------------------- ego state
 EgoState egoStateAt(const std::vector<data::TimedPose>& poses, std::size_t k)
 {
+  // Backward differences only: the state must be what the vehicle knows at k, as the live
+  // pipeline computes it (side_perception.cpp, cooperative/ego_state.cpp). A central difference
+  // reads pose k + 1, i.e. 0.1 s of the very future being planned.
   EgoState e;
-  if (poses.size() < 2 || k >= poses.size())
+  if (k == 0 || k >= poses.size())
   {
     return e;
   }
-  const std::size_t a = k == 0 ? 0 : k - 1;
-  const std::size_t b = k + 1 < poses.size() ? k + 1 : k;
-  const double dt = seconds(poses[b].timestamp_us - poses[a].timestamp_us);
-  if (!(dt > 0.0))
+  // Velocity over ground from pose j - 1 to j, in the vehicle_lidar axes at j; nullopt if the
+  // stamps do not increase.
+  const auto velocityAt = [&poses](std::size_t j) -> std::optional<Eigen::Vector2d>
   {
-    return e;
-  }
-  const Eigen::Vector3d dp = poses[b].lidar_to_world.translation() - poses[a].lidar_to_world.translation();
-  const Eigen::Vector3d v_lidar = poses[k].lidar_to_world.linear().transpose() * (dp / dt);
-  e.velocity = v_lidar.head<2>();
-  e.speed = e.velocity.norm();
-  e.yaw_rate = wrapAngle(yawOf(poses[b].lidar_to_world) - yawOf(poses[a].lidar_to_world)) / dt;
-  // Speed change between the two half-steps around k (one-sided at the ends: 0).
-  if (a < k && b > k)
-  {
-    const double t_ak = seconds(poses[k].timestamp_us - poses[a].timestamp_us);
-    const double t_kb = seconds(poses[b].timestamp_us - poses[k].timestamp_us);
-    if (t_ak > 0.0 && t_kb > 0.0)
+    const double dt = seconds(poses[j].timestamp_us - poses[j - 1].timestamp_us);
+    if (!(dt > 0.0))
     {
-      const double v1 =
-          (poses[k].lidar_to_world.translation() - poses[a].lidar_to_world.translation()).head<2>().norm() / t_ak;
-      const double v2 =
-          (poses[b].lidar_to_world.translation() - poses[k].lidar_to_world.translation()).head<2>().norm() / t_kb;
-      e.acceleration = (v2 - v1) / (0.5 * (t_ak + t_kb));
+      return std::nullopt;
+    }
+    const Eigen::Vector3d dp = poses[j].lidar_to_world.translation() - poses[j - 1].lidar_to_world.translation();
+    return (poses[j].lidar_to_world.linear().transpose() * (dp / dt)).head<2>();
+  };
+  const std::optional<Eigen::Vector2d> v = velocityAt(k);
+  if (!v)
+  {
+    return e;
+  }
+  const double dt = seconds(poses[k].timestamp_us - poses[k - 1].timestamp_us);
+  e.velocity = *v;
+  e.speed = v->norm();
+  e.yaw_rate = wrapAngle(yawOf(poses[k].lidar_to_world) - yawOf(poses[k - 1].lidar_to_world)) / dt;
+  // Speed change from the previous step's backward speed (0 until two steps exist).
+  if (k >= 2)
+  {
+    if (const std::optional<Eigen::Vector2d> v_prev = velocityAt(k - 1))
+    {
+      e.acceleration = (e.speed - v_prev->norm()) / dt;
     }
   }
   return e;
