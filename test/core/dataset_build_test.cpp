@@ -238,10 +238,10 @@ TEST_F(BuildTest, PlanningLabelMasksAndFutureAgentsMatchAnIndependentTransform)
     EXPECT_NEAR((fa.agents[i].box.center - want).norm(), 0.0, 1e-9);
     EXPECT_EQ(fa.agents[i].track_id, labels20[i].track_id);
   }
-  // Ego state: speed against the pose differences around frame 10.
-  const double dt = (poses[11].timestamp_us - poses[9].timestamp_us) * 1e-6;
+  // Ego state: speed against the backward pose difference into frame 10 (nothing after it).
+  const double dt = (poses[10].timestamp_us - poses[9].timestamp_us) * 1e-6;
   const double v =
-      (poses[11].lidar_to_world.translation() - poses[9].lidar_to_world.translation()).head<2>().norm() / dt;
+      (poses[10].lidar_to_world.translation() - poses[9].lidar_to_world.translation()).head<2>().norm() / dt;
   EXPECT_NEAR(s.ego.speed, v, 1e-9);
 }
 
