@@ -7,7 +7,7 @@
 //   rosrun dh_vlm evaluate_planning --root SPD [--split test] [--queries perception|labels]
 //   rosrun dh_vlm evaluate_planning --dataset SAMPLE_DIR [--mode cooperative,ego-only] [--ratio 5]
 //       [--encoding f32|f16|int8] [--max-guidance-age 0.5] [--infra-model DIR] [--ego-model DIR]
-//       [--max-samples N] [--json] [--activation-png OUT.png]
+//       [--max-samples N] [--json] [--activation-png OUT.png] [--frames-csv OUT.csv]
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -16,6 +16,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -141,6 +142,9 @@ int main(int argc, char** argv)
   app.add_option("--activation-png", png,
                  "write the ego-only and cooperative activation maps of the frame with the most roadside-only "
                  "agents (PNG)");
+  std::string frames_csv;
+  app.add_option("--frames-csv", frames_csv,
+                 "write every frame's L2 and collisions per mode, and what the plan hit (CSV, for diagnosis)");
   if (const auto code = dh_vlm::tools::parseCommandLine(app, argc, argv))
     return *code;
   std::vector<ev::Mode> modes;
@@ -267,6 +271,7 @@ int main(int argc, char** argv)
     eo.max_guidance_age_s = max_age;
     eo.advice_max_tokens = static_cast<int>(advice_tokens);
     eo.track_activation = wants(ev::Mode::kCooperative);
+    eo.keep_frames = !frames_csv.empty();
     ev::PlanningEvaluator evaluator(eo, infra.get(), ego.get());
     std::size_t done = 0;
     for (std::size_t q = 0; q < header.sequences.size(); ++q)
@@ -287,6 +292,13 @@ int main(int argc, char** argv)
                             "no cooperative frame has an agent that only the roadside labelled inside the grid");
       ev::writeActivationFigure(report.activation, ev::activationGrid(ego->config().activation), png);
       info.activation_png = png;
+    }
+    if (!frames_csv.empty())
+    {
+      std::ofstream out(frames_csv);
+      out << ev::frameLogCsv(report.modes);
+      if (!out)
+        throw dh_vlm::Error(frames_csv, "--frames-csv", "cannot write the file");
     }
     info.peak_rss_mb = peakRssMb();
     info.seconds = secondsSince(t_start);

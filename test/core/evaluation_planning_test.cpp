@@ -138,6 +138,58 @@ TEST(PlanningEvaluator, CollisionCountedAtItsHorizonAndGtCollidingFrameExcluded)
   }
 }
 
+TEST(PlanningEvaluator, FrameLogRecordsEachFramesScoresAndWhatThePlanHit)
+{
+  // The collision case above, with the frame log kept: frame s hits the car at 3 s, frame g's
+  // hit is excluded (the truth collides too), and each row carries the L2 at each horizon.
+  std::vector<Eigen::Vector2d> still(kFutureSteps, Eigen::Vector2d(0.0, 0.0));
+  dataset::Sample s = sampleWith("f", still, {4, 0}, 0.0);
+  s.future_agents[5].agents = {car(12.0, 0.0)};
+  dataset::GtAgent hidden = car(40.0, 0.0);
+  hidden.track_id = "c";
+  hidden.seen_by = dataset::kSeenByInfrastructure;
+  s.agents = {hidden};  // the car is labelled now by the roadside only
+  dataset::Sample g = sampleWith("f", line(4, 0), {4, 0}, 0.1);
+  g.future_agents[5].agents = {car(12.0, 0.0)};
+  g.future.valid[9] = 0;  // 5 s not counted
+  EvaluatorOptions o = cvOnly();
+  o.keep_frames = true;
+  PlanningEvaluator ev(o, nullptr, nullptr);
+  ev.addSequence({s, g}, sequenceInfo(0));
+  const EvaluationReport r = ev.report();
+  const auto& log = r.modes[0].frame_log;
+  ASSERT_EQ(log.size(), 2u);
+  EXPECT_EQ(log[0].vehicle_frame, "0");
+  EXPECT_EQ(log[0].roadside_only, 1u);
+  EXPECT_EQ(log[1].roadside_only, 0u);
+  for (int p = 0; p < dataset::kNumProtocols; ++p)
+  {
+    for (int h = 0; h < 5; ++h)
+    {
+      EXPECT_EQ(log[0].score.collides(p, h), h == 2) << p << " " << h;
+      EXPECT_FALSE(log[1].score.collides(p, h)) << p << " " << h;
+    }
+    EXPECT_TRUE(log[1].score.truth_collides[p][2]);
+    EXPECT_EQ(log[0].hit_track[p], "c");
+    EXPECT_EQ(log[0].hit_type[p], data::ObjectClass::kCar);
+    EXPECT_EQ(log[0].hit_seen_by[p], dataset::kSeenByInfrastructure);
+    EXPECT_EQ(log[1].hit_track[p], "");
+  }
+  // Frame s: the plan is 2 (k + 1) m along x against a standing truth, 4 m per second of horizon.
+  for (int h = 0; h < 5; ++h)
+    EXPECT_NEAR(log[0].score.l2[h], 4.0 * (h + 1), 1e-12);
+  EXPECT_FALSE(log[1].score.counted[4]);
+  const std::string csv = frameLogCsv(r.modes);
+  EXPECT_EQ(csv.substr(0, csv.find('\n')),
+            "mode,sequence,frame,family,guided,roadside_only,l2_1s,l2_2s,l2_3s,l2_4s,l2_5s,univ2x_1s,univ2x_2s,"
+            "univ2x_3s,univ2x_4s,univ2x_5s,univ2x_track,univ2x_class,univ2x_seen_by,oriented_1s,oriented_2s,"
+            "oriented_3s,oriented_4s,oriented_5s,oriented_track,oriented_class,oriented_seen_by");
+  EXPECT_NE(csv.find("\nconstant-velocity,s1,0,f,0,1,4,8,12,16,20,0,0,1,0,0,c,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("\nconstant-velocity,s1,1,f,0,0,0,0,0,0,,0,0,x,0,,,,0,"), std::string::npos) << csv;
+  // The metrics are those of the frames: the same rates as the case above.
+  EXPECT_NEAR(r.modes[0].metrics.overall().collision[0][2], 0.5, 1e-12);
+}
+
 TEST(PlanningEvaluator, BitsPerSecondFromMessageSizes)
 {
   // 3 messages of 100, 120, 140 bytes over 14 vehicle frames at 10 Hz (1.4 s): 360 bytes / 1.4 s.

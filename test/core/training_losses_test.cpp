@@ -72,6 +72,16 @@ TEST(StageConfigFile, ReadsABlockOverTheDefaultsAndRefusesUnknownKeys)
   }
   std::ofstream(path) << "stage1: {qa_repeat: 3}\n";
   EXPECT_THROW(loadStageConfig(path, 1), Error);
+  // The relevance weighting is stage 3's; the ego body any planning stage's.
+  std::ofstream(path) << "stage3: {relevance_weight: 4, relevance_radius_m: 2.5, collision_ego_length_m: 4.084}\n"
+                         "stage2: {relevance_weight: 4}\n";
+  const StageConfig w = loadStageConfig(path, 3);
+  EXPECT_DOUBLE_EQ(w.relevance_weight, 4.0);
+  EXPECT_DOUBLE_EQ(w.relevance_radius_m, 2.5);
+  EXPECT_DOUBLE_EQ(w.collision_ego_length_m, 4.084);
+  EXPECT_THROW(loadStageConfig(path, 2), Error);
+  std::ofstream(path) << "stage3: {relevance_radius_m: 0}\n";
+  EXPECT_THROW(loadStageConfig(path, 3), Error);
   std::filesystem::remove_all(dir);
 }
 
@@ -103,6 +113,8 @@ PlanningTargets oneSampleTargets()
   t.agent_mask = torch::zeros({1, 10, 1});
   t.occupancy = torch::zeros({1, 2, 2});
   t.roadside_only = torch::zeros({1, 2, 2});
+  t.yaw = torch::zeros({1, 10});
+  t.roadside_on_path = torch::zeros({1});
   return t;
 }
 
@@ -129,6 +141,93 @@ TEST(PlanningLosses, CollisionHingeOnlyNearAgents)
   EXPECT_NEAR(loss, 0.925 / 10.0, 1e-6);  // summed hinge over the 10 valid steps
   t.agent_boxes[0][2][0][1] = 5.0f;       // moved 4 m away: no penalty
   EXPECT_NEAR(collisionLoss(t.xy, t, 0.925, 0.5).item<double>(), 0.0, 1e-9);
+}
+
+TEST(PlanningLosses, SampleWeightsMakeAWeightedMean)
+{
+  // Two samples: the first 1 m off in x at every step, the second 3 m; weights 1 and 3.
+  PlanningTargets t = oneSampleTargets();
+  t.xy = torch::cat({t.xy, t.xy}, 0);
+  t.valid = torch::ones({2, 10});
+  torch::Tensor planned = t.xy.clone();
+  planned.select(0, 0).select(1, 0) += 1.0;
+  planned.select(0, 1).select(1, 0) += 3.0;
+  // Unweighted: (10 x 1 + 10 x 3) / 40 entries = 1; weighted: (10 + 3 x 30) / (2 x (10 + 30)).
+  EXPECT_NEAR(waypointLoss(planned, t).item<double>(), 1.0, 1e-6);
+  EXPECT_NEAR(waypointLoss(planned, t, torch::tensor({1.0f, 3.0f})).item<double>(), 100.0 / 80.0, 1e-6);
+  // All-one weights are the unweighted loss.
+  EXPECT_NEAR(waypointLoss(planned, t, torch::ones({2})).item<double>(), 1.0, 1e-6);
+  // relevanceWeights: 1 + w on the flagged samples.
+  t.roadside_on_path = torch::tensor({0.0f, 1.0f});
+  EXPECT_TRUE(torch::equal(relevanceWeights(t, 4.0), torch::tensor({1.0f, 5.0f})));
+}
+
+TEST(PlanningLosses, CollisionWithTheEgoBodyReachesWhatThePointEgoMisses)
+{
+  PlanningTargets t = oneSampleTargets();
+  // A 2 x 2 box 2.5 m ahead of waypoint 3 (at (3, 0)): 1.5 m from the waypoint, beyond the
+  // point ego's reach (0.925 + 0.5 m), so no hinge.
+  t.agent_boxes[0][2][0] = torch::tensor({5.5f, 0.0f, 2.0f, 2.0f, 0.0f});
+  t.agent_mask[0][2][0] = 1.0f;
+  EXPECT_NEAR(collisionLoss(t.xy, t, 0.925, 0.5).item<double>(), 0.0, 1e-9);
+  EXPECT_NEAR(collisionLoss(t.xy, t, 0.925, 0.5, 1.85).item<double>(), 0.0, 1e-9);  // not longer than wide
+  // A 4.084 m ego: ceil(4.084 / 1.85) = 3 discs at 0 and +-(2.042 - 0.925) = 1.117 m along the
+  // heading (0 here); the front one is 1.5 - 1.117 = 0.383 m from the box, hinge
+  // 0.5 + 0.925 - 0.383 = 1.042, over 10 valid steps.
+  EXPECT_NEAR(collisionLoss(t.xy, t, 0.925, 0.5, 4.084).item<double>(), (1.425 - 0.383) / 10.0, 1e-5);
+  // Turned across (true heading 90 degrees at that step) the body reaches sideways instead: the
+  // box ahead is clear again, a box beside it is hit by the same depth.
+  t.yaw[0][2] = static_cast<float>(M_PI / 2);
+  EXPECT_NEAR(collisionLoss(t.xy, t, 0.925, 0.5, 4.084).item<double>(), 0.0, 1e-6);
+  t.agent_boxes[0][2][0] = torch::tensor({3.0f, 2.5f, 2.0f, 2.0f, 0.0f});
+  EXPECT_NEAR(collisionLoss(t.xy, t, 0.925, 0.5, 4.084).item<double>(), (1.425 - 0.383) / 10.0, 1e-5);
+  // A sample weight scales the sample's steps in sum and count alike: one sample, no change.
+  EXPECT_NEAR(collisionLoss(t.xy, t, 0.925, 0.5, 4.084, torch::tensor({3.0f})).item<double>(), (1.425 - 0.383) / 10.0,
+              1e-5);
+}
+
+TEST(PlanningLosses, RoadsideOnPathFindsHiddenAgentsOnTheEgosRoad)
+{
+  dataset::Sample s;
+  s.future.xy.clear();
+  s.future.yaw.clear();
+  s.future.valid.clear();
+  for (int k = 0; k < 10; ++k)
+  {
+    s.future.xy.emplace_back(k + 1.0, 0.0);  // along x, 1 m per step
+    s.future.yaw.push_back(0.0);
+    s.future.valid.push_back(1);
+  }
+  dataset::GtAgent a;
+  a.track_id = "7";
+  a.seen_by = dataset::kSeenByInfrastructure;
+  a.box.center = Eigen::Vector3d(5.0, 4.0, 0.0);
+  a.box.l = 1.0;
+  a.box.w = 1.0;
+  s.agents.push_back(a);
+  // 4 m from waypoint (5, 0); the reach is the radius plus the half diagonal 0.707 m.
+  EXPECT_FALSE(roadsideOnPath(s, 3.0));
+  EXPECT_TRUE(roadsideOnPath(s, 3.5));
+  EXPECT_FALSE(roadsideOnPath(s, 0.0));
+  // Seen by the vehicle too: the vehicle knows it, no flag.
+  s.agents[0].seen_by = dataset::kSeenByVehicle | dataset::kSeenByInfrastructure;
+  EXPECT_FALSE(roadsideOnPath(s, 3.5));
+  // Hidden now, and later on the road: its future box at step 4 lies at (8, 0.5).
+  s.agents[0].seen_by = dataset::kSeenByInfrastructure;
+  dataset::GtAgent later = a;
+  later.box.center = Eigen::Vector3d(8.0, 0.5, 0.0);
+  s.future_agents[3].agents.push_back(later);
+  EXPECT_FALSE(roadsideOnPath(s, 3.0));  // that step's labels are not valid
+  s.future_agents[3].valid = 1;
+  EXPECT_TRUE(roadsideOnPath(s, 3.0));
+  // Another track there does not count, and the ego's road is only its valid waypoints.
+  s.future_agents[3].agents[0].track_id = "8";
+  EXPECT_FALSE(roadsideOnPath(s, 3.0));
+  s.future_agents[3].agents[0].track_id = "7";
+  for (int k = 5; k < 10; ++k)
+    s.future.valid[static_cast<size_t>(k)] = 0;  // the path now ends at (5, 0): 3.04 m away
+  EXPECT_FALSE(roadsideOnPath(s, 2.0));
+  EXPECT_TRUE(roadsideOnPath(s, 2.5));
 }
 
 TEST(PlanningLosses, ActivationBceWeightsOccupiedCells)

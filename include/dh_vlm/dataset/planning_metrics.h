@@ -92,6 +92,23 @@ struct MetricsRow
   std::array<std::array<std::size_t, kHorizons>, kNumProtocols> excluded{};
 };
 
+// One sample's scores at the five horizons, the terms PlanningMetrics sums.
+struct FrameScore
+{
+  std::array<bool, kHorizons> counted{};            // the true waypoint at t is valid (L2 counted)
+  std::array<double, kHorizons> l2{};               // m; 0 where not counted
+  std::array<bool, kHorizons> collision_counted{};  // ... and the agent labels at t are valid
+  // Per protocol and horizon: the agent (index into future_agents[k].agents) the plan hits, -1
+  // for none; and whether the true trajectory collides there too (then the hit is excluded).
+  std::array<std::array<int, kHorizons>, kNumProtocols> plan_hit{};
+  std::array<std::array<bool, kHorizons>, kNumProtocols> truth_collides{};
+  // A counted collision: counted, hit, and the truth does not collide.
+  bool collides(int protocol, int h) const
+  {
+    return collision_counted[h] && plan_hit[protocol][h] >= 0 && !truth_collides[protocol][h];
+  }
+};
+
 class PlanningMetrics
 {
 public:
@@ -103,6 +120,12 @@ public:
   void add(const Sample& sample, const std::vector<Eigen::Vector2d>& planned);
   void add(const std::string& family, const data::EgoFuture& truth,
            const std::array<FutureAgents, kFutureSteps>& future_agents, const std::vector<Eigen::Vector2d>& planned);
+
+  // The scores add() counts, without counting them (same checks and errors).
+  FrameScore score(const data::EgoFuture& truth, const std::array<FutureAgents, kFutureSteps>& future_agents,
+                   const std::vector<Eigen::Vector2d>& planned) const;
+  // Counts a score computed by score() under `family` and overall.
+  void add(const std::string& family, const FrameScore& score);
 
   MetricsRow overall() const;
   // By family name ("" for samples of no known family).

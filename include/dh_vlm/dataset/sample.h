@@ -63,8 +63,8 @@ struct FutureAgents
   std::vector<GtAgent> agents;
 };
 
-// Ego state at the vehicle stamp from the ego poses (central differences over the
-// neighbouring frames, one-sided at the sequence ends).
+// Ego state at the vehicle stamp from the ego poses up to it (backward differences, what the
+// vehicle knows then: builder.h egoStateAt).
 struct EgoState
 {
   double speed = 0.0;                                  // m/s

@@ -172,6 +172,23 @@ struct EvaluatorOptions
   // Keep the activation example (and the mass over every cooperative frame with a roadside-only
   // agent in the grid); costs one ego-only activation head per cooperative frame.
   bool track_activation = false;
+  // Keep every frame's scores (ModeResult::frame_log), for per-frame diagnosis.
+  bool keep_frames = false;
+};
+
+// One evaluated frame of one mode (EvaluatorOptions::keep_frames).
+struct FrameRecord
+{
+  std::string sequence_id, vehicle_frame, family;
+  bool guided = false;  // cooperative: planned on guidance; infra-advice: on parsed advice
+  // Agents at the vehicle stamp that only the roadside labelled (seen_by == kSeenByInfrastructure).
+  std::size_t roadside_only = 0;
+  dataset::FrameScore score;
+  // The agent of the first counted collision under each protocol ("" / kUnknown / 0: none),
+  // with its labels at the vehicle stamp when it is labelled then (seen_by 0 otherwise).
+  std::array<std::string, dataset::kNumProtocols> hit_track;
+  std::array<data::ObjectClass, dataset::kNumProtocols> hit_type{};
+  std::array<std::uint8_t, dataset::kNumProtocols> hit_seen_by{};
 };
 
 struct ModeResult
@@ -185,9 +202,16 @@ struct ModeResult
   // (GuidanceUse, plus "parse_failed").
   std::size_t guided_frames = 0;
   std::map<std::string, std::size_t> fallbacks;
-  BandwidthSummary bandwidth;  // cooperative: guidance messages; infra-advice: advice text
+  BandwidthSummary bandwidth;          // cooperative: guidance messages; infra-advice: advice text
+  std::vector<FrameRecord> frame_log;  // EvaluatorOptions::keep_frames
   explicit ModeResult(Mode m, const dataset::CollisionConfig& c) : mode(m), metrics(c) {}
 };
+
+// The frame log as CSV: a header, then a row per record of each mode (mode, sequence, frame,
+// family, guided, roadside_only, l2_1s..l2_5s in m (empty: not counted), then per protocol
+// col_1s..col_5s (1 collision, 0 none, x the true trajectory collides too, empty: not counted)
+// and the first hit's track, class and seen_by).
+std::string frameLogCsv(const std::vector<ModeResult>& modes);
 
 struct EvaluationReport
 {
@@ -224,6 +248,8 @@ public:
 private:
   struct SweepResult;
   ModeResult* result(Mode mode);
+  // Scores one plan of `r`'s mode into its metrics (and its frame log).
+  void score(ModeResult& r, const dataset::Sample& s, const std::vector<Eigen::Vector2d>& planned, bool guided);
   void timed(const std::string& stage, double ms);
 
   EvaluatorOptions options_;

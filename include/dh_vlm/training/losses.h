@@ -7,7 +7,10 @@
 //   collisionLoss  stages 2, 3: the collision-aware term: for each valid step, each
 //                  ground-truth agent at that step, hinge on the signed distance from the
 //                  planned waypoint to the agent's BEV box grown by the ego's half width and
-//                  a margin: relu(margin + ego_half_width - sdf), mean over the batch's steps
+//                  a margin: relu(margin + ego_half_width - sdf), mean over the batch's steps.
+//                  With an ego length, the ego's body instead: discs of the half width spaced
+//                  along the true heading over the length (a point ego misses the bonnet
+//                  hitting what the waypoint stops short of), the deepest one's hinge
 //   activationLoss stages 2, 3: BCE with logits against the BEV occupancy, occupied cells
 //                  weighted by pos_weight (they are a few percent of the grid); optionally
 //                  the cells of roadside-only agents weighted (1 + roadside_weight) on top,
@@ -45,17 +48,36 @@ struct PlanningTargets
   // [B, Y, X] float 0/1: the cells of the agents only the roadside labelled (seen_by ==
   // kSeenByInfrastructure), rasterised as occupancy is.
   torch::Tensor roadside_only;
+  torch::Tensor yaw;  // [B, N] true heading at each waypoint (rad, vehicle_lidar)
+  // [B] float 0/1: roadsideOnPath(sample, relevance_radius_m) (all 0 for a radius of 0).
+  torch::Tensor roadside_on_path;
 };
 // From samples; the occupancy grid must be cells_y x cells_x (error naming the sample
 // otherwise).
-PlanningTargets planningTargets(const std::vector<const dataset::Sample*>& samples, int64_t cells_y, int64_t cells_x);
+PlanningTargets planningTargets(const std::vector<const dataset::Sample*>& samples, int64_t cells_y, int64_t cells_x,
+                                double relevance_radius_m = 0.0);
 
-torch::Tensor waypointLoss(const torch::Tensor& planned, const PlanningTargets& t);
+// Whether the sample is one where the roadside's view can change the plan: an agent only the
+// roadside labels now (seen_by == kSeenByInfrastructure) is, now or at a valid future step,
+// within radius_m (plus its half diagonal) of a valid true waypoint, i.e. on the road the ego
+// will drive in the next 5 s. False for radius_m <= 0.
+bool roadsideOnPath(const dataset::Sample& sample, double radius_m);
+
+// Per-sample weights [B] for the cooperative losses: 1 + weight on roadside_on_path samples.
+torch::Tensor relevanceWeights(const PlanningTargets& t, double weight);
+
+// sample_weight: [B] or undefined (all 1): a weighted mean over the valid entries.
+torch::Tensor waypointLoss(const torch::Tensor& planned, const PlanningTargets& t,
+                           const torch::Tensor& sample_weight = torch::Tensor());
 // Signed distance of points p [..., 2] to boxes [..., 5] (x, y, l, w, yaw), broadcast:
 // negative inside. Exact for rectangles (the reference the test checks by hand).
 torch::Tensor boxSignedDistance(const torch::Tensor& p, const torch::Tensor& boxes);
+// ego_length <= 2 ego_half_width: the point ego about the waypoint; longer: the body's discs
+// (ceil(ego_length / (2 ego_half_width)) of them, centred on the waypoint, the end ones
+// ego_length / 2 - ego_half_width ahead and behind along t.yaw). sample_weight as waypointLoss.
 torch::Tensor collisionLoss(const torch::Tensor& planned, const PlanningTargets& t, double ego_half_width,
-                            double margin);
+                            double margin, double ego_length = 0.0,
+                            const torch::Tensor& sample_weight = torch::Tensor());
 // roadside_weight 0 is the plain pos-weighted BCE; > 0 multiplies the per-cell loss by
 // (1 + roadside_weight) on t.roadside_only cells.
 torch::Tensor activationLoss(const torch::Tensor& logits, const PlanningTargets& t, double pos_weight,

@@ -15,7 +15,7 @@
 // activation_weight, activation_pos_weight (BCE weight of occupied cells), ratio (stage 3:
 // communication ratio of the guidance schedule), max_guidance_age_s (stage 3: older scheduled
 // guidance trains the ego-only fallback instead), train_planner and ego_only_weight (stage 3,
-// below).
+// below), collision_ego_length_m, relevance_weight and relevance_radius_m (below).
 #pragma once
 
 #include <cstdint>
@@ -53,6 +53,15 @@ struct StageConfig
   // Stage 3: extra weight of the cells of roadside-only agents in the activation loss
   // (losses.h); 0 is the plain loss.
   double activation_roadside_weight = 0.0;
+  // Stages 2, 3: the ego length (m) of the collision term's body (losses.h collisionLoss); 0:
+  // the point ego about the waypoint. The evaluator's ego is 4.084 m long.
+  double collision_ego_length_m = 0.0;
+  // Stage 3: the cooperative path's waypoint and collision losses weigh samples where a
+  // roadside-only agent is on the ego's road (losses.h roadsideOnPath at relevance_radius_m)
+  // 1 + relevance_weight times: those few frames are what the guidance is for, and in an
+  // unweighted batch the rest drown them. 0: every sample alike.
+  double relevance_weight = 0.0;
+  double relevance_radius_m = 3.0;
   int ratio = 5;
   double max_guidance_age_s = 0.5;
   // Stage 3 beyond the paper's parameter set: also fine-tune the planner head (shared by the

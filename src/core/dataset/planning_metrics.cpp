@@ -3,6 +3,7 @@
 
 #include "dh_vlm/common/error.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace dh_vlm
@@ -147,6 +148,13 @@ void PlanningMetrics::add(const std::string& family, const data::EgoFuture& trut
                           const std::array<FutureAgents, kFutureSteps>& future_agents,
                           const std::vector<Eigen::Vector2d>& planned)
 {
+  add(family, score(truth, future_agents, planned));
+}
+
+FrameScore PlanningMetrics::score(const data::EgoFuture& truth,
+                                  const std::array<FutureAgents, kFutureSteps>& future_agents,
+                                  const std::vector<Eigen::Vector2d>& planned) const
+{
   if (planned.size() != static_cast<std::size_t>(kFutureSteps))
   {
     throw Error("", "planned",
@@ -170,28 +178,47 @@ void PlanningMetrics::add(const std::string& family, const data::EgoFuture& trut
     plan_hits[p] = trajectoryCollisions(planned, {}, future_agents, protocol, config_);
     truth_hits[p] = trajectoryCollisions(truth.xy, truth.yaw, future_agents, protocol, config_);
   }
+  FrameScore f;
+  for (int h = 0; h < kHorizons; ++h)
+  {
+    const int k = 2 * h + 1;
+    for (int p = 0; p < kNumProtocols; ++p)
+      f.plan_hit[p][h] = -1;
+    if (!truth.valid[k])
+      continue;
+    f.counted[h] = true;
+    f.l2[h] = (planned[k] - truth.xy[k]).norm();
+    if (!future_agents[k].valid)
+      continue;
+    f.collision_counted[h] = true;
+    for (int p = 0; p < kNumProtocols; ++p)
+    {
+      f.plan_hit[p][h] = std::max(-1, plan_hits[p][k]);
+      f.truth_collides[p][h] = truth_hits[p][k] >= 0;
+    }
+  }
+  return f;
+}
+
+void PlanningMetrics::add(const std::string& family, const FrameScore& f)
+{
   for (Sums* s : {&overall_, &families_[family]})
   {
     ++s->samples;
     for (int h = 0; h < kHorizons; ++h)
     {
-      const int k = 2 * h + 1;
-      if (!truth.valid[k])
-      {
+      if (!f.counted[h])
         continue;
-      }
       ++s->counted[h];
-      s->l2[h] += (planned[k] - truth.xy[k]).norm();
-      if (!future_agents[k].valid)
-      {
+      s->l2[h] += f.l2[h];
+      if (!f.collision_counted[h])
         continue;
-      }
       ++s->collision_counted[h];
       for (int p = 0; p < kNumProtocols; ++p)
       {
-        if (plan_hits[p][k] >= 0)
+        if (f.plan_hit[p][h] >= 0)
         {
-          if (truth_hits[p][k] >= 0)
+          if (f.truth_collides[p][h])
             ++s->excluded[p][h];
           else
             ++s->collisions[p][h];

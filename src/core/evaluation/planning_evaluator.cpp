@@ -499,7 +499,7 @@ void PlanningEvaluator::addSequence(const std::vector<dataset::Sample>& samples,
       sr = &sweeps.at(j);
     if (ModeResult* r = result(Mode::kConstantVelocity))
     {
-      r->metrics.add(s, constantVelocityPlan(s));
+      score(*r, s, constantVelocityPlan(s), false);
       ++r->frames;
     }
     if (coop || ego_only)
@@ -524,7 +524,7 @@ void PlanningEvaluator::addSequence(const std::vector<dataset::Sample>& samples,
       };
       if (ModeResult* r = result(Mode::kEgoOnly))
       {
-        r->metrics.add(s, waypointsOf(egoOnlyOutput().plan));
+        score(*r, s, waypointsOf(egoOnlyOutput().plan), false);
         ++r->frames;
       }
       if (ModeResult* r = result(Mode::kCooperative))
@@ -538,7 +538,7 @@ void PlanningEvaluator::addSequence(const std::vector<dataset::Sample>& samples,
           const double rest_ms = msSince(t1);
           timed("ego_refine_pass2_heads", rest_ms);
           timed("ego_cooperative_frame", pass1_ms + rest_ms);
-          r->metrics.add(s, waypointsOf(out.plan));
+          score(*r, s, waypointsOf(out.plan), true);
           ++r->guided_frames;
           if (options_.track_activation)
           {
@@ -567,7 +567,7 @@ void PlanningEvaluator::addSequence(const std::vector<dataset::Sample>& samples,
         }
         else
         {
-          r->metrics.add(s, waypointsOf(egoOnlyOutput().plan));
+          score(*r, s, waypointsOf(egoOnlyOutput().plan), false);
           ++r->fallbacks[sr != nullptr ? "rejected" : guidanceUseName(use)];
         }
       }
@@ -579,17 +579,100 @@ void PlanningEvaluator::addSequence(const std::vector<dataset::Sample>& samples,
       {
         const dataset::Sample& src = samples[schedule.inputs.at(j)];
         const double shift = std::max(0.0, s.vehicle_stamp - src.vehicle_stamp);
-        r->metrics.add(
-            s, retimeAdvice(sr->advice, sr->advice_dt, src.vehicle_lidar_to_world, s.vehicle_lidar_to_world, shift));
+        score(*r, s,
+              retimeAdvice(sr->advice, sr->advice_dt, src.vehicle_lidar_to_world, s.vehicle_lidar_to_world, shift),
+              true);
         ++r->guided_frames;
       }
       else
       {
-        r->metrics.add(s, constantVelocityPlan(s));
+        score(*r, s, constantVelocityPlan(s), false);
         ++r->fallbacks[sr != nullptr ? "parse_failed" : guidanceUseName(use)];
       }
     }
   }
+}
+
+void PlanningEvaluator::score(ModeResult& r, const dataset::Sample& s, const std::vector<Eigen::Vector2d>& planned,
+                              bool guided)
+{
+  const dataset::FrameScore f = r.metrics.score(s.future, s.future_agents, planned);
+  r.metrics.add(s.scenario, f);
+  if (!options_.keep_frames)
+    return;
+  FrameRecord rec;
+  rec.sequence_id = s.sequence_id;
+  rec.vehicle_frame = s.vehicle_frame;
+  rec.family = s.scenario;
+  rec.guided = guided;
+  for (const auto& a : s.agents)
+    rec.roadside_only += a.seen_by == dataset::kSeenByInfrastructure ? 1 : 0;
+  rec.score = f;
+  for (int p = 0; p < dataset::kNumProtocols; ++p)
+  {
+    for (int h = 0; h < dataset::kHorizons; ++h)
+    {
+      if (!f.collides(p, h))
+        continue;
+      const dataset::GtAgent& hit = s.future_agents[2 * h + 1].agents.at(f.plan_hit[p][h]);
+      rec.hit_track[p] = hit.track_id;
+      rec.hit_type[p] = hit.type;
+      for (const auto& a : s.agents)
+        if (a.track_id == hit.track_id)
+          rec.hit_seen_by[p] = a.seen_by;
+      break;
+    }
+  }
+  r.frame_log.push_back(std::move(rec));
+}
+
+std::string frameLogCsv(const std::vector<ModeResult>& modes)
+{
+  std::ostringstream out;
+  out << "mode,sequence,frame,family,guided,roadside_only";
+  for (int h = 1; h <= dataset::kHorizons; ++h)
+    out << ",l2_" << h << "s";
+  for (int p = 0; p < dataset::kNumProtocols; ++p)
+  {
+    const std::string name = dataset::collisionProtocolName(static_cast<dataset::CollisionProtocol>(p));
+    for (int h = 1; h <= dataset::kHorizons; ++h)
+      out << "," << name << "_" << h << "s";
+    out << "," << name << "_track," << name << "_class," << name << "_seen_by";
+  }
+  out << "\n";
+  for (const ModeResult& r : modes)
+  {
+    for (const FrameRecord& rec : r.frame_log)
+    {
+      const dataset::FrameScore& f = rec.score;
+      out << modeName(r.mode) << "," << rec.sequence_id << "," << rec.vehicle_frame << "," << rec.family << ","
+          << (rec.guided ? 1 : 0) << "," << rec.roadside_only;
+      for (int h = 0; h < dataset::kHorizons; ++h)
+      {
+        out << ",";
+        if (f.counted[h])
+          out << f.l2[h];
+      }
+      for (int p = 0; p < dataset::kNumProtocols; ++p)
+      {
+        for (int h = 0; h < dataset::kHorizons; ++h)
+        {
+          out << ",";
+          if (!f.collision_counted[h])
+            continue;
+          if (f.plan_hit[p][h] < 0)
+            out << "0";
+          else
+            out << (f.truth_collides[p][h] ? "x" : "1");
+        }
+        out << "," << rec.hit_track[p] << ","
+            << (rec.hit_track[p].empty() ? "" : data::objectClassName(rec.hit_type[p])) << ","
+            << static_cast<int>(rec.hit_seen_by[p]);
+      }
+      out << "\n";
+    }
+  }
+  return out.str();
 }
 
 EvaluationReport PlanningEvaluator::report() const

@@ -2,6 +2,7 @@
 #include "dh_vlm/training/losses.h"
 
 #include <algorithm>
+#include <cmath>
 
 #include "dh_vlm/common/error.h"
 
@@ -46,7 +47,43 @@ torch::Tensor lmLoss(const torch::Tensor& logits, const std::vector<int64_t>& an
                                               torch::nn::functional::CrossEntropyFuncOptions().ignore_index(-100));
 }
 
-PlanningTargets planningTargets(const std::vector<const dataset::Sample*>& samples, int64_t cells_y, int64_t cells_x)
+bool roadsideOnPath(const dataset::Sample& s, double radius_m)
+{
+  if (!(radius_m > 0.0))
+    return false;
+  const auto near = [&](const data::Box3d& box)
+  {
+    const double reach = radius_m + 0.5 * std::hypot(box.l, box.w);
+    for (size_t k = 0; k < s.future.xy.size() && k < s.future.valid.size(); ++k)
+      if (s.future.valid[k] && (box.center.head<2>() - s.future.xy[k]).norm() <= reach)
+        return true;
+    return false;
+  };
+  for (const auto& a : s.agents)
+  {
+    if (a.seen_by != dataset::kSeenByInfrastructure)
+      continue;
+    if (near(a.box))
+      return true;
+    for (const auto& fa : s.future_agents)
+    {
+      if (!fa.valid)
+        continue;
+      for (const auto& f : fa.agents)
+        if (f.track_id == a.track_id && near(f.box))
+          return true;
+    }
+  }
+  return false;
+}
+
+torch::Tensor relevanceWeights(const PlanningTargets& t, double weight)
+{
+  return 1.0 + weight * t.roadside_on_path;
+}
+
+PlanningTargets planningTargets(const std::vector<const dataset::Sample*>& samples, int64_t cells_y, int64_t cells_x,
+                                double relevance_radius_m)
 {
   const int64_t bsz = static_cast<int64_t>(samples.size());
   const int64_t n = dataset::kFutureSteps;
@@ -65,6 +102,10 @@ PlanningTargets planningTargets(const std::vector<const dataset::Sample*>& sampl
   t.agent_mask = torch::zeros({bsz, n, a});
   t.occupancy = torch::zeros({bsz, cells_y, cells_x});
   t.roadside_only = torch::zeros({bsz, cells_y, cells_x});
+  t.yaw = torch::zeros({bsz, n});
+  t.roadside_on_path = torch::zeros({bsz});
+  auto yaw = t.yaw.accessor<float, 2>();
+  auto on_path = t.roadside_on_path.accessor<float, 1>();
   auto xy = t.xy.accessor<float, 3>();
   auto valid = t.valid.accessor<float, 2>();
   auto boxes = t.agent_boxes.accessor<float, 4>();
@@ -74,10 +115,14 @@ PlanningTargets planningTargets(const std::vector<const dataset::Sample*>& sampl
   for (int64_t b = 0; b < bsz; ++b)
   {
     const dataset::Sample& s = *samples[static_cast<size_t>(b)];
-    if (static_cast<int64_t>(s.future.xy.size()) != n || s.future.valid.size() != s.future.xy.size())
-      throw Error(s.sequence_id, "sample " + s.vehicle_frame + ": future", "expected 10 waypoints with their mask");
+    if (static_cast<int64_t>(s.future.xy.size()) != n || s.future.valid.size() != s.future.xy.size() ||
+        s.future.yaw.size() != s.future.xy.size())
+      throw Error(s.sequence_id, "sample " + s.vehicle_frame + ": future",
+                  "expected 10 waypoints with their headings and mask");
+    on_path[b] = roadsideOnPath(s, relevance_radius_m) ? 1.0f : 0.0f;
     for (int64_t k = 0; k < n; ++k)
     {
+      yaw[b][k] = static_cast<float>(s.future.yaw[static_cast<size_t>(k)]);
       xy[b][k][0] = static_cast<float>(s.future.xy[static_cast<size_t>(k)].x());
       xy[b][k][1] = static_cast<float>(s.future.xy[static_cast<size_t>(k)].y());
       valid[b][k] = s.future.valid[static_cast<size_t>(k)] ? 1.0f : 0.0f;
@@ -115,9 +160,11 @@ PlanningTargets planningTargets(const std::vector<const dataset::Sample*>& sampl
   return t;
 }
 
-torch::Tensor waypointLoss(const torch::Tensor& planned, const PlanningTargets& t)
+torch::Tensor waypointLoss(const torch::Tensor& planned, const PlanningTargets& t, const torch::Tensor& sample_weight)
 {
-  const torch::Tensor m = t.valid.unsqueeze(-1);         // [B, N, 1]
+  torch::Tensor m = t.valid.unsqueeze(-1);  // [B, N, 1]
+  if (sample_weight.defined())
+    m = m * sample_weight.view({-1, 1, 1});
   const torch::Tensor err = (planned - t.xy).abs() * m;  // [B, N, 2]
   return err.sum() / (m.sum() * 2.0).clamp_min(1.0);
 }
@@ -141,13 +188,30 @@ torch::Tensor boxSignedDistance(const torch::Tensor& p, const torch::Tensor& box
 }
 
 torch::Tensor collisionLoss(const torch::Tensor& planned, const PlanningTargets& t, double ego_half_width,
-                            double margin)
+                            double margin, double ego_length, const torch::Tensor& sample_weight)
 {
-  const torch::Tensor p = planned.unsqueeze(2);                   // [B, N, 1, 2]
-  const torch::Tensor sdf = boxSignedDistance(p, t.agent_boxes);  // [B, N, A]
-  const torch::Tensor m = t.agent_mask * t.valid.unsqueeze(-1);
+  torch::Tensor step_w = t.valid;  // [B, N]
+  if (sample_weight.defined())
+    step_w = step_w * sample_weight.view({-1, 1});
+  const torch::Tensor m = t.agent_mask * step_w.unsqueeze(-1);  // [B, N, A]
+  torch::Tensor sdf;
+  if (ego_length <= 2.0 * ego_half_width)
+  {
+    sdf = boxSignedDistance(planned.unsqueeze(2), t.agent_boxes);  // [B, N, A]
+  }
+  else
+  {
+    const int64_t discs = static_cast<int64_t>(std::ceil(ego_length / (2.0 * ego_half_width)));
+    const double reach = 0.5 * ego_length - ego_half_width;                              // the end discs' offset
+    const torch::Tensor offsets = torch::linspace(-reach, reach, discs);                 // [D]
+    const torch::Tensor dir = torch::stack({torch::cos(t.yaw), torch::sin(t.yaw)}, -1);  // [B, N, 2]
+    const torch::Tensor centres =
+        planned.unsqueeze(2) + dir.unsqueeze(2) * offsets.view({1, 1, -1, 1});                    // [B, N, D, 2]
+    const torch::Tensor d = boxSignedDistance(centres.unsqueeze(3), t.agent_boxes.unsqueeze(2));  // [B, N, D, A]
+    sdf = std::get<0>(d.min(2));                                                                  // [B, N, A]
+  }
   const torch::Tensor hinge = torch::relu(margin + ego_half_width - sdf) * m;
-  return hinge.sum() / t.valid.sum().clamp_min(1.0);
+  return hinge.sum() / step_w.sum().clamp_min(1.0);
 }
 
 torch::Tensor activationLoss(const torch::Tensor& logits, const PlanningTargets& t, double pos_weight,

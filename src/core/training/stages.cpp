@@ -68,18 +68,29 @@ double meanL2(const torch::Tensor& planned, const PlanningTargets& t)
   return (d.sum() / t.valid.sum().clamp_min(1.0)).item<double>();
 }
 
+// The L2 summed over the valid steps of the samples with roadside_on_path, and their count.
+std::pair<double, double> onPathL2(const torch::Tensor& planned, const PlanningTargets& t)
+{
+  const torch::Tensor m = t.valid * t.roadside_on_path.unsqueeze(-1);  // [B, N]
+  const torch::Tensor d = (planned - t.xy).norm(2, -1) * m;
+  return {d.sum().item<double>(), m.sum().item<double>()};
+}
+
 struct PlanningLossParts
 {
   torch::Tensor total;
   double waypoint = 0, collision = 0, activation = 0;
 };
 
+// sample_weight: [B] on the waypoint and collision terms, or undefined (all 1).
 PlanningLossParts planningLoss(const torch::Tensor& waypoints, const torch::Tensor& activation,
-                               const PlanningTargets& t, const StageConfig& c)
+                               const PlanningTargets& t, const StageConfig& c,
+                               const torch::Tensor& sample_weight = torch::Tensor())
 {
   PlanningLossParts p;
-  const torch::Tensor wp = waypointLoss(waypoints, t);
-  const torch::Tensor col = collisionLoss(waypoints, t, kEgoHalfWidth, c.collision_margin_m);
+  const torch::Tensor wp = waypointLoss(waypoints, t, sample_weight);
+  const torch::Tensor col =
+      collisionLoss(waypoints, t, kEgoHalfWidth, c.collision_margin_m, c.collision_ego_length_m, sample_weight);
   const torch::Tensor act = activationLoss(activation, t, c.activation_pos_weight, c.activation_roadside_weight);
   p.total = c.waypoint_weight * wp + c.collision_weight * col + c.activation_weight * act;
   p.waypoint = wp.item<double>();
@@ -537,6 +548,12 @@ void trainStage3(model::InfraModel& infra, model::EgoModel& ego, Trainer& traine
   const InfraTapCache& val_cache = in.val ? *val_cache_own : cache;
   const auto val_items =
       spreadItems(cooperativeItems(val_store, val_cache, c.ratio, c.max_guidance_age_s), c.val_samples);
+  std::size_t on_path = 0;
+  for (const auto& i : items_all)
+    on_path += roadsideOnPath(in.train->at(i), c.relevance_radius_m) ? 1 : 0;
+  std::cerr << "[stage 3] " << on_path << " of them have a roadside-only agent on the ego's road (within "
+            << c.relevance_radius_m << " m)" << (c.relevance_weight > 0 ? ", weighted " : "")
+            << (c.relevance_weight > 0 ? std::to_string(1.0 + c.relevance_weight) + "x" : "") << "\n";
 
   auto forward = [&](const SampleStore& store, const InfraTapCache& tc,
                      const std::vector<std::pair<size_t, size_t>>& items, PlanningTargets* targets, int64_t* tokens)
@@ -544,7 +561,7 @@ void trainStage3(model::InfraModel& infra, model::EgoModel& ego, Trainer& traine
     std::vector<model::ScenePrompt> prompts;
     for (const auto& i : items)
       prompts.push_back(ego.buildPrompt(egoScene(store.at(i))));
-    *targets = planningTargets(samplesOf(store, items), cy, cx);
+    *targets = planningTargets(samplesOf(store, items), cy, cx, c.relevance_radius_m);
     *tokens = 2 * promptTokens(prompts);
     const torch::Tensor z = guidanceLatents(infra, tc, store, items, c.ratio, c.max_guidance_age_s);
     return ego.trainForward(prompts, z);
@@ -554,7 +571,7 @@ void trainStage3(model::InfraModel& infra, model::EgoModel& ego, Trainer& traine
     if (val_items.empty())
       return;
     torch::NoGradGuard ng;
-    double loss = 0, l2 = 0, l2_ego = 0;
+    double loss = 0, l2 = 0, l2_ego = 0, on_path = 0, on_path_ego = 0, on_path_steps = 0;
     int64_t batches = 0;
     forEachChunk(val_items, c.batch_size,
                  [&](const std::vector<std::pair<size_t, size_t>>& chunk)
@@ -567,10 +584,21 @@ void trainStage3(model::InfraModel& infra, model::EgoModel& ego, Trainer& traine
                                planningLoss(o.ego_only.waypoints, o.activation_ego, t, c).total.item<double>();
                    l2 += meanL2(o.cooperative.waypoints, t);
                    l2_ego += meanL2(o.ego_only.waypoints, t);
+                   const auto [sc, n] = onPathL2(o.cooperative.waypoints, t);
+                   on_path += sc;
+                   on_path_ego += onPathL2(o.ego_only.waypoints, t).first;
+                   on_path_steps += n;
                    ++batches;
                  });
     const double n = static_cast<double>(std::max<int64_t>(batches, 1));
-    trainer.logValidation({{"loss", loss / n}, {"l2_m", l2 / n}, {"l2_ego_only_m", l2_ego / n}});
+    const double m = std::max(on_path_steps, 1.0);
+    // The on-path figures are over the samples where a roadside-only agent is on the ego's road
+    // (roadsideOnPath at relevance_radius_m): what the guidance is for.
+    trainer.logValidation({{"loss", loss / n},
+                           {"l2_m", l2 / n},
+                           {"l2_ego_only_m", l2_ego / n},
+                           {"l2_on_path_m", on_path / m},
+                           {"l2_ego_only_on_path_m", on_path_ego / m}});
   };
   if (trainer.step() == 0)
     validate();
@@ -580,7 +608,8 @@ void trainStage3(model::InfraModel& infra, model::EgoModel& ego, Trainer& traine
     PlanningTargets t;
     int64_t tokens = 0;
     const model::EgoTrainOutput o = forward(*in.train, cache, items, &t, &tokens);
-    const PlanningLossParts p = planningLoss(o.cooperative.waypoints, o.activation_coop, t, c);
+    const torch::Tensor weight = c.relevance_weight > 0 ? relevanceWeights(t, c.relevance_weight) : torch::Tensor();
+    const PlanningLossParts p = planningLoss(o.cooperative.waypoints, o.activation_coop, t, c, weight);
     torch::Tensor total = p.total;
     double ego_wp = 0.0;
     if (c.ego_only_weight > 0)

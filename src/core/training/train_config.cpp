@@ -41,6 +41,10 @@ void StageConfig::validate(const std::string& source) const
   need(activation_pos_weight > 0, "activation_pos_weight", "must be > 0");
   need(activation_roadside_weight >= 0, "activation_roadside_weight", "must be >= 0");
   need(activation_roadside_weight == 0 || stage == 3, "activation_roadside_weight", "only for stage 3");
+  need(collision_ego_length_m >= 0, "collision_ego_length_m", "must be >= 0");
+  need(relevance_weight >= 0, "relevance_weight", "must be >= 0");
+  need(relevance_weight == 0 || stage == 3, "relevance_weight", "only for stage 3");
+  need(relevance_radius_m > 0, "relevance_radius_m", "must be > 0");
   need(ratio >= 1, "ratio", "must be >= 1");
   need(max_guidance_age_s > 0, "max_guidance_age_s", "must be > 0");
   need(ego_only_weight >= 0, "ego_only_weight", "must be >= 0");
@@ -85,6 +89,9 @@ StageConfig loadStageConfig(const std::string& path, int stage)
         {"activation_weight", [&](const YAML::Node& v) { c.activation_weight = v.as<double>(); }},
         {"activation_pos_weight", [&](const YAML::Node& v) { c.activation_pos_weight = v.as<double>(); }},
         {"activation_roadside_weight", [&](const YAML::Node& v) { c.activation_roadside_weight = v.as<double>(); }},
+        {"collision_ego_length_m", [&](const YAML::Node& v) { c.collision_ego_length_m = v.as<double>(); }},
+        {"relevance_weight", [&](const YAML::Node& v) { c.relevance_weight = v.as<double>(); }},
+        {"relevance_radius_m", [&](const YAML::Node& v) { c.relevance_radius_m = v.as<double>(); }},
         {"ratio", [&](const YAML::Node& v) { c.ratio = v.as<int>(); }},
         {"max_guidance_age_s", [&](const YAML::Node& v) { c.max_guidance_age_s = v.as<double>(); }},
         {"train_planner", [&](const YAML::Node& v) { c.train_planner = v.as<bool>(); }},
