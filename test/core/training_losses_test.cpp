@@ -186,48 +186,51 @@ TEST(PlanningLosses, CollisionWithTheEgoBodyReachesWhatThePointEgoMisses)
               1e-5);
 }
 
-TEST(PlanningLosses, RoadsideOnPathFindsHiddenAgentsOnTheEgosRoad)
+TEST(PlanningLosses, RoadsideOnPathFindsHiddenAgentsWhereTheEgoWouldBe)
 {
+  // The ego drives at 2 m/s along x; its true path stops at (2, 0) from step 4 on.
   dataset::Sample s;
+  s.ego.velocity = Eigen::Vector2d(2.0, 0.0);
   s.future.xy.clear();
   s.future.yaw.clear();
   s.future.valid.clear();
   for (int k = 0; k < 10; ++k)
   {
-    s.future.xy.emplace_back(k + 1.0, 0.0);  // along x, 1 m per step
+    s.future.xy.emplace_back(std::min(k + 1.0, 2.0), 0.0);
     s.future.yaw.push_back(0.0);
     s.future.valid.push_back(1);
   }
   dataset::GtAgent a;
   a.track_id = "7";
   a.seen_by = dataset::kSeenByInfrastructure;
-  a.box.center = Eigen::Vector3d(5.0, 4.0, 0.0);
+  a.box.center = Eigen::Vector3d(6.0, 4.0, 0.0);
   a.box.l = 1.0;
   a.box.w = 1.0;
   s.agents.push_back(a);
-  // 4 m from waypoint (5, 0); the reach is the radius plus the half diagonal 0.707 m.
-  EXPECT_FALSE(roadsideOnPath(s, 3.0));
-  EXPECT_TRUE(roadsideOnPath(s, 3.5));
-  EXPECT_FALSE(roadsideOnPath(s, 0.0));
-  // Seen by the vehicle too: the vehicle knows it, no flag.
-  s.agents[0].seen_by = dataset::kSeenByVehicle | dataset::kSeenByInfrastructure;
-  EXPECT_FALSE(roadsideOnPath(s, 3.5));
-  // Hidden now, and later on the road: its future box at step 4 lies at (8, 0.5).
-  s.agents[0].seen_by = dataset::kSeenByInfrastructure;
+  // Labelled now only: nothing known of where it goes.
+  EXPECT_FALSE(roadsideOnPath(s, 10.0));
+  // At step index 4 (2.5 s) it stands at (5, 0.5); at constant velocity the ego would be at (5, 0)
+  // then, 0.5 m away; the true waypoint (2, 0) is 3.04 m away. The reach adds the half diagonal 0.707.
   dataset::GtAgent later = a;
-  later.box.center = Eigen::Vector3d(8.0, 0.5, 0.0);
-  s.future_agents[3].agents.push_back(later);
+  later.box.center = Eigen::Vector3d(5.0, 0.5, 0.0);
+  s.future_agents[4].agents.push_back(later);
   EXPECT_FALSE(roadsideOnPath(s, 3.0));  // that step's labels are not valid
-  s.future_agents[3].valid = 1;
-  EXPECT_TRUE(roadsideOnPath(s, 3.0));
-  // Another track there does not count, and the ego's road is only its valid waypoints.
-  s.future_agents[3].agents[0].track_id = "8";
+  s.future_agents[4].valid = 1;
+  EXPECT_TRUE(roadsideOnPath(s, 0.1));
+  EXPECT_FALSE(roadsideOnPath(s, 0.0));
+  // Standing still, the ego would stay at the origin: only the true waypoint (2, 0) is near.
+  s.ego.velocity = Eigen::Vector2d::Zero();
+  EXPECT_FALSE(roadsideOnPath(s, 2.2));
+  EXPECT_TRUE(roadsideOnPath(s, 2.4));
+  s.future.valid[4] = 0;  // and not where the true waypoint is not valid
+  EXPECT_FALSE(roadsideOnPath(s, 2.4));
+  s.ego.velocity = Eigen::Vector2d(2.0, 0.0);
+  // Seen by the vehicle too: the vehicle knows it, no flag; another track there does not count.
+  s.agents[0].seen_by = dataset::kSeenByVehicle | dataset::kSeenByInfrastructure;
   EXPECT_FALSE(roadsideOnPath(s, 3.0));
-  s.future_agents[3].agents[0].track_id = "7";
-  for (int k = 5; k < 10; ++k)
-    s.future.valid[static_cast<size_t>(k)] = 0;  // the path now ends at (5, 0): 3.04 m away
-  EXPECT_FALSE(roadsideOnPath(s, 2.0));
-  EXPECT_TRUE(roadsideOnPath(s, 2.5));
+  s.agents[0].seen_by = dataset::kSeenByInfrastructure;
+  s.future_agents[4].agents[0].track_id = "8";
+  EXPECT_FALSE(roadsideOnPath(s, 3.0));
 }
 
 TEST(PlanningLosses, ActivationBceWeightsOccupiedCells)

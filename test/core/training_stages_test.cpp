@@ -244,6 +244,32 @@ TEST_F(StagesTest, RoadsideOnlyCellsAreOccupiedCellsOfRoadsideOnlyAgents)
   }
 }
 
+TEST_F(StagesTest, SomeOccludedPedestrianFramesHaveARoadsideOnlyAgentOnTheEgosRoad)
+{
+  // In this short sequence the hidden pedestrian, still on the kerb, comes within 4-6 m of
+  // where the ego would drive: at 6 m some frames, not all, are flagged; a wider radius flags
+  // a superset; and the targets carry the flag.
+  std::vector<const dataset::Sample*> all;
+  size_t flagged = 0;
+  for (const auto& i : store_->all)
+  {
+    const dataset::Sample& s = store_->at(i);
+    all.push_back(&s);
+    const bool near = roadsideOnPath(s, 6.0);
+    flagged += near ? 1 : 0;
+    if (near)
+    {
+      EXPECT_TRUE(roadsideOnPath(s, 12.0)) << s.vehicle_frame;
+    }
+  }
+  EXPECT_GT(flagged, 0u);
+  EXPECT_LT(flagged, all.size());
+  const auto e = ego();
+  const int64_t cy = e->activation().config().cellsY(), cx = e->activation().config().cellsX();
+  EXPECT_EQ(planningTargets(all, cy, cx, 6.0).roadside_on_path.sum().item<double>(), static_cast<double>(flagged));
+  EXPECT_EQ(planningTargets(all, cy, cx).roadside_on_path.sum().item<double>(), 0.0);  // radius 0: off
+}
+
 TEST_F(StagesTest, Stage2LowersThePlanningLossAndLeavesTheLatentPathAlone)
 {
   auto m = ego();

@@ -58,9 +58,12 @@ PlanningTargets planningTargets(const std::vector<const dataset::Sample*>& sampl
                                 double relevance_radius_m = 0.0);
 
 // Whether the sample is one where the roadside's view can change the plan: an agent only the
-// roadside labels now (seen_by == kSeenByInfrastructure) is, now or at a valid future step,
-// within radius_m (plus its half diagonal) of a valid true waypoint, i.e. on the road the ego
-// will drive in the next 5 s. False for radius_m <= 0.
+// roadside labels now (seen_by == kSeenByInfrastructure) is, at a valid future step k, within
+// radius_m (plus its half diagonal) of where the ego would be then if it kept its velocity
+// (sample.ego.velocity (k + 1) 0.5 s), or of its true waypoint k. The true path alone almost
+// never qualifies: the expert already avoids what it yields to (on the default test split no
+// hidden agent comes within 3 m of it, while 10 % of the frames have one within 3 m of the
+// constant-velocity path). False for radius_m <= 0.
 bool roadsideOnPath(const dataset::Sample& sample, double radius_m);
 
 // Per-sample weights [B] for the cooperative losses: 1 + weight on roadside_on_path samples.

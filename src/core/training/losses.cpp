@@ -51,27 +51,28 @@ bool roadsideOnPath(const dataset::Sample& s, double radius_m)
 {
   if (!(radius_m > 0.0))
     return false;
-  const auto near = [&](const data::Box3d& box)
-  {
-    const double reach = radius_m + 0.5 * std::hypot(box.l, box.w);
-    for (size_t k = 0; k < s.future.xy.size() && k < s.future.valid.size(); ++k)
-      if (s.future.valid[k] && (box.center.head<2>() - s.future.xy[k]).norm() <= reach)
-        return true;
-    return false;
-  };
   for (const auto& a : s.agents)
   {
     if (a.seen_by != dataset::kSeenByInfrastructure)
       continue;
-    if (near(a.box))
-      return true;
-    for (const auto& fa : s.future_agents)
+    for (size_t k = 0; k < s.future_agents.size(); ++k)
     {
+      const dataset::FutureAgents& fa = s.future_agents[k];
       if (!fa.valid)
         continue;
       for (const auto& f : fa.agents)
-        if (f.track_id == a.track_id && near(f.box))
+      {
+        if (f.track_id != a.track_id)
+          continue;
+        const double reach = radius_m + 0.5 * std::hypot(f.box.l, f.box.w);
+        const Eigen::Vector2d c = f.box.center.head<2>();
+        const Eigen::Vector2d cv = s.ego.velocity * (dataset::kStepSeconds * static_cast<double>(k + 1));
+        if ((c - cv).norm() <= reach)
           return true;
+        if (k < s.future.xy.size() && k < s.future.valid.size() && s.future.valid[k] &&
+            (c - s.future.xy[k]).norm() <= reach)
+          return true;
+      }
     }
   }
   return false;
