@@ -1,6 +1,6 @@
 // Live ego state for the prompts (model::EgoState) and the sweep schedule of the infrastructure
-// model, as the ROS pipeline computes them frame by frame (no future frames, unlike the data
-// set's central differences):
+// model, as the ROS pipeline computes them frame by frame, from the past only (the data set's
+// dataset::egoStateAt takes the same backward differences of the recorded poses):
 //   - speed: the measured over-ground speed at the sweep (PerceptionQueries.sensor_velocity,
 //     BEV norm);
 //   - acceleration: the change of that speed since the previous sweep / the time between them;

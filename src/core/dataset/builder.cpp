@@ -315,9 +315,14 @@ EgoState egoStateAt(const std::vector<data::TimedPose>& poses, std::size_t k)
   {
     return e;
   }
-  // Velocity over ground from pose j - 1 to j, in the vehicle_lidar axes at j; nullopt if the
-  // stamps do not increase.
-  const auto velocityAt = [&poses](std::size_t j) -> std::optional<Eigen::Vector2d>
+  // Velocity over ground from pose j - 1 to j, in the vehicle_lidar axes at j, and the time
+  // between the two; nullopt if the stamps do not increase.
+  struct Step
+  {
+    Eigen::Vector2d velocity;
+    double dt;
+  };
+  const auto stepTo = [&poses](std::size_t j) -> std::optional<Step>
   {
     const double dt = seconds(poses[j].timestamp_us - poses[j - 1].timestamp_us);
     if (!(dt > 0.0))
@@ -325,23 +330,22 @@ EgoState egoStateAt(const std::vector<data::TimedPose>& poses, std::size_t k)
       return std::nullopt;
     }
     const Eigen::Vector3d dp = poses[j].lidar_to_world.translation() - poses[j - 1].lidar_to_world.translation();
-    return (poses[j].lidar_to_world.linear().transpose() * (dp / dt)).head<2>();
+    return Step{(poses[j].lidar_to_world.linear().transpose() * (dp / dt)).head<2>(), dt};
   };
-  const std::optional<Eigen::Vector2d> v = velocityAt(k);
-  if (!v)
+  const std::optional<Step> step = stepTo(k);
+  if (!step)
   {
     return e;
   }
-  const double dt = seconds(poses[k].timestamp_us - poses[k - 1].timestamp_us);
-  e.velocity = *v;
-  e.speed = v->norm();
-  e.yaw_rate = wrapAngle(yawOf(poses[k].lidar_to_world) - yawOf(poses[k - 1].lidar_to_world)) / dt;
+  e.velocity = step->velocity;
+  e.speed = step->velocity.norm();
+  e.yaw_rate = wrapAngle(yawOf(poses[k].lidar_to_world) - yawOf(poses[k - 1].lidar_to_world)) / step->dt;
   // Speed change from the previous step's backward speed (0 until two steps exist).
   if (k >= 2)
   {
-    if (const std::optional<Eigen::Vector2d> v_prev = velocityAt(k - 1))
+    if (const std::optional<Step> prev = stepTo(k - 1))
     {
-      e.acceleration = (e.speed - v_prev->norm()) / dt;
+      e.acceleration = (e.speed - prev->velocity.norm()) / step->dt;
     }
   }
   return e;
