@@ -552,8 +552,10 @@ void trainStage3(model::InfraModel& infra, model::EgoModel& ego, Trainer& traine
   for (const auto& i : items_all)
     on_path += roadsideOnPath(in.train->at(i), c.relevance_radius_m) ? 1 : 0;
   std::cerr << "[stage 3] " << on_path << " of them have a roadside-only agent on the ego's road (within "
-            << c.relevance_radius_m << " m)" << (c.relevance_weight > 0 ? ", weighted " : "")
-            << (c.relevance_weight > 0 ? std::to_string(1.0 + c.relevance_weight) + "x" : "") << "\n";
+            << c.relevance_radius_m << " m)";
+  if (c.relevance_weight > 0)
+    std::cerr << ", weighted " << 1.0 + c.relevance_weight << " x";
+  std::cerr << "\n";
 
   auto forward = [&](const SampleStore& store, const InfraTapCache& tc,
                      const std::vector<std::pair<size_t, size_t>>& items, PlanningTargets* targets, int64_t* tokens)
