@@ -63,7 +63,7 @@ once() {
 synth() { run synthesize_spd --out "spd_$1" --sequences "$2" --frames "$3" --seed "$4" --scenario mix > "spd_$1.json" 2> "spd_$1.log"; }
 once spd_train synth train 128 100 101
 once spd_val synth val 4 60 303
-once spd_test synth test 16 100 202
+once spd_test synth test 48 100 202
 samples() { run build_dataset --root "spd_$1" --out "samples_$1" --queries perception > "samples_$1.log" 2>&1; }
 qa() { run make_qa --dataset "samples_$1" --out "qa_$1.jsonl" > "qa_$1.log" 2>&1; }
 for s in train val test; do once "samples_$s" samples "$s"; done

@@ -59,6 +59,14 @@ stage3:  # HLA + G + IDLE + planning query, both backbones frozen
   activation_weight: 1.0
   activation_pos_weight: 10.0
   activation_roadside_weight: 5.0
+  # The frames where the roadside's view can change the plan (a hidden agent within 5 m of where
+  # the ego would be at constant velocity, 22 % of the train samples) weigh 5x, and the
+  # collision term sees the ego's body. In the experiment that chose this (same stage-1/2
+  # models, a held-out seed-902 set) the occluded families' collisions went from 5 (UniV2X) /
+  # 4 (oriented) to 3 / 0, against ego-only's 13 / 8, at the same L2.
+  relevance_weight: 4.0
+  relevance_radius_m: 5.0
+  collision_ego_length_m: 4.084
   ratio: 5
   max_guidance_age_s: 0.5
   # The paper's stage-3 set: the planner stays as stage 2 left it, so ego-only is stage 2's
