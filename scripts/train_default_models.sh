@@ -13,7 +13,7 @@
 # Resumable: every step leaves a DIR/<step>.done marker and is skipped once done; a training
 # stage that was interrupted continues from its checkpoint (train_dhvlm --resume), so after a
 # crash or the end of a session just run the script again. DIR defaults to
-# $DH_VLM_TRAIN_DIR or ~/.cache/dh_vlm/train_default (about 28 GB). Tools come from
+# $DH_VLM_TRAIN_DIR or ~/.cache/dh_vlm/train_default (about 35 GB). Tools come from
 # $DH_VLM_BIN when set (a build's devel/lib/dh_vlm), else from install/ via rosrun.
 set -euo pipefail
 export PATH=/usr/bin:/bin:/usr/sbin:/sbin:$PATH
