@@ -56,6 +56,11 @@ struct CollisionConfig
   double oriented_forward_shift = 0.0;
 };
 
+// Constant-velocity plan of a sample: waypoint k = sample.ego.velocity (k + 1) 0.5 s (m,
+// vehicle_lidar at its vehicle stamp), 10 of them: the evaluator's floor, and where the ego
+// would be without reacting to anything (training::roadsideOnPath).
+std::vector<Eigen::Vector2d> constantVelocityPlan(const Sample& sample);
+
 // Classes in the kUniV2X occupancy: vehicles and riders.
 bool inUniV2xOccupancy(data::ObjectClass cls);
 

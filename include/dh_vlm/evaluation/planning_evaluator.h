@@ -69,8 +69,8 @@ std::vector<Mode> parseModes(const std::string& text);
 // f32 | f16 | int8, or model::parseEncoding's float32 | float16 | int8; error naming "--encoding".
 model::GuidanceEncoding parseEncodingFlag(const std::string& text);
 
-// Constant-velocity plan of a sample: 10 waypoints (m, vehicle_lidar at its vehicle stamp).
-std::vector<Eigen::Vector2d> constantVelocityPlan(const dataset::Sample& sample);
+// Constant-velocity plan of a sample (dataset/planning_metrics.h).
+using dataset::constantVelocityPlan;
 
 // ---------------------------------------------------------------- the schedule of a sequence
 enum class GuidanceUse

@@ -139,6 +139,14 @@ std::array<int, kFutureSteps> trajectoryCollisions(const std::vector<Eigen::Vect
 
 PlanningMetrics::PlanningMetrics(const CollisionConfig& config) : config_(config) {}
 
+std::vector<Eigen::Vector2d> constantVelocityPlan(const Sample& sample)
+{
+  std::vector<Eigen::Vector2d> out;
+  for (int k = 0; k < kFutureSteps; ++k)
+    out.push_back(sample.ego.velocity * (kStepSeconds * (k + 1)));
+  return out;
+}
+
 void PlanningMetrics::add(const Sample& sample, const std::vector<Eigen::Vector2d>& planned)
 {
   add(sample.scenario, sample.future, sample.future_agents, planned);

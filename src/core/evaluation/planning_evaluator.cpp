@@ -129,14 +129,6 @@ model::GuidanceEncoding parseEncodingFlag(const std::string& text)
   }
 }
 
-std::vector<Eigen::Vector2d> constantVelocityPlan(const dataset::Sample& sample)
-{
-  std::vector<Eigen::Vector2d> out;
-  for (int k = 0; k < dataset::kFutureSteps; ++k)
-    out.push_back(sample.ego.velocity * (dataset::kStepSeconds * (k + 1)));
-  return out;
-}
-
 const char* guidanceUseName(GuidanceUse use)
 {
   switch (use)
@@ -619,7 +611,10 @@ void PlanningEvaluator::score(ModeResult& r, const dataset::Sample& s, const std
       rec.hit_type[p] = hit.type;
       for (const auto& a : s.agents)
         if (a.track_id == hit.track_id)
+        {
           rec.hit_seen_by[p] = a.seen_by;
+          break;
+        }
       break;
     }
   }

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "dh_vlm/common/error.h"
+#include "dh_vlm/dataset/planning_metrics.h"
 
 namespace dh_vlm
 {
@@ -51,6 +52,7 @@ bool roadsideOnPath(const dataset::Sample& s, double radius_m)
 {
   if (!(radius_m > 0.0))
     return false;
+  const std::vector<Eigen::Vector2d> cv = dataset::constantVelocityPlan(s);
   for (const auto& a : s.agents)
   {
     if (a.seen_by != dataset::kSeenByInfrastructure)
@@ -66,8 +68,7 @@ bool roadsideOnPath(const dataset::Sample& s, double radius_m)
           continue;
         const double reach = radius_m + 0.5 * std::hypot(f.box.l, f.box.w);
         const Eigen::Vector2d c = f.box.center.head<2>();
-        const Eigen::Vector2d cv = s.ego.velocity * (dataset::kStepSeconds * static_cast<double>(k + 1));
-        if ((c - cv).norm() <= reach)
+        if ((c - cv[k]).norm() <= reach)
           return true;
         if (k < s.future.xy.size() && k < s.future.valid.size() && s.future.valid[k] &&
             (c - s.future.xy[k]).norm() <= reach)
