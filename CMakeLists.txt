@@ -4,6 +4,14 @@
 cmake_minimum_required(VERSION 3.16)
 project(dh_vlm)
 
+# Rebuilds after a branch switch or in a second checkout reuse earlier objects when ccache is
+# installed (scripts/setup.sh installs it; CCACHE_BASEDIR lets checkouts share one cache).
+find_program(DH_VLM_CCACHE ccache)
+if(DH_VLM_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${DH_VLM_CCACHE})
+  set(CMAKE_C_COMPILER_LAUNCHER ${DH_VLM_CCACHE})
+endif()
+
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 if(NOT CMAKE_BUILD_TYPE)

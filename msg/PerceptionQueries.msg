@@ -23,6 +23,11 @@ uint8 source
 # ego's on vehicle and fused queries, zero for the roadside LiDAR. A side's agent velocities
 # are relative to it; fused agent velocities are over ground.
 geometry_msgs/Vector3 sensor_velocity
+# Whether sensor_velocity was measured (true) or is unknown (false): the first sweep of a
+# vehicle stream has no earlier pose to difference, so its velocity is unknown and reads zero.
+# Always true for the roadside LiDAR (fixed, zero by definition) and for fused queries whose
+# vehicle queries had it.
+bool sensor_velocity_known
 # Length of every agent feature (unitless count): 32 (agent_query.h kAgentFeatureDim) for one
 # side, 68 (query_fusion.h kFusedFeatureDim) after fusion.
 uint32 agent_feature_dim

@@ -22,6 +22,7 @@ packages=(
   # Python messages of our dependencies: rostopic echo / pub of the dh_vlm messages
   python3-geometry-msgs python3-sensor-msgs python3-nav-msgs python3-visualization-msgs python3-diagnostic-msgs
   xvfb xauth imagemagick
+  ccache
 )
 
 missing=()

@@ -267,6 +267,8 @@ void PerceptionRos::onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg)
   q.source = perception::sideSource(side_);
   q.boxes_stamp = stamp;
   q.sensor_velocity = out.ego_velocity;
+  // The roadside LiDAR does not move: its zero velocity is known by construction.
+  q.sensor_velocity_known = side_ == perception::Side::kInfrastructure || out.ego_velocity_known;
   q.agent_feature_dim = perception::kAgentFeatureDim;
   q.lane_feature_dim = perception::kLaneFeatureDim;
   q.agents = out.agents;

@@ -144,6 +144,7 @@ dh_vlm::PerceptionQueries toPerceptionQueriesMsg(const PerceptionQueriesData& qu
   msg.sensor_velocity.x = queries.sensor_velocity.x();
   msg.sensor_velocity.y = queries.sensor_velocity.y();
   msg.sensor_velocity.z = queries.sensor_velocity.z();
+  msg.sensor_velocity_known = queries.sensor_velocity_known;
   msg.source = static_cast<std::uint8_t>(queries.source);
   msg.agent_feature_dim = static_cast<std::uint32_t>(queries.agent_feature_dim);
   msg.lane_feature_dim = static_cast<std::uint32_t>(queries.lane_feature_dim);
@@ -203,6 +204,7 @@ PerceptionQueriesData fromPerceptionQueriesMsg(const dh_vlm::PerceptionQueries& 
   q.source = static_cast<perception::QuerySource>(msg.source);
   q.boxes_stamp = msg.boxes_stamp;
   q.sensor_velocity = Eigen::Vector3d(msg.sensor_velocity.x, msg.sensor_velocity.y, msg.sensor_velocity.z);
+  q.sensor_velocity_known = msg.sensor_velocity_known;
   q.agent_feature_dim = static_cast<int>(msg.agent_feature_dim);
   q.lane_feature_dim = static_cast<int>(msg.lane_feature_dim);
   q.agents.reserve(msg.agents.size());

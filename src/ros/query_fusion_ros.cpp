@@ -245,6 +245,7 @@ void QueryFusionRos::onInfrastructure(const dh_vlm::PerceptionQueries::ConstPtr&
   out.source = perception::QuerySource::kFused;
   out.boxes_stamp = fusion_stamp;
   out.sensor_velocity = input.ego_velocity;
+  out.sensor_velocity_known = !have_vehicle || latest_vehicle_->data.sensor_velocity_known;
   out.agent_feature_dim = fusion::kFusedFeatureDim;
   out.lane_feature_dim = perception::kLaneFeatureDim;
   out.agents = fused.agents;

@@ -85,9 +85,12 @@ struct SideOutput
   // a map or with map_queries false.
   MapQueries map;
   // Over-ground velocity of the sensor (m/s, sensor axes) from this and the previous sweep's
-  // sensor_to_map; zero on the first sweep and when either pose is not usable. QueryFusion's
+  // sensor_to_map; zero (and ego_velocity_known false) on the first sweep and when either pose is not usable. QueryFusion's
   // ego_velocity for the vehicle side.
   Eigen::Vector3d ego_velocity = Eigen::Vector3d::Zero();
+  // False when ego_velocity could not be measured (the first sweep with a pose, or a pose that
+  // did not advance in time): it then reads zero and must not be taken for a standstill.
+  bool ego_velocity_known = false;
   // Sweeps so far whose sensor_to_map was not finite; with track_in_map_frame the previous
   // usable pose stood in for it (identity before the first one).
   int bad_poses = 0;

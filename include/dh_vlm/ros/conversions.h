@@ -101,6 +101,8 @@ struct PerceptionQueriesData
   // Over-ground velocity of the producing sensor (m/s, header frame axes;
   // PerceptionQueries.sensor_velocity).
   Eigen::Vector3d sensor_velocity = Eigen::Vector3d::Zero();
+  // False when sensor_velocity is not a measurement (PerceptionQueries.sensor_velocity_known).
+  bool sensor_velocity_known = true;
   // Length of every agent / lane feature: perception::kAgentFeatureDim for one side,
   // fusion::kFusedFeatureDim for fused agents; perception::kLaneFeatureDim for lanes.
   int agent_feature_dim = perception::kAgentFeatureDim;

@@ -95,7 +95,8 @@ SideOutput SidePerception::process(const data::PointCloud& cloud, double stamp, 
   {
     const Eigen::Vector3d v_map = (sensor_to_map.translation() - last_pose_.translation()) / (stamp - last_pose_stamp_);
     out.ego_velocity = sensor_to_map.linear().transpose() * v_map;
-    if (!out.ego_velocity.allFinite())
+    out.ego_velocity_known = out.ego_velocity.allFinite();
+    if (!out.ego_velocity_known)
     {
       out.ego_velocity.setZero();
     }
