@@ -140,7 +140,7 @@ add_library(dh_vlm_ros SHARED ${DH_VLM_ROS_SOURCES})
 target_include_directories(dh_vlm_ros PUBLIC include)
 target_include_directories(dh_vlm_ros SYSTEM PUBLIC ${catkin_INCLUDE_DIRS})
 target_compile_options(dh_vlm_ros PRIVATE ${DH_VLM_WARNINGS})
-target_link_libraries(dh_vlm_ros PUBLIC dh_vlm_data dh_vlm_fusion dh_vlm_v2x ${catkin_LIBRARIES})
+target_link_libraries(dh_vlm_ros PUBLIC dh_vlm_data dh_vlm_fusion dh_vlm_dataset dh_vlm_v2x ${catkin_LIBRARIES})
 add_dependencies(dh_vlm_ros ${PROJECT_NAME}_generate_messages_cpp ${PROJECT_NAME}_gencfg ${catkin_EXPORTED_TARGETS})
 
 file(GLOB DH_VLM_NODELET_SOURCES CONFIGURE_DEPENDS src/nodelets/*.cpp)
@@ -171,7 +171,7 @@ set(DH_VLM_TOOL_LIBS_build_dataset dh_vlm_dataset)
 set(DH_VLM_TOOL_LIBS_make_qa dh_vlm_dataset)
 set(DH_VLM_TOOL_LIBS_cloud_stats dh_vlm_data)
 set(DH_VLM_TOOL_LIBS_dairv2x_to_bag dh_vlm_ros)
-set(DH_VLM_TOOL_LIBS_evaluate_bag dh_vlm_ros dh_vlm_dataset)
+set(DH_VLM_TOOL_LIBS_evaluate_bag dh_vlm_ros)
 set(DH_VLM_TOOL_LIBS_evaluate_perception dh_vlm_fusion)
 set(DH_VLM_TOOL_LIBS_evaluate_planning dh_vlm_evaluation)
 set(DH_VLM_TOOL_LIBS_bench_perception dh_vlm_fusion dh_vlm_sim)
@@ -267,7 +267,7 @@ if(CATKIN_ENABLE_TESTING)
   dh_vlm_cli_test(bench_llm FLAGS --arch --model --random-weights --dtype --storage --prompt-tokens --gen-tokens
                   --threads --seed --repeat --tune --no-packed --team --no-team --json --kernels MALFORMED
                   --gen-tokens 1.5 ARGS --model ${DH_VLM_TINY_MODEL} --prompt-tokens 4 --gen-tokens 1 --repeat 1)
-  dh_vlm_cli_test(build_dataset FLAGS --root --out --split --queries --grid-size --grid-resolution --max-samples
+  dh_vlm_cli_test(build_dataset FLAGS --root --format --spd-root --out --split --queries --grid-size --grid-resolution --max-samples
                   --no-point-stats MALFORMED --queries bogus ARGS --root %TMP%/none --out %TMP%/ds)
   dh_vlm_cli_test(make_qa FLAGS --dataset --out --stride --max-candidates --stats-json MALFORMED --stride x
                   ARGS --dataset %TMP%/none --out %TMP%/qa.jsonl)

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Installs every Debian package dh_vlm needs (only the missing ones) and builds the
-# package with colcon in Release. Idempotent: a second run installs nothing and only
-# lets colcon confirm the build is up to date.
+# package with colcon in Release: the libraries, nodelets and tools the demo and users need.
+# The test targets are built by scripts/test.sh (DH_VLM_BUILD_TESTS=1 here builds them too).
+# Idempotent: a second run installs nothing and only lets colcon confirm the build is up to
+# date. With ccache installed (it is in the list) rebuilds reuse earlier objects.
 set -euo pipefail
 export PATH=/usr/bin:/bin:/usr/sbin:/sbin:$PATH
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -43,8 +45,16 @@ fi
 
 cd "$root"
 jobs=${DH_VLM_JOBS:-$(nproc)}
-echo "setup: colcon build (Release, $jobs jobs)"
-MAKEFLAGS="-j$jobs" colcon build --base-paths "$root" \
+test_args=(--catkin-skip-building-tests)
+what="libraries, nodelets, tools"
+if [ "${DH_VLM_BUILD_TESTS:-0}" = 1 ]; then
+  test_args=()
+  what="libraries, nodelets, tools and tests"
+fi
+# One cache for every checkout of the package (worktrees, a fresh clone beside an old one).
+export CCACHE_BASEDIR=${CCACHE_BASEDIR:-$(dirname "$root")}
+echo "setup: colcon build (Release, $jobs jobs: $what)"
+MAKEFLAGS="-j$jobs" colcon build --base-paths "$root" "${test_args[@]}" \
   --cmake-args -DCMAKE_BUILD_TYPE=Release -DCATKIN_ENABLE_TESTING=ON \
   --event-handlers console_direct+ ${DH_VLM_COLCON_ARGS:-}
 echo "setup: done; source $root/install/setup.sh (with set +u) to use rosrun dh_vlm ..."

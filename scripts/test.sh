@@ -6,7 +6,8 @@ export PATH=/usr/bin:/bin:/usr/sbin:/sbin:$PATH
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 
-"$root/scripts/setup.sh"
+# The set-up builds what the demo needs; the test targets are built here.
+DH_VLM_BUILD_TESTS=1 "$root/scripts/setup.sh"
 
 rm -rf "$root/build/dh_vlm/test_results"
 set +e

@@ -10,6 +10,8 @@
 
 #include <cmath>
 #include <cstring>
+#include <sstream>
+#include <utility>
 
 namespace dh_vlm
 {
@@ -326,6 +328,130 @@ visualization_msgs::MarkerArray toBoxMarkers(const std::vector<data::Label>& lab
     array.markers.push_back(text);
   }
   return array;
+}
+
+std::uint8_t labelSeenBy(const data::Label& label, LabelSet set)
+{
+  constexpr std::uint8_t kVehicle = dh_vlm::GroundTruthObject::SEEN_BY_VEHICLE;
+  constexpr std::uint8_t kInfrastructure = dh_vlm::GroundTruthObject::SEEN_BY_INFRASTRUCTURE;
+  switch (set)
+  {
+    case LabelSet::kVehicle:
+      return kVehicle;
+    case LabelSet::kInfrastructure:
+      return kInfrastructure;
+    case LabelSet::kCooperative:
+      break;
+  }
+  if (!label.has_cooperative)
+  {
+    return dh_vlm::GroundTruthObject::SEEN_BY_UNKNOWN;
+  }
+  const std::string& side = label.cooperative.from_side;
+  if (side == "veh")
+  {
+    return kVehicle;
+  }
+  if (side == "inf")
+  {
+    return kInfrastructure;
+  }
+  if (side == "coop")
+  {
+    return kVehicle | kInfrastructure;
+  }
+  return dh_vlm::GroundTruthObject::SEEN_BY_UNKNOWN;
+}
+
+namespace
+{
+std::string headerContext(const std_msgs::Header& header)
+{
+  std::ostringstream s;
+  s << "GroundTruthObjects (" << header.frame_id << ", " << header.stamp << ")";
+  return s.str();
+}
+
+void requireBox(const data::Box3d& box, const std::string& context, const std::string& field)
+{
+  if (!box.center.allFinite() || !std::isfinite(box.yaw))
+  {
+    throw Error(context, field, "non-finite box centre or yaw");
+  }
+  for (const auto& [name, v] : {std::pair<const char*, double>{"length", box.l}, {"width", box.w}, {"height", box.h}})
+  {
+    if (!std::isfinite(v) || v < 0.0)
+    {
+      throw Error(context, field + "." + name, "expected a finite size >= 0, got " + std::to_string(v));
+    }
+  }
+}
+}  // namespace
+
+dh_vlm::GroundTruthObjects toGroundTruthObjectsMsg(const std::vector<data::Label>& labels,
+                                                    const std_msgs::Header& header, LabelSet set)
+{
+  dh_vlm::GroundTruthObjects msg;
+  msg.header = header;
+  msg.labels = static_cast<std::uint8_t>(set);
+  msg.objects.reserve(labels.size());
+  const std::string context = headerContext(header);
+  for (std::size_t i = 0; i < labels.size(); ++i)
+  {
+    const data::Label& label = labels[i];
+    requireBox(label.box, context, "objects[" + std::to_string(i) + "]");
+    dh_vlm::GroundTruthObject o;
+    o.class_name = label.type_name.empty() ? data::objectClassName(label.type) : label.type_name;
+    o.track_id = label.track_id;
+    o.center.x = label.box.center.x();
+    o.center.y = label.box.center.y();
+    o.center.z = label.box.center.z();
+    o.length = label.box.l;
+    o.width = label.box.w;
+    o.height = label.box.h;
+    o.yaw = label.box.yaw;
+    o.seen_by = labelSeenBy(label, set);
+    msg.objects.push_back(std::move(o));
+  }
+  return msg;
+}
+
+std::vector<GroundTruthObjectData> fromGroundTruthObjectsMsg(const dh_vlm::GroundTruthObjects& msg)
+{
+  const std::string context = headerContext(msg.header);
+  if (msg.labels > dh_vlm::GroundTruthObjects::LABELS_INFRASTRUCTURE)
+  {
+    throw Error(context, "labels", "unknown label set " + std::to_string(msg.labels));
+  }
+  std::vector<GroundTruthObjectData> out;
+  out.reserve(msg.objects.size());
+  for (std::size_t i = 0; i < msg.objects.size(); ++i)
+  {
+    const dh_vlm::GroundTruthObject& o = msg.objects[i];
+    const std::string field = "objects[" + std::to_string(i) + "]";
+    GroundTruthObjectData d;
+    d.type = data::parseObjectClass(o.class_name);
+    // A label written as Unknown stays Unknown; any other unparsable name is an error, never a guess.
+    if (d.type == data::ObjectClass::kUnknown && o.class_name != data::objectClassName(data::ObjectClass::kUnknown))
+    {
+      throw Error(context, field + ".class_name", "not a DAIR-V2X class: '" + o.class_name + "'");
+    }
+    d.class_name = o.class_name;
+    d.track_id = o.track_id;
+    d.box.center = Eigen::Vector3d(o.center.x, o.center.y, o.center.z);
+    d.box.l = o.length;
+    d.box.w = o.width;
+    d.box.h = o.height;
+    d.box.yaw = o.yaw;
+    requireBox(d.box, context, field);
+    if (o.seen_by > (dh_vlm::GroundTruthObject::SEEN_BY_VEHICLE | dh_vlm::GroundTruthObject::SEEN_BY_INFRASTRUCTURE))
+    {
+      throw Error(context, field + ".seen_by", "expected 0..3, got " + std::to_string(o.seen_by));
+    }
+    d.seen_by = o.seen_by;
+    out.push_back(std::move(d));
+  }
+  return out;
 }
 
 nav_msgs::Path toPath(const data::EgoFuture& future, const std_msgs::Header& header, double step_s)

@@ -141,6 +141,15 @@ tf2_msgs::TFMessage tfMessage(std::vector<geometry_msgs::TransformStamped> trans
   return msg;
 }
 
+// The labels of one frame twice: rviz markers and the typed list evaluation reads.
+void writeGroundTruth(BagRecorder& bag, const char* markers_topic, const char* list_topic, const ros::Time& stamp,
+                      const std::vector<data::Label>& labels, const std::string& frame, LabelSet set)
+{
+  const std_msgs::Header header = makeHeader(stamp, frame);
+  bag.write(markers_topic, stamp, toBoxMarkers(labels, header));
+  bag.write(list_topic, stamp, toGroundTruthObjectsMsg(labels, header, set));
+}
+
 // Camera images are a separate download of the DAIR-V2X releases, so a root may lack them: a
 // missing image file leaves only that image out (the frame's clouds, labels and tf are still
 // written) and is reported in the summary, naming the file. An image that exists but does not
@@ -485,7 +494,9 @@ void writeVehicleFrames(BagRecorder& bag, SpdSequenceJob& job, const SpdSequence
     bag.write(kTfTopic, stamp,
               tfMessage({toTransformStamped(novatel_to_world, stamp, kWorldFrame, kVehicleNovatelFrame)}));
     bag.write(kVehiclePointsTopic, stamp, toPointCloud2(cloud, makeHeader(stamp, kVehicleLidarFrame)));
-    bag.write(kGroundTruthObjectsTopic, stamp, toBoxMarkers(labels, makeHeader(stamp, kVehicleLidarFrame)));
+    writeGroundTruth(bag, kGroundTruthObjectsTopic, kGroundTruthObjectListTopic, stamp, labels, kVehicleLidarFrame,
+                     pair != nullptr ? LabelSet::kCooperative : LabelSet::kVehicle);
+    ++(pair != nullptr ? job.summary.cooperative_label_frames : job.summary.vehicle_label_frames);
 
     const data::EgoFuture future = data::computeEgoFuture(ego.poses, ego.pose_index[i]);
     const double speed = data::egoSpeed(ego.poses, ego.pose_index[i]);
@@ -583,216 +594,363 @@ BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::strin
 
 namespace
 {
-// frame_id -> {pointcloud_timestamp, image_timestamp} (us) of one side's data_info.json of
-// DAIR-V2X-C. The core reader of DAIR-V2X-C does not expose them; the bag needs them.
-struct SideTimes
+// The per-record state every step of writeDairV2xCRecordBag reads.
+struct DairV2xCJob
 {
-  std::int64_t pointcloud_us = 0;
-  std::int64_t image_us = 0;
-};
-
-std::int64_t parseMicroseconds(const nlohmann::json& value, const std::string& file, const std::string& field)
-{
-  try
-  {
-    if (value.is_string())
-    {
-      std::size_t used = 0;
-      const std::string text = value.get<std::string>();
-      const long long v = std::stoll(text, &used);
-      if (used != text.size())
-      {
-        throw std::invalid_argument(text);
-      }
-      return v;
-    }
-    if (value.is_number())
-    {
-      return value.get<std::int64_t>();
-    }
-  }
-  catch (const std::exception&)
-  {
-  }
-  throw Error(file, field, "not a timestamp in microseconds: " + value.dump());
-}
-
-std::map<std::string, SideTimes> readSideTimes(const std::string& root, const std::string& side)
-{
-  const std::string path = (std::filesystem::path(root) / side / "data_info.json").string();
-  std::ifstream in(path);
-  if (!in)
-  {
-    throw Error(path, "", "cannot open (needed for the frame timestamps)");
-  }
-  nlohmann::json records;
-  try
-  {
-    in >> records;
-  }
-  catch (const nlohmann::json::exception& e)
-  {
-    throw Error(path, "", std::string("malformed JSON: ") + e.what());
-  }
-  if (!records.is_array())
-  {
-    throw Error(path, "", "expected a JSON list of records");
-  }
-  std::map<std::string, SideTimes> times;
-  for (std::size_t i = 0; i < records.size(); ++i)
-  {
-    const nlohmann::json& r = records[i];
-    const std::string at = "[" + std::to_string(i) + "].";
-    std::string frame_id;
-    if (r.contains("frame_id") && r["frame_id"].is_string())
-    {
-      frame_id = r["frame_id"].get<std::string>();
-    }
-    else if (r.contains("pointcloud_path") && r["pointcloud_path"].is_string())
-    {
-      frame_id = std::filesystem::path(r["pointcloud_path"].get<std::string>()).stem().string();
-    }
-    else
-    {
-      throw Error(path, at + "frame_id", "missing (and no pointcloud_path to take it from)");
-    }
-    if (!r.contains("pointcloud_timestamp"))
-    {
-      throw Error(path, at + "pointcloud_timestamp", "missing");
-    }
-    SideTimes t;
-    t.pointcloud_us = parseMicroseconds(r["pointcloud_timestamp"], path, at + "pointcloud_timestamp");
-    t.image_us = r.contains("image_timestamp") ? parseMicroseconds(r["image_timestamp"], path, at + "image_timestamp")
-                                               : t.pointcloud_us;
-    times[frame_id] = t;
-  }
-  return times;
-}
-
-const SideTimes& lookupTimes(const std::map<std::string, SideTimes>& times, const std::string& root,
-                             const std::string& side, const std::string& frame_id)
-{
-  const auto it = times.find(frame_id);
-  if (it == times.end())
-  {
-    throw Error((std::filesystem::path(root) / side / "data_info.json").string(), "frame_id",
-                "no record for frame " + frame_id);
-  }
-  return it->second;
-}
-
-}  // namespace
-
-BagSummary writeDairV2xCBag(const data::DairV2xCDataset& dataset, const std::string& bag_path,
-                            const BagWriterOptions& options)
-{
-  BagSummary summary;
-  const auto vehicle_times = readSideTimes(dataset.root(), "vehicle-side");
-  const auto infra_times = readSideTimes(dataset.root(), "infrastructure-side");
-
-  struct Item
-  {
-    const data::DairV2xCFrame* frame;
-    SideTimes vehicle;
-    SideTimes infra;
-  };
-  std::vector<Item> items;
-  for (const data::DairV2xCFrame& frame : dataset.frames())
-  {
-    Item item{&frame, {}, {}};
-    const bool ok = tryFrame(
-        options, summary, "cooperative frame " + frame.vehicle_frame,
-        [&]()
-        {
-          item.vehicle = lookupTimes(vehicle_times, dataset.root(), "vehicle-side", frame.vehicle_frame);
-          item.infra = lookupTimes(infra_times, dataset.root(), "infrastructure-side", frame.infrastructure_frame);
-        });
-    if (ok)
-    {
-      items.push_back(item);
-    }
-  }
-  std::stable_sort(items.begin(), items.end(),
-                   [](const Item& a, const Item& b) { return a.vehicle.pointcloud_us < b.vehicle.pointcloud_us; });
-
-  BagRecorder bag(bag_path, summary);
-  const std::size_t total = items.size();
+  const data::DairV2xCDataset& dataset;
+  const data::DairV2xCRecord& record;
+  const BagWriterOptions& options;
+  BagSummary& summary;
+  std::size_t total = 0;
   std::size_t done = 0;
-  for (const Item& item : items)
+
+  const data::DairV2xCSideFrame& vehicleFrame(std::size_t i) const
   {
-    const data::DairV2xCFrame& frame = *item.frame;
-    data::VehicleCalib calib;
-    Eigen::Isometry3d infra_to_world = Eigen::Isometry3d::Identity();
-    data::PointCloud vehicle_cloud;
-    data::PointCloud infra_cloud;
-    std::vector<data::Label> labels;
-    cv::Mat vehicle_image;
-    cv::Mat infra_image;
-    const bool ok = tryFrame(options, summary, "cooperative frame " + frame.vehicle_frame,
-                             [&]()
-                             {
-                               calib = dataset.loadVehicleCalib(frame);
-                               infra_to_world = dataset.infraLidarToWorld(frame);
-                               vehicle_cloud = dataset.loadVehicleCloud(frame);
-                               infra_cloud = dataset.loadInfrastructureCloud(frame);
-                               labels = dataset.loadCooperativeLabels(frame);
-                               if (options.images)
-                               {
-                                 vehicle_image =
-                                     loadImageIfPresent(frame.vehicle_image_path.empty()
-                                                            ? std::string()
-                                                            : dataset.resolve("vehicle-side", frame.vehicle_image_path),
-                                                        "vehicle image of cooperative frame " + frame.vehicle_frame,
-                                                        summary, [&]() { return dataset.loadVehicleImage(frame); });
-                                 infra_image = loadImageIfPresent(
-                                     frame.infrastructure_image_path.empty()
-                                         ? std::string()
-                                         : dataset.resolve("infrastructure-side", frame.infrastructure_image_path),
-                                     "infrastructure image of cooperative frame " + frame.vehicle_frame, summary,
-                                     [&]() { return dataset.loadInfrastructureImage(frame); });
-                               }
-                             });
-    if (ok)
-    {
-      const ros::Time tv = timeFromMicroseconds(item.vehicle.pointcloud_us);
-      const ros::Time ti = timeFromMicroseconds(item.infra.pointcloud_us);
-      // Every edge is dynamic here: consecutive DAIR-V2X-C frames may come from different
-      // intersections (and vehicles), so nothing is static over the bag.
-      bag.write(kTfTopic, tv,
-                tfMessage({toTransformStamped(calib.novatel_to_world, tv, kWorldFrame, kVehicleNovatelFrame),
-                           toTransformStamped(calib.lidar_to_novatel, tv, kVehicleNovatelFrame, kVehicleLidarFrame)}));
-      bag.write(kTfTopic, ti,
-                tfMessage({toTransformStamped(infra_to_world, ti, kWorldFrame, kInfrastructureLidarFrame)}));
-      bag.write(kVehiclePointsTopic, tv, toPointCloud2(vehicle_cloud, makeHeader(tv, kVehicleLidarFrame)));
-      bag.write(kInfrastructurePointsTopic, ti, toPointCloud2(infra_cloud, makeHeader(ti, kInfrastructureLidarFrame)));
-      // label_world boxes are in world coordinates.
-      bag.write(kGroundTruthObjectsTopic, tv, toBoxMarkers(labels, makeHeader(tv, kWorldFrame)));
-      if (!vehicle_image.empty())
-      {
-        const ros::Time t = timeFromMicroseconds(item.vehicle.image_us);
-        bag.write(kVehicleImageTopic, t, toImageMsg(vehicle_image, makeHeader(t, kVehicleCameraFrame)));
-      }
-      if (!infra_image.empty())
-      {
-        const ros::Time t = timeFromMicroseconds(item.infra.image_us);
-        bag.write(kInfrastructureImageTopic, t, toImageMsg(infra_image, makeHeader(t, kInfrastructureCameraFrame)));
-      }
-      ++summary.vehicle_frames;
-      ++summary.infrastructure_frames;
-      ++summary.cooperative_frames;
-    }
+    return dataset.vehicleFrames()[record.vehicle_frames[i]];
+  }
+  const data::DairV2xCSideFrame& infraFrame(std::size_t i) const
+  {
+    return dataset.infrastructureFrames()[record.infrastructure_frames[i]];
+  }
+  void frameDone()
+  {
     ++done;
     if (options.progress)
     {
       options.progress(done, total);
     }
   }
-  if (summary.topics.empty())
+};
+
+// Vehicle calibration per frame of the record. A frame whose pose file (novatel_to_world or
+// lidar_to_novatel) does not exist has no pose: it is written without tf, ego future and command,
+// and the summary says so; other calibration errors are errors (or skips with skip_missing).
+struct DairV2xCVehiclePoses
+{
+  std::vector<std::optional<data::VehicleCalib>> calib;  // like record.vehicle_frames
+  std::vector<bool> skipped;                             // failed to load (not just absent)
+  std::vector<data::TimedPose> poses;                    // the frames with calibration, in time order
+  std::vector<std::size_t> pose_index;                   // frame -> poses (valid where calib)
+  const data::VehicleCalib* first = nullptr;
+};
+
+DairV2xCVehiclePoses readVehiclePoses(DairV2xCJob& job)
+{
+  namespace fs = std::filesystem;
+  DairV2xCVehiclePoses out;
+  const std::size_t n = job.record.vehicle_frames.size();
+  out.calib.resize(n);
+  out.skipped.assign(n, false);
+  out.pose_index.assign(n, 0);
+  std::size_t without_pose = 0;
+  for (std::size_t i = 0; i < n; ++i)
   {
-    throw Error(dataset.root(), "cooperative/data_info.json", "no frame could be written");
+    const data::DairV2xCSideFrame& frame = job.vehicleFrame(i);
+    const fs::path calib_dir = fs::path(job.dataset.root()) / "vehicle-side" / "calib";
+    std::string absent;
+    for (const char* kind : {"novatel_to_world", "lidar_to_novatel"})
+    {
+      const fs::path file = calib_dir / kind / (frame.frame_id + ".json");
+      if (absent.empty() && !fs::exists(file))
+      {
+        absent = file.string();
+      }
+    }
+    if (!absent.empty())
+    {
+      ++without_pose;
+      job.summary.warnings.push_back("vehicle frame " + frame.frame_id + ": no pose (" + absent +
+                                     ": file not found): written without tf, " + kGroundTruthEgoFutureTopic +
+                                     " and " + kVehicleCommandTopic);
+      continue;
+    }
+    out.skipped[i] = !tryFrame(job.options, job.summary, "vehicle frame " + frame.frame_id,
+                               [&]() { out.calib[i] = job.dataset.loadVehicleCalib(frame.frame_id); });
+    if (out.calib[i])
+    {
+      out.pose_index[i] = out.poses.size();
+      out.poses.push_back({frame.pointcloud_timestamp_us, out.calib[i]->lidarToWorld()});
+      if (out.first == nullptr)
+      {
+        out.first = &*out.calib[i];
+      }
+    }
+  }
+  job.summary.frames_without_pose = without_pose;
+  return out;
+}
+
+// The DAIR-V2X-C offset (a world-frame shift of the roadside pose) that applies to each roadside
+// frame: its own pair's, else that of the pair nearest in roadside time, else zero.
+std::vector<data::SystemErrorOffset> dairV2xCOffsetsPerInfraFrame(const DairV2xCJob& job)
+{
+  std::vector<std::pair<std::int64_t, data::SystemErrorOffset>> known;  // roadside time, offset
+  std::map<std::string, data::SystemErrorOffset> own;
+  for (std::size_t p : job.record.pairs)
+  {
+    const data::DairV2xCFrame& pair = job.dataset.frames()[p];
+    own[pair.infrastructure_frame] = pair.system_error_offset;
+    if (const data::DairV2xCSideFrame* f = job.dataset.infrastructureFrame(pair.infrastructure_frame))
+    {
+      known.emplace_back(f->pointcloud_timestamp_us, pair.system_error_offset);
+    }
+  }
+  std::vector<data::SystemErrorOffset> out(job.record.infrastructure_frames.size());
+  for (std::size_t i = 0; i < out.size(); ++i)
+  {
+    const data::DairV2xCSideFrame& frame = job.infraFrame(i);
+    if (const auto it = own.find(frame.frame_id); it != own.end())
+    {
+      out[i] = it->second;
+      continue;
+    }
+    std::int64_t best = std::numeric_limits<std::int64_t>::max();
+    for (const auto& [t, offset] : known)
+    {
+      const std::int64_t gap = std::llabs(t - frame.pointcloud_timestamp_us);
+      if (gap < best)
+      {
+        best = gap;
+        out[i] = offset;
+      }
+    }
+  }
+  return out;
+}
+
+void writeDairV2xCVehicleFrames(BagRecorder& bag, DairV2xCJob& job, const DairV2xCVehiclePoses& ego)
+{
+  for (std::size_t i = 0; i < job.record.vehicle_frames.size(); ++i)
+  {
+    const data::DairV2xCSideFrame& frame = job.vehicleFrame(i);
+    if (ego.skipped[i])
+    {
+      job.frameDone();
+      continue;
+    }
+    const data::DairV2xCFrame* pair = job.dataset.pairOfVehicleFrame(frame.frame_id);
+    const ros::Time stamp = timeFromMicroseconds(frame.pointcloud_timestamp_us);
+    data::PointCloud cloud;
+    std::vector<data::Label> labels;
+    cv::Mat image;
+    const bool ok = tryFrame(job.options, job.summary, "vehicle frame " + frame.frame_id,
+                             [&]()
+                             {
+                               cloud = job.dataset.loadVehicleCloud(frame);
+                               // Cooperative labels (world frame) on paired frames, the vehicle's own
+                               // LiDAR labels elsewhere.
+                               labels = pair != nullptr ? job.dataset.loadCooperativeLabels(*pair)
+                                                        : job.dataset.loadVehicleLabels(frame);
+                               if (job.options.images)
+                               {
+                                 image = loadImageIfPresent(
+                                     frame.image_path.empty() ? std::string()
+                                                              : job.dataset.resolve("vehicle-side", frame.image_path),
+                                     "vehicle image of frame " + frame.frame_id, job.summary,
+                                     [&]() { return job.dataset.loadVehicleImage(frame); });
+                               }
+                             });
+    if (!ok)
+    {
+      job.frameDone();
+      continue;
+    }
+    const std::optional<data::VehicleCalib>& calib = ego.calib[i];
+    if (calib)
+    {
+      bag.write(kTfTopic, stamp,
+                tfMessage({toTransformStamped(calib->novatel_to_world, stamp, kWorldFrame, kVehicleNovatelFrame)}));
+    }
+    bag.write(kVehiclePointsTopic, stamp, toPointCloud2(cloud, makeHeader(stamp, kVehicleLidarFrame)));
+    if (pair != nullptr)
+    {
+      writeGroundTruth(bag, kGroundTruthObjectsTopic, kGroundTruthObjectListTopic, stamp, labels, kWorldFrame,
+                       LabelSet::kCooperative);
+      ++job.summary.cooperative_label_frames;
+      ++job.summary.cooperative_frames;
+    }
+    else
+    {
+      writeGroundTruth(bag, kGroundTruthObjectsTopic, kGroundTruthObjectListTopic, stamp, labels, kVehicleLidarFrame,
+                       LabelSet::kVehicle);
+      ++job.summary.vehicle_label_frames;
+    }
+    if (calib)
+    {
+      const data::EgoFuture future = data::computeEgoFuture(ego.poses, ego.pose_index[i]);
+      const double speed = data::egoSpeed(ego.poses, ego.pose_index[i]);
+      bag.write(kVehicleCommandTopic, stamp,
+                toDrivingCommandMsg(future.command, speed, makeHeader(stamp, kVehicleLidarFrame)));
+      bag.write(kGroundTruthEgoFutureTopic, stamp, toPath(future, makeHeader(stamp, kVehicleLidarFrame)));
+    }
+    if (!image.empty())
+    {
+      const ros::Time image_stamp = timeFromMicroseconds(frame.image_timestamp_us);
+      bag.write(kVehicleImageTopic, image_stamp, toImageMsg(image, makeHeader(image_stamp, kVehicleCameraFrame)));
+    }
+    ++job.summary.vehicle_frames;
+    job.frameDone();
+  }
+}
+
+void writeDairV2xCInfraFrames(BagRecorder& bag, DairV2xCJob& job, const std::vector<Eigen::Isometry3d>& infra_to_world,
+                              const std::vector<bool>& have_pose, bool pose_static)
+{
+  for (std::size_t i = 0; i < job.record.infrastructure_frames.size(); ++i)
+  {
+    const data::DairV2xCSideFrame& frame = job.infraFrame(i);
+    if (!have_pose[i])
+    {
+      job.frameDone();
+      continue;
+    }
+    const ros::Time stamp = timeFromMicroseconds(frame.pointcloud_timestamp_us);
+    data::PointCloud cloud;
+    std::vector<data::Label> labels;
+    cv::Mat image;
+    const bool ok = tryFrame(job.options, job.summary, "infrastructure frame " + frame.frame_id,
+                             [&]()
+                             {
+                               cloud = job.dataset.loadInfrastructureCloud(frame);
+                               labels = job.dataset.loadInfrastructureLabels(frame);
+                               if (job.options.images)
+                               {
+                                 image = loadImageIfPresent(
+                                     frame.image_path.empty()
+                                         ? std::string()
+                                         : job.dataset.resolve("infrastructure-side", frame.image_path),
+                                     "infrastructure image of frame " + frame.frame_id, job.summary,
+                                     [&]() { return job.dataset.loadInfrastructureImage(frame); });
+                               }
+                             });
+    if (!ok)
+    {
+      job.frameDone();
+      continue;
+    }
+    if (!pose_static)
+    {
+      bag.write(kTfTopic, stamp,
+                tfMessage({toTransformStamped(infra_to_world[i], stamp, kWorldFrame, kInfrastructureLidarFrame)}));
+    }
+    bag.write(kInfrastructurePointsTopic, stamp, toPointCloud2(cloud, makeHeader(stamp, kInfrastructureLidarFrame)));
+    writeGroundTruth(bag, kInfrastructureGroundTruthObjectsTopic, kInfrastructureGroundTruthObjectListTopic, stamp,
+                     labels, kInfrastructureLidarFrame, LabelSet::kInfrastructure);
+    ++job.summary.infrastructure_label_frames;
+    if (!image.empty())
+    {
+      const ros::Time image_stamp = timeFromMicroseconds(frame.image_timestamp_us);
+      bag.write(kInfrastructureImageTopic, image_stamp,
+                toImageMsg(image, makeHeader(image_stamp, kInfrastructureCameraFrame)));
+    }
+    ++job.summary.infrastructure_frames;
+    job.frameDone();
+  }
+}
+
+}  // namespace
+
+BagSummary writeDairV2xCRecordBag(const data::DairV2xCDataset& dataset, const std::string& batch_id,
+                                  const std::string& bag_path, const BagWriterOptions& options)
+{
+  if (!dataset.hasSideFrames())
+  {
+    throw Error(dataset.root(), "vehicle-side/data_info.json, infrastructure-side/data_info.json",
+                "not found: the side records are needed for every frame's time and pose");
+  }
+  const data::DairV2xCRecord& record = dataset.record(batch_id);
+  BagSummary summary;
+  summary.sequence_id = record.batch_id;
+  summary.intersection = record.intersection_loc;
+  DairV2xCJob job{dataset, record, options, summary};
+  job.total = record.vehicle_frames.size() + record.infrastructure_frames.size();
+  if (record.vehicle_frames.empty())
+  {
+    throw Error(dataset.root(), "vehicle-side/data_info.json",
+                "record with batch_id '" + record.batch_id + "' has no vehicle frame");
+  }
+
+  const DairV2xCVehiclePoses ego = readVehiclePoses(job);
+  if (ego.first == nullptr)
+  {
+    throw Error(dataset.root(), "record " + record.batch_id, "no vehicle frame with a readable pose");
+  }
+  for (const auto& c : ego.calib)
+  {
+    if (c && !sameTransform(c->lidar_to_novatel, ego.first->lidar_to_novatel))
+    {
+      summary.warnings.push_back("lidar_to_novatel varies within record " + record.batch_id +
+                                 "; the first frame's is used (static)");
+      break;
+    }
+  }
+
+  // The roadside pose with the record's offsets; static when one value holds for every sweep.
+  const std::vector<data::SystemErrorOffset> offsets = dairV2xCOffsetsPerInfraFrame(job);
+  const std::size_t ni = record.infrastructure_frames.size();
+  std::vector<Eigen::Isometry3d> infra_to_world(ni, Eigen::Isometry3d::Identity());
+  std::vector<bool> have_pose(ni, false);
+  for (std::size_t i = 0; i < ni; ++i)
+  {
+    const data::DairV2xCSideFrame& frame = job.infraFrame(i);
+    have_pose[i] = tryFrame(options, summary, "infrastructure frame " + frame.frame_id,
+                            [&]()
+                            {
+                              infra_to_world[i] = data::infraLidarToWorld(
+                                  dataset.loadInfrastructureToWorld(frame.frame_id).transform, offsets[i],
+                                  data::OffsetConvention::kDairV2xC);
+                            });
+  }
+  const auto first_infra = std::find(have_pose.begin(), have_pose.end(), true);
+  bool pose_static = first_infra != have_pose.end();
+  for (std::size_t i = 0; pose_static && i < ni; ++i)
+  {
+    pose_static = !have_pose[i] || sameTransform(infra_to_world[i], infra_to_world[first_infra - have_pose.begin()]);
+  }
+  summary.infrastructure_pose_static = pose_static;
+
+  BagRecorder bag(bag_path, summary);
+  std::int64_t t0 = job.vehicleFrame(0).pointcloud_timestamp_us;
+  if (ni > 0)
+  {
+    t0 = std::min(t0, job.infraFrame(0).pointcloud_timestamp_us);
+  }
+  const ros::Time start = timeFromMicroseconds(t0);
+  std::vector<geometry_msgs::TransformStamped> statics = {
+      toTransformStamped(ego.first->lidar_to_novatel, start, kVehicleNovatelFrame, kVehicleLidarFrame)};
+  if (pose_static)
+  {
+    statics.push_back(toTransformStamped(infra_to_world[first_infra - have_pose.begin()], start, kWorldFrame,
+                                         kInfrastructureLidarFrame));
+  }
+  bag.write(kTfStaticTopic, start, tfMessage(statics), true);
+  summary.warnings.push_back("DAIR-V2X-C ships no HD map: no " + std::string(kMapTopic) + " topic");
+  writeDairV2xCVehicleFrames(bag, job, ego);
+  writeDairV2xCInfraFrames(bag, job, infra_to_world, have_pose, pose_static);
+  if (summary.vehicle_frames == 0)
+  {
+    throw Error(dataset.root(), "record " + record.batch_id, "no vehicle frame could be written");
   }
   bag.close();
   return summary;
+}
+
+BagSummary writeDairV2xCBag(const data::DairV2xCDataset& dataset, const std::string& bag_path,
+                            const BagWriterOptions& options)
+{
+  if (dataset.hasSideFrames() && dataset.records().size() != 1)
+  {
+    std::string ids;
+    for (const data::DairV2xCRecord& r : dataset.records())
+    {
+      ids += (ids.empty() ? "'" : ", '") + r.batch_id + "'";
+    }
+    throw Error(dataset.root(), "vehicle-side/data_info.json batch_id",
+                std::to_string(dataset.records().size()) + " records (" + (ids.empty() ? "none" : ids) +
+                    "): one bag holds one record; write each with writeDairV2xCRecordBag");
+  }
+  return writeDairV2xCRecordBag(dataset, dataset.hasSideFrames() ? dataset.records().front().batch_id : "", bag_path,
+                                options);
 }
 
 }  // namespace rosglue

@@ -1,8 +1,10 @@
 // build_dataset: DH-VLM samples (queries of both sides, fused queries, ego state, planning
-// label, occupancy target, ground-truth agents over 5 s) from a V2X-Seq-SPD root, written as a
-// sample set folder (include/dh_vlm/dataset/sample_io.h). A progress bar on stderr, a summary
-// on stdout.
+// label, occupancy target, ground-truth agents over 5 s) from a V2X-Seq-SPD root, or from a
+// DAIR-V2X-C root through its SPD form (data/dair_v2x_c_to_spd.h: one sequence per record),
+// written as a sample set folder (include/dh_vlm/dataset/sample_io.h). A progress bar on stderr,
+// a summary on stdout.
 #include "cli.h"
+#include "dh_vlm/data/dair_v2x_c_to_spd.h"
 #include "dh_vlm/dataset/builder.h"
 #include "dh_vlm/fusion/query_fusion.h"
 
@@ -20,8 +22,17 @@ int main(int argc, char** argv)
       "Equal arguments give byte-identical output.",
       "build_dataset"};
   dh_vlm::tools::configureApp(app);
-  app.add_option("--root", o.root, "V2X-Seq-SPD root (vehicle-side/, infrastructure-side/, cooperative/, maps/)")
+  app.add_option("--root", o.root,
+                 "data set root: V2X-Seq-SPD (vehicle-side/, infrastructure-side/, cooperative/, maps/) or "
+                 "DAIR-V2X-C (with --format dair-v2x-c)")
       ->required();
+  std::string format = "spd";
+  app.add_option("--format", format,
+                 "spd, or dair-v2x-c: each record (batch) is first written as an SPD sequence under --spd-root")
+      ->check(CLI::IsMember({"spd", "dair-v2x-c"}))
+      ->capture_default_str();
+  std::string spd_root;
+  app.add_option("--spd-root", spd_root, "dair-v2x-c: where its SPD form is written (default: OUT-spd)");
   app.add_option("--out", o.out_dir, "output folder (created)")->required();
   app.add_option("--split", o.split, "sequences of the root's cooperative split, or all")
       ->check(CLI::IsMember({"train", "val", "test", "all"}))
@@ -56,6 +67,42 @@ int main(int argc, char** argv)
     std::cerr << "build_dataset: error: --grid-size / --grid-resolution must give 1..4000 cells, got " << cells
               << "\nRun with --help for more information.\n";
     return dh_vlm::tools::kUsageError;
+  }
+  if (format == "dair-v2x-c")
+  {
+    // The SPD form of the DAIR-V2X-C root is what the sample builder reads.
+    if (spd_root.empty())
+    {
+      spd_root = o.out_dir + "-spd";
+    }
+    try
+    {
+      dh_vlm::data::DatasetOptions dataset_options;
+      dataset_options.skip_missing = true;
+      const dh_vlm::data::DairV2xCDataset dair(o.root, dataset_options);
+      const auto c = dh_vlm::data::writeDairV2xCAsSpd(dair, spd_root);
+      std::printf("dair-v2x-c: %zu records -> %s (%zu vehicle, %zu roadside frames, %zu pairs; %zu left out)\n",
+                  c.sequences.size(), spd_root.c_str(), c.vehicle_frames, c.infrastructure_frames, c.pairs,
+                  c.skipped.size() + dair.skipped().count());
+      for (const auto& [batch, sequence] : c.sequences)
+      {
+        std::printf("  record %s -> sequence %s\n", batch.c_str(), sequence.c_str());
+      }
+      for (const std::string& r : dair.skipped().reasons)
+      {
+        std::printf("  left out: %s\n", r.c_str());
+      }
+      for (const std::string& r : c.skipped)
+      {
+        std::printf("  left out: %s\n", r.c_str());
+      }
+    }
+    catch (const std::exception& e)
+    {
+      std::cerr << "build_dataset: " << e.what() << std::endl;
+      return 1;
+    }
+    o.root = spd_root;
   }
   o.queries = dh_vlm::dataset::parseQueryMode(queries);
   o.label_point_stats = !no_point_stats;

@@ -52,9 +52,12 @@ std::optional<int> parseArguments(int argc, char** argv, Arguments& args)
       ->check(CLI::IsMember({"spd", "dair-v2x-c"}));
   // One ID per --sequence, as before CLI11: a second word is an error, not a second ID.
   CLI::Option* sequence =
-      app.add_option("--sequence", args.sequences, "SPD sequence to convert (repeatable)")->allow_extra_args(false);
-  app.add_flag("--all", args.all, "every sequence (SPD) / every cooperative frame (DAIR-V2X-C)")->excludes(sequence);
-  app.add_option("--out", args.out, "output bag; with several SPD sequences a directory receiving ID.bag each")
+      app.add_option("--sequence", args.sequences,
+                     "SPD sequence / DAIR-V2X-C record (batch_id) to convert (repeatable)")
+          ->allow_extra_args(false);
+  app.add_flag("--all", args.all, "every sequence (SPD) / every record (DAIR-V2X-C)")->excludes(sequence);
+  app.add_option("--out", args.out,
+                 "output bag; with several sequences / records a directory receiving ID.bag / batch_ID.bag each")
       ->required();
   app.add_flag("--images", args.images, "also write the camera images");
   app.add_flag("--skip-missing", args.skip_missing,
@@ -124,10 +127,18 @@ std::string humanBytes(std::uint64_t bytes)
 
 void printSummary(const BagSummary& s)
 {
-  std::printf("bag %s%s\n", s.bag_path.c_str(),
-              s.sequence_id.empty() ? "" : (" (sequence " + s.sequence_id + ")").c_str());
+  std::printf("bag %s%s%s\n", s.bag_path.c_str(),
+              s.sequence_id.empty() ? "" : (" (sequence / record " + s.sequence_id + ")").c_str(),
+              s.intersection.empty() ? "" : (" at " + s.intersection).c_str());
   std::printf("  frames: %zu vehicle, %zu infrastructure, %zu cooperative; %zu skipped\n", s.vehicle_frames,
               s.infrastructure_frames, s.cooperative_frames, s.skipped_frames);
+  std::printf("  labels: %zu vehicle frames with cooperative labels, %zu with the vehicle's own; "
+              "%zu roadside frames with their own\n",
+              s.cooperative_label_frames, s.vehicle_label_frames, s.infrastructure_label_frames);
+  if (s.frames_without_pose > 0)
+  {
+    std::printf("  %zu vehicle frames without a pose: no tf, ego future or command for them\n", s.frames_without_pose);
+  }
   std::printf("  duration: %.3f s (%.6f .. %.6f)\n", s.durationSeconds(), s.start.toSec(), s.end.toSec());
   if (!s.map_location.empty())
   {
@@ -196,18 +207,43 @@ int run(const Arguments& args)
   }
   else
   {
-    if (!args.sequences.empty())
+    // DAIR-V2X-C records (batches) play the part of SPD sequences: --sequence names a batch_id.
+    if (!args.all && args.sequences.empty())
     {
-      throw Error("", "--sequence", "DAIR-V2X-C has no sequences; use --all (one bag of every cooperative frame)");
+      throw Error("", "--sequence", "give --sequence BATCH_ID (a DAIR-V2X-C record, repeatable) or --all");
     }
     const dh_vlm::data::DairV2xCDataset dataset(args.root, dataset_options);
     dataset_skipped = dataset.skipped().count();
     dataset_reasons = dataset.skipped().reasons;
+    if (!dataset.hasSideFrames())
+    {
+      throw Error(args.root, "vehicle-side/data_info.json, infrastructure-side/data_info.json",
+                  "not found: needed for every frame's time and pose");
+    }
+    std::vector<std::string> ids = args.sequences;
+    if (args.all)
+    {
+      for (const dh_vlm::data::DairV2xCRecord& r : dataset.records())
+      {
+        ids.push_back(r.batch_id);
+      }
+    }
     const std::filesystem::path out(args.out);
-    const std::string path = out.extension() == ".bag" ? out.string() : (out / "dair_v2x_c.bag").string();
-    ProgressBar bar("dair-v2x-c");
-    options.progress = [&bar](std::size_t done, std::size_t total) { bar.update(done, total); };
-    summaries.push_back(dh_vlm::rosglue::writeDairV2xCBag(dataset, path, options));
+    const bool one_file = ids.size() == 1 && out.extension() == ".bag";
+    if (ids.size() > 1 && out.extension() == ".bag")
+    {
+      throw Error("", "--out",
+                  "names one bag file, but " + std::to_string(ids.size()) +
+                      " records are converted: give a directory (one BATCH_ID.bag per record)");
+    }
+    for (const std::string& id : ids)
+    {
+      const std::string name = id.empty() ? "dair_v2x_c" : "batch_" + id;
+      const std::string path = one_file ? out.string() : (out / (name + ".bag")).string();
+      ProgressBar bar("record " + name);
+      options.progress = [&bar](std::size_t done, std::size_t total) { bar.update(done, total); };
+      summaries.push_back(dh_vlm::rosglue::writeDairV2xCRecordBag(dataset, id, path, options));
+    }
   }
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
 

@@ -113,6 +113,7 @@ TEST(DairV2xBag, TopicCountsMatchTheDataSet)
       {rosglue::kTfStaticTopic, 1},
       {rosglue::kVehicleCommandTopic, nv},
       {rosglue::kGroundTruthObjectsTopic, nv},
+      {rosglue::kGroundTruthObjectListTopic, nv},
       {rosglue::kGroundTruthEgoFutureTopic, nv},
       {rosglue::kMapTopic, 1},
       {rosglue::kMapMarkersTopic, 1},
@@ -128,6 +129,9 @@ TEST(DairV2xBag, TopicCountsMatchTheDataSet)
   EXPECT_EQ(f.summary.vehicle_frames, nv);
   EXPECT_EQ(f.summary.infrastructure_frames, ni);
   EXPECT_EQ(f.summary.cooperative_frames, seq.cooperative_pairs.size());
+  // Cooperative labels on the paired frames, the vehicle's own on the others.
+  EXPECT_EQ(f.summary.cooperative_label_frames, seq.cooperative_pairs.size());
+  EXPECT_EQ(f.summary.vehicle_label_frames, nv - seq.cooperative_pairs.size());
   EXPECT_EQ(f.summary.skipped_frames, 0u);
   EXPECT_EQ(f.summary.file_bytes, fs::file_size(f.bag_path));
 }
@@ -528,13 +532,18 @@ fs::path writeDairV2xC(const fs::path& root)
      "cooperative_label_path": "cooperative/label_world/015300.json",
      "system_error_offset": {"delta_x": -0.3, "delta_y": 0.7}}
   ])");
-  // 015300 is recorded before 015344: the bag must come out in vehicle-time order.
+  // 015300 is recorded before 015344: the bag must come out in vehicle-time order. No batch_id:
+  // one record of both (a root written by other tools).
   writeText(root / "vehicle-side/data_info.json", R"([
-    {"frame_id": "015344", "pointcloud_timestamp": "1626155200100000", "image_timestamp": "1626155200090000"},
-    {"frame_id": "015300", "pointcloud_timestamp": "1626155100100000", "image_timestamp": "1626155100090000"}])");
+    {"frame_id": "015344", "pointcloud_timestamp": "1626155200100000", "image_timestamp": "1626155200090000",
+     "image_path": "image/015344.jpg"},
+    {"frame_id": "015300", "pointcloud_timestamp": "1626155100100000", "image_timestamp": "1626155100090000",
+     "image_path": "image/015300.jpg"}])");
   writeText(root / "infrastructure-side/data_info.json", R"([
-    {"frame_id": "000009", "pointcloud_timestamp": "1626155200130000", "image_timestamp": "1626155200120000"},
-    {"frame_id": "000020", "pointcloud_timestamp": "1626155100160000", "image_timestamp": "1626155100150000"}])");
+    {"frame_id": "000009", "pointcloud_timestamp": "1626155200130000", "image_timestamp": "1626155200120000",
+     "image_path": "image/000009.jpg"},
+    {"frame_id": "000020", "pointcloud_timestamp": "1626155100160000", "image_timestamp": "1626155100150000",
+     "image_path": "image/000020.jpg"}])");
   data::PointCloud v;
   v.points = {{1, 2, 0}, {4, 5, 1}};
   v.intensity = {10, 20};
@@ -556,6 +565,7 @@ fs::path writeDairV2xC(const fs::path& root)
     data::writeTransform((root / ("vehicle-side/calib/novatel_to_world/" + f + ".json")).string(),
                          f == "015344" ? pose(20.0, 30.0, 1.2) : pose(-50.0, 10.0, -0.4));
     data::writeLabels((root / ("cooperative/label_world/" + f + ".json")).string(), {box});
+    data::writeLabels((root / ("vehicle-side/label/lidar/" + f + ".json")).string(), {box});
   }
   for (const std::string f : {"000009", "000020"})
   {
@@ -563,9 +573,25 @@ fs::path writeDairV2xC(const fs::path& root)
                    data::PcdLayout::kInfrastructure);
     data::writeTransform((root / ("infrastructure-side/calib/virtuallidar_to_world/" + f + ".json")).string(),
                          f == "000009" ? pose(35.0, 25.0, 2.0) : pose(-40.0, 0.0, 0.3));
+    data::writeLabels((root / ("infrastructure-side/label/virtuallidar/" + f + ".json")).string(), {box, box});
   }
   return root;
 }
+
+// What writeDairV2xC's record converts to: every frame of each side with its own labels or the
+// pair's, tf per sweep (the two roadside frames have different poses), ego future and command
+// per vehicle frame.
+const std::map<std::string, std::size_t> kDairV2xCFixtureTopics = {
+    {rosglue::kVehiclePointsTopic, 2},
+    {rosglue::kInfrastructurePointsTopic, 2},
+    {rosglue::kTfTopic, 4},
+    {rosglue::kTfStaticTopic, 1},
+    {rosglue::kGroundTruthObjectsTopic, 2},
+    {rosglue::kGroundTruthObjectListTopic, 2},
+    {rosglue::kInfrastructureGroundTruthObjectsTopic, 2},
+    {rosglue::kInfrastructureGroundTruthObjectListTopic, 2},
+    {rosglue::kVehicleCommandTopic, 2},
+    {rosglue::kGroundTruthEgoFutureTopic, 2}};
 
 TEST(DairV2xBag, DairV2xCFramesInTimeOrderWithWorldFrameOffset)
 {
@@ -576,10 +602,7 @@ TEST(DairV2xBag, DairV2xCFramesInTimeOrderWithWorldFrameOffset)
   const std::string bag_path = (f.dir.path() / "c.bag").string();
   const rosglue::BagSummary s = rosglue::writeDairV2xCBag(dataset, bag_path, rosglue::BagWriterOptions());
   EXPECT_EQ(s.cooperative_frames, 2u);
-  const std::map<std::string, std::size_t> expected = {{rosglue::kVehiclePointsTopic, 2},
-                                                       {rosglue::kInfrastructurePointsTopic, 2},
-                                                       {rosglue::kTfTopic, 4},
-                                                       {rosglue::kGroundTruthObjectsTopic, 2}};
+  const std::map<std::string, std::size_t> expected = kDairV2xCFixtureTopics;
   EXPECT_EQ(countTopics(bag_path), expected);
 
   // Vehicle clouds in time order: 015300 first.
@@ -619,24 +642,33 @@ TEST(DairV2xBag, DairV2xCFramesInTimeOrderWithWorldFrameOffset)
     EXPECT_NEAR(shift.z(), 0.0, 1e-9);
   }
 
-  // A frame without a timestamp record is named (file and frame), or skipped on request.
+  // A pair whose roadside frame has no record in its side's data_info.json is named (file and
+  // frame), or left out of the record on request: its vehicle frame then carries the vehicle's
+  // own labels and the roadside frame is not written.
   writeText(root / "infrastructure-side/data_info.json",
             R"([{"frame_id": "000009", "pointcloud_timestamp": "1626155200130000"}])");
   try
   {
-    rosglue::writeDairV2xCBag(dataset, bag_path, rosglue::BagWriterOptions());
-    ADD_FAILURE() << "a frame without timestamps must fail";
+    const data::DairV2xCDataset strict(root.string());
+    ADD_FAILURE() << "a pair without a roadside record must fail";
   }
   catch (const dh_vlm::Error& e)
   {
     EXPECT_NE(std::string(e.what()).find("infrastructure-side/data_info.json"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("000020"), std::string::npos) << e.what();
   }
-  rosglue::BagWriterOptions lenient;
-  lenient.skip_missing = true;
-  const rosglue::BagSummary skipped = rosglue::writeDairV2xCBag(dataset, bag_path, lenient);
-  EXPECT_EQ(skipped.skipped_frames, 1u);
+  data::DatasetOptions lenient_reading;
+  lenient_reading.skip_missing = true;
+  const data::DairV2xCDataset lenient(root.string(), lenient_reading);
+  EXPECT_EQ(lenient.skipped().count(), 1u);
+  ASSERT_EQ(lenient.records().size(), 1u);
+  EXPECT_EQ(lenient.records()[0].pairs.size(), 1u);
+  const rosglue::BagSummary skipped = rosglue::writeDairV2xCBag(lenient, bag_path, rosglue::BagWriterOptions());
+  EXPECT_EQ(skipped.vehicle_frames, 2u);
+  EXPECT_EQ(skipped.infrastructure_frames, 1u);
   EXPECT_EQ(skipped.cooperative_frames, 1u);
+  EXPECT_EQ(skipped.cooperative_label_frames, 1u);
+  EXPECT_EQ(skipped.vehicle_label_frames, 1u);
 }
 
 // Whether some entry of reasons contains every given part.
@@ -661,10 +693,7 @@ TEST(DairV2xBag, DairV2xCRootWithoutImagesConvertsWithAndWithoutImages)
 {
   auto& f = Fixture::get();
   const fs::path root = writeDairV2xC(f.dir.path() / "dair_v2x_c_no_images");
-  const std::map<std::string, std::size_t> expected = {{rosglue::kVehiclePointsTopic, 2},
-                                                       {rosglue::kInfrastructurePointsTopic, 2},
-                                                       {rosglue::kTfTopic, 4},
-                                                       {rosglue::kGroundTruthObjectsTopic, 2}};
+  const std::map<std::string, std::size_t> expected = kDairV2xCFixtureTopics;
   for (const bool skip_missing : {false, true})
   {
     data::DatasetOptions dataset_options;

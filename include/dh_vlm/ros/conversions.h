@@ -13,6 +13,7 @@
 #include "dh_vlm/perception/lane_query.h"
 
 #include <dh_vlm/DrivingCommand.h>
+#include <dh_vlm/GroundTruthObjects.h>
 #include <dh_vlm/HdMap.h>
 #include <dh_vlm/LatentGuidance.h>
 #include <dh_vlm/PerceptionQueries.h>
@@ -66,6 +67,40 @@ std_msgs::ColorRGBA classColor(data::ObjectClass cls, float alpha = 1.0f);
 // LINE_LIST ("edges") and a TEXT_VIEW_FACING with class and track id ("labels"). Marker ids
 // are the label index, so each namespace has ids 0..n-1.
 visualization_msgs::MarkerArray toBoxMarkers(const std::vector<data::Label>& labels, const std_msgs::Header& header);
+
+// ---------------------------------------------------------------- typed ground truth
+// Which label set a frame's ground truth comes from (GroundTruthObjects.labels).
+enum class LabelSet : std::uint8_t
+{
+  kCooperative = dh_vlm::GroundTruthObjects::LABELS_COOPERATIVE,
+  kVehicle = dh_vlm::GroundTruthObjects::LABELS_VEHICLE,
+  kInfrastructure = dh_vlm::GroundTruthObjects::LABELS_INFRASTRUCTURE
+};
+
+// Who saw one labelled object: bit 0 the vehicle, bit 1 the roadside (dataset::SeenBy's
+// values). Cooperative labels say it in from_side ("veh", "inf", "coop"); a side's own labels
+// are seen by that side; cooperative labels without from_side: 0 (unknown).
+std::uint8_t labelSeenBy(const data::Label& label, LabelSet set);
+
+// The labels of one frame as dh_vlm/GroundTruthObjects (class as the label names it, track id,
+// box, seen_by); throws dh_vlm::Error naming the object and field on a non-finite box.
+dh_vlm::GroundTruthObjects toGroundTruthObjectsMsg(const std::vector<data::Label>& labels,
+                                                    const std_msgs::Header& header, LabelSet set);
+
+// One object read back: the class parsed (case-insensitively), never guessed.
+struct GroundTruthObjectData
+{
+  data::ObjectClass type = data::ObjectClass::kUnknown;
+  std::string class_name;
+  std::string track_id;
+  data::Box3d box;  // message header frame
+  std::uint8_t seen_by = 0;
+};
+
+// Throws dh_vlm::Error naming the message (frame, stamp) and the field ("objects[3].class_name")
+// for a class that is not a DAIR-V2X class, a non-finite or negative box, a seen_by above 3 or
+// a labels value outside LabelSet.
+std::vector<GroundTruthObjectData> fromGroundTruthObjectsMsg(const dh_vlm::GroundTruthObjects& msg);
 
 // The ego's future as a Path in header.frame_id (the current vehicle LiDAR frame): the
 // current pose (origin) first, then each valid waypoint in step order, stamped

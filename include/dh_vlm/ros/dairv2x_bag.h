@@ -66,11 +66,21 @@ struct TopicStats
 struct BagSummary
 {
   std::string bag_path;
-  std::string sequence_id;         // empty for DAIR-V2X-C
+  std::string sequence_id;         // SPD sequence id; DAIR-V2X-C: the record's batch_id
+  std::string intersection;        // DAIR-V2X-C: the record's intersection_loc
   std::size_t vehicle_frames = 0;  // written
   std::size_t infrastructure_frames = 0;
   std::size_t cooperative_frames = 0;  // vehicle frames with a cooperative pair
   std::size_t skipped_frames = 0;      // left out by skip_missing while writing
+  // Where each written vehicle frame's /ground_truth/objects came from: cooperative labels on
+  // paired frames, the vehicle's own LiDAR labels elsewhere; DAIR-V2X-C roadside frames carry
+  // their own labels on /ground_truth/infrastructure/objects.
+  std::size_t cooperative_label_frames = 0;
+  std::size_t vehicle_label_frames = 0;
+  std::size_t infrastructure_label_frames = 0;
+  // DAIR-V2X-C vehicle frames written without a pose file (no tf, ego future nor command), each
+  // named in warnings.
+  std::size_t frames_without_pose = 0;
   // With images: image files not found, each named in skip_reasons; their frames are written
   // without them (not counted in skipped_frames).
   std::size_t missing_images = 0;
@@ -112,9 +122,27 @@ std::vector<data::SystemErrorOffset> spdOffsetsPerVehicleFrame(const data::SpdDa
 BagSummary writeSpdSequenceBag(const data::SpdDataset& dataset, const std::string& sequence_id,
                                const std::string& bag_path, const BagWriterOptions& options);
 
-// Writes every cooperative frame of a DAIR-V2X-C root, in vehicle-time order, into one bag.
-// Timestamps come from vehicle-side/ and infrastructure-side/data_info.json
-// (pointcloud_timestamp, image_timestamp) of the frames' ids.
+// Writes one DAIR-V2X-C record (batch_id; data::DairV2xCDataset::records) into bag_path: every
+// vehicle and every roadside frame of the record listed in the side data_info.json files, each
+// side at its own sweep times, so that a DAIR-V2X-C bag looks to the pipeline as an SPD one:
+//   - tf: vehicle_novatel -> vehicle_lidar static (the first frame's lidar_to_novatel),
+//     world -> vehicle_novatel per vehicle sweep; world -> infrastructure_lidar =
+//     virtuallidar_to_world plus the DAIR-V2X-C offset (a world-frame shift) of the frame's own
+//     pair, else of the pair nearest in roadside time: static when one value holds for every
+//     roadside sweep, else per sweep on /tf;
+//   - /ground_truth/objects + /ground_truth/object_list at every vehicle sweep: the cooperative
+//     label_world boxes (frame world) on paired frames, the vehicle's own label/lidar boxes
+//     (vehicle_lidar) elsewhere; the roadside's own label/virtuallidar boxes on
+//     /ground_truth/infrastructure/objects + object_list at each roadside sweep;
+//   - /ground_truth/ego_future and /vehicle/command from the record's novatel_to_world poses by
+//     the SPD planning-label rule (data::computeEgoFuture); a vehicle frame without a pose file
+//     is written without tf, ego future and command (BagSummary::frames_without_pose, warnings);
+//   - no map (DAIR-V2X-C ships none; a warning says so).
+BagSummary writeDairV2xCRecordBag(const data::DairV2xCDataset& dataset, const std::string& batch_id,
+                                  const std::string& bag_path, const BagWriterOptions& options);
+
+// writeDairV2xCRecordBag of the root's only record; throws naming the records when there are
+// several (one bag per record).
 BagSummary writeDairV2xCBag(const data::DairV2xCDataset& dataset, const std::string& bag_path,
                             const BagWriterOptions& options);
 

@@ -22,6 +22,12 @@ constexpr const char* kVehicleImageTopic = "/vehicle/camera/image_raw";
 constexpr const char* kInfrastructureImageTopic = "/infrastructure/camera/image_raw";
 constexpr const char* kVehicleCommandTopic = "/vehicle/command";
 constexpr const char* kGroundTruthObjectsTopic = "/ground_truth/objects";
+// The same boxes as dh_vlm/GroundTruthObjects (typed: class, track id, box, who saw it): what
+// evaluation reads.
+constexpr const char* kGroundTruthObjectListTopic = "/ground_truth/object_list";
+// The roadside's own labels at its own sweeps (DAIR-V2X-C), markers and typed.
+constexpr const char* kInfrastructureGroundTruthObjectsTopic = "/ground_truth/infrastructure/objects";
+constexpr const char* kInfrastructureGroundTruthObjectListTopic = "/ground_truth/infrastructure/object_list";
 constexpr const char* kGroundTruthEgoFutureTopic = "/ground_truth/ego_future";
 constexpr const char* kTfTopic = "/tf";
 constexpr const char* kTfStaticTopic = "/tf_static";

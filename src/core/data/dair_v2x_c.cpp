@@ -9,7 +9,9 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include <algorithm>
 #include <filesystem>
+#include <limits>
 
 namespace dh_vlm
 {
@@ -94,6 +96,205 @@ DairV2xCDataset::DairV2xCDataset(const std::string& root, const DatasetOptions& 
     if (ok)
       frames_.push_back(std::move(f));
   }
+  readSideFrames();
+  groupRecords();
+  // Without side records every pair counts; with them, the pairs of the records.
+  for (std::size_t i = 0; i < frames_.size(); ++i)
+    if (!has_side_frames_)
+      pair_index_[frames_[i].vehicle_frame] = i;
+  for (const DairV2xCRecord& r : records_)
+    for (std::size_t i : r.pairs)
+      pair_index_[frames_[i].vehicle_frame] = i;
+}
+
+namespace
+{
+// The records of one side's data_info.json; an absent file gives nothing (the caller decides).
+std::vector<DairV2xCSideFrame> readSideInfo(const std::string& path)
+{
+  std::vector<DairV2xCSideFrame> out;
+  const Json list = detail::readJsonFile(path);
+  if (!list.is_array())
+    throw Error(path, "", "expected a JSON list of records");
+  out.reserve(list.size());
+  for (std::size_t i = 0; i < list.size(); ++i)
+  {
+    const Json& r = list[i];
+    const std::string p = detail::indexField("", i);
+    DairV2xCSideFrame f;
+    // The release names frames by their point-cloud file; some tools write frame_id instead.
+    if (detail::hasMember(r, "pointcloud_path"))
+    {
+      f.pointcloud_path = detail::stringAt(r, "pointcloud_path", path, p);
+      f.frame_id = detail::optionalStringAt(r, "frame_id", path, p, fs::path(f.pointcloud_path).stem().string());
+    }
+    else if (detail::hasMember(r, "frame_id"))
+    {
+      f.frame_id = detail::stringAt(r, "frame_id", path, p);
+      f.pointcloud_path = "velodyne/" + f.frame_id + ".pcd";
+    }
+    else
+    {
+      throw Error(path, detail::joinField(p, "pointcloud_path"), "missing (and no frame_id)");
+    }
+    f.image_path = detail::optionalStringAt(r, "image_path", path, p);
+    f.pointcloud_timestamp_us =
+        detail::toTimestampUs(detail::member(r, "pointcloud_timestamp", path, p), path, p + ".pointcloud_timestamp");
+    f.image_timestamp_us =
+        detail::hasMember(r, "image_timestamp")
+            ? detail::toTimestampUs(r.at("image_timestamp"), path, p + ".image_timestamp")
+            : f.pointcloud_timestamp_us;
+    f.label_lidar_path = detail::optionalStringAt(r, "label_lidar_std_path", path, p);
+    f.batch_id = detail::hasMember(r, "batch_id") && !r.at("batch_id").is_null()
+                     ? detail::toString(r.at("batch_id"), path, p + ".batch_id")
+                     : std::string();
+    f.intersection_loc = detail::optionalStringAt(r, "intersection_loc", path, p);
+    out.push_back(std::move(f));
+  }
+  return out;
+}
+}  // namespace
+
+void DairV2xCDataset::readSideFrames()
+{
+  const std::string vehicle = (fs::path(root_) / kVehicleSide / "data_info.json").string();
+  const std::string infra = (fs::path(root_) / kInfraSide / "data_info.json").string();
+  if (!detail::fileExists(vehicle) || !detail::fileExists(infra))
+    return;
+  vehicle_frames_ = readSideInfo(vehicle);
+  infrastructure_frames_ = readSideInfo(infra);
+  has_side_frames_ = true;
+  for (std::size_t i = 0; i < vehicle_frames_.size(); ++i)
+    vehicle_index_[vehicle_frames_[i].frame_id] = i;
+  for (std::size_t i = 0; i < infrastructure_frames_.size(); ++i)
+    infrastructure_index_[infrastructure_frames_[i].frame_id] = i;
+}
+
+void DairV2xCDataset::groupRecords()
+{
+  if (!has_side_frames_)
+    return;
+  std::map<std::string, DairV2xCRecord> by_batch;
+  for (std::size_t i = 0; i < vehicle_frames_.size(); ++i)
+    by_batch[vehicle_frames_[i].batch_id].vehicle_frames.push_back(i);
+  for (std::size_t i = 0; i < infrastructure_frames_.size(); ++i)
+  {
+    DairV2xCRecord& r = by_batch[infrastructure_frames_[i].batch_id];
+    r.infrastructure_frames.push_back(i);
+    if (r.intersection_loc.empty())
+      r.intersection_loc = infrastructure_frames_[i].intersection_loc;
+  }
+  for (std::size_t i = 0; i < frames_.size(); ++i)
+  {
+    // A pair both of whose sweeps have a time and a record: anything else cannot be placed.
+    const DairV2xCFrame& pair = frames_[i];
+    const DairV2xCSideFrame* v = vehicleFrame(pair.vehicle_frame);
+    const bool has_infra = infrastructureFrame(pair.infrastructure_frame) != nullptr;
+    if (v == nullptr || !has_infra)
+    {
+      const std::string side = v == nullptr ? kVehicleSide : kInfraSide;
+      const std::string id = v == nullptr ? pair.vehicle_frame : pair.infrastructure_frame;
+      const std::string file = (fs::path(root_) / side / "data_info.json").string();
+      const std::string what = "no record for frame " + id + " (cooperative pair " + pair.vehicle_frame + " / " +
+                               pair.infrastructure_frame + ")";
+      if (!options_.skip_missing)
+        throw Error(file, "frame_id", what);
+      skipped_.reasons.push_back("cooperative frame " + pair.vehicle_frame + ": " + file + ": frame_id: " + what +
+                                 ": pair left out");
+      continue;
+    }
+    by_batch[v->batch_id].pairs.push_back(i);
+  }
+  for (auto& [batch, record] : by_batch)
+  {
+    record.batch_id = batch;
+    const auto by_time = [](const std::vector<DairV2xCSideFrame>& frames)
+    {
+      return [&frames](std::size_t a, std::size_t b)
+      { return frames[a].pointcloud_timestamp_us < frames[b].pointcloud_timestamp_us; };
+    };
+    std::stable_sort(record.vehicle_frames.begin(), record.vehicle_frames.end(), by_time(vehicle_frames_));
+    std::stable_sort(record.infrastructure_frames.begin(), record.infrastructure_frames.end(),
+                     by_time(infrastructure_frames_));
+    if (record.intersection_loc.empty())
+      for (std::size_t i : record.vehicle_frames)
+        if (!vehicle_frames_[i].intersection_loc.empty())
+        {
+          record.intersection_loc = vehicle_frames_[i].intersection_loc;
+          break;
+        }
+    records_.push_back(std::move(record));
+  }
+  const auto first_time = [this](const DairV2xCRecord& r)
+  {
+    return r.vehicle_frames.empty() ? std::numeric_limits<std::int64_t>::max()
+                                    : vehicle_frames_[r.vehicle_frames.front()].pointcloud_timestamp_us;
+  };
+  std::stable_sort(records_.begin(), records_.end(),
+                   [&](const DairV2xCRecord& a, const DairV2xCRecord& b) { return first_time(a) < first_time(b); });
+}
+
+const DairV2xCRecord& DairV2xCDataset::record(const std::string& batch_id) const
+{
+  for (const DairV2xCRecord& r : records_)
+    if (r.batch_id == batch_id)
+      return r;
+  std::string known;
+  for (const DairV2xCRecord& r : records_)
+    known += (known.empty() ? "" : ", ") + ("'" + r.batch_id + "'");
+  throw Error((fs::path(root_) / kVehicleSide / "data_info.json").string(), "batch_id",
+              "no record with batch_id '" + batch_id + "' (records: " + (known.empty() ? "none" : known) + ")");
+}
+
+const DairV2xCSideFrame* DairV2xCDataset::vehicleFrame(const std::string& frame_id) const
+{
+  const auto it = vehicle_index_.find(frame_id);
+  return it == vehicle_index_.end() ? nullptr : &vehicle_frames_[it->second];
+}
+
+const DairV2xCSideFrame* DairV2xCDataset::infrastructureFrame(const std::string& frame_id) const
+{
+  const auto it = infrastructure_index_.find(frame_id);
+  return it == infrastructure_index_.end() ? nullptr : &infrastructure_frames_[it->second];
+}
+
+const DairV2xCFrame* DairV2xCDataset::pairOfVehicleFrame(const std::string& frame_id) const
+{
+  const auto it = pair_index_.find(frame_id);
+  return it == pair_index_.end() ? nullptr : &frames_[it->second];
+}
+
+PointCloud DairV2xCDataset::loadVehicleCloud(const DairV2xCSideFrame& frame) const
+{
+  return readPcd(resolve(kVehicleSide, frame.pointcloud_path));
+}
+
+PointCloud DairV2xCDataset::loadInfrastructureCloud(const DairV2xCSideFrame& frame) const
+{
+  return readPcd(resolve(kInfraSide, frame.pointcloud_path));
+}
+
+cv::Mat DairV2xCDataset::loadVehicleImage(const DairV2xCSideFrame& frame) const
+{
+  return frame.image_path.empty() ? cv::Mat() : readImage(resolve(kVehicleSide, frame.image_path), "image_path");
+}
+
+cv::Mat DairV2xCDataset::loadInfrastructureImage(const DairV2xCSideFrame& frame) const
+{
+  return frame.image_path.empty() ? cv::Mat() : readImage(resolve(kInfraSide, frame.image_path), "image_path");
+}
+
+std::vector<Label> DairV2xCDataset::loadVehicleLabels(const DairV2xCSideFrame& frame) const
+{
+  return readLabels(resolve(kVehicleSide, frame.label_lidar_path.empty() ? "label/lidar/" + frame.frame_id + ".json"
+                                                                         : frame.label_lidar_path));
+}
+
+std::vector<Label> DairV2xCDataset::loadInfrastructureLabels(const DairV2xCSideFrame& frame) const
+{
+  return readLabels(resolve(kInfraSide, frame.label_lidar_path.empty()
+                                            ? "label/virtuallidar/" + frame.frame_id + ".json"
+                                            : frame.label_lidar_path));
 }
 
 std::string DairV2xCDataset::resolve(const std::string& side, const std::string& path) const
@@ -139,14 +340,19 @@ std::vector<Label> DairV2xCDataset::loadCooperativeLabels(const DairV2xCFrame& f
 
 VehicleCalib DairV2xCDataset::loadVehicleCalib(const DairV2xCFrame& frame) const
 {
+  return loadVehicleCalib(frame.vehicle_frame);
+}
+
+VehicleCalib DairV2xCDataset::loadVehicleCalib(const std::string& vehicle_frame_id) const
+{
   const fs::path calib = fs::path(root_) / kVehicleSide / "calib";
   VehicleCalib c;
-  c.lidar_to_novatel = readLidarToNovatel((calib / "lidar_to_novatel" / (frame.vehicle_frame + ".json")).string());
-  c.novatel_to_world = readTransform((calib / "novatel_to_world" / (frame.vehicle_frame + ".json")).string());
-  const fs::path cam = calib / "lidar_to_camera" / (frame.vehicle_frame + ".json");
+  c.lidar_to_novatel = readLidarToNovatel((calib / "lidar_to_novatel" / (vehicle_frame_id + ".json")).string());
+  c.novatel_to_world = readTransform((calib / "novatel_to_world" / (vehicle_frame_id + ".json")).string());
+  const fs::path cam = calib / "lidar_to_camera" / (vehicle_frame_id + ".json");
   if (detail::fileExists(cam.string()))
     c.lidar_to_camera = readTransform(cam.string());
-  const fs::path intr = calib / "camera_intrinsic" / (frame.vehicle_frame + ".json");
+  const fs::path intr = calib / "camera_intrinsic" / (vehicle_frame_id + ".json");
   if (detail::fileExists(intr.string()))
     c.camera_intrinsic = readCameraIntrinsic(intr.string());
   return c;
@@ -154,8 +360,13 @@ VehicleCalib DairV2xCDataset::loadVehicleCalib(const DairV2xCFrame& frame) const
 
 TransformCalib DairV2xCDataset::loadInfrastructureToWorld(const DairV2xCFrame& frame) const
 {
+  return loadInfrastructureToWorld(frame.infrastructure_frame);
+}
+
+TransformCalib DairV2xCDataset::loadInfrastructureToWorld(const std::string& infrastructure_frame_id) const
+{
   return readTransformCalib(
-      (fs::path(root_) / kInfraSide / "calib/virtuallidar_to_world" / (frame.infrastructure_frame + ".json")).string());
+      (fs::path(root_) / kInfraSide / "calib/virtuallidar_to_world" / (infrastructure_frame_id + ".json")).string());
 }
 
 std::optional<Eigen::Isometry3d> DairV2xCDataset::loadLidarI2v(const DairV2xCFrame& frame) const
