@@ -1,41 +1,45 @@
 # Parameters of the cooperative nodelets (launch/cooperative_pipeline.launch loads this file at
-# the root namespace: each top-level key is one nodelet's private namespace). Every key listed
-# here is required: a nodelet started without it refuses to start, naming it. Units: m, s,
-# m/s, rad as the names say; frames as in docs/architecture.md.
+# the root namespace: each top-level key is one nodelet's private namespace). Every key is
+# required unless its comment says "optional": a nodelet started without a required key, or
+# with a value of the wrong type or out of range, refuses to start, naming it; an optional key
+# left out takes the default its comment gives. The launch file sets infra_vlm/model,
+# infra_vlm/ratio, ego_vlm/model, ego_vlm/max_guidance_age and planner/model from its
+# arguments. Units: m, s, m/s, rad as the names say; frames as in docs/architecture.md;
+# the nodelets: docs/pipeline.md.
 
 infra_vlm:
   model: ""                        # infrastructure model folder; "" = the shipped models/infra-tiny
   fixed_frame: world               # frame through which the ego grounding is looked up
   infrastructure_frame: infrastructure_lidar
-  ratio: 5                         # the model runs on sweep index % ratio == 0 (1 in 5: 2 Hz at 10 Hz sweeps)
+  ratio: 5                         # >= 1: the model runs on sweep index % ratio == 0 (1 in 5: 2 Hz at 10 Hz sweeps)
   encoding: float16                # guidance payload: float32 | float16 | int8
   guidance_key_file: config/v2x_demo.key  # HMAC key (relative: to the package; the demo key is public)
-  tf_timeout: 0.05                 # wait for the ego grounding transform (s)
+  tf_timeout: 0.05                 # wait for the ego grounding transform (s); without it the sweep is skipped (counted)
   command_max_age: 1.0             # a command older than this at the vehicle stamp is not used (STRAIGHT) (s)
   generate_advice: true            # also generate the text advice (after the guidance is sent), when subscribed
-  advice_every: 4                  # advice on every 4th guidance (it runs on the model's worker after the guidance)
+  advice_every: 4                  # >= 1: advice on every 4th guidance (it runs on the model's worker after the guidance)
   advice_max_tokens: 0             # 0: the model config's advice_max_tokens
-  threads: 1                       # torch intra-op threads of this process
-  queue_size: 2                    # input and output queues (messages)
+  threads: 1                       # >= 1: torch intra-op threads, set for the whole manager process
+  queue_size: 2                    # >= 1: fused-queries subscriber and output queues (messages)
 
 ego_vlm:
   model: ""                        # ego model folder; "" = the shipped models/ego-tiny
   fixed_frame: world               # frame of the vehicle_lidar pose (yaw rate)
   max_guidance_age: 0.5            # guidance older than this at the vehicle sweep stamp is stale (s)
-  guidance_history: 8              # accepted guidance messages kept (messages)
+  guidance_history: 8              # optional, default 8, >= 1: accepted guidance messages kept
   guidance_key_file: config/v2x_demo.key  # the infrastructure's key
-  replay_window: 32                # sequence numbers accepted once each up to this far behind the newest
-  replay_source_horizon: 1.0       # source stamps older than the newest accepted by more are refused (s)
-  accept_producer_restart: true    # a restarted infrastructure (sequence from 1, newer stamps) is accepted
-  tf_timeout: 0.02                 # wait for the sweep's pose (s)
-  command_max_age: 1.0             # (s)
-  threads: 1
-  queue_size: 2
+  replay_window: 32                # optional, default 32, 1..64: sequence numbers accepted once each up to this far behind the newest
+  replay_source_horizon: 1.0       # optional, default 1.0, >= 0: source stamps older than the newest accepted by more are refused (s)
+  accept_producer_restart: true    # optional, default true: a restarted infrastructure (sequence from 1, newer stamps) is accepted
+  tf_timeout: 0.02                 # wait for the sweep's pose (s); without it the yaw rate is 0 (counted)
+  command_max_age: 1.0             # a command older than this at the sweep stamp is not used (STRAIGHT) (s)
+  threads: 1                       # >= 1: torch intra-op threads, set for the whole manager process
+  queue_size: 2                    # >= 1: queries subscriber and output queues (messages)
 
 planner:
   model: ""                        # the same ego model folder as ego_vlm (its planner head); "" = models/ego-tiny
   min_score: 0.0                   # perceived agents below this score are not obstacles
-  queue_size: 5                    # also sizes the latent/queries synchroniser (x4)
+  queue_size: 5                    # >= 1: subscriber and output queues; also sizes the latent/queries synchroniser (x4)
   safety:
     max_speed: 25.0                # m/s
     max_acceleration: 4.0          # m/s^2

@@ -1,28 +1,34 @@
 # Parameters of the perception and fusion nodelets (launch/perception.launch loads this file at
-# the root namespace, so each top-level key is one nodelet's private namespace). Every key
-# listed here is required: a nodelet started without it refuses to start, naming it. Units: m,
-# s, deg as the names say; frames as in docs/architecture.md.
+# the root namespace, so each top-level key is one nodelet's private namespace). The keys
+# listed here are required, except the `lanes:` and `fusion:` blocks (optional core tuning,
+# below): a nodelet started without a required key, or with a value of the wrong type or out
+# of range, refuses to start, naming it. map_topic is required only with map_source topic,
+# map_file only with map_source file (perception.launch always sets map_source and map_file
+# from its arguments). Units: m, s, deg as the names say; frames as in docs/architecture.md;
+# the nodelets: docs/perception.md.
 #
-# Core tuning (optional, per Perception nodelet; without a key the core default of
-# perception::SidePerceptionConfig holds, so that detector tuning has one home, the core):
+# Core tuning (optional; without a key the core default holds, so that tuning has one home,
+# the core). Per Perception nodelet (perception::SidePerceptionConfig::defaults(side)):
+#   lanes/{radius (60 m), sensor_height (unset: the map plane at world z 0), max_elements (0: all)},
 #   detector/roi/{x,y,z}_{min,max}, detector/roi/exclude_{x,y}_{min,max}, detector/voxel_size,
 #   detector/cluster_tolerance, detector/min_cluster_points, detector/max_cluster_points,
 #   detector/ground/{cell_size,global_slope_deg,local_slope_deg,non_ground_height},
-#   tracker/{vehicle,large_vehicle,pedestrian,rider,static}_gate, tracker/min_hits,
-#   tracker/max_unseen_s, include_coasting, track_in_map_frame (default true: tracks kept in
-#   map_frame so that the ego's motion stays out of them).
+#   tracker/{vehicle,large_vehicle,pedestrian,rider,static}_gate, tracker/min_hits (2),
+#   tracker/max_unseen_s, include_coasting (false), track_in_map_frame (default true: tracks
+#   kept in map_frame so that the ego's motion stays out of them).
+# Per QueryFusion: fusion/* (fusion::FusionConfig; the values below are its defaults).
 
 perception_vehicle:
   side: vehicle                      # vehicle | infrastructure
   input_topic: /vehicle/lidar/points # sensor_msgs/PointCloud2
-  target_frame: ""                   # frame of the queries; "" = the cloud's own (vehicle_lidar)
+  target_frame: ""                   # frame of the queries (the cloud is moved there by tf); "" = the cloud's own (vehicle_lidar)
   map_frame: world                   # frame of the HD map; the tracks are kept in it too
   map_source: topic                  # topic (latched dh_vlm/HdMap) | file (maps/{location}.json) | none
-  map_topic: /map
-  map_file: ""                       # with map_source file
-  queue_size: 2                      # cloud and output queues (messages)
-  tf_timeout: 0.1                    # wait for the sweep's pose in map_frame (s)
-  lanes:
+  map_topic: /map                    # with map_source topic (subscribed at start-up)
+  map_file: ""                       # with map_source file (read at start-up; unreadable: refused)
+  queue_size: 2                      # >= 1: cloud and output queues (messages)
+  tf_timeout: 0.1                    # >= 0: wait for the sweep's pose in map_frame (and in target_frame) (s)
+  lanes:                             # optional (core defaults: radius 60, sensor_height unset, max_elements 0)
     radius: 60.0                     # lanes whose nearest point is within this of the sensor (m)
     sensor_height: 1.95              # the road lies this far below the roof LiDAR (m)
     max_elements: 0                  # at most this many lanes, nearest first; 0: all
@@ -45,10 +51,10 @@ perception_infrastructure:
 query_fusion:
   fixed_frame: world                 # frame through which vehicle_lidar <- infrastructure_lidar is looked up
   vehicle_frame: vehicle_lidar       # output frame, at the vehicle stamp (ego-centric)
-  queue_size: 10                     # infrastructure messages waiting for tf (messages)
-  max_vehicle_age_s: 0.5             # older vehicle queries are not fused (infrastructure-only output)
+  queue_size: 10                     # >= 1: subscriber and output queues; infrastructure messages waiting for tf (messages)
+  max_vehicle_age_s: 0.5             # >= 0: older vehicle queries are not fused (infrastructure-only output)
   fusion_time: vehicle               # boxes at the vehicle stamp | infrastructure stamp
-  # Core fusion tuning (fusion::FusionConfig; these are its defaults).
+  # Core fusion tuning, optional (fusion::FusionConfig; these are its defaults).
   fusion:
     vehicle_gate: 1.0
     large_vehicle_gate: 1.0
