@@ -1,6 +1,7 @@
 # Backbone of the default tiny ego model (dhvlm-ego-tiny.yaml): small enough for two passes
 # in the 10 Hz budget on two cores without AVX-512 (bench_dhvlm; the shape of tiny.yaml and of
-# the golden folder, with this tokenizer's vocabulary). Random until the training issue ships weights.
+# the golden folder, with this tokenizer's vocabulary). Its trained weights ship in models/ego-tiny
+# (scripts/train_default_models.sh).
 name: dhvlm-ego-tiny-llm
 hidden_size: 128
 num_hidden_layers: 4

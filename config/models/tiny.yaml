@@ -1,5 +1,6 @@
-# Tiny Qwen2-architecture model: the default for tests, demos and training from scratch on
-# this machine (same shapes as the golden folder test/data/golden/qwen2-tiny).
+# Tiny Qwen2-architecture engine shape (same shapes as the golden folder
+# test/data/golden/qwen2-tiny): the engine's tests and `bench_llm --arch tiny`. The DH-VLM tiny
+# models have their own backbones (dhvlm-infra-tiny-llm.yaml, dhvlm-ego-tiny-llm.yaml).
 # `weights` (optional) names a Hugging Face folder, relative to this file.
 name: tiny
 hidden_size: 128
