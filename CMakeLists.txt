@@ -1,6 +1,8 @@
-# dh_vlm build: ROS-free core library -> ROS glue library (nodelets) -> command-line tools.
-# Sources are collected per folder (one target per folder) so that new files in
-# src/core, src/ros, src/tools and test/ need no edit here.
+# dh_vlm build: ROS-free core libraries (src/core/NAME -> dh_vlm_NAME) -> ROS glue libraries and
+# nodelets -> command-line tools. Sources are collected per folder (one target per folder), so
+# that a new file in an existing src/core/NAME, src/ros, src/ros/cooperative, src/nodelets or
+# test/ folder needs no edit here; a new tool needs its DH_VLM_TOOL_LIBS_NAME entry below, a new
+# core library folder its dh_vlm_core_library() call.
 cmake_minimum_required(VERSION 3.16)
 project(dh_vlm)
 
@@ -50,9 +52,11 @@ catkin_package(
 
 # ---------------------------------------------------------------- core libraries (no ROS)
 # One shared library per concern, src/core/NAME/*.cpp -> dh_vlm_NAME, dependencies in one
-# direction only (docs/architecture.md): common <- data <- sim; common <- text;
-# common <- nn; data <- perception <- fusion. Only dh_vlm_nn links libtorch, so that the
-# converter, the generator and the tokenizer tools do not load it.
+# direction only (docs/architecture.md): common <- data <- sim; common <- text; common <- nn;
+# common <- v2x; data <- perception <- fusion <- dataset; nn, perception, text <- model;
+# dataset, model <- training <- evaluation; dataset, model <- cooperative. Only dh_vlm_nn links
+# libtorch (the libraries above it load it through it), so that the converter, the generator,
+# the tokenizer tools, the dataset tools and dh_vlm_ros do not load it.
 function(dh_vlm_core_library name)
   file(GLOB_RECURSE sources CONFIGURE_DEPENDS src/core/${name}/*.cpp)
   add_library(dh_vlm_${name} SHARED ${sources})
@@ -84,7 +88,8 @@ target_link_libraries(dh_vlm_nn PUBLIC dh_vlm_common ${TORCH_LIBRARIES} nlohmann
                                        OpenMP::OpenMP_CXX)
 
 # Perception front end (assignment, tracking, LiDAR detection, agent queries): PCL filters,
-# segmentation and kd-trees stay private to this library so that the readers do not load them.
+# segmentation, search, kd-trees and FLANN are linked privately so that the readers do not load
+# them (no perception source calls PCL: voxel grid and clustering are our own, clustering.h).
 dh_vlm_core_library(perception)
 target_include_directories(dh_vlm_perception SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(dh_vlm_perception PUBLIC dh_vlm_data PRIVATE ${PCL_FILTERS_LIBRARIES} ${PCL_SEGMENTATION_LIBRARIES}
@@ -125,8 +130,10 @@ set(DH_VLM_CORE_LIBRARIES dh_vlm_common dh_vlm_data dh_vlm_sim dh_vlm_text dh_vl
                           dh_vlm_dataset dh_vlm_model dh_vlm_training dh_vlm_evaluation dh_vlm_v2x dh_vlm_cooperative)
 
 # ---------------------------------------------------------------- ROS glue and nodelets
-# src/ros: conversions, the bag writer and the ROS wrappers of the core classes, each built from
-# (nh, private nh); src/nodelets: the nodelet shells over those wrappers (nodelet_plugins.xml).
+# src/ros/*.cpp: conversions (clouds, images, markers, maps, queries, guidance), the bag writer
+# and the ROS wrappers of Perception, QueryFusion and the V2X channel, each built from
+# (nh, private nh); src/nodelets/*.cpp: the nodelet shells over those wrappers
+# (nodelet_plugins.xml). src/ros/cooperative and src/nodelets/cooperative: below.
 file(GLOB DH_VLM_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
 add_library(dh_vlm_ros SHARED ${DH_VLM_ROS_SOURCES})
 target_include_directories(dh_vlm_ros PUBLIC include)
@@ -209,9 +216,10 @@ install(PROGRAMS ${DH_VLM_SCRIPTS} DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 if(CATKIN_ENABLE_TESTING)
   set(DH_VLM_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/test/data)
   # Plain gtest on the core: test/core/LIB_NAME_test.cpp -> LIB_NAME_test, linked to dh_vlm_LIB
-  # (common, data, sim, text, nn, perception, fusion, model), no roscore.
+  # (common, data, sim, text, nn, perception, fusion, dataset, model, training, evaluation, v2x,
+  # cooperative), no roscore.
   file(GLOB DH_VLM_CORE_TESTS CONFIGURE_DEPENDS test/core/*_test.cpp)
-  # The dataset tests build their SPD roots with the synthetic generator.
+  # The dataset and training tests build their SPD roots with the synthetic generator.
   set(DH_VLM_TEST_EXTRA_LIBS_dataset dh_vlm_sim)
   set(DH_VLM_TEST_EXTRA_LIBS_training dh_vlm_sim)
   foreach(src ${DH_VLM_CORE_TESTS})
