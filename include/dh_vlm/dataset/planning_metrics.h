@@ -1,5 +1,5 @@
 // Open-loop planning metrics as UniAD / UniV2X score them and the paper reports them
-// (reference: shared/reference/dairv2x-format.md, "Planning evaluation"):
+// (user documentation: docs/evaluation.md, "Planning metrics"):
 //  - L2 at 1, 2, 3, 4, 5 s: the distance between the planned and the true waypoint at that
 //    time (steps 2, 4, 6, 8, 10 of 0.5 s; the value at t, not the running mean), averaged over
 //    the samples whose true waypoint at t is valid; "avg" is the mean of the five.
