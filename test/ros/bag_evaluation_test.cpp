@@ -83,13 +83,16 @@ TEST(BagEvaluation, TruthScoresZeroAndAShiftScoresItsLength)
   {
     EXPECT_NEAR(l2, 0.0, 1e-6);
   }
+  // Horizons past the sequence have no sample at all: they read 0, not a score.
+  EXPECT_EQ(exact.metrics.l2[4], 0.0);
 
-  // Every valid waypoint 0.6 m / 0.8 m off: an L2 of exactly 1 m at each horizon with samples.
+  // Every valid waypoint 0.6 m / 0.8 m off: an L2 of exactly 1 m at each horizon with samples
+  // (the 4 s sequence has futures up to 3 s).
   options.recording_path = (f.dir.path() / "shifted.bag").string();
   writeRecording(f.bag_path, options.recording_path, Eigen::Vector2d(0.6, 0.8));
   const rosglue::BagEvaluation shifted = rosglue::evaluateBag(options);
   EXPECT_EQ(shifted.matched, n);
-  for (int k = 0; k < 5; ++k)
+  for (int k = 0; k < 3; ++k)
   {
     EXPECT_NEAR(shifted.metrics.l2[k], 1.0, 1e-6) << "horizon " << k + 1 << " s";
   }

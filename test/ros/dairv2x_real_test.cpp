@@ -153,8 +153,10 @@ TEST(DairV2xReal, PairedRoadsideLabelsLandOnTheVehiclesBoxesThroughTf)
                            rosglue::kInfrastructureLidarFrame,
                            rosglue::timeFromMicroseconds(i->pointcloud_timestamp_us), rosglue::kWorldFrame)
             .transform);
-    // The bag's lookup is the devkit's corrected infrastructure -> vehicle transform.
-    dh_vlm_test::expectSameTransform(ds.infraToVehicleLidar(pair), i2v, 1e-6, 1e-8, "pair " + pair.vehicle_frame);
+    // The bag's lookup is the devkit's corrected infrastructure -> vehicle transform, up to tf's
+    // quaternion of the release's not quite orthonormal rotations (0.2 mm at 3 km world
+    // coordinates).
+    dh_vlm_test::expectSameTransform(ds.infraToVehicleLidar(pair), i2v, 1e-3, 1e-6, "pair " + pair.vehicle_frame);
     const std::vector<data::Label> own = ds.loadVehicleLabels(*v);
     for (const data::Label& r : ds.loadInfrastructureLabels(*i))
     {
@@ -236,11 +238,13 @@ TEST(DairV2xReal, EgoFutureOfTheFirstFrameMatchesTheHandComputation)
   EXPECT_EQ(n_valid, std::count(valid.begin(), valid.end(), 1));
   // The command follows the last valid waypoint's lateral offset (2 m rule).
   double last_y = 0.0;
+  int last_k = 0;
   for (int k = 10; k >= 1; --k)
   {
     if (valid[k - 1])
     {
       last_y = expected[k - 1].y();
+      last_k = k;
       break;
     }
   }
@@ -253,8 +257,9 @@ TEST(DairV2xReal, EgoFutureOfTheFirstFrameMatchesTheHandComputation)
     EXPECT_EQ(m.instantiate<dh_vlm::DrivingCommand>()->command, command);
     break;
   }
-  std::printf("  ego future of frame at %lld us: %d of 10 steps valid, 5 s waypoint (%.2f, %.2f) m, command %d\n",
-              static_cast<long long>(t0), n_valid, expected[9].x(), expected[9].y(), command);
+  std::printf("  ego future of frame at %lld us: %d of 10 steps valid, last at %.1f s (%.2f, %.2f) m, command %d\n",
+              static_cast<long long>(t0), n_valid, 0.5 * last_k, last_k ? expected[last_k - 1].x() : 0.0, last_y,
+              command);
 }
 
 TEST(DairV2xReal, RecordAsSpdSequenceReadsBack)

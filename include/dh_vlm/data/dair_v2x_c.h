@@ -123,7 +123,8 @@ public:
   VehicleCalib loadVehicleCalib(const std::string& vehicle_frame_id) const;
   // infrastructure-side/calib/virtuallidar_to_world/{frame_id}.json (no offset applied).
   TransformCalib loadInfrastructureToWorld(const std::string& infrastructure_frame_id) const;
-  // Absolute path of a data_info path: root/path when it exists, else root/side/path.
+  // Absolute path of a data_info path: root/path when it exists or starts with side/, else
+  // root/side/path (the side data_info files give paths relative to the side folder).
   std::string resolve(const std::string& side, const std::string& path) const;
 
   PointCloud loadVehicleCloud(const DairV2xCFrame& frame) const;

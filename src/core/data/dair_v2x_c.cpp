@@ -305,8 +305,9 @@ std::string DairV2xCDataset::resolve(const std::string& side, const std::string&
   const std::string direct = (fs::path(root_) / p).string();
   if (detail::fileExists(direct) || path.rfind(side + "/", 0) == 0)
     return direct;
-  const std::string in_side = (fs::path(root_) / side / p).string();
-  return detail::fileExists(in_side) ? in_side : direct;
+  // Neither exists: a path without the side's prefix is relative to the side folder, as the
+  // side data_info files write them, so that is the file an error names.
+  return (fs::path(root_) / side / p).string();
 }
 
 PointCloud DairV2xCDataset::loadVehicleCloud(const DairV2xCFrame& frame) const
