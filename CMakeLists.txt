@@ -77,7 +77,8 @@ target_compile_definitions(dh_vlm_data PUBLIC ${PCL_DEFINITIONS})
 target_link_libraries(dh_vlm_data PUBLIC dh_vlm_common ${DH_VLM_PCL_IO_LIBRARIES} ${OpenCV_LIBS} nlohmann_json::nlohmann_json)
 
 dh_vlm_core_library(sim)
-target_link_libraries(dh_vlm_sim PUBLIC dh_vlm_data)
+# yaml-cpp: the street-clutter config (config/synthesis/clutter.yaml).
+target_link_libraries(dh_vlm_sim PUBLIC dh_vlm_data PRIVATE yaml-cpp)
 
 # ICU: NFC normalization (Qwen2's tokenizer.json asks for NFC); PCRE2: the split regex.
 pkg_check_modules(ICU REQUIRED icu-uc)
@@ -249,10 +250,10 @@ if(CATKIN_ENABLE_TESTING)
                   --tokenizer --infra --ego --seed --steps --threads --resume --stop-after --write-corpus
                   MALFORMED --stage 7 ARGS --data %TMP% --stage 2 --config %TMP%/c.yaml --out %TMP%/o)
   dh_vlm_cli_test(synthesize_spd FLAGS --out --sequences --frames --seed --scenario --lanes --images --min-points
-                  --single-thread MALFORMED --frames abc ARGS --out %TMP%/spd --sequences 1 --frames 1)
-  dh_vlm_cli_test(bench_synthesize FLAGS --sequences --frames --scenario --out MALFORMED --sequences x1
+                  --single-thread --clutter-config --no-clutter MALFORMED --frames abc ARGS --out %TMP%/spd --sequences 1 --frames 1)
+  dh_vlm_cli_test(bench_synthesize FLAGS --sequences --frames --scenario --out --no-clutter MALFORMED --sequences x1
                   ARGS --sequences 1 --frames 1 --out %TMP%/bench)
-  dh_vlm_cli_test(cloud_stats FLAGS --root --format --frames --json MALFORMED --frames x2
+  dh_vlm_cli_test(cloud_stats FLAGS --root --format --frames --json --cluster-range --cluster-tolerance MALFORMED --frames x2
                   ARGS --root %TMP% --format spd --frames 1)
   dh_vlm_cli_test(dairv2x_to_bag FLAGS --root --format --sequence --all --out --images --skip-missing
                   MALFORMED --format bogus ARGS --root %TMP% --format spd --all --out %TMP%/x.bag)

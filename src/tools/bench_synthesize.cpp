@@ -31,11 +31,14 @@ int main(int argc, char** argv)
       ->check(CLI::IsMember(dh_vlm::sim::scenarioChoices()))
       ->capture_default_str();
   app.add_option("--out", out, "scratch folder (removed)")->capture_default_str();
+  bool no_clutter = false;
+  app.add_flag("--no-clutter", no_clutter, "without street clutter (the generator before clutter, for comparison)");
   if (const auto exit_code = dh_vlm::tools::parseCommandLine(app, argc, argv))
   {
     return *exit_code;
   }
 
+  o.clutter.enabled = !no_clutter;
   try
   {
     std::filesystem::remove_all(out);

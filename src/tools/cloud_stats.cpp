@@ -1,7 +1,7 @@
 // cloud_stats: per-side statistics of a V2X-Seq-SPD or DAIR-V2X-C data set (points per sweep,
 // ground height, elevation / range / azimuth percentiles, intensity type and percentiles, class
-// counts), so that a synthetic data set can be held against the real release. Links only
-// dh_vlm_data (no ROS, no libtorch).
+// counts, object clusters by footprint and height), so that a synthetic data set can be held
+// against the real release. Links only dh_vlm_data (no ROS, no libtorch).
 #include "dh_vlm/data/cloud_stats.h"
 #include "cli.h"
 
@@ -25,13 +25,20 @@ int main(int argc, char** argv)
       ->check(dh_vlm::tools::integerIn(0))
       ->capture_default_str();
   app.add_flag("--json", json, "print JSON instead of a table");
+  dh_vlm::data::ClusterParams clusters;
+  app.add_option("--cluster-range", clusters.max_range, "horizontal range (m) of the points clustered")
+      ->check(CLI::Range(1.0, 1000.0))
+      ->capture_default_str();
+  app.add_option("--cluster-tolerance", clusters.tolerance, "Euclidean clustering distance (m)")
+      ->check(CLI::Range(0.05, 5.0))
+      ->capture_default_str();
   if (const auto exit_code = dh_vlm::tools::parseCommandLine(app, argc, argv))
   {
     return *exit_code;
   }
   try
   {
-    const auto stats = dh_vlm::data::cloudStatsOfDataset(root, format, frames);
+    const auto stats = dh_vlm::data::cloudStatsOfDataset(root, format, frames, clusters);
     if (json)
     {
       std::printf("%s\n", dh_vlm::data::cloudStatsToJson(stats).c_str());

@@ -1,5 +1,6 @@
 // synthesize_spd: writes a synthetic V2X-Seq-SPD data set (intersections with occluders, an
-// expert ego, both LiDARs ray-cast, cooperative labels) and prints its statistics as JSON.
+// expert ego, unlabelled street clutter, both LiDARs ray-cast, cooperative labels) and prints its
+// statistics as JSON.
 #include "cli.h"
 #include "dh_vlm/sim/synthesize.h"
 
@@ -37,6 +38,11 @@ int main(int argc, char** argv)
       ->capture_default_str();
   bool single_thread = false;
   app.add_flag("--single-thread", single_thread, "ray-cast the two LiDARs one after the other");
+  std::string clutter_config;
+  app.add_option("--clutter-config", clutter_config,
+                 "YAML file of street-clutter amounts and shapes (config/synthesis/clutter.yaml; default: built-in)");
+  bool no_clutter = false;
+  app.add_flag("--no-clutter", no_clutter, "no street clutter (trees, fences, poles, furniture, bikes, facades)");
   if (const auto exit_code = dh_vlm::tools::parseCommandLine(app, argc, argv))
   {
     return *exit_code;
@@ -45,13 +51,23 @@ int main(int argc, char** argv)
 
   try
   {
+    if (!clutter_config.empty())
+    {
+      options.clutter = dh_vlm::sim::loadClutterConfig(clutter_config);
+    }
+    if (no_clutter)
+    {
+      options.clutter.enabled = false;
+    }
     const auto stats = dh_vlm::sim::synthesizeSpd(options);
     for (const auto& s : stats.per_sequence)
     {
       std::fprintf(stderr,
-                   "sequence %s %-20s frames %d  agents/frame %.1f  labels veh %.1f inf %.1f  cooperation %.0f%%\n",
+                   "sequence %s %-20s frames %d  agents/frame %.1f  labels veh %.1f inf %.1f  cooperation %.0f%%  "
+                   "clutter %d boxes, points/frame veh %.0f inf %.0f\n",
                    s.sequence_id.c_str(), s.scenario.c_str(), s.frames, s.agents_per_frame, s.vehicle_labels_per_frame,
-                   s.infra_labels_per_frame, 100.0 * s.cooperation_frames / std::max(1, s.frames));
+                   s.infra_labels_per_frame, 100.0 * s.cooperation_frames / std::max(1, s.frames), s.clutter_boxes,
+                   s.vehicle_clutter_points_per_frame, s.infra_clutter_points_per_frame);
       for (const auto& g : s.guard_events)
       {
         std::fprintf(stderr, "  overlap guard: %s\n", g.c_str());

@@ -1,12 +1,15 @@
 // Point-cloud and label statistics of one side of a data set (points per sweep, ground height,
 // elevation / range / azimuth percentiles, intensity storage type and percentiles, class
-// counts), the numbers that tell whether a synthetic data set looks like the real release.
+// counts, object clusters per sweep by footprint class and height band with points-per-cluster
+// quantiles), the numbers that tell whether a synthetic data set looks like the real release.
 // The accumulator works on plain clouds and labels, so it is tested on hand-built clouds;
 // cloudStatsOfDataset reads a V2X-Seq-SPD or DAIR-V2X-C root through the data set readers.
 #pragma once
 
+#include "dh_vlm/data/cloud_clusters.h"
 #include "dh_vlm/data/types.h"
 
+#include <array>
 #include <map>
 #include <string>
 #include <vector>
@@ -45,13 +48,27 @@ struct SideCloudStats
   // Labels per class name (canonical spelling) over the sweeps read.
   std::map<std::string, int> class_counts;
   int labels = 0;
+  // Object clusters (cloud_clusters.h: local ground removed, Euclidean clusters of at least
+  // min_points points within max_range), per sweep: all of them, by footprint class (< 0.5,
+  // 0.5-2, 2-6, >= 6 m), by height band (< 1, 1-2.5, 2.5-5, >= 5 m above ground) and by both
+  // ([footprint][height]); points per cluster at percentiles 10 / 50 / 90 and the share of
+  // the sweep's points that lie in clusters.
+  double clusters_per_sweep = 0.0;
+  std::array<double, 4> clusters_by_footprint{};
+  std::array<double, 4> clusters_by_height{};
+  std::array<std::array<double, 4>, 4> clusters_by_footprint_height{};
+  std::vector<double> cluster_points_percentiles;  // 10, 50, 90
+  double clustered_fraction = 0.0;
 };
 
 // Collects the points and labels of one side, then summarises them.
 class CloudStatsAccumulator
 {
 public:
-  explicit CloudStatsAccumulator(const std::string& side) : side_(side) {}
+  explicit CloudStatsAccumulator(const std::string& side, const ClusterParams& clusters = ClusterParams())
+      : side_(side), cluster_params_(clusters)
+  {
+  }
   // One sweep; intensity_type is the PCD storage type of its intensity field.
   void addCloud(const PointCloud& cloud, const std::string& intensity_type);
   // Labels in the same sensor frame as the clouds (world-frame labels: pass in_sensor_frame
@@ -61,6 +78,11 @@ public:
 
 private:
   std::string side_;
+  ClusterParams cluster_params_;
+  std::size_t clusters_ = 0;
+  std::size_t clustered_points_ = 0;
+  std::array<std::array<std::size_t, 4>, 4> cluster_counts_{};
+  std::vector<float> cluster_points_;
   int sweeps_ = 0;
   std::size_t points_ = 0;
   std::string type_;
@@ -83,7 +105,8 @@ std::string pcdFieldType(const std::string& path, const std::string& field);
 // Statistics of `frames` sweeps per side spread evenly over a data set (0: every frame).
 // format: "spd" (vehicle and infrastructure sides with their LiDAR labels) or "dair-v2x-c"
 // (both sides' clouds, cooperative world-frame labels counted by class).
-std::vector<SideCloudStats> cloudStatsOfDataset(const std::string& root, const std::string& format, int frames);
+std::vector<SideCloudStats> cloudStatsOfDataset(const std::string& root, const std::string& format, int frames,
+                                                const ClusterParams& clusters = ClusterParams());
 
 // Human-readable table and JSON of the statistics.
 std::string cloudStatsToText(const std::vector<SideCloudStats>& stats);

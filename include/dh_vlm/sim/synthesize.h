@@ -6,6 +6,7 @@
 #pragma once
 
 #include "dh_vlm/data/types.h"
+#include "dh_vlm/sim/clutter.h"
 
 #include <Eigen/Core>
 
@@ -37,6 +38,9 @@ struct SynthesisOptions
   bool threads = true;
   // Keep per-frame ground truth in the returned statistics (tests).
   bool keep_truth = false;
+  // Unlabelled street clutter along the sidewalks (clutter.h); its own random stream, so the
+  // traffic is the same with and without it.
+  ClutterConfig clutter;
 };
 
 // Ground truth of one agent at one vehicle frame.
@@ -50,6 +54,13 @@ struct TruthObject
   int infra_returns = 0;     // points in the paired infrastructure cloud
   bool in_corridor = false;  // enters the ego's 5 s future corridor
   bool is_key = false;       // the agent of the family's conflict
+};
+
+// One box of street clutter in the world frame.
+struct ClutterBox
+{
+  OccluderKind kind = OccluderKind::kStructure;
+  data::Box3d box_world;
 };
 
 struct FrameTruth
@@ -81,7 +92,17 @@ struct SequenceStats
   // One line per refused move ("t=3.25 s Car 4 would overlap Pedestrian 7").
   std::vector<std::string> guard_events;
   double ego_min_speed = 0.0;
+  // Street clutter: items per OccluderKind, boxes, and the points each side's LiDAR put on it.
+  std::vector<int> clutter_items;
+  int clutter_boxes = 0;
+  double vehicle_clutter_points_per_frame = 0.0;
+  double infra_clutter_points_per_frame = 0.0;
   std::vector<FrameTruth> truth;  // with keep_truth
+  // With keep_truth: every clutter box (world frame) and, per vehicle / infrastructure frame
+  // (in frame order), the points of that sweep whose ray ended on clutter.
+  std::vector<ClutterBox> clutter;
+  std::vector<int> vehicle_clutter_returns;
+  std::vector<int> infra_clutter_returns;
 };
 
 struct SynthesisStats

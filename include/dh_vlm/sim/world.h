@@ -45,12 +45,29 @@ struct IntersectionConfig
   double streetscape_length = 200.0;
 };
 
+// What a static ray blocker is: the world's own structures (buildings, walls, the streetscape's
+// tree rows and light poles) or one of the street-clutter groups of clutter.h.
+enum class OccluderKind
+{
+  kStructure = 0,
+  kVegetation,
+  kFence,
+  kPole,
+  kFurniture,
+  kTwoWheeler,
+  kFacade,
+  kCount
+};
+
+const char* occluderKindName(OccluderKind kind);
+
 // A static ray blocker without a label.
 struct Occluder
 {
   data::Box3d box;
   float reflectivity = 0.25f;  // LiDAR reflectivity, 0..1
   float porosity = 0.0f;       // share of rays passing through (tree crowns)
+  OccluderKind kind = OccluderKind::kStructure;
 };
 
 struct Route
@@ -129,6 +146,11 @@ public:
   const std::vector<Occluder>& occluders() const
   {
     return occluders_;
+  }
+  // Street clutter placed after the agents (clutter.h).
+  void addOccluders(const std::vector<Occluder>& occluders)
+  {
+    occluders_.insert(occluders_.end(), occluders.begin(), occluders.end());
   }
 
   // The HD map in world coordinates.

@@ -172,6 +172,13 @@ void CloudStatsAccumulator::addCloud(const PointCloud& cloud, const std::string&
       intensity_.push_back(cloud.intensity[i]);
     }
   }
+  for (const PointCluster& c : clusterCloud(cloud, cluster_params_))
+  {
+    ++clusters_;
+    clustered_points_ += c.indices.size();
+    ++cluster_counts_[footprintClass(c.footprint)][heightBand(c.height)];
+    cluster_points_.push_back(static_cast<float>(c.indices.size()));
+  }
 }
 
 void CloudStatsAccumulator::addLabels(const std::vector<Label>& labels, bool in_sensor_frame)
@@ -209,6 +216,20 @@ SideCloudStats CloudStatsAccumulator::finish() const
   s.intensity_max = maxOf(intensity_);
   s.class_counts = classes_;
   s.labels = labels_;
+  const double per = sweeps_ > 0 ? 1.0 / sweeps_ : 0.0;
+  s.clusters_per_sweep = clusters_ * per;
+  for (int f = 0; f < 4; ++f)
+  {
+    for (int h = 0; h < 4; ++h)
+    {
+      const double v = cluster_counts_[f][h] * per;
+      s.clusters_by_footprint_height[f][h] = v;
+      s.clusters_by_footprint[f] += v;
+      s.clusters_by_height[h] += v;
+    }
+  }
+  s.cluster_points_percentiles = percentiles(cluster_points_, {10.0, 50.0, 90.0});
+  s.clustered_fraction = points_ > 0 ? static_cast<double>(clustered_points_) / points_ : 0.0;
   return s;
 }
 
@@ -268,10 +289,11 @@ std::string pcdFieldType(const std::string& path, const std::string& field)
   return "";
 }
 
-std::vector<SideCloudStats> cloudStatsOfDataset(const std::string& root, const std::string& format, int frames)
+std::vector<SideCloudStats> cloudStatsOfDataset(const std::string& root, const std::string& format, int frames,
+                                                const ClusterParams& clusters)
 {
-  CloudStatsAccumulator veh("vehicle");
-  CloudStatsAccumulator inf("infrastructure");
+  CloudStatsAccumulator veh("vehicle", clusters);
+  CloudStatsAccumulator inf("infrastructure", clusters);
   std::vector<SideCloudStats> out;
   if (format == "spd")
   {
@@ -333,6 +355,21 @@ std::string cloudStatsToText(const std::vector<SideCloudStats>& stats)
         << number(100.0 * s.ahead_fraction, 1) << " %\n";
       o << "  intensity               " << (s.intensity_type.empty() ? "?" : s.intensity_type) << ", pct 5/50/95 "
         << list(s.intensity_percentiles, 3, " / ") << ", max " << number(s.intensity_max, 3) << "\n";
+      const std::vector<double> by_f(s.clusters_by_footprint.begin(), s.clusters_by_footprint.end());
+      const std::vector<double> by_h(s.clusters_by_height.begin(), s.clusters_by_height.end());
+      o << "  clusters per sweep      " << number(s.clusters_per_sweep, 1) << " (" << number(100.0 * s.clustered_fraction, 1)
+        << " % of the points), points per cluster pct 10/50/90 " << list(s.cluster_points_percentiles, 0, " / ")
+        << "\n";
+      o << "  by footprint (m)        <0.5 / 0.5-2 / 2-6 / >=6: " << list(by_f, 1, " / ") << "\n";
+      o << "  by height (m)           <1 / 1-2.5 / 2.5-5 / >=5: " << list(by_h, 1, " / ") << "\n";
+      for (int f = 0; f < 4; ++f)
+      {
+        static const char* const kNames[4] = {"<0.5", "0.5-2", "2-6", ">=6"};
+        const std::vector<double> row(s.clusters_by_footprint_height[f].begin(), s.clusters_by_footprint_height[f].end());
+        char head[64];
+        std::snprintf(head, sizeof(head), "    footprint %-5s by height ", kNames[f]);
+        o << head << list(row, 1, " / ") << "\n";
+      }
     }
     if (!s.class_counts.empty())
     {
@@ -364,7 +401,21 @@ std::string cloudStatsToJson(const std::vector<SideCloudStats>& stats)
       << "], \"range_max\": " << number(s.range_max, 2) << ", \"azimuth_percentiles_0.5_99.5\": ["
       << list(s.azimuth_percentiles, 2, ", ") << "], \"ahead_fraction\": " << number(s.ahead_fraction, 4)
       << ", \"intensity_percentiles_5_50_95\": [" << list(s.intensity_percentiles, 4, ", ")
-      << "], \"intensity_max\": " << number(s.intensity_max, 4) << ", \"labels\": " << s.labels
+      << "], \"intensity_max\": " << number(s.intensity_max, 4) << ", \"clusters_per_sweep\": "
+      << number(s.clusters_per_sweep, 2) << ", \"clusters_by_footprint\": ["
+      << list(std::vector<double>(s.clusters_by_footprint.begin(), s.clusters_by_footprint.end()), 2, ", ")
+      << "], \"clusters_by_height\": ["
+      << list(std::vector<double>(s.clusters_by_height.begin(), s.clusters_by_height.end()), 2, ", ")
+      << "], \"clusters_by_footprint_height\": [";
+    for (int f = 0; f < 4; ++f)
+    {
+      o << (f ? ", [" : "[")
+        << list(std::vector<double>(s.clusters_by_footprint_height[f].begin(), s.clusters_by_footprint_height[f].end()),
+                2, ", ")
+        << "]";
+    }
+    o << "], \"cluster_points_percentiles_10_50_90\": [" << list(s.cluster_points_percentiles, 1, ", ")
+      << "], \"clustered_fraction\": " << number(s.clustered_fraction, 4) << ", \"labels\": " << s.labels
       << ", \"class_counts\": {";
     bool first = true;
     for (const auto& [name, n] : s.class_counts)

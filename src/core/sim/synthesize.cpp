@@ -149,7 +149,19 @@ struct ScanJob
 {
   std::vector<RayBox> boxes;
   std::vector<int> agent_of_box;  // -1 for occluders
+  std::vector<bool> clutter_box;  // street clutter (never labelled)
   ScanResult result;
+
+  // Points of the sweep whose ray ended on clutter.
+  int clutterReturns() const
+  {
+    int n = 0;
+    for (std::size_t b = 0; b < boxes.size(); ++b)
+    {
+      n += clutter_box[b] ? result.returns[b] : 0;
+    }
+    return n;
+  }
 };
 
 void buildBoxes(const std::vector<Agent>& agents, const History& hist, double t, int skip_agent,
@@ -168,11 +180,13 @@ void buildBoxes(const std::vector<Agent>& agents, const History& hist, double t,
     }
     job.boxes.push_back(RayBox{agentBox(a, p), a.reflectivity, true});
     job.agent_of_box.push_back(a.id);
+    job.clutter_box.push_back(false);
   }
   for (const auto& o : occluders)
   {
     job.boxes.push_back(RayBox{o.box, o.reflectivity, false, o.porosity});
     job.agent_of_box.push_back(-1);
+    job.clutter_box.push_back(o.kind != OccluderKind::kStructure);
   }
 }
 
@@ -238,6 +252,7 @@ std::vector<ScenarioFamily> sequenceFamilies(const SynthesisOptions& o)
   {
     throw Error("", "min_points", "must be at least 1");
   }
+  o.clutter.validate("clutter config");
   const bool mix = o.scenario == "mix";
   const ScenarioFamily single = mix ? ScenarioFamily::kDense : parseScenarioFamily(o.scenario);
   const ScenarioFamily order[4] = {ScenarioFamily::kOccludedPedestrian, ScenarioFamily::kUnprotectedLeft,
@@ -787,6 +802,8 @@ SequenceResult synthesizeSequence(const SynthesisOptions& o, int seq, std::uint6
 {
   Rng rng(seq_seed);
   SequenceSetup setup = buildWorld(seq, seq_seed, family, o.lanes, rng);
+  // Clutter draws from a stream of its own: the scene's traffic stays what it was without it.
+  const ClutterSummary clutter = addClutter(*setup.scenario, o.clutter, mix64(seq_seed ^ 0xC1077E5C1077E5ULL));
   mountSensors(setup, rng);
   drawSensorClocks(setup, o.frames, rng);
   const TrafficRun run = runTraffic(*setup.scenario, o.frames, rng);
@@ -800,6 +817,18 @@ SequenceResult synthesizeSequence(const SynthesisOptions& o, int seq, std::uint6
   ss.signalised = world.config().signalised;
   ss.lanes = world.config().lanes;
   ss.frames = o.frames;
+  ss.clutter_items = clutter.items;
+  ss.clutter_boxes = clutter.boxes;
+  if (o.keep_truth)
+  {
+    for (const auto& oc : world.occluders())
+    {
+      if (oc.kind != OccluderKind::kStructure)
+      {
+        ss.clutter.push_back(ClutterBox{oc.kind, data::transformBox(oc.box, setup.local_to_world)});
+      }
+    }
+  }
   recordGuardEvents(*setup.scenario, ss);
 
   writer.beginSequence(setup.sequence_id, setup.location);
@@ -819,11 +848,22 @@ SequenceResult synthesizeSequence(const SynthesisOptions& o, int seq, std::uint6
   std::vector<Eigen::Isometry3d> veh_lidar_local(o.frames);
   double veh_labels = 0.0;
   double inf_labels = 0.0;
+  double veh_clutter_points = 0.0;
+  double inf_clutter_points = 0.0;
   double ego_min_speed = run.ego_start_speed;
   for (int k = 0; k < o.frames; ++k)
   {
     FrameScans scans = simulateLidars(setup, run, lidars, o.threads, k);
     ego_min_speed = std::min(ego_min_speed, scans.ego_speed);
+    const int veh_clutter = scans.veh.clutterReturns();
+    const int inf_clutter = scans.inf.clutterReturns();
+    veh_clutter_points += veh_clutter;
+    inf_clutter_points += inf_clutter;
+    if (o.keep_truth)
+    {
+      ss.vehicle_clutter_returns.push_back(veh_clutter);
+      ss.infra_clutter_returns.push_back(inf_clutter);
+    }
     veh_lidar_local[k] = scans.lidar_local;
     data::SpdVehicleFrameData vf = labelVehicleFrame(setup, scans, o.min_points, k, veh_frames[k]);
     data::SpdInfraFrameData inf =
@@ -856,6 +896,8 @@ SequenceResult synthesizeSequence(const SynthesisOptions& o, int seq, std::uint6
   ss.vehicle_labels_per_frame = veh_labels / o.frames;
   ss.infra_labels_per_frame = inf_labels / o.frames;
   ss.ego_min_speed = ego_min_speed;
+  ss.vehicle_clutter_points_per_frame = veh_clutter_points / o.frames;
+  ss.infra_clutter_points_per_frame = inf_clutter_points / o.frames;
   return result;
 }
 
@@ -959,10 +1001,13 @@ std::string statsToJson(const SynthesisStats& s)
     std::snprintf(buf, sizeof(buf),
                   "%s{\"sequence\": \"%s\", \"scenario\": \"%s\", \"frames\": %d, \"agents_per_frame\": %.2f, "
                   "\"vehicle_labels_per_frame\": %.2f, \"infra_labels_per_frame\": %.2f, \"cooperation_frames\": %d, "
-                  "\"key_conflict_frames\": %d, \"guard_stops\": %d, \"ego_min_speed\": %.2f}",
+                  "\"key_conflict_frames\": %d, \"guard_stops\": %d, \"ego_min_speed\": %.2f, "
+                  "\"clutter_boxes\": %d, \"vehicle_clutter_points_per_frame\": %.1f, "
+                  "\"infra_clutter_points_per_frame\": %.1f}",
                   i ? ", " : "", q.sequence_id.c_str(), q.scenario.c_str(), q.frames, q.agents_per_frame,
                   q.vehicle_labels_per_frame, q.infra_labels_per_frame, q.cooperation_frames, q.key_conflict_frames,
-                  q.guard_stops, q.ego_min_speed);
+                  q.guard_stops, q.ego_min_speed, q.clutter_boxes, q.vehicle_clutter_points_per_frame,
+                  q.infra_clutter_points_per_frame);
     out += buf;
   }
   out += "]}";

@@ -65,6 +65,30 @@ const char* maneuverName(Maneuver m)
   return "straight";
 }
 
+const char* occluderKindName(OccluderKind kind)
+{
+  switch (kind)
+  {
+    case OccluderKind::kStructure:
+      return "structure";
+    case OccluderKind::kVegetation:
+      return "vegetation";
+    case OccluderKind::kFence:
+      return "fence";
+    case OccluderKind::kPole:
+      return "pole";
+    case OccluderKind::kFurniture:
+      return "furniture";
+    case OccluderKind::kTwoWheeler:
+      return "two_wheeler";
+    case OccluderKind::kFacade:
+      return "facade";
+    case OccluderKind::kCount:
+      break;
+  }
+  return "structure";
+}
+
 Eigen::Vector2d Intersection::armDirection(int arm)
 {
   static const Eigen::Vector2d dirs[4] = {{1.0, 0.0}, {0.0, 1.0}, {-1.0, 0.0}, {0.0, -1.0}};
