@@ -25,27 +25,33 @@ struct Scenario;
 
 // Amounts and shapes. Spacings are mean along-road distances between consecutive items on one
 // roadside (each gap drawn uniformly in [0.5, 1.5] times the mean); 0 turns a kind off. The
-// defaults give the cluster statistics of the real DAIR-V2X-C development subset (see the
-// cloud_stats cluster table); config/synthesis/clutter.yaml spells them out.
+// defaults were chosen with cloud_stats' cluster table against the real DAIR-V2X-C development
+// subset (roadside clusters per sweep close to the real ones); config/synthesis/clutter.yaml
+// spells them out.
 struct ClutterConfig
 {
   bool enabled = true;
   // Clutter stands along every arm from the junction square out to this distance from the centre.
-  double length = 110.0;
+  double length = 160.0;
   // The square |x|, |y| < crosswalk far edge + this stays free (crosswalk landings, and the
   // roadside unit's view of the crossings).
   double corner_clearance = 3.0;
   // Lane areas grow by this much on each side before clutter may stand (kerb, turning buses).
   double lane_margin = 0.6;
-  // Vegetation: extra street trees (trunk + crown of 2-3 boxes: round, conical, columnar or
-  // spreading), bushes, hedges (probability per roadside of a hedged stretch).
-  double tree_spacing = 18.0;
-  double tree_height_min = 4.0;
-  double tree_height_max = 12.0;
+  // Vegetation: extra street trees (trunk + crown of 2-3 layers: round, conical, columnar or
+  // spreading, each layer a few porous clumps whose returns come from inside them), bushes,
+  // shrub beds, hedges (probability per roadside of a hedged stretch).
+  double tree_spacing = 10.0;
+  double tree_height_min = 6.0;
+  double tree_height_max = 14.0;
   double crown_width_min = 2.0;
   double crown_width_max = 6.5;
-  double bush_spacing = 14.0;
+  // Most clumps per crown layer (about one per metre of the layer's width).
+  int crown_clumps = 6;
+  double bush_spacing = 9.0;
   double bush_size_max = 2.5;
+  // Beds of 3-10 small shrubs (0.4-1 m high).
+  double shrub_bed_spacing = 7.0;
   double hedge_chance = 0.4;
   // Fences: probability per roadside of a fenced stretch (mesh panels or rails between posts,
   // segments with gaps) at the back of the sidewalk, and of a guard rail along the kerb.
@@ -55,14 +61,14 @@ struct ClutterConfig
   // Poles: street lights with an arm, sign posts with one or two plates, and a traffic-light
   // pole with an arm and signal heads over the incoming lanes at each approach (probability).
   double light_spacing = 32.0;
-  double sign_spacing = 30.0;
+  double sign_spacing = 25.0;
   double traffic_light_chance = 0.9;
   // Kerb furniture (bins, benches, utility boxes) and bollard groups.
-  double furniture_spacing = 16.0;
-  double bollard_spacing = 45.0;
+  double furniture_spacing = 12.0;
+  double bollard_spacing = 25.0;
   // Rows of parked two-wheelers (bicycles and scooters, unlabelled as parked ones are in the
   // release): mean spacing between rows and the most per row.
-  double bike_row_spacing = 50.0;
+  double bike_row_spacing = 35.0;
   int bike_row_max = 10;
   // Facades behind the sidewalk wherever no building stands within 25 m of the kerb.
   bool facades = true;

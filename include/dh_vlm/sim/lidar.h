@@ -63,6 +63,10 @@ struct RayBox
   // Share of rays that pass through (tree crowns); decided per ray and box by a hash, so that
   // it draws nothing from the noise stream.
   float porosity = 0.0f;
+  // Foliage: a ray that stops in the box returns from a depth spread over this share of its
+  // path through the box (hashed per ray like porosity), so that a crown gives points through
+  // its volume as leaves do, not one closed surface. 0: the entry surface.
+  float scatter = 0.0f;
 };
 
 struct ScanResult
@@ -95,6 +99,9 @@ public:
   // or the box lies behind. Exposed for tests.
   static bool intersectBox(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, const data::Box3d& box,
                            double& t_enter);
+  // The same with the exit distance.
+  static bool intersectBox(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, const data::Box3d& box,
+                           double& t_enter, double& t_exit);
 
 private:
   LidarConfig config_;

@@ -67,6 +67,7 @@ struct Occluder
   data::Box3d box;
   float reflectivity = 0.25f;  // LiDAR reflectivity, 0..1
   float porosity = 0.0f;       // share of rays passing through (tree crowns)
+  float scatter = 0.0f;        // foliage: returns spread through the box's depth (lidar.h)
   OccluderKind kind = OccluderKind::kStructure;
 };
 

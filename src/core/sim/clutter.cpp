@@ -96,6 +96,8 @@ Occluder box(const Eigen::Vector2d& c, double yaw, double l, double w, double z0
   o.box.yaw = yaw;
   o.reflectivity = static_cast<float>(reflectivity);
   o.porosity = static_cast<float>(porosity);
+  // Porous vegetation is foliage: its returns come from inside it.
+  o.scatter = kind == OccluderKind::kVegetation && porosity > 0.0 ? 1.0f : 0.0f;
   o.kind = kind;
   return o;
 }
@@ -279,6 +281,7 @@ private:
     stroll(c_.sign_spacing, [&](double u) { signPost(rs, u); });
     stroll(c_.tree_spacing, [&](double u) { tree(rs, u); });
     stroll(c_.bush_spacing, [&](double u) { bush(rs, u); });
+    stroll(c_.shrub_bed_spacing, [&](double u) { shrubBed(rs, u); });
     stroll(c_.furniture_spacing, [&](double u) { furniture(rs, u); });
     stroll(c_.bollard_spacing, [&](double u) { bollards(rs, u); });
     stroll(c_.bike_row_spacing, [&](double u) { bikeRow(rs, u); });
@@ -492,11 +495,55 @@ private:
     std::vector<Occluder> b = {box(c, rs.yaw, trunk_d, trunk_d, 0.0, trunk_h + 0.3, 0.2, OccluderKind::kVegetation)};
     const auto& f = layers[shape];
     const double layer_h = crown_h / f.size();
+    // Each layer is a few porous clumps spread over its width, some a gap apart: real crowns
+    // return points from clumps of leaves at several depths, not from one closed surface.
     for (std::size_t k = 0; k < f.size(); ++k)
     {
       const double s = width * f[k];
-      b.push_back(box(c, rs.yaw + twist * k, s, s, trunk_h + k * layer_h, layer_h, refl, OccluderKind::kVegetation,
-                      porosity));
+      const int blobs = std::max(1, std::min(c_.crown_clumps, static_cast<int>(std::round(s * rng_.uniform(0.8, 1.6)))));
+      for (int q = 0; q < blobs; ++q)
+      {
+        const double bs = blobs == 1 ? s : std::min(s, rng_.uniform(0.6, 1.6));
+        const double dx = rng_.uniform(-0.5, 0.5) * (s - bs);
+        const double dy = rng_.uniform(-0.5, 0.5) * (s - bs);
+        const double bh = std::min(layer_h, rng_.uniform(0.6, 1.6));
+        const double dz = rng_.uniform(0.0, 1.0) * (layer_h - bh);
+        const Eigen::Vector2d bc = c + rs.d * dx + rs.out * dy;
+        b.push_back(box(bc, rs.yaw + twist * (k + q), bs, bs, trunk_h + k * layer_h + dz, bh, refl,
+                        OccluderKind::kVegetation, porosity));
+      }
+    }
+    add(b, OccluderKind::kVegetation);
+  }
+
+  // A bed of small shrubs, some touching, some a gap apart.
+  void shrubBed(const Roadside& rs, double along)
+  {
+    const int n = rng_.integer(3, 10);
+    double o = rng_.uniform(0.8, 5.5);
+    std::vector<double> sizes;
+    std::vector<double> heights;
+    std::vector<double> gaps;
+    double len = 0.0;
+    for (int k = 0; k < n; ++k)
+    {
+      sizes.push_back(rng_.uniform(0.4, 1.2));
+      heights.push_back(rng_.uniform(0.4, 1.0));
+      gaps.push_back(rng_.uniform(0.2, 1.5));
+      len += sizes.back() + (k + 1 < n ? gaps.back() : 0.0);
+    }
+    const double refl = rng_.uniform(0.1, 0.25);
+    if (!claim(rs, along, o, len, 1.2, 0.0))
+    {
+      return;
+    }
+    std::vector<Occluder> b;
+    double u = along - len / 2.0;
+    for (int k = 0; k < n; ++k)
+    {
+      b.push_back(box(rs.at(u + sizes[k] / 2.0, o), rs.yaw, sizes[k], sizes[k], 0.0, heights[k], refl,
+                      OccluderKind::kVegetation, 0.25));
+      u += sizes[k] + gaps[k];
     }
     add(b, OccluderKind::kVegetation);
   }
@@ -652,6 +699,7 @@ void ClutterConfig::validate(const std::string& source) const
   need(finite(lane_margin) && lane_margin >= 0.0, "lane_margin", "must be >= 0");
   for (const auto& [v, name] : std::vector<std::pair<double, const char*>>{{tree_spacing, "tree_spacing"},
                                                                             {bush_spacing, "bush_spacing"},
+                                                                            {shrub_bed_spacing, "shrub_bed_spacing"},
                                                                             {light_spacing, "light_spacing"},
                                                                             {sign_spacing, "sign_spacing"},
                                                                             {furniture_spacing, "furniture_spacing"},
@@ -678,6 +726,7 @@ void ClutterConfig::validate(const std::string& source) const
     need(finite(v) && v >= 0.0 && v <= 1.0, name, "must be a probability in [0, 1]");
   }
   need(bike_row_max >= 3 && bike_row_max <= 50, "bike_row_max", "must be in [3, 50]");
+  need(crown_clumps >= 1 && crown_clumps <= 12, "crown_clumps", "must be in [1, 12]");
 }
 
 ClutterConfig loadClutterConfig(const std::string& path)
@@ -706,6 +755,7 @@ ClutterConfig loadClutterConfig(const std::string& path)
       {"enabled", [&](const YAML::Node& v) { c.enabled = v.as<bool>(); }},
       {"facades", [&](const YAML::Node& v) { c.facades = v.as<bool>(); }},
       {"bike_row_max", [&](const YAML::Node& v) { c.bike_row_max = v.as<int>(); }},
+      {"crown_clumps", [&](const YAML::Node& v) { c.crown_clumps = v.as<int>(); }},
       {"length", number(c.length)},
       {"corner_clearance", number(c.corner_clearance)},
       {"lane_margin", number(c.lane_margin)},
@@ -716,6 +766,7 @@ ClutterConfig loadClutterConfig(const std::string& path)
       {"crown_width_max", number(c.crown_width_max)},
       {"bush_spacing", number(c.bush_spacing)},
       {"bush_size_max", number(c.bush_size_max)},
+      {"shrub_bed_spacing", number(c.shrub_bed_spacing)},
       {"hedge_chance", number(c.hedge_chance)},
       {"fence_chance", number(c.fence_chance)},
       {"guard_rail_chance", number(c.guard_rail_chance)},

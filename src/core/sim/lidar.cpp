@@ -119,6 +119,13 @@ LidarSimulator::LidarSimulator(const LidarConfig& config) : config_(config)
 bool LidarSimulator::intersectBox(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, const data::Box3d& box,
                                   double& t_enter)
 {
+  double t_exit = 0.0;
+  return intersectBox(origin, dir, box, t_enter, t_exit);
+}
+
+bool LidarSimulator::intersectBox(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, const data::Box3d& box,
+                                  double& t_enter, double& t_exit)
+{
   const double c = std::cos(box.yaw);
   const double s = std::sin(box.yaw);
   const Eigen::Vector3d q = origin - box.center;
@@ -151,6 +158,7 @@ bool LidarSimulator::intersectBox(const Eigen::Vector3d& origin, const Eigen::Ve
     }
   }
   t_enter = t0;
+  t_exit = t1;
   return true;
 }
 
@@ -261,11 +269,21 @@ ScanResult LidarSimulator::scan(const Eigen::Isometry3d& sensor_to_world, const 
         break;
       }
       double t = 0.0;
+      double t_exit = 0.0;
       if (boxes[b].porosity > 0.0f && hashUnit(r, b) < boxes[b].porosity)
       {
         continue;
       }
-      if (intersectBox(origin, d, boxes[b].box, t) && t >= config_.min_range && t <= config_.max_range)
+      if (!intersectBox(origin, d, boxes[b].box, t, t_exit))
+      {
+        continue;
+      }
+      if (boxes[b].scatter > 0.0f)
+      {
+        // A second hash (another box index stream) places the return inside the foliage.
+        t += hashUnit(r, b + 0x5CA77E55ULL) * boxes[b].scatter * (t_exit - t);
+      }
+      if (t >= config_.min_range && t <= config_.max_range)
       {
         if (boxes[b].labelled)
         {

@@ -184,7 +184,7 @@ void buildBoxes(const std::vector<Agent>& agents, const History& hist, double t,
   }
   for (const auto& o : occluders)
   {
-    job.boxes.push_back(RayBox{o.box, o.reflectivity, false, o.porosity});
+    job.boxes.push_back(RayBox{o.box, o.reflectivity, false, o.porosity, o.scatter});
     job.agent_of_box.push_back(-1);
     job.clutter_box.push_back(o.kind != OccluderKind::kStructure);
   }
