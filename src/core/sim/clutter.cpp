@@ -483,7 +483,8 @@ private:
     const double porosity = rng_.uniform(0.35, 0.65);
     const double refl = rng_.uniform(0.1, 0.3);
     const double twist = rng_.uniform(-0.8, 0.8);
-    double o = rng_.uniform(width / 2.0 + 0.1, width / 2.0 + 4.0);
+    // 0.71 w: a crown layer turned by its twist still ends inside the kerb line.
+    double o = rng_.uniform(0.71 * width + 0.1, 0.71 * width + 4.0);
     if (!claim(rs, along, o, trunk_d + 1.0, trunk_d + 1.0, 0.0, 0.2))
     {
       return;
