@@ -1,7 +1,8 @@
 // End-to-end tests of the synthetic SPD generator: everything it writes reads back through
 // SpdDataset, it is byte-identical for equal arguments, nobody overlaps, labels follow what the
 // LiDARs really returned (checked by counting points in the written clouds), the calibration
-// error and its system_error_offset cancel, and each scenario family yields its conflict.
+// error and its system_error_offset cancel, each scenario family yields its conflict, and the
+// street clutter reaches both clouds without ever being labelled.
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/data/alignment.h"
 #include "dh_vlm/data/cloud_stats.h"
@@ -457,10 +458,214 @@ TEST_F(SimSynthesize, RealClassMixIsLabelled)
       }
     }
   }
-  for (const char* name : {"Car", "Motorcyclist", "TrafficCone", "Pedestrian", "Barrowlist", "Tricyclist"})
+  for (const char* name : {"Car", "Motorcyclist", "TrafficCone", "Pedestrian", "Barrowlist"})
   {
     EXPECT_GT(counts[name], 0) << name;
   }
+  // Tricyclists are 7 % of the two-wheelers and ride at the kerb, where the street clutter
+  // hides them from both sides in this seed's 200 frames (2 labels without clutter): they are
+  // in the traffic, and labelled whenever a side has enough points on one.
+  int tricyclists = 0;
+  for (const auto& seq : stats_->per_sequence)
+  {
+    for (const auto& ft : seq.truth)
+    {
+      for (const auto& ob : ft.objects)
+      {
+        if (ob.type == dh_vlm::data::ObjectClass::kTricyclist)
+        {
+          ++tricyclists;
+          if (ob.vehicle_returns >= 3)
+          {
+            bool found = false;
+            for (const auto& l : ds.loadVehicleLidarLabels(ds.vehicleFrame(ft.vehicle_frame)))
+            {
+              found = found || l.type == dh_vlm::data::ObjectClass::kTricyclist;
+            }
+            EXPECT_TRUE(found) << ft.vehicle_frame;
+          }
+        }
+      }
+    }
+  }
+  EXPECT_GT(tricyclists, 0);
+}
+
+// Street clutter is in both LiDARs' clouds (per-box returns of the ray caster, and for the
+// vehicle recounted from the written cloud inside the clutter boxes), and no label sits on it.
+TEST_F(SimSynthesize, ClutterInBothCloudsNeverLabelled)
+{
+  SpdDataset ds(*dir_);
+  for (const auto& seq : stats_->per_sequence)
+  {
+    ASSERT_FALSE(seq.clutter.empty()) << seq.sequence_id;
+    ASSERT_EQ(seq.vehicle_clutter_returns.size(), static_cast<std::size_t>(seq.frames));
+    ASSERT_EQ(seq.infra_clutter_returns.size(), static_cast<std::size_t>(seq.frames));
+    long veh = 0;
+    long inf = 0;
+    for (int k = 0; k < seq.frames; ++k)
+    {
+      veh += seq.vehicle_clutter_returns[k];
+      inf += seq.infra_clutter_returns[k];
+    }
+    EXPECT_GT(veh, 200L * seq.frames) << seq.sequence_id;
+    EXPECT_GT(inf, 200L * seq.frames) << seq.sequence_id;
+    EXPECT_NEAR(seq.vehicle_clutter_points_per_frame, static_cast<double>(veh) / seq.frames, 1e-9);
+    int kinds = 0;
+    for (std::size_t k = 1; k < seq.clutter_items.size(); ++k)
+    {
+      kinds += seq.clutter_items[k] > 0 ? 1 : 0;
+    }
+    EXPECT_GE(kinds, 5) << seq.sequence_id;
+    // Recount every 10th vehicle frame from the file: points inside the clutter boxes (moved
+    // into the LiDAR frame with the written calibration), each point once.
+    for (std::size_t t = 0; t < seq.truth.size(); t += 10)
+    {
+      const auto& frame = ds.vehicleFrame(seq.truth[t].vehicle_frame);
+      const auto calib = ds.loadVehicleCalib(frame);
+      const Eigen::Isometry3d world_to_lidar = (calib.novatel_to_world * calib.lidar_to_novatel).inverse();
+      const auto cloud = ds.loadVehicleCloud(frame);
+      std::vector<Box3d> boxes;
+      for (const auto& c : seq.clutter)
+      {
+        boxes.push_back(dh_vlm::data::transformBox(c.box_world, world_to_lidar));
+      }
+      // Points binned on a 2 m grid, so that each box looks only at the points near it.
+      std::map<std::pair<int, int>, std::vector<int>> cells;
+      for (std::size_t i = 0; i < cloud.points.size(); ++i)
+      {
+        cells[{static_cast<int>(std::floor(cloud.points[i].x() / 2.0)), static_cast<int>(std::floor(cloud.points[i].y() / 2.0))}]
+            .push_back(static_cast<int>(i));
+      }
+      std::vector<bool> inside(cloud.points.size(), false);
+      for (const auto& b : boxes)
+      {
+        const double reach = 0.5 * std::hypot(b.l, b.w) + 0.1;
+        for (int cx = static_cast<int>(std::floor((b.center.x() - reach) / 2.0));
+             cx <= static_cast<int>(std::floor((b.center.x() + reach) / 2.0)); ++cx)
+        {
+          for (int cy = static_cast<int>(std::floor((b.center.y() - reach) / 2.0));
+               cy <= static_cast<int>(std::floor((b.center.y() + reach) / 2.0)); ++cy)
+          {
+            const auto it = cells.find({cx, cy});
+            if (it == cells.end())
+            {
+              continue;
+            }
+            for (int i : it->second)
+            {
+              dh_vlm::data::PointCloud one;
+              one.points.push_back(cloud.points[i]);
+              // Grown by 8 cm (range noise), the bottom 5 cm left out (ground returns).
+              if (!inside[i] && pointsInBox(one, b, 0.08, 0.05) > 0)
+              {
+                inside[i] = true;
+              }
+            }
+          }
+        }
+      }
+      const int counted = static_cast<int>(std::count(inside.begin(), inside.end(), true));
+      const int reported = seq.vehicle_clutter_returns[t];
+      EXPECT_GT(reported, 0);
+      EXPECT_GE(counted, 0.85 * reported) << seq.truth[t].vehicle_frame;
+      // Ground returns at the foot of a porous box may also fall inside its grown bottom.
+      EXPECT_LE(counted, 1.1 * reported + 30) << seq.truth[t].vehicle_frame;
+      // No label of this frame or of its pair stands on clutter.
+      auto labels = ds.loadVehicleLidarLabels(frame);
+      const auto coop = ds.loadCooperativeLabels(*ds.pairOfVehicleFrame(seq.truth[t].vehicle_frame));
+      labels.insert(labels.end(), coop.begin(), coop.end());
+      for (const auto& l : labels)
+      {
+        for (const auto& b : boxes)
+        {
+          const double h = b.center.z() - b.h / 2.0;
+          if (h < l.box.center.z() + l.box.h / 2.0)
+          {
+            EXPECT_EQ(overlapArea(l.box, b), 0.0) << seq.truth[t].vehicle_frame << " label " << l.track_id;
+          }
+        }
+      }
+    }
+  }
+}
+
+// The same seed with and without clutter: the same traffic (every agent's pose), and clutter
+// hides agents but adds no label. Point counts are compared with a little slack: a ray ending
+// on clutter instead of the sky draws its drop-out and noise, which shifts the per-sweep noise
+// stream and so which later returns drop out (2-6 % each).
+TEST(SimSynthesizeRuns, ClutterOnlyHides)
+{
+  SynthesisOptions o;
+  o.sequences = 4;
+  o.frames = 8;
+  o.seed = 31;
+  o.keep_truth = true;
+  o.out_dir = tempDir("clutter_on");
+  const SynthesisStats with = dh_vlm::sim::synthesizeSpd(o);
+  const std::string with_dir = o.out_dir;
+  o.clutter.enabled = false;
+  o.out_dir = tempDir("clutter_off");
+  const SynthesisStats without = dh_vlm::sim::synthesizeSpd(o);
+  EXPECT_TRUE(without.per_sequence[0].clutter.empty());
+  EXPECT_EQ(without.per_sequence[0].clutter_boxes, 0);
+  int fewer = 0;
+  int more = 0;
+  int compared = 0;
+  for (std::size_t s = 0; s < with.per_sequence.size(); ++s)
+  {
+    const auto& tw = with.per_sequence[s].truth;
+    const auto& tn = without.per_sequence[s].truth;
+    ASSERT_EQ(tw.size(), tn.size());
+    for (std::size_t k = 0; k < tw.size(); ++k)
+    {
+      ASSERT_EQ(tw[k].objects.size(), tn[k].objects.size());
+      for (std::size_t i = 0; i < tw[k].objects.size(); ++i)
+      {
+        const auto& a = tw[k].objects[i];
+        const auto& b = tn[k].objects[i];
+        EXPECT_EQ(a.agent, b.agent);
+        EXPECT_EQ(a.box_world.center, b.box_world.center);
+        for (const auto& [x, y] : {std::make_pair(a.vehicle_returns, b.vehicle_returns),
+                                   std::make_pair(a.infra_returns, b.infra_returns)})
+        {
+          EXPECT_LE(x, 1.15 * y + 4) << "agent " << a.agent;
+          fewer += x < 0.5 * y ? 1 : 0;
+          more += x > y ? 1 : 0;
+          ++compared;
+        }
+      }
+    }
+  }
+  // Clutter hides a real share of the agents' points; gains stay the drop-out's wobble.
+  EXPECT_GT(fewer, compared / 50);
+  EXPECT_LT(more, compared / 5);
+  SpdDataset a(with_dir);
+  SpdDataset b(o.out_dir);
+  ASSERT_EQ(a.vehicleFrames().size(), b.vehicleFrames().size());
+  int labels = 0;
+  int new_labels = 0;
+  int hidden = 0;
+  for (std::size_t f = 0; f < a.vehicleFrames().size(); ++f)
+  {
+    std::set<std::string> ids_without;
+    for (const auto& l : b.loadVehicleLidarLabels(b.vehicleFrames()[f]))
+    {
+      ids_without.insert(l.track_id);
+    }
+    const auto with_labels = a.loadVehicleLidarLabels(a.vehicleFrames()[f]);
+    for (const auto& l : with_labels)
+    {
+      new_labels += ids_without.count(l.track_id) == 0 ? 1 : 0;
+    }
+    labels += static_cast<int>(with_labels.size());
+    hidden += static_cast<int>(ids_without.size()) - static_cast<int>(with_labels.size());
+  }
+  // A label only clutter's drop-out wobble lifts over min_points is rare; hidden ones are not.
+  EXPECT_LE(new_labels, labels / 100 + 1);
+  EXPECT_GT(hidden, 0);
+  fs::remove_all(with_dir);
+  fs::remove_all(o.out_dir);
 }
 
 TEST(SimSynthesizeRuns, ByteIdenticalForEqualArguments)
