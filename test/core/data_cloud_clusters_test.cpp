@@ -3,11 +3,11 @@
 // Euclidean clustering against the plain all-pairs reference, a sloped road staying ground.
 #include <gtest/gtest.h>
 
-#include "dh_vlm/data/cloud_clusters.h"
-#include "dh_vlm/data/cloud_stats.h"
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include "dh_vlm/data/cloud_clusters.h"
+#include "dh_vlm/data/cloud_stats.h"
 
 using namespace dh_vlm::data;
 

@@ -26,38 +26,26 @@ const std::string kShipped = std::string(DH_VLM_TEST_DATA_DIR) + "/../../config/
 // Every field, in one list, so that a new field missing from the comparison shows up here.
 std::vector<double> fields(const ClutterConfig& c)
 {
-  return {c.enabled ? 1.0 : 0.0,
-          c.length,
-          c.corner_clearance,
-          c.lane_margin,
-          c.tree_spacing,
-          c.tree_height_min,
-          c.tree_height_max,
-          c.crown_width_min,
-          c.crown_width_max,
-          static_cast<double>(c.crown_clumps),
-          c.bush_spacing,
-          c.bush_size_max,
-          c.shrub_bed_spacing,
-          c.hedge_chance,
-          c.fence_chance,
-          c.guard_rail_chance,
-          c.post_spacing,
-          c.light_spacing,
-          c.sign_spacing,
-          c.traffic_light_chance,
-          c.furniture_spacing,
-          c.bollard_spacing,
-          c.bike_row_spacing,
-          static_cast<double>(c.bike_row_max),
+  return {c.enabled ? 1.0 : 0.0, c.length,
+          c.corner_clearance,    c.lane_margin,
+          c.tree_spacing,        c.tree_height_min,
+          c.tree_height_max,     c.crown_width_min,
+          c.crown_width_max,     static_cast<double>(c.crown_clumps),
+          c.bush_spacing,        c.bush_size_max,
+          c.shrub_bed_spacing,   c.hedge_chance,
+          c.fence_chance,        c.guard_rail_chance,
+          c.post_spacing,        c.light_spacing,
+          c.sign_spacing,        c.traffic_light_chance,
+          c.furniture_spacing,   c.bollard_spacing,
+          c.bike_row_spacing,    static_cast<double>(c.bike_row_max),
           c.facades ? 1.0 : 0.0};
 }
 
 std::string writeYaml(const std::string& text)
 {
   static int counter = 0;
-  const fs::path p =
-      fs::temp_directory_path() / ("dh_vlm_clutter_" + std::to_string(::getpid()) + "_" + std::to_string(counter++) + ".yaml");
+  const fs::path p = fs::temp_directory_path() /
+                     ("dh_vlm_clutter_" + std::to_string(::getpid()) + "_" + std::to_string(counter++) + ".yaml");
   std::ofstream(p) << text;
   return p.string();
 }
@@ -206,8 +194,9 @@ TEST(SimClutter, NeverOnALaneNorWhereAgentsGo)
             // Crowns over a parked van (their bottom above its roof) do not meet it.
             if (bottom < a.h && (r.center - fp.center).norm() < 0.5 * (std::hypot(r.l, r.w) + std::hypot(fp.l, fp.w)))
             {
-              EXPECT_FALSE(rectsOverlap(fp, r)) << scenarioName(family) << " seed " << seed << " agent " << a.id << " ("
-                                                << agentKindName(a.kind) << ") meets clutter at " << r.center.transpose();
+              EXPECT_FALSE(rectsOverlap(fp, r))
+                  << scenarioName(family) << " seed " << seed << " agent " << a.id << " (" << agentKindName(a.kind)
+                  << ") meets clutter at " << r.center.transpose();
             }
           }
         }

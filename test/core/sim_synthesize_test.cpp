@@ -534,7 +534,8 @@ TEST_F(SimSynthesize, ClutterInBothCloudsNeverLabelled)
       std::map<std::pair<int, int>, std::vector<int>> cells;
       for (std::size_t i = 0; i < cloud.points.size(); ++i)
       {
-        cells[{static_cast<int>(std::floor(cloud.points[i].x() / 2.0)), static_cast<int>(std::floor(cloud.points[i].y() / 2.0))}]
+        cells[{static_cast<int>(std::floor(cloud.points[i].x() / 2.0)),
+               static_cast<int>(std::floor(cloud.points[i].y() / 2.0))}]
             .push_back(static_cast<int>(i));
       }
       std::vector<bool> inside(cloud.points.size(), false);
@@ -626,8 +627,8 @@ TEST(SimSynthesizeRuns, ClutterOnlyHides)
         const auto& b = tn[k].objects[i];
         EXPECT_EQ(a.agent, b.agent);
         EXPECT_EQ(a.box_world.center, b.box_world.center);
-        for (const auto& [x, y] : {std::make_pair(a.vehicle_returns, b.vehicle_returns),
-                                   std::make_pair(a.infra_returns, b.infra_returns)})
+        for (const auto& [x, y] :
+             {std::make_pair(a.vehicle_returns, b.vehicle_returns), std::make_pair(a.infra_returns, b.infra_returns)})
         {
           EXPECT_LE(x, 1.15 * y + 4) << "agent " << a.agent;
           fewer += x < 0.5 * y ? 1 : 0;

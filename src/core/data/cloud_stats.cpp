@@ -357,15 +357,16 @@ std::string cloudStatsToText(const std::vector<SideCloudStats>& stats)
         << list(s.intensity_percentiles, 3, " / ") << ", max " << number(s.intensity_max, 3) << "\n";
       const std::vector<double> by_f(s.clusters_by_footprint.begin(), s.clusters_by_footprint.end());
       const std::vector<double> by_h(s.clusters_by_height.begin(), s.clusters_by_height.end());
-      o << "  clusters per sweep      " << number(s.clusters_per_sweep, 1) << " (" << number(100.0 * s.clustered_fraction, 1)
-        << " % of the points), points per cluster pct 10/50/90 " << list(s.cluster_points_percentiles, 0, " / ")
-        << "\n";
+      o << "  clusters per sweep      " << number(s.clusters_per_sweep, 1) << " ("
+        << number(100.0 * s.clustered_fraction, 1) << " % of the points), points per cluster pct 10/50/90 "
+        << list(s.cluster_points_percentiles, 0, " / ") << "\n";
       o << "  by footprint (m)        <0.5 / 0.5-2 / 2-6 / >=6: " << list(by_f, 1, " / ") << "\n";
       o << "  by height (m)           <1 / 1-2.5 / 2.5-5 / >=5: " << list(by_h, 1, " / ") << "\n";
       for (int f = 0; f < 4; ++f)
       {
         static const char* const kNames[4] = {"<0.5", "0.5-2", "2-6", ">=6"};
-        const std::vector<double> row(s.clusters_by_footprint_height[f].begin(), s.clusters_by_footprint_height[f].end());
+        const std::vector<double> row(s.clusters_by_footprint_height[f].begin(),
+                                      s.clusters_by_footprint_height[f].end());
         char head[64];
         std::snprintf(head, sizeof(head), "    footprint %-5s by height ", kNames[f]);
         o << head << list(row, 1, " / ") << "\n";
@@ -401,8 +402,8 @@ std::string cloudStatsToJson(const std::vector<SideCloudStats>& stats)
       << "], \"range_max\": " << number(s.range_max, 2) << ", \"azimuth_percentiles_0.5_99.5\": ["
       << list(s.azimuth_percentiles, 2, ", ") << "], \"ahead_fraction\": " << number(s.ahead_fraction, 4)
       << ", \"intensity_percentiles_5_50_95\": [" << list(s.intensity_percentiles, 4, ", ")
-      << "], \"intensity_max\": " << number(s.intensity_max, 4) << ", \"clusters_per_sweep\": "
-      << number(s.clusters_per_sweep, 2) << ", \"clusters_by_footprint\": ["
+      << "], \"intensity_max\": " << number(s.intensity_max, 4)
+      << ", \"clusters_per_sweep\": " << number(s.clusters_per_sweep, 2) << ", \"clusters_by_footprint\": ["
       << list(std::vector<double>(s.clusters_by_footprint.begin(), s.clusters_by_footprint.end()), 2, ", ")
       << "], \"clusters_by_height\": ["
       << list(std::vector<double>(s.clusters_by_height.begin(), s.clusters_by_height.end()), 2, ", ")

@@ -47,7 +47,8 @@ public:
 
   bool free(const Rect2& r, double margin) const
   {
-    return visit(r, margin, [this](std::size_t idx) { return taken_[idx] == 0; }, true);
+    return visit(
+        r, margin, [this](std::size_t idx) { return taken_[idx] == 0; }, true);
   }
 
 private:
@@ -303,8 +304,8 @@ private:
       const double gap = rng_.uniform(2.0, 10.0);
       double u = along + len / 2.0;
       const Rect2 band = rs.rect(u, 15.0, len, 20.0);
-      const bool built = std::any_of(buildings_.begin(), buildings_.end(),
-                                     [&](const Rect2& b) { return rectsOverlap(b, band); });
+      const bool built =
+          std::any_of(buildings_.begin(), buildings_.end(), [&](const Rect2& b) { return rectsOverlap(b, band); });
       if (!built && claim(rs, u, o, len, 1.0, 0.0, 0.3))
       {
         // The claimed strip is the front; the block itself reaches back `depth`.
@@ -501,7 +502,8 @@ private:
     for (std::size_t k = 0; k < f.size(); ++k)
     {
       const double s = width * f[k];
-      const int blobs = std::max(1, std::min(c_.crown_clumps, static_cast<int>(std::round(s * rng_.uniform(0.8, 1.6)))));
+      const int blobs =
+          std::max(1, std::min(c_.crown_clumps, static_cast<int>(std::round(s * rng_.uniform(0.8, 1.6)))));
       for (int q = 0; q < blobs; ++q)
       {
         const double bs = blobs == 1 ? s : std::min(s, rng_.uniform(0.6, 1.6));
@@ -561,8 +563,8 @@ private:
     {
       return;
     }
-    std::vector<Occluder> b = {
-        box(rs.at(along - (pair ? 0.3 * s : 0.0), o), rs.yaw + yaw, s, s, 0.0, h, refl, OccluderKind::kVegetation, 0.3)};
+    std::vector<Occluder> b = {box(rs.at(along - (pair ? 0.3 * s : 0.0), o), rs.yaw + yaw, s, s, 0.0, h, refl,
+                                   OccluderKind::kVegetation, 0.3)};
     if (pair)
     {
       b.push_back(box(rs.at(along + 0.4 * s, o), rs.yaw - yaw, 0.7 * s, 0.7 * s, 0.0, 0.8 * h, refl,
@@ -588,8 +590,8 @@ private:
       const bool two = rng_.chance(0.4);
       if (claim(rs, along, o, two ? 2.0 * a + 0.2 : a, a, 0.0))
       {
-        std::vector<Occluder> b = {
-            box(rs.at(along - (two ? a / 2.0 + 0.1 : 0.0), o), rs.yaw, a, a, 0.0, bin_h, refl, OccluderKind::kFurniture)};
+        std::vector<Occluder> b = {box(rs.at(along - (two ? a / 2.0 + 0.1 : 0.0), o), rs.yaw, a, a, 0.0, bin_h, refl,
+                                       OccluderKind::kFurniture)};
         if (two)
         {
           b.push_back(box(rs.at(along + a / 2.0 + 0.1, o), rs.yaw, a, a, 0.0, bin_h, refl, OccluderKind::kFurniture));
@@ -628,8 +630,8 @@ private:
     std::vector<Occluder> b;
     for (int k = 0; k < n; ++k)
     {
-      b.push_back(box(rs.at(along - len / 2.0 + d / 2.0 + k * gap, o), rs.yaw, d, d, 0.0, h, 0.35,
-                      OccluderKind::kFurniture));
+      b.push_back(
+          box(rs.at(along - len / 2.0 + d / 2.0 + k * gap, o), rs.yaw, d, d, 0.0, h, 0.35, OccluderKind::kFurniture));
     }
     add(b, OccluderKind::kFurniture);
   }
@@ -699,13 +701,13 @@ void ClutterConfig::validate(const std::string& source) const
   need(finite(corner_clearance) && corner_clearance >= 0.0, "corner_clearance", "must be >= 0");
   need(finite(lane_margin) && lane_margin >= 0.0, "lane_margin", "must be >= 0");
   for (const auto& [v, name] : std::vector<std::pair<double, const char*>>{{tree_spacing, "tree_spacing"},
-                                                                            {bush_spacing, "bush_spacing"},
-                                                                            {shrub_bed_spacing, "shrub_bed_spacing"},
-                                                                            {light_spacing, "light_spacing"},
-                                                                            {sign_spacing, "sign_spacing"},
-                                                                            {furniture_spacing, "furniture_spacing"},
-                                                                            {bollard_spacing, "bollard_spacing"},
-                                                                            {bike_row_spacing, "bike_row_spacing"}})
+                                                                           {bush_spacing, "bush_spacing"},
+                                                                           {shrub_bed_spacing, "shrub_bed_spacing"},
+                                                                           {light_spacing, "light_spacing"},
+                                                                           {sign_spacing, "sign_spacing"},
+                                                                           {furniture_spacing, "furniture_spacing"},
+                                                                           {bollard_spacing, "bollard_spacing"},
+                                                                           {bike_row_spacing, "bike_row_spacing"}})
   {
     // Spacings under 1 m would pack items closer than their own sizes.
     need(finite(v) && (v == 0.0 || v >= 1.0), name, "must be 0 (none) or >= 1 m");
