@@ -1,7 +1,8 @@
 // The synthetic V2X-Seq-SPD generator as a library: simulates each sequence (scenario family,
 // traffic, expert ego), ray-casts both LiDARs at their own jittered 10 Hz clocks, labels what
 // each side really sees, optionally renders camera views, and writes everything through
-// data::SpdWriter. Returns the statistics the tool prints (agents per frame, cooperation value,
+// data::SpdWriter; unlabelled street clutter (clutter.h) stands along the sidewalks. Returns the
+// statistics the tool prints (agents per frame, cooperation value, clutter points per side,
 // speed) and, on request, per-frame ground truth for tests.
 #pragma once
 
