@@ -180,6 +180,7 @@ set(DH_VLM_TOOL_LIBS_synthesize_spd dh_vlm_sim)
 set(DH_VLM_TOOL_LIBS_tokenize dh_vlm_text)
 set(DH_VLM_TOOL_LIBS_train_bpe dh_vlm_text)
 set(DH_VLM_TOOL_LIBS_train_dhvlm dh_vlm_training)
+set(DH_VLM_TOOL_LIBS_train_cluster_classifier dh_vlm_perception)
 file(GLOB DH_VLM_TOOL_SOURCES CONFIGURE_DEPENDS src/tools/*.cpp)
 set(DH_VLM_TOOLS "")
 foreach(src ${DH_VLM_TOOL_SOURCES})
@@ -271,8 +272,12 @@ if(CATKIN_ENABLE_TESTING)
                   --no-point-stats MALFORMED --queries bogus ARGS --root %TMP%/none --out %TMP%/ds)
   dh_vlm_cli_test(make_qa FLAGS --dataset --out --stride --max-candidates --stats-json MALFORMED --stride x
                   ARGS --dataset %TMP%/none --out %TMP%/qa.jsonl)
-  dh_vlm_cli_test(evaluate_perception FLAGS --root --format --split --json --quiet --dump MALFORMED --split bogus
+  dh_vlm_cli_test(evaluate_perception FLAGS --root --format --split --json --quiet --dump --dair-part --classifier
+                  --classifier-file --min-detection-score --confirm-score --instant-confirm-score --score-region MALFORMED --split bogus
                   ARGS --root %TMP% --format spd)
+  dh_vlm_cli_test(train_cluster_classifier FLAGS --out --spd --dair --dair-part --spd-stride --real-weight
+                  --balance-power --max-class-weight --margin --min-fraction --rounds --depth --learning-rate --l2
+                  --bins --subsample --seed MALFORMED --rounds x2 ARGS --out %TMP%/m.json --spd %TMP%/none)
   dh_vlm_cli_test(evaluate_planning FLAGS --root --dataset --split --queries --mode --ratio --encoding
                   --max-guidance-age --infra-model --ego-model --max-samples --advice-tokens --threads --json
                   --activation-png MALFORMED --ratio x5 ARGS --dataset %TMP%/none --mode constant-velocity)

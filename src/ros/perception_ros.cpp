@@ -47,6 +47,11 @@ perception::SidePerceptionConfig readSidePerceptionConfig(const ros::NodeHandle&
   optionalParam(pnh, "detector/ground/global_slope_deg", d.ground.global_slope_deg);
   optionalParam(pnh, "detector/ground/local_slope_deg", d.ground.local_slope_deg);
   optionalParam(pnh, "detector/ground/non_ground_height", d.ground.non_ground_height);
+  std::string classifier = perception::clusterClassifierKindName(d.classifier);
+  optionalParam(pnh, "detector/classifier", classifier);
+  d.classifier = perception::parseClusterClassifierKind(classifier, pnh.resolveName("detector/classifier"));
+  optionalParam(pnh, "detector/classifier_file", d.classifier_file);
+  optionalParam(pnh, "detector/min_detection_score", d.min_detection_score);
   perception::TrackerConfig& t = c.tracker;
   optionalParam(pnh, "tracker/vehicle_gate", t.vehicle_gate);
   optionalParam(pnh, "tracker/large_vehicle_gate", t.large_vehicle_gate);
@@ -55,6 +60,8 @@ perception::SidePerceptionConfig readSidePerceptionConfig(const ros::NodeHandle&
   optionalParam(pnh, "tracker/static_gate", t.static_gate);
   optionalParam(pnh, "tracker/min_hits", t.min_hits);
   optionalParam(pnh, "tracker/max_unseen_s", t.max_unseen_s);
+  optionalParam(pnh, "tracker/confirm_score", t.confirm_score);
+  optionalParam(pnh, "tracker/instant_confirm_score", t.instant_confirm_score);
   perception::LaneQueryConfig& l = c.lanes;
   optionalParam(pnh, "lanes/radius", l.radius);
   optionalParam(pnh, "lanes/sensor_height", l.sensor_height);

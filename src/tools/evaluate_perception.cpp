@@ -6,9 +6,14 @@
 // agents that only the roadside labels (the vehicle does not see them) after fusion.
 // Links dh_vlm_fusion (perception, data); no ROS, no libtorch.
 #include "cli.h"
+#include "dair_parts.h"
 #include "dh_vlm/common/error.h"
+#include "dh_vlm/common/package_paths.h"
 #include "dh_vlm/data/alignment.h"
 #include "dh_vlm/data/dair_v2x_c.h"
+#include "dh_vlm/data/dair_v2x_c_sides.h"
+#include "dh_vlm/data/labels.h"
+#include "dh_vlm/data/pcd_io.h"
 #include "dh_vlm/data/spd_dataset.h"
 #include "dh_vlm/fusion/query_fusion.h"
 #include "dh_vlm/perception/detection_metrics.h"
@@ -21,6 +26,7 @@
 #include <cmath>
 #include <cstdio>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <memory>
 #include <optional>
@@ -278,17 +284,116 @@ struct Timing
   double sum_ms = 0.0;
   double max_ms = 0.0;
   int sweeps = 0;
+  // Detector stages (DetectorStats) and the tracker, summed over the sweeps.
+  double ground_ms = 0.0, cluster_ms = 0.0, fit_ms = 0.0, detect_ms = 0.0, track_ms = 0.0;
   void add(double ms)
   {
     sum_ms += ms;
     max_ms = std::max(max_ms, ms);
     ++sweeps;
   }
+  // A side's sweep: detect + track + agent queries (the map queries are not timed here).
+  void add(const dh_vlm::perception::SideOutput& o)
+  {
+    add(o.timing.detect_ms + o.timing.track_ms + o.timing.queries_ms);
+    ground_ms += o.detector.ground_ms;
+    cluster_ms += o.detector.cluster_ms;
+    fit_ms += o.detector.fit_ms;
+    detect_ms += o.timing.detect_ms;
+    track_ms += o.timing.track_ms;
+  }
   double mean() const
   {
     return sweeps > 0 ? sum_ms / sweeps : 0.0;
   }
+  double perSweep(double total) const
+  {
+    return sweeps > 0 ? total / sweeps : 0.0;
+  }
 };
+
+// Outputs per frame against labels per frame: all of a side's detections and agents, and those
+// inside the score region (the labelled camera view on DAIR-V2X-C; everything on SPD).
+struct FrameCounts
+{
+  int frames = 0;
+  long detections = 0, detections_in_region = 0, agents = 0, agents_in_region = 0, labels = 0;
+  // Labels left out for having no 3-D box (DAIR-V2X-C's zero-size 2-D-only annotations).
+  long labels_without_box = 0;
+  void add(int d, int d_in, int a, int a_in, int l)
+  {
+    ++frames;
+    detections += d;
+    detections_in_region += d_in;
+    agents += a;
+    agents_in_region += a_in;
+    labels += l;
+  }
+  double per(long x) const
+  {
+    return frames > 0 ? static_cast<double>(x) / frames : 0.0;
+  }
+};
+
+// How the sides' front ends are set up (the tool's options over SidePerceptionConfig::defaults).
+struct PerceptionOptions
+{
+  dh_vlm::perception::ClusterClassifierKind classifier = dh_vlm::perception::ClusterClassifierKind::kModel;
+  std::shared_ptr<const dh_vlm::perception::ClusterClassifier> model;
+  double min_detection_score = std::numeric_limits<double>::quiet_NaN();
+  double confirm_score = std::numeric_limits<double>::quiet_NaN();
+  double instant_confirm_score = std::numeric_limits<double>::quiet_NaN();
+  bool camera_region = true;
+
+  dh_vlm::perception::SidePerceptionConfig config(dh_vlm::perception::Side side) const
+  {
+    dh_vlm::perception::SidePerceptionConfig c = dh_vlm::perception::SidePerceptionConfig::defaults(side);
+    c.detector.classifier = classifier;
+    if (std::isfinite(min_detection_score))
+    {
+      c.detector.min_detection_score = min_detection_score;
+    }
+    if (std::isfinite(confirm_score))
+    {
+      c.tracker.confirm_score = confirm_score;
+    }
+    if (std::isfinite(instant_confirm_score))
+    {
+      c.tracker.instant_confirm_score = instant_confirm_score;
+    }
+    return c;
+  }
+};
+
+void printCounts(const char* side, const FrameCounts& c, const Timing& t)
+{
+  if (c.frames == 0)
+  {
+    return;
+  }
+  std::printf(
+      "%s: %d frames; per frame %.1f labels, %.1f detections (%.1f in the score region, %.2fx the labels), %.1f "
+      "agents (%.1f in region); ms per sweep: %.1f (detect %.1f: ground %.1f, clusters %.1f, fit + classify "
+      "%.1f; track %.1f); %ld labels without a 3-D box left out\n",
+      side, c.frames, c.per(c.labels), c.per(c.detections), c.per(c.detections_in_region),
+      c.labels > 0 ? static_cast<double>(c.detections_in_region) / c.labels : 0.0, c.per(c.agents),
+      c.per(c.agents_in_region), t.mean(), t.perSweep(t.detect_ms), t.perSweep(t.ground_ms), t.perSweep(t.cluster_ms),
+      t.perSweep(t.fit_ms), t.perSweep(t.track_ms), c.labels_without_box);
+}
+
+nlohmann::json countsJson(const FrameCounts& c, const Timing& t)
+{
+  return {{"frames", c.frames},
+          {"labels", c.per(c.labels)},
+          {"detections", c.per(c.detections)},
+          {"detections_in_region", c.per(c.detections_in_region)},
+          {"agents", c.per(c.agents)},
+          {"agents_in_region", c.per(c.agents_in_region)},
+          {"labels_without_box", c.labels_without_box},
+          {"ms_per_sweep", t.mean()},
+          {"detect_ms", t.perSweep(t.detect_ms)},
+          {"track_ms", t.perSweep(t.track_ms)}};
+}
 
 struct Evaluation
 {
@@ -299,6 +404,7 @@ struct Evaluation
   Scorer fused{"fused (QueryFusion output in vehicle_lidar, cooperative labels)", true};
   Scorer veh_only{"vehicle side alone against cooperative labels (no fusion)", true};
   Timing veh_time, inf_time, fusion_time;
+  FrameCounts veh_counts, inf_counts;
   dh_vlm::fusion::FusionCounters fusion_counters;
   int sequences = 0;
 };
@@ -308,7 +414,8 @@ struct Evaluation
 template <typename Frame, typename LoadFn>
 std::map<std::string, SideResult> runSide(dh_vlm::perception::Side side, const std::string& sequence,
                                           const std::vector<const Frame*>& frames, const dh_vlm::data::HdMap* map,
-                                          LoadFn load, Scorer& det, Scorer& trk, Timing& timing)
+                                          LoadFn load, const PerceptionOptions& po, Scorer& det, Scorer& trk,
+                                          Timing& timing, FrameCounts& counts)
 {
   std::map<std::string, SideResult> out;
   std::vector<LabelledFrame> labelled(frames.size());
@@ -324,15 +431,14 @@ std::map<std::string, SideResult> runSide(dh_vlm::perception::Side side, const s
     }
   }
   fillLabelVelocities(labelled);
-  dh_vlm::perception::SidePerceptionConfig config = dh_vlm::perception::SidePerceptionConfig::defaults(side);
-  dh_vlm::perception::SidePerception perception(config);
+  dh_vlm::perception::SidePerception perception(po.config(side), po.model);
   for (std::size_t k = 0; k < frames.size(); ++k)
   {
     dh_vlm::data::PointCloud cloud;
     load(*frames[k], &cloud, nullptr, nullptr);
     const dh_vlm::perception::SideOutput o =
         perception.process(cloud, labelled[k].stamp, labelled[k].sensor_to_world, map);
-    timing.add(o.timing.detect_ms + o.timing.track_ms + o.timing.queries_ms);
+    timing.add(o);
     std::vector<EvalBox> dets, agents;
     for (const auto& d : o.detections)
     {
@@ -342,6 +448,8 @@ std::map<std::string, SideResult> runSide(dh_vlm::perception::Side side, const s
     {
       agents.push_back(agentBox(q, o.ego_velocity));
     }
+    counts.add(static_cast<int>(dets.size()), static_cast<int>(dets.size()), static_cast<int>(agents.size()),
+               static_cast<int>(agents.size()), static_cast<int>(labelled[k].labels.size()));
     det.add(sequence, dets, labelled[k].labels);
     trk.add(sequence, agents, labelled[k].labels);
     SideResult r;
@@ -353,7 +461,8 @@ std::map<std::string, SideResult> runSide(dh_vlm::perception::Side side, const s
   return out;
 }
 
-void evaluateSpd(const std::string& root, const std::string& split, Evaluation& ev, bool progress)
+void evaluateSpd(const std::string& root, const std::string& split, const PerceptionOptions& po, Evaluation& ev,
+                 bool progress)
 {
   using namespace dh_vlm;
   data::DatasetOptions options;
@@ -416,7 +525,7 @@ void evaluateSpd(const std::string& root, const std::string& split, Evaluation& 
             *labels = ds.loadVehicleLidarLabels(f);
           }
         },
-        ev.veh_det, ev.veh_trk, ev.veh_time);
+        po, ev.veh_det, ev.veh_trk, ev.veh_time, ev.veh_counts);
     const auto inf = runSide(
         perception::Side::kInfrastructure, seq_id, iframes, map.get(),
         [&](const data::SpdInfraFrame& f, data::PointCloud* cloud, Eigen::Isometry3d* pose,
@@ -435,7 +544,7 @@ void evaluateSpd(const std::string& root, const std::string& split, Evaluation& 
             *labels = ds.loadInfrastructureLidarLabels(f);
           }
         },
-        ev.inf_det, ev.inf_trk, ev.inf_time);
+        po, ev.inf_det, ev.inf_trk, ev.inf_time, ev.inf_counts);
 
     // Cooperative pairs: fusion at the vehicle stamp, scored on the cooperative labels.
     std::vector<LabelledFrame> coop;
@@ -500,36 +609,140 @@ void evaluateSpd(const std::string& root, const std::string& split, Evaluation& 
   }
 }
 
-// DAIR-V2X-C: cooperative frames are not consecutive sweeps, so each frame runs with fresh
-// trackers that confirm on the first hit, and only the fused set is scored (the reader gives
-// the world-frame cooperative labels, moved here into the vehicle LiDAR frame).
-void evaluateDairV2xC(const std::string& root, Evaluation& ev)
+// DAIR-V2X-C, scored as a bag would run: each side's front end over all of that side's sweeps
+// in time order (tracks form across sweeps), the vehicle side on every vehicle sweep against
+// its own labels (label/lidar), the roadside on every roadside sweep against its own
+// (label/virtuallidar), and the fusion on the cooperative pairs against the cooperative labels
+// (world frame, moved into the vehicle LiDAR frame). The release labels only what each side's
+// camera sees: with the camera score region, predictions outside the view (of either camera,
+// for the fused set) are left out, since no label could match them. The vehicle-hidden subset
+// of a cooperative frame: its labels with no vehicle-side label within 2 m.
+struct DairSideRun
+{
+  std::map<std::string, SideResult> by_frame;
+  std::map<std::string, std::vector<EvalBox>> labels_by_frame;
+  std::map<std::string, dh_vlm::data::DairV2xCSideFrame> frames;
+};
+
+bool inRegion(const EvalBox& b, const std::optional<dh_vlm::data::CameraView>& view, const PerceptionOptions& po)
+{
+  return !po.camera_region || !view || view->sees(b.box.center);
+}
+
+DairSideRun runDairSide(const std::string& root, dh_vlm::data::DairSide dside, const std::string& part,
+                        std::int64_t cut, const PerceptionOptions& po, Scorer& det, Scorer& trk, Timing& timing,
+                        FrameCounts& counts)
+{
+  using namespace dh_vlm;
+  const bool vehicle = dside == data::DairSide::kVehicle;
+  const perception::Side side = vehicle ? perception::Side::kVehicle : perception::Side::kInfrastructure;
+  DairSideRun run;
+  std::vector<data::DairV2xCSideFrame> frames;
+  for (const data::DairV2xCSideFrame& f : data::readDairV2xCSideFrames(root, dside))
+  {
+    if (tools::inDairPart(f.pointcloud_timestamp_us, part, cut))
+    {
+      frames.push_back(f);
+    }
+  }
+  std::vector<LabelledFrame> labelled(frames.size());
+  for (std::size_t k = 0; k < frames.size(); ++k)
+  {
+    labelled[k].stamp = frames[k].pointcloud_timestamp_us * 1e-6;
+    labelled[k].sensor_to_world = data::dairSideLidarToWorld(frames[k]);
+    for (const data::Label& l : data::readLabels(frames[k].label_path))
+    {
+      // The release keeps 2-D-only annotations as zero-size boxes at the sensor's origin: no
+      // LiDAR output can match them.
+      if (!(l.box.l > 0.0 && l.box.w > 0.0 && l.box.h > 0.0))
+      {
+        ++counts.labels_without_box;
+        continue;
+      }
+      labelled[k].labels.push_back(labelBox(l));
+    }
+  }
+  fillLabelVelocities(labelled);
+  perception::SidePerception perception(po.config(side), po.model);
+  for (std::size_t k = 0; k < frames.size(); ++k)
+  {
+    const std::optional<data::CameraView> view = data::dairSideCameraView(frames[k]);
+    const perception::SideOutput o =
+        perception.process(data::readPcd(frames[k].pointcloud_path), labelled[k].stamp, labelled[k].sensor_to_world,
+                           nullptr);
+    timing.add(o);
+    std::vector<EvalBox> dets, agents;
+    int all_dets = 0, all_agents = 0;
+    for (const auto& d : o.detections)
+    {
+      ++all_dets;
+      const EvalBox b = detectionBox(d);
+      if (inRegion(b, view, po))
+      {
+        dets.push_back(b);
+      }
+    }
+    for (const auto& q : o.agents)
+    {
+      ++all_agents;
+      const EvalBox b = agentBox(q, o.ego_velocity);
+      if (inRegion(b, view, po))
+      {
+        agents.push_back(b);
+      }
+    }
+    counts.add(all_dets, static_cast<int>(dets.size()), all_agents, static_cast<int>(agents.size()),
+               static_cast<int>(labelled[k].labels.size()));
+    det.add(sideName(side), dets, labelled[k].labels);
+    trk.add(sideName(side), agents, labelled[k].labels);
+    SideResult r;
+    r.stamp = o.stamp;
+    r.ego_velocity = o.ego_velocity;
+    r.agents = o.agents;
+    run.by_frame[frames[k].frame_id] = std::move(r);
+    run.labels_by_frame[frames[k].frame_id] = labelled[k].labels;
+    run.frames[frames[k].frame_id] = frames[k];
+  }
+  return run;
+}
+
+void evaluateDairV2xC(const std::string& root, const std::string& part, const PerceptionOptions& po, Evaluation& ev)
 {
   using namespace dh_vlm;
   data::DatasetOptions options;
   options.skip_missing = true;
   data::DairV2xCDataset ds(root, options);
-  perception::SidePerceptionConfig vc = perception::SidePerceptionConfig::defaults(perception::Side::kVehicle);
-  perception::SidePerceptionConfig ic = perception::SidePerceptionConfig::defaults(perception::Side::kInfrastructure);
-  vc.tracker.min_hits = ic.tracker.min_hits = 1;
+  const std::int64_t cut = tools::dairPartCut(root);
+  const DairSideRun veh =
+      runDairSide(root, data::DairSide::kVehicle, part, cut, po, ev.veh_det, ev.veh_trk, ev.veh_time, ev.veh_counts);
+  const DairSideRun inf = runDairSide(root, data::DairSide::kInfrastructure, part, cut, po, ev.inf_det, ev.inf_trk,
+                                      ev.inf_time, ev.inf_counts);
   fusion::QueryFusion fusion;
   for (const data::DairV2xCFrame& f : ds.frames())
   {
-    perception::SidePerception veh(vc), inf(ic);
-    const Eigen::Isometry3d veh_to_world = ds.loadVehicleCalib(f).lidarToWorld();
-    const Eigen::Isometry3d inf_to_world = data::orthonormalized(ds.infraLidarToWorld(f));
-    const perception::SideOutput vo = veh.process(ds.loadVehicleCloud(f), 0.0, veh_to_world, nullptr);
-    const perception::SideOutput io = inf.process(ds.loadInfrastructureCloud(f), 0.0, inf_to_world, nullptr);
-    ev.veh_time.add(vo.timing.detect_ms + vo.timing.track_ms + vo.timing.queries_ms);
-    ev.inf_time.add(io.timing.detect_ms + io.timing.track_ms + io.timing.queries_ms);
+    const auto v = veh.by_frame.find(f.vehicle_frame);
+    const auto i = inf.by_frame.find(f.infrastructure_frame);
+    if (v == veh.by_frame.end() || i == inf.by_frame.end())
+    {
+      continue;
+    }
+    const data::DairV2xCSideFrame& vframe = veh.frames.at(f.vehicle_frame);
+    const data::DairV2xCSideFrame& iframe = inf.frames.at(f.infrastructure_frame);
+    const Eigen::Isometry3d inf_to_veh = ds.infraToVehicleLidar(f);
     fusion::FusionInput in;
-    in.vehicle.agents = vo.agents;
-    in.infrastructure.agents = io.agents;
-    in.infrastructure_to_vehicle = ds.infraToVehicleLidar(f);
+    in.vehicle.stamp = v->second.stamp;
+    in.vehicle.agents = v->second.agents;
+    in.infrastructure.stamp = i->second.stamp;
+    in.infrastructure.agents = i->second.agents;
+    in.infrastructure_to_vehicle = inf_to_veh;
+    in.transform_stamp = v->second.stamp;
+    in.fusion_time = v->second.stamp;
+    in.ego_velocity = v->second.ego_velocity;
     const auto t0 = std::chrono::steady_clock::now();
     const fusion::FusedQueries fused = fusion.fuse(in);
     ev.fusion_time.add(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-    const Eigen::Isometry3d world_to_veh = veh_to_world.inverse();
+    const Eigen::Isometry3d world_to_veh = data::dairSideLidarToWorld(vframe).inverse();
+    const std::vector<EvalBox>& veh_labels = veh.labels_by_frame.at(f.vehicle_frame);
     std::vector<EvalBox> labels;
     for (const data::Label& l : ds.loadCooperativeLabels(f))
     {
@@ -548,22 +761,42 @@ void evaluateDairV2xC(const std::string& root, Evaluation& ev)
       {
         b.box = data::transformBox(l.box, world_to_veh);
       }
+      b.in_subset = std::none_of(veh_labels.begin(), veh_labels.end(),
+                                 [&](const EvalBox& vl)
+                                 { return (vl.box.center.head<2>() - b.box.center.head<2>()).norm() <= 2.0; });
       labels.push_back(b);
     }
+    const std::optional<data::CameraView> vview = data::dairSideCameraView(vframe);
+    const std::optional<data::CameraView> iview = data::dairSideCameraView(iframe);
+    const Eigen::Isometry3d veh_to_inf = inf_to_veh.inverse();
+    auto fused_region = [&](const EvalBox& b)
+    {
+      if (!po.camera_region || !vview || !iview)
+      {
+        return true;
+      }
+      return vview->sees(b.box.center) || iview->sees(veh_to_inf * b.box.center);
+    };
     std::vector<EvalBox> preds, veh_preds;
     for (const auto& q : fused.agents)
     {
       EvalBox b = agentBox(q, Eigen::Vector3d::Zero());
       b.track_id.clear();
       b.has_velocity = false;
-      preds.push_back(b);
+      if (fused_region(b))
+      {
+        preds.push_back(b);
+      }
     }
-    for (const auto& q : vo.agents)
+    for (const auto& q : v->second.agents)
     {
       EvalBox b = agentBox(q, Eigen::Vector3d::Zero());
       b.track_id.clear();
       b.has_velocity = false;
-      veh_preds.push_back(b);
+      if (fused_region(b))
+      {
+        veh_preds.push_back(b);
+      }
     }
     ev.fused.add("dair-v2x-c", preds, labels);
     ev.veh_only.add("dair-v2x-c", veh_preds, labels);
@@ -583,6 +816,11 @@ int main(int argc, char** argv)
   bool json = false;
   bool quiet = false;
   std::string dump_path;
+  std::string dair_part = "all";
+  std::string classifier = "model";
+  std::string classifier_file;
+  std::string score_region = "camera";
+  PerceptionOptions po;
   CLI::App app{"Scores SidePerception per side and QueryFusion on cooperative pairs against the labels.",
                "evaluate_perception"};
   dh_vlm::tools::configureApp(app);
@@ -596,6 +834,29 @@ int main(int argc, char** argv)
   app.add_flag("--json", json, "print JSON instead of tables");
   app.add_flag("--quiet", quiet, "no progress lines on stderr");
   app.add_option("--dump", dump_path, "also write every scored frame's predictions and labels, one JSON line each");
+  app.add_option("--dair-part", dair_part,
+                 "dair-v2x-c: all sweeps, or the early / late half (cut at the median cooperative pair time)")
+      ->check(CLI::IsMember(dh_vlm::tools::dairPartChoices()))
+      ->capture_default_str();
+  app.add_option("--classifier", classifier, "cluster classifier: the learned model or the size rules")
+      ->check(CLI::IsMember({"model", "size_rules"}))
+      ->capture_default_str();
+  app.add_option("--classifier-file", classifier_file,
+                 "model file (default: the shipped models/perception/cluster_classifier.json)");
+  app.add_option("--min-detection-score", po.min_detection_score,
+                 "detector: clusters scored below are no detection (default: SidePerceptionConfig's)")
+      ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--confirm-score", po.confirm_score,
+                 "tracker: tracks below this score are not confirmed nor output (default: SidePerceptionConfig's)")
+      ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--instant-confirm-score", po.instant_confirm_score,
+                 "tracker: tracks at or above this score are confirmed at their first hit, above 1 never (default: "
+                 "SidePerceptionConfig's)")
+      ->check(CLI::Range(0.0, 2.0));
+  app.add_option("--score-region", score_region,
+                 "dair-v2x-c: score predictions inside the labelled camera view only (camera) or all of them (all)")
+      ->check(CLI::IsMember({"camera", "all"}))
+      ->capture_default_str();
   if (const auto exit_code = dh_vlm::tools::parseCommandLine(app, argc, argv))
   {
     return *exit_code;
@@ -610,18 +871,26 @@ int main(int argc, char** argv)
         throw dh_vlm::Error(dump_path, "", "cannot open for writing");
       }
     }
+    po.classifier = dh_vlm::perception::parseClusterClassifierKind(classifier, "--classifier");
+    po.camera_region = score_region == "camera";
+    if (po.classifier == dh_vlm::perception::ClusterClassifierKind::kModel)
+    {
+      const std::string file =
+          classifier_file.empty()
+              ? dh_vlm::findPackagePath(dh_vlm::perception::kDefaultClusterClassifierFile, "DH_VLM_MODELS_DIR")
+              : classifier_file;
+      po.model = std::make_shared<const dh_vlm::perception::ClusterClassifier>(
+          dh_vlm::perception::ClusterClassifier::load(file));
+    }
     Evaluation ev;
     if (format == "spd")
     {
-      evaluateSpd(root, split, ev, !quiet);
+      evaluateSpd(root, split, po, ev, !quiet);
     }
     else
     {
-      evaluateDairV2xC(root, ev);
+      evaluateDairV2xC(root, dair_part, po, ev);
     }
-    // Which outputs a format scores (DAIR-V2X-C: the vehicle side and the fused set on the
-    // cooperative labels only).
-    const bool spd = format == "spd";
     if (json)
     {
       nlohmann::json j;
@@ -642,6 +911,11 @@ int main(int argc, char** argv)
           j[keys[k]] = scorerJson(*all[k]);
         }
       }
+      j["per_frame"] = {{"vehicle", countsJson(ev.veh_counts, ev.veh_time)},
+                        {"infrastructure", countsJson(ev.inf_counts, ev.inf_time)}};
+      j["classifier"] = classifier;
+      j["score_region"] = score_region;
+      j["dair_part"] = dair_part;
       j["timing_ms"] = {{"vehicle_mean", ev.veh_time.mean()},        {"vehicle_max", ev.veh_time.max_ms},
                         {"infrastructure_mean", ev.inf_time.mean()}, {"infrastructure_max", ev.inf_time.max_ms},
                         {"fusion_mean", ev.fusion_time.mean()},      {"fusion_max", ev.fusion_time.max_ms}};
@@ -664,13 +938,10 @@ int main(int argc, char** argv)
           "evaluate_perception: %s (%s, split %s, %d sequences); match: BEV centre distance <= 2 m, "
           "same class unless 'any class'\n",
           root.c_str(), format.c_str(), split.c_str(), ev.sequences);
-      if (spd)
-      {
-        printScorer(ev.veh_det);
-        printScorer(ev.veh_trk);
-        printScorer(ev.inf_det);
-        printScorer(ev.inf_trk);
-      }
+      printScorer(ev.veh_det);
+      printScorer(ev.veh_trk);
+      printScorer(ev.inf_det);
+      printScorer(ev.inf_trk);
       printScorer(ev.veh_only);
       printScorer(ev.fused);
       std::printf(
@@ -678,6 +949,8 @@ int main(int argc, char** argv)
           "infrastructure mean %.1f ms max %.1f ms; fusion mean %.3f ms max %.3f ms\n",
           ev.veh_time.mean(), ev.veh_time.max_ms, ev.inf_time.mean(), ev.inf_time.max_ms, ev.fusion_time.mean(),
           ev.fusion_time.max_ms);
+      printCounts("vehicle", ev.veh_counts, ev.veh_time);
+      printCounts("infrastructure", ev.inf_counts, ev.inf_time);
       std::printf("fusion: %ld calls, %ld fused, %ld vehicle only, %ld complemented, %ld ego boxes dropped\n",
                   ev.fusion_counters.calls, ev.fusion_counters.fused, ev.fusion_counters.vehicle_only,
                   ev.fusion_counters.complemented, ev.fusion_counters[dh_vlm::fusion::FusionReason::kEgoDropped]);

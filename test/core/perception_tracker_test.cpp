@@ -170,6 +170,66 @@ TEST(Tracker, BadInputIsSkippedAndCounted)
   EXPECT_EQ(tracker.tracks().size(), 1u);
 }
 
+
+Detection scoredCar(double x, double score)
+{
+  Detection d;
+  d.box.center = Eigen::Vector3d(x, 0, 0);
+  d.box.l = 4.5;
+  d.box.w = 1.8;
+  d.box.h = 1.5;
+  d.cls = data::ObjectClass::kCar;
+  d.class_probs[classIndex(d.cls)] = 1.0f;
+  d.score = score;
+  return d;
+}
+
+TEST(Tracker, ConfirmationNeedsTheScoreThreshold)
+{
+  TrackerConfig config;
+  config.min_hits = 2;
+  config.confirm_score = 0.5;
+  config.shape_gain = 0.3;
+  Tracker tracker(config);
+  // Steady clutter at score 0.4: many hits, never confirmed, never output, no id used.
+  for (int k = 0; k < 20; ++k)
+  {
+    tracker.update(0.1 * k, {scoredCar(10.0, 0.4)});
+    EXPECT_TRUE(tracker.confirmedTracks(true).empty()) << k;
+  }
+  ASSERT_EQ(tracker.tracks().size(), 1u);
+  EXPECT_FALSE(tracker.tracks()[0].confirmed);
+  EXPECT_EQ(tracker.tracks()[0].hits, 20);
+  // The score rises to 0.9: by hand, 0.4 + 0.3 (0.9 - 0.4) = 0.55 at the next hit: confirmed.
+  tracker.update(2.0, {scoredCar(10.0, 0.9)});
+  ASSERT_EQ(tracker.confirmedTracks().size(), 1u);
+  EXPECT_NEAR(tracker.confirmedTracks()[0].score, 0.55, 1e-12);
+  EXPECT_EQ(tracker.confirmedTracks()[0].id, 0);
+  // Falling to 0.1: 0.55 -> 0.415, below the threshold: still confirmed but not output.
+  tracker.update(2.1, {scoredCar(10.0, 0.1)});
+  ASSERT_EQ(tracker.tracks().size(), 1u);
+  EXPECT_TRUE(tracker.tracks()[0].confirmed);
+  EXPECT_NEAR(tracker.tracks()[0].score, 0.415, 1e-12);
+  EXPECT_TRUE(tracker.confirmedTracks().empty());
+  EXPECT_TRUE(tracker.confirmedTracks(true).empty());
+  // A single-hit tracker confirms at birth only above the threshold.
+  config.min_hits = 1;
+  Tracker single(config);
+  single.update(0.0, {scoredCar(10.0, 0.45), scoredCar(30.0, 0.6)});
+  ASSERT_EQ(single.confirmedTracks().size(), 1u);
+  EXPECT_NEAR(single.confirmedTracks()[0].box.center.x(), 30.0, 1e-9);
+  // Instant confirmation: a sure detection is output at its first sweep, a less sure one waits
+  // for min_hits.
+  config.min_hits = 2;
+  config.instant_confirm_score = 0.9;
+  Tracker instant(config);
+  instant.update(0.0, {scoredCar(10.0, 0.95), scoredCar(30.0, 0.8)});
+  ASSERT_EQ(instant.confirmedTracks().size(), 1u);
+  EXPECT_NEAR(instant.confirmedTracks()[0].box.center.x(), 10.0, 1e-9);
+  instant.update(0.1, {scoredCar(10.0, 0.95), scoredCar(30.0, 0.8)});
+  EXPECT_EQ(instant.confirmedTracks().size(), 2u);
+}
+
 }  // namespace
 }  // namespace perception
 }  // namespace dh_vlm

@@ -1,13 +1,19 @@
 // Detection from one LiDAR sweep: region-of-interest crop, voxel grid, ground filter,
-// Euclidean clustering of the non-ground points, a fitted rectangle and a size-rule class per
-// cluster. The same defaults serve the vehicle roof LiDAR and the roadside LiDAR.
+// Euclidean clustering of the non-ground points, a fitted rectangle per cluster and its class
+// and score from the learned cluster classifier (cluster_classifier.h; the size rule of
+// object_fit.h stays available for comparison). The same defaults serve the vehicle roof LiDAR
+// and the roadside LiDAR.
 #pragma once
 
 #include "dh_vlm/data/types.h"
+#include "dh_vlm/perception/cluster_classifier.h"
+#include "dh_vlm/perception/cluster_features.h"
 #include "dh_vlm/perception/detection.h"
 #include "dh_vlm/perception/ground_filter.h"
 #include "dh_vlm/perception/object_fit.h"
 
+#include <memory>
+#include <string>
 #include <vector>
 
 namespace dh_vlm
@@ -25,6 +31,20 @@ struct RegionOfInterest
   double exclude_x_min = -2.5, exclude_x_max = 2.5;
   double exclude_y_min = -1.2, exclude_y_max = 1.2;
 };
+
+// What names the class and scores a cluster.
+enum class ClusterClassifierKind
+{
+  kModel,     // the learned classifier (cluster_classifier.h)
+  kSizeRules  // classifyBySize (object_fit.h), the rule before the model
+};
+
+// "model" / "size_rules"; throws dh_vlm::Error naming `field` otherwise.
+ClusterClassifierKind parseClusterClassifierKind(const std::string& text, const std::string& field = "classifier");
+const char* clusterClassifierKindName(ClusterClassifierKind kind);
+
+// Relative path of the shipped model (found by findPackagePath, DH_VLM_MODELS_DIR).
+constexpr const char* kDefaultClusterClassifierFile = "models/perception/cluster_classifier.json";
 
 struct DetectorConfig
 {
@@ -48,6 +68,12 @@ struct DetectorConfig
   double max_object_height = 5.0;
   RectangleFitConfig fit;
   ClassRuleConfig classes;
+  ClusterClassifierKind classifier = ClusterClassifierKind::kModel;
+  // Model file of the learned classifier; "" = the shipped kDefaultClusterClassifierFile.
+  std::string classifier_file;
+  // Clusters that the model scores below this (1 - P(clutter)) are no detection; the tracker
+  // confirms only tracks above its own confirm_score (tracker.h).
+  double min_detection_score = 0.2;
   // Grow vehicle boxes to their class's mean size away from the sensor (object_fit.h): a
   // partial view's box centre otherwise lies metres from the vehicle's.
   bool complete_vehicle_boxes = true;
@@ -63,7 +89,8 @@ struct DetectorStats
   int voxel_points = 0;
   int ground_points = 0;
   int clusters = 0;
-  // Clusters that the size rule rejected (walls, hedges, fragments).
+  // Clusters that the size rule rejected or the model scored below min_detection_score
+  // (walls, hedges, trees, fragments).
   int rejected_clusters = 0;
   // Clusters dropped before the box fit: floating above the ground, taller than any vehicle.
   int floating_clusters = 0;
@@ -79,23 +106,49 @@ struct DetectorStats
   double total_ms = 0.0;
 };
 
+// One cluster before classification: its box (fitted rectangle, not completed), features and
+// points (after the voxel grid, sensor frame). What train_cluster_classifier labels.
+struct ClusterCandidate
+{
+  Detection detection;
+  ClusterFeatureVector features{};
+  std::vector<Eigen::Vector3f> points;
+};
+
 class LidarDetector
 {
 public:
+  // With the model classifier, loads config.classifier_file (dh_vlm::Error naming the file and
+  // field when it is missing or malformed).
   explicit LidarDetector(const DetectorConfig& config = DetectorConfig());
+  // With a model given (nullptr: load as above); the size rules ignore it.
+  LidarDetector(const DetectorConfig& config, std::shared_ptr<const ClusterClassifier> model);
 
   // Detections in the cloud's frame. Intensity and per-point time are not used. An empty cloud
   // (or one with no finite point) gives no detection; this never throws on cloud content.
   std::vector<Detection> detect(const data::PointCloud& cloud, DetectorStats* stats = nullptr) const;
+  // Every cluster that passes the floating and height checks, unclassified, with its points.
+  std::vector<ClusterCandidate> candidates(const data::PointCloud& cloud, DetectorStats* stats = nullptr) const;
 
   const DetectorConfig& config() const
   {
     return config_;
   }
 
+  // The learned model (nullptr with the size rules).
+  const std::shared_ptr<const ClusterClassifier>& model() const
+  {
+    return model_;
+  }
+
 private:
+  // detect() (keep_points false: classified detections only) and candidates() in one pass.
+  void run(const data::PointCloud& cloud, bool classify, std::vector<Detection>* detections,
+           std::vector<ClusterCandidate>* candidates, DetectorStats* stats) const;
+
   DetectorConfig config_;
   GroundFilter ground_filter_;
+  std::shared_ptr<const ClusterClassifier> model_;
 };
 
 }  // namespace perception

@@ -5,7 +5,8 @@
 // process() per sweep: detect (lidar_detector.h) -> track (tracker.h) -> agent queries of the
 // confirmed tracks (agent_query.h) -> lane, stop-line, crosswalk and junction queries around the
 // sensor (lane_query.h) when a map is given. Everything comes out in the sensor frame at the
-// sweep stamp; the sensor-to-map pose only places the map.
+// sweep stamp; the sensor-to-map pose only places the map. The agents are the confirmed tracks
+// whose score reaches tracker.confirm_score.
 #pragma once
 
 #include "dh_vlm/data/hd_map.h"
@@ -18,6 +19,7 @@
 
 #include <Eigen/Geometry>
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -38,6 +40,11 @@ const char* sideName(Side side);
 Side parseSide(const std::string& text, const std::string& field = "side");
 // The agent query source of a side's own queries.
 QuerySource sideSource(Side side);
+
+// Score thresholds of defaults() (the learned classifier's 1 - P(clutter)).
+constexpr double kDefaultMinDetectionScore = 0.2;
+constexpr double kDefaultConfirmScore = 0.5;
+constexpr double kDefaultInstantConfirmScore = 0.9;
 
 struct SidePerceptionConfig
 {
@@ -104,7 +111,9 @@ struct SideOutput
 class SidePerception
 {
 public:
+  // Loads the detector's cluster classifier (lidar_detector.h) unless it is given.
   explicit SidePerception(const SidePerceptionConfig& config = SidePerceptionConfig());
+  SidePerception(const SidePerceptionConfig& config, std::shared_ptr<const ClusterClassifier> model);
 
   // Processes one sweep taken at `stamp` (s). sensor_to_map maps sensor points into the map
   // frame (p_map = sensor_to_map * p_sensor); it places the map and, with track_in_map_frame,

@@ -28,6 +28,14 @@ struct TrackerConfig
   double group_change_cost = 1.0;
   // Hits before a track is confirmed (and gets an id).
   int min_hits = 3;
+  // A track is confirmed only once its score (smoothed detection scores) reaches this, and a
+  // confirmed track whose score has fallen below it is not output (confirmedTracks): with the
+  // learned classifier's scores, clutter that recurs sweep after sweep stays out. 0: hits alone.
+  double confirm_score = 0.0;
+  // A track whose score reaches this is confirmed at once, before min_hits: a car the
+  // classifier is sure of is an agent from its first sweep (the start of a sequence, a car
+  // coming out of occlusion). Above 1: never.
+  double instant_confirm_score = 2.0;
   // A confirmed track is removed after this long without a detection (s); a tentative one at
   // its first miss.
   double max_unseen_s = 1.0;
@@ -94,8 +102,8 @@ public:
   // previous one resets the tracker (counted); a non-finite stamp or box is skipped (counted).
   void update(double stamp, const std::vector<Detection>& detections);
 
-  // Confirmed tracks that were detected in the latest sweep; with include_coasting also those
-  // still alive without a detection in it.
+  // Confirmed tracks at or above confirm_score that were detected in the latest sweep; with
+  // include_coasting also those still alive without a detection in it.
   std::vector<Track> confirmedTracks(bool include_coasting = false) const;
   // Every live track, tentative ones included.
   const std::vector<Track>& tracks() const

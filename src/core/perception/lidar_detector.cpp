@@ -1,10 +1,14 @@
-// Crop -> voxel grid -> ground filter -> Euclidean clusters -> rectangle + size class
-// (lidar_detector.h). The voxel grid and the clustering are this package's (clustering.h):
+// Crop -> voxel grid -> ground filter -> Euclidean clusters -> rectangle + features -> learned
+// class and score, or the size rule (lidar_detector.h). The voxel grid and the clustering are this package's (clustering.h):
 // PCL's VoxelGrid and kd-tree clustering took ~80 % of a sweep.
 #include "dh_vlm/perception/lidar_detector.h"
 
+#include "dh_vlm/common/error.h"
+#include "dh_vlm/common/package_paths.h"
 #include "dh_vlm/perception/clustering.h"
 
+#include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -23,9 +27,65 @@ double msBetween(Clock::time_point a, Clock::time_point b)
 
 }  // namespace
 
-LidarDetector::LidarDetector(const DetectorConfig& config) : config_(config), ground_filter_(config.ground) {}
+ClusterClassifierKind parseClusterClassifierKind(const std::string& text, const std::string& field)
+{
+  std::string lower = text;
+  std::transform(lower.begin(), lower.end(), lower.begin(), [](unsigned char c) { return std::tolower(c); });
+  if (lower == "model")
+  {
+    return ClusterClassifierKind::kModel;
+  }
+  if (lower == "size_rules")
+  {
+    return ClusterClassifierKind::kSizeRules;
+  }
+  throw Error("", field, "expected 'model' or 'size_rules', got '" + text + "'");
+}
 
-std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, DetectorStats* stats_out) const
+const char* clusterClassifierKindName(ClusterClassifierKind kind)
+{
+  return kind == ClusterClassifierKind::kModel ? "model" : "size_rules";
+}
+
+LidarDetector::LidarDetector(const DetectorConfig& config) : LidarDetector(config, nullptr) {}
+
+LidarDetector::LidarDetector(const DetectorConfig& config, std::shared_ptr<const ClusterClassifier> model)
+    : config_(config), ground_filter_(config.ground), model_(std::move(model))
+{
+  if (config_.classifier != ClusterClassifierKind::kModel)
+  {
+    model_.reset();
+    return;
+  }
+  if (!model_)
+  {
+    const std::string file = config_.classifier_file.empty()
+                                 ? findPackagePath(kDefaultClusterClassifierFile, "DH_VLM_MODELS_DIR")
+                                 : config_.classifier_file;
+    model_ = std::make_shared<const ClusterClassifier>(ClusterClassifier::load(file));
+  }
+  if (model_->empty())
+  {
+    throw Error(config_.classifier_file, "trees", "the cluster classifier has no tree");
+  }
+}
+
+std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, DetectorStats* stats) const
+{
+  std::vector<Detection> detections;
+  run(cloud, true, &detections, nullptr, stats);
+  return detections;
+}
+
+std::vector<ClusterCandidate> LidarDetector::candidates(const data::PointCloud& cloud, DetectorStats* stats) const
+{
+  std::vector<ClusterCandidate> out;
+  run(cloud, false, nullptr, &out, stats);
+  return out;
+}
+
+void LidarDetector::run(const data::PointCloud& cloud, bool classify, std::vector<Detection>* detections_out,
+                        std::vector<ClusterCandidate>* candidates_out, DetectorStats* stats_out) const
 {
   const Clock::time_point t0 = Clock::now();
   DetectorStats stats;
@@ -63,7 +123,15 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
     {
       *stats_out = stats;
     }
-    return detections;
+    if (detections_out)
+    {
+      detections_out->clear();
+    }
+    if (candidates_out)
+    {
+      candidates_out->clear();
+    }
+    return;
   }
 
   const std::vector<Eigen::Vector3f> pts = voxelDownsample(cropped, config_.voxel_size);
@@ -100,6 +168,9 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
   const Clock::time_point t_cluster = Clock::now();
   stats.cluster_ms = msBetween(t_ground, t_cluster);
 
+  // The sensor's height above the ground under it: tells the roof LiDAR from the pole's.
+  const double sensor_height = -ground.planeHeightAt(0.0, 0.0);
+  std::vector<ClusterCandidate> candidates;
   std::vector<Eigen::Vector3f> members;
   for (const std::vector<int>& cluster : clusters)
   {
@@ -132,7 +203,8 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
     // The box bottom goes down to the lower of the ray's ground and the fitted plane: far
     // from the sensor the scan takes the lowest points of a vehicle for ground (ground rings
     // lie metres apart there), which would cut the box short.
-    d.box = fitRectangle(members, std::min(ground_z, ground.planeHeightAt(centre.x(), centre.y())), config_.fit);
+    const double bottom_z = std::min(ground_z, ground.planeHeightAt(centre.x(), centre.y()));
+    d.box = fitRectangle(members, bottom_z, config_.fit);
     d.num_points = static_cast<int>(members.size());
     const double bottom = d.box.center.z() - d.box.h / 2;
     double sum = 0.0, sum2 = 0.0;
@@ -144,7 +216,27 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
     }
     d.height_mean = sum / members.size();
     d.height_std = std::sqrt(std::max(0.0, sum2 / members.size() - d.height_mean * d.height_mean));
-    if (!classifyBySize(d, config_.classes))
+    const bool use_model = config_.classifier == ClusterClassifierKind::kModel;
+    ClusterFeatureVector features{};
+    if (use_model || !classify)
+    {
+      features = clusterFeatures(members, d.box, bottom_z, sensor_height);
+    }
+    if (!classify)
+    {
+      candidates.push_back({d, features, members});
+      continue;
+    }
+    if (use_model)
+    {
+      model_->classify(d, features);
+      if (!(d.score >= config_.min_detection_score))
+      {
+        ++stats.rejected_clusters;
+        continue;
+      }
+    }
+    else if (!classifyBySize(d, config_.classes))
     {
       ++stats.rejected_clusters;
       continue;
@@ -155,7 +247,7 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
     }
     detections.push_back(d);
   }
-  stats.detections = static_cast<int>(detections.size());
+  stats.detections = static_cast<int>(classify ? detections.size() : candidates.size());
   const Clock::time_point t_end = Clock::now();
   stats.fit_ms = msBetween(t_cluster, t_end);
   stats.total_ms = msBetween(t0, t_end);
@@ -163,7 +255,14 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
   {
     *stats_out = stats;
   }
-  return detections;
+  if (detections_out)
+  {
+    *detections_out = std::move(detections);
+  }
+  if (candidates_out)
+  {
+    *candidates_out = std::move(candidates);
+  }
 }
 
 }  // namespace perception

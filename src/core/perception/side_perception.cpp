@@ -54,11 +54,22 @@ SidePerceptionConfig SidePerceptionConfig::defaults(Side side)
   // Two hits confirm a track: at 10 Hz the third sweep's wait cost more recall (a vehicle
   // coming out of occlusion) than the second hit lets clutter through (evaluate_perception).
   config.tracker.min_hits = 2;
+  // The learned classifier's scores (1 - P(clutter)): clusters below min_detection_score are
+  // dropped in the detector, tracks below confirm_score are never agents (evaluate_perception
+  // on the DAIR-V2X-C development subset and generated scenes).
+  config.detector.min_detection_score = kDefaultMinDetectionScore;
+  config.tracker.confirm_score = kDefaultConfirmScore;
+  config.tracker.instant_confirm_score = kDefaultInstantConfirmScore;
   return config;
 }
 
 SidePerception::SidePerception(const SidePerceptionConfig& config)
     : config_(config), detector_(config.detector), tracker_(config.tracker)
+{
+}
+
+SidePerception::SidePerception(const SidePerceptionConfig& config, std::shared_ptr<const ClusterClassifier> model)
+    : config_(config), detector_(config.detector, std::move(model)), tracker_(config.tracker)
 {
 }
 

@@ -240,7 +240,8 @@ void Tracker::update(double stamp, const std::vector<Detection>& detections)
     if (j >= 0)
     {
       correct(t, *valid[j], stamp);
-      if (!t.confirmed && t.hits >= config_.min_hits)
+      if (!t.confirmed && ((t.hits >= config_.min_hits && t.score >= config_.confirm_score) ||
+                           t.score >= config_.instant_confirm_score))
       {
         t.confirmed = true;
         t.id = next_id_++;
@@ -257,7 +258,8 @@ void Tracker::update(double stamp, const std::vector<Detection>& detections)
     if (assignment.col_to_row[j] < 0)
     {
       kept.push_back(birth(*valid[j], stamp));
-      if (config_.min_hits <= 1)
+      const double score = kept.back().score;
+      if ((config_.min_hits <= 1 && score >= config_.confirm_score) || score >= config_.instant_confirm_score)
       {
         kept.back().confirmed = true;
         kept.back().id = next_id_++;
@@ -272,7 +274,7 @@ std::vector<Track> Tracker::confirmedTracks(bool include_coasting) const
   std::vector<Track> out;
   for (const Track& t : tracks_)
   {
-    if (t.confirmed && (include_coasting || t.last_seen == last_stamp_))
+    if (t.confirmed && t.score >= config_.confirm_score && (include_coasting || t.last_seen == last_stamp_))
     {
       out.push_back(t);
     }
