@@ -8,9 +8,15 @@
 #   detector/roi/{x,y,z}_{min,max}, detector/roi/exclude_{x,y}_{min,max}, detector/voxel_size,
 #   detector/cluster_tolerance, detector/min_cluster_points, detector/max_cluster_points,
 #   detector/ground/{cell_size,global_slope_deg,local_slope_deg,non_ground_height},
+#   detector/classifier_file ("" = models/perception/cluster_classifier.json),
+#   detector/duplicate_margin (vehicle fragments; the roadside default -1 keeps all),
 #   tracker/{vehicle,large_vehicle,pedestrian,rider,static}_gate, tracker/min_hits,
-#   tracker/max_unseen_s, include_coasting, track_in_map_frame (default true: tracks kept in
-#   map_frame so that the ego's motion stays out of them).
+#   tracker/max_unseen_s, tracker/instant_confirm_score, include_coasting, track_in_map_frame
+#   (default true: tracks kept in map_frame so that the ego's motion stays out of them).
+# The cluster classifier and the score thresholds are listed below with their core defaults
+# (SidePerceptionConfig::defaults): detector/classifier model | size_rules (the size rule
+# before the learned model), detector/min_detection_score (clusters the model scores below are
+# no detection), tracker/confirm_score (tracks below it are never confirmed nor output).
 
 perception_vehicle:
   side: vehicle                      # vehicle | infrastructure
@@ -26,6 +32,11 @@ perception_vehicle:
     radius: 60.0                     # lanes whose nearest point is within this of the sensor (m)
     sensor_height: 1.95              # the road lies this far below the roof LiDAR (m)
     max_elements: 0                  # at most this many lanes, nearest first; 0: all
+  detector:
+    classifier: model                # learned cluster classifier | size_rules
+    min_detection_score: 0.3         # 1 - P(clutter) below this: no detection
+  tracker:
+    confirm_score: 0.7               # agents are confirmed tracks at or above this score
 
 perception_infrastructure:
   side: infrastructure
@@ -41,6 +52,11 @@ perception_infrastructure:
     radius: 60.0
     sensor_height: 1.7               # the level virtual-LiDAR frame is ~1.7 m above the road (m)
     max_elements: 0
+  detector:
+    classifier: model
+    min_detection_score: 0.3
+  tracker:
+    confirm_score: 0.7
 
 query_fusion:
   fixed_frame: world                 # frame through which vehicle_lidar <- infrastructure_lidar is looked up

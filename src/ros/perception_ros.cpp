@@ -52,6 +52,7 @@ perception::SidePerceptionConfig readSidePerceptionConfig(const ros::NodeHandle&
   d.classifier = perception::parseClusterClassifierKind(classifier, pnh.resolveName("detector/classifier"));
   optionalParam(pnh, "detector/classifier_file", d.classifier_file);
   optionalParam(pnh, "detector/min_detection_score", d.min_detection_score);
+  optionalParam(pnh, "detector/duplicate_margin", d.duplicate_margin);
   perception::TrackerConfig& t = c.tracker;
   optionalParam(pnh, "tracker/vehicle_gate", t.vehicle_gate);
   optionalParam(pnh, "tracker/large_vehicle_gate", t.large_vehicle_gate);

@@ -343,7 +343,11 @@ struct PerceptionOptions
   double min_detection_score = std::numeric_limits<double>::quiet_NaN();
   double confirm_score = std::numeric_limits<double>::quiet_NaN();
   double instant_confirm_score = std::numeric_limits<double>::quiet_NaN();
+  double duplicate_margin = std::numeric_limits<double>::quiet_NaN();
   bool camera_region = true;
+  // Pixels the camera view grows by on each side (a box centre just outside the image is
+  // still a labelled object's).
+  double view_margin_px = 400.0;
 
   dh_vlm::perception::SidePerceptionConfig config(dh_vlm::perception::Side side) const
   {
@@ -356,6 +360,10 @@ struct PerceptionOptions
     if (std::isfinite(confirm_score))
     {
       c.tracker.confirm_score = confirm_score;
+    }
+    if (std::isfinite(duplicate_margin) && side == dh_vlm::perception::Side::kVehicle)
+    {
+      c.detector.duplicate_margin = duplicate_margin;
     }
     if (std::isfinite(instant_confirm_score))
     {
@@ -626,7 +634,7 @@ struct DairSideRun
 
 bool inRegion(const EvalBox& b, const std::optional<dh_vlm::data::CameraView>& view, const PerceptionOptions& po)
 {
-  return !po.camera_region || !view || view->sees(b.box.center);
+  return !po.camera_region || !view || view->sees(b.box.center, po.view_margin_px);
 }
 
 DairSideRun runDairSide(const std::string& root, dh_vlm::data::DairSide dside, const std::string& part,
@@ -775,7 +783,7 @@ void evaluateDairV2xC(const std::string& root, const std::string& part, const Pe
       {
         return true;
       }
-      return vview->sees(b.box.center) || iview->sees(veh_to_inf * b.box.center);
+      return vview->sees(b.box.center, po.view_margin_px) || iview->sees(veh_to_inf * b.box.center, po.view_margin_px);
     };
     std::vector<EvalBox> preds, veh_preds;
     for (const auto& q : fused.agents)
@@ -853,6 +861,12 @@ int main(int argc, char** argv)
                  "tracker: tracks at or above this score are confirmed at their first hit, above 1 never (default: "
                  "SidePerceptionConfig's)")
       ->check(CLI::Range(0.0, 2.0));
+  app.add_option("--duplicate-margin", po.duplicate_margin,
+                 "vehicle side's detector: vehicle detections within a better one's box grown by this (m) are "
+                 "dropped, < 0 keeps all (default: SidePerceptionConfig's)");
+  app.add_option("--view-margin", po.view_margin_px, "dair-v2x-c: the camera score region grows by this (px)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   app.add_option("--score-region", score_region,
                  "dair-v2x-c: score predictions inside the labelled camera view only (camera) or all of them (all)")
       ->check(CLI::IsMember({"camera", "all"}))

@@ -149,7 +149,7 @@ int main(int argc, char** argv)
   std::string out;
   std::string dair_part = "all";
   int spd_stride = 1;
-  double real_weight = 2.0;
+  double real_weight = 4.0;
   double balance_power = 0.5;
   double max_class_weight = 20.0;
   Collector col;

@@ -110,8 +110,11 @@ TEST(SidePerception, FindsTracksAndMeasuresVelocitiesOnCastSweeps)
     EXPECT_EQ(out.detections.size(), 2u) << "sweep " << k;
     if (k + 1 < config.tracker.min_hits)
     {
-      // Birth needs min_hits hits.
-      EXPECT_TRUE(out.agents.empty()) << "sweep " << k;
+      // Birth needs min_hits hits, unless the classifier is sure (instant confirmation).
+      for (const AgentQuery& q : out.agents)
+      {
+        EXPECT_GE(q.score, config.tracker.instant_confirm_score) << "sweep " << k;
+      }
       continue;
     }
     ASSERT_EQ(out.agents.size(), 2u) << "sweep " << k;
@@ -197,7 +200,12 @@ TEST(SidePerception, BadPoseIsCountedAndTracksSurvive)
   }
   perception.reset();
   out = perception.process(castSweep(sceneAt(0.0), 0.0, rng), 0.0, sceneAt(0.0).sensor_to_world, nullptr);
-  EXPECT_TRUE(out.agents.empty());
+  // A fresh start: only instantly confirmed tracks, with ids from 0 again.
+  for (const AgentQuery& q : out.agents)
+  {
+    EXPECT_GE(q.score, perception.config().tracker.instant_confirm_score);
+    EXPECT_LT(q.track_id, 2);
+  }
   EXPECT_TRUE(out.map.lanes.empty());
 }
 

@@ -93,10 +93,18 @@ public:
   }
 
 private:
+  // The trees packed for inference: per tree its split nodes' features and thresholds, its
+  // leaves and its output, one contiguous array each (the detector scores every cluster).
+  void pack();
+
   int depth_ = 0;
   ClusterScores base_{};
   std::vector<ClassifierTree> trees_;
   std::string training_json_ = "{}";
+  std::vector<std::int16_t> packed_feature_;
+  std::vector<float> packed_threshold_;
+  std::vector<float> packed_leaf_;
+  std::vector<std::uint8_t> packed_output_;
 };
 
 // One labelled cluster: target 0 = clutter, 1 + classIndex(c) = class c.
@@ -116,8 +124,8 @@ int clusterTarget(const std::vector<Eigen::Vector3f>& points, const std::vector<
 
 struct ClassifierTrainConfig
 {
-  int rounds = 120;
-  int depth = 3;
+  int rounds = 80;
+  int depth = 4;
   double learning_rate = 0.15;
   // L2 penalty on leaf values and the least hessian sum in a child.
   double l2 = 1.0;

@@ -73,10 +73,15 @@ struct DetectorConfig
   std::string classifier_file;
   // Clusters that the model scores below this (1 - P(clutter)) are no detection; the tracker
   // confirms only tracks above its own confirm_score (tracker.h).
-  double min_detection_score = 0.2;
+  double min_detection_score = 0.3;
   // Grow vehicle boxes to their class's mean size away from the sensor (object_fit.h): a
   // partial view's box centre otherwise lies metres from the vehicle's.
   bool complete_vehicle_boxes = true;
+  // One vehicle in several clusters (faces split by an occluder, sparse far points): each
+  // fragment scores as a vehicle and grows to a whole one. A vehicle detection whose centre lies
+  // within another, better-scored vehicle detection's box of the same class group grown by this
+  // (m, BEV), or that holds the other's centre, is dropped (the model only; < 0: keep all).
+  double duplicate_margin = 0.3;
 };
 
 // Point counts and wall time (ms, steady clock) at each stage of the latest call.
@@ -96,6 +101,8 @@ struct DetectorStats
   int floating_clusters = 0;
   int tall_clusters = 0;
   int detections = 0;
+  // Vehicle fragments dropped as duplicates of a better-scored vehicle detection.
+  int duplicate_detections = 0;
   // Stage times: crop (finite check + ROI), voxel grid, ground filter, clustering (kd-tree and
   // Euclidean extraction), box fit and classification of every cluster, and the whole call.
   double crop_ms = 0.0;

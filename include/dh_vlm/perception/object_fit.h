@@ -17,14 +17,16 @@ namespace perception
 struct RectangleFitConfig
 {
   // Coarse search step over [0, 90) deg, then a fine step around the best coarse angle (deg).
-  double coarse_step_deg = 1.0;
-  double fine_step_deg = 0.1;
+  // 2 and 0.25 (was 1 and 0.1): 61 angles instead of 111 for every cluster of a sweep, the
+  // heading still within the tracker's smoothing of it.
+  double coarse_step_deg = 2.0;
+  double fine_step_deg = 0.25;
   // Closeness criterion: distances below this count as this (m), so that one point on an edge
   // cannot dominate.
   double min_edge_distance = 0.01;
   // The angle search scores at most this many points (an even stride through the cluster);
   // the box extents use all of them. 0: no limit.
-  int max_search_points = 200;
+  int max_search_points = 120;
 };
 
 // Box around the points: yaw in (-pi/2, pi/2] along the longer BEV side (l >= w), z from the

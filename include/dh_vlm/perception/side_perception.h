@@ -42,8 +42,8 @@ Side parseSide(const std::string& text, const std::string& field = "side");
 QuerySource sideSource(Side side);
 
 // Score thresholds of defaults() (the learned classifier's 1 - P(clutter)).
-constexpr double kDefaultMinDetectionScore = 0.2;
-constexpr double kDefaultConfirmScore = 0.5;
+constexpr double kDefaultMinDetectionScore = 0.3;
+constexpr double kDefaultConfirmScore = 0.7;
 constexpr double kDefaultInstantConfirmScore = 0.9;
 
 struct SidePerceptionConfig

@@ -180,6 +180,30 @@ ClusterClassifier::ClusterClassifier(int depth, const ClusterScores& base, std::
   {
     checkTree(trees_[i], depth_, "", "trees[" + std::to_string(i) + "]");
   }
+  pack();
+}
+
+void ClusterClassifier::pack()
+{
+  const std::size_t nodes = static_cast<std::size_t>(splitNodes(depth_));
+  packed_feature_.clear();
+  packed_threshold_.clear();
+  packed_leaf_.clear();
+  packed_output_.clear();
+  packed_feature_.reserve(trees_.size() * nodes);
+  packed_threshold_.reserve(trees_.size() * nodes);
+  packed_leaf_.reserve(trees_.size() * (nodes + 1));
+  for (const ClassifierTree& t : trees_)
+  {
+    for (std::size_t i = 0; i < nodes; ++i)
+    {
+      // A node that does not split sends everything left: an infinite threshold on feature 0.
+      packed_feature_.push_back(static_cast<std::int16_t>(std::max(t.feature[i], 0)));
+      packed_threshold_.push_back(t.feature[i] >= 0 ? t.threshold[i] : INFINITY);
+    }
+    packed_leaf_.insert(packed_leaf_.end(), t.leaf.begin(), t.leaf.end());
+    packed_output_.push_back(static_cast<std::uint8_t>(t.output));
+  }
 }
 
 ClusterClassifier ClusterClassifier::load(const std::string& path)
@@ -333,15 +357,21 @@ ClusterScores ClusterClassifier::rawScores(const ClusterFeatureVector& x) const
 {
   ClusterScores s = base_;
   const int nodes = splitNodes(depth_);
-  for (const ClassifierTree& t : trees_)
+  const std::int16_t* feature = packed_feature_.data();
+  const float* threshold = packed_threshold_.data();
+  const float* leaf = packed_leaf_.data();
+  for (const std::uint8_t output : packed_output_)
   {
     int i = 0;
     while (i < nodes)
     {
-      const int f = t.feature[i];
-      i = 2 * i + 1 + (f >= 0 && x[f] > t.threshold[i] ? 1 : 0);
+      // NaN features compare false and go left, as in training.
+      i = 2 * i + 1 + (x[feature[i]] > threshold[i] ? 1 : 0);
     }
-    s[t.output] += t.leaf[i - nodes];
+    s[output] += leaf[i - nodes];
+    feature += nodes;
+    threshold += nodes;
+    leaf += nodes + 1;
   }
   return s;
 }

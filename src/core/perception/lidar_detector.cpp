@@ -25,6 +25,69 @@ double msBetween(Clock::time_point a, Clock::time_point b)
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
+bool isVehicle(data::ObjectClass cls)
+{
+  const ClassGroup g = classGroup(cls);
+  return g == ClassGroup::kVehicle || g == ClassGroup::kLargeVehicle;
+}
+
+// True when `p` (BEV) lies in `box` grown by `margin` on each side.
+bool insideBev(const Eigen::Vector2d& p, const data::Box3d& box, double margin)
+{
+  const Eigen::Vector2d d = p - box.center.head<2>();
+  const double c = std::cos(box.yaw), s = std::sin(box.yaw);
+  return std::abs(c * d.x() + s * d.y()) <= box.l / 2 + margin && std::abs(-s * d.x() + c * d.y()) <= box.w / 2 + margin;
+}
+
+// Drops vehicle detections that are fragments of a better-scored one (DetectorConfig).
+int suppressDuplicateVehicles(std::vector<Detection>& detections, double margin)
+{
+  std::vector<std::size_t> order(detections.size());
+  for (std::size_t i = 0; i < order.size(); ++i)
+  {
+    order[i] = i;
+  }
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return detections[a].score > detections[b].score; });
+  std::vector<std::uint8_t> keep(detections.size(), 1);
+  std::vector<std::size_t> kept_vehicles;
+  for (const std::size_t i : order)
+  {
+    const Detection& d = detections[i];
+    if (!isVehicle(d.cls))
+    {
+      continue;
+    }
+    for (const std::size_t k : kept_vehicles)
+    {
+      const Detection& better = detections[k];
+      // Only within a group: a queue merged into one "bus" cluster must not hide its cars.
+      if (classGroup(better.cls) == classGroup(d.cls) &&
+          (insideBev(d.box.center.head<2>(), better.box, margin) || insideBev(better.box.center.head<2>(), d.box, margin)))
+      {
+        keep[i] = 0;
+        break;
+      }
+    }
+    if (keep[i])
+    {
+      kept_vehicles.push_back(i);
+    }
+  }
+  std::vector<Detection> out;
+  out.reserve(detections.size());
+  for (std::size_t i = 0; i < detections.size(); ++i)
+  {
+    if (keep[i])
+    {
+      out.push_back(detections[i]);
+    }
+  }
+  const int dropped = static_cast<int>(detections.size() - out.size());
+  detections = std::move(out);
+  return dropped;
+}
+
 }  // namespace
 
 ClusterClassifierKind parseClusterClassifierKind(const std::string& text, const std::string& field)
@@ -246,6 +309,10 @@ void LidarDetector::run(const data::PointCloud& cloud, bool classify, std::vecto
       completeVehicleBox(d, config_.classes);
     }
     detections.push_back(d);
+  }
+  if (classify && config_.classifier == ClusterClassifierKind::kModel && config_.duplicate_margin >= 0.0)
+  {
+    stats.duplicate_detections = suppressDuplicateVehicles(detections, config_.duplicate_margin);
   }
   stats.detections = static_cast<int>(classify ? detections.size() : candidates.size());
   const Clock::time_point t_end = Clock::now();

@@ -60,6 +60,13 @@ SidePerceptionConfig SidePerceptionConfig::defaults(Side side)
   config.detector.min_detection_score = kDefaultMinDetectionScore;
   config.tracker.confirm_score = kDefaultConfirmScore;
   config.tracker.instant_confirm_score = kDefaultInstantConfirmScore;
+  // Fragment suppression on the roof LiDAR only: from the pole, queued cars' completed boxes
+  // reach into each other and real cars were dropped (vehicle Car recall on generated seed 101
+  // 0.89 -> 0.76 with it).
+  if (side == Side::kInfrastructure)
+  {
+    config.detector.duplicate_margin = -1.0;
+  }
   return config;
 }
 
