@@ -273,8 +273,8 @@ if(CATKIN_ENABLE_TESTING)
   dh_vlm_cli_test(make_qa FLAGS --dataset --out --stride --max-candidates --stats-json MALFORMED --stride x
                   ARGS --dataset %TMP%/none --out %TMP%/qa.jsonl)
   dh_vlm_cli_test(evaluate_perception FLAGS --root --format --split --json --quiet --dump --dair-part --classifier
-                  --classifier-file --min-detection-score --confirm-score --instant-confirm-score --score-region --view-margin --duplicate-margin MALFORMED --split bogus
-                  ARGS --root %TMP% --format spd)
+                  --classifier-file --min-detection-score --confirm-score --instant-confirm-score --score-region
+                  --view-margin --duplicate-margin MALFORMED --split bogus ARGS --root %TMP% --format spd)
   dh_vlm_cli_test(train_cluster_classifier FLAGS --out --spd --dair --dair-part --spd-stride --real-weight
                   --balance-power --max-class-weight --margin --min-fraction --rounds --depth --learning-rate --l2
                   --bins --subsample --seed MALFORMED --rounds x2 ARGS --out %TMP%/m.json --spd %TMP%/none)

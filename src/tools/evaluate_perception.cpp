@@ -675,9 +675,8 @@ DairSideRun runDairSide(const std::string& root, dh_vlm::data::DairSide dside, c
   for (std::size_t k = 0; k < frames.size(); ++k)
   {
     const std::optional<data::CameraView> view = data::dairSideCameraView(frames[k]);
-    const perception::SideOutput o =
-        perception.process(data::readPcd(frames[k].pointcloud_path), labelled[k].stamp, labelled[k].sensor_to_world,
-                           nullptr);
+    const perception::SideOutput o = perception.process(data::readPcd(frames[k].pointcloud_path), labelled[k].stamp,
+                                                        labelled[k].sensor_to_world, nullptr);
     timing.add(o);
     std::vector<EvalBox> dets, agents;
     int all_dets = 0, all_agents = 0;

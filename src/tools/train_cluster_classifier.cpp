@@ -154,14 +154,16 @@ int main(int argc, char** argv)
   double max_class_weight = 20.0;
   Collector col;
   dh_vlm::perception::ClassifierTrainConfig tc;
-  CLI::App app{"Trains the LiDAR detector's cluster classifier (object vs clutter and class) on labelled clusters "
-               "of generated V2X-Seq-SPD and real DAIR-V2X-C data and writes the model file.",
-               "train_cluster_classifier"};
+  CLI::App app{
+      "Trains the LiDAR detector's cluster classifier (object vs clutter and class) on labelled clusters "
+      "of generated V2X-Seq-SPD and real DAIR-V2X-C data and writes the model file.",
+      "train_cluster_classifier"};
   dh_vlm::tools::configureApp(app);
   app.add_option("--out", out, "model file to write (JSON), e.g. models/perception/cluster_classifier.json")
       ->required();
   app.add_option("--spd", spd_roots, "generated V2X-Seq-SPD root (synthesize_spd --out); repeatable");
-  app.add_option("--dair", dair_roots, "DAIR-V2X-C root (vehicle-side/, infrastructure-side/, cooperative/); repeatable");
+  app.add_option("--dair", dair_roots,
+                 "DAIR-V2X-C root (vehicle-side/, infrastructure-side/, cooperative/); repeatable");
   app.add_option("--dair-part", dair_part,
                  "DAIR-V2X-C sweeps used: all, or the early / late half (cut at the median cooperative pair time)")
       ->check(CLI::IsMember(dh_vlm::tools::dairPartChoices()))
@@ -182,7 +184,8 @@ int main(int argc, char** argv)
   app.add_option("--margin", col.margin, "label boxes grow by this (m) when counting a cluster's points in them")
       ->check(CLI::Range(0.0, 2.0))
       ->capture_default_str();
-  app.add_option("--min-fraction", col.min_fraction, "share of a cluster's points in a label box that makes it positive")
+  app.add_option("--min-fraction", col.min_fraction,
+                 "share of a cluster's points in a label box that makes it positive")
       ->check(CLI::Range(0.01, 1.0))
       ->capture_default_str();
   app.add_option("--rounds", tc.rounds, "boosting rounds (one tree per output each)")
@@ -296,8 +299,11 @@ int main(int argc, char** argv)
                  "(%zu samples)\n",
                  tp, fn, fp, correct_class, col.samples.size());
     model.save(out);
-    nlohmann::json result = {{"out", out}, {"samples", col.samples.size()}, {"trees", model.trees().size()},
-                             {"final_loss", log.loss.empty() ? 0.0 : log.loss.back()}, {"training", info}};
+    nlohmann::json result = {{"out", out},
+                             {"samples", col.samples.size()},
+                             {"trees", model.trees().size()},
+                             {"final_loss", log.loss.empty() ? 0.0 : log.loss.back()},
+                             {"training", info}};
     std::printf("%s\n", result.dump(2).c_str());
   }
   catch (const std::exception& e)

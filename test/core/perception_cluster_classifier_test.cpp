@@ -267,7 +267,8 @@ TEST(ClusterTarget, MostPointsInAGrownLabelBox)
   ped.box.h = 1.7;
   const std::vector<data::Label> labels = {ped, car};
   // Inside the car (y within +-2.3 with the margin, x within +-1.3), one outside.
-  std::vector<Eigen::Vector3f> pts = {{10.0f, 2.2f, 0.0f}, {11.2f, -1.0f, 0.5f}, {9.0f, 0.0f, -0.9f}, {13.0f, 0.0f, 0.0f}};
+  std::vector<Eigen::Vector3f> pts = {
+      {10.0f, 2.2f, 0.0f}, {11.2f, -1.0f, 0.5f}, {9.0f, 0.0f, -0.9f}, {13.0f, 0.0f, 0.0f}};
   EXPECT_EQ(clusterTarget(pts, labels, 0.3, 0.5), 1);
   // Two of four: still half.
   pts[2] = {9.0f, 0.0f, -1.2f};  // below the grown box (z -1.05)

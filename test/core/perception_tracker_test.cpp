@@ -170,7 +170,6 @@ TEST(Tracker, BadInputIsSkippedAndCounted)
   EXPECT_EQ(tracker.tracks().size(), 1u);
 }
 
-
 Detection scoredCar(double x, double score)
 {
   Detection d;

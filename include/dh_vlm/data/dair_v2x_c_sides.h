@@ -48,8 +48,8 @@ struct DairV2xCSideFrame
 // the file and field when data_info.json is missing or malformed, or (unless skip_missing) a
 // point cloud, label or pose file it names does not exist; skipped records are counted in
 // *skipped.
-std::vector<DairV2xCSideFrame> readDairV2xCSideFrames(const std::string& root, DairSide side,
-                                                      bool skip_missing = true, int* skipped = nullptr);
+std::vector<DairV2xCSideFrame> readDairV2xCSideFrames(const std::string& root, DairSide side, bool skip_missing = true,
+                                                      int* skipped = nullptr);
 
 // The side's LiDAR -> world pose (vehicle: the novatel chain; roadside: virtuallidar_to_world,
 // orthonormalised, without the cooperative system_error_offset).

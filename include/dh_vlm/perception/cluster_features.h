@@ -23,26 +23,26 @@ namespace perception
 // Feature order (the model file names them, and loading checks the names).
 enum ClusterFeature
 {
-  kFeatLength = 0,   // box l (m, fitted rectangle, before vehicle completion)
-  kFeatWidth,        // box w (m)
-  kFeatHeight,       // box h (m, bottom on the ground where known)
-  kFeatLogPoints,    // log(number of points)
-  kFeatRange,        // BEV distance of the points' centroid from the sensor (m)
-  kFeatBottomGap,    // lowest point above the ground below the centroid (m)
-  kFeatTopHeight,    // highest point above that ground (m)
-  kFeatBand0,        // fraction of points 0 .. 0.3 m above the ground (below 0 counts here)
-  kFeatBand1,        // 0.3 .. 0.8 m
-  kFeatBand2,        // 0.8 .. 1.3 m
-  kFeatBand3,        // 1.3 .. 1.8 m
-  kFeatBand4,        // 1.8 .. 2.5 m
-  kFeatBand5,        // above 2.5 m
-  kFeatHeightMean,   // mean point height above the ground (m)
-  kFeatHeightStd,    // its standard deviation (m)
-  kFeatEdgeFill,     // fraction of points within kEdgeBand of the box's nearest BEV edge
-  kFeatEdgeDistance, // mean BEV distance to the nearest edge over half the width (0: all on edges)
-  kFeatLinearity,    // 1 - minor / major eigenvalue of the points' BEV covariance
-  kFeatDensity,      // points per m^2 of the box's largest vertical face, times (range / 10 m)^2
-  kFeatSensorHeight, // sensor above the ground below it (m): tells the roof LiDAR from the pole
+  kFeatLength = 0,    // box l (m, fitted rectangle, before vehicle completion)
+  kFeatWidth,         // box w (m)
+  kFeatHeight,        // box h (m, bottom on the ground where known)
+  kFeatLogPoints,     // log(number of points)
+  kFeatRange,         // BEV distance of the points' centroid from the sensor (m)
+  kFeatBottomGap,     // lowest point above the ground below the centroid (m)
+  kFeatTopHeight,     // highest point above that ground (m)
+  kFeatBand0,         // fraction of points 0 .. 0.3 m above the ground (below 0 counts here)
+  kFeatBand1,         // 0.3 .. 0.8 m
+  kFeatBand2,         // 0.8 .. 1.3 m
+  kFeatBand3,         // 1.3 .. 1.8 m
+  kFeatBand4,         // 1.8 .. 2.5 m
+  kFeatBand5,         // above 2.5 m
+  kFeatHeightMean,    // mean point height above the ground (m)
+  kFeatHeightStd,     // its standard deviation (m)
+  kFeatEdgeFill,      // fraction of points within kEdgeBand of the box's nearest BEV edge
+  kFeatEdgeDistance,  // mean BEV distance to the nearest edge over half the width (0: all on edges)
+  kFeatLinearity,     // 1 - minor / major eigenvalue of the points' BEV covariance
+  kFeatDensity,       // points per m^2 of the box's largest vertical face, times (range / 10 m)^2
+  kFeatSensorHeight,  // sensor above the ground below it (m): tells the roof LiDAR from the pole
   kNumClusterFeatures
 };
 

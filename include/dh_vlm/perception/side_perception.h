@@ -92,8 +92,8 @@ struct SideOutput
   // a map or with map_queries false.
   MapQueries map;
   // Over-ground velocity of the sensor (m/s, sensor axes) from this and the previous sweep's
-  // sensor_to_map; zero (and ego_velocity_known false) on the first sweep and when either pose is not usable. QueryFusion's
-  // ego_velocity for the vehicle side.
+  // sensor_to_map; zero (and ego_velocity_known false) on the first sweep and when either pose is not usable.
+  // QueryFusion's ego_velocity for the vehicle side.
   Eigen::Vector3d ego_velocity = Eigen::Vector3d::Zero();
   // False when ego_velocity could not be measured (the first sweep with a pose, or a pose that
   // did not advance in time): it then reads zero and must not be taken for a standstill.

@@ -35,9 +35,8 @@ std::vector<DairV2xCSideFrame> readDairV2xCSideFrames(const std::string& root, D
     f.side = side;
     f.pointcloud_path = path(detail::stringAt(r, "pointcloud_path", info, field));
     f.frame_id = fs::path(f.pointcloud_path).stem().string();
-    f.pointcloud_timestamp_us =
-        detail::toTimestampUs(detail::member(r, "pointcloud_timestamp", info, field), info,
-                              detail::joinField(field, "pointcloud_timestamp"));
+    f.pointcloud_timestamp_us = detail::toTimestampUs(detail::member(r, "pointcloud_timestamp", info, field), info,
+                                                      detail::joinField(field, "pointcloud_timestamp"));
     f.label_path = path(detail::stringAt(r, "label_lidar_std_path", info, field));
     if (vehicle)
     {
@@ -48,9 +47,8 @@ std::vector<DairV2xCSideFrame> readDairV2xCSideFrames(const std::string& root, D
     {
       f.to_world_path = path(detail::stringAt(r, "calib_virtuallidar_to_world_path", info, field));
     }
-    const std::string cam =
-        detail::optionalStringAt(r, vehicle ? "calib_lidar_to_camera_path" : "calib_virtuallidar_to_camera_path",
-                                 info, field);
+    const std::string cam = detail::optionalStringAt(
+        r, vehicle ? "calib_lidar_to_camera_path" : "calib_virtuallidar_to_camera_path", info, field);
     const std::string intr = detail::optionalStringAt(r, "calib_camera_intrinsic_path", info, field);
     if (!cam.empty() && !intr.empty())
     {

@@ -32,8 +32,8 @@ void checkTree(const ClassifierTree& t, int depth, const std::string& file, cons
   const std::size_t nodes = static_cast<std::size_t>(splitNodes(depth));
   if (t.output < 0 || t.output >= kNumClusterOutputs)
   {
-    throw Error(file, field + ".output", "expected 0.." + std::to_string(kNumClusterOutputs - 1) + ", got " +
-                                             std::to_string(t.output));
+    throw Error(file, field + ".output",
+                "expected 0.." + std::to_string(kNumClusterOutputs - 1) + ", got " + std::to_string(t.output));
   }
   if (t.feature.size() != nodes)
   {
@@ -511,8 +511,7 @@ ClusterClassifier trainClusterClassifier(const std::vector<ClassifierSample>& sa
       }
       for (std::size_t i = 0; i < n; ++i)
       {
-        bins[i * nf + f] =
-            static_cast<std::uint8_t>(std::lower_bound(e.begin(), e.end(), samples[i].x[f]) - e.begin());
+        bins[i * nf + f] = static_cast<std::uint8_t>(std::lower_bound(e.begin(), e.end(), samples[i].x[f]) - e.begin());
       }
     }
   }
@@ -549,8 +548,7 @@ ClusterClassifier trainClusterClassifier(const std::vector<ClassifierSample>& sa
       softmax(s);
       std::copy(s.begin(), s.end(), prob.begin() + i * ko);
       loss -= samples[i].weight * std::log(std::max(s[samples[i].target], 1e-12f));
-      in_round[i] = config.subsample >= 1.0 ||
-                    static_cast<double>(splitmix(rng) >> 11) * 0x1.0p-53 < config.subsample;
+      in_round[i] = config.subsample >= 1.0 || static_cast<double>(splitmix(rng) >> 11) * 0x1.0p-53 < config.subsample;
     }
     if (log)
     {

@@ -11,9 +11,9 @@ namespace perception
 const std::vector<std::string>& clusterFeatureNames()
 {
   static const std::vector<std::string> names = {
-      "length",      "width",       "height",      "log_points",   "range",         "bottom_gap",  "top_height",
-      "band_0_0.3",  "band_0.3_0.8", "band_0.8_1.3", "band_1.3_1.8", "band_1.8_2.5", "band_2.5_up", "height_mean",
-      "height_std",  "edge_fill",   "edge_distance", "linearity",  "density",       "sensor_height"};
+      "length",     "width",        "height",        "log_points",   "range",        "bottom_gap",   "top_height",
+      "band_0_0.3", "band_0.3_0.8", "band_0.8_1.3",  "band_1.3_1.8", "band_1.8_2.5", "band_2.5_up",  "height_mean",
+      "height_std", "edge_fill",    "edge_distance", "linearity",    "density",      "sensor_height"};
   return names;
 }
 

@@ -1,6 +1,6 @@
 // Crop -> voxel grid -> ground filter -> Euclidean clusters -> rectangle + features -> learned
-// class and score, or the size rule (lidar_detector.h). The voxel grid and the clustering are this package's (clustering.h):
-// PCL's VoxelGrid and kd-tree clustering took ~80 % of a sweep.
+// class and score, or the size rule (lidar_detector.h). The voxel grid and the clustering are this package's
+// (clustering.h): PCL's VoxelGrid and kd-tree clustering took ~80 % of a sweep.
 #include "dh_vlm/perception/lidar_detector.h"
 
 #include "dh_vlm/common/error.h"
@@ -36,7 +36,8 @@ bool insideBev(const Eigen::Vector2d& p, const data::Box3d& box, double margin)
 {
   const Eigen::Vector2d d = p - box.center.head<2>();
   const double c = std::cos(box.yaw), s = std::sin(box.yaw);
-  return std::abs(c * d.x() + s * d.y()) <= box.l / 2 + margin && std::abs(-s * d.x() + c * d.y()) <= box.w / 2 + margin;
+  return std::abs(c * d.x() + s * d.y()) <= box.l / 2 + margin &&
+         std::abs(-s * d.x() + c * d.y()) <= box.w / 2 + margin;
 }
 
 // Drops vehicle detections that are fragments of a better-scored one (DetectorConfig).
@@ -62,8 +63,8 @@ int suppressDuplicateVehicles(std::vector<Detection>& detections, double margin)
     {
       const Detection& better = detections[k];
       // Only within a group: a queue merged into one "bus" cluster must not hide its cars.
-      if (classGroup(better.cls) == classGroup(d.cls) &&
-          (insideBev(d.box.center.head<2>(), better.box, margin) || insideBev(better.box.center.head<2>(), d.box, margin)))
+      if (classGroup(better.cls) == classGroup(d.cls) && (insideBev(d.box.center.head<2>(), better.box, margin) ||
+                                                          insideBev(better.box.center.head<2>(), d.box, margin)))
       {
         keep[i] = 0;
         break;
