@@ -230,7 +230,11 @@ TEST(LidarDetector, HandBuiltSweep)
   }
   cloud.points.emplace_back(std::numeric_limits<float>::quiet_NaN(), 0.0f, 0.0f);
   cloud.intensity.assign(cloud.points.size(), 0.0f);
-  LidarDetector detector;
+  // The size rule names both (the learned model, below, is trained on cast and real sweeps,
+  // not on uniformly sampled box faces).
+  DetectorConfig config;
+  config.classifier = ClusterClassifierKind::kSizeRules;
+  LidarDetector detector(config);
   DetectorStats stats;
   const std::vector<Detection> dets = detector.detect(cloud, &stats);
   EXPECT_EQ(stats.non_finite_points, 1);
@@ -245,6 +249,12 @@ TEST(LidarDetector, HandBuiltSweep)
   EXPECT_NEAR(car.box.center.z() - car.box.h / 2, road, 0.15);
   EXPECT_NEAR(ped.box.center.x(), 7.0, 0.3);
   EXPECT_TRUE(detector.detect(data::PointCloud()).empty());
+  // The shipped model finds both objects and names the car.
+  const std::vector<Detection> model_dets = LidarDetector().detect(cloud);
+  ASSERT_EQ(model_dets.size(), 2u);
+  const bool car_first = (model_dets[0].box.center.head<2>() - Eigen::Vector2d(15.0, 6.0)).norm() < 1.0;
+  EXPECT_EQ(model_dets[car_first ? 0 : 1].cls, data::ObjectClass::kCar);
+  EXPECT_LT((model_dets[car_first ? 1 : 0].box.center.head<2>() - Eigen::Vector2d(7.0, -4.0)).norm(), 0.3);
 }
 
 }  // namespace
