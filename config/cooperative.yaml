@@ -15,9 +15,14 @@ infra_vlm:
   generate_advice: true            # also generate the text advice (after the guidance is sent), when subscribed
   advice_every: 4                  # advice on every 4th guidance (it runs on the model's worker after the guidance)
   advice_max_tokens: 0             # 0: the model config's advice_max_tokens
-  threads: 1                       # torch intra-op threads of this process
+  threads: 1                       # torch intra-op threads of this process (process-wide: the first model nodelet
+                                   # loaded into a manager sets them, a different value later is a warning)
   queue_size: 2                    # input and output queues (messages)
 
+# EgoVlm does not plan a sweep whose ego speed is unknown (PerceptionQueries.sensor_velocity_known
+# false: the first vehicle sweep of a stream): no planning latent, no trajectory for it; its
+# diagnostics count it as "not planned: ego_state_unknown". It subscribes its queries only while
+# its outputs have subscribers (the Planner likewise).
 ego_vlm:
   model: ""                        # ego model folder; "" = the shipped models/ego-tiny
   fixed_frame: world               # frame of the vehicle_lidar pose (yaw rate)
@@ -29,7 +34,7 @@ ego_vlm:
   accept_producer_restart: true    # a restarted infrastructure (sequence from 1, newer stamps) is accepted
   tf_timeout: 0.02                 # wait for the sweep's pose (s)
   command_max_age: 1.0             # (s)
-  threads: 1
+  threads: 1                       # process-wide, as infra_vlm's
   queue_size: 2
 
 planner:
