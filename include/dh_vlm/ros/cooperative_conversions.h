@@ -65,11 +65,14 @@ dh_vlm::Trajectory toTrajectoryMsg(const dh_vlm::PlanningLatent& latent, double 
 // The trajectory as a path: the ego origin at the stamp, then waypoint k at stamp + k dt with
 // its heading.
 nav_msgs::Path toPathMsg(const dh_vlm::Trajectory& trajectory);
-// The trajectory for rviz: a thick line strip from the ego, coloured by outcome (green
-// cooperative, blue ego-only, red braking fallback), and a text above the ego with the mode,
-// the guidance age or the ego-only reason, and the fallback's issue.
+// The trajectory for rviz: a thick line strip from the ego with its waypoints as dots, coloured
+// by outcome (green cooperative, blue ego-only, red braking fallback), the ego's footprint
+// (ego_length x ego_width, centred on the vehicle_lidar origin as the safety check places it)
+// and a text above the ego with the mode, the guidance age or the ego-only reason, and the
+// fallback's issue.
 visualization_msgs::MarkerArray toPlanningMarkers(const dh_vlm::Trajectory& trajectory,
-                                                  const std::string& fallback_reason);
+                                                  const std::string& fallback_reason, double ego_length,
+                                                  double ego_width);
 
 }  // namespace rosglue
 }  // namespace dh_vlm

@@ -217,7 +217,8 @@ nav_msgs::Path toPathMsg(const dh_vlm::Trajectory& trajectory)
 }
 
 visualization_msgs::MarkerArray toPlanningMarkers(const dh_vlm::Trajectory& trajectory,
-                                                  const std::string& fallback_reason)
+                                                  const std::string& fallback_reason, double ego_length,
+                                                  double ego_width)
 {
   visualization_msgs::MarkerArray markers;
   const bool coop = trajectory.mode == dh_vlm::Trajectory::MODE_COOPERATIVE;
@@ -244,6 +245,16 @@ visualization_msgs::MarkerArray toPlanningMarkers(const dh_vlm::Trajectory& traj
   dots.scale.x = dots.scale.y = dots.scale.z = 1.2;
   dots.points.assign(trajectory.waypoints.begin(), trajectory.waypoints.end());
   markers.markers.push_back(dots);
+  visualization_msgs::Marker ego = line;
+  ego.ns = "ego";
+  ego.type = visualization_msgs::Marker::CUBE;
+  ego.points.clear();
+  ego.pose.position.z = -1.05;  // on the ground (vehicle_lidar is about 1.8 m above it)
+  ego.scale.x = ego_length;
+  ego.scale.y = ego_width;
+  ego.scale.z = 1.5;
+  ego.color = rgba(0.95f, 0.95f, 0.95f, 0.9f);
+  markers.markers.push_back(ego);
   visualization_msgs::Marker text;
   text.header = trajectory.header;
   text.ns = "mode";

@@ -147,8 +147,8 @@ void PlannerRos::publish(const dh_vlm::PlanningLatent& latent, const dh_vlm::Tra
   }
   if (markers_pub_.getNumSubscribers() > 0)
   {
-    markers_pub_.publish(
-        boost::make_shared<visualization_msgs::MarkerArray>(toPlanningMarkers(*trajectory, latent.fallback_reason)));
+    markers_pub_.publish(boost::make_shared<visualization_msgs::MarkerArray>(
+        toPlanningMarkers(*trajectory, latent.fallback_reason, safety_.ego_length, safety_.ego_width)));
   }
 }
 
