@@ -54,7 +54,12 @@ int main(int argc, char** argv)
   }
   catch (const std::exception& e)
   {
-    std::cerr << "bench_synthesize: " << e.what() << std::endl;
+    std::cerr << "bench_synthesize: "
+              << dh_vlm::tools::flagMessage(e, {{"output folder", "--out"},
+                                                {"sequences", "--sequences"},
+                                                {"frames", "--frames"},
+                                                {"scenario family", "--scenario"}})
+              << std::endl;
     return 1;
   }
   return 0;

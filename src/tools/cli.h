@@ -2,16 +2,22 @@
 // flags with their descriptions and exits 0; an unknown flag, a missing or malformed value or a
 // value out of range prints "TOOL: error: MESSAGE" (CLI11's message names the flag) and exits
 // kUsageError, so that scripts can tell a bad command line from a failed run (exit 1).
+// Core libraries say what is wrong in their own terms ("evaluation mode: unknown mode 'x'");
+// a tool that passed a flag's value reports the flag instead (flagMessage).
 // Header-only: every src/tools/*.cpp is built as an executable.
 #pragma once
 
 #include <CLI/CLI.hpp>
 
+#include <exception>
 #include <iostream>
 #include <limits>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
+
+#include "dh_vlm/common/error.h"
 
 namespace dh_vlm
 {
@@ -80,6 +86,35 @@ inline CLI::Validator integerIn(long long min, long long max = std::numeric_limi
         return std::string();
       },
       "");
+}
+
+// {core field, flag}: the flag whose value the tool passed as that field.
+using FlagOfField = std::vector<std::pair<std::string, std::string>>;
+
+// The message of `e` as the tool prints it: a dh_vlm::Error about a field in `flags` names the
+// flag instead ("FILE: evaluation mode: MESSAGE" -> "FILE: --mode: MESSAGE"); anything else as
+// it is.
+inline std::string flagMessage(const std::exception& e, const FlagOfField& flags)
+{
+  const auto* error = dynamic_cast<const dh_vlm::Error*>(&e);
+  if (error == nullptr || error->field().empty())
+  {
+    return e.what();
+  }
+  for (const auto& [field, flag] : flags)
+  {
+    if (error->field() != field)
+    {
+      continue;
+    }
+    // what() is "FILE: FIELD: MESSAGE" with empty parts left out (common/error.h).
+    const std::string file = error->file().empty() ? "" : error->file() + ": ";
+    const std::string prefix = file + field + ": ";
+    const std::string what = e.what();
+    const std::string message = what.compare(0, prefix.size(), prefix) == 0 ? what.substr(prefix.size()) : what;
+    return file + flag + ": " + message;
+  }
+  return e.what();
 }
 
 }  // namespace tools

@@ -43,7 +43,7 @@ int main(int argc, char** argv)
   }
   catch (const std::exception& e)
   {
-    std::cerr << "cloud_stats: " << e.what() << std::endl;
+    std::cerr << "cloud_stats: " << dh_vlm::tools::flagMessage(e, {{"data set format", "--format"}}) << std::endl;
     return 1;
   }
   return 0;

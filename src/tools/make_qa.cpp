@@ -80,7 +80,7 @@ int main(int argc, char** argv)
   }
   catch (const std::exception& e)
   {
-    std::cerr << "make_qa: " << e.what() << std::endl;
+    std::cerr << "make_qa: " << dh_vlm::tools::flagMessage(e, {{"stride", "--stride"}}) << std::endl;
     return 1;
   }
   return 0;

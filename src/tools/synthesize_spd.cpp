@@ -63,7 +63,14 @@ int main(int argc, char** argv)
   }
   catch (const std::exception& e)
   {
-    std::cerr << "synthesize_spd: " << e.what() << std::endl;
+    std::cerr << "synthesize_spd: "
+              << dh_vlm::tools::flagMessage(e, {{"output folder", "--out"},
+                                                {"sequences", "--sequences"},
+                                                {"frames", "--frames"},
+                                                {"lanes", "--lanes"},
+                                                {"min_points", "--min-points"},
+                                                {"scenario family", "--scenario"}})
+              << std::endl;
     return 1;
   }
   return 0;

@@ -547,7 +547,7 @@ TEST(SimSynthesizeRuns, BadOptionsNameTheField)
   }
   catch (const dh_vlm::Error& e)
   {
-    EXPECT_EQ(e.field(), "--scenario");
+    EXPECT_EQ(e.field(), "scenario family");
   }
   o.scenario = "mix";
   o.frames = 0;
@@ -558,7 +558,7 @@ TEST(SimSynthesizeRuns, BadOptionsNameTheField)
   }
   catch (const dh_vlm::Error& e)
   {
-    EXPECT_EQ(e.field(), "--frames");
+    EXPECT_EQ(e.field(), "frames");
   }
   fs::remove_all(o.out_dir);
 }

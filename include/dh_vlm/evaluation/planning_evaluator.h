@@ -64,9 +64,9 @@ constexpr int kNumModes = 4;
 // "cooperative", "ego-only", "infra-advice", "constant-velocity".
 const char* modeName(Mode mode);
 // "all" or a comma list of mode names (each once); the result in enum order (the table's rows).
-// Throws dh_vlm::Error naming "--mode" for an unknown or repeated name or an empty list.
+// Throws dh_vlm::Error naming "evaluation mode" for an unknown or repeated name or an empty list.
 std::vector<Mode> parseModes(const std::string& text);
-// f32 | f16 | int8, or model::parseEncoding's float32 | float16 | int8; error naming "--encoding".
+// f32 | f16 | int8, or model::parseEncoding's float32 | float16 | int8; error naming "guidance encoding".
 model::GuidanceEncoding parseEncodingFlag(const std::string& text);
 
 // Constant-velocity plan of a sample (dataset/planning_metrics.h).
@@ -234,10 +234,11 @@ struct EvaluationReport
 class PlanningEvaluator
 {
 public:
-  // infra / ego may be null when no chosen mode needs them (errors naming "--infra-model" /
-  // "--ego-model" otherwise). Both need their inference plans (buildPlan). For cooperative mode
-  // the ego must accept the infrastructure's guidance: equal width and M, and its recorded
-  // guidance fingerprint that of `infra` (an error naming both otherwise).
+  // infra / ego may be null when no chosen mode needs them (errors naming "infrastructure model" /
+  // "ego model" otherwise; "evaluation mode", "ratio", "max_guidance_age_s" for bad options).
+  // Both need their inference plans (buildPlan). For cooperative mode the ego must accept the
+  // infrastructure's guidance: equal width and M, and its recorded guidance fingerprint that of
+  // `infra` (an error naming both otherwise).
   PlanningEvaluator(EvaluatorOptions options, const model::InfraModel* infra, const model::EgoModel* ego);
 
   // One sequence's samples in vehicle-frame order (all of one sequence_id).
@@ -248,6 +249,27 @@ public:
 private:
   struct SweepResult;
   ModeResult* result(Mode mode);
+  // The steps of addSequence. The infrastructure side: the roadside model on every scheduled
+  // sweep that a sample feeds, in sweep order, with the guidance it sends (cooperative) and the
+  // advice it writes (infra-advice).
+  std::map<int, SweepResult> runInfrastructure(const std::vector<dataset::Sample>& samples,
+                                               const dataset::SequenceInfo& sequence, const SequenceSchedule& schedule);
+  // Encodes, signs and verifies one sweep's z_inf as on the link.
+  void sendGuidance(const torch::Tensor& z_inf, double sweep_stamp, SweepResult& sweep);
+  // Generates and parses one sweep's advice; `where` names the feeding sample in parser errors.
+  void generateAdvice(const model::InfraStep& step, nn::RunState& state, const std::string& where, SweepResult& sweep);
+  // The vehicle side of one sample: ego-only and cooperative plans (sweep: the guidance the
+  // sample's slot gives, null when it has none).
+  void planEgoModes(const dataset::Sample& s, GuidanceUse use, const SweepResult* sweep, nn::RunState& ego_state,
+                    const dataset::BevGridConfig& grid);
+  // The activation mass on a guided frame's roadside-only agents (`hidden`), ego-only against
+  // cooperative (logits [1, cy, cx]), and the frame with the most of them.
+  void trackActivation(const dataset::Sample& s, const std::vector<dataset::GtAgent>& hidden,
+                       const dataset::BevGridConfig& grid, const torch::Tensor& ego_only,
+                       const torch::Tensor& cooperative);
+  // infra-advice on sample i: the advice of its scheduled sweep re-expressed for it, or constant velocity.
+  void planInfraAdvice(const std::vector<dataset::Sample>& samples, std::size_t i, const SequenceSchedule& schedule,
+                       const SweepResult* sweep);
   // Scores one plan of `r`'s mode into its metrics (and its frame log).
   void score(ModeResult& r, const dataset::Sample& s, const std::vector<Eigen::Vector2d>& planned, bool guided);
   void timed(const std::string& stage, double ms);

@@ -30,7 +30,7 @@ enum class ScenarioFamily
 };
 
 const char* scenarioName(ScenarioFamily family);
-// Parses one family name; throws dh_vlm::Error naming the option for an unknown one.
+// Parses one family name; throws dh_vlm::Error naming "scenario family" for an unknown one.
 ScenarioFamily parseScenarioFamily(const std::string& name);
 
 struct Scenario

@@ -308,7 +308,7 @@ std::vector<SideCloudStats> cloudStatsOfDataset(const std::string& root, const s
   }
   else
   {
-    throw Error(root, "--format", "unknown format '" + format + "' (spd, dair-v2x-c)");
+    throw Error(root, "data set format", "unknown format '" + format + "' (spd, dair-v2x-c)");
   }
   return out;
 }

@@ -739,282 +739,323 @@ std::vector<Candidate> candidateTrajectories(const Sample& s, const data::HdMap*
   return out;
 }
 
-std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, const std::string& control,
-                                       const QaOptions& o)
+namespace
 {
-  std::vector<QaRecord> out;
-  const std::string base = s.sequence_id + "_" + s.vehicle_frame;
-  auto add = [&](const std::string& type, int n, const std::string& q, const std::string& a, Json facts)
-  {
-    QaRecord r;
-    r.id = base + "_" + type + "_" + std::to_string(n);
-    r.sequence_id = s.sequence_id;
-    r.vehicle_frame = s.vehicle_frame;
-    r.infrastructure_frame = s.infrastructure_frame;
-    r.scenario = s.scenario;
-    r.type = type;
-    r.question = q;
-    r.answer = a;
-    r.facts = std::move(facts);
-    out.push_back(std::move(r));
-  };
-  auto idOf = [&](const std::string& type, int n) { return base + "_" + type + "_" + std::to_string(n); };
+// ---------------------------------------------------------------- the question types
+// Each type appends its records to one sample's list; they read the scene around the ego that
+// the driver gathers once (QaScene).
 
-  // Agents within the scene radius, nearest first.
-  std::vector<const GtAgent*> near;
-  for (const auto& a : s.agents)
-    if (a.box.center.head<2>().norm() <= o.scene_radius)
-      near.push_back(&a);
-  std::stable_sort(near.begin(), near.end(),
-                   [](const GtAgent* a, const GtAgent* b)
-                   { return a->box.center.head<2>().norm() < b->box.center.head<2>().norm(); });
-  std::map<data::ObjectClass, std::vector<const GtAgent*>> by_class;
-  for (const GtAgent* a : near)
-    by_class[a->type].push_back(a);
-  const EgoPlace ego = egoPlace(s);
-  const Topology topo = map ? topology(*map, ego) : Topology();
-  const std::string radius = num(o.scene_radius, 0);
-
-  // ---- scene description
+// What every question type reads of one sample, gathered once.
+struct QaScene
+{
+  QaScene(const Sample& sample, const data::HdMap* hd_map, const std::string& control_kind, const QaOptions& options)
+      : s(sample),
+        map(hd_map),
+        control(control_kind),
+        o(options),
+        base(sample.sequence_id + "_" + sample.vehicle_frame),
+        ego(egoPlace(sample)),
+        topo(hd_map ? topology(*hd_map, ego) : Topology()),
+        radius(num(options.scene_radius, 0))
   {
-    std::string agents_text;
-    Json classes = Json::object();
-    int shown = 0;
-    for (const auto& [cls, list] : by_class)
-    {
-      classes[data::objectClassName(cls)] = list.size();
-      std::string part = counted(static_cast<int>(list.size()), cls) + " (nearest " +
-                         where(list[0]->box.center.head<2>()) + ", " + motion(*list[0]) + ")";
-      agents_text += (shown++ ? "; " : "") + part;
-    }
-    if (agents_text.empty())
-      agents_text = "no labelled agents";
-    std::string a = capitalise(topologyText(topo)) + "; " + controlText(control, topo) + ". ";
-    if (topo.has_junction)
-    {
-      const Eigen::Vector2d jc = toEgo(s, topo.junction_centre);
-      a += "The junction centre is " + where(jc) + " of the ego. ";
-    }
-    a += "Within " + radius + " m: " + agents_text + ".";
-    const std::string q = pick({"Describe the scene around the ego vehicle.",
-                                "What does the intersection look like, and who is around the ego?",
-                                "Give an overview of the traffic scene: layout, control and agents.",
-                                "Summarise the road layout and the road users near the ego."},
-                               idOf("scene_description", 0));
-    add("scene_description", 0, q, a,
-        {{"approaches", topo.approaches},
-         {"lanes_per_approach", topo.lanes_per_approach},
-         {"crosswalks", topo.crosswalks},
-         {"stop_lines", topo.stop_lines},
-         {"control", control},
-         {"radius", o.scene_radius},
-         {"agents_by_class", classes}});
-  }
-
-  // ---- traffic rules
-  {
-    std::string rules;
-    if (control == "signal")
-      rules = "Obey the traffic signal at the stop line";
-    else if (control == "all_way_stop")
-      rules = "Come to a full stop at the stop line and go in order of arrival";
-    else
-      rules = topo.traffic_control ? "Follow the junction's traffic control" : "Approach the junction with care";
-    if (topo.crosswalks > 0)
-      rules += "; yield to pedestrians on the crosswalks";
-    const std::string cmd = commandManeuver(s.future.command);
-    if (cmd == "turn_left")
-      rules += "; on the left turn, yield to oncoming traffic going straight";
-    else if (cmd == "turn_right")
-      rules += "; on the right turn, watch for cyclists and pedestrians on the kerb side";
-    else
-      rules += "; keep the lane through the junction";
-    rules += ".";
-    const std::string q =
-        pick({"Which traffic rules apply to the ego here?", "What rules must the ego follow at this junction?",
-              "Which right-of-way rules matter for the ego's next move?"},
-             idOf("traffic_rules", 0));
-    add("traffic_rules", 0, q, rules,
-        {{"control", control},
-         {"command", data::drivingCommandName(s.future.command)},
-         {"crosswalks", topo.crosswalks}});
-  }
-
-  // ---- presence: every class present (up to 3) and two absent ones
-  {
-    int n = 0;
-    std::vector<data::ObjectClass> present, absent;
-    for (data::ObjectClass c : allClasses())
-      (by_class.count(c) ? present : absent).push_back(c);
-    if (present.size() > 3)
-      present.resize(3);
-    std::vector<data::ObjectClass> ask = present;
-    for (int i = 0; i < 2 && !absent.empty(); ++i)
-    {
-      const std::size_t j = fnv1a(base + "absent" + std::to_string(i)) % absent.size();
-      ask.push_back(absent[j]);
-      absent.erase(absent.begin() + static_cast<long>(j));
-    }
-    for (data::ObjectClass c : ask)
-    {
-      const std::string id = idOf("presence", n);
-      const std::string q = fill(pick({"Is there a {c} within {r} m of the ego?", "Do you see any {c} within {r} m?",
-                                       "Are there {cs} near the ego (within {r} m)?"},
-                                      id),
-                                 {{"c", className(c)}, {"cs", className(c, true)}, {"r", radius}});
-      const auto it = by_class.find(c);
-      std::string a;
-      int count = 0;
-      if (it == by_class.end())
-      {
-        a = "No, there is no " + className(c) + " within " + radius + " m.";
-      }
-      else
-      {
-        count = static_cast<int>(it->second.size());
-        a = "Yes, " + counted(count, c) + ": ";
-        for (std::size_t i = 0; i < it->second.size() && i < 3; ++i)
-          a += (i ? ", " : "") + where(it->second[i]->box.center.head<2>());
-        a += it->second.size() > 3 ? " and more." : ".";
-      }
-      add("presence", n++, q, a,
-          {{"class", data::objectClassName(c)}, {"present", count > 0}, {"count", count}, {"radius", o.scene_radius}});
-    }
-  }
-
-  // ---- counting: vehicles, vulnerable road users within 30 m, and each present class within the radius
-  {
-    int n = 0;
-    const double r30 = std::min(30.0, o.scene_radius);
-    auto countIf = [&](double r, auto pred)
-    {
-      int c = 0;
-      for (const GtAgent* a : near)
-        c += (a->box.center.head<2>().norm() <= r && pred(a->type)) ? 1 : 0;
-      return c;
-    };
-    const int veh = countIf(r30, isVehicle);
-    const int vru = countIf(r30, isVulnerable);
-    const std::string r30s = num(r30, 0);
-    add("counting", n,
-        fill(pick({"How many vehicles are within {r} m of the ego?",
-                   "Count the cars, vans, trucks and buses within {r} m."},
-                  idOf("counting", n)),
-             {{"r", r30s}}),
-        "There " + std::string(veh == 1 ? "is " : "are ") + std::to_string(veh) +
-            (veh == 1 ? " vehicle" : " vehicles") + " within " + r30s + " m.",
-        {{"group", "vehicles"}, {"count", veh}, {"radius", r30}});
-    ++n;
-    add("counting", n,
-        fill(pick({"How many pedestrians and riders are within {r} m?",
-                   "Count the vulnerable road users within {r} m of the ego."},
-                  idOf("counting", n)),
-             {{"r", r30s}}),
-        "There " + std::string(vru == 1 ? "is " : "are ") + std::to_string(vru) +
-            (vru == 1 ? " vulnerable road user" : " vulnerable road users") + " within " + r30s + " m.",
-        {{"group", "vulnerable"}, {"count", vru}, {"radius", r30}});
-    ++n;
-    int per_class = 0;
-    for (const auto& [cls, list] : by_class)
-    {
-      if (per_class++ >= 2)
-        break;
-      const std::string id = idOf("counting", n);
-      add("counting", n,
-          fill(pick({"How many {cs} are within {r} m?", "Count the {cs} around the ego (within {r} m)."}, id),
-               {{"cs", className(cls, true)}, {"r", radius}}),
-          "There " + std::string(list.size() == 1 ? "is " : "are ") + counted(static_cast<int>(list.size()), cls) +
-              " within " + radius + " m.",
-          {{"group", data::objectClassName(cls)}, {"count", list.size()}, {"radius", o.scene_radius}});
-      ++n;
-    }
-  }
-
-  // ---- ego grounding: the ego's pose in the infrastructure frame and its lane
-  if (s.infrastructure_frame_index >= 0)
-  {
-    const Eigen::Isometry3d v2i = s.infrastructure_to_vehicle.inverse();
-    const Eigen::Vector3d p = v2i.translation();
-    const double yaw = std::atan2(v2i.linear()(1, 0), v2i.linear()(0, 0)) * 180.0 / M_PI;
-    Projection pr;
-    const data::MapLane* lane = map ? egoLane(*map, ego, &pr) : nullptr;
-    std::string lane_text = "it is on no mapped lane";
-    Json lane_j = nullptr;
-    if (lane)
-    {
-      int left = 0, right = 0;
-      for (const data::MapLane* l = lane; l && !l->l_neighbor_id.empty() && left < 8; ++left)
-        l = map->findLane(l->l_neighbor_id);
-      for (const data::MapLane* l = lane; l && !l->r_neighbor_id.empty() && right < 8; ++right)
-        l = map->findLane(l->r_neighbor_id);
-      lane_text = "it drives in lane " + std::to_string(left + 1) + " of " + std::to_string(left + right + 1) +
-                  " counted from the left (map lane " + lane->id +
-                  (lane->is_intersection ? ", inside the junction" : "") + ")";
-      lane_j = lane->id;
-    }
-    const std::string q =
-        pick({"Where is the ego vehicle in the roadside sensor's frame, and which lane is it in?",
-              "Locate the ego in the infrastructure coordinate system.",
-              "Ground the ego: give its position and heading seen from the roadside unit, and its lane."},
-             idOf("ego_grounding", 0));
-    const std::string a = "The ego is at (" + num(p.x(), 1) + ", " + num(p.y(), 1) +
-                          ") m in the infrastructure LiDAR frame, heading " + num(yaw, 0) + " deg, " +
-                          num(std::hypot(p.x(), p.y()), 0) + " m from the roadside sensor, moving at " +
-                          num(s.ego.speed, 1) + " m/s; " + lane_text + ".";
-    add("ego_grounding", 0, q, a,
-        {{"x", std::round(p.x() * 10) / 10},
-         {"y", std::round(p.y() * 10) / 10},
-         {"yaw_deg", std::round(yaw)},
-         {"speed", std::round(s.ego.speed * 10) / 10},
-         {"lane_id", lane_j}});
-  }
-
-  // ---- in-view masking
-  {
-    std::vector<const GtAgent*> hidden, visible;
+    for (const auto& a : s.agents)
+      if (a.box.center.head<2>().norm() <= o.scene_radius)
+        near.push_back(&a);
+    std::stable_sort(near.begin(), near.end(),
+                     [](const GtAgent* a, const GtAgent* b)
+                     { return a->box.center.head<2>().norm() < b->box.center.head<2>().norm(); });
     for (const GtAgent* a : near)
-      (a->seen_by == kSeenByInfrastructure ? hidden : visible).push_back(a);
-    Json ids = Json::array();
-    std::string list;
-    for (std::size_t i = 0; i < hidden.size(); ++i)
-    {
-      ids.push_back(hidden[i]->track_id);
-      if (i < 5)
-        list += (i ? "; " : "") + std::string("a ") + className(hidden[i]->type) + " " +
-                where(hidden[i]->box.center.head<2>()) + ", " + motion(*hidden[i]);
-    }
-    const std::string q = fill(pick({"Which agents within {r} m can the ego not see with its own sensors?",
-                                     "What is hidden from the ego's view (within {r} m) that the roadside sees?",
-                                     "List the road users the ego's LiDAR misses within {r} m."},
-                                    idOf("in_view_masking", 0)),
-                               {{"r", radius}});
-    const std::string a = hidden.empty()
-                              ? "None: the ego's own LiDAR sees every labelled agent within " + radius + " m."
-                              : std::to_string(hidden.size()) + (hidden.size() == 1 ? " agent is" : " agents are") +
-                                    " hidden from the ego and seen only by the roadside: " + list +
-                                    (hidden.size() > 5 ? "; and more." : ".");
-    add("in_view_masking", 0, q, a, {{"hidden", ids}, {"count", hidden.size()}, {"radius", o.scene_radius}});
-    // Yes/no visibility of up to two hidden agents and the nearest visible one.
-    std::vector<const GtAgent*> ask(hidden.begin(), hidden.begin() + std::min<std::size_t>(2, hidden.size()));
-    if (!visible.empty())
-      ask.push_back(visible.front());
-    int n = 1;
-    for (const GtAgent* g : ask)
-    {
-      const std::string id = idOf("in_view_masking", n);
-      const std::string qq =
-          fill(pick({"Can the ego see the {c} {w}?", "Is the {c} {w} visible to the ego's own sensors?"}, id),
-               {{"c", className(g->type)}, {"w", where(g->box.center.head<2>())}});
-      const bool vis = g->seen_by & kSeenByVehicle;
-      const std::string aa = vis ? std::string("Yes, the ego's LiDAR sees it") +
-                                       (g->seen_by & kSeenByInfrastructure ? ", and so does the roadside." : ".")
-                                 : "No, it is hidden from the ego; only the roadside sees it.";
-      add("in_view_masking", n++, qq, aa, {{"track_id", g->track_id}, {"visible_to_ego", vis}});
-    }
+      by_class[a->type].push_back(a);
   }
 
-  // ---- counterfactuals
-  const std::vector<Candidate> cands = candidateTrajectories(s, map, o.max_candidates);
+  std::string idOf(const std::string& type, int n) const
+  {
+    return base + "_" + type + "_" + std::to_string(n);
+  }
+
+  const Sample& s;
+  const data::HdMap* map;
+  const std::string& control;
+  const QaOptions& o;
+  std::string base;  // record id prefix: SEQUENCE_FRAME
+  EgoPlace ego;
+  Topology topo;
+  std::string radius;  // the scene radius as the answers say it
+  // Agents within the scene radius, nearest first, and the same by class.
+  std::vector<const GtAgent*> near;
+  std::map<data::ObjectClass, std::vector<const GtAgent*>> by_class;
+};
+
+void addRecord(std::vector<QaRecord>& out, const QaScene& sc, const std::string& type, int n, const std::string& q,
+               const std::string& a, Json facts)
+{
+  QaRecord r;
+  r.id = sc.idOf(type, n);
+  r.sequence_id = sc.s.sequence_id;
+  r.vehicle_frame = sc.s.vehicle_frame;
+  r.infrastructure_frame = sc.s.infrastructure_frame;
+  r.scenario = sc.s.scenario;
+  r.type = type;
+  r.question = q;
+  r.answer = a;
+  r.facts = std::move(facts);
+  out.push_back(std::move(r));
+}
+
+// Layout, control and the agents within the radius per class.
+void sceneDescriptionQa(const QaScene& sc, std::vector<QaRecord>& out)
+{
+  const Topology& topo = sc.topo;
+  std::string agents_text;
+  Json classes = Json::object();
+  int shown = 0;
+  for (const auto& [cls, list] : sc.by_class)
+  {
+    classes[data::objectClassName(cls)] = list.size();
+    std::string part = counted(static_cast<int>(list.size()), cls) + " (nearest " +
+                       where(list[0]->box.center.head<2>()) + ", " + motion(*list[0]) + ")";
+    agents_text += (shown++ ? "; " : "") + part;
+  }
+  if (agents_text.empty())
+    agents_text = "no labelled agents";
+  std::string a = capitalise(topologyText(topo)) + "; " + controlText(sc.control, topo) + ". ";
+  if (topo.has_junction)
+  {
+    const Eigen::Vector2d jc = toEgo(sc.s, topo.junction_centre);
+    a += "The junction centre is " + where(jc) + " of the ego. ";
+  }
+  a += "Within " + sc.radius + " m: " + agents_text + ".";
+  const std::string q = pick(
+      {"Describe the scene around the ego vehicle.", "What does the intersection look like, and who is around the ego?",
+       "Give an overview of the traffic scene: layout, control and agents.",
+       "Summarise the road layout and the road users near the ego."},
+      sc.idOf("scene_description", 0));
+  addRecord(out, sc, "scene_description", 0, q, a,
+            {{"approaches", topo.approaches},
+             {"lanes_per_approach", topo.lanes_per_approach},
+             {"crosswalks", topo.crosswalks},
+             {"stop_lines", topo.stop_lines},
+             {"control", sc.control},
+             {"radius", sc.o.scene_radius},
+             {"agents_by_class", classes}});
+}
+
+// The rules of the junction's control, crosswalks and the commanded maneuver.
+void trafficRulesQa(const QaScene& sc, std::vector<QaRecord>& out)
+{
+  std::string rules;
+  if (sc.control == "signal")
+    rules = "Obey the traffic signal at the stop line";
+  else if (sc.control == "all_way_stop")
+    rules = "Come to a full stop at the stop line and go in order of arrival";
+  else
+    rules = sc.topo.traffic_control ? "Follow the junction's traffic control" : "Approach the junction with care";
+  if (sc.topo.crosswalks > 0)
+    rules += "; yield to pedestrians on the crosswalks";
+  const std::string cmd = commandManeuver(sc.s.future.command);
+  if (cmd == "turn_left")
+    rules += "; on the left turn, yield to oncoming traffic going straight";
+  else if (cmd == "turn_right")
+    rules += "; on the right turn, watch for cyclists and pedestrians on the kerb side";
+  else
+    rules += "; keep the lane through the junction";
+  rules += ".";
+  const std::string q =
+      pick({"Which traffic rules apply to the ego here?", "What rules must the ego follow at this junction?",
+            "Which right-of-way rules matter for the ego's next move?"},
+           sc.idOf("traffic_rules", 0));
+  addRecord(out, sc, "traffic_rules", 0, q, rules,
+            {{"control", sc.control},
+             {"command", data::drivingCommandName(sc.s.future.command)},
+             {"crosswalks", sc.topo.crosswalks}});
+}
+
+// Every class present (up to 3) and two absent ones.
+void presenceQa(const QaScene& sc, std::vector<QaRecord>& out)
+{
+  int n = 0;
+  std::vector<data::ObjectClass> present, absent;
+  for (data::ObjectClass c : allClasses())
+    (sc.by_class.count(c) ? present : absent).push_back(c);
+  if (present.size() > 3)
+    present.resize(3);
+  std::vector<data::ObjectClass> ask = present;
+  for (int i = 0; i < 2 && !absent.empty(); ++i)
+  {
+    const std::size_t j = fnv1a(sc.base + "absent" + std::to_string(i)) % absent.size();
+    ask.push_back(absent[j]);
+    absent.erase(absent.begin() + static_cast<long>(j));
+  }
+  for (data::ObjectClass c : ask)
+  {
+    const std::string id = sc.idOf("presence", n);
+    const std::string q = fill(pick({"Is there a {c} within {r} m of the ego?", "Do you see any {c} within {r} m?",
+                                     "Are there {cs} near the ego (within {r} m)?"},
+                                    id),
+                               {{"c", className(c)}, {"cs", className(c, true)}, {"r", sc.radius}});
+    const auto it = sc.by_class.find(c);
+    std::string a;
+    int count = 0;
+    if (it == sc.by_class.end())
+    {
+      a = "No, there is no " + className(c) + " within " + sc.radius + " m.";
+    }
+    else
+    {
+      count = static_cast<int>(it->second.size());
+      a = "Yes, " + counted(count, c) + ": ";
+      for (std::size_t i = 0; i < it->second.size() && i < 3; ++i)
+        a += (i ? ", " : "") + where(it->second[i]->box.center.head<2>());
+      a += it->second.size() > 3 ? " and more." : ".";
+    }
+    addRecord(
+        out, sc, "presence", n++, q, a,
+        {{"class", data::objectClassName(c)}, {"present", count > 0}, {"count", count}, {"radius", sc.o.scene_radius}});
+  }
+}
+
+// Vehicles and vulnerable road users within 30 m, and the first two present classes within the radius.
+void countingQa(const QaScene& sc, std::vector<QaRecord>& out)
+{
+  int n = 0;
+  const double r30 = std::min(30.0, sc.o.scene_radius);
+  auto countIf = [&](double r, auto pred)
+  {
+    int c = 0;
+    for (const GtAgent* a : sc.near)
+      c += (a->box.center.head<2>().norm() <= r && pred(a->type)) ? 1 : 0;
+    return c;
+  };
+  const int veh = countIf(r30, isVehicle);
+  const int vru = countIf(r30, isVulnerable);
+  const std::string r30s = num(r30, 0);
+  addRecord(out, sc, "counting", n,
+            fill(pick({"How many vehicles are within {r} m of the ego?",
+                       "Count the cars, vans, trucks and buses within {r} m."},
+                      sc.idOf("counting", n)),
+                 {{"r", r30s}}),
+            "There " + std::string(veh == 1 ? "is " : "are ") + std::to_string(veh) +
+                (veh == 1 ? " vehicle" : " vehicles") + " within " + r30s + " m.",
+            {{"group", "vehicles"}, {"count", veh}, {"radius", r30}});
+  ++n;
+  addRecord(out, sc, "counting", n,
+            fill(pick({"How many pedestrians and riders are within {r} m?",
+                       "Count the vulnerable road users within {r} m of the ego."},
+                      sc.idOf("counting", n)),
+                 {{"r", r30s}}),
+            "There " + std::string(vru == 1 ? "is " : "are ") + std::to_string(vru) +
+                (vru == 1 ? " vulnerable road user" : " vulnerable road users") + " within " + r30s + " m.",
+            {{"group", "vulnerable"}, {"count", vru}, {"radius", r30}});
+  ++n;
+  int per_class = 0;
+  for (const auto& [cls, list] : sc.by_class)
+  {
+    if (per_class++ >= 2)
+      break;
+    const std::string id = sc.idOf("counting", n);
+    addRecord(out, sc, "counting", n,
+              fill(pick({"How many {cs} are within {r} m?", "Count the {cs} around the ego (within {r} m)."}, id),
+                   {{"cs", className(cls, true)}, {"r", sc.radius}}),
+              "There " + std::string(list.size() == 1 ? "is " : "are ") + counted(static_cast<int>(list.size()), cls) +
+                  " within " + sc.radius + " m.",
+              {{"group", data::objectClassName(cls)}, {"count", list.size()}, {"radius", sc.o.scene_radius}});
+    ++n;
+  }
+}
+
+// The ego's pose in the infrastructure frame and its lane (samples paired with a roadside sweep).
+void egoGroundingQa(const QaScene& sc, std::vector<QaRecord>& out)
+{
+  if (sc.s.infrastructure_frame_index < 0)
+    return;
+  const Eigen::Isometry3d v2i = sc.s.infrastructure_to_vehicle.inverse();
+  const Eigen::Vector3d p = v2i.translation();
+  const double yaw = std::atan2(v2i.linear()(1, 0), v2i.linear()(0, 0)) * 180.0 / M_PI;
+  Projection pr;
+  const data::MapLane* lane = sc.map ? egoLane(*sc.map, sc.ego, &pr) : nullptr;
+  std::string lane_text = "it is on no mapped lane";
+  Json lane_j = nullptr;
+  if (lane)
+  {
+    int left = 0, right = 0;
+    for (const data::MapLane* l = lane; l && !l->l_neighbor_id.empty() && left < 8; ++left)
+      l = sc.map->findLane(l->l_neighbor_id);
+    for (const data::MapLane* l = lane; l && !l->r_neighbor_id.empty() && right < 8; ++right)
+      l = sc.map->findLane(l->r_neighbor_id);
+    lane_text = "it drives in lane " + std::to_string(left + 1) + " of " + std::to_string(left + right + 1) +
+                " counted from the left (map lane " + lane->id +
+                (lane->is_intersection ? ", inside the junction" : "") + ")";
+    lane_j = lane->id;
+  }
+  const std::string q =
+      pick({"Where is the ego vehicle in the roadside sensor's frame, and which lane is it in?",
+            "Locate the ego in the infrastructure coordinate system.",
+            "Ground the ego: give its position and heading seen from the roadside unit, and its lane."},
+           sc.idOf("ego_grounding", 0));
+  const std::string a = "The ego is at (" + num(p.x(), 1) + ", " + num(p.y(), 1) +
+                        ") m in the infrastructure LiDAR frame, heading " + num(yaw, 0) + " deg, " +
+                        num(std::hypot(p.x(), p.y()), 0) + " m from the roadside sensor, moving at " +
+                        num(sc.s.ego.speed, 1) + " m/s; " + lane_text + ".";
+  addRecord(out, sc, "ego_grounding", 0, q, a,
+            {{"x", std::round(p.x() * 10) / 10},
+             {"y", std::round(p.y() * 10) / 10},
+             {"yaw_deg", std::round(yaw)},
+             {"speed", std::round(sc.s.ego.speed * 10) / 10},
+             {"lane_id", lane_j}});
+}
+
+// The agents only the roadside sees, then yes/no visibility of up to two of them and the nearest visible one.
+void inViewMaskingQa(const QaScene& sc, std::vector<QaRecord>& out)
+{
+  std::vector<const GtAgent*> hidden, visible;
+  for (const GtAgent* a : sc.near)
+    (a->seen_by == kSeenByInfrastructure ? hidden : visible).push_back(a);
+  Json ids = Json::array();
+  std::string list;
+  for (std::size_t i = 0; i < hidden.size(); ++i)
+  {
+    ids.push_back(hidden[i]->track_id);
+    if (i < 5)
+      list += (i ? "; " : "") + std::string("a ") + className(hidden[i]->type) + " " +
+              where(hidden[i]->box.center.head<2>()) + ", " + motion(*hidden[i]);
+  }
+  const std::string q = fill(pick({"Which agents within {r} m can the ego not see with its own sensors?",
+                                   "What is hidden from the ego's view (within {r} m) that the roadside sees?",
+                                   "List the road users the ego's LiDAR misses within {r} m."},
+                                  sc.idOf("in_view_masking", 0)),
+                             {{"r", sc.radius}});
+  const std::string a = hidden.empty()
+                            ? "None: the ego's own LiDAR sees every labelled agent within " + sc.radius + " m."
+                            : std::to_string(hidden.size()) + (hidden.size() == 1 ? " agent is" : " agents are") +
+                                  " hidden from the ego and seen only by the roadside: " + list +
+                                  (hidden.size() > 5 ? "; and more." : ".");
+  addRecord(out, sc, "in_view_masking", 0, q, a,
+            {{"hidden", ids}, {"count", hidden.size()}, {"radius", sc.o.scene_radius}});
+  std::vector<const GtAgent*> ask(hidden.begin(), hidden.begin() + std::min<std::size_t>(2, hidden.size()));
+  if (!visible.empty())
+    ask.push_back(visible.front());
+  int n = 1;
+  for (const GtAgent* g : ask)
+  {
+    const std::string id = sc.idOf("in_view_masking", n);
+    const std::string qq =
+        fill(pick({"Can the ego see the {c} {w}?", "Is the {c} {w} visible to the ego's own sensors?"}, id),
+             {{"c", className(g->type)}, {"w", where(g->box.center.head<2>())}});
+    const bool vis = g->seen_by & kSeenByVehicle;
+    const std::string aa = vis ? std::string("Yes, the ego's LiDAR sees it") +
+                                     (g->seen_by & kSeenByInfrastructure ? ", and so does the roadside." : ".")
+                               : "No, it is hidden from the ego; only the roadside sees it.";
+    addRecord(out, sc, "in_view_masking", n++, qq, aa, {{"track_id", g->track_id}, {"visible_to_ego", vis}});
+  }
+}
+
+// One question per candidate trajectory with valid agent labels: safe or what it hits, and
+// when. Returns every candidate's verdict (the recommendation's reason reads them).
+std::vector<Verdict> counterfactualQa(const QaScene& sc, const std::vector<Candidate>& cands,
+                                      std::vector<QaRecord>& out)
+{
+  const Sample& s = sc.s;
+  const QaOptions& o = sc.o;
   std::vector<Verdict> verdicts;
   for (std::size_t i = 0; i < cands.size(); ++i)
   {
@@ -1023,7 +1064,7 @@ std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, 
     verdicts.push_back(v);
     if (v.valid_steps == 0)
       continue;
-    const std::string id = idOf("counterfactual", static_cast<int>(i));
+    const std::string id = sc.idOf("counterfactual", static_cast<int>(i));
     const std::string q = fill(pick({"What if the ego {d}?", "Suppose the ego {d}. Is that safe over the next 5 s?",
                                      "Assess this option: the ego {d}."},
                                     id),
@@ -1054,80 +1095,113 @@ std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, 
     const std::string commanded = commandManeuver(s.future.command);
     if (c.maneuver != commanded && c.maneuver != "keep_heading")
       a += " It also leaves the route the command asks for (" + data::drivingCommandName(s.future.command) + ").";
-    if (control == "all_way_stop" && c.crosses_stop_line && (c.profile == "keep_speed" || c.profile == "accelerate"))
+    if (sc.control == "all_way_stop" && c.crosses_stop_line && (c.profile == "keep_speed" || c.profile == "accelerate"))
       a += " It runs the all-way stop without stopping.";
-    add("counterfactual", static_cast<int>(i), q, a,
-        {{"maneuver", c.maneuver},
-         {"profile", c.profile},
-         {"waypoints", waypointJson(c.xy)},
-         {"collision_step", v.step},
-         {"collision_track_id", hit},
-         {"collision_class", hit_class},
-         {"protocol", collisionProtocolName(o.protocol)}});
+    addRecord(out, sc, "counterfactual", static_cast<int>(i), q, a,
+              {{"maneuver", c.maneuver},
+               {"profile", c.profile},
+               {"waypoints", waypointJson(c.xy)},
+               {"collision_step", v.step},
+               {"collision_track_id", hit},
+               {"collision_class", hit_class},
+               {"protocol", collisionProtocolName(o.protocol)}});
   }
+  return verdicts;
+}
 
-  // ---- recommendation: the expert's own future, when it is complete and collision-free
-  if (s.future.numValid() == kFutureSteps)
+// The speed profile of the expert's future in words.
+std::string expertProfile(const Sample& s)
+{
+  const double v0 = std::max(0.0, s.ego.speed);
+  const double v_end = (s.future.xy[9] - s.future.xy[8]).norm() / kStepSeconds;
+  if (v0 < 0.5)
+    return v_end >= 0.5 ? "start moving" : "stay stopped";
+  if (v_end < 0.5)
+    return "slow down to a stop";
+  if (v_end < 0.8 * v0 - 0.5)
+    return "slow down";
+  if (v_end > 1.2 * v0 + 0.5)
+    return "speed up";
+  return "keep your speed";
+}
+
+// Why the recommendation: an unsafe faster option on the commanded route first, then on any
+// route; else an agent near the ego that only the roadside sees; else a clear way.
+std::string recommendationReason(const QaScene& sc, const std::vector<Candidate>& cands,
+                                 const std::vector<Verdict>& verdicts, const std::string& cmd)
+{
+  const Sample& s = sc.s;
+  std::string reason;
+  for (int pass = 0; pass < 2 && reason.empty(); ++pass)
   {
-    const auto own = trajectoryCollisions(s.future.xy, s.future.yaw, s.future_agents, o.protocol, o.collision);
-    const bool own_clear = std::none_of(own.begin(), own.end(), [](int h) { return h >= 0; });
-    if (own_clear)
+    for (std::size_t i = 0; i < cands.size() && reason.empty(); ++i)
     {
-      const double v0 = std::max(0.0, s.ego.speed);
-      const double v_end = (s.future.xy[9] - s.future.xy[8]).norm() / kStepSeconds;
-      std::string profile;
-      if (v0 < 0.5)
-        profile = v_end >= 0.5 ? "start moving" : "stay stopped";
-      else if (v_end < 0.5)
-        profile = "slow down to a stop";
-      else if (v_end < 0.8 * v0 - 0.5)
-        profile = "slow down";
-      else if (v_end > 1.2 * v0 + 0.5)
-        profile = "speed up";
-      else
-        profile = "keep your speed";
-      const std::string cmd = commandManeuver(s.future.command);
-      const std::string what = cmd == "turn_left" ? "Turn left" : (cmd == "turn_right" ? "Turn right" : "Go straight");
-      std::string reason;
-      // The reason: an unsafe faster option on the commanded route first, then on any route.
-      for (int pass = 0; pass < 2 && reason.empty(); ++pass)
+      if (verdicts[i].step >= 0 && (pass == 1 || cands[i].maneuver == cmd) &&
+          (cands[i].profile == "keep_speed" || cands[i].profile == "accelerate" || cands[i].profile == "go"))
       {
-        for (std::size_t i = 0; i < cands.size() && reason.empty(); ++i)
-        {
-          if (verdicts[i].step >= 0 && (pass == 1 || cands[i].maneuver == cmd) &&
-              (cands[i].profile == "keep_speed" || cands[i].profile == "accelerate" || cands[i].profile == "go"))
-          {
-            const GtAgent& g = s.future_agents[verdicts[i].step].agents[verdicts[i].agent];
-            reason = ", because if the ego " + cands[i].description + " it would hit the " + className(g.type) +
-                     visibilityNote(s, g) + " at " + timeText(verdicts[i].step);
-          }
-        }
+        const GtAgent& g = s.future_agents[verdicts[i].step].agents[verdicts[i].agent];
+        reason = ", because if the ego " + cands[i].description + " it would hit the " + className(g.type) +
+                 visibilityNote(s, g) + " at " + timeText(verdicts[i].step);
       }
-      if (reason.empty())
-      {
-        for (const GtAgent* g : near)
-        {
-          if (g->seen_by == kSeenByInfrastructure && g->box.center.head<2>().norm() < 30.0)
-          {
-            reason = ", watching the " + className(g->type) + " " + where(g->box.center.head<2>()) +
-                     " that only the roadside sees";
-            break;
-          }
-        }
-      }
-      if (reason.empty())
-        reason = "; the way is clear";
-      const std::string advice = what + " and " + profile + reason + ".";
-      const std::string q = pick({"What should the ego do next? Give advice and 10 waypoints.",
-                                  "Recommend a maneuver for the ego with its waypoints for the next 5 s.",
-                                  "As the roadside unit, advise the ego vehicle and suggest a trajectory."},
-                                 idOf("recommendation", 0));
-      add("recommendation", 0, q, "advice: " + advice + "\nwaypoints: " + waypointText(s.future.xy),
-          {{"waypoints", waypointJson(s.future.xy)},
-           {"command", data::drivingCommandName(s.future.command)},
-           {"profile", profile}});
     }
   }
+  if (reason.empty())
+  {
+    for (const GtAgent* g : sc.near)
+    {
+      if (g->seen_by == kSeenByInfrastructure && g->box.center.head<2>().norm() < 30.0)
+      {
+        reason = ", watching the " + className(g->type) + " " + where(g->box.center.head<2>()) +
+                 " that only the roadside sees";
+        break;
+      }
+    }
+  }
+  if (reason.empty())
+    reason = "; the way is clear";
+  return reason;
+}
+
+// The expert's own future as advice and waypoints, when it is complete and collision-free.
+void recommendationQa(const QaScene& sc, const std::vector<Candidate>& cands, const std::vector<Verdict>& verdicts,
+                      std::vector<QaRecord>& out)
+{
+  const Sample& s = sc.s;
+  if (s.future.numValid() != kFutureSteps)
+    return;
+  const auto own = trajectoryCollisions(s.future.xy, s.future.yaw, s.future_agents, sc.o.protocol, sc.o.collision);
+  if (std::any_of(own.begin(), own.end(), [](int h) { return h >= 0; }))
+    return;
+  const std::string profile = expertProfile(s);
+  const std::string cmd = commandManeuver(s.future.command);
+  const std::string what = cmd == "turn_left" ? "Turn left" : (cmd == "turn_right" ? "Turn right" : "Go straight");
+  const std::string advice = what + " and " + profile + recommendationReason(sc, cands, verdicts, cmd) + ".";
+  const std::string q = pick({"What should the ego do next? Give advice and 10 waypoints.",
+                              "Recommend a maneuver for the ego with its waypoints for the next 5 s.",
+                              "As the roadside unit, advise the ego vehicle and suggest a trajectory."},
+                             sc.idOf("recommendation", 0));
+  addRecord(out, sc, "recommendation", 0, q, "advice: " + advice + "\nwaypoints: " + waypointText(s.future.xy),
+            {{"waypoints", waypointJson(s.future.xy)},
+             {"command", data::drivingCommandName(s.future.command)},
+             {"profile", profile}});
+}
+
+}  // namespace
+
+std::vector<QaRecord> generateSampleQa(const Sample& s, const data::HdMap* map, const std::string& control,
+                                       const QaOptions& o)
+{
+  const QaScene sc(s, map, control, o);
+  std::vector<QaRecord> out;
+  sceneDescriptionQa(sc, out);
+  trafficRulesQa(sc, out);
+  presenceQa(sc, out);
+  countingQa(sc, out);
+  egoGroundingQa(sc, out);
+  inViewMaskingQa(sc, out);
+  const std::vector<Candidate> cands = candidateTrajectories(s, map, o.max_candidates);
+  const std::vector<Verdict> verdicts = counterfactualQa(sc, cands, out);
+  recommendationQa(sc, cands, verdicts, out);
   return out;
 }
 
@@ -1136,7 +1210,7 @@ QaStats writeQaSet(const SampleSet& set, const std::string& out_path, const QaOp
 {
   if (o.stride < 1)
   {
-    throw Error("", "--stride", "must be at least 1");
+    throw Error("", "stride", "must be at least 1");
   }
   std::ofstream out(out_path);
   if (!out)

@@ -96,16 +96,16 @@ std::vector<Mode> parseModes(const std::string& text)
       if (item == modeName(static_cast<Mode>(m)))
       {
         if (seen[m])
-          throw Error("", "--mode", "'" + item + "' given twice in '" + text + "'");
+          throw Error("", "evaluation mode", "'" + item + "' given twice in '" + text + "'");
         seen[m] = known = true;
       }
     }
     if (!known)
-      throw Error("", "--mode",
+      throw Error("", "evaluation mode",
                   "unknown mode '" + item + "' (cooperative, ego-only, infra-advice, constant-velocity or all)");
   }
   if (count == 0)
-    throw Error("", "--mode", "no mode given");
+    throw Error("", "evaluation mode", "no mode given");
   std::vector<Mode> out;
   for (int m = 0; m < kNumModes; ++m)
     if (seen[m])
@@ -125,7 +125,7 @@ model::GuidanceEncoding parseEncodingFlag(const std::string& text)
   }
   catch (const Error&)
   {
-    throw Error("", "--encoding", "unknown encoding '" + text + "' (f32, f16, int8; or float32, float16)");
+    throw Error("", "guidance encoding", "unknown encoding '" + text + "' (f32, f16, int8; or float32, float16)");
   }
 }
 
@@ -332,24 +332,24 @@ PlanningEvaluator::PlanningEvaluator(EvaluatorOptions options, const model::Infr
     : options_(std::move(options)), infra_(infra), ego_(ego)
 {
   if (options_.modes.empty())
-    throw Error("", "--mode", "no mode given");
+    throw Error("", "evaluation mode", "no mode given");
   if (options_.ratio < 1)
-    throw Error("", "--ratio", "must be at least 1");
+    throw Error("", "ratio", "must be at least 1");
   if (!std::isfinite(options_.max_guidance_age_s) || options_.max_guidance_age_s < 0.0)
-    throw Error("", "--max-guidance-age", "must be finite and >= 0");
+    throw Error("", "max_guidance_age_s", "must be finite and >= 0");
   for (Mode m : options_.modes)
   {
     if (want_[static_cast<int>(m)])
-      throw Error("", "--mode", std::string("'") + modeName(m) + "' given twice");
+      throw Error("", "evaluation mode", std::string("'") + modeName(m) + "' given twice");
     want_[static_cast<int>(m)] = true;
     results_.emplace_back(m, options_.collision);
   }
   const bool need_ego = want_[static_cast<int>(Mode::kCooperative)] || want_[static_cast<int>(Mode::kEgoOnly)];
   const bool need_infra = want_[static_cast<int>(Mode::kCooperative)] || want_[static_cast<int>(Mode::kInfraAdvice)];
   if (need_ego && ego_ == nullptr)
-    throw Error("", "--ego-model", "the chosen modes need an ego model");
+    throw Error("", "ego model", "the chosen modes need an ego model");
   if (need_infra && infra_ == nullptr)
-    throw Error("", "--infra-model", "the chosen modes need an infrastructure model");
+    throw Error("", "infrastructure model", "the chosen modes need an infrastructure model");
   if (need_ego && (ego_->config().planner.waypoints != dataset::kFutureSteps ||
                    std::abs(ego_->config().planner.step_s - dataset::kStepSeconds) > 1e-9))
     throw Error(ego_->config().name, "planner", "must plan 10 waypoints 0.5 s apart, as the labels are");
@@ -405,183 +405,207 @@ void PlanningEvaluator::addSequence(const std::vector<dataset::Sample>& samples,
   ++sequences_;
   samples_ += samples.size();
 
-  // ---- the infrastructure side: every scheduled sweep that a sample feeds, in sweep order
-  std::map<int, SweepResult> sweeps;
-  if (coop || advice)
-  {
-    nn::RunState state = infra_->plan().newState();
-    model::TemporalWindow window = infra_->newWindow();
-    for (const auto& [j, feed] : schedule.inputs)
-    {
-      SweepResult& sr = sweeps[j];
-      const dataset::Sample& src = samples[feed];
-      auto t0 = Clock::now();
-      const model::InfraStep step = infra_->step(training::infraScene(src), j, state, window);
-      timed("infra_step", msSince(t0));
-      const double sweep_stamp = j < static_cast<int>(sequence.infrastructure_frames.size())
-                                     ? sequence.infrastructure_frames[static_cast<std::size_t>(j)].stamp
-                                     : src.infrastructure_stamp;
-      if (coop)
-      {
-        model::GuidanceMeta meta;
-        meta.stamp = model::GuidanceStamp::fromSec(std::max(0.0, sweep_stamp));
-        meta.source_stamp = meta.stamp;
-        meta.sequence = message_sequence_++;
-        meta.model_fingerprint = infra_->fingerprint();
-        meta.layer_indices = infra_->config().hla.layers;
-        ++guidance_messages_;
-        try
-        {
-          const model::LatentGuidance msg = model::encodeGuidance(step.z_inf, options_.encoding, meta, key_);
-          guidance_bytes_.push_back(model::guidanceSerializedBytes(msg));
-          const model::GuidanceDecodeResult got = verifier_->verify(msg);
-          if (got.ok())
-          {
-            sr.guidance = true;
-            sr.z = got.z;
-          }
-          else
-            ++rejections_[model::rejectionName(got.rejection)];
-        }
-        catch (const Error&)
-        {
-          // The encoder refuses what it cannot carry (a value beyond float16's range, NaN): no message.
-          ++rejections_["encoder_refused"];
-        }
-      }
-      if (advice)
-      {
-        nn::GenerationOptions go;
-        go.max_new_tokens = options_.advice_max_tokens;
-        go.temperature = 0.0;
-        t0 = Clock::now();
-        const model::InfraAdviceOutput out = infra_->advise(step, state, go);
-        timed("infra_advice", msSince(t0));
-        ++advice_generated_;
-        advice_bytes_.push_back(out.text.size());
-        if (out.parsed.ok)
-        {
-          sr.advice_ok = true;
-          sr.advice = out.parsed.advice.waypoints;
-          sr.advice_dt = out.parsed.advice.dt;
-        }
-        else
-        {
-          ++advice_failures_;
-          if (advice_errors_.size() < 5)
-            advice_errors_.push_back(sequence.sequence_id + "/" + src.vehicle_frame + ": " + out.parsed.error);
-        }
-      }
-    }
-  }
+  const std::map<int, SweepResult> sweeps =
+      coop || advice ? runInfrastructure(samples, sequence, schedule) : std::map<int, SweepResult>();
 
-  // ---- the vehicle side, sample by sample
-  std::unique_ptr<nn::RunState> ego_state_holder;
+  // The vehicle side, sample by sample.
+  std::unique_ptr<nn::RunState> ego_state;
   if (coop || ego_only)
-    ego_state_holder = std::make_unique<nn::RunState>(ego_->plan().newState());
+    ego_state = std::make_unique<nn::RunState>(ego_->plan().newState());
   const dataset::BevGridConfig grid =
       ego_ != nullptr ? activationGrid(ego_->config().activation) : dataset::BevGridConfig();
   for (std::size_t i = 0; i < samples.size(); ++i)
   {
     const dataset::Sample& s = samples[i];
     const GuidanceUse use = schedule.use[i];
-    const int j = schedule.slots[i].infrastructure_frame_index;
     const SweepResult* sr = nullptr;
     if (use == GuidanceUse::kGuidance && (coop || advice))
-      sr = &sweeps.at(j);
+      sr = &sweeps.at(schedule.slots[i].infrastructure_frame_index);
     if (ModeResult* r = result(Mode::kConstantVelocity))
     {
       score(*r, s, constantVelocityPlan(s), false);
       ++r->frames;
     }
     if (coop || ego_only)
+      planEgoModes(s, use, sr, *ego_state, grid);
+    if (advice)
+      planInfraAdvice(samples, i, schedule, sr);
+  }
+}
+
+std::map<int, PlanningEvaluator::SweepResult> PlanningEvaluator::runInfrastructure(
+    const std::vector<dataset::Sample>& samples, const dataset::SequenceInfo& sequence,
+    const SequenceSchedule& schedule)
+{
+  std::map<int, SweepResult> sweeps;
+  nn::RunState state = infra_->plan().newState();
+  model::TemporalWindow window = infra_->newWindow();
+  for (const auto& [j, feed] : schedule.inputs)
+  {
+    SweepResult& sr = sweeps[j];
+    const dataset::Sample& src = samples[feed];
+    const auto t0 = Clock::now();
+    const model::InfraStep step = infra_->step(training::infraScene(src), j, state, window);
+    timed("infra_step", msSince(t0));
+    const double sweep_stamp = j < static_cast<int>(sequence.infrastructure_frames.size())
+                                   ? sequence.infrastructure_frames[static_cast<std::size_t>(j)].stamp
+                                   : src.infrastructure_stamp;
+    if (want_[static_cast<int>(Mode::kCooperative)])
+      sendGuidance(step.z_inf, sweep_stamp, sr);
+    if (want_[static_cast<int>(Mode::kInfraAdvice)])
+      generateAdvice(step, state, sequence.sequence_id + "/" + src.vehicle_frame, sr);
+  }
+  return sweeps;
+}
+
+void PlanningEvaluator::sendGuidance(const torch::Tensor& z_inf, double sweep_stamp, SweepResult& sr)
+{
+  model::GuidanceMeta meta;
+  meta.stamp = model::GuidanceStamp::fromSec(std::max(0.0, sweep_stamp));
+  meta.source_stamp = meta.stamp;
+  meta.sequence = message_sequence_++;
+  meta.model_fingerprint = infra_->fingerprint();
+  meta.layer_indices = infra_->config().hla.layers;
+  ++guidance_messages_;
+  try
+  {
+    const model::LatentGuidance msg = model::encodeGuidance(z_inf, options_.encoding, meta, key_);
+    guidance_bytes_.push_back(model::guidanceSerializedBytes(msg));
+    const model::GuidanceDecodeResult got = verifier_->verify(msg);
+    if (got.ok())
     {
-      nn::RunState& ego_state = *ego_state_holder;
-      auto t0 = Clock::now();
-      const model::EgoPass1 p1 = ego_->pass1(training::egoScene(s), ego_state);
-      const double pass1_ms = msSince(t0);
-      timed("ego_pass1", pass1_ms);
-      model::EgoOutput ego_out;
-      bool have_ego_out = false;
-      auto egoOnlyOutput = [&]() -> const model::EgoOutput&
-      {
-        if (!have_ego_out)
-        {
-          const auto t1 = Clock::now();
-          ego_out = ego_->headsEgoOnly(p1);
-          timed("ego_only_frame", pass1_ms + msSince(t1));
-          have_ego_out = true;
-        }
-        return ego_out;
-      };
-      if (ModeResult* r = result(Mode::kEgoOnly))
-      {
-        score(*r, s, waypointsOf(egoOnlyOutput().plan), false);
-        ++r->frames;
-      }
-      if (ModeResult* r = result(Mode::kCooperative))
-      {
-        ++r->frames;
-        if (sr != nullptr && sr->guidance)
-        {
-          const auto t1 = Clock::now();
-          const model::IdleOutput refined = ego_->refine(p1, sr->z);
-          const model::EgoOutput out = ego_->headsCooperative(p1, ego_->pass2(p1, refined.refined, ego_state));
-          const double rest_ms = msSince(t1);
-          timed("ego_refine_pass2_heads", rest_ms);
-          timed("ego_cooperative_frame", pass1_ms + rest_ms);
-          score(*r, s, waypointsOf(out.plan), true);
-          ++r->guided_frames;
-          if (options_.track_activation)
-          {
-            const std::vector<dataset::GtAgent> hidden = roadsideOnlyAgents(s, grid);
-            if (!hidden.empty())
-            {
-              const torch::Tensor pe = probabilities(egoOnlyOutput().activation);
-              const torch::Tensor pc = probabilities(out.activation);
-              const ActivationMass me = activationMass(pe, hidden, grid);
-              const ActivationMass mc = activationMass(pc, hidden, grid);
-              addMass(activation_sum_ego_, me);
-              addMass(activation_sum_coop_, mc);
-              ++activation_frames_;
-              if (!activation_.found || hidden.size() > activation_.roadside_only_agents)
-              {
-                activation_.found = true;
-                activation_.sample = s;
-                activation_.ego_only = pe;
-                activation_.cooperative = pc;
-                activation_.roadside_only_agents = hidden.size();
-                activation_.mass_ego_only = me;
-                activation_.mass_cooperative = mc;
-              }
-            }
-          }
-        }
-        else
-        {
-          score(*r, s, waypointsOf(egoOnlyOutput().plan), false);
-          ++r->fallbacks[sr != nullptr ? "rejected" : guidanceUseName(use)];
-        }
-      }
+      sr.guidance = true;
+      sr.z = got.z;
     }
-    if (ModeResult* r = result(Mode::kInfraAdvice))
+    else
+      ++rejections_[model::rejectionName(got.rejection)];
+  }
+  catch (const Error&)
+  {
+    // The encoder refuses what it cannot carry (a value beyond float16's range, NaN): no message.
+    ++rejections_["encoder_refused"];
+  }
+}
+
+void PlanningEvaluator::generateAdvice(const model::InfraStep& step, nn::RunState& state, const std::string& where,
+                                       SweepResult& sr)
+{
+  nn::GenerationOptions go;
+  go.max_new_tokens = options_.advice_max_tokens;
+  go.temperature = 0.0;
+  const auto t0 = Clock::now();
+  const model::InfraAdviceOutput out = infra_->advise(step, state, go);
+  timed("infra_advice", msSince(t0));
+  ++advice_generated_;
+  advice_bytes_.push_back(out.text.size());
+  if (out.parsed.ok)
+  {
+    sr.advice_ok = true;
+    sr.advice = out.parsed.advice.waypoints;
+    sr.advice_dt = out.parsed.advice.dt;
+  }
+  else
+  {
+    ++advice_failures_;
+    if (advice_errors_.size() < 5)
+      advice_errors_.push_back(where + ": " + out.parsed.error);
+  }
+}
+
+void PlanningEvaluator::planEgoModes(const dataset::Sample& s, GuidanceUse use, const SweepResult* sr,
+                                     nn::RunState& ego_state, const dataset::BevGridConfig& grid)
+{
+  auto t0 = Clock::now();
+  const model::EgoPass1 p1 = ego_->pass1(training::egoScene(s), ego_state);
+  const double pass1_ms = msSince(t0);
+  timed("ego_pass1", pass1_ms);
+  // The ego-only heads run at most once per sample, and only when a mode needs them.
+  model::EgoOutput ego_out;
+  bool have_ego_out = false;
+  auto egoOnlyOutput = [&]() -> const model::EgoOutput&
+  {
+    if (!have_ego_out)
     {
-      ++r->frames;
-      if (sr != nullptr && sr->advice_ok)
-      {
-        const dataset::Sample& src = samples[schedule.inputs.at(j)];
-        const double shift = std::max(0.0, s.vehicle_stamp - src.vehicle_stamp);
-        score(*r, s,
-              retimeAdvice(sr->advice, sr->advice_dt, src.vehicle_lidar_to_world, s.vehicle_lidar_to_world, shift),
-              true);
-        ++r->guided_frames;
-      }
-      else
-      {
-        score(*r, s, constantVelocityPlan(s), false);
-        ++r->fallbacks[sr != nullptr ? "parse_failed" : guidanceUseName(use)];
-      }
+      const auto t1 = Clock::now();
+      ego_out = ego_->headsEgoOnly(p1);
+      timed("ego_only_frame", pass1_ms + msSince(t1));
+      have_ego_out = true;
     }
+    return ego_out;
+  };
+  if (ModeResult* r = result(Mode::kEgoOnly))
+  {
+    score(*r, s, waypointsOf(egoOnlyOutput().plan), false);
+    ++r->frames;
+  }
+  ModeResult* r = result(Mode::kCooperative);
+  if (r == nullptr)
+    return;
+  ++r->frames;
+  if (sr == nullptr || !sr->guidance)
+  {
+    score(*r, s, waypointsOf(egoOnlyOutput().plan), false);
+    ++r->fallbacks[sr != nullptr ? "rejected" : guidanceUseName(use)];
+    return;
+  }
+  const auto t1 = Clock::now();
+  const model::IdleOutput refined = ego_->refine(p1, sr->z);
+  const model::EgoOutput out = ego_->headsCooperative(p1, ego_->pass2(p1, refined.refined, ego_state));
+  const double rest_ms = msSince(t1);
+  timed("ego_refine_pass2_heads", rest_ms);
+  timed("ego_cooperative_frame", pass1_ms + rest_ms);
+  score(*r, s, waypointsOf(out.plan), true);
+  ++r->guided_frames;
+  if (options_.track_activation)
+  {
+    // Only frames with roadside-only agents in the grid pay for the ego-only heads here.
+    const std::vector<dataset::GtAgent> hidden = roadsideOnlyAgents(s, grid);
+    if (!hidden.empty())
+      trackActivation(s, hidden, grid, egoOnlyOutput().activation, out.activation);
+  }
+}
+
+void PlanningEvaluator::trackActivation(const dataset::Sample& s, const std::vector<dataset::GtAgent>& hidden,
+                                        const dataset::BevGridConfig& grid, const torch::Tensor& ego_only,
+                                        const torch::Tensor& cooperative)
+{
+  const torch::Tensor pe = probabilities(ego_only);
+  const torch::Tensor pc = probabilities(cooperative);
+  const ActivationMass me = activationMass(pe, hidden, grid);
+  const ActivationMass mc = activationMass(pc, hidden, grid);
+  addMass(activation_sum_ego_, me);
+  addMass(activation_sum_coop_, mc);
+  ++activation_frames_;
+  if (!activation_.found || hidden.size() > activation_.roadside_only_agents)
+  {
+    activation_.found = true;
+    activation_.sample = s;
+    activation_.ego_only = pe;
+    activation_.cooperative = pc;
+    activation_.roadside_only_agents = hidden.size();
+    activation_.mass_ego_only = me;
+    activation_.mass_cooperative = mc;
+  }
+}
+
+void PlanningEvaluator::planInfraAdvice(const std::vector<dataset::Sample>& samples, std::size_t i,
+                                        const SequenceSchedule& schedule, const SweepResult* sr)
+{
+  ModeResult* r = result(Mode::kInfraAdvice);
+  const dataset::Sample& s = samples[i];
+  ++r->frames;
+  if (sr != nullptr && sr->advice_ok)
+  {
+    const dataset::Sample& src = samples[schedule.inputs.at(schedule.slots[i].infrastructure_frame_index)];
+    const double shift = std::max(0.0, s.vehicle_stamp - src.vehicle_stamp);
+    score(*r, s, retimeAdvice(sr->advice, sr->advice_dt, src.vehicle_lidar_to_world, s.vehicle_lidar_to_world, shift),
+          true);
+    ++r->guided_frames;
+  }
+  else
+  {
+    score(*r, s, constantVelocityPlan(s), false);
+    ++r->fallbacks[sr != nullptr ? "parse_failed" : guidanceUseName(schedule.use[i])];
   }
 }
 

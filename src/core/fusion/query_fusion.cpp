@@ -132,6 +132,226 @@ AgentQuery mergePair(const AgentQuery& v, const AgentQuery& i)
   return out;
 }
 
+// ---------------------------------------------------------------- the steps of fuse()
+
+// Which parts of each side can be used, and how far each side's boxes move to the fusion time.
+struct SideUse
+{
+  bool vehicle_agents = true;
+  bool infrastructure = true;  // transform usable: agents and lanes
+  bool infrastructure_agents = true;
+  double dt_vehicle = 0.0;
+  double dt_infrastructure = 0.0;
+};
+
+SideUse checkSides(const FusionInput& in, const FusionConfig& config, FusionCounters& n)
+{
+  SideUse use;
+  const bool vehicle_stamp_ok = std::isfinite(in.vehicle.stamp);
+  use.dt_vehicle = vehicle_stamp_ok ? in.fusion_time - in.vehicle.stamp : 0.0;
+  if (!vehicle_stamp_ok)
+  {
+    ++n[FusionReason::kBadVehicleStamp];
+    use.vehicle_agents = false;
+  }
+  else if (std::abs(use.dt_vehicle) > config.max_compensation_s)
+  {
+    ++n[FusionReason::kVehicleTooOld];
+    use.vehicle_agents = false;
+  }
+
+  const Eigen::Matrix3d rotation = in.infrastructure_to_vehicle.linear();
+  // A scaled or sheared matrix would scale boxes and velocities without any other symptom.
+  if (!in.infrastructure_to_vehicle.matrix().allFinite() ||
+      !((rotation.transpose() * rotation - Eigen::Matrix3d::Identity()).norm() <= 1e-6) ||
+      !(rotation.determinant() > 0.0))
+  {
+    ++n[FusionReason::kBadTransform];
+    use.infrastructure = false;
+  }
+  else
+  {
+    const double reference = vehicle_stamp_ok ? in.vehicle.stamp : in.fusion_time;
+    const double age = std::abs(reference - in.transform_stamp);
+    if (!(age <= config.max_transform_age_s))
+    {
+      ++n[FusionReason::kStaleTransform];
+      use.infrastructure = false;
+    }
+  }
+  use.infrastructure_agents = use.infrastructure;
+  use.dt_infrastructure = in.fusion_time - in.infrastructure.stamp;
+  if (use.infrastructure && !std::isfinite(in.infrastructure.stamp))
+  {
+    ++n[FusionReason::kBadInfrastructureStamp];
+    use.infrastructure_agents = false;
+  }
+  else if (use.infrastructure && std::abs(use.dt_infrastructure) > config.max_compensation_s)
+  {
+    ++n[FusionReason::kInfrastructureTooOld];
+    use.infrastructure_agents = false;
+  }
+  return use;
+}
+
+// Vehicle agents: over-ground velocity, moved to the fusion time (the output frame is fixed
+// at the vehicle stamp, so the ego's own motion is part of every box's displacement).
+std::vector<Prepared> prepareVehicle(const FusionInput& in, const Eigen::Vector3d& ego_velocity, double dt_vehicle,
+                                     FusionCounters& n)
+{
+  std::vector<Prepared> vehicle;
+  for (const AgentQuery& q : in.vehicle.agents)
+  {
+    if (!validAgent(q))
+    {
+      ++n[FusionReason::kInvalidVehicleAgent];
+      continue;
+    }
+    Prepared p;
+    p.query = q;
+    p.cls = data::parseObjectClass(q.category);
+    p.query.velocity = q.velocity + ego_velocity;
+    p.query.center = q.center + p.query.velocity * dt_vehicle;
+    p.compensation_s = dt_vehicle;
+    if (!p.query.center.allFinite() || !p.query.velocity.allFinite())
+    {
+      // Finite but absurd velocities can overflow in the extrapolation.
+      ++n[FusionReason::kInvalidVehicleAgent];
+      continue;
+    }
+    p.feature = sideFeature(q, p.query, n);
+    vehicle.push_back(std::move(p));
+  }
+  return vehicle;
+}
+
+// Infrastructure agents: moved in their own (static) frame, then into vehicle_lidar; the
+// ego's own box (inside its footprint at the fusion time) dropped.
+std::vector<Prepared> prepareInfrastructure(const FusionInput& in, const FusionConfig& config,
+                                            const Eigen::Vector3d& ego_velocity, const SideUse& use, FusionCounters& n)
+{
+  std::vector<Prepared> infrastructure;
+  const Eigen::Isometry3d& T = in.infrastructure_to_vehicle;
+  const Eigen::Matrix3d R = T.linear();
+  const Eigen::Vector3d ego_center = Eigen::Vector3d(config.ego_center_x, 0.0, 0.0) + ego_velocity * use.dt_vehicle;
+  for (const AgentQuery& q : in.infrastructure.agents)
+  {
+    if (!validAgent(q))
+    {
+      ++n[FusionReason::kInvalidInfrastructureAgent];
+      continue;
+    }
+    Prepared p;
+    p.query = q;
+    p.cls = data::parseObjectClass(q.category);
+    p.query.center = T * (q.center + q.velocity * use.dt_infrastructure);
+    p.query.velocity = R * q.velocity;
+    const Eigen::Vector3d heading = R * Eigen::Vector3d(std::cos(q.yaw), std::sin(q.yaw), 0.0);
+    p.query.yaw = static_cast<float>(std::atan2(heading.y(), heading.x()));
+    p.compensation_s = use.dt_infrastructure;
+    if (!p.query.center.allFinite() || !p.query.velocity.allFinite())
+    {
+      ++n[FusionReason::kInvalidInfrastructureAgent];
+      continue;
+    }
+    const Eigen::Vector3d e = p.query.center - ego_center;
+    if (std::abs(e.x()) <= 0.5 * config.ego_length + config.ego_margin &&
+        std::abs(e.y()) <= 0.5 * config.ego_width + config.ego_margin)
+    {
+      ++n[FusionReason::kEgoDropped];
+      continue;
+    }
+    p.feature = sideFeature(q, p.query, n);
+    infrastructure.push_back(std::move(p));
+  }
+  return infrastructure;
+}
+
+// Optimal assignment on BEV centre distance (pairs outside the gate are forbidden), then the
+// output agents: matched pairs fused, the vehicle's unmatched, the infrastructure's unmatched.
+void matchAndMerge(const QueryFusion& fusion, const std::vector<Prepared>& vehicle,
+                   const std::vector<Prepared>& infrastructure, FusedQueries& out)
+{
+  FusionCounters& n = out.counters;
+  Eigen::MatrixXd cost(vehicle.size(), infrastructure.size());
+  for (size_t r = 0; r < vehicle.size(); ++r)
+  {
+    for (size_t c = 0; c < infrastructure.size(); ++c)
+    {
+      const AgentQuery& a = vehicle[r].query;
+      const AgentQuery& b = infrastructure[c].query;
+      cost(r, c) = fusion.gateAllows(a, vehicle[r].cls, b, infrastructure[c].cls)
+                       ? (a.center - b.center).head<2>().norm()
+                       : std::numeric_limits<double>::infinity();
+    }
+  }
+  const perception::Assignment assignment = perception::solveAssignment(cost);
+
+  for (size_t r = 0; r < vehicle.size(); ++r)
+  {
+    const int c = assignment.row_to_col.empty() ? -1 : assignment.row_to_col[r];
+    if (c >= 0)
+    {
+      AgentQuery q = mergePair(vehicle[r].query, infrastructure[c].query);
+      q.feature = fusedFeature(&vehicle[r], &infrastructure[c], cost(r, c));
+      out.agents.push_back(std::move(q));
+      ++n.fused;
+    }
+    else
+    {
+      AgentQuery q = vehicle[r].query;
+      q.source = QuerySource::kVehicle;
+      q.feature = fusedFeature(&vehicle[r], nullptr, 0.0);
+      out.agents.push_back(std::move(q));
+      ++n.vehicle_only;
+    }
+  }
+  for (size_t c = 0; c < infrastructure.size(); ++c)
+  {
+    if (!assignment.col_to_row.empty() && assignment.col_to_row[c] >= 0)
+    {
+      continue;
+    }
+    AgentQuery q = infrastructure[c].query;
+    q.source = QuerySource::kInfrastructure;
+    if (q.track_id >= 0)
+    {
+      q.track_id += fusion.config().infrastructure_id_offset;
+    }
+    q.feature = fusedFeature(nullptr, &infrastructure[c], 0.0);
+    out.agents.push_back(std::move(q));
+    ++n.complemented;
+  }
+}
+
+// Lanes: static, so no time compensation; the vehicle's copy of a shared lane wins.
+void mergeLanes(const FusionInput& in, bool infrastructure_ok, FusedQueries& out)
+{
+  std::set<std::string> seen;
+  auto addLane = [&](perception::LaneQuery lane)
+  {
+    if (!lane.lane_id.empty() && !seen.insert(lane.lane_id).second)
+    {
+      return;
+    }
+    out.lanes.push_back(std::move(lane));
+  };
+  for (const perception::LaneQuery& lane : in.vehicle.lanes)
+  {
+    addLane(lane);
+  }
+  if (infrastructure_ok)
+  {
+    for (const perception::LaneQuery& lane : in.infrastructure.lanes)
+    {
+      if (lane.lane_id.empty() || seen.count(lane.lane_id) == 0)
+      {
+        addLane(perception::transformLaneQuery(lane, in.infrastructure_to_vehicle));
+      }
+    }
+  }
+}
+
 }  // namespace
 
 const char* fusionReasonName(FusionReason reason)
@@ -259,204 +479,19 @@ FusedQueries QueryFusion::fuse(const FusionInput& in)
   {
     ++n[FusionReason::kEmptyInfrastructure];
   }
-
   Eigen::Vector3d ego_velocity = in.ego_velocity;
   if (!ego_velocity.allFinite())
   {
     ++n[FusionReason::kBadEgoVelocity];
     ego_velocity.setZero();
   }
-
-  // Which parts of each side can be used.
-  const bool vehicle_stamp_ok = std::isfinite(in.vehicle.stamp);
-  const double dt_vehicle = vehicle_stamp_ok ? in.fusion_time - in.vehicle.stamp : 0.0;
-  bool vehicle_agents_ok = true;
-  if (!vehicle_stamp_ok)
-  {
-    ++n[FusionReason::kBadVehicleStamp];
-    vehicle_agents_ok = false;
-  }
-  else if (std::abs(dt_vehicle) > config_.max_compensation_s)
-  {
-    ++n[FusionReason::kVehicleTooOld];
-    vehicle_agents_ok = false;
-  }
-
-  bool infrastructure_ok = true;  // transform usable: agents and lanes
-  const Eigen::Matrix3d rotation = in.infrastructure_to_vehicle.linear();
-  // A scaled or sheared matrix would scale boxes and velocities without any other symptom.
-  if (!in.infrastructure_to_vehicle.matrix().allFinite() ||
-      !((rotation.transpose() * rotation - Eigen::Matrix3d::Identity()).norm() <= 1e-6) ||
-      !(rotation.determinant() > 0.0))
-  {
-    ++n[FusionReason::kBadTransform];
-    infrastructure_ok = false;
-  }
-  else
-  {
-    const double reference = vehicle_stamp_ok ? in.vehicle.stamp : in.fusion_time;
-    const double age = std::abs(reference - in.transform_stamp);
-    if (!(age <= config_.max_transform_age_s))
-    {
-      ++n[FusionReason::kStaleTransform];
-      infrastructure_ok = false;
-    }
-  }
-  bool infrastructure_agents_ok = infrastructure_ok;
-  const double dt_infrastructure = in.fusion_time - in.infrastructure.stamp;
-  if (infrastructure_ok && !std::isfinite(in.infrastructure.stamp))
-  {
-    ++n[FusionReason::kBadInfrastructureStamp];
-    infrastructure_agents_ok = false;
-  }
-  else if (infrastructure_ok && std::abs(dt_infrastructure) > config_.max_compensation_s)
-  {
-    ++n[FusionReason::kInfrastructureTooOld];
-    infrastructure_agents_ok = false;
-  }
-
-  // Vehicle agents: over-ground velocity, moved to the fusion time (the output frame is fixed
-  // at the vehicle stamp, so the ego's own motion is part of every box's displacement).
-  std::vector<Prepared> vehicle;
-  if (vehicle_agents_ok)
-  {
-    for (const AgentQuery& q : in.vehicle.agents)
-    {
-      if (!validAgent(q))
-      {
-        ++n[FusionReason::kInvalidVehicleAgent];
-        continue;
-      }
-      Prepared p;
-      p.query = q;
-      p.cls = data::parseObjectClass(q.category);
-      p.query.velocity = q.velocity + ego_velocity;
-      p.query.center = q.center + p.query.velocity * dt_vehicle;
-      p.compensation_s = dt_vehicle;
-      if (!p.query.center.allFinite() || !p.query.velocity.allFinite())
-      {
-        // Finite but absurd velocities can overflow in the extrapolation.
-        ++n[FusionReason::kInvalidVehicleAgent];
-        continue;
-      }
-      p.feature = sideFeature(q, p.query, n);
-      vehicle.push_back(std::move(p));
-    }
-  }
-
-  // Infrastructure agents: moved in their own (static) frame, then into vehicle_lidar.
-  std::vector<Prepared> infrastructure;
-  if (infrastructure_agents_ok)
-  {
-    const Eigen::Isometry3d& T = in.infrastructure_to_vehicle;
-    const Eigen::Matrix3d R = T.linear();
-    const Eigen::Vector3d ego_center = Eigen::Vector3d(config_.ego_center_x, 0.0, 0.0) + ego_velocity * dt_vehicle;
-    for (const AgentQuery& q : in.infrastructure.agents)
-    {
-      if (!validAgent(q))
-      {
-        ++n[FusionReason::kInvalidInfrastructureAgent];
-        continue;
-      }
-      Prepared p;
-      p.query = q;
-      p.cls = data::parseObjectClass(q.category);
-      p.query.center = T * (q.center + q.velocity * dt_infrastructure);
-      p.query.velocity = R * q.velocity;
-      const Eigen::Vector3d heading = R * Eigen::Vector3d(std::cos(q.yaw), std::sin(q.yaw), 0.0);
-      p.query.yaw = static_cast<float>(std::atan2(heading.y(), heading.x()));
-      p.compensation_s = dt_infrastructure;
-      if (!p.query.center.allFinite() || !p.query.velocity.allFinite())
-      {
-        ++n[FusionReason::kInvalidInfrastructureAgent];
-        continue;
-      }
-      const Eigen::Vector3d e = p.query.center - ego_center;
-      if (std::abs(e.x()) <= 0.5 * config_.ego_length + config_.ego_margin &&
-          std::abs(e.y()) <= 0.5 * config_.ego_width + config_.ego_margin)
-      {
-        ++n[FusionReason::kEgoDropped];
-        continue;
-      }
-      p.feature = sideFeature(q, p.query, n);
-      infrastructure.push_back(std::move(p));
-    }
-  }
-
-  // Optimal assignment on BEV centre distance; pairs outside the gate are forbidden.
-  Eigen::MatrixXd cost(vehicle.size(), infrastructure.size());
-  for (size_t r = 0; r < vehicle.size(); ++r)
-  {
-    for (size_t c = 0; c < infrastructure.size(); ++c)
-    {
-      const AgentQuery& a = vehicle[r].query;
-      const AgentQuery& b = infrastructure[c].query;
-      cost(r, c) = gateAllows(a, vehicle[r].cls, b, infrastructure[c].cls) ? (a.center - b.center).head<2>().norm()
-                                                                           : std::numeric_limits<double>::infinity();
-    }
-  }
-  const perception::Assignment assignment = perception::solveAssignment(cost);
-
-  for (size_t r = 0; r < vehicle.size(); ++r)
-  {
-    const int c = assignment.row_to_col.empty() ? -1 : assignment.row_to_col[r];
-    if (c >= 0)
-    {
-      AgentQuery q = mergePair(vehicle[r].query, infrastructure[c].query);
-      q.feature = fusedFeature(&vehicle[r], &infrastructure[c], cost(r, c));
-      out.agents.push_back(std::move(q));
-      ++n.fused;
-    }
-    else
-    {
-      AgentQuery q = vehicle[r].query;
-      q.source = QuerySource::kVehicle;
-      q.feature = fusedFeature(&vehicle[r], nullptr, 0.0);
-      out.agents.push_back(std::move(q));
-      ++n.vehicle_only;
-    }
-  }
-  for (size_t c = 0; c < infrastructure.size(); ++c)
-  {
-    if (!assignment.col_to_row.empty() && assignment.col_to_row[c] >= 0)
-    {
-      continue;
-    }
-    AgentQuery q = infrastructure[c].query;
-    q.source = QuerySource::kInfrastructure;
-    if (q.track_id >= 0)
-    {
-      q.track_id += config_.infrastructure_id_offset;
-    }
-    q.feature = fusedFeature(nullptr, &infrastructure[c], 0.0);
-    out.agents.push_back(std::move(q));
-    ++n.complemented;
-  }
-
-  // Lanes: static, so no time compensation; the vehicle's copy of a shared lane wins.
-  std::set<std::string> seen;
-  auto addLane = [&](perception::LaneQuery lane)
-  {
-    if (!lane.lane_id.empty() && !seen.insert(lane.lane_id).second)
-    {
-      return;
-    }
-    out.lanes.push_back(std::move(lane));
-  };
-  for (const perception::LaneQuery& lane : in.vehicle.lanes)
-  {
-    addLane(lane);
-  }
-  if (infrastructure_ok)
-  {
-    for (const perception::LaneQuery& lane : in.infrastructure.lanes)
-    {
-      if (lane.lane_id.empty() || seen.count(lane.lane_id) == 0)
-      {
-        addLane(perception::transformLaneQuery(lane, in.infrastructure_to_vehicle));
-      }
-    }
-  }
+  const SideUse use = checkSides(in, config_, n);
+  const std::vector<Prepared> vehicle =
+      use.vehicle_agents ? prepareVehicle(in, ego_velocity, use.dt_vehicle, n) : std::vector<Prepared>();
+  const std::vector<Prepared> infrastructure =
+      use.infrastructure_agents ? prepareInfrastructure(in, config_, ego_velocity, use, n) : std::vector<Prepared>();
+  matchAndMerge(*this, vehicle, infrastructure, out);
+  mergeLanes(in, use.infrastructure, out);
   counters_.add(n);
   return out;
 }

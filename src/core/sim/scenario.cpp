@@ -510,7 +510,7 @@ ScenarioFamily parseScenarioFamily(const std::string& name)
       return f;
     }
   }
-  throw Error("", "--scenario",
+  throw Error("", "scenario family",
               "unknown scenario '" + name + "' (mix, occluded_pedestrian, unprotected_left, stalled_vehicle, dense)");
 }
 

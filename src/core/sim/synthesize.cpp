@@ -215,24 +215,24 @@ std::vector<std::string> splitPart(const std::vector<std::string>& ids, std::siz
 // into steps: the draw order is what makes equal arguments give byte-identical output.
 
 // Scenario family of each sequence. Resolved before anything is written, so that a bad
-// --scenario leaves no output folder behind.
+// scenario family leaves no output folder behind.
 std::vector<ScenarioFamily> sequenceFamilies(const SynthesisOptions& o)
 {
   if (o.out_dir.empty())
   {
-    throw Error("", "--out", "an output folder is required");
+    throw Error("", "output folder", "an output folder is required");
   }
   if (o.sequences < 1)
   {
-    throw Error("", "--sequences", "must be at least 1");
+    throw Error("", "sequences", "must be at least 1");
   }
   if (o.frames < 1)
   {
-    throw Error("", "--frames", "must be at least 1");
+    throw Error("", "frames", "must be at least 1");
   }
   if (o.lanes < 0 || o.lanes > 4)
   {
-    throw Error("", "--lanes", "must be 0 (family default) or 1..4");
+    throw Error("", "lanes", "must be 0 (family default) or 1..4");
   }
   if (o.min_points < 1)
   {
