@@ -222,6 +222,7 @@ if(CATKIN_ENABLE_TESTING)
   # The dataset tests build their SPD roots with the synthetic generator.
   set(DH_VLM_TEST_EXTRA_LIBS_dataset dh_vlm_sim)
   set(DH_VLM_TEST_EXTRA_LIBS_training dh_vlm_sim)
+  set(DH_VLM_TEST_EXTRA_LIBS_evaluation dh_vlm_sim)
   foreach(src ${DH_VLM_CORE_TESTS})
     get_filename_component(name ${src} NAME_WE)
     catkin_add_gtest(${name} ${src} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
