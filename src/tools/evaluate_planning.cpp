@@ -30,6 +30,7 @@ namespace
 const dh_vlm::tools::FlagOfField kFlags = {{"SPD root", "--root"},
                                            {"sample folder", "--dataset"},
                                            {"split", "--split"},
+                                           {"queries", "--queries"},
                                            {"evaluation mode", "--mode"},
                                            {"guidance encoding", "--encoding"},
                                            {"ratio", "--ratio"},

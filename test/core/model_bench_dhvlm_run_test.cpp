@@ -67,8 +67,8 @@ TEST(BenchDhvlmRun, ReportsTheSceneAskedAndTheCodecsSizes)
     EXPECT_GT(j.at("guidance_bytes").at(enc).at("message").get<int64_t>(),
               j.at("guidance_bytes").at(enc).at("payload").get<int64_t>())
         << enc;
-  for (const auto& [part, count] : j.at("params").items())
-    EXPECT_GT(count.get<int64_t>(), 0) << part;
+  for (const auto& part : j.at("params").items())
+    EXPECT_GT(part.value().get<int64_t>(), 0) << part.key();
   for (const char* key : {"infra_frame_ms", "advice_ms", "ego_frame_ms", "ego_pass1_ms", "ego_idle_ms", "ego_pass2_ms",
                           "ego_heads_ms", "ego_only_frame_ms", "guidance_sign_ms", "guidance_verify_ms"})
   {

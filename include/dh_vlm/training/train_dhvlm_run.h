@@ -6,6 +6,7 @@
 // Errors name "stage, config and output folder", "QA set", "stage 3 models", "tokenizer".
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <ostream>
 #include <string>
