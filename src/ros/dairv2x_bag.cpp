@@ -183,7 +183,7 @@ DatasetFormat parseDatasetFormat(const std::string& text)
   {
     return DatasetFormat::kDairV2xC;
   }
-  throw Error("", "--format", "unknown format '" + text + "' (expected spd or dair-v2x-c)");
+  throw Error("", "data set format", "unknown format '" + text + "' (expected spd or dair-v2x-c)");
 }
 
 Eigen::Isometry3d spdCorrectedNovatelToWorld(const Eigen::Isometry3d& novatel_to_world,

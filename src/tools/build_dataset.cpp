@@ -151,7 +151,9 @@ int main(int argc, char** argv)
   }
   catch (const std::exception& e)
   {
-    std::cerr << "build_dataset: " << e.what() << std::endl;
+    std::cerr << "build_dataset: "
+              << dh_vlm::tools::flagMessage(e, {{"split", "--split"}, {"queries", "--queries"}, {"output folder", "--out"}})
+              << std::endl;
     return 1;
   }
   return 0;

@@ -34,7 +34,7 @@ enum class QueryMode
   kPerception  // the LiDAR front end on each side's clouds
 };
 const char* queryModeName(QueryMode mode);  // "labels", "perception"
-// Throws dh_vlm::Error naming "--queries" for anything but the two names.
+// Throws dh_vlm::Error naming the field "queries" for anything but the two names.
 QueryMode parseQueryMode(const std::string& name);
 
 struct BuildOptions

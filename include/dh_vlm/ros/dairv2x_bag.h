@@ -43,7 +43,7 @@ enum class DatasetFormat
   kDairV2xC  // DAIR-V2X-C ("dair-v2x-c")
 };
 
-// "spd" or "dair-v2x-c"; throws dh_vlm::Error("", "--format", ...) otherwise.
+// "spd" or "dair-v2x-c"; throws dh_vlm::Error("", "data set format", ...) otherwise.
 DatasetFormat parseDatasetFormat(const std::string& text);
 
 struct BagWriterOptions

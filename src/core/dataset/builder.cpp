@@ -103,12 +103,12 @@ std::vector<std::string> splitSequences(const data::SpdDataset& ds, const std::s
   }
   if (split != "train" && split != "val" && split != "test")
   {
-    throw Error("", "--split", "expected train, val, test or all, got '" + split + "'");
+    throw Error("", "split", "expected train, val, test or all, got '" + split + "'");
   }
   const auto s = ds.loadSplit();
   if (!s)
   {
-    throw Error(ds.root() + "/" + data::kSpdSplitFileName, "", "missing: needed for --split " + split);
+    throw Error(ds.root() + "/" + data::kSpdSplitFileName, "", "missing: needed for the split " + split);
   }
   const data::SpdSplitPart& part = s->cooperative_split;
   const std::vector<std::string>& ids = split == "train" ? part.train : (split == "val" ? part.val : part.test);
@@ -178,7 +178,7 @@ QueryMode parseQueryMode(const std::string& name)
   {
     return QueryMode::kPerception;
   }
-  throw Error("", "--queries", "expected labels or perception, got '" + name + "'");
+  throw Error("", "queries", "expected labels or perception, got '" + name + "'");
 }
 
 // ---------------------------------------------------------------- label queries
@@ -357,7 +357,7 @@ BuildSummary buildDataset(const BuildOptions& o, const BuildProgress& progress)
   const auto t0 = std::chrono::steady_clock::now();
   if (o.out_dir.empty())
   {
-    throw Error("", "--out", "an output folder is required");
+    throw Error("", "output folder", "required");
   }
   const data::SpdDataset ds(o.root);
   const std::vector<std::string> seq_ids = splitSequences(ds, o.split);
