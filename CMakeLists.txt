@@ -167,6 +167,7 @@ set(DH_VLM_TOOL_LIBS_dhvlm_new_model dh_vlm_model)
 set(DH_VLM_TOOL_LIBS_bench_llm dh_vlm_nn)
 set(DH_VLM_TOOL_LIBS_bench_ops dh_vlm_nn)
 set(DH_VLM_TOOL_LIBS_bench_synthesize dh_vlm_sim)
+set(DH_VLM_TOOL_LIBS_build_background dh_vlm_ros dh_vlm_perception)
 set(DH_VLM_TOOL_LIBS_build_dataset dh_vlm_dataset)
 set(DH_VLM_TOOL_LIBS_make_qa dh_vlm_dataset)
 set(DH_VLM_TOOL_LIBS_cloud_stats dh_vlm_data)
@@ -252,6 +253,9 @@ if(CATKIN_ENABLE_TESTING)
                   --single-thread MALFORMED --frames abc ARGS --out %TMP%/spd --sequences 1 --frames 1)
   dh_vlm_cli_test(bench_synthesize FLAGS --sequences --frames --scenario --out MALFORMED --sequences x1
                   ARGS --sequences 1 --frames 1 --out %TMP%/bench)
+  dh_vlm_cli_test(build_background FLAGS --bag --root --format --out --intersection --lidar-id --topic --world-frame
+                  --sensor-frame --learning-rate --fraction --min-sweeps --max-sweeps MALFORMED --fraction x0.6
+                  ARGS --root %TMP% --format dair-v2x-c --out %TMP%/x.bg)
   dh_vlm_cli_test(cloud_stats FLAGS --root --format --frames --json MALFORMED --frames x2
                   ARGS --root %TMP% --format spd --frames 1)
   dh_vlm_cli_test(dairv2x_to_bag FLAGS --root --format --sequence --all --out --images --skip-missing

@@ -10,7 +10,8 @@
 #   detector/ground/{cell_size,global_slope_deg,local_slope_deg,non_ground_height},
 #   tracker/{vehicle,large_vehicle,pedestrian,rider,static}_gate, tracker/min_hits,
 #   tracker/max_unseen_s, include_coasting, track_in_map_frame (default true: tracks kept in
-#   map_frame so that the ego's motion stays out of them).
+#   map_frame so that the ego's motion stays out of them). The background keys below are
+#   optional as well.
 
 perception_vehicle:
   side: vehicle                      # vehicle | infrastructure
@@ -41,6 +42,18 @@ perception_infrastructure:
     radius: 60.0
     sensor_height: 1.7               # the level virtual-LiDAR frame is ~1.7 m above the road (m)
     max_elements: 0
+  # Static background of the fixed roadside LiDAR (perception::BackgroundModel), removed before
+  # clustering (optional keys; these are the defaults). A file from build_background is used
+  # once its sensor pose matches tf (world <- infrastructure_lidar) at the first sweep; a file
+  # that fails to load or whose pose differs is dropped with an error log naming the file and
+  # field, and the background is learned online instead.
+  background: true                   # false: no background removal
+  background_file: ""                # "" = learn online from the first sweep
+  background_update: true            # keep learning while running (false: use the file as is)
+  background_learning_rate: 0.000333 # floor of the per-sweep rate: ~1/3000 sweeps = 300 s memory at 10 Hz
+  background_intersection: ""        # refuse a file built for another intersection ("" = any)
+  background_pose_tolerance: 1.0     # largest sensor-pose difference from the file's (m) ...
+  background_pose_tolerance_deg: 1.0 # ... and (deg)
 
 query_fusion:
   fixed_frame: world                 # frame through which vehicle_lidar <- infrastructure_lidar is looked up

@@ -61,6 +61,7 @@ perception::SidePerceptionConfig readSidePerceptionConfig(const ros::NodeHandle&
   optionalParam(pnh, "lanes/max_elements", l.max_elements);
   optionalParam(pnh, "include_coasting", c.include_coasting);
   optionalParam(pnh, "track_in_map_frame", c.track_in_map_frame);
+  optionalParam(pnh, "background_update", c.background_update);
   return c;
 }
 
@@ -117,10 +118,89 @@ PerceptionRos::PerceptionRos(ros::NodeHandle nh, ros::NodeHandle pnh)
     throw Error("", pnh_.resolveName("map_frame"), "empty frame id");
   }
 
+  readBackground();
+
   std::lock_guard<std::mutex> lock(connect_mutex_);
   const ros::SubscriberStatusCallback changed = [this](const ros::SingleSubscriberPublisher&) { connectionChanged(); };
   queries_pub_ = pnh_.advertise<dh_vlm::PerceptionQueries>("queries", queue_size_, changed, changed);
   markers_pub_ = pnh_.advertise<visualization_msgs::MarkerArray>("markers", queue_size_, changed, changed);
+}
+
+void PerceptionRos::readBackground()
+{
+  bool enabled = side_ == perception::Side::kInfrastructure;
+  optionalParam(pnh_, "background", enabled);
+  if (!enabled)
+  {
+    return;
+  }
+  if (side_ != perception::Side::kInfrastructure)
+  {
+    throw Error("", pnh_.resolveName("background"), "a background model needs a fixed LiDAR: infrastructure side only");
+  }
+  optionalParam(pnh_, "background_file", background_file_);
+  optionalParam(pnh_, "background_learning_rate", background_config_.learning_rate);
+  optionalParam(pnh_, "background_intersection", background_expect_.intersection);
+  optionalParam(pnh_, "background_pose_tolerance", background_expect_.translation_tolerance);
+  optionalParam(pnh_, "background_pose_tolerance_deg", background_expect_.rotation_tolerance_deg);
+  if (!(background_config_.learning_rate > 0.0 && background_config_.learning_rate <= 1.0))
+  {
+    throw Error("", pnh_.resolveName("background_learning_rate"), "must lie in (0, 1]");
+  }
+  if (!(background_expect_.translation_tolerance >= 0.0) || !(background_expect_.rotation_tolerance_deg >= 0.0))
+  {
+    throw Error("", pnh_.resolveName("background_pose_tolerance"), "tolerances must be >= 0");
+  }
+  if (background_file_.empty())
+  {
+    perception_.setBackground(std::make_shared<perception::BackgroundModel>(background_config_));
+    ROS_INFO_STREAM(pnh_.getNamespace() << ": roadside background learned online from the first sweep");
+    return;
+  }
+  try
+  {
+    perception::BackgroundModel loaded = perception::BackgroundModel::load(background_file_, background_expect_);
+    perception::BackgroundModelConfig rule = loaded.config();
+    rule.learning_rate = background_config_.learning_rate;
+    loaded.setConfig(rule);
+    pending_background_ = std::make_shared<perception::BackgroundModel>(std::move(loaded));
+    ROS_INFO_STREAM(pnh_.getNamespace() << ": roadside background " << background_file_ << " loaded ("
+                                        << pending_background_->sweeps() << " sweeps, intersection "
+                                        << pending_background_->identity().intersection
+                                        << "); used once its pose matches tf");
+  }
+  catch (const Error& e)
+  {
+    ++counters_.background_fallbacks;
+    ROS_ERROR_STREAM(pnh_.getNamespace() << ": roadside background not loaded, learning it online instead: "
+                                         << e.what());
+    perception_.setBackground(std::make_shared<perception::BackgroundModel>(background_config_));
+  }
+}
+
+void PerceptionRos::checkBackground(const Eigen::Isometry3d& sensor_to_map)
+{
+  perception::BackgroundExpectation expect = background_expect_;
+  expect.check_pose = true;
+  expect.sensor_to_world = sensor_to_map;
+  try
+  {
+    perception::checkBackgroundIdentity(pending_background_->identity(), expect, background_file_);
+    perception_.setBackground(pending_background_);
+  }
+  catch (const Error& e)
+  {
+    {
+      std::lock_guard<std::mutex> lock(state_mutex_);
+      ++counters_.background_fallbacks;
+    }
+    ROS_ERROR_STREAM(pnh_.getNamespace() << ": roadside background dropped, learning it online instead: "
+                                         << e.what() << " (tf " << map_frame_ << " <- sensor)");
+    perception::BackgroundIdentity identity = pending_background_->identity();
+    identity.sensor_to_world = sensor_to_map;
+    perception_.setBackground(std::make_shared<perception::BackgroundModel>(background_config_, identity));
+  }
+  pending_background_.reset();
 }
 
 PerceptionRos::~PerceptionRos()
@@ -257,6 +337,10 @@ void PerceptionRos::onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg)
                                                               << no_map_reason << "; " << n << " so far");
   }
 
+  if (pending_background_ && sensor_to_map.matrix().allFinite())
+  {
+    checkBackground(sensor_to_map);
+  }
   const perception::SideOutput out = perception_.process(cloud, stamp.toSec(), sensor_to_map, map.get());
   if (!out.map_error.empty())
   {

@@ -11,7 +11,9 @@
 #include "dh_vlm/data/dair_v2x_c.h"
 #include "dh_vlm/data/spd_dataset.h"
 #include "dh_vlm/fusion/query_fusion.h"
+#include "dh_vlm/perception/background_model.h"
 #include "dh_vlm/perception/detection_metrics.h"
+#include "dh_vlm/perception/roadside_sweeps.h"
 #include "dh_vlm/perception/side_perception.h"
 
 #include <nlohmann/json.hpp>
@@ -39,6 +41,46 @@ constexpr double kCarRange = 50.0;
 // --dump: one JSON line per scored frame (output, frame, predictions, labels) for analysis.
 std::FILE* g_dump = nullptr;
 constexpr double kPedestrianRange = 30.0;
+
+// The roadside background (background_model.h): one model per intersection, learned online over
+// the roadside sweeps in time order, started from --background FILE for the file's
+// intersection; --no-background switches it off.
+struct BackgroundSetting
+{
+  bool enabled = true;
+  std::string file;
+  std::map<std::string, std::shared_ptr<dh_vlm::perception::BackgroundModel>> models;
+
+  std::shared_ptr<dh_vlm::perception::BackgroundModel> modelFor(const std::string& intersection,
+                                                                const Eigen::Isometry3d& sensor_to_world)
+  {
+    if (!enabled)
+    {
+      return nullptr;
+    }
+    auto& m = models[intersection];
+    if (!m && !file.empty())
+    {
+      dh_vlm::perception::BackgroundExpectation expect;
+      expect.check_pose = true;
+      expect.sensor_to_world = sensor_to_world;
+      const dh_vlm::perception::BackgroundModel loaded = dh_vlm::perception::BackgroundModel::load(file);
+      if (loaded.identity().intersection == intersection)
+      {
+        dh_vlm::perception::checkBackgroundIdentity(loaded.identity(), expect, file);
+        m = std::make_shared<dh_vlm::perception::BackgroundModel>(loaded);
+      }
+    }
+    if (!m)
+    {
+      m = std::make_shared<dh_vlm::perception::BackgroundModel>(
+          dh_vlm::perception::BackgroundModelConfig(),
+          dh_vlm::perception::BackgroundIdentity{intersection, "", sensor_to_world});
+    }
+    return m;
+  }
+};
+BackgroundSetting g_background;
 
 // The evaluators of one output (a side's detections, its tracks, or the fused set).
 nlohmann::json boxesJson(const std::vector<EvalBox>& boxes)
@@ -299,6 +341,7 @@ struct Evaluation
   Scorer fused{"fused (QueryFusion output in vehicle_lidar, cooperative labels)", true};
   Scorer veh_only{"vehicle side alone against cooperative labels (no fusion)", true};
   Timing veh_time, inf_time, fusion_time;
+  long inf_detections = 0;
   dh_vlm::fusion::FusionCounters fusion_counters;
   int sequences = 0;
 };
@@ -308,7 +351,8 @@ struct Evaluation
 template <typename Frame, typename LoadFn>
 std::map<std::string, SideResult> runSide(dh_vlm::perception::Side side, const std::string& sequence,
                                           const std::vector<const Frame*>& frames, const dh_vlm::data::HdMap* map,
-                                          LoadFn load, Scorer& det, Scorer& trk, Timing& timing)
+                                          LoadFn load, Scorer& det, Scorer& trk, Timing& timing,
+                                          std::shared_ptr<dh_vlm::perception::BackgroundModel> background = nullptr)
 {
   std::map<std::string, SideResult> out;
   std::vector<LabelledFrame> labelled(frames.size());
@@ -326,13 +370,14 @@ std::map<std::string, SideResult> runSide(dh_vlm::perception::Side side, const s
   fillLabelVelocities(labelled);
   dh_vlm::perception::SidePerceptionConfig config = dh_vlm::perception::SidePerceptionConfig::defaults(side);
   dh_vlm::perception::SidePerception perception(config);
+  perception.setBackground(background);
   for (std::size_t k = 0; k < frames.size(); ++k)
   {
     dh_vlm::data::PointCloud cloud;
     load(*frames[k], &cloud, nullptr, nullptr);
     const dh_vlm::perception::SideOutput o =
         perception.process(cloud, labelled[k].stamp, labelled[k].sensor_to_world, map);
-    timing.add(o.timing.detect_ms + o.timing.track_ms + o.timing.queries_ms);
+    timing.add(o.timing.detect_ms + o.timing.track_ms + o.timing.queries_ms + o.timing.background_ms);
     std::vector<EvalBox> dets, agents;
     for (const auto& d : o.detections)
     {
@@ -435,7 +480,11 @@ void evaluateSpd(const std::string& root, const std::string& split, Evaluation& 
             *labels = ds.loadInfrastructureLidarLabels(f);
           }
         },
-        ev.inf_det, ev.inf_trk, ev.inf_time);
+        ev.inf_det, ev.inf_trk, ev.inf_time,
+        iframes.empty() ? nullptr
+                        : g_background.modelFor(seq.intersection_loc, data::orthonormalized(ds.loadInfrastructureCalib(
+                                                                          *iframes.front())
+                                                                          .virtuallidar_to_world)));
 
     // Cooperative pairs: fusion at the vehicle stamp, scored on the cooperative labels.
     std::vector<LabelledFrame> coop;
@@ -513,15 +562,53 @@ void evaluateDairV2xC(const std::string& root, Evaluation& ev)
   perception::SidePerceptionConfig ic = perception::SidePerceptionConfig::defaults(perception::Side::kInfrastructure);
   vc.tracker.min_hits = ic.tracker.min_hits = 1;
   fusion::QueryFusion fusion;
+  // Every roadside sweep in time order (not only the cooperative ones) teaches the background;
+  // the cooperative frames are processed in that order too, each after the sweeps before it.
+  const std::vector<perception::RoadsideSweep> sweeps =
+      g_background.enabled ? perception::readRoadsideSweeps(root, "dair-v2x-c") : std::vector<perception::RoadsideSweep>();
+  std::map<std::string, std::int64_t> sweep_time;
+  for (const perception::RoadsideSweep& s : sweeps)
+  {
+    sweep_time[s.frame_id] = s.timestamp_us;
+  }
+  std::vector<const data::DairV2xCFrame*> frames;
   for (const data::DairV2xCFrame& f : ds.frames())
   {
+    frames.push_back(&f);
+  }
+  std::stable_sort(frames.begin(), frames.end(), [&](const data::DairV2xCFrame* a, const data::DairV2xCFrame* b)
+                   { return sweep_time[a->infrastructure_frame] < sweep_time[b->infrastructure_frame]; });
+  std::size_t learned = 0;
+  for (const data::DairV2xCFrame* fp : frames)
+  {
+    const data::DairV2xCFrame& f = *fp;
     perception::SidePerception veh(vc), inf(ic);
+    if (g_background.enabled && !sweeps.empty())
+    {
+      const perception::RoadsideSweep* own = nullptr;
+      for (const perception::RoadsideSweep& s : sweeps)
+      {
+        own = s.frame_id == f.infrastructure_frame ? &s : own;
+      }
+      const std::string at = own ? own->intersection : sweeps.front().intersection;
+      const auto model = g_background.modelFor(at, perception::loadRoadsidePose(own ? *own : sweeps.front()));
+      for (; learned < sweeps.size() && sweeps[learned].timestamp_us < sweep_time[f.infrastructure_frame]; ++learned)
+      {
+        if (sweeps[learned].intersection == at)
+        {
+          model->update(perception::loadRoadsideCloud(sweeps[learned]));
+        }
+      }
+      learned += learned < sweeps.size() && sweeps[learned].frame_id == f.infrastructure_frame;
+      inf.setBackground(model);
+    }
     const Eigen::Isometry3d veh_to_world = ds.loadVehicleCalib(f).lidarToWorld();
     const Eigen::Isometry3d inf_to_world = data::orthonormalized(ds.infraLidarToWorld(f));
     const perception::SideOutput vo = veh.process(ds.loadVehicleCloud(f), 0.0, veh_to_world, nullptr);
     const perception::SideOutput io = inf.process(ds.loadInfrastructureCloud(f), 0.0, inf_to_world, nullptr);
     ev.veh_time.add(vo.timing.detect_ms + vo.timing.track_ms + vo.timing.queries_ms);
-    ev.inf_time.add(io.timing.detect_ms + io.timing.track_ms + io.timing.queries_ms);
+    ev.inf_time.add(io.timing.detect_ms + io.timing.track_ms + io.timing.queries_ms + io.timing.background_ms);
+    ev.inf_detections += static_cast<long>(io.detections.size());
     fusion::FusionInput in;
     in.vehicle.agents = vo.agents;
     in.infrastructure.agents = io.agents;
@@ -583,6 +670,7 @@ int main(int argc, char** argv)
   bool json = false;
   bool quiet = false;
   std::string dump_path;
+  bool no_background = false;
   CLI::App app{"Scores SidePerception per side and QueryFusion on cooperative pairs against the labels.",
                "evaluate_perception"};
   dh_vlm::tools::configureApp(app);
@@ -596,10 +684,16 @@ int main(int argc, char** argv)
   app.add_flag("--json", json, "print JSON instead of tables");
   app.add_flag("--quiet", quiet, "no progress lines on stderr");
   app.add_option("--dump", dump_path, "also write every scored frame's predictions and labels, one JSON line each");
+  CLI::Option* background_file =
+      app.add_option("--background", g_background.file,
+                     "roadside background file to start from (build_background), for its intersection; default: "
+                     "learned online over the roadside sweeps in time order");
+  app.add_flag("--no-background", no_background, "no roadside background removal")->excludes(background_file);
   if (const auto exit_code = dh_vlm::tools::parseCommandLine(app, argc, argv))
   {
     return *exit_code;
   }
+  g_background.enabled = !no_background;
   try
   {
     if (!dump_path.empty())
@@ -622,6 +716,10 @@ int main(int argc, char** argv)
     // Which outputs a format scores (DAIR-V2X-C: the vehicle side and the fused set on the
     // cooperative labels only).
     const bool spd = format == "spd";
+    if (spd)
+    {
+      ev.inf_detections = ev.inf_det.all.overall().num_pred;
+    }
     if (json)
     {
       nlohmann::json j;
@@ -645,6 +743,9 @@ int main(int argc, char** argv)
       j["timing_ms"] = {{"vehicle_mean", ev.veh_time.mean()},        {"vehicle_max", ev.veh_time.max_ms},
                         {"infrastructure_mean", ev.inf_time.mean()}, {"infrastructure_max", ev.inf_time.max_ms},
                         {"fusion_mean", ev.fusion_time.mean()},      {"fusion_max", ev.fusion_time.max_ms}};
+      j["background"] = g_background.enabled ? (g_background.file.empty() ? "online" : g_background.file) : "off";
+      j["infrastructure_detections_per_sweep"] =
+          ev.inf_time.sweeps > 0 ? double(ev.inf_detections) / ev.inf_time.sweeps : 0.0;
       nlohmann::json reasons = nlohmann::json::object();
       for (int r = 0; r < dh_vlm::fusion::kNumFusionReasons; ++r)
       {
@@ -678,6 +779,10 @@ int main(int argc, char** argv)
           "infrastructure mean %.1f ms max %.1f ms; fusion mean %.3f ms max %.3f ms\n",
           ev.veh_time.mean(), ev.veh_time.max_ms, ev.inf_time.mean(), ev.inf_time.max_ms, ev.fusion_time.mean(),
           ev.fusion_time.max_ms);
+      std::printf("infrastructure detections per sweep %.1f (background: %s)\n",
+                  ev.inf_time.sweeps > 0 ? double(ev.inf_detections) / ev.inf_time.sweeps : 0.0,
+                  g_background.enabled ? (g_background.file.empty() ? "learned online" : g_background.file.c_str())
+                                       : "off");
       std::printf("fusion: %ld calls, %ld fused, %ld vehicle only, %ld complemented, %ld ego boxes dropped\n",
                   ev.fusion_counters.calls, ev.fusion_counters.fused, ev.fusion_counters.vehicle_only,
                   ev.fusion_counters.complemented, ev.fusion_counters[dh_vlm::fusion::FusionReason::kEgoDropped]);

@@ -4,6 +4,7 @@
 #pragma once
 
 #include "dh_vlm/data/types.h"
+#include "dh_vlm/perception/background_model.h"
 #include "dh_vlm/perception/detection.h"
 #include "dh_vlm/perception/ground_filter.h"
 #include "dh_vlm/perception/object_fit.h"
@@ -62,6 +63,8 @@ struct DetectorStats
   int roi_points = 0;
   int voxel_points = 0;
   int ground_points = 0;
+  // Non-ground points that the background model took out before clustering.
+  int background_points = 0;
   int clusters = 0;
   // Clusters that the size rule rejected (walls, hedges, fragments).
   int rejected_clusters = 0;
@@ -74,6 +77,7 @@ struct DetectorStats
   double crop_ms = 0.0;
   double voxel_ms = 0.0;
   double ground_ms = 0.0;
+  double background_ms = 0.0;
   double cluster_ms = 0.0;
   double fit_ms = 0.0;
   double total_ms = 0.0;
@@ -86,7 +90,10 @@ public:
 
   // Detections in the cloud's frame. Intensity and per-point time are not used. An empty cloud
   // (or one with no finite point) gives no detection; this never throws on cloud content.
-  std::vector<Detection> detect(const data::PointCloud& cloud, DetectorStats* stats = nullptr) const;
+  // With a background model, the non-ground points (voxel centroids) that it calls background
+  // are dropped before clustering: the ground filter still sees the whole sweep.
+  std::vector<Detection> detect(const data::PointCloud& cloud, DetectorStats* stats = nullptr,
+                                const BackgroundModel* background = nullptr) const;
 
   const DetectorConfig& config() const
   {

@@ -11,6 +11,7 @@
 #include "dh_vlm/data/hd_map.h"
 #include "dh_vlm/data/types.h"
 #include "dh_vlm/perception/agent_query.h"
+#include "dh_vlm/perception/background_model.h"
 #include "dh_vlm/perception/detection.h"
 #include "dh_vlm/perception/lane_query.h"
 #include "dh_vlm/perception/lidar_detector.h"
@@ -18,6 +19,7 @@
 
 #include <Eigen/Geometry>
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -55,6 +57,9 @@ struct SidePerceptionConfig
   // motion, turns included, does not enter the tracks' motion model; the output is brought back
   // into the sensor frame. false: track in the sensor frame (sensor_to_map unused for tracking).
   bool track_in_map_frame = true;
+  // With a background model set (setBackground; the fixed roadside LiDAR), each sweep is also
+  // learned into it after detection; false uses the model as it is.
+  bool background_update = true;
 
   // The defaults of a side (the same detector and tracker defaults for both; only `side`
   // differs today, so that a side-specific default has one place to go).
@@ -68,6 +73,7 @@ struct SideTiming
   double track_ms = 0.0;
   double queries_ms = 0.0;  // agent queries
   double map_ms = 0.0;      // map queries
+  double background_ms = 0.0;  // learning the sweep into the background model
   double total_ms = 0.0;
 };
 
@@ -115,8 +121,19 @@ public:
   SideOutput process(const data::PointCloud& cloud, double stamp, const Eigen::Isometry3d& sensor_to_map,
                      const data::HdMap* map);
 
-  // Forgets every track (a new sequence).
+  // Forgets every track (a new sequence); the background model stays.
   void reset();
+
+  // The static background removed before clustering (nullptr: none). Shared, so that one model
+  // per intersection outlives the per-sequence front ends of an evaluation.
+  void setBackground(std::shared_ptr<BackgroundModel> background)
+  {
+    background_ = std::move(background);
+  }
+  const BackgroundModel* background() const
+  {
+    return background_.get();
+  }
 
   const SidePerceptionConfig& config() const
   {
@@ -140,6 +157,7 @@ private:
   double last_pose_stamp_ = 0.0;
   bool has_last_pose_ = false;
   int bad_poses_ = 0;
+  std::shared_ptr<BackgroundModel> background_;
 };
 
 }  // namespace perception

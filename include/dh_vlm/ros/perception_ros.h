@@ -24,6 +24,16 @@
 //    (bad_maps).
 // A missing or invalid parameter (side, input_topic, map_source, ...) throws dh_vlm::Error
 // naming it: the nodelet refuses to start.
+//
+// Roadside background (perception::BackgroundModel; infrastructure side only, parameters
+// background, background_file, background_update, background_learning_rate,
+// background_intersection, background_pose_tolerance, background_pose_tolerance_deg): the
+// learned static background is removed before clustering. background_file "" learns online from
+// the first sweep; a file is loaded in the constructor and used once its sensor pose matches
+// tf (map_frame <- the cloud frame) at the first sweep with a pose (until then the sweeps run
+// without it). Fallback, counted (background_fallbacks) and logged as an error naming the file
+// and field: a file that cannot be loaded (missing, truncated, another intersection) or whose
+// pose differs from tf beyond the tolerance is dropped and the background is learned online.
 // Lazy: input_topic is subscribed only while ~queries or ~markers has a subscriber.
 #pragma once
 
@@ -54,6 +64,7 @@ struct PerceptionRosCounters
   long bad_maps = 0;
   long maps = 0;
   long published = 0;
+  long background_fallbacks = 0;
 };
 
 // The core configuration of a side from the private parameters (detector/..., ground/...,
@@ -84,6 +95,9 @@ private:
   void connectionChanged();
   void onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg);
   void onMap(const dh_vlm::HdMap::ConstPtr& msg);
+  void readBackground();
+  // At a sweep with a pose: checks the loaded file's pose against it (once).
+  void checkBackground(const Eigen::Isometry3d& sensor_to_map);
 
   ros::NodeHandle nh_;
   ros::NodeHandle pnh_;
@@ -110,6 +124,11 @@ private:
   std::shared_ptr<const data::HdMap> map_;
   PerceptionRosCounters counters_;
   perception::SidePerception perception_;
+  // The background file's model until its pose has been checked against tf.
+  std::string background_file_;
+  std::shared_ptr<perception::BackgroundModel> pending_background_;
+  perception::BackgroundModelConfig background_config_;
+  perception::BackgroundExpectation background_expect_;
 };
 
 }  // namespace rosglue

@@ -5,6 +5,7 @@
 
 #include "dh_vlm/perception/clustering.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -25,7 +26,8 @@ double msBetween(Clock::time_point a, Clock::time_point b)
 
 LidarDetector::LidarDetector(const DetectorConfig& config) : config_(config), ground_filter_(config.ground) {}
 
-std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, DetectorStats* stats_out) const
+std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, DetectorStats* stats_out,
+                                             const BackgroundModel* background) const
 {
   const Clock::time_point t0 = Clock::now();
   DetectorStats stats;
@@ -87,8 +89,19 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
     }
   }
 
-  const Clock::time_point t_ground = Clock::now();
+  Clock::time_point t_ground = Clock::now();
   stats.ground_ms = msBetween(t_voxel, t_ground);
+  if (background)
+  {
+    const std::size_t before = objects.size();
+    objects.erase(std::remove_if(objects.begin(), objects.end(),
+                                 [background](const Eigen::Vector3f& p) { return background->isBackground(p); }),
+                  objects.end());
+    stats.background_points = static_cast<int>(before - objects.size());
+    const Clock::time_point t_background = Clock::now();
+    stats.background_ms = msBetween(t_ground, t_background);
+    t_ground = t_background;
+  }
 
   ClusteringConfig cc;
   cc.tolerance = config_.cluster_tolerance;

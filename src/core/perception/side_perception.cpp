@@ -71,8 +71,14 @@ SideOutput SidePerception::process(const data::PointCloud& cloud, double stamp, 
   out.stamp = stamp;
 
   auto t = std::chrono::steady_clock::now();
-  out.detections = detector_.detect(cloud, &out.detector);
+  out.detections = detector_.detect(cloud, &out.detector, background_.get());
   out.timing.detect_ms = msSince(t);
+  if (background_ && config_.background_update)
+  {
+    t = std::chrono::steady_clock::now();
+    background_->update(cloud);
+    out.timing.background_ms = msSince(t);
+  }
 
   t = std::chrono::steady_clock::now();
   const bool pose_ok = sensor_to_map.matrix().allFinite();
