@@ -34,19 +34,23 @@ namespace perception
 // The layout of the range image; fixed once a model exists (saved with it).
 struct BackgroundGrid
 {
-  // Cell size (deg). 0.2 deg is 0.17 m at 50 m.
-  double azimuth_resolution_deg = 0.2;
-  double elevation_resolution_deg = 0.2;
+  // Cell size (deg); 0.4 deg is 0.35 m at 50 m. The DAIR-V2X roadside LiDAR does not return
+  // on the same angles every sweep: in 0.2 deg cells the occupancy of a wall splits over
+  // neighbouring cells (about half of the facade points stayed below the fraction), 0.4 deg
+  // cells hold it (measured on the development subset, see perception_background_test).
+  double azimuth_resolution_deg = 0.4;
+  double elevation_resolution_deg = 0.4;
   // Elevation rows cover [min, max) (deg, from the sensor's x-y plane); points outside are
   // never background and never learned.
   double elevation_min_deg = -60.0;
-  double elevation_max_deg = 30.0;
+  double elevation_max_deg = 60.0;
   // Range limits (m): nearer or farther points are never background and never learned.
   double min_range = 1.0;
   double max_range = 250.0;
-  // Range modes per cell: an edge cell sees a pole and the wall behind it; the third keeps
-  // passing traffic from evicting a mode that is still being learned.
-  int modes_per_cell = 3;
+  // Range modes per cell: an edge cell sees a pole and the wall behind it, a cell of road at a
+  // grazing angle spans metres of range; spare modes keep passing traffic from evicting a mode
+  // that is still being learned. 6: of the road and kerb points 3 modes kept 75 %, 6 85 %.
+  int modes_per_cell = 6;
 };
 
 struct BackgroundModelConfig
