@@ -13,6 +13,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -20,6 +21,7 @@
 #include <fstream>
 #include <iterator>
 #include <limits>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -522,6 +524,11 @@ TEST(BackgroundModel, SidePerceptionDropsStaticClutterKeepsMovingCar)
 
 // ---- The real roadside sweeps of the development subset ----
 
+double msSince(std::chrono::steady_clock::time_point t)
+{
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
+}
+
 std::string devSubset()
 {
   return (fs::path(DH_VLM_TEST_DATA_DIR).parent_path().parent_path().parent_path() / "shared" / "data" /
@@ -546,6 +553,8 @@ struct Tally
   long stationary = 0, stationary_kept = 0;
   long other = 0, other_removed = 0;
   long raised = 0, raised_removed = 0;
+  // Object points and kept points per "Class moving|still".
+  std::map<std::string, std::pair<long, long>> by_class;
   void print(const char* name, int sweeps) const
   {
     std::printf(
@@ -555,6 +564,12 @@ struct Tally
         name, sweeps, double(before) / sweeps, double(after) / sweeps, double(moving_kept) / std::max(1L, moving),
         moving, double(stationary_kept) / std::max(1L, stationary), stationary,
         double(other_removed) / std::max(1L, other), other, double(raised_removed) / std::max(1L, raised), raised);
+    std::printf("  object points kept by class:");
+    for (const auto& [name, c] : by_class)
+    {
+      std::printf(" %s %.3f (%ld);", name.c_str(), double(c.second) / c.first, c.first);
+    }
+    std::printf("\n");
   }
 };
 
@@ -580,6 +595,7 @@ TEST(BackgroundModelRealData, DairV2xCRoadsideSweeps)
   // or earlier at the end) lies more than 1 m from it: >= 2 m/s. No track ids in DAIR-V2X-C.
   const int n = static_cast<int>(sweeps.size());
   std::vector<std::vector<bool>> moving(n);
+  int labels_moving = 0, labels_still = 0;
   for (int k = 0; k < n; ++k)
   {
     const int o = k + 5 < n ? k + 5 : k - 5;
@@ -594,8 +610,10 @@ TEST(BackgroundModelRealData, DairV2xCRoadsideSweeps)
         }
       }
       moving[k].push_back(nearest > 1.0);
+      (nearest > 1.0 ? labels_moving : labels_still) += 1;
     }
   }
+  std::printf("labels: %d moving, %d standing still (over the %d sweeps)\n", labels_moving, labels_still, n);
   // Points in a label's box (its lowest 0.2 m left out: road returns) are object points; points
   // farther than 0.5 m from every box are non-object points.
   const auto tally = [&](const BackgroundModel& model, int k, Tally& t)
@@ -619,6 +637,9 @@ TEST(BackgroundModelRealData, DairV2xCRoadsideSweeps)
       {
         (moving[k][in] ? t.moving : t.stationary) += 1;
         (moving[k][in] ? t.moving_kept : t.stationary_kept) += !bg;
+        auto& c = t.by_class[dh_vlm::data::objectClassName(labels[k][in].type) + (moving[k][in] ? " moving" : " still")];
+        c.first += 1;
+        c.second += !bg;
       }
       else if (!near)
       {
@@ -635,31 +656,25 @@ TEST(BackgroundModelRealData, DairV2xCRoadsideSweeps)
 
   // Learned over all 36 sweeps, then applied to each (a model built from the record, as
   // build_background does).
-  BackgroundModelConfig cfg;
-  if (getenv("AZ")) cfg.grid.azimuth_resolution_deg = atof(getenv("AZ"));
-  if (getenv("EL")) cfg.grid.elevation_resolution_deg = atof(getenv("EL"));
-  if (getenv("NB")) cfg.neighbour_cells = atoi(getenv("NB"));
-  if (getenv("FR")) cfg.background_fraction = atof(getenv("FR"));
-  if (getenv("TOL")) cfg.range_tolerance = atof(getenv("TOL"));
-  if (getenv("TOLM")) cfg.range_tolerance_per_metre = atof(getenv("TOLM"));
-  if (getenv("K")) cfg.grid.modes_per_cell = atoi(getenv("K"));
-  BackgroundModel batch(cfg);
+  BackgroundModel batch;
+  const auto t0 = std::chrono::steady_clock::now();
   for (const PointCloud& c : clouds)
   {
     batch.update(c);
   }
+  const double update_ms = msSince(t0) / n;
   Tally b;
   for (int k = 0; k < n; ++k)
   {
     tally(batch, k, b);
   }
-  std::printf("modes: %zu active, %zu background (of %d cells x %d)\n", batch.activeModes(), batch.backgroundModes(),
-              batch.rows() * batch.columns(), batch.config().grid.modes_per_cell);
+  std::printf("modes: %zu active, %zu background (of %d cells x %d); update %.2f ms per sweep\n", batch.activeModes(),
+              batch.backgroundModes(), batch.rows() * batch.columns(), batch.config().grid.modes_per_cell, update_ms);
   b.print("learned on all sweeps", n);
 
   // Online, as the roadside front end runs: each sweep filtered with what the sweeps before
   // it taught, then learned; scored from min_sweeps on.
-  BackgroundModel online(cfg);
+  BackgroundModel online;
   Tally o;
   int scored = 0;
   for (int k = 0; k < n; ++k)
@@ -676,82 +691,34 @@ TEST(BackgroundModelRealData, DairV2xCRoadsideSweeps)
   // Detections per sweep of the roadside detector without and with the learned model.
   const LidarDetector detector(SidePerceptionConfig::defaults(Side::kInfrastructure).detector);
   long without = 0, with = 0;
+  double without_ms = 0.0, with_ms = 0.0, lookup_ms = 0.0;
   for (int k = 0; k < n; ++k)
   {
-    without += static_cast<long>(detector.detect(clouds[k]).size());
-    with += static_cast<long>(detector.detect(clouds[k], nullptr, &batch).size());
+    DetectorStats st;
+    without += static_cast<long>(detector.detect(clouds[k], &st).size());
+    without_ms += st.total_ms;
+    with += static_cast<long>(detector.detect(clouds[k], &st, &batch).size());
+    with_ms += st.total_ms;
+    lookup_ms += st.background_ms;
   }
-  std::printf("roadside detections per sweep: %.1f without the background, %.1f with it (learned on all sweeps)\n",
-              double(without) / n, double(with) / n);
+  std::printf(
+      "roadside detections per sweep: %.1f without the background, %.1f with it (learned on all sweeps); detector "
+      "%.1f ms -> %.1f ms per sweep (of it %.2f ms background lookup)\n",
+      double(without) / n, double(with) / n, without_ms / n, with_ms / n, lookup_ms / n);
 
-  // Thresholds from the measured values with a margin (see the report printed above).
+  // Thresholds a little under the values measured with the defaults (learned on all sweeps /
+  // online): moving-object points kept 0.977 / 0.981, non-object points removed 0.848 / 0.825,
+  // of them above the road 0.965 / 0.959, detections 140.7 -> 30.9 per sweep. Objects that
+  // stand still through the record (parked cars, cones, vehicles waiting at the light) are
+  // background: 1.7 % / 2.1 % of their points are kept (printed, not asserted).
   ASSERT_GT(b.moving, 1000);
-  EXPECT_GE(double(b.moving_kept) / b.moving, 0.90);
+  EXPECT_GE(double(b.moving_kept) / b.moving, 0.95);
   EXPECT_GE(double(b.other_removed) / b.other, 0.80);
-  EXPECT_GE(double(o.moving_kept) / o.moving, 0.90);
-  EXPECT_GE(double(o.other_removed) / o.other, 0.80);
-  EXPECT_LT(with * 2, without);
+  EXPECT_GE(double(b.raised_removed) / b.raised, 0.93);
+  EXPECT_GE(double(o.moving_kept) / o.moving, 0.95);
+  EXPECT_GE(double(o.other_removed) / o.other, 0.78);
+  EXPECT_GE(double(o.raised_removed) / o.raised, 0.93);
+  EXPECT_LT(with * 3, without);
 }
 
-}  // namespace
-
-namespace
-{
-TEST(BackgroundDiag, Diag)
-{
-  using namespace dh_vlm::perception;
-  const std::string root = devSubset();
-  const std::vector<RoadsideSweep> sweeps = readRoadsideSweeps(root, "dair-v2x-c");
-  std::vector<PointCloud> clouds;
-  for (const RoadsideSweep& s : sweeps) clouds.push_back(loadRoadsideCloud(s));
-  BackgroundModelConfig cfg;
-  if (getenv("AZ")) cfg.grid.azimuth_resolution_deg = atof(getenv("AZ"));
-  if (getenv("EL")) cfg.grid.elevation_resolution_deg = atof(getenv("EL"));
-  if (getenv("NB")) cfg.neighbour_cells = atoi(getenv("NB"));
-  if (getenv("FR")) cfg.background_fraction = atof(getenv("FR"));
-  if (getenv("TOL")) cfg.range_tolerance = atof(getenv("TOL"));
-  if (getenv("TOLM")) cfg.range_tolerance_per_metre = atof(getenv("TOLM"));
-  BackgroundModel m(cfg);
-  for (auto& c : clouds) m.update(c);
-  // range bins 0-10,10-20,20-40,40-80,80+
-  const double edges[] = {0, 10, 20, 40, 80, 1e9};
-  long tot[5] = {}, out[5] = {}, nomode[5] = {}, weak[5] = {}, bg[5] = {};
-  long hist[10] = {};
-  double elmin = 1e9, elmax = -1e9;
-  const PointCloud& c = clouds[20];
-  for (const auto& p : c.points)
-  {
-    if (getenv("ZMIN") && p.z() < atof(getenv("ZMIN"))) continue;
-    const double r = p.norm();
-    int b = 0;
-    while (r >= edges[b + 1]) ++b;
-    ++tot[b];
-    elmin = std::min(elmin, std::asin(p.z() / r) * 180 / kPi);
-    elmax = std::max(elmax, std::asin(p.z() / r) * 180 / kPi);
-    float rr;
-    const int cell = m.cellOf(p, &rr);
-    if (cell < 0) { ++out[b]; continue; }
-    if (m.isBackground(p)) { ++bg[b]; }
-    float best = 0; bool any = false;
-    for (int k = 0; k < 3; ++k)
-      if (m.modeWeight(cell, k) > 0 && std::abs(m.modeRange(cell, k) - rr) <= std::max(0.3f, 0.01f * rr)) { any = true; best = std::max(best, m.modeWeight(cell, k)); }
-    if (!any) ++nomode[b]; else { hist[std::min(9, int(best * 10))]++; if (best < cfg.background_fraction) ++weak[b]; }
-  }
-  std::printf("elevation %.2f .. %.2f\n", elmin, elmax);
-  for (int b = 0; b < 5; ++b) std::printf("range %g-%g: %ld pts, out %ld, nomode %ld, weak %ld, bg %ld (%.3f)\n", edges[b], edges[b+1], tot[b], out[b], nomode[b], weak[b], bg[b], double(bg[b]) / std::max(1L, tot[b]));
-  for (int k = 0; k < 10; ++k) std::printf("w %.1f: %ld\n", k / 10.0, hist[k]);
-  // angular structure: distinct azimuths of points in a thin elevation band
-  std::vector<double> az;
-  for (const auto& p : c.points) { const double r = p.norm(); const double el = std::asin(p.z() / r) * 180 / kPi; if (el > -5.0 && el < -4.9 && r > 20) az.push_back(std::atan2(p.y(), p.x()) * 180 / kPi); }
-  std::sort(az.begin(), az.end());
-  std::printf("band -5..-4.9: %zu points; first az diffs:", az.size());
-  for (size_t i = 1; i < std::min<size_t>(az.size(), 30); ++i) std::printf(" %.3f", az[i] - az[i-1]);
-  std::printf("\n");
-  std::vector<double> els;
-  for (const auto& p : c.points) { const double r = p.norm(); const double a = std::atan2(p.y(), p.x()) * 180 / kPi; if (a > 10.0 && a < 10.05 && r > 10) els.push_back(std::asin(p.z() / r) * 180 / kPi); }
-  std::sort(els.begin(), els.end());
-  std::printf("az 10..10.05: %zu points; els:", els.size());
-  for (size_t i = 0; i < std::min<size_t>(els.size(), 60); ++i) std::printf(" %.2f", els[i]);
-  std::printf("\n");
-}
 }  // namespace

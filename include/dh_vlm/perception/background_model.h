@@ -11,9 +11,12 @@
 // that occlusion does not erase the background. a = max(1 / n, learning_rate), n = sweeps seen:
 // a plain running fraction over the first 1 / learning_rate sweeps, then exponential
 // forgetting with a time constant of 1 / learning_rate sweeps (300 s at 10 Hz by default).
-// Objects standing still for a small part of that window (a red light) stay below the
-// fraction; an object standing still since the model started learning is background (see the
-// report of the dev subset in background_model.cpp's tests).
+// Standing still. Once the rate is at its floor a, a new object's weight after t sweeps is
+// 1 - (1 - a)^t: it reaches the default 0.6 after 0.92 / a sweeps (4.6 min at 10 Hz), so a car
+// waiting at a red light stays foreground. While the model is young (a = 1 / n) an object is
+// background once it has stood still in 60 % of the sweeps seen so far: a car parked, or
+// waiting, since learning started is (test/core/perception_background_test.cpp measures it on
+// the real roadside sweeps).
 //
 // The model is saved to one file per intersection, with what it was built for (intersection,
 // LiDAR id, sensor pose); loading refuses another intersection or a moved sensor.
@@ -184,16 +187,17 @@ public:
   int cellOf(const Eigen::Vector3f& p, float* range = nullptr) const;
   float modeWeight(int cell, int mode) const
   {
-    return weight_[static_cast<std::size_t>(cell) * modes_ + mode];
+    return cells_[static_cast<std::size_t>(cell) * modes_ + mode].weight;
   }
   float modeRange(int cell, int mode) const
   {
-    return range_[static_cast<std::size_t>(cell) * modes_ + mode];
+    return cells_[static_cast<std::size_t>(cell) * modes_ + mode].range;
   }
 
 private:
   float tolerance(float range) const;
   bool matchesBackground(int cell, float range) const;
+  void cacheConfig();
 
   BackgroundModelConfig config_;
   BackgroundIdentity identity_;
@@ -201,14 +205,31 @@ private:
   int cols_ = 0;
   int modes_ = 0;
   std::int64_t sweeps_ = 0;
-  // Per cell x mode (weight 0: empty slot).
-  std::vector<float> range_;
-  std::vector<float> weight_;
-  // Scratch of update(): per cell the nearest return of this sweep, and per mode whether it
-  // was hit; touched_ lists the cells that returned a point.
-  std::vector<float> nearest_;
-  std::vector<float> unmatched_;
-  std::vector<std::uint8_t> hit_;
+  // config_ in the hot loops' terms (single precision, reciprocals).
+  float inv_azimuth_res_ = 0.0f;
+  float inv_elevation_res_ = 0.0f;
+  float elevation_min_ = 0.0f;
+  float tolerance_ = 0.0f;
+  float tolerance_per_metre_ = 0.0f;
+  float fraction_ = 0.0f;
+  struct Mode
+  {
+    float range = 0.0f;
+    float weight = 0.0f;  // 0: empty slot
+  };
+  // Scratch of update() per cell: the nearest return of this sweep, the nearest that matched
+  // no mode, and a bit per mode that was hit.
+  struct Scratch
+  {
+    float nearest;
+    float unmatched;
+    std::uint8_t hits;
+  };
+  // Per cell x mode, a cell's modes side by side (one cache line for 6 modes): the update and
+  // the lookup touch one or a few cells per point.
+  std::vector<Mode> cells_;
+  std::vector<Scratch> scratch_;
+  // Cells that returned a point in this sweep.
   std::vector<int> touched_;
   // Cells holding at least one mode (kept sorted on demand).
   std::vector<std::uint8_t> has_modes_;

@@ -44,6 +44,30 @@ constexpr float kPruneWeight = 1e-4f;
 constexpr double kPi = 3.14159265358979323846;
 constexpr float kInf = std::numeric_limits<float>::infinity();
 
+// atan2 to within 1e-5 rad (6e-4 deg, far below a cell) at a fraction of std::atan2's cost:
+// the cell of every point of every sweep is computed (minimax polynomial on [0, 1]).
+float fastAtan2(float y, float x)
+{
+  const float ax = std::abs(x), ay = std::abs(y);
+  const float mx = std::max(ax, ay), mn = std::min(ax, ay);
+  if (mx == 0.0f)
+  {
+    return 0.0f;
+  }
+  const float t = mn / mx;
+  const float s = t * t;
+  float r = ((-0.0464964749f * s + 0.15931422f) * s - 0.327622764f) * s * t + t;
+  if (ay > ax)
+  {
+    r = 1.57079637f - r;
+  }
+  if (x < 0.0f)
+  {
+    r = 3.14159274f - r;
+  }
+  return y < 0.0f ? -r : r;
+}
+
 void checkConfig(const BackgroundModelConfig& c, const std::string& file)
 {
   const BackgroundGrid& g = c.grid;
@@ -241,12 +265,10 @@ BackgroundModel::BackgroundModel(const BackgroundModelConfig& config, const Back
   rows_ = static_cast<int>(std::ceil((g.elevation_max_deg - g.elevation_min_deg) / g.elevation_resolution_deg));
   modes_ = g.modes_per_cell;
   const std::size_t cells = static_cast<std::size_t>(rows_) * cols_;
-  range_.assign(cells * modes_, 0.0f);
-  weight_.assign(cells * modes_, 0.0f);
-  nearest_.assign(cells, kInf);
-  unmatched_.assign(cells, kInf);
-  hit_.assign(cells * modes_, 0);
+  cells_.assign(cells * modes_, Mode());
+  scratch_.assign(cells, Scratch{kInf, kInf, 0});
   has_modes_.assign(cells, 0);
+  cacheConfig();
 }
 
 void BackgroundModel::setConfig(const BackgroundModelConfig& config)
@@ -257,6 +279,18 @@ void BackgroundModel::setConfig(const BackgroundModelConfig& config)
   }
   checkConfig(config, "");
   config_ = config;
+  cacheConfig();
+}
+
+void BackgroundModel::cacheConfig()
+{
+  const BackgroundGrid& g = config_.grid;
+  inv_azimuth_res_ = static_cast<float>(1.0 / g.azimuth_resolution_deg);
+  inv_elevation_res_ = static_cast<float>(1.0 / g.elevation_resolution_deg);
+  elevation_min_ = static_cast<float>(g.elevation_min_deg);
+  tolerance_ = static_cast<float>(config_.range_tolerance);
+  tolerance_per_metre_ = static_cast<float>(config_.range_tolerance_per_metre);
+  fraction_ = static_cast<float>(config_.background_fraction);
 }
 
 int BackgroundModel::cellOf(const Eigen::Vector3f& p, float* range_out) const
@@ -271,18 +305,19 @@ int BackgroundModel::cellOf(const Eigen::Vector3f& p, float* range_out) const
   {
     return -1;
   }
-  const double elevation = std::asin(std::max(-1.0f, std::min(1.0f, p.z() / r))) * 180.0 / kPi;
-  const int row = static_cast<int>(std::floor((elevation - g.elevation_min_deg) / g.elevation_resolution_deg));
+  constexpr float kDeg = static_cast<float>(180.0 / kPi);
+  const float elevation = fastAtan2(p.z(), std::sqrt(p.x() * p.x() + p.y() * p.y())) * kDeg;
+  const int row = static_cast<int>(std::floor((elevation - elevation_min_) * inv_elevation_res_));
   if (row < 0 || row >= rows_)
   {
     return -1;
   }
-  double azimuth = std::atan2(p.y(), p.x()) * 180.0 / kPi;  // (-180, 180]
-  if (azimuth < 0.0)
+  float azimuth = fastAtan2(p.y(), p.x()) * kDeg;  // [-180, 180]
+  if (azimuth < 0.0f)
   {
-    azimuth += 360.0;
+    azimuth += 360.0f;
   }
-  int col = static_cast<int>(std::floor(azimuth / g.azimuth_resolution_deg));
+  int col = static_cast<int>(std::floor(azimuth * inv_azimuth_res_));
   col = std::min(std::max(col, 0), cols_ - 1);
   if (range_out)
   {
@@ -293,7 +328,7 @@ int BackgroundModel::cellOf(const Eigen::Vector3f& p, float* range_out) const
 
 float BackgroundModel::tolerance(float range) const
 {
-  return static_cast<float>(std::max(config_.range_tolerance, config_.range_tolerance_per_metre * range));
+  return std::max(tolerance_, tolerance_per_metre_ * range);
 }
 
 void BackgroundModel::update(const data::PointCloud& cloud)
@@ -313,22 +348,23 @@ void BackgroundModel::update(const std::vector<Eigen::Vector3f>& points)
     {
       continue;
     }
-    if (nearest_[c] == kInf)
+    Scratch& sc = scratch_[c];
+    if (sc.nearest == kInf)
     {
       touched_.push_back(c);
     }
-    nearest_[c] = std::min(nearest_[c], r);
-    const std::size_t base = static_cast<std::size_t>(c) * modes_;
+    sc.nearest = std::min(sc.nearest, r);
+    Mode* modes = &cells_[static_cast<std::size_t>(c) * modes_];
     const float tol = tolerance(r);
     int best = -1;
     float best_diff = kInf;
     for (int m = 0; m < modes_; ++m)
     {
-      if (weight_[base + m] <= 0.0f)
+      if (modes[m].weight <= 0.0f)
       {
         continue;
       }
-      const float diff = std::abs(r - range_[base + m]);
+      const float diff = std::abs(r - modes[m].range);
       if (diff <= tol && diff < best_diff)
       {
         best = m;
@@ -337,37 +373,35 @@ void BackgroundModel::update(const std::vector<Eigen::Vector3f>& points)
     }
     if (best < 0)
     {
-      unmatched_[c] = std::min(unmatched_[c], r);
+      sc.unmatched = std::min(sc.unmatched, r);
       continue;
     }
-    if (!hit_[base + best])
+    const std::uint8_t bit = static_cast<std::uint8_t>(1u << best);
+    if (!(sc.hits & bit))
     {
       // The first return of the sweep at this mode moves its range (at most once per sweep, as
       // its weight).
-      hit_[base + best] = 1;
-      range_[base + best] += a * (r - range_[base + best]);
+      sc.hits |= bit;
+      modes[best].range += a * (r - modes[best].range);
     }
   }
   // New modes: one per cell and sweep (its nearest unmatched return) in an empty slot or in
   // place of the weakest mode when that is not background.
   for (const int c : touched_)
   {
-    if (unmatched_[c] == kInf)
+    Scratch& sc = scratch_[c];
+    if (sc.unmatched == kInf)
     {
       continue;
     }
-    const std::size_t base = static_cast<std::size_t>(c) * modes_;
+    Mode* modes = &cells_[static_cast<std::size_t>(c) * modes_];
     int slot = -1;
     float weakest = kInf;
     for (int m = 0; m < modes_; ++m)
     {
-      if (hit_[base + m])
+      if (!(sc.hits & (1u << m)) && modes[m].weight < weakest)
       {
-        continue;
-      }
-      if (weight_[base + m] < weakest)
-      {
-        weakest = weight_[base + m];
+        weakest = modes[m].weight;
         slot = m;
       }
     }
@@ -375,9 +409,9 @@ void BackgroundModel::update(const std::vector<Eigen::Vector3f>& points)
     {
       continue;
     }
-    range_[base + slot] = unmatched_[c];
-    weight_[base + slot] = 0.0f;
-    hit_[base + slot] = 1;
+    modes[slot].range = sc.unmatched;
+    modes[slot].weight = 0.0f;
+    sc.hits |= static_cast<std::uint8_t>(1u << slot);
     if (!has_modes_[c])
     {
       has_modes_[c] = 1;
@@ -389,16 +423,17 @@ void BackgroundModel::update(const std::vector<Eigen::Vector3f>& points)
   for (std::size_t k = 0; k < active_cells_.size();)
   {
     const int c = active_cells_[k];
-    const std::size_t base = static_cast<std::size_t>(c) * modes_;
+    Mode* modes = &cells_[static_cast<std::size_t>(c) * modes_];
+    const Scratch& sc = scratch_[c];
     bool any = false;
     for (int m = 0; m < modes_; ++m)
     {
-      float& w = weight_[base + m];
-      if (hit_[base + m])
+      float& w = modes[m].weight;
+      if (sc.hits & (1u << m))
       {
         w += a * (1.0f - w);
       }
-      else if (w > 0.0f && !(nearest_[c] < range_[base + m] - tolerance(range_[base + m])))
+      else if (w > 0.0f && !(sc.nearest < modes[m].range - tolerance(modes[m].range)))
       {
         w -= a * w;
         if (w < kPruneWeight)
@@ -419,21 +454,18 @@ void BackgroundModel::update(const std::vector<Eigen::Vector3f>& points)
   }
   for (const int c : touched_)
   {
-    nearest_[c] = kInf;
-    unmatched_[c] = kInf;
-    std::fill_n(hit_.begin() + static_cast<std::ptrdiff_t>(c) * modes_, modes_, 0);
+    scratch_[c] = Scratch{kInf, kInf, 0};
   }
   touched_.clear();
 }
 
 bool BackgroundModel::matchesBackground(int cell, float range) const
 {
-  const std::size_t base = static_cast<std::size_t>(cell) * modes_;
+  const Mode* modes = &cells_[static_cast<std::size_t>(cell) * modes_];
   const float tol = tolerance(range);
   for (int m = 0; m < modes_; ++m)
   {
-    const float w = weight_[base + m];
-    if (w > 0.0f && w >= config_.background_fraction && std::abs(range - range_[base + m]) <= tol)
+    if (modes[m].weight >= fraction_ && modes[m].weight > 0.0f && std::abs(range - modes[m].range) <= tol)
     {
       return true;
     }
@@ -509,14 +541,13 @@ data::PointCloud BackgroundModel::filter(const data::PointCloud& cloud, Backgrou
 
 std::size_t BackgroundModel::activeModes() const
 {
-  return static_cast<std::size_t>(std::count_if(weight_.begin(), weight_.end(), [](float w) { return w > 0.0f; }));
+  return static_cast<std::size_t>(std::count_if(cells_.begin(), cells_.end(), [](const Mode& m) { return m.weight > 0.0f; }));
 }
 
 std::size_t BackgroundModel::backgroundModes() const
 {
-  const float f = static_cast<float>(config_.background_fraction);
-  return static_cast<std::size_t>(
-      std::count_if(weight_.begin(), weight_.end(), [f](float w) { return w > 0.0f && w >= f; }));
+  return static_cast<std::size_t>(std::count_if(cells_.begin(), cells_.end(), [this](const Mode& m)
+                                                { return m.weight > 0.0f && m.weight >= fraction_; }));
 }
 
 void BackgroundModel::save(const std::string& path) const
@@ -535,9 +566,9 @@ void BackgroundModel::save(const std::string& path) const
     }
   }
   std::vector<std::uint32_t> slots;
-  for (std::size_t s = 0; s < weight_.size(); ++s)
+  for (std::size_t s = 0; s < cells_.size(); ++s)
   {
-    if (weight_[s] > 0.0f)
+    if (cells_[s].weight > 0.0f)
     {
       slots.push_back(static_cast<std::uint32_t>(s));
     }
@@ -572,8 +603,8 @@ void BackgroundModel::save(const std::string& path) const
   for (const std::uint32_t s : slots)
   {
     putRaw<std::uint32_t>(bytes, s);
-    putRaw<float>(bytes, range_[s]);
-    putRaw<float>(bytes, weight_[s]);
+    putRaw<float>(bytes, cells_[s].range);
+    putRaw<float>(bytes, cells_[s].weight);
   }
   putRaw<std::uint64_t>(bytes, fnv1a(bytes.data(), bytes.size()));
   // Written next to the target and renamed, so that a reader never sees half a file.
@@ -687,7 +718,7 @@ BackgroundModel BackgroundModel::load(const std::string& path, const BackgroundE
   checkBackgroundIdentity(identity, expect, path);
 
   BackgroundModel model(config, identity);
-  const std::size_t slots = model.weight_.size();
+  const std::size_t slots = model.cells_.size();
   if (modes < 0 || static_cast<std::uint64_t>(modes) > slots)
   {
     throw Error(path, "modes", "must be 0.." + std::to_string(slots) + ", got " + std::to_string(modes));
@@ -724,8 +755,8 @@ BackgroundModel BackgroundModel::load(const std::string& path, const BackgroundE
       throw Error(path, field, "range must be finite >= 0 and weight in (0, 1]");
     }
     previous = s;
-    model.range_[s] = r;
-    model.weight_[s] = w;
+    model.cells_[s].range = r;
+    model.cells_[s].weight = w;
     const int c = static_cast<int>(s / static_cast<std::uint32_t>(model.modes_));
     if (!model.has_modes_[c])
     {
