@@ -275,7 +275,8 @@ if(CATKIN_ENABLE_TESTING)
                   --no-point-stats MALFORMED --queries bogus ARGS --root %TMP%/none --out %TMP%/ds)
   dh_vlm_cli_test(make_qa FLAGS --dataset --out --stride --max-candidates --stats-json MALFORMED --stride x
                   ARGS --dataset %TMP%/none --out %TMP%/qa.jsonl)
-  dh_vlm_cli_test(evaluate_perception FLAGS --root --format --split --json --quiet --dump MALFORMED --split bogus
+  dh_vlm_cli_test(evaluate_perception FLAGS --root --format --split --json --quiet --dump --background --no-background
+                  MALFORMED --split bogus
                   ARGS --root %TMP% --format spd)
   dh_vlm_cli_test(evaluate_planning FLAGS --root --dataset --split --queries --mode --ratio --encoding
                   --max-guidance-age --infra-model --ego-model --max-samples --advice-tokens --threads --json

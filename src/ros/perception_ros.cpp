@@ -194,8 +194,8 @@ void PerceptionRos::checkBackground(const Eigen::Isometry3d& sensor_to_map)
       std::lock_guard<std::mutex> lock(state_mutex_);
       ++counters_.background_fallbacks;
     }
-    ROS_ERROR_STREAM(pnh_.getNamespace() << ": roadside background dropped, learning it online instead: "
-                                         << e.what() << " (tf " << map_frame_ << " <- sensor)");
+    ROS_ERROR_STREAM(pnh_.getNamespace() << ": roadside background dropped, learning it online instead: " << e.what()
+                                         << " (tf " << map_frame_ << " <- sensor)");
     perception::BackgroundIdentity identity = pending_background_->identity();
     identity.sensor_to_world = sensor_to_map;
     perception_.setBackground(std::make_shared<perception::BackgroundModel>(background_config_, identity));

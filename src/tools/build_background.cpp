@@ -65,8 +65,7 @@ void printPoseSpread(const Eigen::Isometry3d& reference, const std::vector<Eigen
     t = std::max(t, d.translation);
     r = std::max(r, d.rotation_deg);
   }
-  std::printf("sensor pose: %zu values, largest difference from the one saved %.3f m, %.3f deg\n", poses.size(), t,
-              r);
+  std::printf("sensor pose: %zu values, largest difference from the one saved %.3f m, %.3f deg\n", poses.size(), t, r);
 }
 
 // The sweeps of the bag: the pose is the first world -> sensor edge on /tf_static or /tf.
@@ -118,7 +117,8 @@ Learned learnBag(const Arguments& a, BackgroundModel& model, BackgroundIdentity&
     }
     catch (const Error& e)
     {
-      throw Error(a.bag, a.topic, std::string("sweep at ") + std::to_string(msg->header.stamp.toSec()) + ": " + e.what());
+      throw Error(a.bag, a.topic,
+                  std::string("sweep at ") + std::to_string(msg->header.stamp.toSec()) + ": " + e.what());
     }
     model.update(cloud);
     ++l.sweeps;
@@ -159,8 +159,8 @@ Learned learnRoot(const Arguments& a, BackgroundModel& model, BackgroundIdentity
       {
         list += " " + i;
       }
-      throw Error(a.root, "intersection_loc", "the root holds several intersections (" + list.substr(1) +
-                                                  "): name one with --intersection");
+      throw Error(a.root, "intersection_loc",
+                  "the root holds several intersections (" + list.substr(1) + "): name one with --intersection");
     }
     identity.intersection = *intersections.begin();
   }
@@ -218,9 +218,8 @@ int main(int argc, char** argv)
       "build_background"};
   dh_vlm::tools::configureApp(app);
   CLI::Option* bag = app.add_option("--bag", a.bag, "rosbag with the roadside sweeps and tf")->check(CLI::ExistingFile);
-  CLI::Option* root = app.add_option("--root", a.root, "data set root instead of a bag")
-                          ->check(CLI::ExistingDirectory)
-                          ->excludes(bag);
+  CLI::Option* root =
+      app.add_option("--root", a.root, "data set root instead of a bag")->check(CLI::ExistingDirectory)->excludes(bag);
   app.add_option("--format", a.format, "layout of --root")
       ->check(CLI::IsMember({"dair-v2x-c", "spd"}))
       ->capture_default_str();
@@ -273,8 +272,8 @@ int main(int argc, char** argv)
     model.setIdentity(identity);
     model.save(a.out);
     std::printf("build_background: %s: intersection %s, LiDAR %s, %ld sweeps (%.0f points each) learned\n",
-                a.out.c_str(), identity.intersection.c_str(), identity.lidar_id.empty() ? "-" : identity.lidar_id.c_str(),
-                l.sweeps, double(l.points) / l.sweeps);
+                a.out.c_str(), identity.intersection.c_str(),
+                identity.lidar_id.empty() ? "-" : identity.lidar_id.c_str(), l.sweeps, double(l.points) / l.sweeps);
     std::printf("modes: %zu active, %zu background; file %.1f MB\n", model.activeModes(), model.backgroundModes(),
                 std::filesystem::file_size(a.out) / 1e6);
     const Eigen::Vector3d t = identity.sensor_to_world.translation();

@@ -44,7 +44,7 @@ constexpr double kPedestrianRange = 30.0;
 
 // The roadside background (background_model.h): one model per intersection, learned online over
 // the roadside sweeps in time order, started from --background FILE for the file's
-// intersection; --no-background switches it off.
+// intersection (a file of another intersection is refused); --no-background switches it off.
 struct BackgroundSetting
 {
   bool enabled = true;
@@ -61,15 +61,13 @@ struct BackgroundSetting
     auto& m = models[intersection];
     if (!m && !file.empty())
     {
+      // Another intersection or a moved sensor is refused (the error names the file and field).
       dh_vlm::perception::BackgroundExpectation expect;
+      expect.intersection = intersection;
       expect.check_pose = true;
       expect.sensor_to_world = sensor_to_world;
-      const dh_vlm::perception::BackgroundModel loaded = dh_vlm::perception::BackgroundModel::load(file);
-      if (loaded.identity().intersection == intersection)
-      {
-        dh_vlm::perception::checkBackgroundIdentity(loaded.identity(), expect, file);
-        m = std::make_shared<dh_vlm::perception::BackgroundModel>(loaded);
-      }
+      m = std::make_shared<dh_vlm::perception::BackgroundModel>(
+          dh_vlm::perception::BackgroundModel::load(file, expect));
     }
     if (!m)
     {
@@ -481,10 +479,11 @@ void evaluateSpd(const std::string& root, const std::string& split, Evaluation& 
           }
         },
         ev.inf_det, ev.inf_trk, ev.inf_time,
-        iframes.empty() ? nullptr
-                        : g_background.modelFor(seq.intersection_loc, data::orthonormalized(ds.loadInfrastructureCalib(
-                                                                          *iframes.front())
-                                                                          .virtuallidar_to_world)));
+        iframes.empty()
+            ? nullptr
+            : g_background.modelFor(
+                  seq.intersection_loc,
+                  data::orthonormalized(ds.loadInfrastructureCalib(*iframes.front()).virtuallidar_to_world)));
 
     // Cooperative pairs: fusion at the vehicle stamp, scored on the cooperative labels.
     std::vector<LabelledFrame> coop;
@@ -564,8 +563,9 @@ void evaluateDairV2xC(const std::string& root, Evaluation& ev)
   fusion::QueryFusion fusion;
   // Every roadside sweep in time order (not only the cooperative ones) teaches the background;
   // the cooperative frames are processed in that order too, each after the sweeps before it.
-  const std::vector<perception::RoadsideSweep> sweeps =
-      g_background.enabled ? perception::readRoadsideSweeps(root, "dair-v2x-c") : std::vector<perception::RoadsideSweep>();
+  const std::vector<perception::RoadsideSweep> sweeps = g_background.enabled
+                                                            ? perception::readRoadsideSweeps(root, "dair-v2x-c")
+                                                            : std::vector<perception::RoadsideSweep>();
   std::map<std::string, std::int64_t> sweep_time;
   for (const perception::RoadsideSweep& s : sweeps)
   {
@@ -576,7 +576,8 @@ void evaluateDairV2xC(const std::string& root, Evaluation& ev)
   {
     frames.push_back(&f);
   }
-  std::stable_sort(frames.begin(), frames.end(), [&](const data::DairV2xCFrame* a, const data::DairV2xCFrame* b)
+  std::stable_sort(frames.begin(), frames.end(),
+                   [&](const data::DairV2xCFrame* a, const data::DairV2xCFrame* b)
                    { return sweep_time[a->infrastructure_frame] < sweep_time[b->infrastructure_frame]; });
   std::size_t learned = 0;
   for (const data::DairV2xCFrame* fp : frames)
@@ -686,8 +687,8 @@ int main(int argc, char** argv)
   app.add_option("--dump", dump_path, "also write every scored frame's predictions and labels, one JSON line each");
   CLI::Option* background_file =
       app.add_option("--background", g_background.file,
-                     "roadside background file to start from (build_background), for its intersection; default: "
-                     "learned online over the roadside sweeps in time order");
+                     "roadside background file to start from (build_background; the data set's intersection); "
+                     "default: learned online over the roadside sweeps in time order");
   app.add_flag("--no-background", no_background, "no roadside background removal")->excludes(background_file);
   if (const auto exit_code = dh_vlm::tools::parseCommandLine(app, argc, argv))
   {
@@ -779,10 +780,10 @@ int main(int argc, char** argv)
           "infrastructure mean %.1f ms max %.1f ms; fusion mean %.3f ms max %.3f ms\n",
           ev.veh_time.mean(), ev.veh_time.max_ms, ev.inf_time.mean(), ev.inf_time.max_ms, ev.fusion_time.mean(),
           ev.fusion_time.max_ms);
-      std::printf("infrastructure detections per sweep %.1f (background: %s)\n",
-                  ev.inf_time.sweeps > 0 ? double(ev.inf_detections) / ev.inf_time.sweeps : 0.0,
-                  g_background.enabled ? (g_background.file.empty() ? "learned online" : g_background.file.c_str())
-                                       : "off");
+      std::printf(
+          "infrastructure detections per sweep %.1f (background: %s)\n",
+          ev.inf_time.sweeps > 0 ? double(ev.inf_detections) / ev.inf_time.sweeps : 0.0,
+          g_background.enabled ? (g_background.file.empty() ? "learned online" : g_background.file.c_str()) : "off");
       std::printf("fusion: %ld calls, %ld fused, %ld vehicle only, %ld complemented, %ld ego boxes dropped\n",
                   ev.fusion_counters.calls, ev.fusion_counters.fused, ev.fusion_counters.vehicle_only,
                   ev.fusion_counters.complemented, ev.fusion_counters[dh_vlm::fusion::FusionReason::kEgoDropped]);

@@ -433,10 +433,10 @@ TEST(BackgroundModel, LoadRefusesAnotherIntersectionPoseOrLidar)
   const std::string moved = errorOf([&] { BackgroundModel::load(path, e); });
   EXPECT_NE(moved.find(path + ": sensor_to_world"), std::string::npos) << moved;
   e.sensor_to_world = roadsidePose();
-  e.sensor_to_world.linear() = e.sensor_to_world.linear() * Eigen::AngleAxisd(2.0 * kPi / 180, Eigen::Vector3d::UnitZ());
+  e.sensor_to_world.linear() =
+      e.sensor_to_world.linear() * Eigen::AngleAxisd(2.0 * kPi / 180, Eigen::Vector3d::UnitZ());
   EXPECT_NE(errorOf([&] { BackgroundModel::load(path, e); }).find("sensor_to_world"), std::string::npos);
-  const dh_vlm::perception::PoseDifference d =
-      dh_vlm::perception::poseDifference(roadsidePose(), e.sensor_to_world);
+  const dh_vlm::perception::PoseDifference d = dh_vlm::perception::poseDifference(roadsidePose(), e.sensor_to_world);
   EXPECT_NEAR(d.rotation_deg, 2.0, 1e-6);
   EXPECT_NEAR(d.translation, 0.0, 1e-9);
 }
@@ -637,7 +637,8 @@ TEST(BackgroundModelRealData, DairV2xCRoadsideSweeps)
       {
         (moving[k][in] ? t.moving : t.stationary) += 1;
         (moving[k][in] ? t.moving_kept : t.stationary_kept) += !bg;
-        auto& c = t.by_class[dh_vlm::data::objectClassName(labels[k][in].type) + (moving[k][in] ? " moving" : " still")];
+        auto& c =
+            t.by_class[dh_vlm::data::objectClassName(labels[k][in].type) + (moving[k][in] ? " moving" : " still")];
         c.first += 1;
         c.second += !bg;
       }

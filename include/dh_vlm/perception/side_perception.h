@@ -73,7 +73,8 @@ struct SideTiming
   double track_ms = 0.0;
   double queries_ms = 0.0;  // agent queries
   double map_ms = 0.0;      // map queries
-  double background_ms = 0.0;  // learning the sweep into the background model
+  // Learning the sweep into the background model (its lookup is in the detector's time).
+  double background_ms = 0.0;
   double total_ms = 0.0;
 };
 

@@ -541,13 +541,14 @@ data::PointCloud BackgroundModel::filter(const data::PointCloud& cloud, Backgrou
 
 std::size_t BackgroundModel::activeModes() const
 {
-  return static_cast<std::size_t>(std::count_if(cells_.begin(), cells_.end(), [](const Mode& m) { return m.weight > 0.0f; }));
+  return static_cast<std::size_t>(
+      std::count_if(cells_.begin(), cells_.end(), [](const Mode& m) { return m.weight > 0.0f; }));
 }
 
 std::size_t BackgroundModel::backgroundModes() const
 {
-  return static_cast<std::size_t>(std::count_if(cells_.begin(), cells_.end(), [this](const Mode& m)
-                                                { return m.weight > 0.0f && m.weight >= fraction_; }));
+  return static_cast<std::size_t>(std::count_if(
+      cells_.begin(), cells_.end(), [this](const Mode& m) { return m.weight > 0.0f && m.weight >= fraction_; }));
 }
 
 void BackgroundModel::save(const std::string& path) const
@@ -573,27 +574,26 @@ void BackgroundModel::save(const std::string& path) const
       slots.push_back(static_cast<std::uint32_t>(s));
     }
   }
-  const nlohmann::json header = {
-      {"intersection", identity_.intersection},
-      {"lidar_id", identity_.lidar_id},
-      {"sensor_to_world", pose},
-      {"sweeps", sweeps_},
-      {"modes", slots.size()},
-      {"grid",
-       {{"azimuth_resolution_deg", g.azimuth_resolution_deg},
-        {"elevation_resolution_deg", g.elevation_resolution_deg},
-        {"elevation_min_deg", g.elevation_min_deg},
-        {"elevation_max_deg", g.elevation_max_deg},
-        {"min_range", g.min_range},
-        {"max_range", g.max_range},
-        {"modes_per_cell", g.modes_per_cell}}},
-      {"rule",
-       {{"range_tolerance", config_.range_tolerance},
-        {"range_tolerance_per_metre", config_.range_tolerance_per_metre},
-        {"background_fraction", config_.background_fraction},
-        {"min_sweeps", config_.min_sweeps},
-        {"neighbour_cells", config_.neighbour_cells},
-        {"learning_rate", config_.learning_rate}}}};
+  const nlohmann::json header = {{"intersection", identity_.intersection},
+                                 {"lidar_id", identity_.lidar_id},
+                                 {"sensor_to_world", pose},
+                                 {"sweeps", sweeps_},
+                                 {"modes", slots.size()},
+                                 {"grid",
+                                  {{"azimuth_resolution_deg", g.azimuth_resolution_deg},
+                                   {"elevation_resolution_deg", g.elevation_resolution_deg},
+                                   {"elevation_min_deg", g.elevation_min_deg},
+                                   {"elevation_max_deg", g.elevation_max_deg},
+                                   {"min_range", g.min_range},
+                                   {"max_range", g.max_range},
+                                   {"modes_per_cell", g.modes_per_cell}}},
+                                 {"rule",
+                                  {{"range_tolerance", config_.range_tolerance},
+                                   {"range_tolerance_per_metre", config_.range_tolerance_per_metre},
+                                   {"background_fraction", config_.background_fraction},
+                                   {"min_sweeps", config_.min_sweeps},
+                                   {"neighbour_cells", config_.neighbour_cells},
+                                   {"learning_rate", config_.learning_rate}}}};
   const std::string text = header.dump();
   std::string bytes(kMagic, sizeof(kMagic));
   putRaw<std::uint32_t>(bytes, kVersion);
@@ -726,8 +726,9 @@ BackgroundModel BackgroundModel::load(const std::string& path, const BackgroundE
   const std::size_t expected = pos + static_cast<std::size_t>(modes) * 12 + 8;
   if (bytes.size() < expected)
   {
-    throw Error(path, "modes", "file truncated: " + std::to_string(modes) + " records need " +
-                                   std::to_string(expected) + " bytes, the file has " + std::to_string(bytes.size()));
+    throw Error(path, "modes",
+                "file truncated: " + std::to_string(modes) + " records need " + std::to_string(expected) +
+                    " bytes, the file has " + std::to_string(bytes.size()));
   }
   if (bytes.size() > expected)
   {

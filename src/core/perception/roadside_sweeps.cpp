@@ -131,9 +131,10 @@ std::vector<RoadsideSweep> readRoadsideSweeps(const std::string& root, const std
     }
     sweeps.push_back(std::move(s));
   }
-  std::stable_sort(sweeps.begin(), sweeps.end(), [](const RoadsideSweep& a, const RoadsideSweep& b) {
-    return a.intersection != b.intersection ? a.intersection < b.intersection : a.timestamp_us < b.timestamp_us;
-  });
+  std::stable_sort(
+      sweeps.begin(), sweeps.end(),
+      [](const RoadsideSweep& a, const RoadsideSweep& b)
+      { return a.intersection != b.intersection ? a.intersection < b.intersection : a.timestamp_us < b.timestamp_us; });
   return sweeps;
 }
 
