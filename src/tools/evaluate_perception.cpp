@@ -59,6 +59,25 @@ struct BackgroundSetting
       return nullptr;
     }
     auto& m = models[intersection];
+    // A model is of one sensor pose: a sequence whose roadside LiDAR stands elsewhere (a
+    // generated data set may move it) starts a fresh one; a file's pose is checked below.
+    if (m && file.empty())
+    {
+      const dh_vlm::perception::PoseDifference d =
+          dh_vlm::perception::poseDifference(m->identity().sensor_to_world, sensor_to_world);
+      const dh_vlm::perception::BackgroundExpectation tolerance;
+      if (d.translation > tolerance.translation_tolerance || d.rotation_deg > tolerance.rotation_tolerance_deg)
+      {
+        m.reset();
+      }
+    }
+    else if (m)
+    {
+      dh_vlm::perception::BackgroundExpectation expect;
+      expect.check_pose = true;
+      expect.sensor_to_world = sensor_to_world;
+      dh_vlm::perception::checkBackgroundIdentity(m->identity(), expect, file);
+    }
     if (!m && !file.empty())
     {
       // Another intersection or a moved sensor is refused (the error names the file and field).
@@ -688,13 +707,16 @@ int main(int argc, char** argv)
   CLI::Option* background_file =
       app.add_option("--background", g_background.file,
                      "roadside background file to start from (build_background; the data set's intersection); "
-                     "default: learned online over the roadside sweeps in time order");
+                     "default: dair-v2x-c learned online over the roadside sweeps in time order, spd none");
   app.add_flag("--no-background", no_background, "no roadside background removal")->excludes(background_file);
   if (const auto exit_code = dh_vlm::tools::parseCommandLine(app, argc, argv))
   {
     return *exit_code;
   }
-  g_background.enabled = !no_background;
+  // SPD: off unless a file is given. Learned online over the short generated sequences (3 s
+  // each) it absorbed the road users that stood still through a sequence (infrastructure
+  // recall 0.675 -> 0.304 on 2 x 30 generated frames).
+  g_background.enabled = !no_background && (format == "dair-v2x-c" || !g_background.file.empty());
   try
   {
     if (!dump_path.empty())
