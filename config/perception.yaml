@@ -47,7 +47,10 @@ perception_infrastructure:
   # once its sensor pose matches tf (world <- infrastructure_lidar) at the first sweep; a file
   # that fails to load or whose pose differs is dropped with an error log naming the file and
   # field, and the background is learned online instead.
-  background: true                   # false: no background removal
+  # Off by default: learned online from the start it takes road users that stand still through
+  # a short replay (the 3 s generated SPD sequences) for background; turn on for real roadside
+  # data (DAIR-V2X-C: 141 -> 61 roadside detections per sweep online, 29 from a file).
+  background: false                  # true: remove the learned background
   background_file: ""                # "" = learn online from the first sweep
   background_update: true            # keep learning while running (false: use the file as is)
   background_learning_rate: 0.000333 # floor of the per-sweep rate: ~1/3000 sweeps = 300 s memory at 10 Hz

@@ -128,7 +128,9 @@ PerceptionRos::PerceptionRos(ros::NodeHandle nh, ros::NodeHandle pnh)
 
 void PerceptionRos::readBackground()
 {
-  bool enabled = side_ == perception::Side::kInfrastructure;
+  // Off unless asked for: learned online from the start it takes road users that stand still
+  // through a short replay (the generated 3 s SPD sequences) for background.
+  bool enabled = false;
   optionalParam(pnh_, "background", enabled);
   if (!enabled)
   {

@@ -25,7 +25,7 @@
 // A missing or invalid parameter (side, input_topic, map_source, ...) throws dh_vlm::Error
 // naming it: the nodelet refuses to start.
 //
-// Roadside background (perception::BackgroundModel; infrastructure side only, parameters
+// Roadside background (perception::BackgroundModel; off by default, infrastructure side only, parameters
 // background, background_file, background_update, background_learning_rate,
 // background_intersection, background_pose_tolerance, background_pose_tolerance_deg): the
 // learned static background is removed before clustering. background_file "" learns online from
