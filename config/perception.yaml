@@ -22,6 +22,7 @@
 # (SidePerceptionConfig::defaults): detector/classifier model | size_rules (the size rule
 # before the learned model), detector/min_detection_score (clusters the model scores below are
 # no detection), tracker/confirm_score (tracks below it are never confirmed nor output).
+# The background keys of perception_infrastructure below are optional as well.
 # Per QueryFusion: fusion/* (fusion::FusionConfig; the values below are its defaults).
 
 perception_vehicle:
@@ -63,6 +64,21 @@ perception_infrastructure:
     min_detection_score: 0.3
   tracker:
     confirm_score: 0.7
+  # Static background of the fixed roadside LiDAR (perception::BackgroundModel), removed before
+  # clustering (optional keys; these are the defaults). A file from build_background is used
+  # once its sensor pose matches tf (world <- infrastructure_lidar) at the first sweep; a file
+  # that fails to load or whose pose differs is dropped with an error log naming the file and
+  # field, and the background is learned online instead.
+  # Off by default: learned online from the start it takes road users that stand still through
+  # a short replay (the 3 s generated SPD sequences) for background; turn on for real roadside
+  # data (DAIR-V2X-C: 141 -> 61 roadside detections per sweep online, 29 from a file).
+  background: false                  # true: remove the learned background
+  background_file: ""                # "" = learn online from the first sweep
+  background_update: true            # keep learning while running (false: use the file as is)
+  background_learning_rate: 0.000333 # floor of the per-sweep rate: ~1/3000 sweeps = 300 s memory at 10 Hz
+  background_intersection: ""        # refuse a file built for another intersection ("" = any)
+  background_pose_tolerance: 1.0     # largest sensor-pose difference from the file's (m) ...
+  background_pose_tolerance_deg: 1.0 # ... and (deg)
 
 query_fusion:
   fixed_frame: world                 # frame through which vehicle_lidar <- infrastructure_lidar is looked up

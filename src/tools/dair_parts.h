@@ -32,11 +32,11 @@ inline std::int64_t dairPartCut(const std::string& root)
   data::DatasetOptions options;
   options.skip_missing = true;
   const data::DairV2xCDataset coop(root, options);
-  const std::vector<data::DairV2xCSideFrame> veh = data::readDairV2xCSideFrames(root, data::DairSide::kVehicle);
+  const std::vector<data::DairSideSweep> veh = data::readDairV2xCSideFrames(root, data::DairSide::kVehicle);
   std::vector<std::int64_t> stamps;
   for (const data::DairV2xCFrame& f : coop.frames())
   {
-    for (const data::DairV2xCSideFrame& v : veh)
+    for (const data::DairSideSweep& v : veh)
     {
       if (v.frame_id == f.vehicle_frame)
       {

@@ -16,6 +16,7 @@
 #include "dh_vlm/data/pcd_io.h"
 #include "dh_vlm/data/spd_dataset.h"
 #include "dh_vlm/fusion/query_fusion.h"
+#include "dh_vlm/perception/background_model.h"
 #include "dh_vlm/perception/detection_metrics.h"
 #include "dh_vlm/perception/side_perception.h"
 
@@ -45,6 +46,63 @@ constexpr double kCarRange = 50.0;
 // --dump: one JSON line per scored frame (output, frame, predictions, labels) for analysis.
 std::FILE* g_dump = nullptr;
 constexpr double kPedestrianRange = 30.0;
+
+// The roadside background (background_model.h): one model per intersection, learned online over
+// the roadside sweeps in time order, started from --background FILE for the file's
+// intersection (a file of another intersection is refused); --no-background switches it off.
+struct BackgroundSetting
+{
+  bool enabled = true;
+  std::string file;
+  std::map<std::string, std::shared_ptr<dh_vlm::perception::BackgroundModel>> models;
+
+  std::shared_ptr<dh_vlm::perception::BackgroundModel> modelFor(const std::string& intersection,
+                                                                const Eigen::Isometry3d& sensor_to_world)
+  {
+    if (!enabled)
+    {
+      return nullptr;
+    }
+    auto& m = models[intersection];
+    // A model is of one sensor pose: a sequence whose roadside LiDAR stands elsewhere (a
+    // generated data set may move it) starts a fresh one; a file's pose is checked below.
+    if (m && file.empty())
+    {
+      const dh_vlm::perception::PoseDifference d =
+          dh_vlm::perception::poseDifference(m->identity().sensor_to_world, sensor_to_world);
+      const dh_vlm::perception::BackgroundExpectation tolerance;
+      if (d.translation > tolerance.translation_tolerance || d.rotation_deg > tolerance.rotation_tolerance_deg)
+      {
+        m.reset();
+      }
+    }
+    else if (m)
+    {
+      dh_vlm::perception::BackgroundExpectation expect;
+      expect.check_pose = true;
+      expect.sensor_to_world = sensor_to_world;
+      dh_vlm::perception::checkBackgroundIdentity(m->identity(), expect, file);
+    }
+    if (!m && !file.empty())
+    {
+      // Another intersection or a moved sensor is refused (the error names the file and field).
+      dh_vlm::perception::BackgroundExpectation expect;
+      expect.intersection = intersection;
+      expect.check_pose = true;
+      expect.sensor_to_world = sensor_to_world;
+      m = std::make_shared<dh_vlm::perception::BackgroundModel>(
+          dh_vlm::perception::BackgroundModel::load(file, expect));
+    }
+    if (!m)
+    {
+      m = std::make_shared<dh_vlm::perception::BackgroundModel>(
+          dh_vlm::perception::BackgroundModelConfig(),
+          dh_vlm::perception::BackgroundIdentity{intersection, "", sensor_to_world});
+    }
+    return m;
+  }
+};
+BackgroundSetting g_background;
 
 // The evaluators of one output (a side's detections, its tracks, or the fused set).
 nlohmann::json boxesJson(const std::vector<EvalBox>& boxes)
@@ -423,7 +481,8 @@ template <typename Frame, typename LoadFn>
 std::map<std::string, SideResult> runSide(dh_vlm::perception::Side side, const std::string& sequence,
                                           const std::vector<const Frame*>& frames, const dh_vlm::data::HdMap* map,
                                           LoadFn load, const PerceptionOptions& po, Scorer& det, Scorer& trk,
-                                          Timing& timing, FrameCounts& counts)
+                                          Timing& timing, FrameCounts& counts,
+                                          std::shared_ptr<dh_vlm::perception::BackgroundModel> background = nullptr)
 {
   std::map<std::string, SideResult> out;
   std::vector<LabelledFrame> labelled(frames.size());
@@ -440,6 +499,7 @@ std::map<std::string, SideResult> runSide(dh_vlm::perception::Side side, const s
   }
   fillLabelVelocities(labelled);
   dh_vlm::perception::SidePerception perception(po.config(side), po.model);
+  perception.setBackground(background);
   for (std::size_t k = 0; k < frames.size(); ++k)
   {
     dh_vlm::data::PointCloud cloud;
@@ -552,7 +612,12 @@ void evaluateSpd(const std::string& root, const std::string& split, const Percep
             *labels = ds.loadInfrastructureLidarLabels(f);
           }
         },
-        po, ev.inf_det, ev.inf_trk, ev.inf_time, ev.inf_counts);
+        po, ev.inf_det, ev.inf_trk, ev.inf_time, ev.inf_counts,
+        iframes.empty()
+            ? nullptr
+            : g_background.modelFor(
+                  seq.intersection_loc,
+                  data::orthonormalized(ds.loadInfrastructureCalib(*iframes.front()).virtuallidar_to_world)));
 
     // Cooperative pairs: fusion at the vehicle stamp, scored on the cooperative labels.
     std::vector<LabelledFrame> coop;
@@ -629,7 +694,7 @@ struct DairSideRun
 {
   std::map<std::string, SideResult> by_frame;
   std::map<std::string, std::vector<EvalBox>> labels_by_frame;
-  std::map<std::string, dh_vlm::data::DairV2xCSideFrame> frames;
+  std::map<std::string, dh_vlm::data::DairSideSweep> frames;
 };
 
 bool inRegion(const EvalBox& b, const std::optional<dh_vlm::data::CameraView>& view, const PerceptionOptions& po)
@@ -645,8 +710,8 @@ DairSideRun runDairSide(const std::string& root, dh_vlm::data::DairSide dside, c
   const bool vehicle = dside == data::DairSide::kVehicle;
   const perception::Side side = vehicle ? perception::Side::kVehicle : perception::Side::kInfrastructure;
   DairSideRun run;
-  std::vector<data::DairV2xCSideFrame> frames;
-  for (const data::DairV2xCSideFrame& f : data::readDairV2xCSideFrames(root, dside))
+  std::vector<data::DairSideSweep> frames;
+  for (const data::DairSideSweep& f : data::readDairV2xCSideFrames(root, dside))
   {
     if (tools::inDairPart(f.pointcloud_timestamp_us, part, cut))
     {
@@ -672,6 +737,17 @@ DairSideRun runDairSide(const std::string& root, dh_vlm::data::DairSide dside, c
   }
   fillLabelVelocities(labelled);
   perception::SidePerception perception(po.config(side), po.model);
+  if (!vehicle && !frames.empty() && g_background.enabled)
+  {
+    // The roadside background of the record's intersection, learned online as the sweeps come in
+    // time order (or started from --background).
+    data::DatasetOptions reading;
+    reading.skip_missing = true;
+    const data::DairV2xCDataset dataset(root, reading);
+    const data::DairV2xCSideFrame* first = dataset.infrastructureFrame(frames.front().frame_id);
+    perception.setBackground(g_background.modelFor(first != nullptr ? first->intersection_loc : std::string(),
+                                                   data::orthonormalized(labelled.front().sensor_to_world)));
+  }
   for (std::size_t k = 0; k < frames.size(); ++k)
   {
     const std::optional<data::CameraView> view = data::dairSideCameraView(frames[k]);
@@ -733,8 +809,8 @@ void evaluateDairV2xC(const std::string& root, const std::string& part, const Pe
     {
       continue;
     }
-    const data::DairV2xCSideFrame& vframe = veh.frames.at(f.vehicle_frame);
-    const data::DairV2xCSideFrame& iframe = inf.frames.at(f.infrastructure_frame);
+    const data::DairSideSweep& vframe = veh.frames.at(f.vehicle_frame);
+    const data::DairSideSweep& iframe = inf.frames.at(f.infrastructure_frame);
     const Eigen::Isometry3d inf_to_veh = ds.infraToVehicleLidar(f);
     fusion::FusionInput in;
     in.vehicle.stamp = v->second.stamp;
@@ -870,10 +946,19 @@ int main(int argc, char** argv)
                  "dair-v2x-c: score predictions inside the labelled camera view only (camera) or all of them (all)")
       ->check(CLI::IsMember({"camera", "all"}))
       ->capture_default_str();
+  bool no_background = false;
+  CLI::Option* background_file =
+      app.add_option("--background", g_background.file,
+                     "roadside background file to start from (build_background; the data set's intersection); "
+                     "default: dair-v2x-c learned online over the roadside sweeps in time order, spd none");
+  app.add_flag("--no-background", no_background, "no roadside background removal")->excludes(background_file);
   if (const auto exit_code = dh_vlm::tools::parseCommandLine(app, argc, argv))
   {
     return *exit_code;
   }
+  // Online learning from the first sweep takes the road users that stand still through a short
+  // generated sequence for background, so SPD uses a background only from a file.
+  g_background.enabled = !no_background && (format == "dair-v2x-c" || !g_background.file.empty());
   try
   {
     if (!dump_path.empty())
@@ -964,6 +1049,9 @@ int main(int argc, char** argv)
           ev.fusion_time.max_ms);
       printCounts("vehicle", ev.veh_counts, ev.veh_time);
       printCounts("infrastructure", ev.inf_counts, ev.inf_time);
+      std::printf("roadside background: %s\n",
+                  g_background.enabled ? (g_background.file.empty() ? "learned online" : g_background.file.c_str())
+                                       : "off");
       std::printf("fusion: %ld calls, %ld fused, %ld vehicle only, %ld complemented, %ld ego boxes dropped\n",
                   ev.fusion_counters.calls, ev.fusion_counters.fused, ev.fusion_counters.vehicle_only,
                   ev.fusion_counters.complemented, ev.fusion_counters[dh_vlm::fusion::FusionReason::kEgoDropped]);

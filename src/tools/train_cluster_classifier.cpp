@@ -118,7 +118,7 @@ void collectDair(const std::string& root, const std::string& part, Collector& co
     const perception::LidarDetector det =
         frontEnd(vehicle ? perception::Side::kVehicle : perception::Side::kInfrastructure);
     SourceCounts counts{root + " (real, " + (vehicle ? "vehicle" : "infrastructure") + " side, " + part + ")"};
-    for (const data::DairV2xCSideFrame& f : data::readDairV2xCSideFrames(root, side))
+    for (const data::DairSideSweep& f : data::readDairV2xCSideFrames(root, side))
     {
       if (!tools::inDairPart(f.pointcloud_timestamp_us, part, cut))
       {

@@ -65,7 +65,7 @@ TEST(DairV2xCSideFrames, RealDevelopmentSubset)
   for (const DairSide side : {DairSide::kVehicle, DairSide::kInfrastructure})
   {
     int skipped = -1;
-    const std::vector<DairV2xCSideFrame> frames = readDairV2xCSideFrames(root, side, false, &skipped);
+    const std::vector<DairSideSweep> frames = readDairV2xCSideFrames(root, side, false, &skipped);
     ASSERT_FALSE(frames.empty());
     EXPECT_EQ(skipped, 0);
     int in_view = 0, labels = 0;

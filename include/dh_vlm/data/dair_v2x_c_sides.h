@@ -27,7 +27,7 @@ enum class DairSide
 };
 
 // One record of a side's data_info.json; paths are absolute (root/side/path).
-struct DairV2xCSideFrame
+struct DairSideSweep
 {
   DairSide side = DairSide::kVehicle;
   // The point cloud's file stem ("015344").
@@ -48,12 +48,12 @@ struct DairV2xCSideFrame
 // the file and field when data_info.json is missing or malformed, or (unless skip_missing) a
 // point cloud, label or pose file it names does not exist; skipped records are counted in
 // *skipped.
-std::vector<DairV2xCSideFrame> readDairV2xCSideFrames(const std::string& root, DairSide side, bool skip_missing = true,
+std::vector<DairSideSweep> readDairV2xCSideFrames(const std::string& root, DairSide side, bool skip_missing = true,
                                                       int* skipped = nullptr);
 
 // The side's LiDAR -> world pose (vehicle: the novatel chain; roadside: virtuallidar_to_world,
 // orthonormalised, without the cooperative system_error_offset).
-Eigen::Isometry3d dairSideLidarToWorld(const DairV2xCSideFrame& frame);
+Eigen::Isometry3d dairSideLidarToWorld(const DairSideSweep& frame);
 
 // The labelled camera view of a side: DAIR-V2X-C labels only objects in the camera's image,
 // so a prediction outside it can be neither right nor wrong.
@@ -70,7 +70,7 @@ struct CameraView
 };
 
 // The frame's camera view; nullopt when the record names no camera calibration.
-std::optional<CameraView> dairSideCameraView(const DairV2xCSideFrame& frame);
+std::optional<CameraView> dairSideCameraView(const DairSideSweep& frame);
 
 }  // namespace data
 }  // namespace dh_vlm

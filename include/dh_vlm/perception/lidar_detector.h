@@ -8,6 +8,7 @@
 #include "dh_vlm/data/types.h"
 #include "dh_vlm/perception/cluster_classifier.h"
 #include "dh_vlm/perception/cluster_features.h"
+#include "dh_vlm/perception/background_model.h"
 #include "dh_vlm/perception/detection.h"
 #include "dh_vlm/perception/ground_filter.h"
 #include "dh_vlm/perception/object_fit.h"
@@ -93,6 +94,8 @@ struct DetectorStats
   int roi_points = 0;
   int voxel_points = 0;
   int ground_points = 0;
+  // Non-ground points that the background model took out before clustering.
+  int background_points = 0;
   int clusters = 0;
   // Clusters that the size rule rejected or the model scored below min_detection_score
   // (walls, hedges, trees, fragments).
@@ -108,6 +111,7 @@ struct DetectorStats
   double crop_ms = 0.0;
   double voxel_ms = 0.0;
   double ground_ms = 0.0;
+  double background_ms = 0.0;
   double cluster_ms = 0.0;
   double fit_ms = 0.0;
   double total_ms = 0.0;
@@ -133,9 +137,13 @@ public:
 
   // Detections in the cloud's frame. Intensity and per-point time are not used. An empty cloud
   // (or one with no finite point) gives no detection; this never throws on cloud content.
-  std::vector<Detection> detect(const data::PointCloud& cloud, DetectorStats* stats = nullptr) const;
+  // With a background model, the non-ground points (voxel centroids) that it calls background
+  // are dropped before clustering: the ground filter still sees the whole sweep.
+  std::vector<Detection> detect(const data::PointCloud& cloud, DetectorStats* stats = nullptr,
+                                const BackgroundModel* background = nullptr) const;
   // Every cluster that passes the floating and height checks, unclassified, with its points.
-  std::vector<ClusterCandidate> candidates(const data::PointCloud& cloud, DetectorStats* stats = nullptr) const;
+  std::vector<ClusterCandidate> candidates(const data::PointCloud& cloud, DetectorStats* stats = nullptr,
+                                           const BackgroundModel* background = nullptr) const;
 
   const DetectorConfig& config() const
   {
@@ -151,7 +159,7 @@ public:
 private:
   // detect() (keep_points false: classified detections only) and candidates() in one pass.
   void run(const data::PointCloud& cloud, bool classify, std::vector<Detection>* detections,
-           std::vector<ClusterCandidate>* candidates, DetectorStats* stats) const;
+           std::vector<ClusterCandidate>* candidates, DetectorStats* stats, const BackgroundModel* background) const;
 
   DetectorConfig config_;
   GroundFilter ground_filter_;

@@ -13,7 +13,7 @@ namespace data
 {
 namespace fs = std::filesystem;
 
-std::vector<DairV2xCSideFrame> readDairV2xCSideFrames(const std::string& root, DairSide side, bool skip_missing,
+std::vector<DairSideSweep> readDairV2xCSideFrames(const std::string& root, DairSide side, bool skip_missing,
                                                       int* skipped)
 {
   const bool vehicle = side == DairSide::kVehicle;
@@ -25,13 +25,13 @@ std::vector<DairV2xCSideFrame> readDairV2xCSideFrames(const std::string& root, D
     throw Error(info, "", "expected a JSON list of records");
   }
   auto path = [&](const std::string& p) { return fs::path(p).is_absolute() ? p : (dir / p).string(); };
-  std::vector<DairV2xCSideFrame> frames;
+  std::vector<DairSideSweep> frames;
   int skip_count = 0;
   for (std::size_t i = 0; i < list.size(); ++i)
   {
     const detail::Json& r = list[i];
     const std::string field = detail::indexField("", i);
-    DairV2xCSideFrame f;
+    DairSideSweep f;
     f.side = side;
     f.pointcloud_path = path(detail::stringAt(r, "pointcloud_path", info, field));
     f.frame_id = fs::path(f.pointcloud_path).stem().string();
@@ -78,7 +78,7 @@ std::vector<DairV2xCSideFrame> readDairV2xCSideFrames(const std::string& root, D
     }
   }
   std::sort(frames.begin(), frames.end(),
-            [](const DairV2xCSideFrame& a, const DairV2xCSideFrame& b)
+            [](const DairSideSweep& a, const DairSideSweep& b)
             {
               return a.pointcloud_timestamp_us != b.pointcloud_timestamp_us
                          ? a.pointcloud_timestamp_us < b.pointcloud_timestamp_us
@@ -91,7 +91,7 @@ std::vector<DairV2xCSideFrame> readDairV2xCSideFrames(const std::string& root, D
   return frames;
 }
 
-Eigen::Isometry3d dairSideLidarToWorld(const DairV2xCSideFrame& frame)
+Eigen::Isometry3d dairSideLidarToWorld(const DairSideSweep& frame)
 {
   if (frame.side == DairSide::kVehicle)
   {
@@ -114,7 +114,7 @@ bool CameraView::sees(const Eigen::Vector3d& p_lidar, double margin_px) const
   return uv.x() >= -margin_px && uv.x() <= width + margin_px && uv.y() >= -margin_px && uv.y() <= height + margin_px;
 }
 
-std::optional<CameraView> dairSideCameraView(const DairV2xCSideFrame& frame)
+std::optional<CameraView> dairSideCameraView(const DairSideSweep& frame)
 {
   if (frame.lidar_to_camera_path.empty() || !detail::fileExists(frame.lidar_to_camera_path) ||
       !detail::fileExists(frame.camera_intrinsic_path))

@@ -134,22 +134,25 @@ LidarDetector::LidarDetector(const DetectorConfig& config, std::shared_ptr<const
   }
 }
 
-std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, DetectorStats* stats) const
+std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, DetectorStats* stats,
+                                             const BackgroundModel* background) const
 {
   std::vector<Detection> detections;
-  run(cloud, true, &detections, nullptr, stats);
+  run(cloud, true, &detections, nullptr, stats, background);
   return detections;
 }
 
-std::vector<ClusterCandidate> LidarDetector::candidates(const data::PointCloud& cloud, DetectorStats* stats) const
+std::vector<ClusterCandidate> LidarDetector::candidates(const data::PointCloud& cloud, DetectorStats* stats,
+                                                       const BackgroundModel* background) const
 {
   std::vector<ClusterCandidate> out;
-  run(cloud, false, nullptr, &out, stats);
+  run(cloud, false, nullptr, &out, stats, background);
   return out;
 }
 
 void LidarDetector::run(const data::PointCloud& cloud, bool classify, std::vector<Detection>* detections_out,
-                        std::vector<ClusterCandidate>* candidates_out, DetectorStats* stats_out) const
+                        std::vector<ClusterCandidate>* candidates_out, DetectorStats* stats_out,
+                        const BackgroundModel* background) const
 {
   const Clock::time_point t0 = Clock::now();
   DetectorStats stats;
@@ -219,8 +222,19 @@ void LidarDetector::run(const data::PointCloud& cloud, bool classify, std::vecto
     }
   }
 
-  const Clock::time_point t_ground = Clock::now();
+  Clock::time_point t_ground = Clock::now();
   stats.ground_ms = msBetween(t_voxel, t_ground);
+  if (background)
+  {
+    const std::size_t before = objects.size();
+    objects.erase(std::remove_if(objects.begin(), objects.end(),
+                                 [background](const Eigen::Vector3f& p) { return background->isBackground(p); }),
+                  objects.end());
+    stats.background_points = static_cast<int>(before - objects.size());
+    const Clock::time_point t_background = Clock::now();
+    stats.background_ms = msBetween(t_ground, t_background);
+    t_ground = t_background;
+  }
 
   ClusteringConfig cc;
   cc.tolerance = config_.cluster_tolerance;
