@@ -689,8 +689,12 @@ TEST(BackgroundModelRealData, DairV2xCRoadsideSweeps)
   }
   o.print("online (from sweep 11)", scored);
 
-  // Detections per sweep of the roadside detector without and with the learned model.
-  const LidarDetector detector(SidePerceptionConfig::defaults(Side::kInfrastructure).detector);
+  // Detections per sweep of the roadside detector without and with the learned model, with the
+  // size-rule classes (the learned cluster classifier scores clutter itself: its counts are
+  // evaluate_perception's).
+  DetectorConfig size_rules = SidePerceptionConfig::defaults(Side::kInfrastructure).detector;
+  size_rules.classifier = ClusterClassifierKind::kSizeRules;
+  const LidarDetector detector(size_rules);
   long without = 0, with = 0;
   double without_ms = 0.0, with_ms = 0.0, lookup_ms = 0.0;
   for (int k = 0; k < n; ++k)
