@@ -11,7 +11,7 @@ DH_VLM_BUILD_TESTS=1 "$root/scripts/setup.sh"
 
 rm -rf "$root/build/dh_vlm/test_results"
 set +e
-colcon test --base-paths "$root" --event-handlers console_direct+ --ctest-args --output-on-failure
+colcon test --base-paths "$root" --event-handlers console_direct+ --ctest-args --output-on-failure --timeout 900
 test_rc=$?
 set -e
 summary=$(colcon test-result --all --verbose 2>&1) && result_rc=0 || result_rc=$?

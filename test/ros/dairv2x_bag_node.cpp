@@ -61,15 +61,15 @@ TEST(DairV2xBag, PlaybackDeliversEveryMessageAndTheTfTree)
   ros::NodeHandle nh;
   ASSERT_TRUE(ros::Time::isSimTime()) << "the .test file sets /use_sim_time";
 
+  // Every topic the bag holds gets a subscriber: rosbag's --wait-for-subscribers waits for one
+  // on each of them, so a topic added to the converter and missing here would stall playback.
+  const auto expected = countTopics(f.bag_path);
   std::mutex mutex;
   std::map<std::string, std::size_t> received;
   std::vector<ros::Subscriber> subscribers;
-  for (const char* topic :
-       {rosglue::kVehiclePointsTopic, rosglue::kInfrastructurePointsTopic, rosglue::kVehicleCommandTopic,
-        rosglue::kGroundTruthObjectsTopic, rosglue::kGroundTruthEgoFutureTopic, rosglue::kTfTopic,
-        rosglue::kTfStaticTopic, rosglue::kMapTopic, rosglue::kMapMarkersTopic})
+  for (const auto& [name, count] : expected)
   {
-    const std::string name = topic;
+    (void)count;
     subscribers.push_back(
         nh.subscribe<topic_tools::ShapeShifter>(name, 1000,
                                                 [&mutex, &received, name](const topic_tools::ShapeShifter::ConstPtr&)
@@ -78,19 +78,29 @@ TEST(DairV2xBag, PlaybackDeliversEveryMessageAndTheTfTree)
                                                   ++received[name];
                                                 }));
   }
+  // The topics this test is about must be among them.
+  for (const char* topic :
+       {rosglue::kVehiclePointsTopic, rosglue::kInfrastructurePointsTopic, rosglue::kVehicleCommandTopic,
+        rosglue::kGroundTruthObjectsTopic, rosglue::kGroundTruthEgoFutureTopic, rosglue::kTfTopic,
+        rosglue::kTfStaticTopic, rosglue::kMapTopic, rosglue::kMapMarkersTopic})
+  {
+    EXPECT_EQ(expected.count(topic), 1u) << topic << " is not in the bag";
+  }
   tf2_ros::Buffer buffer(ros::Duration(60.0));
   tf2_ros::TransformListener listener(buffer);
   ros::AsyncSpinner spinner(2);
   spinner.start();
 
   // The real `rosbag play`, as play_dairv2x.launch starts it (in-process rosbag::Player would
-  // call ros::shutdown() on this node when it ends).
-  const std::string command = "rosbag play --quiet --clock --rate=4 --delay=0.5 --wait-for-subscribers '" + f.bag_path +
-                              "' __name:=dairv2x_bag_player";
+  // call ros::shutdown() on this node when it ends). `timeout` bounds it well inside the
+  // .test file's limit: a player that never starts must fail this test, not outlive it and
+  // hold ctest's output pipe open.
+  const std::string command = "timeout --kill-after=5 30 rosbag play --quiet --clock --rate=4 --delay=0.5 "
+                              "--wait-for-subscribers '" +
+                              f.bag_path + "' __name:=dairv2x_bag_player";
   EXPECT_EQ(std::system(command.c_str()), 0) << command;
   // Let the last messages arrive.
   const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(5.0);
-  const auto expected = countTopics(f.bag_path);
   while (ros::WallTime::now() < deadline)
   {
     {
