@@ -8,6 +8,7 @@
 #include "dh_vlm/model/planner_head.h"
 #include "dh_vlm/model/query_projector.h"
 #include "model_test_util.h"
+#include <torch/nn/functional.h>
 
 using namespace dh_vlm::model;
 using model_test::errorOf;

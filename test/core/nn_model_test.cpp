@@ -15,6 +15,7 @@
 #include "dh_vlm/nn/ops.h"
 #include "dh_vlm/nn/qwen2_plan.h"
 #include "dh_vlm/nn/safetensors.h"
+#include <torch/optim.h>
 
 using namespace dh_vlm::nn;
 namespace fs = std::filesystem;

@@ -16,7 +16,8 @@
 
 #include "dh_vlm/model/guidance_codec.h"
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 #include <cstdint>
 #include <deque>

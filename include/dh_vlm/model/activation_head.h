@@ -10,7 +10,8 @@
 // y left, metres).
 #pragma once
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 #include "dh_vlm/model/head_weights.h"
 

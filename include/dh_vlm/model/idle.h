@@ -7,7 +7,8 @@
 // W_o W_v z_bar + b: the query only matters for M > 1 (as in the paper's M = 1).
 #pragma once
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 #include "dh_vlm/model/head_weights.h"
 #include "dh_vlm/model/query_projector.h"

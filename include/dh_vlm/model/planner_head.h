@@ -6,7 +6,8 @@
 // ego-only (pass-1 state) modes.
 #pragma once
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 #include "dh_vlm/model/head_weights.h"
 

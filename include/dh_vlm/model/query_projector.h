@@ -6,7 +6,8 @@
 
 #include <string>
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 #include "dh_vlm/model/head_weights.h"
 

@@ -41,7 +41,8 @@
 #include <string>
 #include <vector>
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 #include "dh_vlm/data/planning_labels.h"
 #include "dh_vlm/nn/qwen2_weights.h"

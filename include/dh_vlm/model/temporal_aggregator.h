@@ -14,7 +14,8 @@
 #include <cstdint>
 #include <deque>
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 #include "dh_vlm/model/head_weights.h"
 

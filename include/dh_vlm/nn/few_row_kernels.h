@@ -4,7 +4,8 @@
 // shares its storage with the token embedding (docs/benchmarks.md has the measurements).
 #pragma once
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 namespace dh_vlm
 {

@@ -4,7 +4,8 @@
 // dominated the non-GEMM time (about 40 small ops per layer).
 #pragma once
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 namespace dh_vlm
 {

@@ -25,7 +25,8 @@
 #include <string>
 #include <tuple>
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 #include "dh_vlm/nn/compute_options.h"
 #include "dh_vlm/nn/linear.h"

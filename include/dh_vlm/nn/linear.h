@@ -3,7 +3,8 @@
 // packed-panel GEMM, with 16-bit weights converted or widened for the compute dtype.
 #pragma once
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 #include "dh_vlm/nn/packed_gemm.h"
 

@@ -3,7 +3,8 @@
 // attention with an explicit position/padding mask, SwiGLU.
 #pragma once
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 namespace dh_vlm
 {

@@ -8,7 +8,8 @@
 // row-major one in memory (unpackWeight restores it exactly), so it costs no extra RAM.
 #pragma once
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 namespace dh_vlm
 {

@@ -12,7 +12,8 @@
 #include <string>
 #include <vector>
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 #include "dh_vlm/nn/compute_options.h"
 #include "dh_vlm/nn/few_row_kernels.h"

@@ -22,7 +22,9 @@
 #include <string>
 #include <vector>
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
+#include <torch/optim.h>
 
 #include "dh_vlm/training/train_config.h"
 

@@ -2,6 +2,7 @@
 #include "dh_vlm/model/ego_model.h"
 
 #include "dh_vlm/common/error.h"
+#include <torch/nn/functional.h>
 
 namespace dh_vlm
 {

@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "dh_vlm/common/error.h"
+#include <torch/nn/functional.h>
 
 namespace dh_vlm
 {

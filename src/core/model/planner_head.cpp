@@ -3,6 +3,7 @@
 
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/nn/ops.h"
+#include <torch/nn/functional.h>
 
 namespace dh_vlm
 {

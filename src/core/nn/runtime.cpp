@@ -7,7 +7,8 @@
 #include <cstdlib>
 #include <cstring>
 
-#include <torch/torch.h>
+#include <torch/types.h>
+#include <torch/utils.h>
 
 namespace dh_vlm
 {

@@ -6,6 +6,7 @@
 
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/dataset/planning_metrics.h"
+#include <torch/nn/functional.h>
 
 namespace dh_vlm
 {

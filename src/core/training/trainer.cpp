@@ -19,6 +19,10 @@
 #include <opencv2/imgproc.hpp>
 
 #include "dh_vlm/common/error.h"
+#include <torch/nn/utils.h>
+#include <torch/serialize.h>
+#include <torch/nn/functional.h>
+#include <torch/optim.h>
 
 namespace dh_vlm
 {
