@@ -19,9 +19,14 @@ infra_vlm:
   generate_advice: true            # also generate the text advice (after the guidance is sent), when subscribed
   advice_every: 4                  # >= 1: advice on every 4th guidance (it runs on the model's worker after the guidance)
   advice_max_tokens: 0             # 0: the model config's advice_max_tokens
-  threads: 1                       # >= 1: torch intra-op threads, set for the whole manager process
+  threads: 1                       # >= 1: torch intra-op threads of this process (process-wide: the first model
+                                   # nodelet loaded into a manager sets them, a different value later is a warning)
   queue_size: 2                    # >= 1: fused-queries subscriber and output queues (messages)
 
+# EgoVlm does not plan a sweep whose ego speed is unknown (PerceptionQueries.sensor_velocity_known
+# false: the first vehicle sweep of a stream): no planning latent, no trajectory for it; its
+# diagnostics count it as "not planned: ego_state_unknown". It subscribes its queries only while
+# its outputs have subscribers (the Planner likewise).
 ego_vlm:
   model: ""                        # ego model folder; "" = the shipped models/ego-tiny
   fixed_frame: world               # frame of the vehicle_lidar pose (yaw rate)
@@ -31,9 +36,9 @@ ego_vlm:
   replay_window: 32                # optional, default 32, 1..64: sequence numbers accepted once each up to this far behind the newest
   replay_source_horizon: 1.0       # optional, default 1.0, >= 0: source stamps older than the newest accepted by more are refused (s)
   accept_producer_restart: true    # optional, default true: a restarted infrastructure (sequence from 1, newer stamps) is accepted
-  tf_timeout: 0.02                 # wait for the sweep's pose (s); without it the yaw rate is 0 (counted)
-  command_max_age: 1.0             # a command older than this at the sweep stamp is not used (STRAIGHT) (s)
-  threads: 1                       # >= 1: torch intra-op threads, set for the whole manager process
+  tf_timeout: 0.02                 # >= 0: wait for the sweep's pose (s); without it the yaw rate is 0 (counted)
+  command_max_age: 1.0             # >= 0: a command older than this at the sweep stamp is not used (STRAIGHT) (s)
+  threads: 1                       # >= 1: process-wide, as infra_vlm's
   queue_size: 2                    # >= 1: queries subscriber and output queues (messages)
 
 planner:

@@ -5,7 +5,10 @@
        vehicle_manager:        Perception (vehicle), EgoVlm, Planner
      perception.launch supplies both managers and the perception / fusion nodelets; this file
      adds the models and the planner to them, plays the bag on simulated time and starts rviz.
-     Parameters: config/perception.yaml and config/cooperative.yaml.
+     Parameters: config/perception.yaml and config/cooperative.yaml. The Planner and EgoVlm are
+     lazy: they run while something subscribes the planner's outputs (rviz, the recorder, a
+     controller); InfraVlm runs from start-up (include/dh_vlm/ros/infra_vlm_ros.h says why). The
+     first model nodelet loaded into each manager sets that process's compute threads.
      roslaunch dh_vlm cooperative_pipeline.launch bag:=FILE [rviz:=true] [rate:=1] [ratio:=5]
        [loss:=0] [latency:=0.05] [models:=DIR (holding infra-tiny/ and ego-tiny/)]
        [infra_model:=DIR] [ego_model:=DIR] [record:=FILE] [start_delay:=3] -->

@@ -1,12 +1,14 @@
 // The cooperative pipeline's ROS-free parts: guidance acceptance and freshness (GuidanceGate),
 // the safety check and its braking fallback (hand-computed cases), the sweep schedule against
-// dataset::scheduledGuidance's rule, the live ego state, the latest-input worker, percentiles.
+// dataset::scheduledGuidance's rule, the live ego state (an unknown first-sweep speed included),
+// the latest-input worker, percentiles.
 #include "dh_vlm/common/error.h"
 #include "dh_vlm/cooperative/ego_state.h"
 #include "dh_vlm/cooperative/guidance_gate.h"
 #include "dh_vlm/cooperative/latest_worker.h"
 #include "dh_vlm/cooperative/pipeline_stats.h"
 #include "dh_vlm/cooperative/safety_check.h"
+#include "dh_vlm/dataset/sample.h"
 
 #include <gtest/gtest.h>
 
@@ -204,18 +206,29 @@ TEST(SafetyCheck, BrakingFallbackStopsAtTheConfiguredDeceleration)
 
 TEST(SweepSchedule, MatchesTheDatasetRuleAndRestartsOnALoop)
 {
-  SweepSchedule s(5);
-  std::vector<int64_t> scheduled;
+  // The rule it is named after: the data set's dataset::scheduledGuidance, whose slot for a
+  // sample on sweep i is the scheduled sweep feeding it; sweep i is scheduled when that is i.
+  constexpr int kRatio = 5;
+  dataset::SequenceInfo sequence;
   for (int i = 0; i < 12; ++i)
   {
-    const SweepSchedule::Tick t = s.next(10.0 + 0.1 * i);
-    EXPECT_EQ(t.index, i);
-    if (t.scheduled)
-    {
-      scheduled.push_back(t.index);
-    }
+    sequence.infrastructure_frames.push_back(dataset::InfraFrameRef{std::to_string(i), 10.0 + 0.1 * i});
   }
-  EXPECT_EQ(scheduled, (std::vector<int64_t>{0, 5, 10}));
+  SweepSchedule s(kRatio);
+  int scheduled_count = 0;
+  for (int i = 0; i < 12; ++i)
+  {
+    dataset::Sample sample;
+    sample.infrastructure_frame_index = i;
+    sample.vehicle_stamp = sequence.infrastructure_frames[i].stamp;
+    const bool rule = dataset::scheduledGuidance(sample, sequence, kRatio).infrastructure_frame_index == i;
+    const SweepSchedule::Tick t = s.next(sequence.infrastructure_frames[i].stamp);
+    EXPECT_EQ(t.index, i);
+    EXPECT_EQ(t.scheduled, rule) << "sweep " << i;
+    scheduled_count += t.scheduled;
+  }
+  EXPECT_GT(scheduled_count, 1);  // the comparison above saw both outcomes
+  EXPECT_LT(scheduled_count, 12);
   EXPECT_TRUE(s.next(11.1).repeated);  // same stamp again
   const SweepSchedule::Tick t = s.next(10.0);
   EXPECT_TRUE(t.restarted);
@@ -238,6 +251,29 @@ TEST(EgoStateEstimator, BackwardDifferences)
   EXPECT_NEAR(s.yaw_rate, 0.5, 1e-9);
   s = e.update(1.2, 4.2, std::nullopt);  // no pose: no yaw rate
   EXPECT_DOUBLE_EQ(s.yaw_rate, 0.0);
+}
+
+TEST(EgoStateEstimator, AnUnknownSpeedIsNoBaseForTheAcceleration)
+{
+  // A stream's first vehicle sweep has no measured speed (sensor_velocity_known false). Reading
+  // it as 0 m/s made the next sweep at 8 m/s accelerate at 80 m/s^2; it must give 0 instead.
+  EgoStateEstimator e;
+  Eigen::Isometry3d p = Eigen::Isometry3d::Identity();
+  model::EgoState s = e.update(1.0, std::nullopt, p);
+  EXPECT_DOUBLE_EQ(s.speed, 0.0);
+  EXPECT_DOUBLE_EQ(s.acceleration, 0.0);
+  p.linear() = Eigen::AngleAxisd(0.02, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  s = e.update(1.1, 8.0, p);
+  EXPECT_DOUBLE_EQ(s.speed, 8.0);
+  EXPECT_DOUBLE_EQ(s.acceleration, 0.0);
+  EXPECT_NEAR(s.yaw_rate, 0.2, 1e-9);  // the unknown sweep's heading still counts
+  s = e.update(1.2, 8.5, p);
+  EXPECT_NEAR(s.acceleration, (8.5 - 8.0) / 0.1, 1e-9);
+  // Mid-stream (a perception restart): the known speed before it is not differenced across it.
+  s = e.update(1.3, std::nullopt, p);
+  EXPECT_DOUBLE_EQ(s.acceleration, 0.0);
+  s = e.update(1.4, 3.0, p);
+  EXPECT_DOUBLE_EQ(s.acceleration, 0.0);
 }
 
 TEST(CommandHistory, LatestAtOrBeforeWithinMaxAge)

@@ -5,34 +5,43 @@
 // /vehicle/v2x/guidance to the ego's input except in a window of source stamps, where it drops
 // the genuine guidance and sends forged (tag altered) and replayed (an earlier accepted message)
 // guidance instead. Then it plays a generated bag and checks:
-//   - a trajectory for (nearly) every vehicle sweep, each in vehicle_lidar at a sweep stamp;
-//   - guidance exactly on the infrastructure sweeps with index % 5 == 0 (source stamps),
-//     sequence numbers increasing from 1;
+//   - EgoVlm and Planner idle (lazy) until the trajectory has a subscriber, then connected;
+//   - no trajectory for the first vehicle sweep (its ego speed is unknown: the first-sweep
+//     rule, counted as ego_state_unknown), one for every later sweep that the EgoVlm did not
+//     drop as busy (counted), each in vehicle_lidar at a sweep stamp: every sweep accounted for;
+//   - guidance exactly on the infrastructure sweeps that dataset::scheduledGuidance schedules,
+//     sequence numbers increasing from 1, every scheduled sweep either sent or counted skipped;
 //   - cooperative frames before the window, ego-only (stale) frames inside it once the last
 //     genuine guidance is older than max_guidance_age, cooperative again after it;
 //   - the forged and replayed guidance rejected and counted (the EgoVlm's /diagnostics), never
 //     used (no cooperative frame whose guidance sequence was only forged);
 //   - a missing required parameter makes each nodelet refuse to load.
+// Every wait is on a condition with a deadline, and a wait that times out fails the test.
 #include "bag_test_util.h"
 #include "dh_vlm/data/spd_dataset.h"
+#include "dh_vlm/dataset/sample.h"
 #include "dh_vlm/model/model_folder.h"
 #include "dh_vlm/ros/conversions.h"
 #include "dh_vlm/ros/names.h"
 
 #include <dh_vlm/LatentGuidance.h>
+#include <dh_vlm/PerceptionQueries.h>
 #include <dh_vlm/Trajectory.h>
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <gtest/gtest.h>
 #include <nodelet/loader.h>
 #include <ros/package.h>
 #include <ros/ros.h>
+#include <rosgraph_msgs/Clock.h>
 
+#include <atomic>
 #include <cstdlib>
 #include <functional>
 #include <map>
 #include <mutex>
 #include <set>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace
@@ -77,6 +86,60 @@ bool waitFor(const std::function<bool()>& condition, double seconds)
   return condition();
 }
 
+// The latest /diagnostics entry of one wrapper (status name "<node>: <name>").
+struct Diagnostics
+{
+  bool seen = false;
+  std::string message;
+  std::map<std::string, double> values;
+  double at(const std::string& key) const
+  {
+    const auto it = values.find(key);
+    return it == values.end() ? 0.0 : it->second;
+  }
+};
+
+// After the bag, nothing drives the simulated clock and the 1 Hz diagnostics timers stop: this
+// keeps /clock going on from the last bag time while the test waits for final counts.
+class ClockPump
+{
+public:
+  explicit ClockPump(ros::NodeHandle& nh) : pub_(nh.advertise<rosgraph_msgs::Clock>("/clock", 10)) {}
+  ~ClockPump()
+  {
+    stop();
+  }
+  void start()
+  {
+    thread_ = std::thread(
+        [this]()
+        {
+          ros::Time t = ros::Time::now();
+          while (running_ && ros::ok())
+          {
+            t += ros::Duration(0.05);
+            rosgraph_msgs::Clock c;
+            c.clock = t;
+            pub_.publish(c);
+            ros::WallDuration(0.05).sleep();
+          }
+        });
+  }
+  void stop()
+  {
+    running_ = false;
+    if (thread_.joinable())
+    {
+      thread_.join();
+    }
+  }
+
+private:
+  ros::Publisher pub_;
+  std::atomic<bool> running_{true};
+  std::thread thread_;
+};
+
 void copyParams(const std::string& from, const std::string& to)
 {
   XmlRpc::XmlRpcValue value;
@@ -113,11 +176,20 @@ TEST(CooperativePipeline, PlansAtTheVehicleRateFallsBackWithoutGuidanceAndReject
 
   std::mutex mutex;
   std::vector<dh_vlm::Trajectory::ConstPtr> trajectories;
-  std::vector<dh_vlm::LatentGuidance::ConstPtr> guidance;  // as sent by InfraVlm
-  std::map<std::string, double> ego_diagnostics;
-  std::set<uint32_t> withheld;  // sequence numbers whose genuine message was cut
+  std::vector<dh_vlm::LatentGuidance::ConstPtr> guidance;   // as sent by InfraVlm
+  std::vector<std::pair<ros::Time, bool>> vehicle_queries;  // stamp, sensor_velocity_known
+  std::map<std::string, Diagnostics> diagnostics;           // by wrapper: EgoVlm, Planner, InfraVlm
+  std::set<uint32_t> withheld;                              // sequence numbers whose genuine message was cut
   long forged_sent = 0, replayed_sent = 0;
   dh_vlm::LatentGuidance::ConstPtr first_accepted;
+  const auto locked = [&](const std::function<bool()>& condition)
+  {
+    return [&mutex, condition]()
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      return condition();
+    };
+  };
   ros::Publisher to_ego = nh.advertise<dh_vlm::LatentGuidance>("/test/ego_guidance", 10);
   ros::Subscriber sent = nh.subscribe<dh_vlm::LatentGuidance>(rosglue::kGuidanceTopic, 100,
                                                               [&](const dh_vlm::LatentGuidance::ConstPtr& m)
@@ -125,6 +197,13 @@ TEST(CooperativePipeline, PlansAtTheVehicleRateFallsBackWithoutGuidanceAndReject
                                                                 std::lock_guard<std::mutex> lock(mutex);
                                                                 guidance.push_back(m);
                                                               });
+  ros::Subscriber queries =
+      nh.subscribe<dh_vlm::PerceptionQueries>(rosglue::kVehicleQueriesTopic, 1000,
+                                              [&](const dh_vlm::PerceptionQueries::ConstPtr& m)
+                                              {
+                                                std::lock_guard<std::mutex> lock(mutex);
+                                                vehicle_queries.emplace_back(m->header.stamp, m->sensor_velocity_known);
+                                              });
   ros::Subscriber relay =
       nh.subscribe<dh_vlm::LatentGuidance>(rosglue::kVehicleGuidanceTopic, 100,
                                            [&](const dh_vlm::LatentGuidance::ConstPtr& m)
@@ -150,12 +229,6 @@ TEST(CooperativePipeline, PlansAtTheVehicleRateFallsBackWithoutGuidanceAndReject
                                              }
                                              to_ego.publish(m);
                                            });
-  ros::Subscriber traj = nh.subscribe<dh_vlm::Trajectory>("/test/trajectory", 1000,
-                                                          [&](const dh_vlm::Trajectory::ConstPtr& m)
-                                                          {
-                                                            std::lock_guard<std::mutex> lock(mutex);
-                                                            trajectories.push_back(m);
-                                                          });
   ros::Subscriber diag =
       nh.subscribe<diagnostic_msgs::DiagnosticArray>("/diagnostics", 100,
                                                      [&](const diagnostic_msgs::DiagnosticArray::ConstPtr& m)
@@ -163,18 +236,25 @@ TEST(CooperativePipeline, PlansAtTheVehicleRateFallsBackWithoutGuidanceAndReject
                                                        std::lock_guard<std::mutex> lock(mutex);
                                                        for (const auto& s : m->status)
                                                        {
-                                                         if (s.name.find("EgoVlm") == std::string::npos)
+                                                         for (const char* name : {"EgoVlm", "Planner", "InfraVlm"})
                                                          {
-                                                           continue;
-                                                         }
-                                                         for (const auto& kv : s.values)
-                                                         {
-                                                           ego_diagnostics[kv.key] = std::atof(kv.value.c_str());
+                                                           if (s.name.find(name) == std::string::npos)
+                                                           {
+                                                             continue;
+                                                           }
+                                                           Diagnostics& d = diagnostics[name];
+                                                           d.seen = true;
+                                                           d.message = s.message;
+                                                           for (const auto& kv : s.values)
+                                                           {
+                                                             d.values[kv.key] = std::atof(kv.value.c_str());
+                                                           }
                                                          }
                                                        }
                                                      });
   ros::AsyncSpinner spinner(4);
   spinner.start();
+  ClockPump clock(nh);
 
   nodelet::Loader loader(false);
   const nodelet::V_string argv;
@@ -195,27 +275,93 @@ TEST(CooperativePipeline, PlansAtTheVehicleRateFallsBackWithoutGuidanceAndReject
                            {"/planner/queries", rosglue::kVehicleQueriesTopic},
                            {"/planner/trajectory", "/test/trajectory"}},
                           argv));
-  ASSERT_TRUE(waitFor([&]() { return to_ego.getNumSubscribers() > 0; }, 20.0));
+  ASSERT_TRUE(waitFor([&]() { return to_ego.getNumSubscribers() > 0; }, 20.0)) << "EgoVlm never subscribed guidance";
+
+  // Lazy: nobody watches the planner yet, so it and the EgoVlm say they are idle (the clock
+  // does not run before the bag: the pump drives the diagnostics timers meanwhile).
+  clock.start();
+  const auto idle = [&](const char* name)
+  { return diagnostics[name].seen && diagnostics[name].message.rfind("idle", 0) == 0; };
+  ASSERT_TRUE(waitFor(locked([&]() { return idle("EgoVlm") && idle("Planner"); }), 20.0))
+      << "EgoVlm / Planner not idle without subscribers: '" << diagnostics["EgoVlm"].message << "', '"
+      << diagnostics["Planner"].message << "'";
+  ros::Subscriber traj = nh.subscribe<dh_vlm::Trajectory>("/test/trajectory", 1000,
+                                                          [&](const dh_vlm::Trajectory::ConstPtr& m)
+                                                          {
+                                                            std::lock_guard<std::mutex> lock(mutex);
+                                                            trajectories.push_back(m);
+                                                          });
+  ASSERT_TRUE(waitFor(locked([&]() { return !idle("EgoVlm") && !idle("Planner"); }), 20.0))
+      << "EgoVlm / Planner still idle with a trajectory subscriber";
+  clock.stop();
 
   const std::string command = "rosbag play --quiet --clock --rate=" + std::to_string(kRate) + " --delay=1 '" +
                               bag.bag_path + "' __name:=cooperative_pipeline_player";
   ASSERT_EQ(std::system(command.c_str()), 0) << command;
-  waitFor(
-      [&]()
-      {
-        std::lock_guard<std::mutex> lock(mutex);
-        return trajectories.size() >= vehicle_stamps.size();
-      },
-      5.0);
-  ros::WallDuration(2.5).sleep();  // one more diagnostics period
+  ClockPump after(nh);
+  after.start();
+  // Every vehicle sweep accounted for: published, dropped (worker busy), not planned (ego speed
+  // unknown), bad, or failed; every latent planned; every trajectory received; every scheduled
+  // infrastructure sweep sent or skipped for a counted reason.
+  const auto settled = [&]()
+  {
+    const Diagnostics& e = diagnostics["EgoVlm"];
+    const Diagnostics& p = diagnostics["Planner"];
+    const Diagnostics& i = diagnostics["InfraVlm"];
+    const double received = e.at("queries received");
+    return !vehicle_queries.empty() && received == static_cast<double>(vehicle_queries.size()) &&
+           e.at("published") + e.at("dropped (worker busy)") + e.at("not planned: ego_state_unknown") +
+                   e.at("bad messages") + e.at("model errors") ==
+               received &&
+           p.at("planned") + p.at("bad messages") == e.at("published") &&
+           static_cast<double>(trajectories.size()) == p.at("planned") &&
+           i.at("scheduled sweeps") == i.at("guidance published") + i.at("dropped (worker busy)") + i.at("missing tf") +
+                                           i.at("bad messages") + i.at("model errors") &&
+           static_cast<double>(guidance.size()) == i.at("guidance published");
+  };
+  const bool all_accounted = waitFor(locked(settled), 30.0);
+  after.stop();
   spinner.stop();
   std::lock_guard<std::mutex> lock(mutex);
+  const Diagnostics& ego = diagnostics["EgoVlm"];
+  const Diagnostics& planner = diagnostics["Planner"];
+  const Diagnostics& infra = diagnostics["InfraVlm"];
+  ASSERT_TRUE(all_accounted) << vehicle_queries.size() << " vehicle queries; EgoVlm received "
+                             << ego.at("queries received") << ", published " << ego.at("published") << ", dropped "
+                             << ego.at("dropped (worker busy)") << ", not planned "
+                             << ego.at("not planned: ego_state_unknown") << ", bad " << ego.at("bad messages")
+                             << ", errors " << ego.at("model errors") << "; Planner planned " << planner.at("planned")
+                             << ", bad " << planner.at("bad messages") << "; " << trajectories.size()
+                             << " trajectories; InfraVlm scheduled " << infra.at("scheduled sweeps") << ", published "
+                             << infra.at("guidance published") << "; " << guidance.size() << " guidance received";
 
-  // Trajectories at the vehicle rate: one per sweep (a few may be dropped on a loaded host).
+  // The first-sweep rule: the stream's first sweep (ego speed unknown) has no trajectory; every
+  // later sweep has one unless the EgoVlm dropped it as busy (counted above).
+  ASSERT_GE(vehicle_queries.size(), vehicle_stamps.size() / 2) << "perception published too few vehicle queries";
+  EXPECT_FALSE(vehicle_queries.front().second) << "the first vehicle sweep claims a known ego speed";
+  long unknown = 0;
+  std::set<ros::Time> planned_stamps;
+  for (const auto& t : trajectories)
+  {
+    planned_stamps.insert(t->header.stamp);
+  }
+  for (const auto& [stamp, known] : vehicle_queries)
+  {
+    unknown += !known;
+    if (!known)
+    {
+      EXPECT_FALSE(planned_stamps.count(stamp)) << "sweep " << stamp << " planned without the ego's speed";
+    }
+  }
+  EXPECT_EQ(unknown, 1);
+  EXPECT_EQ(ego.at("not planned: ego_state_unknown"), static_cast<double>(unknown));
+  EXPECT_EQ(ego.at("bad messages"), 0.0);
+  EXPECT_EQ(ego.at("model errors"), 0.0);
+  EXPECT_EQ(planner.at("bad messages"), 0.0);
+  EXPECT_EQ(static_cast<double>(trajectories.size()),
+            static_cast<double>(vehicle_queries.size() - unknown) - ego.at("dropped (worker busy)"));
+
   const std::set<ros::Time> vehicle_set(vehicle_stamps.begin(), vehicle_stamps.end());
-  EXPECT_GE(trajectories.size(), vehicle_stamps.size() * 8 / 10)
-      << trajectories.size() << " trajectories for " << vehicle_stamps.size() << " sweeps";
-  EXPECT_LE(trajectories.size(), vehicle_stamps.size());
   for (const auto& t : trajectories)
   {
     EXPECT_EQ(t->header.frame_id, rosglue::kVehicleLidarFrame);
@@ -236,12 +382,23 @@ TEST(CooperativePipeline, PlansAtTheVehicleRateFallsBackWithoutGuidanceAndReject
     }
   }
 
-  // Guidance on 1 in 5 infrastructure sweeps: every source stamp is a sweep with index % 5 == 0.
+  // Guidance on the sweeps the data set's rule schedules (dataset::scheduledGuidance: the slot of
+  // a sample on sweep i is i itself exactly when i is scheduled).
   ASSERT_GE(guidance.size(), 3u);
-  std::set<ros::Time> scheduled;
-  for (std::size_t i = 0; i < infra_stamps.size(); i += kRatio)
+  dataset::SequenceInfo sequence;
+  for (const ros::Time& t : infra_stamps)
   {
-    scheduled.insert(infra_stamps[i]);
+    sequence.infrastructure_frames.push_back(dataset::InfraFrameRef{"", t.toSec()});
+  }
+  std::set<ros::Time> scheduled;
+  for (std::size_t i = 0; i < infra_stamps.size(); ++i)
+  {
+    dataset::Sample sample;
+    sample.infrastructure_frame_index = static_cast<int>(i);
+    if (dataset::scheduledGuidance(sample, sequence, kRatio).infrastructure_frame_index == static_cast<int>(i))
+    {
+      scheduled.insert(infra_stamps[i]);
+    }
   }
   uint32_t previous = 0;
   for (const auto& g : guidance)
@@ -250,7 +407,6 @@ TEST(CooperativePipeline, PlansAtTheVehicleRateFallsBackWithoutGuidanceAndReject
     EXPECT_EQ(g->sequence, previous + 1);
     previous = g->sequence;
   }
-  EXPECT_GE(guidance.size(), scheduled.size() / 2) << guidance.size() << " of " << scheduled.size() << " scheduled";
 
   // Mode switching: cooperative before the cut, ego-only inside it once stale, back after it.
   int coop_before = 0, coop_inside = 0, ego_inside = 0, coop_after = 0;
@@ -279,16 +435,18 @@ TEST(CooperativePipeline, PlansAtTheVehicleRateFallsBackWithoutGuidanceAndReject
 
   // The forgeries and replays were rejected and counted.
   EXPECT_GT(forged_sent, 0);
-  EXPECT_GE(ego_diagnostics["guidance rejected: bad_tag"], static_cast<double>(forged_sent));
+  EXPECT_GE(ego.at("guidance rejected: bad_tag"), static_cast<double>(forged_sent));
   if (replayed_sent > 0)
   {
-    EXPECT_GE(ego_diagnostics["guidance rejected: replayed"] + ego_diagnostics["guidance rejected: stale_source"],
+    EXPECT_GE(ego.at("guidance rejected: replayed") + ego.at("guidance rejected: stale_source"),
               static_cast<double>(replayed_sent));
   }
   std::printf(
-      "[ cooperative_pipeline ] %zu trajectories for %zu sweeps; %zu guidance for %zu scheduled sweeps; "
-      "cooperative before/inside/after the cut %d/%d/%d (ego-only inside %d); %ld forged, %ld replayed\n",
-      trajectories.size(), vehicle_stamps.size(), guidance.size(), scheduled.size(), coop_before, coop_inside,
+      "[ cooperative_pipeline ] %zu vehicle queries (%ld without ego speed), %zu trajectories, %.0f dropped busy; "
+      "%zu guidance for %zu scheduled sweeps (%.0f skipped); cooperative before/inside/after the cut %d/%d/%d "
+      "(ego-only inside %d); %ld forged, %ld replayed\n",
+      vehicle_queries.size(), unknown, trajectories.size(), ego.at("dropped (worker busy)"), guidance.size(),
+      scheduled.size(), infra.at("scheduled sweeps") - infra.at("guidance published"), coop_before, coop_inside,
       coop_after, ego_inside, forged_sent, replayed_sent);
 }
 

@@ -4,7 +4,9 @@
 // delivered after dynamic_reconfigure sets loss 1, a latency change taking effect, and the
 // ~stats topic counting serialised bytes; and the nodelet refusing to load without a required
 // parameter or with one out of range; the lazy (typed) uplink subscribing its input only while
-// its output has a subscriber.
+// its output has a subscriber. Every wait is on a condition (arrivals, the channel's own counts
+// on ~stats) with a deadline, and a wait that times out fails the test; the only fixed hold is
+// the one that checks for an absence (the lazy uplink not subscribing).
 #include "dh_vlm/ros/guidance_params.h"
 #include "dh_vlm/ros/names.h"
 
@@ -17,7 +19,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <set>
@@ -82,9 +86,23 @@ private:
   std::vector<std::pair<std::string, Clock::time_point>> arrived_;
 };
 
-void waitFor(double s)
+// Spacing between sends (pacing, not waiting for a result).
+void pace(double s)
 {
   std::this_thread::sleep_for(std::chrono::duration<double>(s));
+}
+
+// Polls condition until it holds or `seconds` pass; returns whether it held.
+bool waitUntil(const std::function<bool()>& condition, double seconds)
+{
+  const auto until = Clock::now() + std::chrono::duration<double>(seconds);
+  while (Clock::now() < until)
+  {
+    if (condition())
+      return true;
+    pace(0.02);
+  }
+  return condition();
 }
 
 bool setDoubles(const std::map<std::string, double>& values)
@@ -116,11 +134,11 @@ TEST(V2xChannel, LatencyLossAndReconfigure)
   {
     ros::Publisher up_in = nh.advertise<std_msgs::String>(kVehicleQueriesTopic, 1);
     ros::Publisher down_in = nh.advertise<std_msgs::String>(kGuidanceTopic, 1);
-    const auto until = Clock::now() + std::chrono::seconds(10);
-    while (down_in.getNumSubscribers() == 0 && Clock::now() < until)
-      waitFor(0.05);
+    ASSERT_TRUE(waitUntil([&]() { return down_in.getNumSubscribers() > 0; }, 10.0)) << "the downlink never subscribed";
     ASSERT_EQ(down_in.getNumSubscribers(), 1u);
-    waitFor(0.5);
+    // An absence has no event to wait for: hold a while (the downlink, subscribed eagerly by the
+    // same nodelet, shows the channel is up) and check the uplink did not subscribe.
+    pace(0.5);
     EXPECT_EQ(up_in.getNumSubscribers(), 0u);
   }
   Probe up(nh, kVehicleQueriesTopic, kVehicleQueriesOverV2xTopic);
@@ -133,6 +151,21 @@ TEST(V2xChannel, LatencyLossAndReconfigure)
                                                                       std::lock_guard<std::mutex> lock(stats_mutex);
                                                                       last_stats = s;
                                                                     });
+  // The latest stats report, once one satisfies `condition` (within `seconds`).
+  const auto statsWhen = [&](const std::function<bool(const dh_vlm::V2xChannelStats&)>& condition, double seconds)
+  {
+    dh_vlm::V2xChannelStats::ConstPtr found;
+    waitUntil(
+        [&]()
+        {
+          std::lock_guard<std::mutex> lock(stats_mutex);
+          if (last_stats && condition(*last_stats))
+            found = last_stats;
+          return static_cast<bool>(found);
+        },
+        seconds);
+    return found;
+  };
   ASSERT_TRUE(ros::service::waitForService("/v2x_channel/set_parameters", ros::Duration(20.0)));
   // The outputs are advertised on the first message: prime each direction once.
   const auto deadline = Clock::now() + std::chrono::seconds(20);
@@ -142,27 +175,43 @@ TEST(V2xChannel, LatencyLossAndReconfigure)
     up.send("prime" + std::to_string(primes));
     down.send("prime" + std::to_string(primes));
     ++primes;
-    waitFor(0.3);
+    pace(0.3);
   }
   ASSERT_TRUE(up.connected() && down.connected());
-  waitFor(1.5);  // the primes delivered, a stats report after them
+  // Nothing left in flight before the measured part: a last message per direction comes out
+  // after every earlier one (FIFO), and then a stats report shows nothing pending.
+  up.send("sync");
+  down.send("sync");
+  const auto has = [](Probe& p, const std::string& text)
+  {
+    for (const auto& a : p.arrivals())
+      if (a.first == text)
+        return true;
+    return false;
+  };
+  ASSERT_TRUE(waitUntil([&]() { return has(up, "sync") && has(down, "sync"); }, 10.0)) << "the sync messages were lost";
+  const dh_vlm::V2xChannelStats::ConstPtr primed = statsWhen(
+      [](const dh_vlm::V2xChannelStats& s)
+      {
+        return s.uplink.messages_in > 0 && s.downlink.messages_in > 0 && s.uplink.messages_pending == 0 &&
+               s.downlink.messages_pending == 0 && s.uplink.messages_out == s.uplink.messages_in &&
+               s.downlink.messages_out == s.downlink.messages_in;
+      },
+      10.0);
+  ASSERT_TRUE(primed) << "no stats report with the primes delivered";
+  const dh_vlm::V2xChannelStats before = *primed;
   up.clear();
   down.clear();
-  dh_vlm::V2xChannelStats before;
-  {
-    std::lock_guard<std::mutex> lock(stats_mutex);
-    ASSERT_TRUE(last_stats);
-    before = *last_stats;
-  }
 
   // 1. Loss 0, latency 0.2 s (config of the .test): 20 messages per direction, 50 ms apart.
   for (int i = 0; i < 20; ++i)
   {
     up.send("u" + std::to_string(i));
     down.send("d" + std::to_string(i));
-    waitFor(0.05);
+    pace(0.05);
   }
-  waitFor(0.8);
+  ASSERT_TRUE(waitUntil([&]() { return up.arrivals().size() >= 20 && down.arrivals().size() >= 20; }, 10.0))
+      << up.arrivals().size() << " up, " << down.arrivals().size() << " down of 20 arrived";
   for (Probe* p : {&up, &down})
   {
     const auto got = p->arrivals();
@@ -180,21 +229,28 @@ TEST(V2xChannel, LatencyLossAndReconfigure)
   }
   {
     // Stats: 20 more strings per direction, each 4 (length) + text bytes on the wire.
-    waitFor(1.2);
-    std::lock_guard<std::mutex> lock(stats_mutex);
-    EXPECT_EQ(last_stats->uplink.messages_in - before.uplink.messages_in, 20u);
-    EXPECT_EQ(last_stats->uplink.messages_out - before.uplink.messages_out, 20u);
-    EXPECT_EQ(last_stats->downlink.messages_out - before.downlink.messages_out, 20u);
-    EXPECT_EQ(last_stats->downlink.messages_lost, 0u);
+    const dh_vlm::V2xChannelStats::ConstPtr s = statsWhen(
+        [&](const dh_vlm::V2xChannelStats& s)
+        {
+          return s.uplink.messages_out - before.uplink.messages_out >= 20 &&
+                 s.downlink.messages_out - before.downlink.messages_out >= 20;
+        },
+        10.0);
+    ASSERT_TRUE(s) << "no stats report counted the 20 messages";
+    EXPECT_EQ(s->uplink.messages_in - before.uplink.messages_in, 20u);
+    EXPECT_EQ(s->uplink.messages_out - before.uplink.messages_out, 20u);
+    EXPECT_EQ(s->downlink.messages_out - before.downlink.messages_out, 20u);
+    EXPECT_EQ(s->downlink.messages_lost, 0u);
     uint64_t bytes = 0;
     for (int i = 0; i < 20; ++i)
       bytes += 4 + ("u" + std::to_string(i)).size();
-    EXPECT_EQ(last_stats->uplink.bytes_in - before.uplink.bytes_in, bytes);
-    EXPECT_EQ(last_stats->uplink.bytes_out - before.uplink.bytes_out, bytes);
-    EXPECT_NEAR(last_stats->latency, 0.2, 1e-9);
+    EXPECT_EQ(s->uplink.bytes_in - before.uplink.bytes_in, bytes);
+    EXPECT_EQ(s->uplink.bytes_out - before.uplink.bytes_out, bytes);
+    EXPECT_NEAR(s->latency, 0.2, 1e-9);
   }
 
-  // 2. Loss 1 through dynamic_reconfigure: nothing comes out.
+  // 2. Loss 1 through dynamic_reconfigure: nothing comes out. The channel counts each message
+  // it drops; once all 20 per direction are counted lost, none can still arrive.
   ASSERT_TRUE(setDoubles({{"loss", 1.0}}));
   up.clear();
   down.clear();
@@ -202,9 +258,12 @@ TEST(V2xChannel, LatencyLossAndReconfigure)
   {
     up.send("x" + std::to_string(i));
     down.send("y" + std::to_string(i));
-    waitFor(0.02);
+    pace(0.02);
   }
-  waitFor(0.8);
+  ASSERT_TRUE(statsWhen([](const dh_vlm::V2xChannelStats& s)
+                        { return s.uplink.messages_lost >= 20 && s.downlink.messages_lost >= 20; },
+                        10.0))
+      << "the channel did not count the 20 messages per direction lost";
   EXPECT_EQ(up.arrivals().size(), 0u);
   EXPECT_EQ(down.arrivals().size(), 0u);
 
@@ -213,9 +272,10 @@ TEST(V2xChannel, LatencyLossAndReconfigure)
   for (int i = 0; i < 10; ++i)
   {
     down.send("z" + std::to_string(i));
-    waitFor(0.05);
+    pace(0.05);
   }
-  waitFor(0.5);
+  ASSERT_TRUE(waitUntil([&]() { return down.arrivals().size() >= 10; }, 10.0))
+      << down.arrivals().size() << " of 10 arrived";
   const auto got = down.arrivals();
   ASSERT_EQ(got.size(), 10u);
   std::vector<double> delays;
@@ -228,11 +288,14 @@ TEST(V2xChannel, LatencyLossAndReconfigure)
   std::printf("[ v2x_channel ] latency 0.05 s after reconfigure: median %.4f s, max %.4f s\n", median(delays),
               *std::max_element(delays.begin(), delays.end()));
   {
-    waitFor(1.2);
-    std::lock_guard<std::mutex> lock(stats_mutex);
-    EXPECT_EQ(last_stats->downlink.messages_lost, 20u);
-    EXPECT_EQ(last_stats->uplink.messages_lost, 20u);
-    EXPECT_NEAR(last_stats->latency, 0.05, 1e-9);
+    const dh_vlm::V2xChannelStats::ConstPtr s = statsWhen(
+        [&](const dh_vlm::V2xChannelStats& s)
+        { return s.downlink.messages_out - before.downlink.messages_out >= 30 && std::abs(s.latency - 0.05) < 1e-9; },
+        10.0);
+    ASSERT_TRUE(s) << "no stats report after the reconfigure counted the 10 messages";
+    EXPECT_EQ(s->downlink.messages_lost, 20u);
+    EXPECT_EQ(s->uplink.messages_lost, 20u);
+    EXPECT_NEAR(s->latency, 0.05, 1e-9);
   }
 }
 

@@ -8,6 +8,10 @@
 //     sweep / the time (0 without a pose).
 // The first sweep (or the first after time went backwards, a bag loop) has acceleration and
 // yaw rate 0.
+// A sweep whose speed is unknown (PerceptionQueries.sensor_velocity_known false: the first
+// vehicle sweep of a stream, no earlier pose to difference) gets speed and acceleration 0, and
+// its speed is no base for a difference: the next sweep's acceleration is 0 too (a 0 -> 8 m/s
+// step over 0.1 s read as 80 m/s^2 otherwise). Its heading still counts for the yaw rate.
 #pragma once
 
 #include "dh_vlm/data/planning_labels.h"
@@ -28,8 +32,10 @@ namespace cooperative
 class EgoStateEstimator
 {
 public:
-  // stamp (s); speed (m/s); lidar_to_world: the vehicle_lidar pose in the fixed frame, when known.
-  model::EgoState update(double stamp, double speed, const std::optional<Eigen::Isometry3d>& lidar_to_world);
+  // stamp (s); speed (m/s), nullopt when unknown; lidar_to_world: the vehicle_lidar pose in the
+  // fixed frame, when known.
+  model::EgoState update(double stamp, std::optional<double> speed,
+                         const std::optional<Eigen::Isometry3d>& lidar_to_world);
   void reset()
   {
     last_.reset();
@@ -39,7 +45,7 @@ private:
   struct Last
   {
     double stamp;
-    double speed;
+    std::optional<double> speed;  // nullopt: unknown
     std::optional<double> yaw;
   };
   std::optional<Last> last_;

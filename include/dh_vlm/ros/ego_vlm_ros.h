@@ -20,8 +20,21 @@
 // state the planner head reads, mode, fallback reason, guidance age and sequence, ego speed)
 // and ~activation_map (nav_msgs/OccupancyGrid in vehicle_lidar at the sweep stamp:
 // 100 * sigmoid(logit) per cell, rounded; origin and resolution of the model's activation head).
+//
+// First-sweep rule: a sweep whose ego speed is unknown (PerceptionQueries.sensor_velocity_known
+// false: the first vehicle sweep of a stream, which has no earlier pose to difference) is not
+// planned: no PlanningLatent, so the Planner publishes no trajectory for it. Planning it with
+// speed 0 made the first plan of a real bag fail the safety check (28 m/s^2 to reach the driven
+// speed); it is counted as "not planned: ego_state_unknown". Its heading still feeds the yaw
+// rate, its zero speed never an acceleration difference (EgoStateEstimator).
+//
+// Lazy: ~queries is subscribed only while ~planning_latent or ~activation_map has a subscriber
+// (nothing else uses the model's work); ~guidance and ~command are cheap and kept subscribed,
+// so the first frame after a (re)connect can be cooperative. A disconnect resets the ego
+// state (the next sweep does not difference across the gap).
 // Diagnostics: planning rate, latency sweep stamp -> publication (p50/p90/p99), model time,
-// drops, mode share, guidance rejections by reason, ego-only frames by reason.
+// drops, mode share, sweeps not planned by reason, guidance rejections by reason, ego-only
+// frames by reason.
 #pragma once
 
 #include "dh_vlm/cooperative/ego_state.h"
@@ -29,15 +42,16 @@
 #include "dh_vlm/cooperative/latest_worker.h"
 #include "dh_vlm/cooperative/pipeline_stats.h"
 #include "dh_vlm/model/ego_model.h"
+#include "dh_vlm/ros/conversions.h"
+#include "dh_vlm/ros/model_nodelet_base.h"
 
-#include <dh_vlm/DrivingCommand.h>
 #include <dh_vlm/LatentGuidance.h>
 #include <dh_vlm/PerceptionQueries.h>
-#include <diagnostic_updater/diagnostic_updater.h>
 #include <ros/ros.h>
 #include <tf2_ros/buffer.h>
 #include <tf2_ros/transform_listener.h>
 
+#include <atomic>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -54,18 +68,17 @@ struct EgoVlmCounters
   long dropped = 0;
   long missing_pose = 0;
   long missing_command = 0;
+  long ego_state_unknown = 0;  // sweeps not planned: sensor velocity unknown (first-sweep rule)
   long model_errors = 0;
   long published = 0;
   long cooperative = 0;
 };
 
-class EgoVlmRos
+class EgoVlmRos : public ModelNodeletBase
 {
 public:
   EgoVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh);
-  ~EgoVlmRos();
-  EgoVlmRos(const EgoVlmRos&) = delete;
-  EgoVlmRos& operator=(const EgoVlmRos&) = delete;
+  ~EgoVlmRos() override;
 
   EgoVlmCounters counters() const;
   cooperative::GuidanceGateCounters guidanceCounters() const
@@ -76,11 +89,17 @@ public:
 private:
   void onQueries(const dh_vlm::PerceptionQueries::ConstPtr& msg);
   void onGuidance(const dh_vlm::LatentGuidance::ConstPtr& msg);
-  void onCommand(const dh_vlm::DrivingCommand::ConstPtr& msg);
+  // The worker's steps, per sweep: the scene (nullopt: not planned, counted), the model, the
+  // outputs.
   void run(dh_vlm::PerceptionQueries::ConstPtr& msg);
-  void diagnose(diagnostic_updater::DiagnosticStatusWrapper& status);
+  std::optional<model::SceneInput> scene(const dh_vlm::PerceptionQueries& msg);
+  std::optional<Eigen::Isometry3d> sensorPose(const std_msgs::Header& header);
+  model::EgoOutput plan(const model::SceneInput& scene, double stamp, cooperative::GuidanceSelection& selection);
+  void publish(const std_msgs::Header& header, const model::EgoOutput& out,
+               const cooperative::GuidanceSelection& selection, double ego_speed);
+  void count(long EgoVlmCounters::*field);
+  void diagnose(diagnostic_updater::DiagnosticStatusWrapper& status) override;
 
-  ros::NodeHandle nh_, pnh_;
   std::string model_folder_;
   std::string fixed_frame_;
   double tf_timeout_s_ = 0.02;
@@ -88,15 +107,13 @@ private:
   std::unique_ptr<model::EgoModel> model_;
   std::optional<nn::RunState> state_;         // worker thread only
   cooperative::EgoStateEstimator ego_state_;  // worker thread only
-  cooperative::CommandHistory commands_;
+  std::atomic<bool> reset_ego_state_{false};  // set on a lazy disconnect, read by the worker
   std::unique_ptr<cooperative::GuidanceGate> gate_;
 
   tf2_ros::Buffer buffer_;
   tf2_ros::TransformListener listener_;
-  ros::Subscriber queries_sub_, guidance_sub_, command_sub_;
+  ros::Subscriber queries_sub_, guidance_sub_;
   ros::Publisher latent_pub_, activation_pub_;
-  diagnostic_updater::Updater updater_;
-  ros::Timer diag_timer_;
   cooperative::StreamStats plan_stats_;
   cooperative::StreamStats model_time_;
 

@@ -23,7 +23,10 @@
 // Scene (as training::infraScene builds it): the fused agents and lanes; the command that
 // applied at the vehicle stamp (CommandHistory; STRAIGHT and counted when none within
 // command_max_age); the ego state from the queries' sensor_velocity and the vehicle_lidar
-// pose in fixed_frame at consecutive stamps (EgoStateEstimator); the ego grounding: the
+// pose in fixed_frame at consecutive stamps (EgoStateEstimator; fused queries whose
+// sensor_velocity_known is false, the vehicle's first sweep, give speed 0 and acceleration 0 and
+// are no base for the next acceleration difference: counted as ego_state_unknown, the guidance
+// still goes out, the roadside view does not depend on the ego's speed); the ego grounding: the
 // vehicle_lidar origin and heading at the vehicle stamp in infrastructure_lidar at the
 // infrastructure stamp, from tf2 (frame skipped and counted as missing_tf without it).
 //
@@ -38,6 +41,14 @@
 // ~advice_markers (the text above the ego and the suggested waypoints as a line, for rviz).
 // Diagnostics (diagnostic_updater, 1 Hz): guidance rate, latency from the infrastructure stamp
 // to publication (p50/p90/p99), model time, drops and every skip counter.
+//
+// Not lazy, on purpose: InfraVlm subscribes at start-up whoever listens. Its sweep count (the
+// schedule, and the sweep indices that key the temporal window) runs from start-up, and the
+// temporal window needs the earlier scheduled sweeps: a model started only when a vehicle
+// subscribes would send its first guidance without its temporal context and on a count that
+// depends on when that happened. And its output is a broadcast: on a roadside unit the radio
+// sends it to vehicles that are no subscribers of this ROS master (V2xChannel, lazy itself,
+// stands in for the radio here).
 #pragma once
 
 #include "dh_vlm/cooperative/ego_state.h"
@@ -45,10 +56,9 @@
 #include "dh_vlm/cooperative/pipeline_stats.h"
 #include "dh_vlm/model/guidance_codec.h"
 #include "dh_vlm/model/infra_model.h"
+#include "dh_vlm/ros/model_nodelet_base.h"
 
-#include <dh_vlm/DrivingCommand.h>
 #include <dh_vlm/PerceptionQueries.h>
-#include <diagnostic_updater/diagnostic_updater.h>
 #include <ros/ros.h>
 #include <tf2_ros/buffer.h>
 #include <tf2_ros/transform_listener.h>
@@ -66,28 +76,27 @@ namespace rosglue
 {
 struct InfraVlmCounters
 {
-  long sweeps = 0;           // infrastructure sweeps counted
-  long messages = 0;         // fused messages received
-  long unknown_sweep = 0;    // fused messages of sweeps not counted
-  long bad_messages = 0;     // failed validation
-  long scheduled = 0;        // sweeps with index % ratio == 0
-  long dropped = 0;          // scheduled inputs replaced before the worker took them
-  long missing_tf = 0;       // no grounding transform
-  long missing_command = 0;  // planned with STRAIGHT
-  long restarts = 0;         // time went backwards
+  long sweeps = 0;             // infrastructure sweeps counted
+  long messages = 0;           // fused messages received
+  long unknown_sweep = 0;      // fused messages of sweeps not counted
+  long bad_messages = 0;       // failed validation
+  long scheduled = 0;          // sweeps with index % ratio == 0
+  long dropped = 0;            // scheduled inputs replaced before the worker took them
+  long missing_tf = 0;         // no grounding transform
+  long missing_command = 0;    // planned with STRAIGHT
+  long ego_state_unknown = 0;  // fused queries without the vehicle's speed (its first sweep)
+  long restarts = 0;           // time went backwards
   long model_errors = 0;
   long guidance = 0;  // published
   long advice = 0;
   long advice_unparsed = 0;
 };
 
-class InfraVlmRos
+class InfraVlmRos : public ModelNodeletBase
 {
 public:
   InfraVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh);
-  ~InfraVlmRos();
-  InfraVlmRos(const InfraVlmRos&) = delete;
-  InfraVlmRos& operator=(const InfraVlmRos&) = delete;
+  ~InfraVlmRos() override;
 
   InfraVlmCounters counters() const;
 
@@ -99,11 +108,18 @@ private:
   };
   void onFused(const dh_vlm::PerceptionQueries::ConstPtr& msg);
   void onSweep(const dh_vlm::PerceptionQueries::ConstPtr& msg);
-  void onCommand(const dh_vlm::DrivingCommand::ConstPtr& msg);
+  // The worker's steps, per scheduled sweep: the scene (nullopt: skipped, counted), the step,
+  // the guidance (returns its sequence), the advice when due.
   void run(Job& job);
-  void diagnose(diagnostic_updater::DiagnosticStatusWrapper& status);
+  std::optional<model::SceneInput> scene(const dh_vlm::PerceptionQueries& msg);
+  std::optional<model::EgoGrounding> grounding(const std_msgs::Header& vehicle, const ros::Time& infrastructure);
+  uint32_t publishGuidance(const model::InfraStep& step, const ros::Time& infrastructure_stamp);
+  bool adviceDue(uint32_t sequence) const;
+  void publishAdvice(const model::InfraStep& step, const std_msgs::Header& vehicle,
+                     const ros::Time& infrastructure_stamp, uint32_t sequence);
+  void count(long InfraVlmCounters::*field);
+  void diagnose(diagnostic_updater::DiagnosticStatusWrapper& status) override;
 
-  ros::NodeHandle nh_, pnh_;
   // Parameters.
   std::string model_folder_;
   std::string fixed_frame_, infrastructure_frame_;
@@ -120,17 +136,14 @@ private:
   std::optional<nn::RunState> state_;            // worker thread only
   std::optional<model::TemporalWindow> window_;  // worker thread only
   cooperative::EgoStateEstimator ego_state_;     // worker thread only
-  cooperative::CommandHistory commands_;
-  cooperative::SweepSchedule schedule_;  // callback only
-  uint32_t sequence_ = 0;                // worker thread only
+  cooperative::SweepSchedule schedule_;          // callback only
+  uint32_t sequence_ = 0;                        // worker thread only
 
   tf2_ros::Buffer buffer_;
   tf2_ros::TransformListener listener_;
-  ros::Subscriber fused_sub_, command_sub_, sweep_sub_;
+  ros::Subscriber fused_sub_, sweep_sub_;
   std::map<ros::Time, cooperative::SweepSchedule::Tick> ticks_;  // by sweep stamp, guarded by mutex_
   ros::Publisher guidance_pub_, advice_pub_, advice_markers_pub_;
-  diagnostic_updater::Updater updater_;
-  ros::Timer diag_timer_;
   cooperative::StreamStats guidance_stats_;
   cooperative::StreamStats model_ms_;  // "latency" = model wall time (s)
 

@@ -18,16 +18,22 @@
 // ~path (nav_msgs/Path of the same waypoints, origin first) and ~markers (the trajectory as a
 // line strip, green cooperative / blue ego-only / red fallback, and a text with mode,
 // guidance age and safety outcome above the ego).
+// EgoVlm publishes no latent for a sweep whose ego speed is unknown (its first-sweep rule), so
+// such a sweep gets no trajectory either.
+// Lazy: ~planning_latent and ~queries are subscribed only while ~trajectory, ~path or ~markers
+// has a subscriber (the plan has no other use); with EgoVlm lazy too, nothing upstream of an
+// unwatched planner runs its model.
 // Diagnostics: rate, latency sweep stamp -> publication, fallbacks by issue, mode share.
 #pragma once
 
 #include "dh_vlm/cooperative/pipeline_stats.h"
 #include "dh_vlm/cooperative/planner_head_file.h"
 #include "dh_vlm/cooperative/safety_check.h"
+#include "dh_vlm/ros/model_nodelet_base.h"
 
 #include <dh_vlm/PerceptionQueries.h>
 #include <dh_vlm/PlanningLatent.h>
-#include <diagnostic_updater/diagnostic_updater.h>
+#include <dh_vlm/Trajectory.h>
 #include <message_filters/subscriber.h>
 #include <message_filters/time_synchronizer.h>
 #include <ros/ros.h>
@@ -35,7 +41,9 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
+#include <vector>
 
 namespace dh_vlm
 {
@@ -51,20 +59,32 @@ struct PlannerCounters
   std::map<std::string, long> issues;  // by safetyIssueName
 };
 
-class PlannerRos
+class PlannerRos : public ModelNodeletBase
 {
 public:
   PlannerRos(ros::NodeHandle nh, ros::NodeHandle pnh);
-  PlannerRos(const PlannerRos&) = delete;
-  PlannerRos& operator=(const PlannerRos&) = delete;
+  ~PlannerRos() override;
 
   PlannerCounters counters() const;
 
 private:
+  // The model's plan and the obstacles of one sweep.
+  struct Inputs
+  {
+    std::vector<Eigen::Vector2d> planned;
+    std::vector<cooperative::Obstacle> obstacles;
+  };
+  // One paired sweep: inputs (nullopt: a bad message, counted) -> safety check and fallback ->
+  // trajectory, path, markers -> counters.
   void onPair(const dh_vlm::PlanningLatent::ConstPtr& latent, const dh_vlm::PerceptionQueries::ConstPtr& queries);
-  void diagnose(diagnostic_updater::DiagnosticStatusWrapper& status);
+  std::optional<Inputs> inputs(const dh_vlm::PlanningLatent& latent, const dh_vlm::PerceptionQueries& queries);
+  dh_vlm::Trajectory checkedTrajectory(const dh_vlm::PlanningLatent& latent, const Inputs& in,
+                                       cooperative::SafetyResult& check);
+  void publish(const dh_vlm::PlanningLatent& latent, const dh_vlm::Trajectory::ConstPtr& trajectory);
+  void countPlan(const dh_vlm::PlanningLatent& latent, const dh_vlm::Trajectory& trajectory,
+                 const cooperative::SafetyResult& check);
+  void diagnose(diagnostic_updater::DiagnosticStatusWrapper& status) override;
 
-  ros::NodeHandle nh_, pnh_;
   std::unique_ptr<cooperative::PlannerHeadFile> head_;
   cooperative::SafetyConfig safety_;
   double min_score_ = 0.0;
@@ -73,8 +93,6 @@ private:
   message_filters::Subscriber<dh_vlm::PerceptionQueries> queries_sub_;
   std::unique_ptr<message_filters::TimeSynchronizer<dh_vlm::PlanningLatent, dh_vlm::PerceptionQueries>> sync_;
   ros::Publisher trajectory_pub_, path_pub_, markers_pub_;
-  diagnostic_updater::Updater updater_;
-  ros::Timer diag_timer_;
   cooperative::StreamStats stats_;
 
   mutable std::mutex mutex_;

@@ -9,11 +9,15 @@ namespace dh_vlm
 {
 namespace cooperative
 {
-model::EgoState EgoStateEstimator::update(double stamp, double speed,
+model::EgoState EgoStateEstimator::update(double stamp, std::optional<double> speed,
                                           const std::optional<Eigen::Isometry3d>& lidar_to_world)
 {
+  if (speed && !std::isfinite(*speed))
+  {
+    speed = 0.0;
+  }
   model::EgoState s;
-  s.speed = std::isfinite(speed) ? speed : 0.0;
+  s.speed = speed.value_or(0.0);
   std::optional<double> yaw;
   if (lidar_to_world)
   {
@@ -23,7 +27,10 @@ model::EgoState EgoStateEstimator::update(double stamp, double speed,
   if (last_ && stamp > last_->stamp)
   {
     const double dt = stamp - last_->stamp;
-    s.acceleration = (s.speed - last_->speed) / dt;
+    if (speed && last_->speed)
+    {
+      s.acceleration = (*speed - *last_->speed) / dt;
+    }
     if (yaw && last_->yaw)
     {
       s.yaw_rate = std::atan2(std::sin(*yaw - *last_->yaw), std::cos(*yaw - *last_->yaw)) / dt;
@@ -31,7 +38,7 @@ model::EgoState EgoStateEstimator::update(double stamp, double speed,
   }
   if (!last_ || stamp != last_->stamp)
   {
-    last_ = Last{stamp, s.speed, yaw};
+    last_ = Last{stamp, speed, yaw};
   }
   return s;
 }

@@ -2,10 +2,8 @@
 #include "dh_vlm/ros/ego_vlm_ros.h"
 
 #include "dh_vlm/common/error.h"
-#include "dh_vlm/model/model_folder.h"
-#include "dh_vlm/nn/runtime.h"
 #include "dh_vlm/ros/conversions.h"
-#include "dh_vlm/ros/cooperative_guidance.h"
+#include "dh_vlm/ros/cooperative_conversions.h"
 #include "dh_vlm/ros/guidance_params.h"
 #include "dh_vlm/ros/params.h"
 
@@ -15,7 +13,6 @@
 #include <boost/make_shared.hpp>
 
 #include <chrono>
-#include <cmath>
 
 namespace dh_vlm
 {
@@ -23,8 +20,6 @@ namespace rosglue
 {
 namespace
 {
-constexpr double kWarnPeriod = 5.0;
-
 cooperative::GuidanceGateConfig gateConfig(const ros::NodeHandle& pnh)
 {
   cooperative::GuidanceGateConfig c;
@@ -45,41 +40,25 @@ cooperative::GuidanceGateConfig gateConfig(const ros::NodeHandle& pnh)
 }  // namespace
 
 EgoVlmRos::EgoVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
-    : nh_(nh),
-      pnh_(pnh),
-      commands_(requireParam<double>(pnh, "command_max_age")),
-      buffer_(),
-      listener_(buffer_, nh_),
-      updater_(nh, pnh)
+    : ModelNodeletBase(nh, pnh, "EgoVlm", "dh_vlm_vehicle"), buffer_(), listener_(buffer_, nh_)
 {
-  const std::string folder = requireParam<std::string>(pnh_, "model");
-  model_folder_ = folder.empty() ? model::defaultModelFolder(model::Role::kEgo) : folder;
+  model_folder_ = modelFolderParam(model::Role::kEgo);
   fixed_frame_ = requireParam<std::string>(pnh_, "fixed_frame");
-  tf_timeout_s_ = requireParam<double>(pnh_, "tf_timeout");
-  const int threads = requireParam<int>(pnh_, "threads");
-  const int queue = requireParam<int>(pnh_, "queue_size");
+  tf_timeout_s_ = nonNegativeParam("tf_timeout");
+  const int threads = positiveIntParam("threads");
+  const int queue = positiveIntParam("queue_size");
   const cooperative::GuidanceGateConfig gate_config = gateConfig(pnh_);
   model::GuidanceKey key = loadGuidanceKeyParam(pnh_);
   const model::ReplayWindowConfig replay = readReplayWindowParams(pnh_);
-  if (threads < 1 || queue < 1)
-  {
-    throw Error("", pnh_.resolveName(threads < 1 ? "threads" : "queue_size"), "must be >= 1");
-  }
-  if (!(tf_timeout_s_ >= 0.0))
-  {
-    throw Error("", pnh_.resolveName("tf_timeout"), "must be >= 0 s");
-  }
-  if (const std::string w = nn::openblasThreadsWarning(); !w.empty())
-  {
-    ROS_WARN_STREAM(pnh_.getNamespace() << ": " << w);
-  }
-  nn::setComputeThreads(threads);
-  {
-    nn::LoadHeapScope load_heap;
-    model_ = model::loadEgoModel(model_folder_);
-    model_->buildPlan(nn::ComputeOptions{}, /*keep_weights=*/false);
-  }
-  nn::useInferenceHeap();
+  subscribeCommand();
+  configureModelProcess(pnh_.getNamespace(), threads);
+  model_ = loadModel(
+      [&]()
+      {
+        auto m = model::loadEgoModel(model_folder_);
+        m->buildPlan(nn::ComputeOptions{}, /*keep_weights=*/false);
+        return m;
+      });
   state_.emplace(model_->plan().newState());
   const model::GuidanceExpectation expected = model_->guidanceExpectation();
   if (expected.model_fingerprint.empty())
@@ -94,30 +73,25 @@ EgoVlmRos::EgoVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
                                       << ", accepts guidance of " << expected.model_fingerprint.substr(0, 12)
                                       << "... up to " << gate_config.max_age_s << " s old");
 
-  latent_pub_ = pnh_.advertise<dh_vlm::PlanningLatent>("planning_latent", queue);
-  activation_pub_ = pnh_.advertise<nav_msgs::OccupancyGrid>("activation_map", queue);
-  worker_ = std::make_unique<cooperative::LatestWorker<dh_vlm::PerceptionQueries::ConstPtr>>(
-      [this](dh_vlm::PerceptionQueries::ConstPtr& msg) { run(msg); },
-      [this](const std::exception& e)
-      {
-        {
-          std::lock_guard<std::mutex> lock(mutex_);
-          ++counters_.model_errors;
-        }
-        ROS_ERROR_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": frame failed: " << e.what());
-      });
-  command_sub_ = pnh_.subscribe("command", 10, &EgoVlmRos::onCommand, this);
+  worker_ =
+      makeWorker<dh_vlm::PerceptionQueries::ConstPtr>([this](dh_vlm::PerceptionQueries::ConstPtr& msg) { run(msg); });
   guidance_sub_ = pnh_.subscribe("guidance", 10, &EgoVlmRos::onGuidance, this);
-  queries_sub_ = pnh_.subscribe("queries", static_cast<uint32_t>(queue), &EgoVlmRos::onQueries, this);
-
-  updater_.setHardwareID("dh_vlm_vehicle");
-  updater_.add("EgoVlm", this, &EgoVlmRos::diagnose);
-  diag_timer_ = nh_.createTimer(ros::Duration(1.0), [this](const ros::TimerEvent&) { updater_.force_update(); });
+  latent_pub_ = advertiseLazy<dh_vlm::PlanningLatent>("planning_latent", queue);
+  activation_pub_ = advertiseLazy<nav_msgs::OccupancyGrid>("activation_map", queue);
+  setLazyInputs(
+      [this, queue]()
+      { queries_sub_ = pnh_.subscribe("queries", static_cast<uint32_t>(queue), &EgoVlmRos::onQueries, this); },
+      [this]()
+      {
+        queries_sub_.shutdown();
+        reset_ego_state_ = true;
+      });
+  startDiagnostics();
 }
 
 EgoVlmRos::~EgoVlmRos()
 {
-  queries_sub_.shutdown();
+  stopLazyInputs();
   if (worker_)
   {
     worker_->stop();
@@ -129,19 +103,14 @@ EgoVlmCounters EgoVlmRos::counters() const
   std::lock_guard<std::mutex> lock(mutex_);
   EgoVlmCounters c = counters_;
   c.dropped = worker_ ? worker_->dropped() : 0;
+  c.model_errors = modelErrors();
   return c;
 }
 
-void EgoVlmRos::onCommand(const dh_vlm::DrivingCommand::ConstPtr& msg)
+void EgoVlmRos::count(long EgoVlmCounters::*field)
 {
-  try
-  {
-    commands_.add(msg->header.stamp.toSec(), fromDrivingCommandMsg(*msg));
-  }
-  catch (const Error& e)
-  {
-    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": command dropped: " << e.what());
-  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++(counters_.*field);
 }
 
 void EgoVlmRos::onGuidance(const dh_vlm::LatentGuidance::ConstPtr& msg)
@@ -167,22 +136,56 @@ void EgoVlmRos::onGuidance(const dh_vlm::LatentGuidance::ConstPtr& msg)
 
 void EgoVlmRos::onQueries(const dh_vlm::PerceptionQueries::ConstPtr& msg)
 {
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    ++counters_.messages;
-  }
+  count(&EgoVlmCounters::messages);
   worker_->submit(msg);
 }
 
-void EgoVlmRos::run(dh_vlm::PerceptionQueries::ConstPtr& msg_ptr)
+void EgoVlmRos::run(dh_vlm::PerceptionQueries::ConstPtr& msg)
 {
   const auto t0 = std::chrono::steady_clock::now();
-  const dh_vlm::PerceptionQueries& msg = *msg_ptr;
-  const auto count = [this](long EgoVlmCounters::*field)
+  if (reset_ego_state_.exchange(false))
   {
-    std::lock_guard<std::mutex> lock(mutex_);
-    ++(counters_.*field);
-  };
+    ego_state_.reset();
+  }
+  const std::optional<model::SceneInput> in = scene(*msg);
+  if (!in)
+  {
+    return;
+  }
+  cooperative::GuidanceSelection selection;
+  const model::EgoOutput out = plan(*in, msg->header.stamp.toSec(), selection);
+  publish(msg->header, out, selection, in->ego.speed);
+
+  const ros::Time now = ros::Time::now();
+  plan_stats_.add(now.toSec(), (now - msg->header.stamp).toSec());
+  model_time_.add(now.toSec(), std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++counters_.published;
+  if (selection.choice)
+  {
+    ++counters_.cooperative;
+  }
+}
+
+std::optional<Eigen::Isometry3d> EgoVlmRos::sensorPose(const std_msgs::Header& header)
+{
+  try
+  {
+    return fromTransformMsg(
+        buffer_.lookupTransform(fixed_frame_, header.frame_id, header.stamp, ros::Duration(tf_timeout_s_)).transform);
+  }
+  catch (const tf2::TransformException& e)
+  {
+    count(&EgoVlmCounters::missing_pose);
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
+                                              << ": no pose of " << header.frame_id << " in " << fixed_frame_ << " at "
+                                              << header.stamp << " (yaw rate 0): " << e.what());
+    return std::nullopt;
+  }
+}
+
+std::optional<model::SceneInput> EgoVlmRos::scene(const dh_vlm::PerceptionQueries& msg)
+{
   PerceptionQueriesData q;
   try
   {
@@ -192,94 +195,57 @@ void EgoVlmRos::run(dh_vlm::PerceptionQueries::ConstPtr& msg_ptr)
   {
     count(&EgoVlmCounters::bad_messages);
     ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": vehicle queries dropped: " << e.what());
-    return;
+    return std::nullopt;
   }
-  const ros::Time stamp = msg.header.stamp;
-  std::optional<Eigen::Isometry3d> pose;
-  try
-  {
-    pose = fromTransformMsg(
-        buffer_.lookupTransform(fixed_frame_, msg.header.frame_id, stamp, ros::Duration(tf_timeout_s_)).transform);
-  }
-  catch (const tf2::TransformException& e)
-  {
-    count(&EgoVlmCounters::missing_pose);
-    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
-                                              << ": no pose of " << msg.header.frame_id << " in " << fixed_frame_
-                                              << " at " << stamp << " (yaw rate 0): " << e.what());
-  }
+  const std::optional<Eigen::Isometry3d> pose = sensorPose(msg.header);
+  const std::optional<double> speed =
+      q.sensor_velocity_known ? std::optional<double>(q.sensor_velocity.head<2>().norm()) : std::nullopt;
   model::SceneInput scene;
-  scene.ego = ego_state_.update(stamp.toSec(), q.sensor_velocity.head<2>().norm(), pose);
-  if (const auto cmd = commands_.at(stamp.toSec()))
+  scene.ego = ego_state_.update(msg.header.stamp.toSec(), speed, pose);
+  if (!speed)
   {
-    scene.command = *cmd;
+    // The first-sweep rule (header comment): no plan without the ego's speed.
+    count(&EgoVlmCounters::ego_state_unknown);
+    ROS_INFO_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": sweep at " << msg.header.stamp
+                                                              << " not planned: the ego's speed is unknown "
+                                                                 "(first sweep of the stream)");
+    return std::nullopt;
   }
-  else
+  bool missing_command = false;
+  scene.command = commandAt(msg.header.stamp, &missing_command);
+  if (missing_command)
   {
     count(&EgoVlmCounters::missing_command);
-    scene.command = data::DrivingCommand::kStraight;
   }
   scene.agents = std::move(q.agents);
   scene.lanes = std::move(q.lanes);
+  return scene;
+}
 
+model::EgoOutput EgoVlmRos::plan(const model::SceneInput& scene, double stamp,
+                                 cooperative::GuidanceSelection& selection)
+{
   torch::NoGradGuard no_grad;
   const model::EgoPass1 p1 = model_->pass1(scene, *state_);
   // The freshest guidance is chosen after pass 1, so that one arriving meanwhile still counts.
-  const cooperative::GuidanceSelection sel = gate_->select(stamp.toSec());
-  model::EgoOutput out;
-  if (sel.choice)
+  selection = gate_->select(stamp);
+  if (!selection.choice)
   {
-    const model::IdleOutput refined = model_->refine(p1, sel.choice->z);
-    out = model_->headsCooperative(p1, model_->pass2(p1, refined.refined[0], *state_));
+    return model_->headsEgoOnly(p1);
   }
-  else
-  {
-    out = model_->headsEgoOnly(p1);
-  }
+  const model::IdleOutput refined = model_->refine(p1, selection.choice->z);
+  return model_->headsCooperative(p1, model_->pass2(p1, refined.refined[0], *state_));
+}
 
-  auto latent = boost::make_shared<dh_vlm::PlanningLatent>();
-  latent->header = msg.header;
-  const torch::Tensor s = out.planning_state.to(torch::kFloat32).contiguous().view({-1});
-  latent->num_tokens = 1;
-  latent->dim = static_cast<uint32_t>(s.numel());
-  latent->data.assign(s.data_ptr<float>(), s.data_ptr<float>() + s.numel());
-  latent->mode = sel.choice ? dh_vlm::PlanningLatent::MODE_COOPERATIVE : dh_vlm::PlanningLatent::MODE_EGO_ONLY;
-  latent->fallback_reason = sel.choice ? "" : cooperative::fallbackReasonName(sel.reason);
-  latent->guidance_age = sel.choice ? static_cast<float>(sel.choice->age_s) : -1.0f;
-  latent->guidance_sequence = sel.choice ? sel.choice->sequence : 0;
-  latent->ego_speed = static_cast<float>(scene.ego.speed);
-  latent_pub_.publish(latent);
-
+void EgoVlmRos::publish(const std_msgs::Header& header, const model::EgoOutput& out,
+                        const cooperative::GuidanceSelection& selection, double ego_speed)
+{
+  latent_pub_.publish(boost::make_shared<dh_vlm::PlanningLatent>(
+      toPlanningLatentMsg(header, out.planning_state, selection, ego_speed)));
   if (activation_pub_.getNumSubscribers() > 0)
   {
-    const model::ActivationConfig& ac = model_->activation().config();
-    auto grid = boost::make_shared<nav_msgs::OccupancyGrid>();
-    grid->header = msg.header;
-    grid->info.map_load_time = stamp;
-    grid->info.resolution = static_cast<float>(ac.resolution_m);
-    grid->info.width = static_cast<uint32_t>(ac.cellsX());
-    grid->info.height = static_cast<uint32_t>(ac.cellsY());
-    grid->info.origin.position.x = ac.x_min_m;
-    grid->info.origin.position.y = ac.y_min_m;
-    grid->info.origin.orientation.w = 1.0;
-    // [1, cellsY, cellsX] logits, row-major by y as OccupancyGrid.
-    const torch::Tensor p = torch::sigmoid(out.activation[0].to(torch::kFloat32)).mul(100.0).round().contiguous();
-    const float* v = p.data_ptr<float>();
-    grid->data.resize(static_cast<std::size_t>(p.numel()));
-    for (std::size_t i = 0; i < grid->data.size(); ++i)
-    {
-      grid->data[i] = static_cast<int8_t>(std::clamp(v[i], 0.0f, 100.0f));
-    }
-    activation_pub_.publish(grid);
-  }
-  const ros::Time now = ros::Time::now();
-  plan_stats_.add(now.toSec(), (now - stamp).toSec());
-  model_time_.add(now.toSec(), std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-  std::lock_guard<std::mutex> lock(mutex_);
-  ++counters_.published;
-  if (sel.choice)
-  {
-    ++counters_.cooperative;
+    activation_pub_.publish(boost::make_shared<nav_msgs::OccupancyGrid>(
+        toActivationGridMsg(header, model_->activation().config(), out.activation[0])));
   }
 }
 
@@ -289,14 +255,17 @@ void EgoVlmRos::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status)
   const cooperative::GuidanceGateCounters g = gate_->counters();
   const cooperative::StreamSummary p = plan_stats_.summary();
   const cooperative::StreamSummary m = model_time_.summary();
-  if (c.published == 0)
+  if (!diagnoseIdle(status))
   {
-    status.summary(diagnostic_msgs::DiagnosticStatus::WARN, "no planning latent published yet");
-  }
-  else
-  {
-    status.summary(diagnostic_msgs::DiagnosticStatus::OK,
-                   c.cooperative == c.published ? "planning (cooperative)" : "planning (ego-only frames present)");
+    if (c.published == 0)
+    {
+      status.summary(diagnostic_msgs::DiagnosticStatus::WARN, "no planning latent published yet");
+    }
+    else
+    {
+      status.summary(diagnostic_msgs::DiagnosticStatus::OK,
+                     c.cooperative == c.published ? "planning (cooperative)" : "planning (ego-only frames present)");
+    }
   }
   status.add("model", model_->config().name);
   status.add("planning rate (Hz)", p.rate_hz);
@@ -312,6 +281,7 @@ void EgoVlmRos::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status)
   status.add("bad messages", c.bad_messages);
   status.add("missing pose", c.missing_pose);
   status.add("missing command", c.missing_command);
+  status.add("not planned: ego_state_unknown", c.ego_state_unknown);
   status.add("model errors", c.model_errors);
   status.add("guidance received", g.received);
   status.add("guidance accepted", g.accepted);

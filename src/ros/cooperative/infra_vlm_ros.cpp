@@ -2,10 +2,8 @@
 #include "dh_vlm/ros/infra_vlm_ros.h"
 
 #include "dh_vlm/common/error.h"
-#include "dh_vlm/model/model_folder.h"
-#include "dh_vlm/nn/runtime.h"
 #include "dh_vlm/ros/conversions.h"
-#include "dh_vlm/ros/cooperative_guidance.h"
+#include "dh_vlm/ros/cooperative_conversions.h"
 #include "dh_vlm/ros/guidance_params.h"
 #include "dh_vlm/ros/params.h"
 
@@ -16,69 +14,38 @@
 #include <boost/make_shared.hpp>
 
 #include <chrono>
-#include <cmath>
 
 namespace dh_vlm
 {
 namespace rosglue
 {
-namespace
-{
-constexpr double kWarnPeriod = 5.0;
-
-std::string modelFolderParam(const ros::NodeHandle& pnh, model::Role role)
-{
-  const std::string folder = requireParam<std::string>(pnh, "model");
-  return folder.empty() ? model::defaultModelFolder(role) : folder;
-}
-
-int positiveInt(const ros::NodeHandle& pnh, const std::string& name)
-{
-  const int v = requireParam<int>(pnh, name);
-  if (v < 1)
-  {
-    throw Error("", pnh.resolveName(name), "must be >= 1, got " + std::to_string(v));
-  }
-  return v;
-}
-}  // namespace
-
 InfraVlmRos::InfraVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
-    : nh_(nh),
-      pnh_(pnh),
-      commands_(requireParam<double>(pnh, "command_max_age")),
-      schedule_(positiveInt(pnh, "ratio")),
+    : ModelNodeletBase(nh, pnh, "InfraVlm", "dh_vlm_infrastructure"),
+      schedule_(positiveIntParam("ratio")),
       buffer_(),
-      listener_(buffer_, nh_),
-      updater_(nh, pnh)
+      listener_(buffer_, nh_)
 {
-  model_folder_ = modelFolderParam(pnh_, model::Role::kInfrastructure);
+  model_folder_ = modelFolderParam(model::Role::kInfrastructure);
   fixed_frame_ = requireParam<std::string>(pnh_, "fixed_frame");
   infrastructure_frame_ = requireParam<std::string>(pnh_, "infrastructure_frame");
   ratio_ = schedule_.ratio();
   encoding_ = model::parseEncoding(requireParam<std::string>(pnh_, "encoding"));
-  tf_timeout_s_ = requireParam<double>(pnh_, "tf_timeout");
+  tf_timeout_s_ = nonNegativeParam("tf_timeout");
   advice_ = requireParam<bool>(pnh_, "generate_advice");
-  advice_every_ = positiveInt(pnh_, "advice_every");
+  advice_every_ = positiveIntParam("advice_every");
   advice_max_tokens_ = requireParam<int>(pnh_, "advice_max_tokens");
   key_ = loadGuidanceKeyParam(pnh_);
-  const int threads = positiveInt(pnh_, "threads");
-  const int queue = positiveInt(pnh_, "queue_size");
-  if (!(tf_timeout_s_ >= 0.0))
-  {
-    throw Error("", pnh_.resolveName("tf_timeout"), "must be >= 0 s");
-  }
-  if (const std::string w = nn::openblasThreadsWarning(); !w.empty())
-  {
-    ROS_WARN_STREAM(pnh_.getNamespace() << ": " << w);
-  }
-  nn::setComputeThreads(threads);
-  {
-    nn::LoadHeapScope load_heap;
-    model_ = model::loadInfraModel(model_folder_);
-    model_->buildPlan(nn::ComputeOptions{}, /*keep_weights=*/false);
-  }
-  nn::useInferenceHeap();
+  const int threads = positiveIntParam("threads");
+  const int queue = positiveIntParam("queue_size");
+  subscribeCommand();
+  configureModelProcess(pnh_.getNamespace(), threads);
+  model_ = loadModel(
+      [&]()
+      {
+        auto m = model::loadInfraModel(model_folder_);
+        m->buildPlan(nn::ComputeOptions{}, /*keep_weights=*/false);
+        return m;
+      });
   fingerprint_ = model_->fingerprint();
   state_.emplace(model_->plan().newState());
   window_.emplace(model_->newWindow());
@@ -89,23 +56,11 @@ InfraVlmRos::InfraVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   guidance_pub_ = pnh_.advertise<dh_vlm::LatentGuidance>("guidance", queue);
   advice_pub_ = pnh_.advertise<dh_vlm::InfraAdvice>("advice", queue);
   advice_markers_pub_ = pnh_.advertise<visualization_msgs::MarkerArray>("advice_markers", queue);
-  worker_ = std::make_unique<cooperative::LatestWorker<Job>>(
-      [this](Job& job) { run(job); },
-      [this](const std::exception& e)
-      {
-        {
-          std::lock_guard<std::mutex> lock(mutex_);
-          ++counters_.model_errors;
-        }
-        ROS_ERROR_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": frame failed: " << e.what());
-      });
-  command_sub_ = pnh_.subscribe("command", 10, &InfraVlmRos::onCommand, this);
+  worker_ = makeWorker<Job>([this](Job& job) { run(job); });
+  // Eager (header comment): the sweep count and the temporal window run from start-up.
   sweep_sub_ = pnh_.subscribe("infrastructure_queries", 20, &InfraVlmRos::onSweep, this);
   fused_sub_ = pnh_.subscribe("fused_queries", static_cast<uint32_t>(queue), &InfraVlmRos::onFused, this);
-
-  updater_.setHardwareID("dh_vlm_infrastructure");
-  updater_.add("InfraVlm", this, &InfraVlmRos::diagnose);
-  diag_timer_ = nh_.createTimer(ros::Duration(1.0), [this](const ros::TimerEvent&) { updater_.force_update(); });
+  startDiagnostics();
 }
 
 InfraVlmRos::~InfraVlmRos()
@@ -122,19 +77,14 @@ InfraVlmCounters InfraVlmRos::counters() const
   std::lock_guard<std::mutex> lock(mutex_);
   InfraVlmCounters c = counters_;
   c.dropped = worker_ ? worker_->dropped() : 0;
+  c.model_errors = modelErrors();
   return c;
 }
 
-void InfraVlmRos::onCommand(const dh_vlm::DrivingCommand::ConstPtr& msg)
+void InfraVlmRos::count(long InfraVlmCounters::*field)
 {
-  try
-  {
-    commands_.add(msg->header.stamp.toSec(), fromDrivingCommandMsg(*msg));
-  }
-  catch (const Error& e)
-  {
-    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": command dropped: " << e.what());
-  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++(counters_.*field);
 }
 
 void InfraVlmRos::onSweep(const dh_vlm::PerceptionQueries::ConstPtr& msg)
@@ -182,16 +132,54 @@ void InfraVlmRos::run(Job& job)
 {
   const auto t0 = std::chrono::steady_clock::now();
   const dh_vlm::PerceptionQueries& msg = *job.msg;
-  const auto count = [this](long InfraVlmCounters::*field)
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    ++(counters_.*field);
-  };
   if (job.tick.restarted)
   {
     window_->clear();
     ego_state_.reset();
   }
+  const std::optional<model::SceneInput> in = scene(msg);
+  if (!in)
+  {
+    return;
+  }
+  const ros::Time ti = msg.infrastructure_stamp.isZero() ? msg.header.stamp : msg.infrastructure_stamp;
+  torch::NoGradGuard no_grad;
+  const model::InfraStep step = model_->step(*in, job.tick.index, *state_, *window_);
+  const uint32_t sequence = publishGuidance(step, ti);
+  const ros::Time sent = ros::Time::now();
+  guidance_stats_.add(sent.toSec(), (sent - ti).toSec());
+  model_ms_.add(sent.toSec(), std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  count(&InfraVlmCounters::guidance);
+  if (adviceDue(sequence))
+  {
+    publishAdvice(step, msg.header, ti, sequence);
+  }
+}
+
+std::optional<model::EgoGrounding> InfraVlmRos::grounding(const std_msgs::Header& vehicle,
+                                                          const ros::Time& infrastructure)
+{
+  try
+  {
+    // vehicle_lidar (vehicle stamp) in infrastructure_lidar (infrastructure stamp).
+    return egoGroundingFromTransform(
+        fromTransformMsg(buffer_
+                             .lookupTransform(infrastructure_frame_, infrastructure, vehicle.frame_id, vehicle.stamp,
+                                              fixed_frame_, ros::Duration(tf_timeout_s_))
+                             .transform));
+  }
+  catch (const tf2::TransformException& e)
+  {
+    count(&InfraVlmCounters::missing_tf);
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": scheduled sweep at " << infrastructure
+                                                              << " skipped: no ego grounding " << infrastructure_frame_
+                                                              << " <- " << vehicle.frame_id << ": " << e.what());
+    return std::nullopt;
+  }
+}
+
+std::optional<model::SceneInput> InfraVlmRos::scene(const dh_vlm::PerceptionQueries& msg)
+{
   PerceptionQueriesData q;
   try
   {
@@ -201,144 +189,85 @@ void InfraVlmRos::run(Job& job)
   {
     count(&InfraVlmCounters::bad_messages);
     ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": fused queries dropped: " << e.what());
-    return;
+    return std::nullopt;
   }
   const ros::Time tv = msg.header.stamp;
   const ros::Time ti = msg.infrastructure_stamp.isZero() ? tv : msg.infrastructure_stamp;
-  const std::string& vehicle_frame = msg.header.frame_id;
-
   model::SceneInput scene;
-  try
+  const std::optional<model::EgoGrounding> g = grounding(msg.header, ti);
+  if (!g)
   {
-    // Ego grounding: vehicle_lidar (vehicle stamp) in infrastructure_lidar (infrastructure stamp).
-    const Eigen::Isometry3d vehicle_to_infra = fromTransformMsg(
-        buffer_
-            .lookupTransform(infrastructure_frame_, ti, vehicle_frame, tv, fixed_frame_, ros::Duration(tf_timeout_s_))
-            .transform);
-    const Eigen::Vector3d x_axis = vehicle_to_infra.linear() * Eigen::Vector3d::UnitX();
-    scene.grounding = model::EgoGrounding{vehicle_to_infra.translation().x(), vehicle_to_infra.translation().y(),
-                                          std::atan2(x_axis.y(), x_axis.x())};
+    return std::nullopt;
   }
-  catch (const tf2::TransformException& e)
-  {
-    count(&InfraVlmCounters::missing_tf);
-    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
-                                              << ": scheduled sweep at " << ti << " skipped: no ego grounding "
-                                              << infrastructure_frame_ << " <- " << vehicle_frame << ": " << e.what());
-    return;
-  }
+  scene.grounding = *g;
   std::optional<Eigen::Isometry3d> pose;
   try
   {
-    pose = fromTransformMsg(buffer_.lookupTransform(fixed_frame_, vehicle_frame, tv).transform);
+    pose = fromTransformMsg(buffer_.lookupTransform(fixed_frame_, msg.header.frame_id, tv).transform);
   }
   catch (const tf2::TransformException&)
   {
+    // No yaw rate for this sweep (EgoStateEstimator): the grounding above is what matters.
   }
-  scene.ego = ego_state_.update(tv.toSec(), q.sensor_velocity.head<2>().norm(), pose);
-  if (const auto cmd = commands_.at(tv.toSec()))
+  if (!q.sensor_velocity_known)
   {
-    scene.command = *cmd;
+    count(&InfraVlmCounters::ego_state_unknown);
   }
-  else
+  scene.ego = ego_state_.update(
+      tv.toSec(), q.sensor_velocity_known ? std::optional<double>(q.sensor_velocity.head<2>().norm()) : std::nullopt,
+      pose);
+  bool missing_command = false;
+  scene.command = commandAt(tv, &missing_command);
+  if (missing_command)
   {
     count(&InfraVlmCounters::missing_command);
-    scene.command = data::DrivingCommand::kStraight;
   }
   scene.agents = std::move(q.agents);
   scene.lanes = std::move(q.lanes);
+  return scene;
+}
 
-  torch::NoGradGuard no_grad;
-  const model::InfraStep step = model_->step(scene, job.tick.index, *state_, *window_);
+uint32_t InfraVlmRos::publishGuidance(const model::InfraStep& step, const ros::Time& infrastructure_stamp)
+{
   model::GuidanceMeta meta;
   const ros::Time sent = ros::Time::now();
   meta.stamp = model::GuidanceStamp{sent.sec, sent.nsec};
   meta.frame_id = infrastructure_frame_;
   meta.sequence = ++sequence_;
-  meta.source_stamp = model::GuidanceStamp{ti.sec, ti.nsec};
+  meta.source_stamp = model::GuidanceStamp{infrastructure_stamp.sec, infrastructure_stamp.nsec};
   meta.model_fingerprint = fingerprint_;
   meta.layer_indices = model_->config().hla.layers;
   // The tag covers the header stamp too: nothing of the message changes after signing.
   const model::LatentGuidance g = model::encodeGuidance(step.z_inf, encoding_, meta, key_);
-  auto out = boost::make_shared<dh_vlm::LatentGuidance>(toLatentGuidanceMsg(g));
-  guidance_pub_.publish(out);
-  const double model_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  guidance_stats_.add(out->header.stamp.toSec(), (out->header.stamp - ti).toSec());
-  model_ms_.add(out->header.stamp.toSec(), model_s);
-  count(&InfraVlmCounters::guidance);
+  guidance_pub_.publish(boost::make_shared<dh_vlm::LatentGuidance>(toLatentGuidanceMsg(g)));
+  return meta.sequence;
+}
 
+bool InfraVlmRos::adviceDue(uint32_t sequence) const
+{
   // Advice runs on the same worker after the guidance is out (it continues the step's KV
-  // cache), so it delays the next scheduled sweep: only every advice_every-th guidance.
-  if (!advice_ || (meta.sequence - 1) % static_cast<uint32_t>(advice_every_) != 0 ||
-      (advice_pub_.getNumSubscribers() == 0 && advice_markers_pub_.getNumSubscribers() == 0))
-  {
-    return;
-  }
+  // cache), so it delays the next scheduled sweep: only every advice_every-th guidance, and only
+  // for a subscriber.
+  return advice_ && (sequence - 1) % static_cast<uint32_t>(advice_every_) == 0 &&
+         (advice_pub_.getNumSubscribers() > 0 || advice_markers_pub_.getNumSubscribers() > 0);
+}
+
+void InfraVlmRos::publishAdvice(const model::InfraStep& step, const std_msgs::Header& vehicle,
+                                const ros::Time& infrastructure_stamp, uint32_t sequence)
+{
   nn::GenerationOptions go;
   go.max_new_tokens = advice_max_tokens_;
   const model::InfraAdviceOutput adv = model_->advise(step, *state_, go);
-  auto a = boost::make_shared<dh_vlm::InfraAdvice>();
-  a->header.stamp = tv;
-  a->header.frame_id = vehicle_frame;
-  a->source_stamp = ti;
-  a->sequence = meta.sequence;
-  a->parsed = adv.parsed.ok;
-  a->suggested_dt = static_cast<float>(model::kAdviceDt);
-  if (adv.parsed.ok)
+  auto a = boost::make_shared<dh_vlm::InfraAdvice>(toInfraAdviceMsg(vehicle, infrastructure_stamp, sequence, adv));
+  if (!a->parsed)
   {
-    a->text = adv.parsed.advice.text;
-    for (const Eigen::Vector2d& w : adv.parsed.advice.waypoints)
-    {
-      geometry_msgs::Point p;
-      p.x = w.x();
-      p.y = w.y();
-      a->suggested_waypoints.push_back(p);
-    }
-  }
-  else
-  {
-    a->text = adv.text;
-    a->parse_error = adv.parsed.error;
     count(&InfraVlmCounters::advice_unparsed);
   }
   advice_pub_.publish(a);
   count(&InfraVlmCounters::advice);
   if (advice_markers_pub_.getNumSubscribers() > 0)
   {
-    auto markers = boost::make_shared<visualization_msgs::MarkerArray>();
-    visualization_msgs::Marker text;
-    text.header = a->header;
-    text.ns = "advice_text";
-    text.type = visualization_msgs::Marker::TEXT_VIEW_FACING;
-    text.action = visualization_msgs::Marker::ADD;
-    text.pose.position.z = 7.0;
-    text.pose.orientation.w = 1.0;
-    text.scale.z = 1.2;
-    text.color.r = 1.0f;
-    text.color.g = 0.7f;
-    text.color.b = 0.2f;
-    text.color.a = 1.0f;
-    text.text = "roadside advice " + std::to_string(a->sequence) + ": " +
-                (a->parsed ? a->text : "(unparsed: " + a->parse_error + ")");
-    markers->markers.push_back(text);
-    visualization_msgs::Marker line = text;
-    line.ns = "advice_waypoints";
-    line.type = visualization_msgs::Marker::LINE_STRIP;
-    line.pose.position.z = 0.2;
-    line.scale.x = 0.25;
-    line.text.clear();
-    line.points.push_back(geometry_msgs::Point());
-    for (const auto& p : a->suggested_waypoints)
-    {
-      line.points.push_back(p);
-    }
-    if (line.points.size() < 2)
-    {
-      line.action = visualization_msgs::Marker::DELETE;
-      line.points.clear();
-    }
-    markers->markers.push_back(line);
-    advice_markers_pub_.publish(markers);
+    advice_markers_pub_.publish(boost::make_shared<visualization_msgs::MarkerArray>(toAdviceMarkers(*a)));
   }
 }
 
@@ -374,6 +303,7 @@ void InfraVlmRos::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status)
   status.add("dropped (worker busy)", c.dropped);
   status.add("missing tf", c.missing_tf);
   status.add("missing command", c.missing_command);
+  status.add("ego speed unknown (speed 0 in the prompt)", c.ego_state_unknown);
   status.add("bad messages", c.bad_messages);
   status.add("model errors", c.model_errors);
   status.add("restarts", c.restarts);
