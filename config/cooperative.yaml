@@ -50,3 +50,14 @@ planner:
     ego_width: 1.85                # m
     margin: 0.3                    # m on every side of the ego footprint
     brake_deceleration: 4.0        # m/s^2 of the braking fallback
+  # The speed-limiting layer between the head and the safety check (cooperative/speed_profile.h):
+  # keeps the model's path, re-times it to keep a time gap to the lead object on it. Every key
+  # optional, with the core's default; speed_limit/enabled false restores model-or-braking.
+  speed_limit:
+    enabled: true                  # optional, default true
+    time_gap: 1.0                  # optional, default 1.0, >= 0: time gap kept to the lead at the ego's speed (s)
+    standstill_gap: 2.0            # optional, default 2.0, >= 0: gap between the footprints at rest behind the lead (m)
+    max_acceleration: 2.0          # optional, default 2.0, > 0: ramp from the measured speed (m/s^2; <= safety/max_acceleration)
+    comfort_deceleration: 3.0      # optional, default 3.0, > 0: to stop for a later block (m/s^2)
+    lead_deceleration: 6.0         # optional, default 6.0, > 0: the lead's own braking assumed (m/s^2)
+    path_step: 0.25                # optional, default 0.25, > 0: path sampling (m)

@@ -87,7 +87,7 @@
         args="--clock --quiet --rate=$(arg rate) --delay=$(arg start_delay) $(arg loop_flag) $(arg bag)"/>
 
   <node if="$(eval arg('record') != '')" pkg="rosbag" type="record" name="recorder"
-        args="-O $(arg record) /vehicle/trajectory /vehicle/planning_latent /v2x/guidance /vehicle/v2x/guidance /infrastructure/advice /diagnostics"/>
+        args="-O $(arg record) /vehicle/trajectory /vehicle/planning_latent /vehicle/perception/queries /v2x/guidance /vehicle/v2x/guidance /infrastructure/advice /diagnostics"/>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" required="true" args="-d $(arg rviz_config)"/>
 </launch>

@@ -5,7 +5,7 @@ std_msgs/Header header
 # Time between consecutive waypoints (s); 0.5 s in the paper's protocol.
 float32 dt
 # Waypoint positions to drive, waypoint i at header.stamp + (i+1)*dt (m, header frame): the
-# model's when the safety check passed, the braking fallback's otherwise.
+# model's, the speed-limited ones or the braking fallback's, as plan_kind says.
 geometry_msgs/Point[] waypoints
 # Heading at each waypoint about +z (rad, header frame); same length as waypoints.
 float32[] yaw
@@ -30,7 +30,20 @@ uint8 SAFETY_COLLISION=5
 uint8 safety
 # Human-readable reason of the failure (empty when SAFETY_OK).
 string safety_reason
-# true: waypoints are the braking fallback (safety != SAFETY_OK).
+# true: waypoints are the braking fallback (plan_kind == PLAN_BRAKING_FALLBACK).
 bool fallback
 # Whether the fallback itself passes the check (true when no fallback was needed).
 bool fallback_safe
+# Which trajectory waypoints holds (cooperative/speed_profile.h): the model's (it passed the
+# safety check and no lead limited it), the model's path re-timed to keep the time gap to the
+# lead object on it (speed-limited; it passed the safety check, whatever `safety` says of the
+# model's own), or the braking fallback (neither passed).
+uint8 PLAN_MODEL=0
+uint8 PLAN_SPEED_LIMITED=1
+uint8 PLAN_BRAKING_FALLBACK=2
+uint8 plan_kind
+# Track id of the lead object that first limited the speed (-1 when none did).
+int32 lead_track_id
+# Arc length along the path from the ego to that lead's footprint contact, at the step where it
+# first limited the speed (m; -1 when none did).
+float32 lead_distance

@@ -214,11 +214,18 @@ BagEvaluation evaluateBag(const BagEvaluationOptions& options)
     const auto t = m.instantiate<dh_vlm::Trajectory>();
     if (!t)
     {
+      if (m.getDataType() == ros::message_traits::DataType<dh_vlm::Trajectory>::value())
+      {
+        throw Error(options.recording_path, kTrajectoryTopic,
+                    "recorded with another definition of dh_vlm/Trajectory (md5 " + m.getMD5Sum() +
+                        "); record it again with this build");
+      }
       continue;
     }
     ++result.trajectories;
     result.cooperative += t->mode == dh_vlm::Trajectory::MODE_COOPERATIVE ? 1 : 0;
     result.fallbacks += t->fallback ? 1 : 0;
+    result.speed_limited += t->plan_kind == dh_vlm::Trajectory::PLAN_SPEED_LIMITED ? 1 : 0;
     const auto it = truth.futures.find(microsecondsFromTime(t->header.stamp));
     if (it == truth.futures.end())
     {

@@ -27,6 +27,8 @@ nlohmann::json toJson(const rosglue::BagEvaluation& r, const std::string& waypoi
   j["truth_frames"] = r.truth_frames;
   j["cooperative_share"] = static_cast<double>(r.cooperative) / static_cast<double>(r.trajectories);
   j["fallbacks"] = r.fallbacks;
+  j["speed_limited"] = r.speed_limited;
+  j["model_plans"] = r.trajectories - r.fallbacks - r.speed_limited;
   j["waypoints"] = waypoints;
   j["l2_m"] = r.metrics.l2;
   j["l2_avg_m"] = r.metrics.l2_avg;
@@ -50,10 +52,10 @@ nlohmann::json toJson(const rosglue::BagEvaluation& r, const std::string& waypoi
 void printReport(const rosglue::BagEvaluation& r, const std::string& waypoints)
 {
   std::printf(
-      "evaluate_bag: %ld trajectories, %ld matched to ground truth (%zu truth frames), %.0f %% cooperative, "
-      "%ld safety fallbacks; scoring the %s waypoints\n",
+      "evaluate_bag: %ld trajectories, %ld matched to ground truth (%zu truth frames), %.0f %% cooperative; "
+      "plans: %ld the model's, %ld speed-limited, %ld braking fallbacks; scoring the %s waypoints\n",
       r.trajectories, r.matched, r.truth_frames, 100.0 * r.cooperative / static_cast<double>(r.trajectories),
-      r.fallbacks, waypoints.c_str());
+      r.trajectories - r.fallbacks - r.speed_limited, r.speed_limited, r.fallbacks, waypoints.c_str());
   const dataset::MetricsRow& m = r.metrics;
   std::printf("  L2 (m)           1s %.3f  2s %.3f  3s %.3f  4s %.3f  5s %.3f  avg %.3f\n", m.l2[0], m.l2[1], m.l2[2],
               m.l2[3], m.l2[4], m.l2_avg);
@@ -90,7 +92,7 @@ int main(int argc, char** argv)
   app.add_option("--truth", options.truth_path, "the converted bag it was played from (dairv2x_to_bag)")->required();
   app.add_option("--waypoints", waypoints,
                  "score the planner head's waypoints (model) or the driven ones after the "
-                 "safety check (driven)")
+                 "safety check and the speed limit (driven)")
       ->check(CLI::IsMember({"model", "driven"}));
   app.add_option("--tolerance", options.tolerance_s, "max time between a future step and its ground-truth objects (s)")
       ->check(CLI::Range(0.0, 1.0));

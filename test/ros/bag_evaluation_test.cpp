@@ -37,7 +37,8 @@ struct Fixture
 };
 
 // A recording with one trajectory per ego future of the truth bag: model waypoints = the truth
-// waypoints + offset (the invalid steps at the origin), mode cooperative on even frames.
+// waypoints + offset (the invalid steps at the origin), mode cooperative on even frames, plan
+// kinds in a fixed pattern.
 long writeRecording(const std::string& truth_path, const std::string& out_path, const Eigen::Vector2d& offset)
 {
   rosbag::Bag truth(truth_path, rosbag::bagmode::Read);
@@ -60,6 +61,11 @@ long writeRecording(const std::string& truth_path, const std::string& out_path, 
     }
     t.waypoints = t.model_waypoints;
     t.mode = n % 2 == 0 ? dh_vlm::Trajectory::MODE_COOPERATIVE : dh_vlm::Trajectory::MODE_EGO_ONLY;
+    // Every fourth plan from 1 speed-limited, from 3 a braking fallback.
+    t.plan_kind = n % 4 == 1   ? dh_vlm::Trajectory::PLAN_SPEED_LIMITED
+                  : n % 4 == 3 ? dh_vlm::Trajectory::PLAN_BRAKING_FALLBACK
+                               : dh_vlm::Trajectory::PLAN_MODEL;
+    t.fallback = t.plan_kind == dh_vlm::Trajectory::PLAN_BRAKING_FALLBACK;
     rec.write("/vehicle/trajectory", m.getTime(), t);
     ++n;
   }
@@ -79,6 +85,8 @@ TEST(BagEvaluation, TruthScoresZeroAndAShiftScoresItsLength)
   EXPECT_EQ(exact.matched, n);
   EXPECT_EQ(exact.without_truth, 0);
   EXPECT_EQ(exact.cooperative, n / 2);
+  EXPECT_EQ(exact.speed_limited, n / 4);
+  EXPECT_EQ(exact.fallbacks, n / 4);
   for (double l2 : exact.metrics.l2)
   {
     EXPECT_NEAR(l2, 0.0, 1e-6);

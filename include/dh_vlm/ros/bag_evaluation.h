@@ -2,7 +2,8 @@
 // /vehicle/trajectory) against the ground truth of the converted bag they were planned on
 // (dairv2x_to_bag output, SPD or DAIR-V2X-C), with dataset::PlanningMetrics (L2 at 1..5 s,
 // collision rate in both protocols), plus what the recording says about the run: frames
-// planned, share cooperative, safety fallbacks, guidance rate and bits per second on the wire.
+// planned, share cooperative, the plans of each kind (the model's, speed-limited, braking
+// fallback), guidance rate and bits per second on the wire.
 // The library behind the evaluate_bag tool.
 //
 // Ground truth from the converted bag:
@@ -100,14 +101,15 @@ struct BagEvaluation
   long without_truth = 0;  // trajectories whose stamp has no ground-truth future
   std::size_t truth_frames = 0;
   long cooperative = 0;
-  long fallbacks = 0;
+  long fallbacks = 0;      // braking fallbacks (Trajectory.plan_kind PLAN_BRAKING_FALLBACK)
+  long speed_limited = 0;  // the model's path re-timed by the planner's speed limit (PLAN_SPEED_LIMITED)
   double recording_s = 0.0;
   dataset::MetricsRow metrics;
   std::map<std::string, GuidanceTopicStats> guidance;  // by topic
 };
 
-// Throws dh_vlm::Error naming the file and topic when a bag does not open or the recording holds
-// no trajectory.
+// Throws dh_vlm::Error naming the file and topic when a bag does not open, the recording holds
+// no trajectory, or its trajectories were recorded with another dh_vlm/Trajectory definition.
 BagEvaluation evaluateBag(const BagEvaluationOptions& options);
 
 }  // namespace rosglue

@@ -13,8 +13,8 @@
 // ~queries (the vehicle's PerceptionQueries of the same sweep: the perceived boxes, moved at
 // their over-ground velocity = agent velocity + sensor_velocity, for the collision check;
 // agents below min_score are ignored). Outputs: ~trajectory (dh_vlm/Trajectory in
-// vehicle_lidar at the sweep stamp: the model's waypoints if the safety check passed, else
-// the braking fallback; model_waypoints, safety outcome and reason, mode and guidance age),
+// vehicle_lidar at the sweep stamp: the model's waypoints, the speed-limited ones or the braking
+// fallback as cooperative::planTrajectory decides, plan_kind and the lead; model_waypoints, safety outcome and reason, mode and guidance age),
 // ~path (nav_msgs/Path of the same waypoints, origin first) and ~markers (the trajectory as a
 // line strip, green cooperative / blue ego-only / red fallback, and a text with mode,
 // guidance age and safety outcome above the ego).
@@ -24,6 +24,7 @@
 #include "dh_vlm/cooperative/pipeline_stats.h"
 #include "dh_vlm/cooperative/planner_head_file.h"
 #include "dh_vlm/cooperative/safety_check.h"
+#include "dh_vlm/cooperative/speed_profile.h"
 
 #include <dh_vlm/PerceptionQueries.h>
 #include <dh_vlm/PlanningLatent.h>
@@ -46,6 +47,7 @@ struct PlannerCounters
   long planned = 0;
   long cooperative = 0;
   long bad_messages = 0;
+  long speed_limited = 0;
   long fallbacks = 0;
   long fallback_unsafe = 0;
   std::map<std::string, long> issues;  // by safetyIssueName
@@ -67,6 +69,7 @@ private:
   ros::NodeHandle nh_, pnh_;
   std::unique_ptr<cooperative::PlannerHeadFile> head_;
   cooperative::SafetyConfig safety_;
+  cooperative::SpeedLimitConfig speed_limit_;
   double min_score_ = 0.0;
 
   message_filters::Subscriber<dh_vlm::PlanningLatent> latent_sub_;

@@ -47,6 +47,30 @@ cooperative::SafetyConfig readSafety(const ros::NodeHandle& pnh)
   return c;
 }
 
+cooperative::SpeedLimitConfig readSpeedLimit(const ros::NodeHandle& pnh)
+{
+  cooperative::SpeedLimitConfig c;
+  for (const auto& [name, field] : {std::pair<const char*, double*>{"time_gap", &c.time_gap},
+                                    {"standstill_gap", &c.standstill_gap},
+                                    {"max_acceleration", &c.max_acceleration},
+                                    {"comfort_deceleration", &c.comfort_deceleration},
+                                    {"lead_deceleration", &c.lead_deceleration},
+                                    {"path_step", &c.path_step}})
+  {
+    optionalParam(pnh, std::string("speed_limit/") + name, *field);
+  }
+  optionalParam(pnh, "speed_limit/enabled", c.enabled);
+  try
+  {
+    c.validate();
+  }
+  catch (const Error& e)
+  {
+    throw Error("", pnh.resolveName("speed_limit"), e.what());
+  }
+  return c;
+}
+
 std_msgs::ColorRGBA rgba(float r, float g, float b, float a = 1.0f)
 {
   std_msgs::ColorRGBA c;
@@ -62,6 +86,7 @@ PlannerRos::PlannerRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(
 {
   const std::string folder = requireParam<std::string>(pnh_, "model");
   safety_ = readSafety(pnh_);
+  speed_limit_ = readSpeedLimit(pnh_);
   min_score_ = requireParam<double>(pnh_, "min_score");
   const int queue = requireParam<int>(pnh_, "queue_size");
   if (queue < 1)
@@ -133,15 +158,12 @@ void PlannerRos::onPair(const dh_vlm::PlanningLatent::ConstPtr& latent,
   }
   const double dt = head_->config().step_s;
   const int n = static_cast<int>(planned.size());
-  const cooperative::SafetyResult check =
-      cooperative::checkTrajectory(planned, dt, latent->ego_speed, obstacles, safety_);
-  std::vector<Eigen::Vector2d> drive = planned;
-  bool fallback_safe = true;
-  if (!check.ok())
-  {
-    drive = cooperative::brakingTrajectory(latent->ego_speed, n, dt, safety_.brake_deceleration);
-    fallback_safe = cooperative::checkTrajectory(drive, dt, latent->ego_speed, obstacles, safety_).ok();
-  }
+  const cooperative::PlanDecision plan =
+      cooperative::planTrajectory(planned, dt, latent->ego_speed, obstacles, safety_, speed_limit_);
+  const cooperative::SafetyResult& check = plan.model_check;
+  const std::vector<Eigen::Vector2d>& drive = plan.driven;
+  const bool fallback_safe = plan.fallback_safe;
+  const bool fallback = plan.kind == cooperative::PlanKind::BrakingFallback;
 
   auto traj = boost::make_shared<dh_vlm::Trajectory>();
   traj->header = latent->header;
@@ -164,8 +186,11 @@ void PlannerRos::onPair(const dh_vlm::PlanningLatent::ConstPtr& latent,
   traj->guidance_sequence = latent->guidance_sequence;
   traj->safety = static_cast<uint8_t>(check.issue);
   traj->safety_reason = check.reason;
-  traj->fallback = !check.ok();
+  traj->fallback = fallback;
   traj->fallback_safe = fallback_safe;
+  traj->plan_kind = static_cast<uint8_t>(plan.kind);
+  traj->lead_track_id = plan.limit.lead >= 0 ? obstacles[plan.limit.lead].id : -1;
+  traj->lead_distance = static_cast<float>(plan.limit.lead_distance);
   trajectory_pub_.publish(traj);
 
   if (path_pub_.getNumSubscribers() > 0)
@@ -233,9 +258,9 @@ void PlannerRos::onPair(const dh_vlm::PlanningLatent::ConstPtr& latent,
       std::snprintf(buf, sizeof(buf), "ego-only (%s)", latent->fallback_reason.c_str());
     }
     text.text = buf;
-    if (traj->fallback)
+    if (traj->fallback || plan.kind == cooperative::PlanKind::SpeedLimited)
     {
-      text.text += std::string("\nfallback: ") + cooperative::safetyIssueName(check.issue);
+      text.text += std::string("\n") + cooperative::planKindName(plan.kind) + ": " + cooperative::safetyIssueName(check.issue);
     }
     markers->markers.push_back(text);
     markers_pub_.publish(markers);
@@ -249,10 +274,14 @@ void PlannerRos::onPair(const dh_vlm::PlanningLatent::ConstPtr& latent,
   {
     ++counters_.cooperative;
   }
+  counters_.speed_limited += plan.kind == cooperative::PlanKind::SpeedLimited ? 1 : 0;
   if (!check.ok())
   {
-    ++counters_.fallbacks;
     ++counters_.issues[cooperative::safetyIssueName(check.issue)];
+  }
+  if (fallback)
+  {
+    ++counters_.fallbacks;
     if (!fallback_safe)
     {
       ++counters_.fallback_unsafe;
@@ -286,6 +315,7 @@ void PlannerRos::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status)
   status.add("latency max (s)", s.latency_max_s);
   status.add("planned", c.planned);
   status.add("cooperative share", c.planned > 0 ? static_cast<double>(c.cooperative) / c.planned : 0.0);
+  status.add("speed-limited", c.speed_limited);
   status.add("fallbacks", c.fallbacks);
   status.add("unsafe fallbacks", c.fallback_unsafe);
   status.add("bad messages", c.bad_messages);
