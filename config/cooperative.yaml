@@ -58,6 +58,7 @@ planner:
     time_gap: 1.0                  # optional, default 1.0, >= 0: time gap kept to the lead at the ego's speed (s)
     standstill_gap: 2.0            # optional, default 2.0, >= 0: gap between the footprints at rest behind the lead (m)
     max_acceleration: 2.0          # optional, default 2.0, > 0: ramp from the measured speed (m/s^2; <= safety/max_acceleration)
+    max_deceleration: 7.5          # optional, default 7.5, > 0: hardest braking it plans to keep the gap (m/s^2; < safety/max_deceleration)
     comfort_deceleration: 3.0      # optional, default 3.0, > 0: to stop for a later block (m/s^2)
     lead_deceleration: 6.0         # optional, default 6.0, > 0: the lead's own braking assumed (m/s^2)
     path_step: 0.25                # optional, default 0.25, > 0: path sampling (m)

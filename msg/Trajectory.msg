@@ -28,7 +28,8 @@ uint8 SAFETY_ACCELERATION=3
 uint8 SAFETY_CURVATURE=4
 uint8 SAFETY_COLLISION=5
 uint8 safety
-# Human-readable reason of the failure (empty when SAFETY_OK).
+# Human-readable reason of the failure (empty when SAFETY_OK), followed by the speed-limited
+# plan's when that was computed and failed too.
 string safety_reason
 # true: waypoints are the braking fallback (plan_kind == PLAN_BRAKING_FALLBACK).
 bool fallback

@@ -55,7 +55,12 @@ for _ in $(seq 240); do
   kill -0 "$launch" 2> /dev/null || { echo "score_bag: the pipeline ended at start-up; see $out/roslaunch.out" >&2; exit 1; }
   sleep 0.5
 done
-while rosnode list 2> /dev/null | grep -q '^/player$'; do sleep 0.5; done
+# On a loaded host one `rosnode list` can time out: the player is gone after 3 misses in a row.
+misses=0
+while [ "$misses" -lt 3 ]; do
+  if rosnode list 2> /dev/null | grep -q '^/player$'; then misses=0; else misses=$((misses + 1)); fi
+  sleep 0.5
+done
 sleep 2
 stop
 trap - EXIT

@@ -212,12 +212,25 @@ TEST(PlanTrajectory, ChoosesModelSpeedLimitedOrBrakingFallback)
   EXPECT_EQ(d.kind, PlanKind::BrakingFallback);
   EXPECT_NEAR(d.driven[0].x(), 10.0 * 0.5 - 2.0 * 0.25, 1e-12);
   EXPECT_TRUE(d.fallback_safe);
-  // A lead only 8 m ahead at 10 m/s: stopping behind it needs more than 8 m/s^2, the limited
-  // plan fails the acceleration limit and the braking fallback is driven.
+  // A lead only 8 m ahead at 10 m/s (contact at s = 8): the gap asks for more than the layer's
+  // 7.5 m/s^2, so it brakes at 7.5: v = 8.125, 4.375, 0.625, 0 m/s, s = 4.0625, 6.25, 6.5625 m,
+  // short of the contact: driven (the 4 m/s^2 fallback would need 12.5 m and collide).
   d = planTrajectory(straight(10.0), kDt, 10.0, {car(8.0 + 4.0, 0.0)}, safety, c);
+  EXPECT_EQ(d.kind, PlanKind::SpeedLimited);
+  ASSERT_EQ(d.driven.size(), 10u);
+  EXPECT_NEAR(d.driven[0].x(), 4.0625, 1e-9);
+  EXPECT_NEAR(d.driven[1].x(), 6.25, 1e-9);
+  for (int k = 2; k < 10; ++k)
+  {
+    EXPECT_NEAR(d.driven[k].x(), 6.5625, 1e-9) << "step " << k;
+  }
+  // Contact at s = 2: even 7.5 m/s^2 runs into it (4.06 m in the first step): the limited plan
+  // fails the collision check and the braking fallback, unsafe itself, is driven.
+  d = planTrajectory(straight(10.0), kDt, 10.0, {car(2.0 + 4.0, 0.0)}, safety, c);
   EXPECT_EQ(d.kind, PlanKind::BrakingFallback);
   EXPECT_TRUE(d.limited_computed);
-  EXPECT_EQ(d.limited_check.issue, SafetyIssue::Acceleration);
+  EXPECT_EQ(d.limited_check.issue, SafetyIssue::Collision);
+  EXPECT_FALSE(d.fallback_safe);
   // Non-finite model output: straight to the fallback, the layer is not run.
   std::vector<Eigen::Vector2d> bad = straight(10.0);
   bad[3].x() = NAN;
@@ -241,6 +254,9 @@ TEST(SpeedProfile, ConfigErrorsNameTheField)
   }
   c = SpeedLimitConfig{};
   c.path_step = 0.0;
+  EXPECT_THROW(c.validate(), Error);
+  c = SpeedLimitConfig{};
+  c.max_deceleration = 0.0;
   EXPECT_THROW(c.validate(), Error);
   c = SpeedLimitConfig{};
   c.comfort_deceleration = NAN;

@@ -23,9 +23,11 @@
 //     s_k + v_k^2 / (2 comfort_deceleration) <= b_j - standstill_gap + u_j^2 / (2 lead_deceleration),
 //     u_j the blocking object's speed along the path (>= 0): it can brake too;
 //   - v_k >= 0;
-// and the limited waypoints are the path points at s_k. No constraint lowers v_k below
-// v_{k-1} - max_deceleration dt by design: where the gap demands more, the result fails the
-// safety check's acceleration limit and the plan falls back to braking.
+// then v_k is raised to v_{k-1} - max_deceleration dt (dt / 2 at k = 0) where the gap or the
+// stop demand harder braking (the gap is kept as far as braking allows; whether the ego then
+// still clears the lead is the safety check's collision test), but never above the model's own
+// speed (a model that brakes harder than that keeps its profile and the check judges it). The
+// limited waypoints are the path points at s_k.
 //
 // Decision (planTrajectory), with the safety check of safety_check.h:
 //   1. the model's waypoints are checked (Trajectory.safety reports this check);
@@ -51,6 +53,7 @@ struct SpeedLimitConfig
   double time_gap = 1.0;             // s, kept to the lead at the ego's own speed
   double standstill_gap = 2.0;       // m between the footprints (with margin) when stopped behind the lead
   double max_acceleration = 2.0;     // m/s^2, <= the safety check's
+  double max_deceleration = 7.5;     // m/s^2, the hardest braking the layer plans (< the safety check's)
   double comfort_deceleration = 3.0; // m/s^2, to stop for a later block
   double lead_deceleration = 6.0;    // m/s^2, the lead's own braking assumed
   double path_step = 0.25;           // m, path sampling

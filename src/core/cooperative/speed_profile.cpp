@@ -135,6 +135,7 @@ void SpeedLimitConfig::validate() const
   non_negative(time_gap, "time_gap");
   non_negative(standstill_gap, "standstill_gap");
   positive(max_acceleration, "max_acceleration");
+  positive(max_deceleration, "max_deceleration");
   positive(comfort_deceleration, "comfort_deceleration");
   positive(lead_deceleration, "lead_deceleration");
   positive(path_step, "path_step");
@@ -248,7 +249,10 @@ SpeedLimitResult limitSpeedAlongPath(const std::vector<Eigen::Vector2d>& w, doub
         binding_room = b - s_prev;
       }
     }
-    v = std::max(0.0, v);
+    // The gap is kept as far as braking at max_deceleration allows (the collision check decides
+    // on the rest); a model braking harder than that keeps its own speed.
+    const double floor = std::max(0.0, v_prev - c.max_deceleration * (k == 0 ? 0.5 * dt : dt));
+    v = std::min(v_model[k], std::max(v, floor));
     if (binding >= 0 && r.lead < 0 && v < v_model[k] - 1e-9)
     {
       r.lead = binding;

@@ -53,6 +53,7 @@ cooperative::SpeedLimitConfig readSpeedLimit(const ros::NodeHandle& pnh)
   for (const auto& [name, field] : {std::pair<const char*, double*>{"time_gap", &c.time_gap},
                                     {"standstill_gap", &c.standstill_gap},
                                     {"max_acceleration", &c.max_acceleration},
+                                    {"max_deceleration", &c.max_deceleration},
                                     {"comfort_deceleration", &c.comfort_deceleration},
                                     {"lead_deceleration", &c.lead_deceleration},
                                     {"path_step", &c.path_step}})
@@ -186,6 +187,10 @@ void PlannerRos::onPair(const dh_vlm::PlanningLatent::ConstPtr& latent,
   traj->guidance_sequence = latent->guidance_sequence;
   traj->safety = static_cast<uint8_t>(check.issue);
   traj->safety_reason = check.reason;
+  if (plan.limited_computed && !plan.limited_check.ok())
+  {
+    traj->safety_reason += "; speed-limited plan: " + plan.limited_check.reason;
+  }
   traj->fallback = fallback;
   traj->fallback_safe = fallback_safe;
   traj->plan_kind = static_cast<uint8_t>(plan.kind);
