@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Runs the cooperative pipeline (cooperative_pipeline.launch, no rviz) on a converted bag
 # (dairv2x_to_bag output, SPD or DAIR-V2X-C) on a private ROS master, records its outputs, and
-# scores the recording with evaluate_bag: frames planned, share cooperative, safety fallbacks,
+# scores the recording with evaluate_bag: frames planned, share cooperative, plans by kind (model,
+# speed-limited, braking fallback),
 # L2 and collisions, guidance rate and bits per second.
 #
 #   scripts/score_bag.sh --bag BAG [--out DIR] [--rate R] [--models DIR] [-- LAUNCH_ARGS...]
