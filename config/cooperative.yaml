@@ -12,6 +12,8 @@ infra_vlm:
   fixed_frame: world               # frame through which the ego grounding is looked up
   infrastructure_frame: infrastructure_lidar
   ratio: 5                         # >= 1: the model runs on sweep index % ratio == 0 (1 in 5: 2 Hz at 10 Hz sweeps)
+  sweep_period: 0.1                # optional, default 0.1, >= 0: roadside sweep period (s); a sweep k periods after the
+                                   # previous one advances the schedule by k (lost sweeps keep the 1-in-ratio numbering); 0 counts arrivals
   encoding: float16                # guidance payload: float32 | float16 | int8
   guidance_key_file: config/v2x_demo.key  # HMAC key (relative: to the package; the demo key is public)
   tf_timeout: 0.05                 # wait for the ego grounding transform (s); without it the sweep is skipped (counted)
@@ -55,3 +57,15 @@ planner:
     ego_width: 1.85                # m
     margin: 0.3                    # m on every side of the ego footprint
     brake_deceleration: 4.0        # m/s^2 of the braking fallback
+  # The speed-limiting layer between the head and the safety check (cooperative/speed_profile.h):
+  # keeps the model's path, re-times it to keep a time gap to the lead object on it. Every key
+  # optional, with the core's default; speed_limit/enabled false restores model-or-braking.
+  speed_limit:
+    enabled: true                  # optional, default true
+    time_gap: 1.0                  # optional, default 1.0, >= 0: time gap kept to the lead at the ego's speed (s)
+    standstill_gap: 2.0            # optional, default 2.0, >= 0: gap between the footprints at rest behind the lead (m)
+    max_acceleration: 2.0          # optional, default 2.0, > 0: ramp from the measured speed (m/s^2; <= safety/max_acceleration)
+    max_deceleration: 7.5          # optional, default 7.5, > 0: hardest braking it plans to keep the gap (m/s^2; < safety/max_deceleration)
+    comfort_deceleration: 3.0      # optional, default 3.0, > 0: to stop for a later block (m/s^2)
+    lead_deceleration: 6.0         # optional, default 6.0, > 0: the lead's own braking assumed (m/s^2)
+    path_step: 0.25                # optional, default 0.25, > 0: path sampling (m)

@@ -15,7 +15,9 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <set>
 #include <thread>
+#include <vector>
 
 namespace dh_vlm
 {
@@ -235,6 +237,51 @@ TEST(SweepSchedule, MatchesTheDatasetRuleAndRestartsOnALoop)
   EXPECT_EQ(t.index, 0);
   EXPECT_TRUE(t.scheduled);
   EXPECT_THROW(SweepSchedule(0), Error);
+}
+
+TEST(SweepSchedule, WithAPeriodLostSweepsKeepTheStreamNumbering)
+{
+  // 10 Hz sweeps 0..14 with 2, 3 and 9 lost before the schedule, stamps jittered by up to
+  // 20 ms (consecutive gaps stay within a quarter period of a whole number of periods): the
+  // indices are the stream's own, so the scheduled sweeps are 0, 5 and 10 (the data set's rule
+  // on the full numbering), while counting arrivals (0, 1, 4, 5, 6, 7, ... as 0, 1, 2, ...)
+  // would schedule the 1st, 6th and 11th arrival: sweeps 0, 7 and 13.
+  constexpr int kRatio = 5;
+  const std::set<int> lost = {2, 3, 9};
+  const double jitter[] = {0.0, 0.02, -0.02, 0.01, 0.02, -0.02, 0.0, 0.01, -0.01, 0.02, 0.0, -0.02, 0.02, 0.0, 0.01};
+  SweepSchedule with_period(kRatio, 0.1);
+  SweepSchedule arrivals(kRatio);
+  std::vector<int> scheduled_with_period, scheduled_arrivals;
+  int missed = 0;
+  for (int i = 0; i < 15; ++i)
+  {
+    if (lost.count(i))
+    {
+      continue;
+    }
+    const double stamp = 100.0 + 0.1 * i + jitter[i];
+    const SweepSchedule::Tick t = with_period.next(stamp);
+    EXPECT_EQ(t.index, i);
+    missed += static_cast<int>(t.missed);
+    if (t.scheduled)
+    {
+      scheduled_with_period.push_back(i);
+    }
+    if (arrivals.next(stamp).scheduled)
+    {
+      scheduled_arrivals.push_back(i);
+    }
+  }
+  EXPECT_EQ(scheduled_with_period, (std::vector<int>{0, 5, 10}));
+  EXPECT_EQ(scheduled_arrivals, (std::vector<int>{0, 7, 13}));
+  EXPECT_EQ(missed, 3);
+  // A loop still restarts at 0; a bad period is refused.
+  const SweepSchedule::Tick t = with_period.next(100.0);
+  EXPECT_TRUE(t.restarted);
+  EXPECT_EQ(t.index, 0);
+  EXPECT_EQ(t.missed, 0);
+  EXPECT_THROW(SweepSchedule(kRatio, -0.1), Error);
+  EXPECT_THROW(SweepSchedule(kRatio, std::nan("")), Error);
 }
 
 TEST(EgoStateEstimator, BackwardDifferences)

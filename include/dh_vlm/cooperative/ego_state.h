@@ -55,10 +55,16 @@ private:
 // and says which ones the infrastructure model runs on: index % ratio == 0, the rule of
 // dataset::scheduledGuidance. A stamp not after the previous one starts the count again (a bag
 // loop or restart: a new sequence). A repeated stamp is the same sweep (not counted twice).
+// With a sweep period (> 0), a sweep that comes k periods after the previous one (rounded)
+// advances the index by k: sweeps lost before this point (a perception queue dropping under
+// load, a gap in a recording) are counted as missed, so the schedule stays on the stream's
+// own sweep numbering instead of shifting by one at every loss (stamps may jitter by up to a
+// quarter period between sweeps; a LiDAR's jitter is ~1 ms). Period 0 counts arrivals.
 class SweepSchedule
 {
 public:
-  explicit SweepSchedule(int ratio);  // ratio >= 1, else dh_vlm::Error("", "ratio", ...)
+  // ratio >= 1, period_s >= 0 (s), else dh_vlm::Error("", "ratio" / "sweep_period", ...)
+  explicit SweepSchedule(int ratio, double period_s = 0.0);
 
   struct Tick
   {
@@ -66,6 +72,7 @@ public:
     bool scheduled = false;  // index % ratio == 0
     bool restarted = false;  // this sweep started a new sequence (index 0 after an earlier one)
     bool repeated = false;   // same stamp as the previous sweep: not a new sweep
+    int64_t missed = 0;      // sweeps counted as lost between the previous one and this
   };
   Tick next(double stamp);
   int ratio() const
@@ -75,6 +82,7 @@ public:
 
 private:
   int ratio_;
+  double period_s_;
   std::optional<double> last_stamp_;
   int64_t index_ = -1;
 };

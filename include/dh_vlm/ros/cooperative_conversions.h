@@ -7,6 +7,7 @@
 
 #include "dh_vlm/cooperative/guidance_gate.h"
 #include "dh_vlm/cooperative/safety_check.h"
+#include "dh_vlm/cooperative/speed_profile.h"
 #include "dh_vlm/model/activation_head.h"
 #include "dh_vlm/model/infra_model.h"
 #include "dh_vlm/model/scene_prompt.h"
@@ -55,13 +56,14 @@ visualization_msgs::MarkerArray toAdviceMarkers(const dh_vlm::InfraAdvice& advic
 // over-ground velocity (agent velocity, relative to the sensor, + sensor_velocity).
 std::vector<cooperative::Obstacle> obstaclesFromQueries(const PerceptionQueriesData& queries, double min_score);
 
-// The planner's trajectory for a latent: `drive` (the model's waypoints or the braking
-// fallback), `planned` (the model's), their headings, the latent's mode and guidance, the
-// safety outcome.
+// The planner's trajectory for a latent: what `plan` drives (the model's waypoints, the
+// speed-limited ones or the braking fallback) with its headings and kind, `planned` (the
+// model's), the latent's mode and guidance, the safety outcome of the model's waypoints (with
+// the speed-limited plan's failure appended), and the lead the speed limit kept its gap to
+// (its track id from `obstacles`, which planTrajectory indexed).
 dh_vlm::Trajectory toTrajectoryMsg(const dh_vlm::PlanningLatent& latent, double dt,
-                                   const std::vector<Eigen::Vector2d>& drive,
-                                   const std::vector<Eigen::Vector2d>& planned, const cooperative::SafetyResult& check,
-                                   bool fallback_safe);
+                                   const std::vector<Eigen::Vector2d>& planned, const cooperative::PlanDecision& plan,
+                                   const std::vector<cooperative::Obstacle>& obstacles);
 // The trajectory as a path: the ego origin at the stamp, then waypoint k at stamp + k dt with
 // its heading.
 nav_msgs::Path toPathMsg(const dh_vlm::Trajectory& trajectory);

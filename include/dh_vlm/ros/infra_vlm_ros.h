@@ -86,6 +86,7 @@ struct InfraVlmCounters
   long missing_command = 0;    // planned with STRAIGHT
   long ego_state_unknown = 0;  // fused queries without the vehicle's speed (its first sweep)
   long restarts = 0;           // time went backwards
+  long missed_sweeps = 0;      // sweeps the schedule counted as lost before this nodelet (stamp gaps)
   long model_errors = 0;
   long guidance = 0;  // published
   long advice = 0;
@@ -106,6 +107,8 @@ private:
     dh_vlm::PerceptionQueries::ConstPtr msg;
     cooperative::SweepSchedule::Tick tick;
   };
+  // ~sweep_period (optional, default 0.1 s, >= 0): the schedule's sweep period.
+  double sweepPeriodParam() const;
   void onFused(const dh_vlm::PerceptionQueries::ConstPtr& msg);
   void onSweep(const dh_vlm::PerceptionQueries::ConstPtr& msg);
   // The worker's steps, per scheduled sweep: the scene (nullopt: skipped, counted), the step,

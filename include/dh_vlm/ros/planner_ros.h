@@ -13,9 +13,9 @@
 // ~queries (the vehicle's PerceptionQueries of the same sweep: the perceived boxes, moved at
 // their over-ground velocity = agent velocity + sensor_velocity, for the collision check;
 // agents below min_score are ignored). Outputs: ~trajectory (dh_vlm/Trajectory in
-// vehicle_lidar at the sweep stamp: the model's waypoints if the safety check passed, else
-// the braking fallback; model_waypoints, safety outcome and reason, mode and guidance age),
-// ~path (nav_msgs/Path of the same waypoints, origin first) and ~markers (the trajectory as a
+// vehicle_lidar at the sweep stamp: the model's waypoints, the speed-limited ones or the braking
+// fallback as cooperative::planTrajectory decides, plan_kind and the lead; model_waypoints, safety outcome and reason,
+// mode and guidance age), ~path (nav_msgs/Path of the same waypoints, origin first) and ~markers (the trajectory as a
 // line strip, green cooperative / blue ego-only / red fallback, and a text with mode,
 // guidance age and safety outcome above the ego).
 // EgoVlm publishes no latent for a sweep whose ego speed is unknown (its first-sweep rule), so
@@ -29,6 +29,7 @@
 #include "dh_vlm/cooperative/pipeline_stats.h"
 #include "dh_vlm/cooperative/planner_head_file.h"
 #include "dh_vlm/cooperative/safety_check.h"
+#include "dh_vlm/cooperative/speed_profile.h"
 #include "dh_vlm/ros/model_nodelet_base.h"
 
 #include <dh_vlm/PerceptionQueries.h>
@@ -54,6 +55,7 @@ struct PlannerCounters
   long planned = 0;
   long cooperative = 0;
   long bad_messages = 0;
+  long speed_limited = 0;
   long fallbacks = 0;
   long fallback_unsafe = 0;
   std::map<std::string, long> issues;  // by safetyIssueName
@@ -74,19 +76,20 @@ private:
     std::vector<Eigen::Vector2d> planned;
     std::vector<cooperative::Obstacle> obstacles;
   };
-  // One paired sweep: inputs (nullopt: a bad message, counted) -> safety check and fallback ->
+  // One paired sweep: inputs (nullopt: a bad message, counted) -> speed limit, safety check and fallback ->
   // trajectory, path, markers -> counters.
   void onPair(const dh_vlm::PlanningLatent::ConstPtr& latent, const dh_vlm::PerceptionQueries::ConstPtr& queries);
   std::optional<Inputs> inputs(const dh_vlm::PlanningLatent& latent, const dh_vlm::PerceptionQueries& queries);
   dh_vlm::Trajectory checkedTrajectory(const dh_vlm::PlanningLatent& latent, const Inputs& in,
-                                       cooperative::SafetyResult& check);
+                                       cooperative::PlanDecision& plan);
   void publish(const dh_vlm::PlanningLatent& latent, const dh_vlm::Trajectory::ConstPtr& trajectory);
   void countPlan(const dh_vlm::PlanningLatent& latent, const dh_vlm::Trajectory& trajectory,
-                 const cooperative::SafetyResult& check);
+                 const cooperative::PlanDecision& plan);
   void diagnose(diagnostic_updater::DiagnosticStatusWrapper& status) override;
 
   std::unique_ptr<cooperative::PlannerHeadFile> head_;
   cooperative::SafetyConfig safety_;
+  cooperative::SpeedLimitConfig speed_limit_;
   double min_score_ = 0.0;
 
   message_filters::Subscriber<dh_vlm::PlanningLatent> latent_sub_;

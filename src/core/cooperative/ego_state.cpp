@@ -3,6 +3,7 @@
 
 #include "dh_vlm/common/error.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace dh_vlm
@@ -43,11 +44,15 @@ model::EgoState EgoStateEstimator::update(double stamp, std::optional<double> sp
   return s;
 }
 
-SweepSchedule::SweepSchedule(int ratio) : ratio_(ratio)
+SweepSchedule::SweepSchedule(int ratio, double period_s) : ratio_(ratio), period_s_(period_s)
 {
   if (ratio < 1)
   {
     throw Error("", "ratio", "must be >= 1, got " + std::to_string(ratio));
+  }
+  if (!(period_s >= 0.0) || !std::isfinite(period_s))
+  {
+    throw Error("", "sweep_period", "must be a finite number >= 0 s, got " + std::to_string(period_s));
   }
 }
 
@@ -66,7 +71,13 @@ SweepSchedule::Tick SweepSchedule::next(double stamp)
     index_ = -1;
     t.restarted = true;
   }
-  ++index_;
+  int64_t step = 1;
+  if (period_s_ > 0.0 && last_stamp_ && !t.restarted)
+  {
+    step = std::max<int64_t>(1, std::llround((stamp - *last_stamp_) / period_s_));
+  }
+  index_ += step;
+  t.missed = index_ == 0 ? 0 : step - 1;
   last_stamp_ = stamp;
   t.index = index_;
   t.scheduled = index_ % ratio_ == 0;

@@ -164,17 +164,16 @@ std::vector<cooperative::Obstacle> obstaclesFromQueries(const PerceptionQueriesD
 }
 
 dh_vlm::Trajectory toTrajectoryMsg(const dh_vlm::PlanningLatent& latent, double dt,
-                                   const std::vector<Eigen::Vector2d>& drive,
-                                   const std::vector<Eigen::Vector2d>& planned, const cooperative::SafetyResult& check,
-                                   bool fallback_safe)
+                                   const std::vector<Eigen::Vector2d>& planned, const cooperative::PlanDecision& plan,
+                                   const std::vector<cooperative::Obstacle>& obstacles)
 {
   dh_vlm::Trajectory traj;
   traj.header = latent.header;
   traj.dt = static_cast<float>(dt);
-  const std::vector<double> yaw = dataset::trajectoryHeadings(drive);
-  for (std::size_t k = 0; k < drive.size(); ++k)
+  const std::vector<double> yaw = dataset::trajectoryHeadings(plan.driven);
+  for (std::size_t k = 0; k < plan.driven.size(); ++k)
   {
-    traj.waypoints.push_back(point(drive[k]));
+    traj.waypoints.push_back(point(plan.driven[k]));
     traj.yaw.push_back(static_cast<float>(yaw[k]));
   }
   for (const Eigen::Vector2d& p : planned)
@@ -184,10 +183,18 @@ dh_vlm::Trajectory toTrajectoryMsg(const dh_vlm::PlanningLatent& latent, double 
   traj.mode = latent.mode;
   traj.guidance_age = latent.guidance_age;
   traj.guidance_sequence = latent.guidance_sequence;
-  traj.safety = static_cast<uint8_t>(check.issue);
-  traj.safety_reason = check.reason;
-  traj.fallback = !check.ok();
-  traj.fallback_safe = fallback_safe;
+  traj.safety = static_cast<uint8_t>(plan.model_check.issue);
+  traj.safety_reason = plan.model_check.reason;
+  if (plan.limited_computed && !plan.limited_check.ok())
+  {
+    traj.safety_reason += "; speed-limited plan: " + plan.limited_check.reason;
+  }
+  traj.fallback = plan.kind == cooperative::PlanKind::BrakingFallback;
+  traj.fallback_safe = plan.fallback_safe;
+  traj.plan_kind = static_cast<uint8_t>(plan.kind);
+  const bool has_lead = plan.limit.lead >= 0 && static_cast<std::size_t>(plan.limit.lead) < obstacles.size();
+  traj.lead_track_id = has_lead ? obstacles[static_cast<std::size_t>(plan.limit.lead)].id : -1;
+  traj.lead_distance = static_cast<float>(plan.limit.lead_distance);
   return traj;
 }
 
@@ -276,9 +283,10 @@ visualization_msgs::MarkerArray toPlanningMarkers(const dh_vlm::Trajectory& traj
     std::snprintf(buf, sizeof(buf), "ego-only (%s)", fallback_reason.c_str());
   }
   text.text = buf;
-  if (trajectory.fallback)
+  const auto kind = static_cast<cooperative::PlanKind>(trajectory.plan_kind);
+  if (trajectory.fallback || kind == cooperative::PlanKind::SpeedLimited)
   {
-    text.text += std::string("\nfallback: ") +
+    text.text += std::string("\n") + cooperative::planKindName(kind) + ": " +
                  cooperative::safetyIssueName(static_cast<cooperative::SafetyIssue>(trajectory.safety));
   }
   markers.markers.push_back(text);

@@ -14,6 +14,7 @@
 #include <boost/make_shared.hpp>
 
 #include <chrono>
+#include <cmath>
 
 namespace dh_vlm
 {
@@ -21,7 +22,7 @@ namespace rosglue
 {
 InfraVlmRos::InfraVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
     : ModelNodeletBase(nh, pnh, "InfraVlm", "dh_vlm_infrastructure"),
-      schedule_(positiveIntParam("ratio")),
+      schedule_(positiveIntParam("ratio"), sweepPeriodParam()),
       buffer_(),
       listener_(buffer_, nh_)
 {
@@ -87,6 +88,17 @@ void InfraVlmRos::count(long InfraVlmCounters::*field)
   ++(counters_.*field);
 }
 
+double InfraVlmRos::sweepPeriodParam() const
+{
+  double period = 0.1;
+  optionalParam(pnh_, "sweep_period", period);
+  if (!(period >= 0.0) || !std::isfinite(period))
+  {
+    throw Error("", pnh_.resolveName("sweep_period"), "must be a finite number >= 0 s, got " + std::to_string(period));
+  }
+  return period;
+}
+
 void InfraVlmRos::onSweep(const dh_vlm::PerceptionQueries::ConstPtr& msg)
 {
   std::lock_guard<std::mutex> lock(mutex_);
@@ -97,6 +109,7 @@ void InfraVlmRos::onSweep(const dh_vlm::PerceptionQueries::ConstPtr& msg)
     ++counters_.restarts;
     ticks_.clear();
   }
+  counters_.missed_sweeps += tick.missed;
   ticks_[msg->header.stamp] = tick;
   while (ticks_.size() > 64)
   {
@@ -307,6 +320,7 @@ void InfraVlmRos::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status)
   status.add("bad messages", c.bad_messages);
   status.add("model errors", c.model_errors);
   status.add("restarts", c.restarts);
+  status.add("sweeps missed before this nodelet", c.missed_sweeps);
   status.add("guidance published", c.guidance);
   status.add("advice published", c.advice);
   status.add("advice unparsed", c.advice_unparsed);

@@ -39,12 +39,38 @@ cooperative::SafetyConfig readSafety(const ros::NodeHandle& pnh)
   }
   return c;
 }
+
+cooperative::SpeedLimitConfig readSpeedLimit(const ros::NodeHandle& pnh)
+{
+  cooperative::SpeedLimitConfig c;
+  for (const auto& [name, field] : {std::pair<const char*, double*>{"time_gap", &c.time_gap},
+                                    {"standstill_gap", &c.standstill_gap},
+                                    {"max_acceleration", &c.max_acceleration},
+                                    {"max_deceleration", &c.max_deceleration},
+                                    {"comfort_deceleration", &c.comfort_deceleration},
+                                    {"lead_deceleration", &c.lead_deceleration},
+                                    {"path_step", &c.path_step}})
+  {
+    optionalParam(pnh, std::string("speed_limit/") + name, *field);
+  }
+  optionalParam(pnh, "speed_limit/enabled", c.enabled);
+  try
+  {
+    c.validate();
+  }
+  catch (const Error& e)
+  {
+    throw Error("", pnh.resolveName("speed_limit"), e.what());
+  }
+  return c;
+}
 }  // namespace
 
 PlannerRos::PlannerRos(ros::NodeHandle nh, ros::NodeHandle pnh) : ModelNodeletBase(nh, pnh, "Planner", "dh_vlm_vehicle")
 {
   const std::string folder = modelFolderParam(model::Role::kEgo);
   safety_ = readSafety(pnh_);
+  speed_limit_ = readSpeedLimit(pnh_);
   min_score_ = requireParam<double>(pnh_, "min_score");
   const int queue = positiveIntParam("queue_size");
   head_ = std::make_unique<cooperative::PlannerHeadFile>(folder);
@@ -89,10 +115,10 @@ void PlannerRos::onPair(const dh_vlm::PlanningLatent::ConstPtr& latent,
   {
     return;
   }
-  cooperative::SafetyResult check;
-  const auto trajectory = boost::make_shared<dh_vlm::Trajectory>(checkedTrajectory(*latent, *in, check));
+  cooperative::PlanDecision plan;
+  const auto trajectory = boost::make_shared<dh_vlm::Trajectory>(checkedTrajectory(*latent, *in, plan));
   publish(*latent, trajectory);
-  countPlan(*latent, *trajectory, check);
+  countPlan(*latent, *trajectory, plan);
 }
 
 std::optional<PlannerRos::Inputs> PlannerRos::inputs(const dh_vlm::PlanningLatent& latent,
@@ -124,18 +150,11 @@ std::optional<PlannerRos::Inputs> PlannerRos::inputs(const dh_vlm::PlanningLaten
 }
 
 dh_vlm::Trajectory PlannerRos::checkedTrajectory(const dh_vlm::PlanningLatent& latent, const Inputs& in,
-                                                 cooperative::SafetyResult& check)
+                                                 cooperative::PlanDecision& plan)
 {
   const double dt = head_->config().step_s;
-  check = cooperative::checkTrajectory(in.planned, dt, latent.ego_speed, in.obstacles, safety_);
-  if (check.ok())
-  {
-    return toTrajectoryMsg(latent, dt, in.planned, in.planned, check, true);
-  }
-  const std::vector<Eigen::Vector2d> brake = cooperative::brakingTrajectory(
-      latent.ego_speed, static_cast<int>(in.planned.size()), dt, safety_.brake_deceleration);
-  const bool brake_safe = cooperative::checkTrajectory(brake, dt, latent.ego_speed, in.obstacles, safety_).ok();
-  return toTrajectoryMsg(latent, dt, brake, in.planned, check, brake_safe);
+  plan = cooperative::planTrajectory(in.planned, dt, latent.ego_speed, in.obstacles, safety_, speed_limit_);
+  return toTrajectoryMsg(latent, dt, in.planned, plan, in.obstacles);
 }
 
 void PlannerRos::publish(const dh_vlm::PlanningLatent& latent, const dh_vlm::Trajectory::ConstPtr& trajectory)
@@ -153,7 +172,7 @@ void PlannerRos::publish(const dh_vlm::PlanningLatent& latent, const dh_vlm::Tra
 }
 
 void PlannerRos::countPlan(const dh_vlm::PlanningLatent& latent, const dh_vlm::Trajectory& trajectory,
-                           const cooperative::SafetyResult& check)
+                           const cooperative::PlanDecision& plan)
 {
   const ros::Time now = ros::Time::now();
   stats_.add(now.toSec(), (now - latent.header.stamp).toSec());
@@ -163,19 +182,23 @@ void PlannerRos::countPlan(const dh_vlm::PlanningLatent& latent, const dh_vlm::T
   {
     ++counters_.cooperative;
   }
+  counters_.speed_limited += plan.kind == cooperative::PlanKind::SpeedLimited ? 1 : 0;
+  if (!plan.model_check.ok())
+  {
+    ++counters_.issues[cooperative::safetyIssueName(plan.model_check.issue)];
+  }
   if (!trajectory.fallback)
   {
     return;
   }
   ++counters_.fallbacks;
-  ++counters_.issues[cooperative::safetyIssueName(check.issue)];
   if (!trajectory.fallback_safe)
   {
     ++counters_.fallback_unsafe;
   }
   ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
                                             << ": plan at " << latent.header.stamp << " failed the safety check ("
-                                            << check.reason << "): braking fallback");
+                                            << plan.model_check.reason << "): braking fallback");
 }
 
 void PlannerRos::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status)
@@ -204,6 +227,7 @@ void PlannerRos::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status)
   status.add("latency max (s)", s.latency_max_s);
   status.add("planned", c.planned);
   status.add("cooperative share", c.planned > 0 ? static_cast<double>(c.cooperative) / c.planned : 0.0);
+  status.add("speed-limited", c.speed_limited);
   status.add("fallbacks", c.fallbacks);
   status.add("unsafe fallbacks", c.fallback_unsafe);
   status.add("bad messages", c.bad_messages);
