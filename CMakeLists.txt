@@ -288,7 +288,8 @@ if(CATKIN_ENABLE_TESTING)
                   ARGS --dataset %TMP%/none --out %TMP%/qa.jsonl)
   dh_vlm_cli_test(evaluate_perception FLAGS --root --format --split --json --quiet --dump --dair-part --classifier
                   --classifier-file --min-detection-score --confirm-score --instant-confirm-score --score-region
-                  --view-margin --duplicate-margin --background --no-background MALFORMED --split bogus
+                  --view-margin --duplicate-margin --background --online-background --no-background --stage-times
+                  MALFORMED --split bogus
                   ARGS --root %TMP% --format spd)
   dh_vlm_cli_test(train_cluster_classifier FLAGS --out --spd --dair --dair-part --spd-stride --real-weight
                   --balance-power --max-class-weight --margin --min-fraction --rounds --depth --learning-rate --l2

@@ -47,12 +47,13 @@ constexpr double kCarRange = 50.0;
 std::FILE* g_dump = nullptr;
 constexpr double kPedestrianRange = 30.0;
 
-// The roadside background (background_model.h): one model per intersection, learned online over
-// the roadside sweeps in time order, started from --background FILE for the file's
-// intersection (a file of another intersection is refused); --no-background switches it off.
+// The roadside background (background_model.h), off unless asked for: one model per
+// intersection, learned online over the roadside sweeps in time order (--online-background),
+// started from --background FILE for the file's intersection (a file of another intersection
+// is refused).
 struct BackgroundSetting
 {
-  bool enabled = true;
+  bool enabled = false;
   std::string file;
   std::map<std::string, std::shared_ptr<dh_vlm::perception::BackgroundModel>> models;
 
@@ -342,8 +343,9 @@ struct Timing
   double sum_ms = 0.0;
   double max_ms = 0.0;
   int sweeps = 0;
-  // Detector stages (DetectorStats) and the tracker, summed over the sweeps.
-  double ground_ms = 0.0, cluster_ms = 0.0, fit_ms = 0.0, detect_ms = 0.0, track_ms = 0.0;
+  // Detector stages (DetectorStats), the tracker and the background learning, summed over the sweeps.
+  double crop_ms = 0.0, voxel_ms = 0.0, ground_ms = 0.0, background_ms = 0.0, cluster_ms = 0.0, fit_ms = 0.0;
+  double box_ms = 0.0, features_ms = 0.0, classify_ms = 0.0, detect_ms = 0.0, track_ms = 0.0, learn_ms = 0.0;
   void add(double ms)
   {
     sum_ms += ms;
@@ -354,11 +356,18 @@ struct Timing
   void add(const dh_vlm::perception::SideOutput& o)
   {
     add(o.timing.detect_ms + o.timing.track_ms + o.timing.queries_ms);
+    crop_ms += o.detector.crop_ms;
+    voxel_ms += o.detector.voxel_ms;
     ground_ms += o.detector.ground_ms;
+    background_ms += o.detector.background_ms;
     cluster_ms += o.detector.cluster_ms;
     fit_ms += o.detector.fit_ms;
+    box_ms += o.detector.box_ms;
+    features_ms += o.detector.features_ms;
+    classify_ms += o.detector.classify_ms;
     detect_ms += o.timing.detect_ms;
     track_ms += o.timing.track_ms;
+    learn_ms += o.timing.background_ms;
   }
   double mean() const
   {
@@ -445,6 +454,34 @@ void printCounts(const char* side, const FrameCounts& c, const Timing& t)
       c.labels > 0 ? static_cast<double>(c.detections_in_region) / c.labels : 0.0, c.per(c.agents),
       c.per(c.agents_in_region), t.mean(), t.perSweep(t.detect_ms), t.perSweep(t.ground_ms), t.perSweep(t.cluster_ms),
       t.perSweep(t.fit_ms), t.perSweep(t.track_ms), c.labels_without_box);
+}
+
+// --stage-times: the detector's stages per sweep (means over the sweeps, ms).
+void printStageTimes(const char* side, const Timing& t)
+{
+  if (t.sweeps == 0)
+  {
+    return;
+  }
+  std::printf(
+      "%s stage ms per sweep (%d sweeps): crop %.2f, voxel %.2f, ground %.2f, background lookup %.2f, clusters "
+      "%.2f, fit + classify %.2f (box %.2f, features %.2f, classify %.2f), detect %.2f; track %.2f; background "
+      "learning %.2f (not in the sweep time); sweep %.2f\n",
+      side, t.sweeps, t.perSweep(t.crop_ms), t.perSweep(t.voxel_ms), t.perSweep(t.ground_ms),
+      t.perSweep(t.background_ms), t.perSweep(t.cluster_ms), t.perSweep(t.fit_ms), t.perSweep(t.box_ms),
+      t.perSweep(t.features_ms), t.perSweep(t.classify_ms), t.perSweep(t.detect_ms), t.perSweep(t.track_ms),
+      t.perSweep(t.learn_ms), t.mean());
+}
+
+nlohmann::json stageTimesJson(const Timing& t)
+{
+  return {{"crop_ms", t.perSweep(t.crop_ms)},         {"voxel_ms", t.perSweep(t.voxel_ms)},
+          {"ground_ms", t.perSweep(t.ground_ms)},     {"background_lookup_ms", t.perSweep(t.background_ms)},
+          {"cluster_ms", t.perSweep(t.cluster_ms)},   {"fit_classify_ms", t.perSweep(t.fit_ms)},
+          {"box_ms", t.perSweep(t.box_ms)},           {"features_ms", t.perSweep(t.features_ms)},
+          {"classify_ms", t.perSweep(t.classify_ms)}, {"detect_ms", t.perSweep(t.detect_ms)},
+          {"track_ms", t.perSweep(t.track_ms)},       {"background_learning_ms", t.perSweep(t.learn_ms)},
+          {"sweep_ms", t.mean()}};
 }
 
 nlohmann::json countsJson(const FrameCounts& c, const Timing& t)
@@ -947,18 +984,29 @@ int main(int argc, char** argv)
       ->check(CLI::IsMember({"camera", "all"}))
       ->capture_default_str();
   bool no_background = false;
+  bool online_background = false;
+  bool stage_times = false;
   CLI::Option* background_file =
       app.add_option("--background", g_background.file,
-                     "roadside background file to start from (build_background; the data set's intersection); "
-                     "default: dair-v2x-c learned online over the roadside sweeps in time order, spd none");
-  app.add_flag("--no-background", no_background, "no roadside background removal")->excludes(background_file);
+                     "roadside background removal from this file (build_background; the data set's intersection), "
+                     "updated online over the roadside sweeps in time order (default: no background)");
+  CLI::Option* online = app.add_flag("--online-background", online_background,
+                                     "roadside background removal learned online over the roadside sweeps in time "
+                                     "order from the first one (default: no background)");
+  app.add_flag("--no-background", no_background, "no roadside background removal (the default)")
+      ->excludes(background_file)
+      ->excludes(online);
+  app.add_flag("--stage-times", stage_times,
+               "also print (or, with --json, add) the detector's stage times per sweep and side");
   if (const auto exit_code = dh_vlm::tools::parseCommandLine(app, argc, argv))
   {
     return *exit_code;
   }
-  // Online learning from the first sweep takes the road users that stand still through a short
-  // generated sequence for background, so SPD uses a background only from a file.
-  g_background.enabled = !no_background && (format == "dair-v2x-c" || !g_background.file.empty());
+  // Off by default on both formats: learned online from the first sweep, the background takes
+  // road users that stand still for background (DAIR-V2X-C development subset, roadside Car
+  // within 50 m: recall 1.000 -> 0.817, precision 0.789 -> 0.682; on a short generated sequence
+  // recall 0.675 -> 0.304).
+  g_background.enabled = online_background || !g_background.file.empty();
   try
   {
     if (!dump_path.empty())
@@ -1014,6 +1062,11 @@ int main(int argc, char** argv)
       j["classifier"] = classifier;
       j["score_region"] = score_region;
       j["dair_part"] = dair_part;
+      if (stage_times)
+      {
+        j["stage_times_ms"] = {{"vehicle", stageTimesJson(ev.veh_time)},
+                               {"infrastructure", stageTimesJson(ev.inf_time)}};
+      }
       j["timing_ms"] = {{"vehicle_mean", ev.veh_time.mean()},        {"vehicle_max", ev.veh_time.max_ms},
                         {"infrastructure_mean", ev.inf_time.mean()}, {"infrastructure_max", ev.inf_time.max_ms},
                         {"fusion_mean", ev.fusion_time.mean()},      {"fusion_max", ev.fusion_time.max_ms}};
@@ -1049,6 +1102,11 @@ int main(int argc, char** argv)
           ev.fusion_time.max_ms);
       printCounts("vehicle", ev.veh_counts, ev.veh_time);
       printCounts("infrastructure", ev.inf_counts, ev.inf_time);
+      if (stage_times)
+      {
+        printStageTimes("vehicle", ev.veh_time);
+        printStageTimes("infrastructure", ev.inf_time);
+      }
       std::printf("roadside background: %s\n",
                   g_background.enabled ? (g_background.file.empty() ? "learned online" : g_background.file.c_str())
                                        : "off");

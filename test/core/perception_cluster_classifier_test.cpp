@@ -92,6 +92,66 @@ void writeText(const std::string& path, const std::string& text)
   std::ofstream(path) << text;
 }
 
+TEST(ClusterClassifier, BatchScoresEqualSingleScores)
+{
+  // The shipped-size model shape (depth 4, 11 outputs x 20 rounds) with random splits, scored
+  // on random features (NaN among them) one by one and in batches of every length around the
+  // block size: bit-identical raw scores.
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<float> u(-2.0f, 2.0f);
+  const int depth = 4, nodes = 15;
+  std::vector<ClassifierTree> trees;
+  for (int round = 0; round < 20; ++round)
+  {
+    for (int out = 0; out < kNumClusterOutputs; ++out)
+    {
+      ClassifierTree t;
+      t.output = out;
+      for (int i = 0; i < nodes; ++i)
+      {
+        t.feature.push_back(static_cast<int>(rng() % (kNumClusterFeatures + 1)) - 1);
+        t.threshold.push_back(u(rng));
+      }
+      for (int i = 0; i <= nodes; ++i)
+      {
+        t.leaf.push_back(0.3f * u(rng));
+      }
+      trees.push_back(t);
+    }
+  }
+  ClusterScores base{};
+  base[0] = 0.5f;
+  const ClusterClassifier m(depth, base, trees);
+  std::vector<ClusterFeatureVector> xs(37);
+  for (std::size_t k = 0; k < xs.size(); ++k)
+  {
+    for (float& v : xs[k])
+    {
+      v = u(rng);
+    }
+    if (k % 5 == 0)
+    {
+      xs[k][k % kNumClusterFeatures] = std::nanf("");
+    }
+  }
+  for (const std::size_t n : {std::size_t(0), std::size_t(1), std::size_t(7), std::size_t(8), std::size_t(9),
+                              std::size_t(37)})
+  {
+    std::vector<ClusterScores> batch(n);
+    m.rawScores(xs.data(), n, batch.data());
+    for (std::size_t k = 0; k < n; ++k)
+    {
+      ASSERT_EQ(batch[k], m.rawScores(xs[k])) << "n " << n << " cluster " << k;
+      Detection one, two;
+      m.classify(one, xs[k]);
+      ClusterClassifier::classifyFromRawScores(two, batch[k]);
+      EXPECT_EQ(one.cls, two.cls);
+      EXPECT_EQ(one.score, two.score);
+      EXPECT_EQ(one.class_probs, two.class_probs);
+    }
+  }
+}
+
 TEST(ClusterClassifier, SaveLoadRoundTrip)
 {
   const ClusterClassifier m(1, ClusterScores{0.5f, -0.25f}, tinyModel().trees(), "{\"note\":\"hand\"}");

@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <limits>
 #include <random>
 
@@ -85,6 +87,74 @@ TEST(EuclideanClusters, MatchesReferenceOnRandomClouds)
     c.tolerance_per_metre = trial % 3 == 1 ? 0.03 : 0.0;
     EXPECT_EQ(euclideanClusters(pts, c), euclideanClustersReference(pts, c)) << "trial " << trial;
   }
+}
+
+TEST(EuclideanClusters, MatchesReferenceOnSweepWithRangeGrowth)
+{
+  // A sweep-like cloud out to 140 m with the detector's settings (0.7 m + 0.015 m per metre):
+  // near points search their 3 x 3 columns of base-tolerance width, far ones as many columns as
+  // their reach spans. Clumps (road users), walls along both sides, sparse far points, and
+  // pairs placed just inside and just outside a far point's tolerance.
+  std::mt19937 rng(31);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  std::normal_distribution<float> clump(0.0f, 0.4f);
+  std::vector<Eigen::Vector3f> pts;
+  for (int c = 0; c < 40; ++c)
+  {
+    const float r = 3.0f + 137.0f * u(rng), a = 6.2832f * u(rng);
+    const Eigen::Vector3f centre(r * std::cos(a), r * std::sin(a), -1.0f + u(rng));
+    const int n = 2 + static_cast<int>(rng() % 30);
+    for (int k = 0; k < n; ++k)
+    {
+      pts.push_back(centre + Eigen::Vector3f(clump(rng), clump(rng), 0.5f * clump(rng)));
+    }
+  }
+  for (int k = 0; k < 600; ++k)
+  {
+    pts.emplace_back(-60.0f + 120.0f * u(rng), k % 2 ? 8.0f : -9.5f, -1.5f + 3.0f * u(rng));
+  }
+  for (int k = 0; k < 400; ++k)
+  {
+    const float r = 40.0f + 100.0f * u(rng), a = 6.2832f * u(rng);
+    pts.emplace_back(r * std::cos(a), r * std::sin(a), -1.0f + 2.0f * u(rng));
+  }
+  for (const float r : {60.0f, 90.0f, 120.0f, 139.0f})
+  {
+    const float t = 0.015f * r;
+    pts.emplace_back(r, 1.0f, 0.0f);
+    pts.emplace_back(r + 0.98f * t, 1.0f, 0.0f);
+    pts.emplace_back(-r, 1.0f, 0.0f);
+    pts.emplace_back(-r - 1.05f * t, 1.0f, 0.0f);
+  }
+  ClusteringConfig c;
+  c.tolerance = 0.7;
+  c.tolerance_per_metre = 0.015;
+  c.min_points = 1;
+  c.max_points = 3000;
+  const auto clusters = euclideanClusters(pts, c);
+  EXPECT_EQ(clusters, euclideanClustersReference(pts, c));
+  // The hand-placed far pairs: linked inside the tolerance, apart outside it.
+  auto cluster_of = [&](int index)
+  {
+    for (std::size_t k = 0; k < clusters.size(); ++k)
+    {
+      if (std::find(clusters[k].begin(), clusters[k].end(), index) != clusters[k].end())
+      {
+        return static_cast<int>(k);
+      }
+    }
+    return -1;
+  };
+  const int first_pair = static_cast<int>(pts.size()) - 16;
+  for (int k = 0; k < 4; ++k)
+  {
+    const int i = first_pair + 4 * k;
+    EXPECT_EQ(cluster_of(i), cluster_of(i + 1)) << "pair at +x, " << k;
+    EXPECT_NE(cluster_of(i + 2), cluster_of(i + 3)) << "pair at -x, " << k;
+  }
+  // A growth of a metre per metre or more has an unbounded reach: every column is searched.
+  c.tolerance_per_metre = 1.2;
+  EXPECT_EQ(euclideanClusters(pts, c), euclideanClustersReference(pts, c));
 }
 
 TEST(VoxelDownsample, MatchesReferenceAndHandCase)

@@ -145,6 +145,52 @@ TEST(GroundFilter, KerbStepStaysGroundAndObjectsOnItDoNot)
   EXPECT_GE(static_cast<double>(walk_ground) / walk, 0.99);
 }
 
+TEST(GroundFilter, MatchesReferenceOnSweeps)
+{
+  // segment() (dense fit grid, counting sort of the scan cells) against segmentReference()
+  // (hash map, comparison sort): identical labels, plane and ground heights, on sloped and kerbed
+  // streets out to 140 m with objects, and with a ray width and cell size that take the
+  // comparison-sort fallback and the hash-map fallback inside segment().
+  const Surface road = [](double x, double y) { return -1.9 + 0.05 * (0.8 * x + 0.6 * y) + (y > 7 ? 0.15 : 0.0); };
+  std::mt19937 rng(17);
+  Scene s;
+  addGround(s, road, 25000, rng);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int k = 0; k < 3000; ++k)
+  {
+    const double r = 60.0 + 80.0 * u(rng), a = 2 * M_PI * u(rng);
+    s.points.emplace_back(r * std::cos(a), r * std::sin(a), road(r * std::cos(a), r * std::sin(a)) + 0.3 * u(rng));
+  }
+  addBox(s, road, 15.0, 4.0, 4.5, 1.8, 1.5, rng);
+  addBox(s, road, -20.0, -8.0, 10.0, 2.5, 3.5, rng);
+  addBox(s, road, 8.0, 9.0, 0.6, 0.6, 1.7, rng);
+  s.points.emplace_back(std::numeric_limits<float>::quiet_NaN(), 1.0f, 0.0f);
+  GroundFilterConfig fallback;
+  fallback.ray_angle_deg = 0.1;
+  fallback.cell_size = 0.01;
+  fallback.fit_cell_size = 0.01;
+  for (const GroundFilterConfig& config : {GroundFilterConfig(), fallback})
+  {
+    const GroundFilter filter(config);
+    GroundModel fast, plain;
+    const std::vector<std::uint8_t> g = filter.segment(s.points, &fast);
+    const std::vector<std::uint8_t> r = filter.segmentReference(s.points, &plain);
+    ASSERT_EQ(g, r);
+    EXPECT_EQ(fast.plane, plain.plane);
+    int ground = 0;
+    for (const std::uint8_t v : g)
+    {
+      ground += v;
+    }
+    EXPECT_GT(ground, 20000);
+    for (int k = 0; k < 2000; ++k)
+    {
+      const double x = -140.0 + 280.0 * u(rng), y = -140.0 + 280.0 * u(rng);
+      ASSERT_EQ(fast.heightAt(x, y), plain.heightAt(x, y)) << x << " " << y;
+    }
+  }
+}
+
 TEST(GroundFilter, EmptyAndNonFiniteInput)
 {
   GroundFilter filter;

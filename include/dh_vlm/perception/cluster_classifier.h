@@ -65,10 +65,16 @@ public:
   // Raw scores (base + the trees' leaves) and their softmax.
   ClusterScores rawScores(const ClusterFeatureVector& x) const;
   ClusterScores probabilities(const ClusterFeatureVector& x) const;
+  // rawScores of n clusters at once, bit-identical to n calls: each tree is walked for a block
+  // of clusters side by side, so that the blocks' independent walks overlap in the CPU (one
+  // walk is a chain of dependent loads; the detector scores hundreds of clusters per sweep).
+  void rawScores(const ClusterFeatureVector* x, std::size_t n, ClusterScores* out) const;
 
   // Fills cls (the most probable class), class_probs (the classes' probabilities over their
   // sum) and score (1 - P(clutter)) of `detection` from the features of its cluster.
   void classify(Detection& detection, const ClusterFeatureVector& x) const;
+  // The same from the cluster's raw scores (rawScores).
+  static void classifyFromRawScores(Detection& detection, ClusterScores raw);
 
   bool empty() const
   {

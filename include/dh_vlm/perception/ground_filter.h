@@ -74,12 +74,21 @@ public:
   // is_ground[i] = 1 for ground points (same length as points). Non-finite points are marked
   // non-ground and otherwise ignored; an empty cloud gives an empty result and an invalid model.
   std::vector<std::uint8_t> segment(const std::vector<Eigen::Vector3f>& points, GroundModel* model = nullptr) const;
+  // The same by the plain definition (the fit cells' lowest points through a hash map, the scan
+  // order by a comparison sort); segment() uses a dense grid and a counting sort and must
+  // give identical labels and ground. For tests.
+  std::vector<std::uint8_t> segmentReference(const std::vector<Eigen::Vector3f>& points,
+                                             GroundModel* model = nullptr) const;
 
   // The plane fit alone (exposed for tests): robust fit to the per-cell lowest points with the
   // slope limited to global_slope_deg; fewer than 3 cells give a level plane at the lowest point.
   GroundModel fitPlane(const std::vector<Eigen::Vector3f>& points) const;
 
 private:
+  GroundModel fitPlane(const std::vector<Eigen::Vector3f>& points, bool reference) const;
+  std::vector<std::uint8_t> segment(const std::vector<Eigen::Vector3f>& points, GroundModel* model,
+                                    bool reference) const;
+
   GroundFilterConfig config_;
 };
 

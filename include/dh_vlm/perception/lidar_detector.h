@@ -106,14 +106,19 @@ struct DetectorStats
   int detections = 0;
   // Vehicle fragments dropped as duplicates of a better-scored vehicle detection.
   int duplicate_detections = 0;
-  // Stage times: crop (finite check + ROI), voxel grid, ground filter, clustering (kd-tree and
-  // Euclidean extraction), box fit and classification of every cluster, and the whole call.
+  // Stage times: crop (finite check + ROI), voxel grid, ground filter, background lookup,
+  // clustering (clustering.h), then box fit, features and classification of every cluster
+  // (fit_ms, which box_ms, features_ms and classify_ms split up; the rest of fit_ms is the
+  // floating / height checks and the duplicate suppression), and the whole call.
   double crop_ms = 0.0;
   double voxel_ms = 0.0;
   double ground_ms = 0.0;
   double background_ms = 0.0;
   double cluster_ms = 0.0;
   double fit_ms = 0.0;
+  double box_ms = 0.0;
+  double features_ms = 0.0;
+  double classify_ms = 0.0;
   double total_ms = 0.0;
 };
 

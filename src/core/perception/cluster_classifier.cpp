@@ -376,6 +376,44 @@ ClusterScores ClusterClassifier::rawScores(const ClusterFeatureVector& x) const
   return s;
 }
 
+void ClusterClassifier::rawScores(const ClusterFeatureVector* x, std::size_t n, ClusterScores* out) const
+{
+  constexpr std::size_t kBlock = 8;
+  const int nodes = splitNodes(depth_);
+  for (std::size_t first = 0; first < n; first += kBlock)
+  {
+    const std::size_t b = std::min(kBlock, n - first);
+    const ClusterFeatureVector* xb = x + first;
+    ClusterScores* sb = out + first;
+    for (std::size_t k = 0; k < b; ++k)
+    {
+      sb[k] = base_;
+    }
+    const std::int16_t* feature = packed_feature_.data();
+    const float* threshold = packed_threshold_.data();
+    const float* leaf = packed_leaf_.data();
+    for (const std::uint8_t output : packed_output_)
+    {
+      int idx[kBlock] = {};
+      for (int level = 0; level < depth_; ++level)
+      {
+        for (std::size_t k = 0; k < b; ++k)
+        {
+          // As rawScores: NaN features compare false and go left.
+          idx[k] = 2 * idx[k] + 1 + (xb[k][feature[idx[k]]] > threshold[idx[k]] ? 1 : 0);
+        }
+      }
+      for (std::size_t k = 0; k < b; ++k)
+      {
+        sb[k][output] += leaf[idx[k] - nodes];
+      }
+      feature += nodes;
+      threshold += nodes;
+      leaf += nodes + 1;
+    }
+  }
+}
+
 ClusterScores ClusterClassifier::probabilities(const ClusterFeatureVector& x) const
 {
   ClusterScores s = rawScores(x);
@@ -385,7 +423,13 @@ ClusterScores ClusterClassifier::probabilities(const ClusterFeatureVector& x) co
 
 void ClusterClassifier::classify(Detection& d, const ClusterFeatureVector& x) const
 {
-  const ClusterScores p = probabilities(x);
+  classifyFromRawScores(d, rawScores(x));
+}
+
+void ClusterClassifier::classifyFromRawScores(Detection& d, ClusterScores raw)
+{
+  softmax(raw);
+  const ClusterScores& p = raw;
   float objects = 0.0f;
   int best = 0;
   for (int i = 0; i < kNumClasses; ++i)

@@ -198,18 +198,22 @@ std::vector<std::vector<int>> euclideanClusters(const std::vector<Eigen::Vector3
 {
   const float tol = static_cast<float>(std::max(config.tolerance, 1e-3));
   const float per_metre = static_cast<float>(std::max(config.tolerance_per_metre, 0.0));
-  // Per-point tolerance (squared); the cells must be as wide as the largest.
+  // Per-point tolerance (squared) and reach: a point j links to i when |p_j - p_i| <= max(t_i,
+  // t_j), and t_j <= per_metre (r_i + |p_j - p_i|), so every partner of i lies within
+  // reach_i = max(t_i, per_metre r_i / (1 - per_metre)) of it (unbounded from a metre per metre).
   std::vector<float> tol2_of(points.size(), tol * tol);
-  float max_tol = tol;
+  std::vector<float> reach_of(points.size(), tol);
   if (per_metre > 0.0f)
   {
     for (std::size_t i = 0; i < points.size(); ++i)
     {
       if (points[i].allFinite())
       {
-        const float t = std::max(tol, per_metre * points[i].head<2>().norm());
+        const float r = points[i].head<2>().norm();
+        const float t = std::max(tol, per_metre * r);
         tol2_of[i] = t * t;
-        max_tol = std::max(max_tol, t);
+        reach_of[i] = per_metre < 0.999f ? std::max(t, per_metre * r / (1.0f - per_metre))
+                                         : std::numeric_limits<float>::infinity();
       }
     }
   }
@@ -228,10 +232,12 @@ std::vector<std::vector<int>> euclideanClusters(const std::vector<Eigen::Vector3
   {
     return {};
   }
-  // Cells at least `tol` wide keep every neighbour within the 3 x 3 columns around a point;
-  // wider cells (a huge extent) stay correct, only slower.
+  // Columns as wide as the base tolerance; a point whose reach is wider (far from the sensor)
+  // searches as many columns each way as its reach spans. (Columns as wide as the largest
+  // tolerance, 2 m at 140 m, put ~40 m^2 of a near wall into every near point's search.) A huge
+  // extent gets wider columns: still correct, only slower.
   constexpr double kMaxCells = 1 << 24;
-  double cell = max_tol;
+  double cell = tol;
   const double extent_cells = (double(xmax - xmin) / cell + 1) * (double(ymax - ymin) / cell + 1);
   if (extent_cells > kMaxCells)
   {
@@ -286,19 +292,23 @@ std::vector<std::vector<int>> euclideanClusters(const std::vector<Eigen::Vector3
       const int i = queue[head];
       const Eigen::Vector3f& p = points[i];
       const int cx = cell_of[i] / ny, cy = cell_of[i] % ny;
-      for (int ax = std::max(cx - 1, 0); ax <= std::min(cx + 1, nx - 1); ++ax)
+      // Columns within the reach: the point lies inside its own column, so k columns each way
+      // cover every partner within k * cell along each axis.
+      const double span = std::ceil(reach_of[i] / cell);
+      const int k = span < nx + ny ? std::max(1, static_cast<int>(span)) : nx + ny;
+      for (int ax = std::max(cx - k, 0); ax <= std::min(cx + k, nx - 1); ++ax)
       {
-        for (int ay = std::max(cy - 1, 0); ay <= std::min(cy + 1, ny - 1); ++ay)
+        const int row = ax * ny;
+        const int first = start[row + std::max(cy - k, 0)];
+        const int last = start[row + std::min(cy + k, ny - 1) + 1];
+        // Columns of one x index are consecutive in `order`: one run per x.
+        for (int m = first; m < last; ++m)
         {
-          const int c = ax * ny + ay;
-          for (int k = start[c]; k < start[c + 1]; ++k)
+          const int j = order[m];
+          if (!visited[j] && (points[j] - p).squaredNorm() <= std::max(tol2_of[i], tol2_of[j]))
           {
-            const int j = order[k];
-            if (!visited[j] && (points[j] - p).squaredNorm() <= std::max(tol2_of[i], tol2_of[j]))
-            {
-              visited[j] = 1;
-              queue.push_back(j);
-            }
+            visited[j] = 1;
+            queue.push_back(j);
           }
         }
       }

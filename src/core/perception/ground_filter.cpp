@@ -76,20 +76,23 @@ double GroundModel::heightAt(double x, double y) const
 
 GroundFilter::GroundFilter(const GroundFilterConfig& config) : config_(config) {}
 
-GroundModel GroundFilter::fitPlane(const std::vector<Eigen::Vector3f>& points) const
+namespace
 {
-  GroundModel model;
+// The lowest point of each fit cell within the fit radius (the first one of equal height), and
+// the lowest finite point of all. The plain definition: a hash map keyed by cell.
+std::vector<Eigen::Vector3d> lowestCellsReference(const std::vector<Eigen::Vector3f>& points,
+                                                  const GroundFilterConfig& config, double* global_min)
+{
   std::unordered_map<std::int64_t, Eigen::Vector3d> lowest;
-  double global_min = std::numeric_limits<double>::infinity();
-  const double cell = config_.fit_cell_size;
+  const double cell = config.fit_cell_size;
   for (const Eigen::Vector3f& p : points)
   {
     if (!p.allFinite())
     {
       continue;
     }
-    global_min = std::min(global_min, static_cast<double>(p.z()));
-    if (std::hypot(p.x(), p.y()) > config_.fit_radius)
+    *global_min = std::min(*global_min, static_cast<double>(p.z()));
+    if (std::hypot(p.x(), p.y()) > config.fit_radius)
     {
       continue;
     }
@@ -101,17 +104,86 @@ GroundModel GroundFilter::fitPlane(const std::vector<Eigen::Vector3f>& points) c
       lowest[key] = p.cast<double>();
     }
   }
-  if (!std::isfinite(global_min))
-  {
-    return model;  // no finite point
-  }
-  model.valid = true;
   std::vector<Eigen::Vector3d> cells;
   cells.reserve(lowest.size());
   for (const auto& kv : lowest)
   {
     cells.push_back(kv.second);
   }
+  return cells;
+}
+
+// The same on a dense grid over the fit disc (the hash map's lookups were a third of the
+// filter); the hash map where the grid would be huge.
+std::vector<Eigen::Vector3d> lowestCells(const std::vector<Eigen::Vector3f>& points, const GroundFilterConfig& config,
+                                         double* global_min)
+{
+  const double cell = config.fit_cell_size;
+  const double half_cells = std::ceil(std::max(config.fit_radius, 0.0) / cell) + 1;
+  if (!(cell > 0.0) || !(half_cells <= 1024))
+  {
+    return lowestCellsReference(points, config, global_min);
+  }
+  const std::int64_t half = static_cast<std::int64_t>(half_cells);
+  const std::int64_t side = 2 * half + 1;
+  std::vector<int> lowest(static_cast<std::size_t>(side * side), -1);
+  std::vector<int> used;
+  for (std::size_t i = 0; i < points.size(); ++i)
+  {
+    const Eigen::Vector3f& p = points[i];
+    if (!p.allFinite())
+    {
+      continue;
+    }
+    *global_min = std::min(*global_min, static_cast<double>(p.z()));
+    if (std::hypot(p.x(), p.y()) > config.fit_radius)
+    {
+      continue;
+    }
+    const std::int64_t ix = static_cast<std::int64_t>(std::floor(p.x() / cell)) + half;
+    const std::int64_t iy = static_cast<std::int64_t>(std::floor(p.y() / cell)) + half;
+    if (ix < 0 || iy < 0 || ix >= side || iy >= side)
+    {
+      continue;  // not reached: |x|, |y| <= fit_radius
+    }
+    int& slot = lowest[static_cast<std::size_t>(ix * side + iy)];
+    if (slot < 0)
+    {
+      used.push_back(static_cast<int>(ix * side + iy));
+      slot = static_cast<int>(i);
+    }
+    else if (p.z() < points[slot].z())
+    {
+      slot = static_cast<int>(i);
+    }
+  }
+  std::vector<Eigen::Vector3d> cells;
+  cells.reserve(used.size());
+  for (const int u : used)
+  {
+    cells.push_back(points[lowest[u]].cast<double>());
+  }
+  return cells;
+}
+
+}  // namespace
+
+GroundModel GroundFilter::fitPlane(const std::vector<Eigen::Vector3f>& points) const
+{
+  return fitPlane(points, false);
+}
+
+GroundModel GroundFilter::fitPlane(const std::vector<Eigen::Vector3f>& points, bool reference) const
+{
+  GroundModel model;
+  double global_min = std::numeric_limits<double>::infinity();
+  std::vector<Eigen::Vector3d> cells = reference ? lowestCellsReference(points, config_, &global_min)
+                                                 : lowestCells(points, config_, &global_min);
+  if (!std::isfinite(global_min))
+  {
+    return model;  // no finite point
+  }
+  model.valid = true;
   // Hash order is not portable; sort so that sampling is reproducible.
   std::sort(cells.begin(), cells.end(),
             [](const Eigen::Vector3d& a, const Eigen::Vector3d& b)
@@ -191,8 +263,20 @@ GroundModel GroundFilter::fitPlane(const std::vector<Eigen::Vector3f>& points) c
 std::vector<std::uint8_t> GroundFilter::segment(const std::vector<Eigen::Vector3f>& points,
                                                 GroundModel* model_out) const
 {
+  return segment(points, model_out, false);
+}
+
+std::vector<std::uint8_t> GroundFilter::segmentReference(const std::vector<Eigen::Vector3f>& points,
+                                                         GroundModel* model_out) const
+{
+  return segment(points, model_out, true);
+}
+
+std::vector<std::uint8_t> GroundFilter::segment(const std::vector<Eigen::Vector3f>& points, GroundModel* model_out,
+                                                bool reference) const
+{
   std::vector<std::uint8_t> is_ground(points.size(), 0);
-  GroundModel model = fitPlane(points);
+  GroundModel model = fitPlane(points, reference);
   // At least 0.1 deg so that the ray index fits its 12 bits of the sort key.
   const double ray_angle = std::max(config_.ray_angle_deg, 0.1) * kDegToRad;
   const int num_rays = static_cast<int>(std::ceil(2.0 * M_PI / ray_angle));
@@ -210,6 +294,7 @@ std::vector<std::uint8_t> GroundFilter::segment(const std::vector<Eigen::Vector3
   const double cell = std::max(config_.cell_size, 0.01);
   std::vector<std::uint64_t> keys;
   keys.reserve(points.size());
+  std::uint64_t max_cell = 0;
   for (std::size_t i = 0; i < points.size(); ++i)
   {
     const Eigen::Vector3f& p = points[i];
@@ -220,9 +305,35 @@ std::vector<std::uint8_t> GroundFilter::segment(const std::vector<Eigen::Vector3
     const double r = std::hypot(p.x(), p.y());
     const int ray = std::min(static_cast<int>((std::atan2(p.y(), p.x()) + M_PI) / ray_angle), num_rays - 1);
     const std::uint64_t c = std::min<std::uint64_t>(static_cast<std::uint64_t>(r / cell), (1ULL << 24) - 1);
+    max_cell = std::max(max_cell, c);
     keys.push_back((static_cast<std::uint64_t>(ray) << 50) | (c << 26) | i);
   }
-  std::sort(keys.begin(), keys.end());
+  const std::uint64_t buckets = static_cast<std::uint64_t>(num_rays) * (max_cell + 1);
+  if (reference || buckets > (1ULL << 22))
+  {
+    std::sort(keys.begin(), keys.end());
+  }
+  else
+  {
+    // Counting sort by (ray, cell): the keys come in index order, so each bucket stays in index
+    // order and the result equals the comparison sort's (a third of the filter's time went to
+    // std::sort).
+    std::vector<std::uint32_t> start(buckets + 1, 0);
+    for (const std::uint64_t k : keys)
+    {
+      ++start[(k >> 50) * (max_cell + 1) + ((k >> 26) & ((1ULL << 24) - 1)) + 1];
+    }
+    for (std::size_t b = 1; b < start.size(); ++b)
+    {
+      start[b] += start[b - 1];
+    }
+    std::vector<std::uint64_t> sorted(keys.size());
+    for (const std::uint64_t k : keys)
+    {
+      sorted[start[(k >> 50) * (max_cell + 1) + ((k >> 26) & ((1ULL << 24) - 1))]++] = k;
+    }
+    keys = std::move(sorted);
+  }
 
   const double tan_global = std::tan(config_.global_slope_deg * kDegToRad);
   const double tan_local = std::tan(config_.local_slope_deg * kDegToRad);

@@ -89,6 +89,189 @@ int suppressDuplicateVehicles(std::vector<Detection>& detections, double margin)
   return dropped;
 }
 
+// Wall time of consecutive stages: lap() returns the ms since the previous lap.
+class StageClock
+{
+public:
+  StageClock() : start_(Clock::now()), last_(start_) {}
+  double lap()
+  {
+    const Clock::time_point now = Clock::now();
+    const double ms = msBetween(last_, now);
+    last_ = now;
+    return ms;
+  }
+  double total() const
+  {
+    return msBetween(start_, Clock::now());
+  }
+
+private:
+  Clock::time_point start_, last_;
+};
+
+// Stage 1: finite points inside the region of interest, outside the box around the sensor.
+std::vector<Eigen::Vector3f> cropToRegion(const data::PointCloud& cloud, const RegionOfInterest& roi,
+                                          DetectorStats& stats)
+{
+  std::vector<Eigen::Vector3f> cropped;
+  cropped.reserve(cloud.points.size());
+  for (const Eigen::Vector3f& p : cloud.points)
+  {
+    if (!p.allFinite())
+    {
+      ++stats.non_finite_points;
+      continue;
+    }
+    if (p.x() < roi.x_min || p.x() > roi.x_max || p.y() < roi.y_min || p.y() > roi.y_max || p.z() < roi.z_min ||
+        p.z() > roi.z_max)
+    {
+      continue;
+    }
+    if (p.x() > roi.exclude_x_min && p.x() < roi.exclude_x_max && p.y() > roi.exclude_y_min &&
+        p.y() < roi.exclude_y_max)
+    {
+      continue;
+    }
+    cropped.push_back(p);
+  }
+  stats.roi_points = static_cast<int>(cropped.size());
+  return cropped;
+}
+
+// Stage 3: the points that the ground filter leaves (the filter sees the whole sweep).
+std::vector<Eigen::Vector3f> nonGroundPoints(const std::vector<Eigen::Vector3f>& pts, const GroundFilter& filter,
+                                             GroundModel* ground, DetectorStats& stats)
+{
+  const std::vector<std::uint8_t> is_ground = filter.segment(pts, ground);
+  std::vector<Eigen::Vector3f> objects;
+  objects.reserve(pts.size());
+  for (std::size_t i = 0; i < pts.size(); ++i)
+  {
+    if (is_ground[i])
+    {
+      ++stats.ground_points;
+    }
+    else
+    {
+      objects.push_back(pts[i]);
+    }
+  }
+  return objects;
+}
+
+// Stage 4: the fixed sensor's static scene out before clustering.
+void dropBackground(std::vector<Eigen::Vector3f>& objects, const BackgroundModel& background, DetectorStats& stats)
+{
+  const std::size_t before = objects.size();
+  objects.erase(std::remove_if(objects.begin(), objects.end(),
+                               [&background](const Eigen::Vector3f& p) { return background.isBackground(p); }),
+                objects.end());
+  stats.background_points = static_cast<int>(before - objects.size());
+}
+
+// Stage 6: one cluster's box and features, or false for a cluster that floats above the
+// ground or rises higher than any road user (checked before the costlier box fit).
+bool buildCandidate(const std::vector<Eigen::Vector3f>& objects, const std::vector<int>& cluster,
+                    const GroundModel& ground, double sensor_height, const DetectorConfig& config, bool want_features,
+                    std::vector<Eigen::Vector3f>& members, Detection& d, ClusterFeatureVector& features,
+                    DetectorStats& stats)
+{
+  members.clear();
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+  float zmin = std::numeric_limits<float>::infinity(), zmax = -zmin;
+  for (const int i : cluster)
+  {
+    const Eigen::Vector3f& p = objects[i];
+    members.push_back(p);
+    centre += p.head<2>().cast<double>();
+    zmin = std::min(zmin, p.z());
+    zmax = std::max(zmax, p.z());
+  }
+  centre /= static_cast<double>(members.size());
+  const double ground_z = ground.heightAt(centre.x(), centre.y());
+  if (zmin - ground_z > config.max_floating_gap)
+  {
+    ++stats.floating_clusters;
+    return false;
+  }
+  if (zmax - zmin > config.max_object_height)
+  {
+    ++stats.tall_clusters;
+    return false;
+  }
+  const Clock::time_point t0 = Clock::now();
+  d = Detection();
+  // The box bottom goes down to the lower of the ray's ground and the fitted plane: far from
+  // the sensor the scan takes the lowest points of a vehicle for ground (ground rings lie
+  // metres apart there), which would cut the box short.
+  const double bottom_z = std::min(ground_z, ground.planeHeightAt(centre.x(), centre.y()));
+  d.box = fitRectangle(members, bottom_z, config.fit);
+  d.num_points = static_cast<int>(members.size());
+  const double bottom = d.box.center.z() - d.box.h / 2;
+  double sum = 0.0, sum2 = 0.0;
+  for (const Eigen::Vector3f& p : members)
+  {
+    const double hz = p.z() - bottom;
+    sum += hz;
+    sum2 += hz * hz;
+  }
+  d.height_mean = sum / members.size();
+  d.height_std = std::sqrt(std::max(0.0, sum2 / members.size() - d.height_mean * d.height_mean));
+  const Clock::time_point t1 = Clock::now();
+  stats.box_ms += msBetween(t0, t1);
+  features = ClusterFeatureVector{};
+  if (want_features)
+  {
+    features = clusterFeatures(members, d.box, bottom_z, sensor_height);
+    stats.features_ms += msBetween(t1, Clock::now());
+  }
+  return true;
+}
+
+// Stage 7: class and score of every candidate (the model, all clusters in one batch, or the
+// size rule); clutter out, vehicle boxes completed.
+std::vector<Detection> classifyCandidates(std::vector<Detection>& boxes,
+                                          const std::vector<ClusterFeatureVector>& features,
+                                          const DetectorConfig& config, const ClusterClassifier* model,
+                                          DetectorStats& stats)
+{
+  const Clock::time_point t0 = Clock::now();
+  std::vector<ClusterScores> raw;
+  if (model)
+  {
+    raw.resize(boxes.size());
+    model->rawScores(features.data(), features.size(), raw.data());
+  }
+  std::vector<Detection> detections;
+  for (std::size_t k = 0; k < boxes.size(); ++k)
+  {
+    Detection& d = boxes[k];
+    bool kept = true;
+    if (model)
+    {
+      ClusterClassifier::classifyFromRawScores(d, raw[k]);
+      kept = d.score >= config.min_detection_score;
+    }
+    else
+    {
+      kept = classifyBySize(d, config.classes);
+    }
+    if (!kept)
+    {
+      ++stats.rejected_clusters;
+      continue;
+    }
+    if (config.complete_vehicle_boxes)
+    {
+      completeVehicleBox(d, config.classes);
+    }
+    detections.push_back(d);
+  }
+  stats.classify_ms += msBetween(t0, Clock::now());
+  return detections;
+}
+
 }  // namespace
 
 ClusterClassifierKind parseClusterClassifierKind(const std::string& text, const std::string& field)
@@ -154,185 +337,74 @@ void LidarDetector::run(const data::PointCloud& cloud, bool classify, std::vecto
                         std::vector<ClusterCandidate>* candidates_out, DetectorStats* stats_out,
                         const BackgroundModel* background) const
 {
-  const Clock::time_point t0 = Clock::now();
+  StageClock clock;
   DetectorStats stats;
   stats.input_points = static_cast<int>(cloud.points.size());
-  const RegionOfInterest& roi = config_.roi;
-  std::vector<Eigen::Vector3f> cropped;
-  cropped.reserve(cloud.points.size());
-  for (const Eigen::Vector3f& p : cloud.points)
-  {
-    if (!p.allFinite())
-    {
-      ++stats.non_finite_points;
-      continue;
-    }
-    if (p.x() < roi.x_min || p.x() > roi.x_max || p.y() < roi.y_min || p.y() > roi.y_max || p.z() < roi.z_min ||
-        p.z() > roi.z_max)
-    {
-      continue;
-    }
-    if (p.x() > roi.exclude_x_min && p.x() < roi.exclude_x_max && p.y() > roi.exclude_y_min &&
-        p.y() < roi.exclude_y_max)
-    {
-      continue;
-    }
-    cropped.push_back(p);
-  }
-  stats.roi_points = static_cast<int>(cropped.size());
-  const Clock::time_point t_crop = Clock::now();
-  stats.crop_ms = msBetween(t0, t_crop);
   std::vector<Detection> detections;
-  if (cropped.empty())
-  {
-    stats.total_ms = msBetween(t0, Clock::now());
-    if (stats_out)
-    {
-      *stats_out = stats;
-    }
-    if (detections_out)
-    {
-      detections_out->clear();
-    }
-    if (candidates_out)
-    {
-      candidates_out->clear();
-    }
-    return;
-  }
-
-  const std::vector<Eigen::Vector3f> pts = voxelDownsample(cropped, config_.voxel_size);
-  stats.voxel_points = static_cast<int>(pts.size());
-  const Clock::time_point t_voxel = Clock::now();
-  stats.voxel_ms = msBetween(t_crop, t_voxel);
-
-  GroundModel ground;
-  const std::vector<std::uint8_t> is_ground = ground_filter_.segment(pts, &ground);
-  std::vector<Eigen::Vector3f> objects;
-  objects.reserve(pts.size());
-  for (std::size_t i = 0; i < pts.size(); ++i)
-  {
-    if (is_ground[i])
-    {
-      ++stats.ground_points;
-    }
-    else
-    {
-      objects.push_back(pts[i]);
-    }
-  }
-
-  Clock::time_point t_ground = Clock::now();
-  stats.ground_ms = msBetween(t_voxel, t_ground);
-  if (background)
-  {
-    const std::size_t before = objects.size();
-    objects.erase(std::remove_if(objects.begin(), objects.end(),
-                                 [background](const Eigen::Vector3f& p) { return background->isBackground(p); }),
-                  objects.end());
-    stats.background_points = static_cast<int>(before - objects.size());
-    const Clock::time_point t_background = Clock::now();
-    stats.background_ms = msBetween(t_ground, t_background);
-    t_ground = t_background;
-  }
-
-  ClusteringConfig cc;
-  cc.tolerance = config_.cluster_tolerance;
-  cc.tolerance_per_metre = config_.cluster_tolerance_per_metre;
-  cc.min_points = config_.min_cluster_points;
-  cc.max_points = config_.max_cluster_points;
-  const std::vector<std::vector<int>> clusters = euclideanClusters(objects, cc);
-  stats.clusters = static_cast<int>(clusters.size());
-  const Clock::time_point t_cluster = Clock::now();
-  stats.cluster_ms = msBetween(t_ground, t_cluster);
-
-  // The sensor's height above the ground under it: tells the roof LiDAR from the pole's.
-  const double sensor_height = -ground.planeHeightAt(0.0, 0.0);
   std::vector<ClusterCandidate> candidates;
-  std::vector<Eigen::Vector3f> members;
-  for (const std::vector<int>& cluster : clusters)
+  const std::vector<Eigen::Vector3f> cropped = cropToRegion(cloud, config_.roi, stats);
+  stats.crop_ms = clock.lap();
+  if (!cropped.empty())
   {
-    members.clear();
-    Eigen::Vector2d centre = Eigen::Vector2d::Zero();
-    float zmin = std::numeric_limits<float>::infinity(), zmax = -zmin;
-    for (const int i : cluster)
+    const std::vector<Eigen::Vector3f> pts = voxelDownsample(cropped, config_.voxel_size);
+    stats.voxel_points = static_cast<int>(pts.size());
+    stats.voxel_ms = clock.lap();
+
+    GroundModel ground;
+    std::vector<Eigen::Vector3f> objects = nonGroundPoints(pts, ground_filter_, &ground, stats);
+    stats.ground_ms = clock.lap();
+    if (background)
     {
-      const Eigen::Vector3f& p = objects[i];
-      members.push_back(p);
-      centre += p.head<2>().cast<double>();
-      zmin = std::min(zmin, p.z());
-      zmax = std::max(zmax, p.z());
+      dropBackground(objects, *background, stats);
+      stats.background_ms = clock.lap();
     }
-    centre /= static_cast<double>(members.size());
-    const double ground_z = ground.heightAt(centre.x(), centre.y());
-    // Before the (costlier) box fit: tree crowns, signs and overhangs float above the road,
-    // facades and poles rise higher than any vehicle.
-    if (zmin - ground_z > config_.max_floating_gap)
-    {
-      ++stats.floating_clusters;
-      continue;
-    }
-    if (zmax - zmin > config_.max_object_height)
-    {
-      ++stats.tall_clusters;
-      continue;
-    }
+
+    ClusteringConfig cc;
+    cc.tolerance = config_.cluster_tolerance;
+    cc.tolerance_per_metre = config_.cluster_tolerance_per_metre;
+    cc.min_points = config_.min_cluster_points;
+    cc.max_points = config_.max_cluster_points;
+    const std::vector<std::vector<int>> clusters = euclideanClusters(objects, cc);
+    stats.clusters = static_cast<int>(clusters.size());
+    stats.cluster_ms = clock.lap();
+
+    // The sensor's height above the ground under it: tells the roof LiDAR from the pole's.
+    const double sensor_height = -ground.planeHeightAt(0.0, 0.0);
+    const ClusterClassifier* model = config_.classifier == ClusterClassifierKind::kModel ? model_.get() : nullptr;
+    std::vector<Eigen::Vector3f> members;
+    std::vector<Detection> boxes;
+    std::vector<ClusterFeatureVector> features;
     Detection d;
-    // The box bottom goes down to the lower of the ray's ground and the fitted plane: far
-    // from the sensor the scan takes the lowest points of a vehicle for ground (ground rings
-    // lie metres apart there), which would cut the box short.
-    const double bottom_z = std::min(ground_z, ground.planeHeightAt(centre.x(), centre.y()));
-    d.box = fitRectangle(members, bottom_z, config_.fit);
-    d.num_points = static_cast<int>(members.size());
-    const double bottom = d.box.center.z() - d.box.h / 2;
-    double sum = 0.0, sum2 = 0.0;
-    for (const Eigen::Vector3f& p : members)
+    ClusterFeatureVector f{};
+    for (const std::vector<int>& cluster : clusters)
     {
-      const double hz = p.z() - bottom;
-      sum += hz;
-      sum2 += hz * hz;
-    }
-    d.height_mean = sum / members.size();
-    d.height_std = std::sqrt(std::max(0.0, sum2 / members.size() - d.height_mean * d.height_mean));
-    const bool use_model = config_.classifier == ClusterClassifierKind::kModel;
-    ClusterFeatureVector features{};
-    if (use_model || !classify)
-    {
-      features = clusterFeatures(members, d.box, bottom_z, sensor_height);
-    }
-    if (!classify)
-    {
-      candidates.push_back({d, features, members});
-      continue;
-    }
-    if (use_model)
-    {
-      model_->classify(d, features);
-      if (!(d.score >= config_.min_detection_score))
+      if (!buildCandidate(objects, cluster, ground, sensor_height, config_, model != nullptr || !classify, members, d,
+                          f, stats))
       {
-        ++stats.rejected_clusters;
         continue;
       }
+      if (classify)
+      {
+        boxes.push_back(d);
+        features.push_back(f);
+      }
+      else
+      {
+        candidates.push_back({d, f, members});
+      }
     }
-    else if (!classifyBySize(d, config_.classes))
+    if (classify)
     {
-      ++stats.rejected_clusters;
-      continue;
+      detections = classifyCandidates(boxes, features, config_, model, stats);
     }
-    if (config_.complete_vehicle_boxes)
+    if (classify && model && config_.duplicate_margin >= 0.0)
     {
-      completeVehicleBox(d, config_.classes);
+      stats.duplicate_detections = suppressDuplicateVehicles(detections, config_.duplicate_margin);
     }
-    detections.push_back(d);
-  }
-  if (classify && config_.classifier == ClusterClassifierKind::kModel && config_.duplicate_margin >= 0.0)
-  {
-    stats.duplicate_detections = suppressDuplicateVehicles(detections, config_.duplicate_margin);
+    stats.fit_ms = clock.lap();
   }
   stats.detections = static_cast<int>(classify ? detections.size() : candidates.size());
-  const Clock::time_point t_end = Clock::now();
-  stats.fit_ms = msBetween(t_cluster, t_end);
-  stats.total_ms = msBetween(t0, t_end);
+  stats.total_ms = clock.total();
   if (stats_out)
   {
     *stats_out = stats;

@@ -13,25 +13,28 @@ namespace
 {
 constexpr double kDegToRad = M_PI / 180.0;
 
-double closeness(const std::vector<Eigen::Vector2d>& pts, double theta, double d0)
+// `proj` is scratch space: the projections of the first pass are kept for the second (the
+// same numbers as computing them twice, the box fit's hot loop).
+double closeness(const std::vector<Eigen::Vector2d>& pts, double theta, double d0, std::vector<Eigen::Vector2d>& proj)
 {
   const Eigen::Vector2d e1(std::cos(theta), std::sin(theta));
   const Eigen::Vector2d e2(-std::sin(theta), std::cos(theta));
   double min1 = std::numeric_limits<double>::infinity(), max1 = -min1, min2 = min1, max2 = -min1;
-  for (const Eigen::Vector2d& p : pts)
+  proj.resize(pts.size());
+  for (std::size_t k = 0; k < pts.size(); ++k)
   {
-    const double c1 = p.dot(e1), c2 = p.dot(e2);
+    const double c1 = pts[k].dot(e1), c2 = pts[k].dot(e2);
+    proj[k] = Eigen::Vector2d(c1, c2);
     min1 = std::min(min1, c1);
     max1 = std::max(max1, c1);
     min2 = std::min(min2, c2);
     max2 = std::max(max2, c2);
   }
   double score = 0.0;
-  for (const Eigen::Vector2d& p : pts)
+  for (const Eigen::Vector2d& c : proj)
   {
-    const double c1 = p.dot(e1), c2 = p.dot(e2);
-    const double d1 = std::min(max1 - c1, c1 - min1);
-    const double d2 = std::min(max2 - c2, c2 - min2);
+    const double d1 = std::min(max1 - c.x(), c.x() - min1);
+    const double d2 = std::min(max2 - c.y(), c.y() - min2);
     score += 1.0 / std::max(std::min(d1, d2), d0);
   }
   return score;
@@ -87,9 +90,10 @@ data::Box3d fitRectangle(const std::vector<Eigen::Vector3f>& points, double grou
     search = &subset;
   }
   double best_theta = 0.0, best_score = -1.0;
+  std::vector<Eigen::Vector2d> proj;
   for (double theta = 0.0; theta < M_PI / 2; theta += coarse)
   {
-    const double s = closeness(*search, theta, d0);
+    const double s = closeness(*search, theta, d0, proj);
     if (s > best_score)
     {
       best_score = s;
@@ -100,7 +104,7 @@ data::Box3d fitRectangle(const std::vector<Eigen::Vector3f>& points, double grou
   const double centre = best_theta;
   for (double theta = centre - coarse; theta <= centre + coarse; theta += fine)
   {
-    const double s = closeness(*search, theta, d0);
+    const double s = closeness(*search, theta, d0, proj);
     if (s > best_score)
     {
       best_score = s;
