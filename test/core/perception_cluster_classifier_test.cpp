@@ -122,7 +122,7 @@ TEST(ClusterClassifier, BatchScoresEqualSingleScores)
   ClusterScores base{};
   base[0] = 0.5f;
   const ClusterClassifier m(depth, base, trees);
-  std::vector<ClusterFeatureVector> xs(37);
+  std::vector<ClusterFeatureVector> xs(37);  // block size 16: partial, whole and several blocks
   for (std::size_t k = 0; k < xs.size(); ++k)
   {
     for (float& v : xs[k])
@@ -134,8 +134,7 @@ TEST(ClusterClassifier, BatchScoresEqualSingleScores)
       xs[k][k % kNumClusterFeatures] = std::nanf("");
     }
   }
-  for (const std::size_t n : {std::size_t(0), std::size_t(1), std::size_t(7), std::size_t(8), std::size_t(9),
-                              std::size_t(37)})
+  for (const std::size_t n : {0, 1, 7, 15, 16, 17, 33, 37})
   {
     std::vector<ClusterScores> batch(n);
     m.rawScores(xs.data(), n, batch.data());

@@ -378,7 +378,7 @@ ClusterScores ClusterClassifier::rawScores(const ClusterFeatureVector& x) const
 
 void ClusterClassifier::rawScores(const ClusterFeatureVector* x, std::size_t n, ClusterScores* out) const
 {
-  constexpr std::size_t kBlock = 8;
+  constexpr std::size_t kBlock = 16;
   const int nodes = splitNodes(depth_);
   for (std::size_t first = 0; first < n; first += kBlock)
   {

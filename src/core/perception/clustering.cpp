@@ -31,6 +31,18 @@ std::vector<std::vector<int>> finish(std::vector<std::vector<int>> clusters, con
   return out;
 }
 
+// floor(v) as an integer, without the libm call (three per input point of the voxel grid):
+// truncation, one down for negative non-integers; std::floor where truncation could overflow.
+std::int64_t floorIndex(float v)
+{
+  if (!(std::abs(v) < 4.0e18f))
+  {
+    return static_cast<std::int64_t>(std::floor(v));
+  }
+  const std::int64_t t = static_cast<std::int64_t>(v);
+  return t - (v < static_cast<float>(t) ? 1 : 0);
+}
+
 }  // namespace
 
 std::vector<Eigen::Vector3f> voxelDownsample(const std::vector<Eigen::Vector3f>& points, double leaf)
@@ -66,8 +78,7 @@ std::vector<Eigen::Vector3f> voxelDownsample(const std::vector<Eigen::Vector3f>&
     {
       continue;
     }
-    const Cell c{static_cast<std::int64_t>(std::floor(p.x() * inv)), static_cast<std::int64_t>(std::floor(p.y() * inv)),
-                 static_cast<std::int64_t>(std::floor(p.z() * inv))};
+    const Cell c{floorIndex(p.x() * inv), floorIndex(p.y() * inv), floorIndex(p.z() * inv)};
     x0 = std::min(x0, c.x);
     x1 = std::max(x1, c.x);
     y0 = std::min(y0, c.y);
