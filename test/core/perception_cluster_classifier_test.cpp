@@ -293,6 +293,37 @@ TEST(TrainClusterClassifier, LearnsASeparableToyProblemDeterministically)
   EXPECT_NE(trainClusterClassifier(train, tc).toJsonText(), m.toJsonText());
 }
 
+TEST(SuppressDuplicateVehicles, FragmentBesideItsVehicleGoesNeighboursStay)
+{
+  // A car 40 m ahead along x (yaw 0, 4.55 x 1.85 m), a second Car box 1.6 m to its side whose
+  // points (seen centre) lie on the car's far side: a fragment (its completed centre is
+  // outside the car's box grown by 0.3 m, so only the seen centre tells). A car in the next
+  // lane (3.5 m to the side, seen there too) and a pedestrian inside the car's box stay.
+  auto det = [](data::ObjectClass cls, double x, double y, double score)
+  {
+    Detection d;
+    d.cls = cls;
+    d.score = score;
+    d.box.center = Eigen::Vector3d(x, y, -1.0);
+    d.box.l = 4.55;
+    d.box.w = 1.85;
+    d.box.h = 1.5;
+    d.box.yaw = 0.0;
+    return d;
+  };
+  std::vector<Detection> d = {det(data::ObjectClass::kCar, 40.0, 1.6, 0.8), det(data::ObjectClass::kCar, 40.0, 0.0, 0.95),
+                              det(data::ObjectClass::kCar, 40.0, 3.5, 0.9),
+                              det(data::ObjectClass::kPedestrian, 40.5, 0.2, 0.7)};
+  const std::vector<Eigen::Vector2d> seen = {{40.0, 0.7}, {40.0, -0.6}, {40.0, 3.0}, {40.5, 0.2}};
+  std::vector<Detection> without_seen = d;
+  EXPECT_EQ(suppressDuplicateVehicles(without_seen, {}, 0.3), 0);  // the boxes alone keep the fragment
+  EXPECT_EQ(suppressDuplicateVehicles(d, seen, 0.3), 1);
+  ASSERT_EQ(d.size(), 3u);
+  EXPECT_EQ(d[0].score, 0.95);
+  EXPECT_EQ(d[1].box.center.y(), 3.5);
+  EXPECT_EQ(d[2].cls, data::ObjectClass::kPedestrian);
+}
+
 TEST(TrainClusterClassifier, RejectsBadInput)
 {
   ClassifierTrainConfig tc;

@@ -131,6 +131,15 @@ struct ClusterCandidate
   std::vector<Eigen::Vector3f> points;
 };
 
+// Drops the vehicle detections (Car, Van, Truck, Bus) that are fragments of a better-scored
+// one of the same class group: its centre lies in the better box grown by `margin` (m, BEV),
+// the better centre lies in its box grown so, or its seen centre (seen[i], the BEV centre of
+// detection i's points before completeVehicleBox) lies in the better box grown so. Returns how
+// many were dropped; the others keep their order. A detection without a seen entry (seen
+// shorter) is tested on its box alone.
+int suppressDuplicateVehicles(std::vector<Detection>& detections, const std::vector<Eigen::Vector2d>& seen,
+                              double margin);
+
 class LidarDetector
 {
 public:

@@ -40,54 +40,6 @@ bool insideBev(const Eigen::Vector2d& p, const data::Box3d& box, double margin)
          std::abs(-s * d.x() + c * d.y()) <= box.w / 2 + margin;
 }
 
-// Drops vehicle detections that are fragments of a better-scored one (DetectorConfig).
-int suppressDuplicateVehicles(std::vector<Detection>& detections, double margin)
-{
-  std::vector<std::size_t> order(detections.size());
-  for (std::size_t i = 0; i < order.size(); ++i)
-  {
-    order[i] = i;
-  }
-  std::stable_sort(order.begin(), order.end(),
-                   [&](std::size_t a, std::size_t b) { return detections[a].score > detections[b].score; });
-  std::vector<std::uint8_t> keep(detections.size(), 1);
-  std::vector<std::size_t> kept_vehicles;
-  for (const std::size_t i : order)
-  {
-    const Detection& d = detections[i];
-    if (!isVehicle(d.cls))
-    {
-      continue;
-    }
-    for (const std::size_t k : kept_vehicles)
-    {
-      const Detection& better = detections[k];
-      // Only within a group: a queue merged into one "bus" cluster must not hide its cars.
-      if (classGroup(better.cls) == classGroup(d.cls) && (insideBev(d.box.center.head<2>(), better.box, margin) ||
-                                                          insideBev(better.box.center.head<2>(), d.box, margin)))
-      {
-        keep[i] = 0;
-        break;
-      }
-    }
-    if (keep[i])
-    {
-      kept_vehicles.push_back(i);
-    }
-  }
-  std::vector<Detection> out;
-  out.reserve(detections.size());
-  for (std::size_t i = 0; i < detections.size(); ++i)
-  {
-    if (keep[i])
-    {
-      out.push_back(detections[i]);
-    }
-  }
-  const int dropped = static_cast<int>(detections.size() - out.size());
-  detections = std::move(out);
-  return dropped;
-}
 
 // Wall time of consecutive stages: lap() returns the ms since the previous lap.
 class StageClock
@@ -234,7 +186,7 @@ bool buildCandidate(const std::vector<Eigen::Vector3f>& objects, const std::vect
 std::vector<Detection> classifyCandidates(std::vector<Detection>& boxes,
                                           const std::vector<ClusterFeatureVector>& features,
                                           const DetectorConfig& config, const ClusterClassifier* model,
-                                          DetectorStats& stats)
+                                          std::vector<Eigen::Vector2d>& seen, DetectorStats& stats)
 {
   const Clock::time_point t0 = Clock::now();
   std::vector<ClusterScores> raw;
@@ -262,6 +214,7 @@ std::vector<Detection> classifyCandidates(std::vector<Detection>& boxes,
       ++stats.rejected_clusters;
       continue;
     }
+    seen.push_back(d.box.center.head<2>());
     if (config.complete_vehicle_boxes)
     {
       completeVehicleBox(d, config.classes);
@@ -273,6 +226,62 @@ std::vector<Detection> classifyCandidates(std::vector<Detection>& boxes,
 }
 
 }  // namespace
+
+// Drops vehicle detections that are fragments of a better-scored one (DetectorConfig). seen[i]
+// is detection i's BEV centre before the amodal completion (its points' rectangle): a fragment
+// whose points lie in the better box is part of that vehicle even when its own completed box,
+// grown away from the sensor, ends up beside it (far cars split into near face and roof line
+// gave a second Car 1-3 m to the side on generated seeds 201-203).
+int suppressDuplicateVehicles(std::vector<Detection>& detections, const std::vector<Eigen::Vector2d>& seen,
+                              double margin)
+{
+  std::vector<std::size_t> order(detections.size());
+  for (std::size_t i = 0; i < order.size(); ++i)
+  {
+    order[i] = i;
+  }
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return detections[a].score > detections[b].score; });
+  std::vector<std::uint8_t> keep(detections.size(), 1);
+  std::vector<std::size_t> kept_vehicles;
+  for (const std::size_t i : order)
+  {
+    const Detection& d = detections[i];
+    if (!isVehicle(d.cls))
+    {
+      continue;
+    }
+    for (const std::size_t k : kept_vehicles)
+    {
+      const Detection& better = detections[k];
+      // Only within a group: a queue merged into one "bus" cluster must not hide its cars.
+      if (classGroup(better.cls) == classGroup(d.cls) &&
+          (insideBev(d.box.center.head<2>(), better.box, margin) ||
+           insideBev(better.box.center.head<2>(), d.box, margin) ||
+           (i < seen.size() && insideBev(seen[i], better.box, margin))))
+      {
+        keep[i] = 0;
+        break;
+      }
+    }
+    if (keep[i])
+    {
+      kept_vehicles.push_back(i);
+    }
+  }
+  std::vector<Detection> out;
+  out.reserve(detections.size());
+  for (std::size_t i = 0; i < detections.size(); ++i)
+  {
+    if (keep[i])
+    {
+      out.push_back(detections[i]);
+    }
+  }
+  const int dropped = static_cast<int>(detections.size() - out.size());
+  detections = std::move(out);
+  return dropped;
+}
 
 ClusterClassifierKind parseClusterClassifierKind(const std::string& text, const std::string& field)
 {
@@ -374,6 +383,7 @@ void LidarDetector::run(const data::PointCloud& cloud, bool classify, std::vecto
     std::vector<Eigen::Vector3f> members;
     std::vector<Detection> boxes;
     std::vector<ClusterFeatureVector> features;
+    std::vector<Eigen::Vector2d> seen;
     Detection d;
     ClusterFeatureVector f{};
     for (const std::vector<int>& cluster : clusters)
@@ -395,11 +405,11 @@ void LidarDetector::run(const data::PointCloud& cloud, bool classify, std::vecto
     }
     if (classify)
     {
-      detections = classifyCandidates(boxes, features, config_, model, stats);
+      detections = classifyCandidates(boxes, features, config_, model, seen, stats);
     }
     if (classify && model && config_.duplicate_margin >= 0.0)
     {
-      stats.duplicate_detections = suppressDuplicateVehicles(detections, config_.duplicate_margin);
+      stats.duplicate_detections = suppressDuplicateVehicles(detections, seen, config_.duplicate_margin);
     }
     stats.fit_ms = clock.lap();
   }
