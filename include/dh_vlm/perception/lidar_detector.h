@@ -81,7 +81,9 @@ struct DetectorConfig
   // One vehicle in several clusters (faces split by an occluder, sparse far points): each
   // fragment scores as a vehicle and grows to a whole one. A vehicle detection whose centre lies
   // within another, better-scored vehicle detection's box of the same class group grown by this
-  // (m, BEV), or that holds the other's centre, is dropped (the model only; < 0: keep all).
+  // (m, BEV), that holds the other's centre, or whose points' centre (before the growth) lies
+  // in the other's grown box, is dropped (suppressDuplicateVehicles; the model only; < 0: keep
+  // all).
   double duplicate_margin = 0.3;
 };
 
