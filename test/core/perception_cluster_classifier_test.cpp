@@ -92,6 +92,65 @@ void writeText(const std::string& path, const std::string& text)
   std::ofstream(path) << text;
 }
 
+TEST(ClusterClassifier, BatchScoresEqualSingleScores)
+{
+  // The shipped-size model shape (depth 4, 11 outputs x 20 rounds) with random splits, scored
+  // on random features (NaN among them) one by one and in batches of every length around the
+  // block size: bit-identical raw scores.
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<float> u(-2.0f, 2.0f);
+  const int depth = 4, nodes = 15;
+  std::vector<ClassifierTree> trees;
+  for (int round = 0; round < 20; ++round)
+  {
+    for (int out = 0; out < kNumClusterOutputs; ++out)
+    {
+      ClassifierTree t;
+      t.output = out;
+      for (int i = 0; i < nodes; ++i)
+      {
+        t.feature.push_back(static_cast<int>(rng() % (kNumClusterFeatures + 1)) - 1);
+        t.threshold.push_back(u(rng));
+      }
+      for (int i = 0; i <= nodes; ++i)
+      {
+        t.leaf.push_back(0.3f * u(rng));
+      }
+      trees.push_back(t);
+    }
+  }
+  ClusterScores base{};
+  base[0] = 0.5f;
+  const ClusterClassifier m(depth, base, trees);
+  std::vector<ClusterFeatureVector> xs(37);  // block size 16: partial, whole and several blocks
+  for (std::size_t k = 0; k < xs.size(); ++k)
+  {
+    for (float& v : xs[k])
+    {
+      v = u(rng);
+    }
+    if (k % 5 == 0)
+    {
+      xs[k][k % kNumClusterFeatures] = std::nanf("");
+    }
+  }
+  for (const std::size_t n : {0, 1, 7, 15, 16, 17, 33, 37})
+  {
+    std::vector<ClusterScores> batch(n);
+    m.rawScores(xs.data(), n, batch.data());
+    for (std::size_t k = 0; k < n; ++k)
+    {
+      ASSERT_EQ(batch[k], m.rawScores(xs[k])) << "n " << n << " cluster " << k;
+      Detection one, two;
+      m.classify(one, xs[k]);
+      ClusterClassifier::classifyFromRawScores(two, batch[k]);
+      EXPECT_EQ(one.cls, two.cls);
+      EXPECT_EQ(one.score, two.score);
+      EXPECT_EQ(one.class_probs, two.class_probs);
+    }
+  }
+}
+
 TEST(ClusterClassifier, SaveLoadRoundTrip)
 {
   const ClusterClassifier m(1, ClusterScores{0.5f, -0.25f}, tinyModel().trees(), "{\"note\":\"hand\"}");
@@ -232,6 +291,37 @@ TEST(TrainClusterClassifier, LearnsASeparableToyProblemDeterministically)
   EXPECT_EQ(trainClusterClassifier(train, tc).toJsonText(), m.toJsonText());
   tc.seed = 7;
   EXPECT_NE(trainClusterClassifier(train, tc).toJsonText(), m.toJsonText());
+}
+
+TEST(SuppressDuplicateVehicles, FragmentBesideItsVehicleGoesNeighboursStay)
+{
+  // A car 40 m ahead along x (yaw 0, 4.55 x 1.85 m), a second Car box 1.6 m to its side whose
+  // points (seen centre) lie on the car's far side: a fragment (its completed centre is
+  // outside the car's box grown by 0.3 m, so only the seen centre tells). A car in the next
+  // lane (3.5 m to the side, seen there too) and a pedestrian inside the car's box stay.
+  auto det = [](data::ObjectClass cls, double x, double y, double score)
+  {
+    Detection d;
+    d.cls = cls;
+    d.score = score;
+    d.box.center = Eigen::Vector3d(x, y, -1.0);
+    d.box.l = 4.55;
+    d.box.w = 1.85;
+    d.box.h = 1.5;
+    d.box.yaw = 0.0;
+    return d;
+  };
+  std::vector<Detection> d = {det(data::ObjectClass::kCar, 40.0, 1.6, 0.8), det(data::ObjectClass::kCar, 40.0, 0.0, 0.95),
+                              det(data::ObjectClass::kCar, 40.0, 3.5, 0.9),
+                              det(data::ObjectClass::kPedestrian, 40.5, 0.2, 0.7)};
+  const std::vector<Eigen::Vector2d> seen = {{40.0, 0.7}, {40.0, -0.6}, {40.0, 3.0}, {40.5, 0.2}};
+  std::vector<Detection> without_seen = d;
+  EXPECT_EQ(suppressDuplicateVehicles(without_seen, {}, 0.3), 0);  // the boxes alone keep the fragment
+  EXPECT_EQ(suppressDuplicateVehicles(d, seen, 0.3), 1);
+  ASSERT_EQ(d.size(), 3u);
+  EXPECT_EQ(d[0].score, 0.95);
+  EXPECT_EQ(d[1].box.center.y(), 3.5);
+  EXPECT_EQ(d[2].cls, data::ObjectClass::kPedestrian);
 }
 
 TEST(TrainClusterClassifier, RejectsBadInput)

@@ -81,7 +81,9 @@ struct DetectorConfig
   // One vehicle in several clusters (faces split by an occluder, sparse far points): each
   // fragment scores as a vehicle and grows to a whole one. A vehicle detection whose centre lies
   // within another, better-scored vehicle detection's box of the same class group grown by this
-  // (m, BEV), or that holds the other's centre, is dropped (the model only; < 0: keep all).
+  // (m, BEV), that holds the other's centre, or whose points' centre (before the growth) lies
+  // in the other's grown box, is dropped (suppressDuplicateVehicles; the model only; < 0: keep
+  // all).
   double duplicate_margin = 0.3;
 };
 
@@ -106,14 +108,19 @@ struct DetectorStats
   int detections = 0;
   // Vehicle fragments dropped as duplicates of a better-scored vehicle detection.
   int duplicate_detections = 0;
-  // Stage times: crop (finite check + ROI), voxel grid, ground filter, clustering (kd-tree and
-  // Euclidean extraction), box fit and classification of every cluster, and the whole call.
+  // Stage times: crop (finite check + ROI), voxel grid, ground filter, background lookup,
+  // clustering (clustering.h), then box fit, features and classification of every cluster
+  // (fit_ms, which box_ms, features_ms and classify_ms split up; the rest of fit_ms is the
+  // floating / height checks and the duplicate suppression), and the whole call.
   double crop_ms = 0.0;
   double voxel_ms = 0.0;
   double ground_ms = 0.0;
   double background_ms = 0.0;
   double cluster_ms = 0.0;
   double fit_ms = 0.0;
+  double box_ms = 0.0;
+  double features_ms = 0.0;
+  double classify_ms = 0.0;
   double total_ms = 0.0;
 };
 
@@ -125,6 +132,15 @@ struct ClusterCandidate
   ClusterFeatureVector features{};
   std::vector<Eigen::Vector3f> points;
 };
+
+// Drops the vehicle detections (Car, Van, Truck, Bus) that are fragments of a better-scored
+// one of the same class group: its centre lies in the better box grown by `margin` (m, BEV),
+// the better centre lies in its box grown so, or its seen centre (seen[i], the BEV centre of
+// detection i's points before completeVehicleBox) lies in the better box grown so. Returns how
+// many were dropped; the others keep their order. A detection without a seen entry (seen
+// shorter) is tested on its box alone.
+int suppressDuplicateVehicles(std::vector<Detection>& detections, const std::vector<Eigen::Vector2d>& seen,
+                              double margin);
 
 class LidarDetector
 {
