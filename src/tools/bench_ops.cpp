@@ -1,9 +1,11 @@
 // bench_ops: per-call time of the fused inference ops (fused_ops.h) against the
 // differentiable references they replace (ops.h), at the row counts of a decoded token, a
 // second pass and a recompute, on the 0.5B shape's sizes by default. Prints one JSON line
-// per row count.
+// per row count. With --stream-mb, first the memory read rate the weight-streaming kernels
+// are measured against: a plain read of a buffer of that size (far beyond the L3) on the
+// compute threads, each summing its contiguous share with 256-bit loads, best of 5 passes.
 //
-//   rosrun dh_vlm bench_ops [--rows 1,11,139] [--keys 139] [--threads 2]
+//   rosrun dh_vlm bench_ops [--rows 1,11,139] [--keys 139] [--threads 2] [--stream-mb 1024]
 #include <algorithm>
 #include <chrono>
 #include <iostream>
@@ -13,7 +15,11 @@
 
 #include <nlohmann/json.hpp>
 
+#include <ATen/Parallel.h>
+#include <immintrin.h>
+
 #include "cli.h"
+#include "dh_vlm/nn/cpu_features.h"
 #include "dh_vlm/nn/fused_ops.h"
 #include "dh_vlm/nn/ops.h"
 #include "dh_vlm/nn/runtime.h"
@@ -36,6 +42,56 @@ double microseconds(const F& f, int calls)
   return best * 1e6;
 }
 
+// Sum of the 64-bit words [p, p + n) with four independent 256-bit accumulators (n a
+// multiple of 16): the loads, not the additions, set the pace.
+__attribute__((target("avx2"))) uint64_t readAvx2(const uint64_t* p, int64_t n)
+{
+  __m256i a0 = _mm256_setzero_si256(), a1 = a0, a2 = a0, a3 = a0;
+  for (int64_t i = 0; i < n; i += 16)
+  {
+    a0 = _mm256_add_epi64(a0, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i)));
+    a1 = _mm256_add_epi64(a1, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 4)));
+    a2 = _mm256_add_epi64(a2, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 8)));
+    a3 = _mm256_add_epi64(a3, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 12)));
+  }
+  alignas(32) uint64_t lanes[4];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes),
+                     _mm256_add_epi64(_mm256_add_epi64(a0, a1), _mm256_add_epi64(a2, a3)));
+  return lanes[0] + lanes[1] + lanes[2] + lanes[3];
+}
+
+// GB/s of reading `mb` MiB once, split into one contiguous range per compute thread.
+double streamGbps(int64_t mb)
+{
+  const int64_t words = (mb << 20) / 8 / 64 * 64;
+  const torch::Tensor buf = torch::ones({words}, torch::kInt64);  // written once: pages present
+  const auto* p = reinterpret_cast<const uint64_t*>(buf.data_ptr<int64_t>());
+  const int threads = at::get_num_threads();
+  const int64_t chunk = words / threads / 64 * 64;
+  uint64_t sink = 0;
+  double best = 1e30;
+  for (int pass = 0; pass < 6; ++pass)
+  {
+    std::vector<uint64_t> part(static_cast<size_t>(threads), 0);
+    const auto t0 = std::chrono::steady_clock::now();
+    at::parallel_for(0, threads, 1,
+                     [&](int64_t i0, int64_t i1)
+                     {
+                       for (int64_t i = i0; i < i1; ++i)
+                         part[static_cast<size_t>(i)] =
+                             readAvx2(p + i * chunk, i + 1 == threads ? words - i * chunk : chunk);
+                     });
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (pass > 0)  // the first pass warms the TLB
+      best = std::min(best, s);
+    for (uint64_t v : part)
+      sink += v;
+  }
+  if (sink != static_cast<uint64_t>(6 * words))  // every word is 1: the sum proves the reads happened
+    throw std::runtime_error("stream read summed " + std::to_string(sink));
+  return static_cast<double>(words * 8) / best / 1e9;
+}
+
 }  // namespace
 
 int main(int argc, char** argv)
@@ -54,6 +110,9 @@ int main(int argc, char** argv)
       ->check(dh_vlm::tools::integerIn(1, 4096));
   app.add_option("--keys", keys, "keys attended to (at least the row count)")->check(dh_vlm::tools::integerIn(1));
   app.add_option("--threads", threads, "compute threads")->check(dh_vlm::tools::integerIn(1, 256));
+  long long stream_mb = 0;
+  app.add_option("--stream-mb", stream_mb, "first measure the read rate over a buffer of this many MiB (AVX2)")
+      ->check(dh_vlm::tools::integerIn(0, 1 << 20));
   if (const auto code = dh_vlm::tools::parseCommandLine(app, argc, argv))
     return *code;
   nn::configureToolProcess(argv, static_cast<int>(threads));
@@ -61,6 +120,16 @@ int main(int argc, char** argv)
   {
     const std::vector<int64_t> rows(rows_arg.begin(), rows_arg.end());
     torch::NoGradGuard no_grad;
+    if (stream_mb > 0)
+    {
+      if (!nn::cpuHasAvx2Fma())
+        throw std::runtime_error("the stream read uses AVX2, which this CPU lacks");
+      nlohmann::json j;
+      j["stream_mb"] = stream_mb;
+      j["threads"] = at::get_num_threads();
+      j["stream_gbps"] = streamGbps(stream_mb);
+      std::cout << j.dump() << std::endl;
+    }
     const int64_t hidden = 896, heads = 14, kv_heads = 2, d = 64, inter = 4864;  // Qwen2.5-0.5B
     for (int64_t t : rows)
     {

@@ -101,15 +101,15 @@ TEST(NnComputePath, RuleFollowsTheCpuFeatureTable)
   ComputeOptions o;
   KernelSelector s(o);
   const KernelChoice layer = s.choose(w, torch::Tensor());
-  EXPECT_EQ(layer.packed, cpuHasAvx512());
-  // Used where not packed: without AVX-512 but with AVX2 + FMA, one and a few rows by the AVX2
-  // kernel; otherwise a small matrix's one row by GEMV, more rows by oneDNN, a large matrix by
-  // oneDNN throughout.
+  // Packed with AVX-512F, and with AVX2 + FMA (the AVX2 panel kernels).
   const bool avx2 = !cpuHasAvx512() && cpuHasAvx2Fma();
-  EXPECT_EQ(layer.one_row, avx2 ? Kernel::FewRowAvx2 : Kernel::Mv);
-  EXPECT_EQ(layer.few_rows, avx2 ? Kernel::FewRowAvx2 : Kernel::Onednn);
+  EXPECT_EQ(layer.packed, cpuHasAvx512() || avx2);
+  // Used where not packed: a small matrix's one row by GEMV, more rows by oneDNN, a large
+  // matrix by oneDNN throughout.
+  EXPECT_EQ(layer.one_row, Kernel::Mv);
+  EXPECT_EQ(layer.few_rows, Kernel::Onednn);
   EXPECT_EQ(layer.many_rows, Kernel::Onednn);
-  EXPECT_EQ(s.choose(torch::zeros({4096, 1024}), torch::Tensor()).one_row, avx2 ? Kernel::FewRowAvx2 : Kernel::Onednn);
+  EXPECT_EQ(s.choose(torch::zeros({4096, 1024}), torch::Tensor()).one_row, Kernel::Onednn);
   const KernelChoice head = s.choose(w, torch::Tensor(), /*vocabulary_head=*/true);
   EXPECT_FALSE(head.packed);
   EXPECT_EQ(head.one_row, cpuHasAvx512() ? Kernel::FewRowF32 : avx2 ? Kernel::FewRowAvx2 : Kernel::Mv);
@@ -118,13 +118,18 @@ TEST(NnComputePath, RuleFollowsTheCpuFeatureTable)
   EXPECT_EQ(head.gflops[0], 0.0);  // nothing timed
   // bf16 weights with fp32 compute: packed (widened) and the widening head kernel.
   const KernelChoice wide = s.choose(w.to(torch::kBFloat16), torch::Tensor());
-  EXPECT_EQ(wide.packed, cpuHasAvx512());
+  EXPECT_EQ(wide.packed, cpuHasAvx512() || avx2);
+  EXPECT_EQ(s.choose(w.to(torch::kBFloat16), torch::Tensor(), true).one_row,
+            cpuHasAvx512() ? Kernel::FewRowF32 : avx2 ? Kernel::FewRowAvx2 : Kernel::Mv);
   // f16 weights: no panels, torch::linear (converted per call).
   KernelSelector s16(o);
   EXPECT_FALSE(s16.choose(w.to(torch::kFloat16), torch::Tensor()).packed);
-  // Packing::Never keeps everything row-major.
+  // Packing::Never keeps everything row-major (without AVX-512, a few rows by the AVX2 kernel).
   o.packing = Packing::Never;
-  EXPECT_FALSE(KernelSelector(o).choose(w, torch::Tensor()).packed);
+  const KernelChoice row_major = KernelSelector(o).choose(w, torch::Tensor());
+  EXPECT_FALSE(row_major.packed);
+  EXPECT_EQ(row_major.one_row, avx2 ? Kernel::FewRowAvx2 : Kernel::Mv);
+  EXPECT_EQ(row_major.few_rows, avx2 ? Kernel::FewRowAvx2 : Kernel::Onednn);
   // bf16 compute with BF16: packed bf16 panels and the bf16 head kernel.
   if (cpuHasBf16())
   {
@@ -227,5 +232,5 @@ TEST(NnComputePath, Avx2FewRowKernelEqualsTorchLinear)
   const torch::Tensor w = torch::randn({40, 24});
   const torch::Tensor x = torch::randn({kAvx2FewRows + 3, 24});
   EXPECT_TRUE(torch::allclose(applyLinear(x, w, torch::Tensor(), c), torch::linear(x, w), 1e-4, 1e-5));
-  EXPECT_THROW(fewRowGemmF32Avx2(x, w.to(torch::kBFloat16), torch::Tensor()), c10::Error);
+  EXPECT_THROW(fewRowGemmF32Avx2(x, w.to(torch::kFloat16), torch::Tensor()), c10::Error);
 }

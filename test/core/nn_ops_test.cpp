@@ -238,8 +238,8 @@ TEST(NnOps, VectorisedExpEqualsStdExp)
 {
   // The softmax's exp over its whole domain (scores minus their maximum: x <= 0), a ragged
   // tail (n not a multiple of 16), and the flush below -87.
-  if (!dh_vlm::nn::cpuHasAvx512())
-    GTEST_SKIP() << "the vectorised exp needs AVX-512F, which this CPU lacks";
+  if (!dh_vlm::nn::cpuHasAvx512() && !dh_vlm::nn::cpuHasAvx2Fma())
+    GTEST_SKIP() << "the vectorised exp needs AVX-512F or AVX2 + FMA, which this CPU lacks";
   std::vector<float> x;
   for (int i = 0; i <= 20000; ++i)
     x.push_back(-90.0f * static_cast<float>(i) / 20000.0f);

@@ -1,5 +1,5 @@
 // Row-major GEMMs for a few input rows (1 .. kFewRows): y[m, n] = x[m, k] W[n, k]^T (+ b),
-// each weight row streamed once with AVX-512. The layer matrices run the packed-panel GEMM
+// each weight row streamed once with AVX-512 (or AVX2 + FMA, fewRowGemmF32Avx2). The layer matrices run the packed-panel GEMM
 // (packed_gemm.h) instead; these serve the vocabulary head, which is never packed because it
 // shares its storage with the token embedding (docs/benchmarks.md has the measurements).
 #pragma once
@@ -22,15 +22,20 @@ torch::Tensor fewRowGemmF32(const torch::Tensor& x, const torch::Tensor& w, cons
 // AVX512-BF16.
 torch::Tensor fewRowGemmBf16(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b);
 
-// Most input rows the AVX2 kernel below is chosen for: it streams W once per 4 rows, so past
-// a few rows oneDNN's blocked GEMM is the better choice.
+// Most input rows the AVX2 kernel below is chosen for (past them oneDNN's blocked GEMM, or
+// the packed GEMM, does better).
 constexpr int64_t kAvx2FewRows = 8;
-// fp32 compute on an fp32 W for hosts without AVX-512 (AVX2 + FMA): each weight row is read
-// once per group of 4 input rows and dotted with them while it is in registers, so that a
-// decode step or the ego's second pass runs at memory bandwidth (oneDNN reorders for every
-// call there: 5-15x slower on 4 rows, docs/benchmarks.md). Any row count and k; x any float
-// dtype. Throws c10::Error without AVX2 + FMA or for a non-fp32 W.
+// fp32 compute for hosts without AVX-512 (AVX2 + FMA) on an fp32 W, or a bf16 W widened to
+// fp32 in registers as it streams (exact; half the bytes, no per-call fp32 copy of the
+// matrix): tiles of 4 weight rows, each read from memory once and dotted with the input rows
+// in pairs while it is in L1, split over the intra-op threads, so that a decode step runs at
+// memory bandwidth (oneDNN reorders for every call there: 5-15x slower on 4 rows,
+// docs/benchmarks.md). Any row count and k; x any float dtype. Throws c10::Error without
+// AVX2 + FMA or for another W dtype.
 torch::Tensor fewRowGemmF32Avx2(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b);
+// Plain reference of the few-row kernels: y = x W^T (+ b) with W widened to fp32 and double
+// sums, one output at a time (for the tests; any CPU).
+torch::Tensor fewRowGemmReference(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b);
 
 }  // namespace nn
 }  // namespace dh_vlm

@@ -19,9 +19,14 @@ void rmsNormRow(const float* x, const float* weight, int64_t h, float eps, float
 void ropeRow(float* v, const float* cos, const float* sin, int64_t d);
 // Softmax attention of one query row q [d] over s keys/values (rows k_stride / v_stride
 // apart); visible [s] marks the keys it may see (none: uniform average, as the reference).
-// scratch holds s + 16 floats.
+// scratch holds s + 16 floats. AVX-512 (d a multiple of 16), AVX2 + FMA (d a multiple of 8),
+// otherwise attendRowReference.
 void attendRow(const float* q, const float* k, int64_t k_stride, const float* v, int64_t v_stride, const bool* visible,
                int64_t s, int64_t d, float scale, float* scratch, float* out);
+// The plain scalar form of attendRow (any d, std::exp), the reference its vector forms are
+// tested against.
+void attendRowReference(const float* q, const float* k, int64_t k_stride, const float* v, int64_t v_stride,
+                        const bool* visible, int64_t s, int64_t d, float scale, float* scratch, float* out);
 // attendRow for nq query rows that share one K/V head (the query heads of a GQA group, for
 // any tokens): row r reads q[r], sees the keys visible[r] marks and writes out[r]. The keys
 // are transposed once so that the scores come 16 at a time from plain FMAs, without a
@@ -30,7 +35,7 @@ void attendGroup(const float* const* q, int64_t nq, const float* k, int64_t k_st
                  const bool* const* visible, int64_t s, int64_t d, float scale, float* const* out);
 // exp(x[i]) for x[i] <= 0 into out (the vectorised exp of the attention softmax: 2^n e^r with
 // a degree-7 polynomial, below 6e-9 relative truncation; inputs below -87 flush towards 0).
-// Needs AVX-512F (c10::Error otherwise); exposed so that it is tested against std::exp.
+// AVX-512F or AVX2 + FMA (c10::Error otherwise); exposed so that it is tested against std::exp.
 void expNonPositiveRow(const float* x, int64_t n, float* out);
 // silu(gate) * up over n values.
 void swigluRow(const float* gate, const float* up, int64_t n, float* out);

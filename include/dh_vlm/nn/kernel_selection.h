@@ -6,13 +6,21 @@
 //   layer matrices (q/k/v stack, o, gate/up stack, down), Packing::Rule:
 //     AVX-512F, fp32 compute on fp32 or bf16 weights   -> packed panels (FMA; bf16 widened)
 //     AVX512-BF16, bf16 compute on bf16 weights        -> packed bf16 panels (vdpbf16ps)
-//     otherwise (no AVX-512, f16 storage, Packing::Never) -> row-major: oneDNN (all OpenMP
+//     AVX2 + FMA without AVX-512, fp32 compute on fp32 or bf16 weights
+//                                                      -> the same packed panels, AVX2 kernels
+//                                                         (bf16 widened in registers)
+//     otherwise (f16 storage, Packing::Never, no AVX2) -> row-major: oneDNN (all OpenMP
 //                                                         threads), but torch::mv for one row
 //                                                         of a matrix under 4M weights (16-bit
-//                                                         weights converted per call)
+//                                                         weights converted per call); with
+//                                                         AVX2 + FMA (no AVX-512), 1 ..
+//                                                         kAvx2FewRows rows of fp32 / bf16
+//                                                         weights by FewRowAvx2
 //   vocabulary head (never packed: it shares storage with the token embedding):
 //     1 .. kFewRows rows: AVX-512F with fp32 compute on fp32/bf16 rows -> FewRowF32;
 //                         AVX512-BF16 with bf16 compute on bf16 rows   -> FewRowBf16;
+//                         AVX2 + FMA (no AVX-512), fp32 compute on fp32/bf16 rows
+//                                                    -> FewRowAvx2 up to kAvx2FewRows rows;
 //                         otherwise torch::mv for one row, torch::linear for more
 //     more rows:          torch::linear
 //   bf16 compute without AVX512-BF16 (or allow_bf16 = false) computes in fp32.

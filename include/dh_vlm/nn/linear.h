@@ -19,7 +19,8 @@ enum class Kernel
   Onednn,      // torch::mkldnn_linear on the dense weight (oneDNN fp32/bf16 GEMM)
   FewRowF32,   // fewRowGemmF32: fp32 compute on fp32 or bf16 weights, <= kFewRows rows
   FewRowBf16,  // fewRowGemmBf16: bf16 compute on bf16 weights, <= kFewRows rows
-  FewRowAvx2,  // fewRowGemmF32Avx2: fp32 on fp32 weights without AVX-512, <= kAvx2FewRows rows (oneDNN past)
+  FewRowAvx2,  // fewRowGemmF32Avx2: fp32 on fp32 / bf16 weights without AVX-512, <= kAvx2FewRows rows
+               // (the many-row kernel past them)
 };
 const char* kernelName(Kernel k);
 

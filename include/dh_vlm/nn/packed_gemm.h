@@ -1,7 +1,8 @@
 // Packed-panel GEMM for inference: y[m, n] = x[m, k] W[n, k]^T (+ b) with W rearranged once,
 // at load time, into panels of 32 output columns, so that every input row count (one decoded
 // token, an 11-token second pass, a 128-token prefill) runs one register-blocked AVX-512
-// kernel that streams the weights linearly. fp32 panels use FMA; bf16 panels hold (k, k+1)
+// kernel (AVX-512; on hosts with AVX2 + FMA only, AVX2 kernels for fp32 compute on the same
+// panels) that streams the weights linearly. fp32 panels use FMA; bf16 panels hold (k, k+1)
 // pairs for vdpbf16ps with fp32 accumulation, or, with fp32 compute, are widened to fp32 in
 // registers (exact) for FMA on fp32 inputs: half the bytes of fp32 weights at fp32 accuracy
 // of the activations, the natural form for bf16 checkpoints. The packed form replaces the
@@ -44,7 +45,7 @@ struct PackedMatrix
 static constexpr int64_t kPanelWidth = 32;
 
 // True where the packed kernels can run for panels of `storage` computing in `compute`
-// (f32 and bf16 widened to f32: AVX512F; bf16: AVX512-BF16).
+// (f32 and bf16 widened to f32: AVX512F or AVX2 + FMA; bf16: AVX512-BF16).
 bool packedAvailable(torch::ScalarType storage, torch::ScalarType compute);
 inline bool packedAvailable(torch::ScalarType type)
 {
@@ -77,6 +78,9 @@ torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const 
 // fp32 [n] or null; y fp32 rows of ldy. w must not be gated (packedGatedPanels).
 void packedPanels(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, const float* bias, bool accumulate,
                   float* y, int64_t ldy, int64_t p0, int64_t p1);
+// Plain reference of packedLinear (any CPU): the unpacked weights times x (rounded to the
+// compute dtype) with double sums, one output at a time; for the tests.
+torch::Tensor packedLinearReference(const torch::Tensor& x, const PackedMatrix& w, const torch::Tensor& bias);
 // SwiGLU of a gated pair: y[m, n] = silu(x Wgate^T) * (x Wup^T), fp32, without the [m, 2n]
 // intermediate; and its panel range form (panels of the n outputs), as packedPanels.
 torch::Tensor packedGatedLinear(const torch::Tensor& x, const PackedMatrix& w);

@@ -1,4 +1,4 @@
-// Few-row AVX-512 GEMM kernels on row-major weights (see few_row_kernels.h).
+// Few-row GEMM kernels on row-major weights, AVX-512 and AVX2 (see few_row_kernels.h).
 #include "dh_vlm/nn/few_row_kernels.h"
 
 #include <immintrin.h>
@@ -325,55 +325,129 @@ torch::Tensor fewRowGemmBf16(const torch::Tensor& x2, const torch::Tensor& w, co
 
 namespace
 {
-// y[r, n] for r < m (m <= 4) and n in [n0, n1): the four accumulators stay in registers while
-// one weight row streams through.
-__attribute__((target("avx2,fma"))) void f32DotRowsAvx2(const float* w, const float* x, float* y, int64_t k, int64_t m,
-                                                        int64_t y_stride, int64_t n0, int64_t n1)
+// 8 weights as fp32 (AVX2): a float load, or 8 bf16 zero-extended to 32 bits and shifted
+// into the high half (exact).
+__attribute__((target("avx2,fma"), always_inline)) inline __m256 load8(const float* p)
+{
+  return _mm256_loadu_ps(p);
+}
+__attribute__((target("avx2,fma"), always_inline)) inline __m256 load8(const uint16_t* p)
+{
+  const __m256i wide = _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+  return _mm256_castsi256_ps(_mm256_slli_epi32(wide, 16));
+}
+__attribute__((target("avx2,fma"), always_inline)) inline float hsum8(__m256 v)
+{
+  const __m128 h = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+  const __m128 q = _mm_add_ps(h, _mm_movehl_ps(h, h));
+  return _mm_cvtss_f32(_mm_add_ss(q, _mm_shuffle_ps(q, q, 1)));
+}
+
+// y[j, r] = dot(w[r, :], x[j, :]) for weight rows r in [r0, r0 + 4) and MR input rows j (rows
+// past r1 repeat the last valid one and their results are dropped): 4 MR accumulators in
+// registers, each weight vector loaded once for the MR input rows.
+template <int MR, typename W>
+__attribute__((target("avx2,fma"))) void dotTileAvx2(const W* w, const float* x, float* y, int64_t k, int64_t ldy,
+                                                     int64_t r0, int64_t r1)
 {
   const int64_t k8 = k / 8 * 8;
-  for (int64_t n = n0; n < n1; ++n)
+  const W* p[4];
+  for (int rr = 0; rr < 4; ++rr)
+    p[rr] = w + std::min(r0 + rr, r1 - 1) * k;
+  __m256 acc[4][MR];
+#pragma GCC unroll 4
+  for (int rr = 0; rr < 4; ++rr)
+#pragma GCC unroll 2
+    for (int j = 0; j < MR; ++j)
+      acc[rr][j] = _mm256_setzero_ps();
+  for (int64_t i = 0; i < k8; i += 8)
   {
-    const float* wr = w + n * k;
-    __m256 acc[4] = {_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps()};
-    for (int64_t i = 0; i < k8; i += 8)
+    __m256 wv[4];
+#pragma GCC unroll 4
+    for (int rr = 0; rr < 4; ++rr)
+      wv[rr] = load8(p[rr] + i);
+#pragma GCC unroll 2
+    for (int j = 0; j < MR; ++j)
     {
-      const __m256 wv = _mm256_loadu_ps(wr + i);
-      for (int64_t r = 0; r < m; ++r)
-        acc[r] = _mm256_fmadd_ps(wv, _mm256_loadu_ps(x + r * k + i), acc[r]);
+      const __m256 xv = _mm256_loadu_ps(x + j * k + i);
+#pragma GCC unroll 4
+      for (int rr = 0; rr < 4; ++rr)
+        acc[rr][j] = _mm256_fmadd_ps(wv[rr], xv, acc[rr][j]);
     }
-    for (int64_t r = 0; r < m; ++r)
+  }
+  for (int rr = 0; rr < 4 && r0 + rr < r1; ++rr)
+    for (int j = 0; j < MR; ++j)
     {
-      const __m128 h = _mm_add_ps(_mm256_castps256_ps128(acc[r]), _mm256_extractf128_ps(acc[r], 1));
-      const __m128 q = _mm_add_ps(h, _mm_movehl_ps(h, h));
-      float sum = _mm_cvtss_f32(_mm_add_ss(q, _mm_shuffle_ps(q, q, 1)));
+      float sum = hsum8(acc[rr][j]);
       for (int64_t i = k8; i < k; ++i)
-        sum += wr[i] * x[r * k + i];
-      y[r * y_stride + n] = sum;
+        sum += widen(p[rr][i]) * x[j * k + i];
+      y[j * ldy + r0 + rr] = sum;
     }
+}
+
+// Weight rows [r0, r1) against all m input rows: per tile of 4 weight rows, the input rows in
+// pairs, so that the tile (4 k values) comes from memory once and from L1 / L2 for the other
+// pairs.
+template <typename W>
+void dotRowsAvx2(const W* w, const float* x, float* y, int64_t k, int64_t m, int64_t n, int64_t r0, int64_t r1)
+{
+  for (int64_t r = r0; r < r1; r += 4)
+  {
+    const int64_t re = std::min(r + 4, r1);
+    int64_t j = 0;
+    for (; j + 2 <= m; j += 2)
+      dotTileAvx2<2>(w, x + j * k, y + j * n, k, n, r, re);
+    if (j < m)
+      dotTileAvx2<1>(w, x + j * k, y + j * n, k, n, r, re);
   }
 }
 }  // namespace
 
+torch::Tensor fewRowGemmReference(const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
+{
+  const torch::Tensor wf = w.to(torch::kFloat32).contiguous(), xf = x2.to(torch::kFloat32).contiguous();
+  const int64_t n = wf.size(0), k = wf.size(1), m = xf.size(0);
+  torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
+  const float* wp = wf.data_ptr<float>();
+  const float* xp = xf.data_ptr<float>();
+  const torch::Tensor bf = b.defined() ? b.to(torch::kFloat32).contiguous() : torch::Tensor();
+  float* yp = y.data_ptr<float>();
+  for (int64_t j = 0; j < m; ++j)
+    for (int64_t r = 0; r < n; ++r)
+    {
+      double sum = bf.defined() ? static_cast<double>(bf.data_ptr<float>()[r]) : 0.0;
+      for (int64_t i = 0; i < k; ++i)
+        sum += static_cast<double>(wp[r * k + i]) * static_cast<double>(xp[j * k + i]);
+      yp[j * n + r] = static_cast<float>(sum);
+    }
+  return y;
+}
+
 torch::Tensor fewRowGemmF32Avx2(const torch::Tensor& x2, const torch::Tensor& w, const torch::Tensor& b)
 {
-  if (!cpuHasAvx2Fma() || w.scalar_type() != torch::kFloat32 || !w.is_contiguous() || x2.dim() != 2 ||
-      x2.size(1) != w.size(1))
+  const bool bf16 = w.scalar_type() == torch::kBFloat16;
+  if (!cpuHasAvx2Fma() || !(bf16 || w.scalar_type() == torch::kFloat32) || !w.is_contiguous() || w.dim() != 2 ||
+      x2.dim() != 2 || x2.size(1) != w.size(1))
     throw c10::Error({__func__, __FILE__, __LINE__},
-                     "few_row_f32_avx2 needs AVX2 + FMA, a contiguous fp32 weight [n, k] and x [m, k]");
+                     "few_row_f32_avx2 needs AVX2 + FMA, a contiguous fp32 or bf16 weight [n, k] and x [m, k]");
   const int64_t n = w.size(0), k = w.size(1), m = x2.size(0);
   const torch::Tensor xf = x2.to(torch::kFloat32).contiguous();
   torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
   const float* xp = xf.data_ptr<float>();
-  const float* wp = w.data_ptr<float>();
   float* yp = y.data_ptr<float>();
-  // Grain: about 64 KB of weights per task, so that two threads share the rows evenly.
-  const int64_t grain = std::max<int64_t>(1, (int64_t{16} << 10) / std::max<int64_t>(k, 1));
-  for (int64_t r0 = 0; r0 < m; r0 += 4)
+  // Tasks of 4-row tiles, about 64 KiB of weights each, so that both threads get an even share
+  // of one linear stream.
+  const int64_t row_bytes = k * (bf16 ? 2 : 4);
+  const int64_t grain = std::max<int64_t>(1, (int64_t{64} << 10) / std::max<int64_t>(4 * row_bytes, 1));
+  auto run = [&](const auto* wp)
   {
-    const int64_t rows = std::min<int64_t>(4, m - r0);
-    at::parallel_for(0, n, grain,
-                     [&](int64_t a, int64_t e) { f32DotRowsAvx2(wp, xp + r0 * k, yp + r0 * n, k, rows, n, a, e); });
-  }
+    at::parallel_for(0, (n + 3) / 4, grain,
+                     [&](int64_t t0, int64_t t1) { dotRowsAvx2(wp, xp, yp, k, m, n, 4 * t0, std::min(n, 4 * t1)); });
+  };
+  if (bf16)
+    run(reinterpret_cast<const uint16_t*>(w.data_ptr<at::BFloat16>()));
+  else
+    run(w.data_ptr<float>());
   if (b.defined())
     y += b.to(torch::kFloat32);
   return y;

@@ -347,7 +347,162 @@ __attribute__((target("avx512f,avx512bw,avx512vl"))) void attendGroupAvx512(cons
 
 #pragma GCC diagnostic pop
 
-// Portable form of attendRowAvx512 (any d; also its reference in spirit).
+// AVX2 + FMA forms for hosts without AVX-512 (8 lanes; no masks, so ragged tails go through
+// a padded block of 8).
+// exp(x) for x <= 0, as expNonPositive: 2^n by building the exponent bits of n + 127 (n >=
+// -126 after the clamp at -87, so always a normal number).
+__attribute__((target("avx2,fma"))) inline __m256 expNonPositiveAvx2(__m256 x)
+{
+  x = _mm256_max_ps(x, _mm256_set1_ps(-87.0f));
+  const __m256 n =
+      _mm256_round_ps(_mm256_mul_ps(x, _mm256_set1_ps(1.44269504088896341f)), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  __m256 r = _mm256_fnmadd_ps(n, _mm256_set1_ps(0.693145751953125f), x);
+  r = _mm256_fnmadd_ps(n, _mm256_set1_ps(1.428606765330187e-06f), r);
+  __m256 p = _mm256_set1_ps(1.0f / 5040.0f);
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f / 720.0f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f / 120.0f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f / 24.0f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f / 6.0f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(0.5f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f));
+  const __m256i bits = _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)), 23);
+  return _mm256_mul_ps(p, _mm256_castsi256_ps(bits));
+}
+
+__attribute__((target("avx2,fma"))) inline float hsumAvx2(__m256 v)
+{
+  const __m128 h = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+  const __m128 q = _mm_add_ps(h, _mm_movehl_ps(h, h));
+  return _mm_cvtss_f32(_mm_add_ss(q, _mm_shuffle_ps(q, q, 1)));
+}
+
+// exp(x - m) over 8 scores in place, masked keys (-inf) to exactly 0; returns their sum.
+__attribute__((target("avx2,fma"))) inline __m256 softmaxBlockAvx2(float* p, __m256 m)
+{
+  const __m256 x = _mm256_loadu_ps(p);
+  const __m256 live = _mm256_cmp_ps(x, _mm256_set1_ps(-std::numeric_limits<float>::infinity()), _CMP_NEQ_OQ);
+  const __m256 e = _mm256_and_ps(live, expNonPositiveAvx2(_mm256_sub_ps(x, m)));
+  _mm256_storeu_ps(p, e);
+  return e;
+}
+
+// attendRowAvx512 for d a multiple of 8: one FMA chain pair per key for the score (a
+// horizontal sum per key; the transposed-key form pays off only for many rows), the
+// softmax 8 scores at a time, and the weighted sum of the values 32 head values per pass.
+__attribute__((target("avx2,fma"))) void attendRowAvx2(const float* q, const float* kb, int64_t ks, const float* vb,
+                                                       int64_t vs, const bool* visible, int64_t s, int64_t d,
+                                                       float scale, float* score, float* o)
+{
+  float m = -std::numeric_limits<float>::infinity();
+  for (int64_t j = 0; j < s; ++j)
+  {
+    if (visible == nullptr)
+    {
+      score[j] = 0.0f;
+      m = 0.0f;
+      continue;
+    }
+    if (!visible[j])
+    {
+      score[j] = -std::numeric_limits<float>::infinity();
+      continue;
+    }
+    const float* kj = kb + j * ks;
+    __m256 a0 = _mm256_setzero_ps(), a1 = _mm256_setzero_ps();
+    int64_t i = 0;
+    for (; i + 16 <= d; i += 16)
+    {
+      a0 = _mm256_fmadd_ps(_mm256_loadu_ps(q + i), _mm256_loadu_ps(kj + i), a0);
+      a1 = _mm256_fmadd_ps(_mm256_loadu_ps(q + i + 8), _mm256_loadu_ps(kj + i + 8), a1);
+    }
+    if (i < d)
+      a0 = _mm256_fmadd_ps(_mm256_loadu_ps(q + i), _mm256_loadu_ps(kj + i), a0);
+    score[j] = hsumAvx2(_mm256_add_ps(a0, a1)) * scale;
+    m = std::max(m, score[j]);
+  }
+  const __m256 mv = _mm256_set1_ps(m);
+  __m256 sum8 = _mm256_setzero_ps();
+  int64_t j = 0;
+  for (; j + 8 <= s; j += 8)
+    sum8 = _mm256_add_ps(sum8, softmaxBlockAvx2(score + j, mv));
+  if (j < s)
+  {
+    float tail[8];
+    std::fill(tail, tail + 8, -std::numeric_limits<float>::infinity());
+    std::copy(score + j, score + s, tail);
+    sum8 = _mm256_add_ps(sum8, softmaxBlockAvx2(tail, mv));
+    std::copy(tail, tail + (s - j), score + j);
+  }
+  const __m256 iv = _mm256_set1_ps(1.0f / hsumAvx2(sum8));
+  for (int64_t i = 0; i < d; i += 32)
+  {
+    const int64_t w = std::min<int64_t>(32, d - i);
+    __m256 a0 = _mm256_setzero_ps(), a1 = _mm256_setzero_ps(), a2 = _mm256_setzero_ps(), a3 = _mm256_setzero_ps();
+    for (int64_t jj = 0; jj < s; ++jj)
+    {
+      if (score[jj] == 0.0f)
+        continue;
+      const __m256 p = _mm256_set1_ps(score[jj]);
+      const float* vj = vb + jj * vs + i;
+      a0 = _mm256_fmadd_ps(p, _mm256_loadu_ps(vj), a0);
+      if (w > 8)
+        a1 = _mm256_fmadd_ps(p, _mm256_loadu_ps(vj + 8), a1);
+      if (w > 16)
+        a2 = _mm256_fmadd_ps(p, _mm256_loadu_ps(vj + 16), a2);
+      if (w > 24)
+        a3 = _mm256_fmadd_ps(p, _mm256_loadu_ps(vj + 24), a3);
+    }
+    _mm256_storeu_ps(o + i, _mm256_mul_ps(a0, iv));
+    if (w > 8)
+      _mm256_storeu_ps(o + i + 8, _mm256_mul_ps(a1, iv));
+    if (w > 16)
+      _mm256_storeu_ps(o + i + 16, _mm256_mul_ps(a2, iv));
+    if (w > 24)
+      _mm256_storeu_ps(o + i + 24, _mm256_mul_ps(a3, iv));
+  }
+}
+
+// silu(g) * u, 8 lanes, as swigluAvx512 (the ragged tail through a padded block).
+__attribute__((target("avx2,fma"))) inline __m256 swigluBlockAvx2(__m256 g, __m256 u)
+{
+  const __m256 abs_g = _mm256_andnot_ps(_mm256_set1_ps(-0.0f), g);
+  const __m256 e = expNonPositiveAvx2(_mm256_sub_ps(_mm256_setzero_ps(), abs_g));
+  const __m256 inv = _mm256_div_ps(_mm256_set1_ps(1.0f), _mm256_add_ps(_mm256_set1_ps(1.0f), e));
+  const __m256 neg = _mm256_cmp_ps(g, _mm256_setzero_ps(), _CMP_LT_OQ);
+  const __m256 sig = _mm256_blendv_ps(inv, _mm256_mul_ps(inv, e), neg);  // g < 0: e / (1 + e)
+  return _mm256_mul_ps(_mm256_mul_ps(g, sig), u);
+}
+__attribute__((target("avx2,fma"))) void swigluAvx2(const float* gate, const float* up, int64_t n, float* out)
+{
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8)
+    _mm256_storeu_ps(out + i, swigluBlockAvx2(_mm256_loadu_ps(gate + i), _mm256_loadu_ps(up + i)));
+  if (i < n)
+  {
+    float g[8] = {0}, u[8] = {0}, y[8];
+    std::copy(gate + i, gate + n, g);
+    std::copy(up + i, up + n, u);
+    _mm256_storeu_ps(y, swigluBlockAvx2(_mm256_loadu_ps(g), _mm256_loadu_ps(u)));
+    std::copy(y, y + (n - i), out + i);
+  }
+}
+
+__attribute__((target("avx2,fma"))) void expRowAvx2(const float* x, int64_t n, float* out)
+{
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8)
+    _mm256_storeu_ps(out + i, expNonPositiveAvx2(_mm256_loadu_ps(x + i)));
+  if (i < n)
+  {
+    float t[8] = {0};
+    std::copy(x + i, x + n, t);
+    _mm256_storeu_ps(t, expNonPositiveAvx2(_mm256_loadu_ps(t)));
+    std::copy(t, t + (n - i), out + i);
+  }
+}
+
+// Portable form of attendRowAvx512 (any d; visible == nullptr: every key weighs the same).
 void attendRowPlain(const float* q, const float* kb, int64_t ks, const float* vb, int64_t vs, const bool* visible,
                     int64_t s, int64_t d, float scale, float* score, float* o)
 {
@@ -394,14 +549,22 @@ __attribute__((target("avx512f"))) void swigluAvx512(const float* gate, const fl
 }
 }  // namespace
 
+void attendRowReference(const float* q, const float* k, int64_t k_stride, const float* v, int64_t v_stride,
+                        const bool* visible, int64_t s, int64_t d, float scale, float* scratch, float* out)
+{
+  const bool any = std::any_of(visible, visible + s, [](bool x) { return x; });
+  attendRowPlain(q, k, k_stride, v, v_stride, any ? visible : nullptr, s, d, scale, scratch, out);
+}
+
 void attendRow(const float* q, const float* k, int64_t k_stride, const float* v, int64_t v_stride, const bool* visible,
                int64_t s, int64_t d, float scale, float* scratch, float* out)
 {
   // No visible key: the reference's equal fill gives a uniform average.
   const bool any = std::any_of(visible, visible + s, [](bool x) { return x; });
-  static const bool avx512 = __builtin_cpu_supports("avx512f");
-  (avx512 && d % 16 == 0 ? attendRowAvx512 : attendRowPlain)(q, k, k_stride, v, v_stride, any ? visible : nullptr, s, d,
-                                                             scale, scratch, out);
+  static const bool avx512 = cpuHasAvx512();
+  static const bool avx2 = cpuHasAvx2Fma();
+  auto* row = avx512 && d % 16 == 0 ? attendRowAvx512 : avx2 && d % 8 == 0 ? attendRowAvx2 : attendRowPlain;
+  row(q, k, k_stride, v, v_stride, any ? visible : nullptr, s, d, scale, scratch, out);
 }
 
 void attendGroup(const float* const* q, int64_t nq, const float* k, int64_t k_stride, const float* v, int64_t v_stride,
@@ -436,17 +599,26 @@ __attribute__((target("avx512f"))) void expRowAvx512(const float* x, int64_t n, 
 
 void expNonPositiveRow(const float* x, int64_t n, float* out)
 {
-  if (!cpuHasAvx512())
-    throw c10::Error({__func__, __FILE__, __LINE__}, "expNonPositiveRow needs AVX-512F");
-  expRowAvx512(x, n, out);
+  if (cpuHasAvx512())
+    expRowAvx512(x, n, out);
+  else if (cpuHasAvx2Fma())
+    expRowAvx2(x, n, out);
+  else
+    throw c10::Error({__func__, __FILE__, __LINE__}, "expNonPositiveRow needs AVX-512F or AVX2 + FMA");
 }
 
 void swigluRow(const float* gate, const float* up, int64_t n, float* out)
 {
-  static const bool avx512 = __builtin_cpu_supports("avx512f");
+  static const bool avx512 = cpuHasAvx512();
+  static const bool avx2 = cpuHasAvx2Fma();
   if (avx512)
   {
     swigluAvx512(gate, up, n, out);
+    return;
+  }
+  if (avx2)
+  {
+    swigluAvx2(gate, up, n, out);
     return;
   }
   for (int64_t i = 0; i < n; ++i)

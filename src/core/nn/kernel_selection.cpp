@@ -24,6 +24,11 @@ constexpr int64_t kTuneHeadRows = 8;
 // Row-major matrices with at least this many weights run oneDNN for one row too (the 0.5B MLP
 // matrices, 4.4M and 8.7M weights; not its 0.8M-1M attention matrices).
 constexpr int64_t kOnednnOneRowMinWeights = int64_t{4} << 20;
+// Weights fewRowGemmF32Avx2 reads.
+bool avx2FewRowWeight(const torch::Tensor& w)
+{
+  return w.scalar_type() == torch::kFloat32 || w.scalar_type() == torch::kBFloat16;
+}
 }  // namespace
 
 KernelSelector::KernelSelector(const ComputeOptions& options) : options_(options), compute_(options.compute)
@@ -71,11 +76,11 @@ KernelChoice KernelSelector::rule(const torch::Tensor& weight, bool vocabulary_h
   {
     c.one_row = Kernel::Mv;
   }
-  // Without AVX-512, one row and a few rows of an fp32 matrix (decode, the ego's second pass)
-  // stream the weights with the AVX2 kernel: oneDNN reorders per call and OpenBLAS's GEMV
-  // runs on one thread (docs/benchmarks.md).
-  if (!cpuHasAvx512() && cpuHasAvx2Fma() && compute_ == torch::kFloat32 && weight.scalar_type() == torch::kFloat32 &&
-      !c.packed)
+  // Without AVX-512, one row and a few rows of an unpacked fp32 or bf16 matrix (the
+  // vocabulary head; layer matrices under Packing::Never) stream the weights with the AVX2
+  // kernel, bf16 widened in registers: oneDNN reorders per call, OpenBLAS's GEMV runs on one
+  // thread, and both would need an fp32 copy of bf16 weights per call (docs/benchmarks.md).
+  if (!cpuHasAvx512() && cpuHasAvx2Fma() && compute_ == torch::kFloat32 && avx2FewRowWeight(weight) && !c.packed)
     c.one_row = c.few_rows = Kernel::FewRowAvx2;
   if (vocabulary_head)
   {
@@ -146,13 +151,17 @@ KernelChoice KernelSelector::tuned(const torch::Tensor& weight, const torch::Ten
   };
   // The few-row kernels are candidates for the vocabulary head only: for layer matrices the
   // packed GEMM took their place (docs/benchmarks.md).
-  const Kernel few = compute_ == torch::kBFloat16 ? Kernel::FewRowBf16 : Kernel::FewRowF32;
-  if (vocabulary_head && compute_ == torch::kFloat32 && weight.scalar_type() == torch::kBFloat16 && cpuHasAvx512())
+  // Without AVX-512 the AVX2 kernel takes the few-row kernels' place.
+  const bool avx2 = !cpuHasAvx512() && cpuHasAvx2Fma();
+  const Kernel few =
+      compute_ == torch::kBFloat16 ? Kernel::FewRowBf16 : avx2 ? Kernel::FewRowAvx2 : Kernel::FewRowF32;
+  if (vocabulary_head && compute_ == torch::kFloat32 && weight.scalar_type() == torch::kBFloat16 &&
+      (cpuHasAvx512() || avx2))
   {
     // Every other kernel converts a bf16 head to an fp32 copy per call (545 MB for the 0.5B
     // shape), at load time and in every decode step: only the widening kernel is timed.
-    choice.one_row = best({Kernel::FewRowF32}, 1, &choice.gflops[0]);
-    choice.few_rows = best({Kernel::FewRowF32}, kTuneFewRows, &choice.gflops[1]);
+    choice.one_row = best({few}, 1, &choice.gflops[0]);
+    choice.few_rows = best({few}, kTuneFewRows, &choice.gflops[1]);
     return choice;
   }
   if (vocabulary_head)

@@ -82,17 +82,20 @@ torch::Tensor applyLinear(const torch::Tensor& x, const torch::Tensor& weight, c
   torch::Tensor x2 = x.reshape({-1, in});
   const int64_t rows = x2.size(0);
   Kernel k = rows == 1 ? choice.one_row : rows <= kFewRows ? choice.few_rows : choice.many_rows;
+  const bool avx2_weight = weight.scalar_type() == torch::kFloat32 || weight.scalar_type() == torch::kBFloat16;
+  // Past its rows the AVX2 kernel hands over to the matrix's many-row kernel (oneDNN for a
+  // layer matrix; torch::linear for the vocabulary head, which oneDNN would reorder per call).
+  if (k == Kernel::FewRowAvx2 && (rows > kAvx2FewRows || !avx2_weight || choice.compute != torch::kFloat32))
+    k = choice.many_rows == Kernel::FewRowAvx2 ? Kernel::Onednn : choice.many_rows;
   if (k == Kernel::Mv && rows != 1)
     k = Kernel::Linear;
   const bool few_row = k == Kernel::FewRowBf16 || k == Kernel::FewRowF32;
   if (few_row && rows > kFewRows)
     k = Kernel::Linear;
-  if (k == Kernel::FewRowAvx2 &&
-      (rows > kAvx2FewRows || weight.scalar_type() != torch::kFloat32 || choice.compute != torch::kFloat32))
-    k = Kernel::Onednn;
   // 16-bit storage is converted to the compute dtype per call (one matrix at a time), except
-  // where the fp32 few-row kernel widens bf16 weights itself.
-  const bool widened = k == Kernel::FewRowF32 && weight.scalar_type() == torch::kBFloat16;
+  // where the fp32 few-row kernels widen bf16 weights themselves.
+  const bool widened =
+      (k == Kernel::FewRowF32 || k == Kernel::FewRowAvx2) && weight.scalar_type() == torch::kBFloat16;
   torch::Tensor w = weight.scalar_type() == choice.compute || widened ? weight : weight.to(choice.compute);
   torch::Tensor b = bias.defined() && bias.scalar_type() != choice.compute ? bias.to(choice.compute) : bias;
   if (x2.scalar_type() != choice.compute)

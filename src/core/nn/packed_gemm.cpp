@@ -170,6 +170,100 @@ __attribute__((target("avx512f"))) void wideMicro(const float* a, int64_t lda, c
 
 #pragma GCC diagnostic pop
 
+// AVX2 + FMA counterparts for hosts without AVX-512, on the same panels. 16 ymm registers
+// hold MR x NV accumulators of 8 columns (MR NV <= 12) beside the weight and broadcast
+// registers: 6 rows x 16 columns (half a panel, col0 = 0 or 16) for the many-row case, the
+// classic AVX2 GEMM tile (12 FMA chains per k, 2 weight loads and 6 broadcasts), and up to
+// 3 rows x the whole panel for 1-3 rows, where the weights stream from memory once and the
+// 128 bytes of a panel row are read in order. No masks in AVX2: partial panels run on a
+// padded tile (runPanelAvx2).
+template <int MR, int NV>
+__attribute__((target("avx2,fma"))) void f32MicroAvx2(const float* a, int64_t lda, const float* b, int64_t kc,
+                                                      float* c, int64_t ldc, const float* bias, bool from_c)
+{
+  __m256 acc[MR][NV];
+#pragma GCC unroll 6
+  for (int r = 0; r < MR; ++r)
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v)
+    {
+      __m256 init = bias != nullptr ? _mm256_loadu_ps(bias + 8 * v) : _mm256_setzero_ps();
+      if (from_c)
+        init = _mm256_add_ps(init, _mm256_loadu_ps(c + r * ldc + 8 * v));
+      acc[r][v] = init;
+    }
+  for (int64_t kk = 0; kk < kc; ++kk)
+  {
+    // The weight stream 8 KiB ahead, as in the AVX-512 kernels (one line per 64 bytes read).
+    _mm_prefetch(reinterpret_cast<const char*>(b + kk * kPanelWidth) + kPrefetchBytes, _MM_HINT_T0);
+    if (NV > 2)
+      _mm_prefetch(reinterpret_cast<const char*>(b + kk * kPanelWidth) + kPrefetchBytes + 64, _MM_HINT_T0);
+    __m256 bv[NV];
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v)
+      bv[v] = _mm256_loadu_ps(b + kk * kPanelWidth + 8 * v);
+#pragma GCC unroll 6
+    for (int r = 0; r < MR; ++r)
+    {
+      const __m256 av = _mm256_broadcast_ss(a + r * lda + kk);
+#pragma GCC unroll 4
+      for (int v = 0; v < NV; ++v)
+        acc[r][v] = _mm256_fmadd_ps(av, bv[v], acc[r][v]);
+    }
+  }
+#pragma GCC unroll 6
+  for (int r = 0; r < MR; ++r)
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v)
+      _mm256_storeu_ps(c + r * ldc + 8 * v, acc[r][v]);
+}
+
+// bf16 panels widened to fp32 with AVX2 (the split of wideMicro: shift left by 16 for the
+// even k, clear the low half for the odd k). One vector of 8 columns at a time, so that its
+// two widened forms and the two broadcasts fit beside 12 accumulators.
+template <int MR, int NV>
+__attribute__((target("avx2,fma"))) void wideMicroAvx2(const float* a, int64_t lda, const uint16_t* b, int64_t kc2,
+                                                       float* c, int64_t ldc, const float* bias, bool from_c)
+{
+  __m256 acc[MR][NV];
+#pragma GCC unroll 6
+  for (int r = 0; r < MR; ++r)
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v)
+    {
+      __m256 init = bias != nullptr ? _mm256_loadu_ps(bias + 8 * v) : _mm256_setzero_ps();
+      if (from_c)
+        init = _mm256_add_ps(init, _mm256_loadu_ps(c + r * ldc + 8 * v));
+      acc[r][v] = init;
+    }
+  const __m256i high = _mm256_set1_epi32(static_cast<int32_t>(0xFFFF0000u));
+  for (int64_t kp = 0; kp < kc2; ++kp)
+  {
+    const uint16_t* row = b + kp * 2 * kPanelWidth;
+    _mm_prefetch(reinterpret_cast<const char*>(row) + kPrefetchBytes, _MM_HINT_T0);
+    if (NV > 2)
+      _mm_prefetch(reinterpret_cast<const char*>(row) + kPrefetchBytes + 64, _MM_HINT_T0);
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v)
+    {
+      const __m256i p = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(row + 16 * v));
+      const __m256 even = _mm256_castsi256_ps(_mm256_slli_epi32(p, 16));
+      const __m256 odd = _mm256_castsi256_ps(_mm256_and_si256(p, high));
+#pragma GCC unroll 6
+      for (int r = 0; r < MR; ++r)
+      {
+        acc[r][v] = _mm256_fmadd_ps(_mm256_broadcast_ss(a + r * lda + 2 * kp), even, acc[r][v]);
+        acc[r][v] = _mm256_fmadd_ps(_mm256_broadcast_ss(a + r * lda + 2 * kp + 1), odd, acc[r][v]);
+      }
+    }
+  }
+#pragma GCC unroll 6
+  for (int r = 0; r < MR; ++r)
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v)
+      _mm256_storeu_ps(c + r * ldc + 8 * v, acc[r][v]);
+}
+
 using F32Fn = void (*)(const float*, int64_t, const float*, int64_t, float*, int64_t, const float*, bool, __mmask16,
                        __mmask16);
 using Bf16Fn = void (*)(const uint16_t*, int64_t, const uint16_t*, int64_t, float*, int64_t, const float*, bool,
@@ -201,12 +295,36 @@ constexpr auto kF32 = table<F32Fn, PickF32>(std::make_index_sequence<kMaxRows>()
 constexpr auto kWide = table<WideFn, PickWide>(std::make_index_sequence<kMaxRows>());
 constexpr auto kBf16 = table<Bf16Fn, PickBf16>(std::make_index_sequence<kMaxRows>());
 
+// AVX2 tables: [MR - 1] for the half-panel tile (MR <= 6) and the whole-panel one (MR <= 3).
+constexpr int kAvx2Rows = 6;
+constexpr int kAvx2WideRows = 3;
+using F32Avx2Fn = void (*)(const float*, int64_t, const float*, int64_t, float*, int64_t, const float*, bool);
+using WideAvx2Fn = void (*)(const float*, int64_t, const uint16_t*, int64_t, float*, int64_t, const float*, bool);
+template <int NV, size_t... I>
+constexpr std::array<F32Avx2Fn, sizeof...(I)> f32Avx2Table(std::index_sequence<I...>)
+{
+  return {&f32MicroAvx2<static_cast<int>(I) + 1, NV>...};
+}
+template <int NV, size_t... I>
+constexpr std::array<WideAvx2Fn, sizeof...(I)> wideAvx2Table(std::index_sequence<I...>)
+{
+  return {&wideMicroAvx2<static_cast<int>(I) + 1, NV>...};
+}
+constexpr auto kF32Half = f32Avx2Table<2>(std::make_index_sequence<kAvx2Rows>());
+constexpr auto kF32Whole = f32Avx2Table<4>(std::make_index_sequence<kAvx2WideRows>());
+constexpr auto kWideHalf = wideAvx2Table<2>(std::make_index_sequence<kAvx2Rows>());
+constexpr auto kWideWhole = wideAvx2Table<4>(std::make_index_sequence<kAvx2WideRows>());
+// k extent of one AVX2 block: half a panel block (f32 256 x 16 x 4 B, bf16 256 pairs x 16 x
+// 4 B = 16 KiB) stays in the 32 KiB L1 while the 6-row blocks of a prefill pass over it.
+constexpr int64_t kBlockAvx2F32 = 256;
+constexpr int64_t kBlockAvx2Pairs = 256;
+
 }  // namespace
 
 bool packedAvailable(torch::ScalarType storage, torch::ScalarType compute)
 {
   if (compute == torch::kFloat32 && (storage == torch::kFloat32 || storage == torch::kBFloat16))
-    return cpuHasAvx512();
+    return cpuHasAvx512() || cpuHasAvx2Fma();
   if (storage == torch::kBFloat16 && compute == torch::kBFloat16)
     return cpuHasBf16();
   return false;
@@ -293,11 +411,86 @@ torch::Tensor unpackWeight(const PackedMatrix& p)
 
 namespace
 {
+// runPanel for AVX2 hosts (fp32 compute on f32 or bf16 panels). A partial last panel runs on
+// a 32-column tile padded with zeros (the panel's columns past n are zero weights), and only
+// its valid columns go back to y.
+void runPanelAvx2(const void* a_in, int64_t m, int64_t lda, const PackedMatrix& w, int64_t panel, int64_t valid,
+                  const float* bias, bool accumulate, float* y, int64_t ldy)
+{
+  thread_local std::vector<float> tile;
+  float bias_pad[kPanelWidth];
+  float* c = y;
+  int64_t ldc = ldy;
+  if (valid < kPanelWidth)
+  {
+    tile.assign(static_cast<size_t>(m * kPanelWidth), 0.0f);
+    if (accumulate)
+      for (int64_t r = 0; r < m; ++r)
+        std::memcpy(tile.data() + r * kPanelWidth, y + r * ldy, static_cast<size_t>(valid) * sizeof(float));
+    if (bias != nullptr)
+    {
+      std::fill(bias_pad, bias_pad + kPanelWidth, 0.0f);
+      std::memcpy(bias_pad, bias, static_cast<size_t>(valid) * sizeof(float));
+      bias = bias_pad;
+    }
+    c = tile.data();
+    ldc = kPanelWidth;
+  }
+  const float* a = static_cast<const float*>(a_in);
+  // Weights per k step (floats of a panel row; bf16: per k pair, in 16-bit units) and the
+  // k steps of a block.
+  const bool f32 = w.type() == torch::kFloat32;
+  const int64_t steps = f32 ? w.k : w.data.size(1);
+  const int64_t block = f32 ? kBlockAvx2F32 : kBlockAvx2Pairs;
+  const float* bf = f32 ? w.data.data_ptr<float>() + panel * w.k * kPanelWidth : nullptr;
+  const uint16_t* bw =
+      f32 ? nullptr
+          : reinterpret_cast<const uint16_t*>(w.data.data_ptr<at::BFloat16>()) + panel * steps * 2 * kPanelWidth;
+  for (int64_t s0 = 0; s0 < steps; s0 += block)
+  {
+    const int64_t sc = std::min(block, steps - s0);
+    const float* bias_k = s0 == 0 ? bias : nullptr;
+    const bool from_c = s0 > 0 || accumulate;
+    const int64_t a_off = f32 ? s0 : 2 * s0;  // input column of the block
+    if (m <= kAvx2WideRows)
+    {
+      const int mr = static_cast<int>(m);
+      if (f32)
+        kF32Whole[mr - 1](a + a_off, lda, bf + s0 * kPanelWidth, sc, c, ldc, bias_k, from_c);
+      else
+        kWideWhole[mr - 1](a + a_off, lda, bw + s0 * 2 * kPanelWidth, sc, c, ldc, bias_k, from_c);
+      continue;
+    }
+    for (int64_t r0 = 0; r0 < m; r0 += kAvx2Rows)
+    {
+      const int mr = static_cast<int>(std::min<int64_t>(kAvx2Rows, m - r0));
+      for (int64_t col0 = 0; col0 < kPanelWidth; col0 += 16)
+      {
+        const float* bh = bias_k != nullptr ? bias_k + col0 : nullptr;
+        if (f32)
+          kF32Half[mr - 1](a + r0 * lda + a_off, lda, bf + s0 * kPanelWidth + col0, sc, c + r0 * ldc + col0, ldc, bh,
+                           from_c);
+        else  // 16 columns of a pair row: 16 32-bit lanes, 32 bf16 values
+          kWideHalf[mr - 1](a + r0 * lda + a_off, lda, bw + s0 * 2 * kPanelWidth + 2 * col0, sc, c + r0 * ldc + col0,
+                            ldc, bh, from_c);
+      }
+    }
+  }
+  if (c != y)
+    for (int64_t r = 0; r < m; ++r)
+      std::memcpy(y + r * ldy, tile.data() + r * kPanelWidth, static_cast<size_t>(valid) * sizeof(float));
+}
+
 // One panel's 32 (valid: fewer in the last panel) output columns for all m rows:
 // y[:, 0:32] = (accumulate ? y : 0) + bias + a W_panel^T, k blocked.
 void runPanel(const void* a, int64_t m, int64_t lda, const PackedMatrix& w, int64_t panel, int64_t valid,
               const float* bias, bool accumulate, float* y, int64_t ldy)
 {
+  if (!cpuHasAvx512())
+  {
+    runPanelAvx2(a, m, lda, w, panel, valid, bias, accumulate, y, ldy);
+    return;
+  }
   const int64_t k = w.k;
   auto mask = [](int64_t bits) { return static_cast<__mmask16>(bits >= 16 ? 0xFFFF : (1u << bits) - 1u); };
   const __mmask16 m0 = mask(valid), m1 = mask(std::max<int64_t>(0, valid - 16));
@@ -406,7 +599,9 @@ torch::Tensor panelInputRows(const char* fn, const torch::Tensor& x, const Packe
     throw Error("", fn,
                 gated ? "matrix is not a packed gate/up pair" : "a gate/up pair runs through packedGatedLinear");
   if (!packedAvailable(w.type(), w.inputType()))
-    throw c10::Error({__func__, __FILE__, __LINE__}, "packed " + dtypeName(w.type()) + " kernels need AVX-512");
+    throw c10::Error({__func__, __FILE__, __LINE__},
+                     "packed " + dtypeName(w.type()) + " kernels with " + dtypeName(w.inputType()) +
+                         " compute need AVX-512" + (w.inputType() == torch::kFloat32 ? " or AVX2 + FMA" : "-BF16"));
   if (x.dim() != 2 || x.size(1) != w.k)
     throw Error("", fn, "input must be [m, " + std::to_string(w.k) + "], got " + c10::str(x.sizes()));
   torch::Tensor xa = x.to(w.inputType()).contiguous();
@@ -434,6 +629,30 @@ torch::Tensor packedLinear(const torch::Tensor& x, const PackedMatrix& w, const 
   float* yp = y.data_ptr<float>();
   forPanelsInParallel(packedPanelCount(w),
                       [&](int64_t p0, int64_t p1) { packedPanels(ap, m, lda, w, bias_p, false, yp, n, p0, p1); });
+  return y;
+}
+
+torch::Tensor packedLinearReference(const torch::Tensor& x, const PackedMatrix& w, const torch::Tensor& bias)
+{
+  if (w.gated)
+    throw Error("", "packedLinearReference", "a gate/up pair has no single product");
+  const torch::Tensor wf = unpackWeight(w).to(torch::kFloat32).contiguous();
+  // The inputs as the kernels read them (bf16 compute: rounded to bf16).
+  const torch::Tensor xf = x.to(w.inputType()).to(torch::kFloat32).contiguous();
+  const torch::Tensor bf = bias.defined() ? bias.to(torch::kFloat32).reshape({w.n}).contiguous() : torch::Tensor();
+  const int64_t m = xf.size(0), n = w.n, k = w.k;
+  torch::Tensor y = torch::empty({m, n}, torch::kFloat32);
+  const float* wp = wf.data_ptr<float>();
+  const float* xp = xf.data_ptr<float>();
+  float* yp = y.data_ptr<float>();
+  for (int64_t r = 0; r < m; ++r)
+    for (int64_t c = 0; c < n; ++c)
+    {
+      double sum = bf.defined() ? static_cast<double>(bf.data_ptr<float>()[c]) : 0.0;
+      for (int64_t i = 0; i < k; ++i)
+        sum += static_cast<double>(xp[r * k + i]) * static_cast<double>(wp[c * k + i]);
+      yp[r * n + c] = static_cast<float>(sum);
+    }
   return y;
 }
 
