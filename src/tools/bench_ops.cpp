@@ -4,8 +4,11 @@
 // per row count. With --stream-mb, first the memory read rate the weight-streaming kernels
 // are measured against: a plain read of a buffer of that size (far beyond the L3) on the
 // compute threads, each summing its contiguous share with 256-bit loads, best of 5 passes.
+// With --gemm, one JSON line per 0.5B matrix shape, weight dtype and row count instead of
+// the ops: GB/s of weights and GFLOPS of the packed-panel GEMM, of oneDNN on the row-major
+// weight (bf16 converted per call, as the engine does), and of the AVX2 few-row kernel.
 //
-//   rosrun dh_vlm bench_ops [--rows 1,11,139] [--keys 139] [--threads 2] [--stream-mb 1024]
+//   rosrun dh_vlm bench_ops [--rows 1,11,139] [--keys 139] [--threads 2] [--stream-mb 1024] [--gemm]
 #include <algorithm>
 #include <chrono>
 #include <iostream>
@@ -20,7 +23,11 @@
 
 #include "cli.h"
 #include "dh_vlm/nn/cpu_features.h"
+#include "dh_vlm/nn/compute_options.h"
+#include "dh_vlm/nn/few_row_kernels.h"
 #include "dh_vlm/nn/fused_ops.h"
+#include "dh_vlm/nn/linear.h"
+#include "dh_vlm/nn/packed_gemm.h"
 #include "dh_vlm/nn/ops.h"
 #include "dh_vlm/nn/runtime.h"
 
@@ -92,6 +99,52 @@ double streamGbps(int64_t mb)
   return static_cast<double>(words * 8) / best / 1e9;
 }
 
+// One line per (shape, weight dtype, rows): each available kernel's rate on fresh random
+// weights (the 0.5B layer matrices and its vocabulary head).
+void benchGemm(const std::vector<int64_t>& rows)
+{
+  namespace nn = dh_vlm::nn;
+  const std::vector<std::pair<int64_t, int64_t>> shapes = {
+      {1152, 896}, {896, 896}, {9728, 896}, {896, 4864}, {151936, 896}};
+  for (const auto& [n, k] : shapes)
+    for (torch::ScalarType type : {torch::kFloat32, torch::kBFloat16})
+    {
+      const torch::Tensor w = (torch::randn({n, k}) * 0.02).to(type);
+      const bool head = n > 100000;
+      const nn::PackedMatrix p =
+          !head && nn::packedAvailable(type, torch::kFloat32) ? nn::packWeight(w, torch::kFloat32) : nn::PackedMatrix();
+      for (int64_t m : rows)
+      {
+        const torch::Tensor x = torch::randn({m, k});
+        const double bytes = static_cast<double>(w.numel() * w.element_size());
+        const double flop = 2.0 * static_cast<double>(m * n * k);
+        const int calls = std::max(2, static_cast<int>(std::min(50.0, 0.05 / (flop / 20e9 + bytes / 10e9))));
+        nlohmann::json j;
+        j["n"] = n;
+        j["k"] = k;
+        j["weights"] = nn::dtypeName(type);
+        j["rows"] = m;
+        auto report = [&](const char* name, double us)
+        {
+          j[std::string(name) + "_us"] = us;
+          j[std::string(name) + "_gbps"] = bytes / us / 1e3;
+          j[std::string(name) + "_gflops"] = flop / us / 1e3;
+        };
+        if (p.defined())
+          report("packed", microseconds([&] { nn::packedLinear(x, p, torch::Tensor()); }, calls));
+        if (!head || m > nn::kAvx2FewRows)
+        {
+          nn::KernelChoice c;
+          c.one_row = c.few_rows = c.many_rows = head ? nn::Kernel::Linear : nn::Kernel::Onednn;
+          report(head ? "linear" : "onednn", microseconds([&] { nn::applyLinear(x, w, torch::Tensor(), c); }, calls));
+        }
+        if (nn::cpuHasAvx2Fma() && m <= nn::kAvx2FewRows)
+          report("few_row_avx2", microseconds([&] { nn::fewRowGemmF32Avx2(x, w, torch::Tensor()); }, calls));
+        std::cout << j.dump() << std::endl;
+      }
+    }
+}
+
 }  // namespace
 
 int main(int argc, char** argv)
@@ -111,6 +164,8 @@ int main(int argc, char** argv)
   app.add_option("--keys", keys, "keys attended to (at least the row count)")->check(dh_vlm::tools::integerIn(1));
   app.add_option("--threads", threads, "compute threads")->check(dh_vlm::tools::integerIn(1, 256));
   long long stream_mb = 0;
+  bool gemm = false;
+  app.add_flag("--gemm", gemm, "time the GEMM kernels on the 0.5B matrix shapes instead of the fused ops");
   app.add_option("--stream-mb", stream_mb, "first measure the read rate over a buffer of this many MiB (AVX2)")
       ->check(dh_vlm::tools::integerIn(0, 1 << 20));
   if (const auto code = dh_vlm::tools::parseCommandLine(app, argc, argv))
@@ -129,6 +184,11 @@ int main(int argc, char** argv)
       j["threads"] = at::get_num_threads();
       j["stream_gbps"] = streamGbps(stream_mb);
       std::cout << j.dump() << std::endl;
+    }
+    if (gemm)
+    {
+      benchGemm(rows);
+      return 0;
     }
     const int64_t hidden = 896, heads = 14, kv_heads = 2, d = 64, inter = 4864;  // Qwen2.5-0.5B
     for (int64_t t : rows)

@@ -167,7 +167,7 @@ TEST(NnComputePath, TunerChoosesAmongCandidatesAndCaches)
   EXPECT_NE(c.one_row, Kernel::FewRowF32);  // few-row kernels serve the vocabulary head only
   EXPECT_GT(c.gflops[0], 0.0);
   EXPECT_GT(c.gflops[2], 0.0);
-  EXPECT_EQ(c.packed_gflops[0] > 0.0, cpuHasAvx512());  // packed timed where it can run
+  EXPECT_EQ(c.packed_gflops[0] > 0.0, packedAvailable(torch::kFloat32));  // packed timed where it can run
   EXPECT_NE(s.report().find("64x32 f32"), std::string::npos);
   EXPECT_NE(s.report().find("tuned"), std::string::npos);
   const KernelChoice again = s.choose(torch::randn({64, 32}), torch::Tensor());
