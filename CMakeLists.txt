@@ -294,7 +294,8 @@ if(CATKIN_ENABLE_TESTING)
                   --balance-power --max-class-weight --margin --min-fraction --rounds --depth --learning-rate --l2
                   --bins --subsample --seed MALFORMED --rounds x2 ARGS --out %TMP%/m.json --spd %TMP%/none)
   dh_vlm_cli_test(evaluate_planning FLAGS --root --dataset --split --queries --mode --ratio --encoding
-                  --max-guidance-age --infra-model --ego-model --max-samples --advice-tokens --threads --json
+                  --max-guidance-age --infra-model --ego-model --infra-storage --ego-storage --max-samples
+                  --advice-tokens --threads --json
                   --activation-png MALFORMED --ratio x5 ARGS --dataset %TMP%/none --mode constant-velocity)
   dh_vlm_cli_test(bench_perception FLAGS --root --sweeps --repeats --fusion-agents --fusion-repeats --seed --json
                   MALFORMED --sweeps x3 ARGS --root %TMP% --sweeps 1 --repeats 1)

@@ -37,11 +37,14 @@ int main(int argc, char** argv)
   app.add_option("--lanes", lanes, "lanes in the synthetic scene (>= 0)")->check(dh_vlm::tools::integerIn(0, 4096));
   app.add_option("--gen-tokens", gen_tokens, "advice tokens generated at most (>= 1)")
       ->check(dh_vlm::tools::integerIn(1, 4096));
-  app.add_option("--dtype", dtype, "compute precision")->check(CLI::IsMember({"f32", "bf16"}));
-  app.add_option("--infra-storage", infra_storage, "infrastructure weight storage (default f32; bf16 above 2B)")
-      ->check(CLI::IsMember({"f32", "f16", "bf16"}));
-  app.add_option("--ego-storage", ego_storage, "ego weight storage (default f32; bf16 above 2B)")
-      ->check(CLI::IsMember({"f32", "f16", "bf16"}));
+  app.add_option("--dtype", dtype, "compute precision; int8: both LLMs' weights int8 (per-row scales), f32 compute")
+      ->check(CLI::IsMember({"f32", "bf16", "int8"}));
+  app.add_option("--infra-storage", infra_storage,
+                 "infrastructure weight storage (default: the folder's inference_storage, else f32; bf16 above 2B)")
+      ->check(CLI::IsMember({"f32", "f16", "bf16", "int8"}));
+  app.add_option("--ego-storage", ego_storage,
+                 "ego weight storage (default: the folder's inference_storage, else f32; bf16 above 2B)")
+      ->check(CLI::IsMember({"f32", "f16", "bf16", "int8"}));
   app.add_option("--threads", threads, "compute threads (>= 1)")->check(dh_vlm::tools::integerIn(1, 256));
   app.add_option("--repeat", repeat, "timed repetitions, best kept (default 5; 1 above 2B parameters)")
       ->check(dh_vlm::tools::integerIn(1));

@@ -5,7 +5,7 @@
 // fastest GEMM rate timed at load, and peak RSS.
 //
 //   rosrun dh_vlm bench_llm --arch tiny|qwen2.5-0.5b|qwen2.5-7b|CONFIG.yaml --random-weights
-//                           --dtype f32|bf16 --prompt-tokens N --gen-tokens M --json   (--help: all flags)
+//                           --dtype f32|bf16|int8 --prompt-tokens N --gen-tokens M --json   (--help: all flags)
 // The flags fill nn::BenchLlmOptions; the run is runBenchLlm (include/dh_vlm/nn/bench_llm_run.h).
 #include <iostream>
 #include <string>
@@ -29,9 +29,10 @@ int main(int argc, char** argv)
   app.add_option("--arch", arch, "tiny | qwen2.5-0.5b | qwen2.5-7b | CONFIG.yaml (with --random-weights)");
   app.add_option("--model", model_dir, "Hugging Face folder or config YAML naming weights (instead of --arch)");
   app.add_flag("--random-weights", random_weights, "seeded random weights of --arch, generated in the storage dtype");
-  app.add_option("--dtype", dtype, "compute precision")->check(CLI::IsMember({"f32", "bf16"}));
+  app.add_option("--dtype", dtype, "compute precision; int8: int8 weights (per-row scales), f32 compute")
+      ->check(CLI::IsMember({"f32", "bf16", "int8"}));
   app.add_option("--storage", storage, "weight storage (default: the compute dtype)")
-      ->check(CLI::IsMember({"f32", "f16", "bf16"}));
+      ->check(CLI::IsMember({"f32", "f16", "bf16", "int8"}));
   app.add_option("--prompt-tokens", prompt_tokens, "prefill length (>= 1)")->check(dh_vlm::tools::integerIn(1));
   app.add_option("--gen-tokens", gen_tokens, "decoded tokens (>= 0)")->check(dh_vlm::tools::integerIn(0));
   app.add_option("--threads", threads, "compute threads (>= 1)")->check(dh_vlm::tools::integerIn(1, 256));

@@ -7,7 +7,8 @@
 //   rosrun dh_vlm evaluate_planning --root SPD [--split test] [--queries perception|labels]
 //   rosrun dh_vlm evaluate_planning --dataset SAMPLE_DIR [--mode cooperative,ego-only] [--ratio 5]
 //       [--encoding f32|f16|int8] [--max-guidance-age 0.5] [--infra-model DIR] [--ego-model DIR]
-//       [--max-samples N] [--json] [--activation-png OUT.png] [--frames-csv OUT.csv]
+//       [--max-samples N] [--ego-storage f32|bf16|int8] [--infra-storage f32|bf16|int8] [--json]
+//       [--activation-png OUT.png] [--frames-csv OUT.csv]
 // The flags fill evaluation::EvaluatePlanningOptions; the run is runEvaluatePlanning
 // (include/dh_vlm/evaluation/evaluate_planning_run.h).
 #include <algorithm>
@@ -37,6 +38,8 @@ const dh_vlm::tools::FlagOfField kFlags = {{"SPD root", "--root"},
                                            {"max_guidance_age_s", "--max-guidance-age"},
                                            {"infrastructure model", "--infra-model"},
                                            {"ego model", "--ego-model"},
+                                           {"infrastructure storage", "--infra-storage"},
+                                           {"ego storage", "--ego-storage"},
                                            {"activation figure", "--activation-png"},
                                            {"frame log", "--frames-csv"}};
 }  // namespace
@@ -50,7 +53,7 @@ int main(int argc, char** argv)
       "evaluate_planning");
   dh_vlm::tools::configureApp(app);
   std::string root, dataset_dir, split = "test", queries = "perception", modes_text = "all", encoding = "f32";
-  std::string infra_dir, ego_dir, png;
+  std::string infra_dir, ego_dir, png, infra_storage, ego_storage;
   long long ratio = 5, max_samples = 0, threads = 1, advice_tokens = 0;
   double max_age = 0.5;
   bool json = false;
@@ -76,6 +79,13 @@ int main(int argc, char** argv)
       ->capture_default_str();
   app.add_option("--infra-model", infra_dir, "infrastructure model folder (default: the shipped models/infra-tiny)");
   app.add_option("--ego-model", ego_dir, "ego model folder (default: the shipped models/ego-tiny)");
+  app.add_option("--infra-storage", infra_storage,
+                 "infrastructure LLM weight storage (default: the folder's inference_storage, else f32)")
+      ->check(CLI::IsMember({"f32", "bf16", "int8"}));
+  app.add_option("--ego-storage", ego_storage,
+                 "ego LLM weight storage (default: the folder's inference_storage, else f32); int8: per-row "
+                 "quantized at load")
+      ->check(CLI::IsMember({"f32", "bf16", "int8"}));
   app.add_option("--max-samples", max_samples, "at most N samples per sequence, the first ones (0: all)")
       ->check(dh_vlm::tools::integerIn(0))
       ->capture_default_str();
@@ -126,6 +136,8 @@ int main(int argc, char** argv)
   o.max_guidance_age_s = max_age;
   o.infra_model = infra_dir;
   o.ego_model = ego_dir;
+  o.infra_storage = infra_storage;
+  o.ego_storage = ego_storage;
   o.max_samples = max_samples;
   o.advice_tokens = static_cast<int>(advice_tokens);
   o.activation_png = png;

@@ -7,6 +7,7 @@
 
 #include "dh_vlm/common/error.h"
 #include "model_scene_fixtures.h"
+#include "model_test_util.h"
 
 namespace fs = std::filesystem;
 
@@ -99,6 +100,40 @@ TEST(ModelFolder, InfraRoundTripKeepsTheFingerprint)
   torch::NoGradGuard ng;
   back->heads().at("hla.layer_logits")[0] += 1.0;
   EXPECT_NE(back->fingerprint(), infra->fingerprint());
+}
+
+TEST(ModelFolder, InferenceStorageKeyRoundTripsAndBuildsAnInt8Plan)
+{
+  TempDir dir;
+  DhVlmConfig c = test::smallEgoConfig();
+  EXPECT_EQ(newEgoModel(c, "", 3)->inferenceOptions().storage, torch::kFloat32);  // absent: f32
+  c.inference_storage = "int8";
+  auto ego = newEgoModel(c, "", 3);
+  saveModelFolder(*ego, dir.path.string());
+  auto back = loadEgoModel(dir.path.string());
+  EXPECT_EQ(back->config().inference_storage, "int8");
+  EXPECT_EQ(back->weights().storage(), torch::kFloat32);  // the plan quantizes
+  back->buildPlan(back->inferenceOptions());
+  EXPECT_EQ(back->plan().storage(), torch::kInt8);
+  ego->buildPlan(nn::ComputeOptions());  // f32
+  const SceneInput s = test::scene(3, 2, perception::kAgentFeatureDim, false, 5);
+  nn::RunState s1 = ego->plan().newState(), s2 = back->plan().newState();
+  const torch::Tensor z = torch::randn({1, 64});
+  const torch::Tensor a = ego->runCooperative(s, z, s1).plan.waypoints;
+  const torch::Tensor b = back->runCooperative(s, z, s2).plan.waypoints;
+  EXPECT_TRUE(b.isfinite().all().item<bool>());
+  EXPECT_FALSE(torch::equal(a, b));  // int8 weights ran
+  // A value outside f32 | bf16 | int8 is an error naming the key.
+  {
+    std::ifstream in(dir.path / "dhvlm.yaml");
+    std::string yaml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const size_t at = yaml.find("inference_storage: int8");
+    ASSERT_NE(at, std::string::npos) << yaml;
+    yaml.replace(at, 23, "inference_storage: int4");
+    std::ofstream(dir.path / "dhvlm.yaml") << yaml;
+  }
+  const std::string e = model_test::errorOf([&] { loadEgoModel(dir.path.string()); });
+  EXPECT_NE(e.find("inference_storage"), std::string::npos) << e;
 }
 
 TEST(ModelFolder, HfFolderAsBackboneOfAFreshModel)

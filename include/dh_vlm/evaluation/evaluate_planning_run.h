@@ -31,6 +31,9 @@ struct EvaluatePlanningOptions
   double max_guidance_age_s = 0.5;
   // Model folders, "" for the shipped default of the role; loaded only when a mode needs them.
   std::string infra_model, ego_model;
+  // Weight storage of their inference plans (f32 | bf16 | int8); "": the folder's
+  // inference_storage (f32 when it names none).
+  std::string infra_storage, ego_storage;
   long long max_samples = 0;   // per sequence, the first ones (0: all)
   int advice_tokens = 0;       // infra-advice: tokens generated at most (0: the model's config)
   std::string activation_png;  // needs cooperative mode; "" none

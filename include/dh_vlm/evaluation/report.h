@@ -32,6 +32,7 @@ struct RunInfo
   std::string split;                   // test, ...
   std::string queries;                 // labels | perception
   std::string infra_model, ego_model;  // folders ("" when not loaded)
+  std::string infra_storage, ego_storage;  // their plans' weight storage: f32 | bf16 | int8 ("" not loaded)
   int ratio = 5;
   std::string encoding;  // float32 | float16 | int8
   double max_guidance_age_s = 0.5;

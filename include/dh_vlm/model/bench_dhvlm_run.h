@@ -27,8 +27,9 @@ struct BenchDhvlmOptions
   bool random_weights = false;  // needed with an arch, and only with one
   int agents = 32, lanes = 16;  // of the synthetic scene
   int gen_tokens = 32;          // advice tokens generated at most (>= 1)
-  std::string dtype = "f32";    // compute: f32 | bf16
-  // Weight storage per side (f32 | f16 | bf16); "": f32, bf16 above 2B parameters.
+  std::string dtype = "f32";    // compute: f32 | bf16 | int8 (int8 storage on both sides, f32 compute)
+  // Weight storage per side (f32 | f16 | bf16 | int8); "": a model folder's inference_storage,
+  // else f32, bf16 above 2B parameters.
   std::string infra_storage, ego_storage;
   int threads = 2;  // reported only: the caller sets the compute threads (configureToolProcess)
   int repeat = 0;   // timed repetitions, best kept; 0: 5 (1 above 2B parameters)

@@ -17,6 +17,9 @@
 //         activation: {x_min_m, y_min_m, size_x_m, size_y_m, resolution_m, channels, upsample_stages}
 //         guidance_fingerprint: ""               # of the infrastructure model trained with ("" none yet)
 //         guidance_layers: []                    # its layer set, as carried by the guidance
+//   inference_storage: int8    # optional: f32 | bf16 | int8, the storage the inference plan
+//                              # keeps the backbone's matrices in where the caller names none
+//                              # (absent: f32; int8: quantized per row at load, docs/model.md)
 // Layer indices are 0-based taps (nn::ForwardOptions::taps): paper layer l in 1..L-1 is tap
 // l-1. "default" picks 8 taps evenly from the paper's 1..L-1 (all of them when L-1 < 8);
 // "final" is tap L-1 alone (the ablation "final layer only").
@@ -60,6 +63,7 @@ struct DhVlmConfig
   ActivationConfig activation;
   std::string guidance_fingerprint;
   std::vector<int64_t> guidance_layers;
+  std::string inference_storage;  // "" (f32) | f32 | bf16 | int8
 
   // Fills the widths that follow from llm and role (hidden sizes, feature widths) and checks
   // every block; throws dh_vlm::Error(source, field, ...).

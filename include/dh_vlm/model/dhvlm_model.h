@@ -58,6 +58,10 @@ public:
   }
   nn::Qwen2Weights& weights();
   const nn::Qwen2Weights& weights() const;
+  // The compute options the config asks for: storage from inference_storage (f32 when absent),
+  // everything else the defaults. Nodelets and tools build their plans with these unless told
+  // otherwise.
+  nn::ComputeOptions inferenceOptions() const;
   // Builds the inference plan from the backbone. keep_weights = false moves the backbone into
   // the plan (its memory once, not twice: the 7B case); training and saving are then over.
   void buildPlan(const nn::ComputeOptions& options, bool keep_weights = true);

@@ -22,8 +22,8 @@ struct BenchLlmOptions
   std::string arch;
   std::string model_dir;
   bool random_weights = false;
-  std::string dtype = "f32";  // compute: f32 | bf16
-  std::string storage;        // f32 | f16 | bf16; "" the compute dtype
+  std::string dtype = "f32";  // compute: f32 | bf16 | int8 (int8 storage, f32 compute)
+  std::string storage;        // f32 | f16 | bf16 | int8; "" the compute dtype
   int64_t prompt_tokens = 128;
   int64_t gen_tokens = 32;
   int threads = 2;  // reported only: the caller sets the compute threads (configureToolProcess)

@@ -31,7 +31,9 @@ enum class TeamForward
 
 struct ComputeOptions
 {
-  torch::ScalarType storage = torch::kFloat32;  // weight matrices (norms and biases stay fp32)
+  // Weight matrices (norms and biases stay fp32). kInt8: quantized per output row when the plan
+  // is built, the token embedding / vocabulary head included, fp32 activations (int8_kernels.h).
+  torch::ScalarType storage = torch::kFloat32;
   torch::ScalarType compute = torch::kFloat32;  // matrix-multiply precision: F32 or BF16
   // false: the documented kernel rule per CPU feature set (kernel_selection.h); true: time
   // the candidates on each weight shape at load time and keep the fastest (--tune).
@@ -41,8 +43,9 @@ struct ComputeOptions
   TeamForward team_forward = TeamForward::Auto;
 };
 
-// "f32" | "f16" | "bf16" (or the long and upper-case spellings) -> scalar type; throws
-// dh_vlm::Error naming `field` otherwise.
+// "f32" | "f16" | "bf16" | "int8" (or the long and upper-case spellings) -> scalar type; throws
+// dh_vlm::Error naming `field` otherwise. int8 is a storage dtype only (the kernel selector
+// rejects it as a compute dtype).
 torch::ScalarType parseDtype(const std::string& name, const std::string& field);
 std::string dtypeName(torch::ScalarType t);
 

@@ -16,6 +16,9 @@
 //                         otherwise torch::mv for one row, torch::linear for more
 //     more rows:          torch::linear
 //   bf16 compute without AVX512-BF16 (or allow_bf16 = false) computes in fp32.
+//   int8 weights (every matrix, vocabulary head included; fp32 compute only, also under tune):
+//     1 .. kInt8FewRows rows: AVX2 + FMA -> Int8WidenAvx2; otherwise Int8Panel
+//     more rows:              Int8Panel (int8_kernels.h)
 // With ComputeOptions::tune the candidates are timed on each shape at load time instead
 // (best of 3 batches at 1, 16 and 128 rows; the packed GEMM wins a matrix when its geometric
 // mean speed-up over the best row-major kernel is above 1).

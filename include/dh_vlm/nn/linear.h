@@ -20,6 +20,10 @@ enum class Kernel
   FewRowF32,   // fewRowGemmF32: fp32 compute on fp32 or bf16 weights, <= kFewRows rows
   FewRowBf16,  // fewRowGemmBf16: bf16 compute on bf16 weights, <= kFewRows rows
   FewRowAvx2,  // fewRowGemmF32Avx2: fp32 on fp32 weights without AVX-512, <= kAvx2FewRows rows (oneDNN past)
+  // int8 weights (int8_kernels.h; they need the row scales, so they run through int8Linear):
+  Int8WidenAvx2,  // int8GemmWidenAvx2: int8 widened to fp32, <= kInt8FewRows rows (panel past)
+  Int8DotAvx2,    // int8GemmDotAvx2: int8 activations, integer dot products, <= kInt8FewRows rows
+  Int8Panel,      // int8GemmPanel: fp32 panels dequantized per block, fp32 GEMM
 };
 const char* kernelName(Kernel k);
 

@@ -17,6 +17,7 @@
 
 #include "dh_vlm/nn/compute_options.h"
 #include "dh_vlm/nn/few_row_kernels.h"
+#include "dh_vlm/nn/int8_kernels.h"
 #include "dh_vlm/nn/kv_cache.h"
 #include "dh_vlm/nn/linear.h"
 #include "dh_vlm/nn/packed_gemm.h"
@@ -77,7 +78,8 @@ struct RunState
 class Qwen2Plan
 {
 public:
-  // Builds the plan: matrices converted to options.storage, q/k/v and gate/up stacked,
+  // Builds the plan: matrices converted to options.storage (int8: quantized per row, the
+  // token embedding / vocabulary head included, int8_kernels.h), q/k/v and gate/up stacked,
   // kernels chosen (kernel_selection.h), packed where chosen. `weights` is taken by value:
   // std::move it in when it is not needed afterwards, and each row-major matrix is released
   // as soon as its packed form exists (peak memory one matrix above the weights); a caller
@@ -141,8 +143,9 @@ private:
     torch::Tensor qkv_w, o_w, gate_up_w, down_w;
     KernelChoice qkv, o, gate_up, down;
     PackedMatrix qkv_p, o_p, gate_up_p, down_p;  // defined where packed
+    Int8Matrix qkv_q, o_q, gate_up_q, down_q;    // int8 storage: these instead of the row-major stacks
   };
-  void buildLayer(LayerWeights w, KernelSelector& selector, Layer& out) const;
+  void buildLayer(LayerWeights w, int64_t li, KernelSelector& selector, Layer& out) const;
   // One layer op by op (any batch and length) on x [B, T, h], in place.
   void layerOpByOp(const Layer& l, int64_t li, torch::Tensor& x, const torch::Tensor& allowed, const torch::Tensor& cos,
                    const torch::Tensor& sin, KvCache& cache) const;
@@ -156,6 +159,7 @@ private:
   torch::ScalarType compute_ = torch::kFloat32;
   std::vector<Layer> layers_;
   torch::Tensor embed_w_, norm_w_, lm_head_w_;
+  Int8Matrix embed_q_, lm_head_q_;  // int8 storage: these instead of embed_w_ and lm_head_w_
   KernelChoice lm_head_;
   bool team_forward_ = false;
   std::string kernel_report_;

@@ -71,9 +71,11 @@ class Qwen2Weights
 {
 public:
   // Declares every weight, zero-filled, matrices in `storage` (norms 1, biases and norms fp32).
+  // kInt8 is a plan storage (Qwen2Plan quantizes at build): the weights are held in fp32.
   explicit Qwen2Weights(const ModelConfig& config, torch::ScalarType storage = torch::kFloat32);
   // Reads the config (Hugging Face folder, or our YAML naming `weights`) and loads the
-  // weights, matrices kept in `storage`.
+  // weights, matrices kept in `storage` (kInt8: in the checkpoint's bf16, otherwise fp32, so
+  // that the plan quantizes the stored values without a second rounding).
   static Qwen2Weights fromPretrained(const std::string& path, torch::ScalarType storage = torch::kFloat32);
   // The dtype a checkpoint (as fromPretrained's path) stores model.embed_tokens.weight in,
   // read from the safetensors header only; throws naming the file when it is missing.

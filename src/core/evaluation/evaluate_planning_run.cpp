@@ -137,20 +137,29 @@ struct Models
 Models loadModels(const EvaluatePlanningOptions& o, RunInfo& info)
 {
   Models m;
-  nn::ComputeOptions compute;
+  // The folder's options, the storage replaced where one is asked for.
+  auto options = [](const model::DhVlmModel& model, const std::string& storage, const std::string& field)
+  {
+    nn::ComputeOptions c = model.inferenceOptions();
+    if (!storage.empty())
+      c.storage = nn::parseDtype(storage, field);
+    return c;
+  };
   if (wants(o, Mode::kCooperative) || wants(o, Mode::kInfraAdvice))
   {
     info.infra_model = modelFolder(o.infra_model, model::Role::kInfrastructure, "infrastructure model");
     nn::LoadHeapScope heap;
     m.infra = model::loadInfraModel(info.infra_model);
-    m.infra->buildPlan(compute, /*keep_weights=*/false);
+    m.infra->buildPlan(options(*m.infra, o.infra_storage, "infrastructure storage"), /*keep_weights=*/false);
+    info.infra_storage = nn::dtypeName(m.infra->plan().storage());
   }
   if (wants(o, Mode::kCooperative) || wants(o, Mode::kEgoOnly))
   {
     info.ego_model = modelFolder(o.ego_model, model::Role::kEgo, "ego model");
     nn::LoadHeapScope heap;
     m.ego = model::loadEgoModel(info.ego_model);
-    m.ego->buildPlan(compute, /*keep_weights=*/false);
+    m.ego->buildPlan(options(*m.ego, o.ego_storage, "ego storage"), /*keep_weights=*/false);
+    info.ego_storage = nn::dtypeName(m.ego->plan().storage());
   }
   if (m.infra && m.ego && wants(o, Mode::kCooperative) && m.ego->config().guidance_fingerprint.empty())
   {

@@ -279,6 +279,8 @@ nlohmann::json jsonReport(const EvaluationReport& rep, const RunInfo& info)
   j["queries"] = info.queries;
   j["infra_model"] = info.infra_model;
   j["ego_model"] = info.ego_model;
+  j["infra_storage"] = info.infra_storage;
+  j["ego_storage"] = info.ego_storage;
   j["ratio"] = info.ratio;
   j["encoding"] = info.encoding;
   j["max_guidance_age_s"] = info.max_guidance_age_s;

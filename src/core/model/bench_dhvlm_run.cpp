@@ -98,11 +98,18 @@ SceneInput syntheticScene(int agents, int lanes, int feature_dim, bool grounding
   return s;
 }
 
-torch::ScalarType storageFor(const std::string& field, const std::string& name, const nn::ModelConfig& llm)
+// The storage asked for, else the mode's (int8 for the int8 compute mode), else the config's
+// inference_storage (a model folder's), else by size.
+torch::ScalarType storageFor(const std::string& field, const std::string& name, const DhVlmConfig& config,
+                             bool int8_mode)
 {
   if (!name.empty())
     return nn::parseDtype(name, field);
-  return llm.parameterCount() > 2000000000 ? torch::kBFloat16 : torch::kFloat32;  // 7B: 15 GB in bf16
+  if (int8_mode)
+    return torch::kInt8;
+  if (!config.inference_storage.empty())
+    return nn::parseDtype(config.inference_storage, field);
+  return config.llm.parameterCount() > 2000000000 ? torch::kBFloat16 : torch::kFloat32;  // 7B: 15 GB in bf16
 }
 
 template <typename Fn>
@@ -241,6 +248,10 @@ nlohmann::json runBenchDhvlm(const BenchDhvlmOptions& o)
     throw Error("", "scene", "needs agents >= 0, lanes >= 0 and at least 1 advice token");
   nn::ComputeOptions options;
   options.compute = nn::parseDtype(o.dtype, "compute dtype");
+  // "int8" as the compute dtype names the int8 weight mode: int8 storage, fp32 compute.
+  const bool int8_mode = options.compute == torch::kInt8;
+  if (int8_mode)
+    options.compute = torch::kFloat32;
   const Configs cfg = configs(o);
   const int reps_ego = repetitions(o.repeat, cfg.ego.llm);
   const int reps_infra = repetitions(o.repeat, cfg.infra.llm);
@@ -249,7 +260,7 @@ nlohmann::json runBenchDhvlm(const BenchDhvlmOptions& o)
   std::unique_ptr<EgoModel> ego;
   {
     nn::LoadHeapScope load_heap;
-    const torch::ScalarType st = storageFor("ego storage", o.ego_storage, cfg.ego.llm);
+    const torch::ScalarType st = storageFor("ego storage", o.ego_storage, cfg.ego, int8_mode);
     options.storage = st;
     ego = o.ego_model.empty() ? newEgoModel(cfg.ego, "", o.seed, st) : loadEgoModel(o.ego_model, st);
     ego->buildPlan(options, /*keep_weights=*/false);
@@ -264,7 +275,7 @@ nlohmann::json runBenchDhvlm(const BenchDhvlmOptions& o)
   std::unique_ptr<InfraModel> infra;
   {
     nn::LoadHeapScope load_heap;
-    const torch::ScalarType st = storageFor("infrastructure storage", o.infra_storage, cfg.infra.llm);
+    const torch::ScalarType st = storageFor("infrastructure storage", o.infra_storage, cfg.infra, int8_mode);
     options.storage = st;
     infra = o.infra_model.empty() ? newInfraModel(cfg.infra, "", o.seed + 100, st) : loadInfraModel(o.infra_model, st);
     infra->buildPlan(options, /*keep_weights=*/false);

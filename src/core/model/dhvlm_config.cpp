@@ -82,6 +82,9 @@ void DhVlmConfig::finalize(const std::string& source)
     throw Error(source, "prompt.max_lanes", "negative");
   if (projector_hidden < 0)
     throw Error(source, "projector_hidden", "negative");
+  if (!inference_storage.empty() && inference_storage != "f32" && inference_storage != "bf16" &&
+      inference_storage != "int8")
+    throw Error(source, "inference_storage", "is '" + inference_storage + "', expected f32, bf16 or int8");
   try
   {
     if (role == Role::kInfrastructure)
@@ -183,6 +186,7 @@ DhVlmConfig loadDhVlmConfig(const std::string& path)
       get<int64_t>(child(a, "upsample_stages"), path, "activation.upsample_stages", ac.upsample_stages);
   c.guidance_fingerprint = get<std::string>(n["guidance_fingerprint"], path, "guidance_fingerprint", "");
   c.guidance_layers = get<std::vector<int64_t>>(n["guidance_layers"], path, "guidance_layers", {});
+  c.inference_storage = get<std::string>(n["inference_storage"], path, "inference_storage", "");
   c.finalize(path);
   return c;
 }
@@ -225,6 +229,8 @@ void saveDhVlmConfig(const DhVlmConfig& c, const std::string& path, const std::s
     e << YAML::Key << "guidance_fingerprint" << YAML::Value << c.guidance_fingerprint;
     e << YAML::Key << "guidance_layers" << YAML::Value << YAML::Flow << c.guidance_layers;
   }
+  if (!c.inference_storage.empty())
+    e << YAML::Key << "inference_storage" << YAML::Value << c.inference_storage;
   e << YAML::EndMap;
   std::ofstream out(path);
   if (!out)

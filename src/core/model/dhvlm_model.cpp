@@ -65,6 +65,14 @@ const nn::Qwen2Weights& DhVlmModel::weights() const
   return *weights_;
 }
 
+nn::ComputeOptions DhVlmModel::inferenceOptions() const
+{
+  nn::ComputeOptions o;
+  if (!config_.inference_storage.empty())
+    o.storage = nn::parseDtype(config_.inference_storage, "inference_storage");
+  return o;
+}
+
 void DhVlmModel::buildPlan(const nn::ComputeOptions& options, bool keep_weights)
 {
   if (keep_weights)

@@ -79,6 +79,13 @@ ComputeOptions computeOptions(const BenchLlmOptions& o)
   ComputeOptions options;
   options.compute = parseDtype(o.dtype, "compute dtype");
   options.storage = o.storage.empty() ? options.compute : parseDtype(o.storage, "storage dtype");
+  if (options.compute == torch::kInt8)
+  {
+    // "int8" as the compute dtype names the int8 weight mode: int8 storage, fp32 compute.
+    if (options.storage != torch::kInt8)
+      throw Error("", "storage dtype", "int8 weights are stored in int8, got " + dtypeName(options.storage));
+    options.compute = torch::kFloat32;
+  }
   options.tune = o.tune;
   if (o.no_packed)
     options.packing = Packing::Never;

@@ -15,7 +15,9 @@ torch::ScalarType parseDtype(const std::string& name, const std::string& field)
     return torch::kFloat16;
   if (name == "bf16" || name == "bfloat16" || name == "BF16")
     return torch::kBFloat16;
-  throw Error("", field, "unknown dtype '" + name + "' (f32, f16 or bf16)");
+  if (name == "int8" || name == "i8" || name == "INT8" || name == "I8")
+    return torch::kInt8;
+  throw Error("", field, "unknown dtype '" + name + "' (f32, f16, bf16 or int8)");
 }
 
 std::string dtypeName(torch::ScalarType t)
@@ -28,6 +30,8 @@ std::string dtypeName(torch::ScalarType t)
       return "f16";
     case torch::kBFloat16:
       return "bf16";
+    case torch::kInt8:
+      return "int8";
     default:
       return c10::toString(t);
   }

@@ -30,6 +30,8 @@ KernelSelector::KernelSelector(const ComputeOptions& options) : options_(options
 {
   if (compute_ != torch::kFloat32 && compute_ != torch::kBFloat16)
     throw Error("", "compute", "compute dtype must be f32 or bf16, got " + dtypeName(compute_));
+  if (options.storage == torch::kInt8 && compute_ != torch::kFloat32)
+    throw Error("", "compute", "int8 weights compute in f32, got " + dtypeName(compute_));
   if (compute_ == torch::kBFloat16 && !(cpuHasBf16() && options.allow_bf16))
     compute_ = torch::kFloat32;  // no BF16 instructions: bf16 GEMMs would be emulated and slow
 }
@@ -48,7 +50,9 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
   auto it = cache_.find(key);
   if (it != cache_.end())
     return it->second;
-  const KernelChoice c = options_.tune ? tuned(weight, bias, vocabulary_head) : rule(weight, vocabulary_head);
+  // int8 matrices follow the rule under tune too (their kernels need the row scales).
+  const KernelChoice c = options_.tune && weight.scalar_type() != torch::kInt8 ? tuned(weight, bias, vocabulary_head)
+                                                                              : rule(weight, vocabulary_head);
   cache_[key] = c;
   return c;
 }
@@ -56,6 +60,16 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
 KernelChoice KernelSelector::rule(const torch::Tensor& weight, bool vocabulary_head) const
 {
   KernelChoice c;
+  if (weight.scalar_type() == torch::kInt8)
+  {
+    // int8 weights (int8_kernels.h), vocabulary head included: fp32 activations, the widening
+    // AVX2 kernel up to kInt8FewRows rows, the dequantized-panel GEMM past that and without
+    // AVX2 (docs/benchmarks.md).
+    c.compute = torch::kFloat32;
+    c.one_row = c.few_rows = cpuHasAvx2Fma() ? Kernel::Int8WidenAvx2 : Kernel::Int8Panel;
+    c.many_rows = Kernel::Int8Panel;
+    return c;
+  }
   c.compute = compute_;
   c.packed = canPack(weight, vocabulary_head);
   // Row-major layer matrices run oneDNN, which splits its GEMMs over the OpenMP threads

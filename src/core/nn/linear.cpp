@@ -24,6 +24,12 @@ const char* kernelName(Kernel k)
       return "few_row_bf16";
     case Kernel::FewRowAvx2:
       return "few_row_f32_avx2";
+    case Kernel::Int8WidenAvx2:
+      return "int8_widen_avx2";
+    case Kernel::Int8DotAvx2:
+      return "int8_dot_avx2";
+    case Kernel::Int8Panel:
+      return "int8_panel";
   }
   return "?";
 }
@@ -52,6 +58,10 @@ torch::Tensor runKernel(Kernel kernel, const torch::Tensor& x2, const torch::Ten
       return fewRowGemmF32(x2, w, b);
     case Kernel::FewRowAvx2:
       return fewRowGemmF32Avx2(x2, w, b);
+    case Kernel::Int8WidenAvx2:
+    case Kernel::Int8DotAvx2:
+    case Kernel::Int8Panel:
+      throw c10::Error({__func__, __FILE__, __LINE__}, "int8 kernels need the row scales: call int8Linear");
     case Kernel::Linear:
     default:
       return torch::linear(x2, w, b);

@@ -25,6 +25,27 @@ torch::Tensor asStorage(const torch::Tensor& t, torch::ScalarType storage)
 {
   return t.scalar_type() == storage ? t.detach() : t.detach().to(storage);
 }
+
+// Row-wise int8 matrices stacked along their rows (each quantized under its own name, so that
+// a bad weight is reported by its tensor).
+Int8Matrix quantizeStack(const std::vector<std::pair<torch::Tensor, std::string>>& parts)
+{
+  std::vector<torch::Tensor> q, scale;
+  for (const auto& [w, name] : parts)
+  {
+    Int8Matrix m = quantizeRows(w, name);
+    q.push_back(m.q);
+    scale.push_back(m.scale);
+  }
+  return {torch::cat(q).contiguous(), torch::cat(scale).contiguous()};
+}
+
+// y = x W^T (+ b) on the form a matrix is held in: int8, packed or row-major.
+torch::Tensor project(const torch::Tensor& x, const torch::Tensor& w, const Int8Matrix& q, const torch::Tensor& b,
+                      const KernelChoice& c, const PackedMatrix* packed)
+{
+  return q.defined() ? int8Linear(x, q, b, c) : applyLinear(x, w, b, c, packed);
+}
 }  // namespace
 
 Qwen2Plan::Qwen2Plan(Qwen2Weights weights, const ComputeOptions& options)
@@ -33,15 +54,26 @@ Qwen2Plan::Qwen2Plan(Qwen2Weights weights, const ComputeOptions& options)
   torch::NoGradGuard no_grad;
   KernelSelector selector(options);
   compute_ = selector.compute();
-  embed_w_ = asStorage(weights.embedding(), storage_);
-  lm_head_w_ = config_.tie_word_embeddings ? embed_w_ : asStorage(weights.lmHead(), storage_);
   norm_w_ = weights.finalNorm().detach().to(torch::kFloat32).contiguous();
-  lm_head_ = selector.choose(lm_head_w_, torch::Tensor(), /*vocabulary_head=*/true);
+  if (storage_ == torch::kInt8)
+  {
+    // The tied embedding / vocabulary head is quantized too: one int8 table serves the
+    // lookups (rows dequantized) and the head (docs/model.md).
+    embed_q_ = quantizeRows(weights.embedding(), "model.embed_tokens.weight");
+    lm_head_q_ = config_.tie_word_embeddings ? embed_q_ : quantizeRows(weights.lmHead(), "lm_head.weight");
+    lm_head_ = selector.choose(lm_head_q_.q, torch::Tensor(), /*vocabulary_head=*/true);
+  }
+  else
+  {
+    embed_w_ = asStorage(weights.embedding(), storage_);
+    lm_head_w_ = config_.tie_word_embeddings ? embed_w_ : asStorage(weights.lmHead(), storage_);
+    lm_head_ = selector.choose(lm_head_w_, torch::Tensor(), /*vocabulary_head=*/true);
+  }
   layers_.resize(static_cast<size_t>(config_.num_hidden_layers));
   // Layer by layer, taking each out of `weights` first: a moved-in model then frees its
   // row-major matrices as their packed forms appear.
   for (int64_t li = 0; li < config_.num_hidden_layers; ++li)
-    buildLayer(weights.takeLayer(li), selector, layers_[static_cast<size_t>(li)]);
+    buildLayer(weights.takeLayer(li), li, selector, layers_[static_cast<size_t>(li)]);
   int64_t layer_bytes = 0;
   if (!layers_.empty())
     for (const PackedMatrix* p : {&layers_[0].qkv_p, &layers_[0].o_p, &layers_[0].gate_up_p, &layers_[0].down_p})
@@ -54,11 +86,26 @@ Qwen2Plan::Qwen2Plan(Qwen2Weights weights, const ComputeOptions& options)
   kernel_report_ = selector.report();
 }
 
-void Qwen2Plan::buildLayer(LayerWeights w, KernelSelector& selector, Layer& l) const
+void Qwen2Plan::buildLayer(LayerWeights w, int64_t li, KernelSelector& selector, Layer& l) const
 {
   l.in_norm = w.in_norm.detach().to(torch::kFloat32).contiguous();
   l.post_norm = w.post_norm.detach().to(torch::kFloat32).contiguous();
   l.qkv_b = torch::cat({w.q_b.detach(), w.k_b.detach(), w.v_b.detach()}, 0).to(torch::kFloat32).contiguous();
+  if (storage_ == torch::kInt8)
+  {
+    const std::string p = "model.layers." + std::to_string(li) + ".";
+    l.qkv_q = quantizeStack({{w.q_w, p + "self_attn.q_proj.weight"},
+                             {w.k_w, p + "self_attn.k_proj.weight"},
+                             {w.v_w, p + "self_attn.v_proj.weight"}});
+    l.o_q = quantizeStack({{w.o_w, p + "self_attn.o_proj.weight"}});
+    l.gate_up_q = quantizeStack({{w.gate_w, p + "mlp.gate_proj.weight"}, {w.up_w, p + "mlp.up_proj.weight"}});
+    l.down_q = quantizeStack({{w.down_w, p + "mlp.down_proj.weight"}});
+    l.qkv = selector.choose(l.qkv_q.q, l.qkv_b);
+    l.o = selector.choose(l.o_q.q, torch::Tensor());
+    l.gate_up = selector.choose(l.gate_up_q.q, torch::Tensor());
+    l.down = selector.choose(l.down_q.q, torch::Tensor());
+    return;
+  }
   // q/k/v and gate/up stacked: 4 GEMMs per layer instead of 7.
   torch::Tensor qkv = torch::cat({asStorage(w.q_w, storage_), asStorage(w.k_w, storage_), asStorage(w.v_w, storage_)});
   w.q_w = w.k_w = w.v_w = torch::Tensor();
@@ -122,12 +169,29 @@ RunState Qwen2Plan::newState(int64_t batch) const
 
 torch::Tensor Qwen2Plan::embed(const torch::Tensor& ids) const
 {
-  return embedTokens(embed_w_, ids, config_.vocab_size);
+  if (!embed_q_.defined())
+    return embedTokens(embed_w_, ids, config_.vocab_size);
+  // The int8 rows times their scales (the second lookup takes the scales as a [vocab, 1] table).
+  return embedTokens(embed_q_.q, ids, config_.vocab_size) *
+         embedTokens(embed_q_.scale.unsqueeze(1), ids, config_.vocab_size);
 }
 
 ForwardOutput Qwen2Plan::forward(const std::vector<Segment>& segments, RunState& state,
                                  const ForwardOptions& options) const
 {
+  if (embed_q_.defined())
+  {
+    // No fp32 table to look token ids up in: token segments become their dequantized rows.
+    std::vector<Segment> looked_up = segments;
+    for (Segment& s : looked_up)
+      if (!s.embeddings.defined())
+      {
+        s.embeddings = embed(torch::tensor(s.tokens, torch::kInt64));
+        s.tokens.clear();
+      }
+    const auto [embeds, positions] = assembleSegments(looked_up, embed_w_, config_, state.cache.nextPosition());
+    return forwardEmbeddings(embeds, positions, torch::Tensor(), state, options);
+  }
   const auto [embeds, positions] = assembleSegments(segments, embed_w_, config_, state.cache.nextPosition());
   return forwardEmbeddings(embeds, positions, torch::Tensor(), state, options);
 }
@@ -146,7 +210,7 @@ void Qwen2Plan::layerOpByOp(const Layer& l, int64_t li, torch::Tensor& x, const 
   const int64_t inter = config_.intermediate_size;
   const double eps = config_.rms_norm_eps;
   const torch::Tensor hn = rmsNormFused(x, l.in_norm, eps);
-  const torch::Tensor qkv = applyLinear(hn, l.qkv_w, l.qkv_b, l.qkv, &l.qkv_p);  // [b, t, (nh + 2 nkv) d]
+  const torch::Tensor qkv = project(hn, l.qkv_w, l.qkv_q, l.qkv_b, l.qkv, &l.qkv_p);  // [b, t, (nh + 2 nkv) d]
   // RoPE in place on the fresh projection output, before the head transpose.
   torch::Tensor qv = qkv.narrow(2, 0, nh * d).view({b, t, nh, d});
   torch::Tensor kv = qkv.narrow(2, nh * d, nkv * d).view({b, t, nkv, d});
@@ -158,7 +222,7 @@ void Qwen2Plan::layerOpByOp(const Layer& l, int64_t li, torch::Tensor& x, const 
       t <= kFusedAttentionMaxRows
           ? attentionFused(qv, k, v, allowed)
           : groupedAttention(qv.transpose(1, 2), k, v, allowed).transpose(1, 2).reshape({b, t, nh * d});
-  x.add_(applyLinear(attn, l.o_w, torch::Tensor(), l.o, &l.o_p));
+  x.add_(project(attn, l.o_w, l.o_q, torch::Tensor(), l.o, &l.o_p));
   const torch::Tensor hp = rmsNormFused(x, l.post_norm, eps);
   torch::Tensor act;  // [b, t, inter]
   if (l.gate_up_p.defined())
@@ -167,10 +231,10 @@ void Qwen2Plan::layerOpByOp(const Layer& l, int64_t li, torch::Tensor& x, const 
   }
   else
   {
-    const torch::Tensor gu = applyLinear(hp, l.gate_up_w, torch::Tensor(), l.gate_up);
+    const torch::Tensor gu = project(hp, l.gate_up_w, l.gate_up_q, torch::Tensor(), l.gate_up, nullptr);
     act = swigluFused(gu.narrow(2, 0, inter), gu.narrow(2, inter, inter));
   }
-  x.add_(applyLinear(act, l.down_w, torch::Tensor(), l.down, &l.down_p));
+  x.add_(project(act, l.down_w, l.down_q, torch::Tensor(), l.down, &l.down_p));
 }
 
 ForwardOutput Qwen2Plan::forwardEmbeddings(const torch::Tensor& embeds, const torch::Tensor& positions,
@@ -226,6 +290,8 @@ ForwardOutput Qwen2Plan::forwardEmbeddings(const torch::Tensor& embeds, const to
 torch::Tensor Qwen2Plan::projectLogits(const torch::Tensor& hidden) const
 {
   torch::NoGradGuard no_grad;
+  if (lm_head_q_.defined())
+    return int8Linear(hidden, lm_head_q_, torch::Tensor(), lm_head_);
   return applyLinear(hidden, lm_head_w_, torch::Tensor(), lm_head_);
 }
 

@@ -57,8 +57,10 @@ torch::Tensor Qwen2Weights::declare(const std::string& name, std::vector<int64_t
   return t;
 }
 
-Qwen2Weights::Qwen2Weights(const ModelConfig& config, torch::ScalarType storage) : config_(config), storage_(storage)
+Qwen2Weights::Qwen2Weights(const ModelConfig& config, torch::ScalarType storage_in)
+    : config_(config), storage_(storage_in == torch::kInt8 ? torch::kFloat32 : storage_in)
 {
+  const torch::ScalarType storage = storage_;
   config_.validate("model config");
   const int64_t h = config_.hidden_size, d = config_.headDim();
   const int64_t qd = config_.num_attention_heads * d, kvd = config_.num_key_value_heads * d;
@@ -142,6 +144,8 @@ std::string weightsFolder(const std::string& path, const ModelConfig& config)
 Qwen2Weights Qwen2Weights::fromPretrained(const std::string& path, torch::ScalarType storage)
 {
   const ModelConfig config = loadModelConfig(path);
+  if (storage == torch::kInt8)
+    storage = checkpointDtype(path) == torch::kBFloat16 ? torch::kBFloat16 : torch::kFloat32;
   Qwen2Weights w(config, storage);
   w.load(weightsFolder(path, config));
   return w;
@@ -218,6 +222,8 @@ void Qwen2Weights::initRandom(uint64_t seed, double std, double norm_std)
 
 Qwen2Weights Qwen2Weights::withStorage(torch::ScalarType storage) const
 {
+  if (storage == torch::kInt8)
+    throw Error("", "storage", "int8 is quantized by the inference plan (Qwen2Plan), not held by the weights");
   Qwen2Weights w = *this;
   if (storage == storage_)
     return w;

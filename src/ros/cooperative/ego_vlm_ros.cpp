@@ -77,7 +77,7 @@ EgoVlmRos::EgoVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   {
     nn::LoadHeapScope load_heap;
     model_ = model::loadEgoModel(model_folder_);
-    model_->buildPlan(nn::ComputeOptions{}, /*keep_weights=*/false);
+    model_->buildPlan(model_->inferenceOptions(), /*keep_weights=*/false);  // the folder's inference_storage
   }
   nn::useInferenceHeap();
   state_.emplace(model_->plan().newState());

@@ -76,7 +76,7 @@ InfraVlmRos::InfraVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   {
     nn::LoadHeapScope load_heap;
     model_ = model::loadInfraModel(model_folder_);
-    model_->buildPlan(nn::ComputeOptions{}, /*keep_weights=*/false);
+    model_->buildPlan(model_->inferenceOptions(), /*keep_weights=*/false);  // the folder's inference_storage
   }
   nn::useInferenceHeap();
   fingerprint_ = model_->fingerprint();
