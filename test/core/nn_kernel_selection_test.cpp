@@ -188,14 +188,15 @@ TEST(NnComputePath, ParseDtype)
   EXPECT_EQ(parseDtype("bf16", "--dtype"), torch::kBFloat16);
   EXPECT_EQ(parseDtype("f16", "--dtype"), torch::kFloat16);
   EXPECT_EQ(parseDtype("f32", "--dtype"), torch::kFloat32);
+  EXPECT_EQ(parseDtype("int8", "--dtype"), torch::kInt8);  // the int8 weight storage
   try
   {
-    parseDtype("int8", "--dtype");
+    parseDtype("int4", "--dtype");
     FAIL();
   }
   catch (const dh_vlm::Error& e)
   {
-    EXPECT_NE(std::string(e.what()).find("--dtype: unknown dtype 'int8'"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("--dtype: unknown dtype 'int4'"), std::string::npos);
   }
 }
 
