@@ -59,7 +59,8 @@ Outputs runPlan(const Qwen2Plan& plan, const std::vector<int64_t>& tokens, int64
   }
   else
   {
-    parts.push_back(plan.forward({Segment::fromTokens({tokens.begin(), tokens.begin() + kPrefix})}, state, allOutputs()));
+    parts.push_back(
+        plan.forward({Segment::fromTokens({tokens.begin(), tokens.begin() + kPrefix})}, state, allOutputs()));
     for (size_t i = kPrefix; i < tokens.size(); i += static_cast<size_t>(chunk))
     {
       const size_t end = std::min(tokens.size(), i + static_cast<size_t>(chunk));
@@ -157,12 +158,11 @@ TEST(NnInt8Golden, ErrorAgainstF32IsWithinTheQuantizationNoise)
     const double rel_hidden = rms(q.hidden - f32.hidden) / rms(f32.hidden);
     const double max_logits = maxAbs(q.logits, f32.logits) / rms(f32.logits);
     const double max_hidden = maxAbs(q.hidden, f32.hidden) / rms(f32.hidden);
-    const double top1 =
-        q.logits.argmax(-1).eq(f32.logits.argmax(-1)).to(torch::kFloat64).mean().item<double>();
-    std::cout << "[ int8 ] chunk " << chunk << ": predicted relative noise " << eps << "; logits rms "
-              << rel_logits << ", max " << max_logits << " (max |diff| " << maxAbs(q.logits, f32.logits)
-              << "); hidden rms " << rel_hidden << ", max " << max_hidden << " (max |diff| "
-              << maxAbs(q.hidden, f32.hidden) << "); top-1 agreement " << top1 << "\n";
+    const double top1 = q.logits.argmax(-1).eq(f32.logits.argmax(-1)).to(torch::kFloat64).mean().item<double>();
+    std::cout << "[ int8 ] chunk " << chunk << ": predicted relative noise " << eps << "; logits rms " << rel_logits
+              << ", max " << max_logits << " (max |diff| " << maxAbs(q.logits, f32.logits) << "); hidden rms "
+              << rel_hidden << ", max " << max_hidden << " (max |diff| " << maxAbs(q.hidden, f32.hidden)
+              << "); top-1 agreement " << top1 << "\n";
     // Within three standard deviations of the predicted noise (rms), and the largest of the
     // 82k logits within six (a Gaussian's maximum over 82k draws is about 4.4 sigma); above a
     // tenth of it, so that a path that silently ran fp32 weights fails.
@@ -206,8 +206,7 @@ TEST(NnInt8Golden, Int8IsAPlanStorageOnly)
   const auto plan = Qwen2Plan::fromPretrained(kDir, int8Options());
   const torch::Tensor ids = torch::tensor({0, 7, 2047}, torch::kInt64);
   torch::NoGradGuard no_grad;
-  const torch::Tensor expected =
-      dequantizeRows(quantizeRows(w.embedding(), "e")).index_select(0, ids);
+  const torch::Tensor expected = dequantizeRows(quantizeRows(w.embedding(), "e")).index_select(0, ids);
   EXPECT_TRUE(torch::equal(plan->embed(ids), expected));
   EXPECT_THROW(plan->embed(torch::tensor({2048}, torch::kInt64)), dh_vlm::Error);
 }

@@ -55,8 +55,8 @@ TEST(NnInt8, QuantizeRowsMatchesHandComputation)
   // Row 0: max 1 -> scale 1/127; 0.3 * 127 = 38.1 -> 38, 0.7 * 127 = 88.9 -> 89.
   // Row 1: max |-2| -> scale 2/127; 0.5 / s = 31.75 -> 32, 1.5 / s = 95.25 -> 95.
   // Row 2: all zero -> scale 0, q 0.
-  const torch::Tensor w = torch::tensor({1.0f, -0.3f, 0.7f, 0.0f, -2.0f, 0.5f, 1.5f, -0.01f, 0.f, 0.f, 0.f, 0.f})
-                              .view({3, 4});
+  const torch::Tensor w =
+      torch::tensor({1.0f, -0.3f, 0.7f, 0.0f, -2.0f, 0.5f, 1.5f, -0.01f, 0.f, 0.f, 0.f, 0.f}).view({3, 4});
   const Int8Matrix m = quantizeRows(w, "w");
   EXPECT_EQ(values(m.q), (std::vector<int8_t>{127, -38, 89, 0, -127, 32, 95, -1, 0, 0, 0, 0}));
   EXPECT_FLOAT_EQ(m.scale[0].item<float>(), 1.0f / 127.0f);
