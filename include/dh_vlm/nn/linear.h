@@ -21,6 +21,10 @@ enum class Kernel
   FewRowBf16,  // fewRowGemmBf16: bf16 compute on bf16 weights, <= kFewRows rows
   FewRowAvx2,  // fewRowGemmF32Avx2: fp32 on fp32 / bf16 weights without AVX-512, <= kAvx2FewRows rows
                // (the many-row kernel past them)
+  // int8 weights (int8_kernels.h; they need the row scales, so they run through int8Linear):
+  Int8WidenAvx2,  // int8GemmWidenAvx2: int8 widened to fp32, <= kInt8FewRows rows (panel past)
+  Int8DotAvx2,    // int8GemmDotAvx2: int8 activations, integer dot products, <= kInt8FewRows rows
+  Int8Panel,      // int8GemmPanel: fp32 panels dequantized per block, fp32 GEMM
 };
 const char* kernelName(Kernel k);
 

@@ -56,7 +56,7 @@ EgoVlmRos::EgoVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
       [&]()
       {
         auto m = model::loadEgoModel(model_folder_);
-        m->buildPlan(nn::ComputeOptions{}, /*keep_weights=*/false);
+        m->buildPlan(m->inferenceOptions(), /*keep_weights=*/false);  // the folder's inference_storage
         return m;
       });
   state_.emplace(model_->plan().newState());

@@ -44,7 +44,7 @@ InfraVlmRos::InfraVlmRos(ros::NodeHandle nh, ros::NodeHandle pnh)
       [&]()
       {
         auto m = model::loadInfraModel(model_folder_);
-        m->buildPlan(nn::ComputeOptions{}, /*keep_weights=*/false);
+        m->buildPlan(m->inferenceOptions(), /*keep_weights=*/false);  // the folder's inference_storage
         return m;
       });
   fingerprint_ = model_->fingerprint();
