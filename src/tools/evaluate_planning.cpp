@@ -51,7 +51,7 @@ int main(int argc, char** argv)
   dh_vlm::tools::configureApp(app);
   std::string root, dataset_dir, split = "test", queries = "perception", modes_text = "all", encoding = "f32";
   std::string infra_dir, ego_dir, png;
-  long long ratio = 5, max_samples = 0, threads = 1, advice_tokens = 0;
+  long long ratio = 0, max_samples = 0, threads = 1, advice_tokens = 0;
   double max_age = 0.5;
   bool json = false;
   auto* root_opt = app.add_option("--root", root, "V2X-Seq-SPD root: samples are built from its --split");
@@ -65,8 +65,9 @@ int main(int argc, char** argv)
       ->capture_default_str();
   app.add_option("--mode", modes_text, "cooperative, ego-only, infra-advice, constant-velocity, all; comma lists")
       ->capture_default_str();
-  app.add_option("--ratio", ratio, "communication ratio: the roadside model runs on every N-th sweep (>= 1)")
-      ->check(dh_vlm::tools::integerIn(1, 1000))
+  app.add_option("--ratio", ratio, "communication ratio: the roadside model runs on every N-th sweep (0: the ratio the ego model "
+                 "folder was trained at)")
+      ->check(dh_vlm::tools::integerIn(0, 1000))
       ->capture_default_str();
   app.add_option("--encoding", encoding, "guidance encoding: f32, f16, int8 (or float32, float16)")
       ->check(CLI::IsMember({"f32", "f16", "int8", "float32", "float16"}))

@@ -27,7 +27,7 @@ struct EvaluatePlanningOptions
   std::string queries = "perception";  // root only: perception | labels
   std::vector<Mode> modes = {Mode::kCooperative, Mode::kEgoOnly, Mode::kInfraAdvice, Mode::kConstantVelocity};
   model::GuidanceEncoding encoding = model::GuidanceEncoding::Float32;
-  int ratio = 5;
+  int ratio = 0;  // N:1; 0: the ratio the ego folder was trained at (its config's variant.ratio)
   double max_guidance_age_s = 0.5;
   // Model folders, "" for the shipped default of the role; loaded only when a mode needs them.
   std::string infra_model, ego_model;

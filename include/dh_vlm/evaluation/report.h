@@ -32,6 +32,8 @@ struct RunInfo
   std::string split;                   // test, ...
   std::string queries;                 // labels | perception
   std::string infra_model, ego_model;  // folders ("" when not loaded)
+  // What each folder is (model::variantSummary of its config; "" when not loaded).
+  std::string infra_variant, ego_variant;
   int ratio = 5;
   std::string encoding;  // float32 | float16 | int8
   double max_guidance_age_s = 0.5;

@@ -9,7 +9,8 @@
 //   tokenizer: dhvlm_tokenizer/tokenizer.json
 //   prompt: {max_agents: 32, max_lanes: 16}        # feature widths follow the role
 //   projector_hidden: 0                            # agent/lane projector width after fc1 (0: LLM width)
-//   [infrastructure] hla: {layers: default | final | [tap, ...], latents: M}
+//   variant: {...}       # which ablation of the paper this model is (below); absent: the full method
+//   [infrastructure] hla: {layers: default | final | N | [tap, ...], latents: M, mlp_hidden: 0}
 //                    temporal: {window: k, max_age: frames}
 //                    advice_max_tokens: 160
 //   [ego] idle: {heads: 4, mlp_hidden: 0, guidance_dim: H_inf, guidance_tokens: M}
@@ -19,7 +20,15 @@
 //         guidance_layers: []                    # its layer set, as carried by the guidance
 // Layer indices are 0-based taps (nn::ForwardOptions::taps): paper layer l in 1..L-1 is tap
 // l-1. "default" picks 8 taps evenly from the paper's 1..L-1 (all of them when L-1 < 8);
-// "final" is tap L-1 alone (the ablation "final layer only").
+// "final" is tap L-1 alone (the ablation "final layer only"); an integer N picks N taps the same
+// way as "default" (|S| = N; 1 is the final layer alone).
+//
+// variant keys (all optional; an unknown key or value is an error naming the file and key):
+//   [infrastructure] latent: hla | mlp               # mlp: "w/o HLA", S = the final layer
+//                    qa_level: none | fundamental | fundamental+ego   # stage-1 QA it was trained on
+//   [ego]            integration: idle | mlp         # mlp: "w/o IDLE"
+//                    guidance_latent: hla | mlp      # the latent kind of the roadside model it was trained with
+//                    ratio: N                        # the communication ratio N:1 of its stage-3 training
 #pragma once
 
 #include <cstdint>
@@ -40,6 +49,30 @@ namespace model
 {
 constexpr int kDefaultLayerCount = 8;  // |S|
 
+// The stage-1 QA levels of the paper's Table 3 (dataset/qa.h's two groups of question types).
+enum class QaLevel
+{
+  kNone,            // no stage-1 QA
+  kFundamental,     // scene_description, traffic_rules, presence, counting
+  kFundamentalEgo,  // all types (the full method)
+};
+const char* qaLevelName(QaLevel level);  // "none", "fundamental", "fundamental+ego"
+// Throws dh_vlm::Error("", "qa_level", ...) for another name.
+QaLevel parseQaLevel(const std::string& name);
+// Whether a QA type (dataset::qaTypes()) belongs to a level.
+bool qaTypeInLevel(const std::string& type, QaLevel level);
+
+// What a model folder is among the paper's ablations (Tables 3, 5, 6); the defaults are the
+// full method, which is what a folder without the variant block is.
+struct VariantConfig
+{
+  LatentKind latent = LatentKind::kHla;                     // infrastructure
+  QaLevel qa_level = QaLevel::kFundamentalEgo;              // infrastructure
+  IntegrationKind integration = IntegrationKind::kIdle;     // ego
+  LatentKind guidance_latent = LatentKind::kHla;            // ego
+  int ratio = 5;                                            // ego
+};
+
 struct DhVlmConfig
 {
   std::string name = "dhvlm";
@@ -49,6 +82,7 @@ struct DhVlmConfig
   std::string tokenizer;  // tokenizer.json (resolved path)
   PromptConfig prompt;    // feature widths set from the role
   int64_t projector_hidden = 0;
+  VariantConfig variant;  // finalize copies latent into hla.kind and integration into idle.kind
   // Infrastructure.
   HlaConfig hla;
   TemporalConfig temporal;
@@ -71,6 +105,10 @@ std::vector<int64_t> defaultLayerSet(int64_t num_layers, int64_t count = kDefaul
 
 // Defaults for a role on a backbone (what `--llm DIR` and the benchmark's Qwen2.5 shapes use).
 DhVlmConfig defaultDhVlmConfig(Role role, const nn::ModelConfig& llm, const std::string& tokenizer);
+
+// One line naming the variant, e.g. "infrastructure latent=hla layers=8 qa_level=fundamental+ego"
+// or "ego integration=idle guidance_latent=hla guidance_layers=8 ratio=5".
+std::string variantSummary(const DhVlmConfig& config);
 
 // Reads our YAML (see above); the backbone config is read from the file it names.
 DhVlmConfig loadDhVlmConfig(const std::string& path);

@@ -84,6 +84,9 @@ public:
   GuidanceExpectation guidanceExpectation() const;
   // Records the infrastructure model this ego model is trained with (saved with the model).
   void setGuidanceSource(const std::string& fingerprint, const std::vector<int64_t>& layers);
+  // Stage 3 also records the latent kind of that model and the communication ratio N:1 it
+  // trained at (config variant.guidance_latent, variant.ratio; evaluation follows the ratio).
+  void setTrainedVariant(LatentKind guidance_latent, int ratio);
   // decodeGuidance against guidanceExpectation().
   GuidanceDecodeResult decode(const LatentGuidance& msg) const;
 

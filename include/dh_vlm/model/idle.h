@@ -5,7 +5,15 @@
 // The refined latent z~ [B, P, He] is what pass 2 takes as input embeddings (eq. 9). With
 // M = 1 guidance vector the softmax over keys is 1, so the cross-attention reduces to
 // W_o W_v z_bar + b: the query only matters for M > 1 (as in the paper's M = 1).
+//
+// The ablation "w/o IDLE" (paper Table 6) is kind kMlp: z~ = s + MLP([s, g]) for each pass-1
+// state s [He] with g [Hi] the mean of the valid guidance vectors (a sample without guidance
+// keeps s). The MLP's output layer starts at zero, so that the path starts as ego-only, as the
+// cooperative residuals of ego_model.h do.
 #pragma once
+
+#include <memory>
+#include <string>
 
 #include <torch/types.h>
 #include <torch/utils.h>
@@ -17,8 +25,17 @@ namespace dh_vlm
 {
 namespace model
 {
+enum class IntegrationKind
+{
+  kIdle,  // vehicle latent MLP + adapter + cross-attention (eq. 6-8)
+  kMlp,   // "w/o IDLE": MLP on [pass-1 state, guidance] added to the state
+};
+const char* integrationKindName(IntegrationKind kind);             // "idle", "mlp"
+IntegrationKind parseIntegrationKind(const std::string& name);  // throws Error("", "integration", ...)
+
 struct IdleConfig
 {
+  IntegrationKind kind = IntegrationKind::kIdle;
   int64_t ego_hidden = 0;    // He, the ego LLM width
   int64_t infra_hidden = 0;  // Hi, the width of z_inf
   int64_t num_heads = 8;     // cross-attention heads (He % num_heads == 0)
@@ -30,14 +47,15 @@ struct IdleConfig
 struct IdleOutput
 {
   torch::Tensor refined;    // z~ [B, P, He]
-  torch::Tensor z_veh;      // [B, P, He]
-  torch::Tensor guidance;   // z_bar [B, M, He]
-  torch::Tensor attention;  // [B, heads, P, M] (zero rows where a sample has no guidance)
+  torch::Tensor z_veh;      // [B, P, He] (kMlp: the pass-1 states)
+  torch::Tensor guidance;   // z_bar [B, M, He] (kMlp: undefined)
+  torch::Tensor attention;  // [B, heads, P, M] (zero rows where a sample has no guidance; kMlp: undefined)
 };
 
 // Weights (prefix "idle."): veh_mlp.fc1.{weight [D, He], bias [D]}, veh_mlp.fc2.{weight
 // [He, D], bias [He]}; adapter.* (a QueryProjector Hi -> D -> He); attn.{q,k,v,o}.{weight
-// [He, He], bias [He]}.
+// [He, He], bias [He]}. kMlp: idle.mlp.fc1.{weight [D, He + Hi], bias [D]}, idle.mlp.fc2.{weight
+// [He, D] (zeros), bias [He]} alone.
 class Idle
 {
 public:
@@ -63,10 +81,14 @@ public:
                      const torch::Tensor& guidance_valid = {}) const;
 
 private:
+  IdleOutput mlpForward(const torch::Tensor& states, const torch::Tensor& z_inf,
+                        const torch::Tensor& guidance_valid) const;
+
   IdleConfig config_;
   torch::Tensor veh_fc1_w_, veh_fc1_b_, veh_fc2_w_, veh_fc2_b_;
-  QueryProjector adapter_;
+  std::shared_ptr<const QueryProjector> adapter_;  // kIdle (shared: Idle stays copyable)
   torch::Tensor q_w_, q_b_, k_w_, k_b_, v_w_, v_b_, o_w_, o_b_;  // [He, He], [He]
+  torch::Tensor mlp_fc1_w_, mlp_fc1_b_, mlp_fc2_w_, mlp_fc2_b_;  // [D, He + Hi], [D], [He, D], [He] (kMlp)
 };
 
 }  // namespace model

@@ -45,6 +45,13 @@ std::unique_ptr<InfraModel> newInfraModel(DhVlmConfig config, const std::string&
 std::unique_ptr<EgoModel> newEgoModel(DhVlmConfig config, const std::string& llm_dir, uint64_t seed,
                                       torch::ScalarType storage = torch::kFloat32);
 
+// The same backbone and tokenizer under another config of the same role and backbone (an
+// ablation variant made at stage 3 from the stage-1 / stage-2 models): the heads are drawn
+// fresh with `seed`, then every head tensor of `model` that `config` also declares with the
+// same shape (projectors, planner, activation, temporal, ...) is copied over.
+std::unique_ptr<InfraModel> reheadInfraModel(std::unique_ptr<InfraModel> model, DhVlmConfig config, uint64_t seed);
+std::unique_ptr<EgoModel> reheadEgoModel(std::unique_ptr<EgoModel> model, DhVlmConfig config, uint64_t seed);
+
 enum class TrainingStage
 {
   kInfrastructure = 1,

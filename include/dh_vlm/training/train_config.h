@@ -16,11 +16,21 @@
 // communication ratio of the guidance schedule), max_guidance_age_s (stage 3: older scheduled
 // guidance trains the ego-only fallback instead), train_planner and ego_only_weight (stage 3,
 // below), collision_ego_length_m, relevance_weight and relevance_radius_m (below).
+//
+// A recipe may also hold a top-level variant block (beside the stage blocks): which of the
+// paper's ablations train_dhvlm makes (RecipeVariant below; absent: the full method).
+//   variant: {latent: hla | mlp, layers: N | default | final, integration: idle | mlp,
+//             qa_level: none | fundamental | fundamental+ego,
+//             infra_model_config: PATH, ego_model_config: PATH}   # fresh models' YAML (relative)
+// The communication ratio is stage3.ratio. A recipe may build on another, "base: tiny.yaml"
+// (relative to it): the base's stage blocks and variant keys first, this file's keys over them.
 #pragma once
 
 #include <cstdint>
 #include <map>
 #include <string>
+
+#include "dh_vlm/model/dhvlm_config.h"
 
 namespace dh_vlm
 {
@@ -82,6 +92,24 @@ struct StageConfig
 // Unknown keys are an error naming them (a typo must not silently keep a default).
 StageConfig loadStageConfig(const std::string& path, int stage);
 
+struct RecipeVariant
+{
+  model::LatentKind latent = model::LatentKind::kHla;
+  // |S|: 0 keeps the model config's own layer set ("default" in the recipe); 1 the final layer.
+  int64_t layers = 0;
+  model::IntegrationKind integration = model::IntegrationKind::kIdle;
+  model::QaLevel qa_level = model::QaLevel::kFundamentalEgo;
+  // Fresh stage-1 / stage-2 models' config (model YAML, resolved); "" the tiny one of the role.
+  std::string infra_model_config, ego_model_config;
+};
+
+// The recipe's variant block (an absent block: the defaults). Unknown keys and values are
+// errors naming the file and "variant.<key>".
+RecipeVariant loadRecipeVariant(const std::string& path);
+// A model config made that variant (its role's part of it: infrastructure latent, layers and
+// qa_level; ego integration), finalized. Errors name `source` (a layer count the backbone
+// cannot give, ...).
+void applyRecipeVariant(const RecipeVariant& variant, model::DhVlmConfig& config, const std::string& source);
 // Learning rate at optimiser step `step` (0-based): linear warm-up from lr / warmup to lr over
 // warmup_steps, then cosine from lr down to lr * min_lr_ratio at `steps`.
 double learningRateAt(const StageConfig& config, int64_t step);

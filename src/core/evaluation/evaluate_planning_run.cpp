@@ -163,6 +163,10 @@ Models loadModels(const EvaluatePlanningOptions& o, RunInfo& info)
     m.ego->setGuidanceSource(m.infra->fingerprint(), m.infra->config().hla.layers);
   }
   info.params = parameterCounts(m.infra.get(), m.ego.get());
+  if (m.infra)
+    info.infra_variant = model::variantSummary(m.infra->config());
+  if (m.ego)
+    info.ego_variant = model::variantSummary(m.ego->config());
   return m;
 }
 
@@ -212,17 +216,19 @@ EvaluatePlanningResult runEvaluatePlanning(const EvaluatePlanningOptions& o)
     throw Error(info.source, "split", "no samples in split '" + o.split + "'");
   info.split = header.split;
   info.queries = header.queries;
-  info.ratio = o.ratio;
   info.encoding = model::encodingName(o.encoding);
   info.max_guidance_age_s = o.max_guidance_age_s;
 
   // ---- models
   const Models m = loadModels(o, info);
+  // Ratio 0: the ratio the ego folder was trained at (its variant; 5 for a folder without one).
+  const int ratio = o.ratio > 0 ? o.ratio : (m.ego ? m.ego->config().variant.ratio : 5);
+  info.ratio = ratio;
 
   // ---- evaluation
   EvaluatorOptions eo;
   eo.modes = o.modes;
-  eo.ratio = o.ratio;
+  eo.ratio = ratio;
   eo.encoding = o.encoding;
   eo.max_guidance_age_s = o.max_guidance_age_s;
   eo.advice_max_tokens = o.advice_tokens;

@@ -164,6 +164,15 @@ std::string markdownReport(const EvaluationReport& rep, const RunInfo& info)
   if (!info.queries.empty())
     o << ", " << info.queries << " queries";
   o << "), " << rep.samples << " samples in " << rep.sequences << " sequences\n\n";
+  if (!info.infra_variant.empty() || !info.ego_variant.empty())
+  {
+    o << "Models:";
+    if (!info.infra_variant.empty())
+      o << " " << info.infra_model << " (" << info.infra_variant << ")";
+    if (!info.ego_variant.empty())
+      o << (info.infra_variant.empty() ? " " : "; ") << info.ego_model << " (" << info.ego_variant << ")";
+    o << ".\n\n";
+  }
   o << "ratio " << info.ratio << ":1, guidance " << info.encoding << ", max guidance age " << info.max_guidance_age_s
     << " s. L2 in m (value at t); collision rate in % (UniV2X protocol: vehicles and riders rasterised at 0.5 m, "
        "axis-aligned ego box; frames whose ground-truth future collides not counted); bits/s = all guidance "
@@ -279,6 +288,8 @@ nlohmann::json jsonReport(const EvaluationReport& rep, const RunInfo& info)
   j["queries"] = info.queries;
   j["infra_model"] = info.infra_model;
   j["ego_model"] = info.ego_model;
+  j["infra_variant"] = info.infra_variant;
+  j["ego_variant"] = info.ego_variant;
   j["ratio"] = info.ratio;
   j["encoding"] = info.encoding;
   j["max_guidance_age_s"] = info.max_guidance_age_s;

@@ -39,6 +39,42 @@ YAML::Node child(const YAML::Node& n, const char* key)
   return n.IsMap() ? n[key] : YAML::Node();
 }
 
+// The variant block (keys in the header); absent: the full method.
+void readVariant(const YAML::Node& v, const std::string& path, DhVlmConfig& c)
+{
+  if (!v || v.IsNull())
+    return;
+  if (!v.IsMap())
+    throw Error(path, "variant", "must be a mapping");
+  const bool infra = c.role == Role::kInfrastructure;
+  for (const auto& kv : v)
+  {
+    const std::string key = kv.first.as<std::string>();
+    const std::string field = "variant." + key;
+    try
+    {
+      if (infra && key == "latent")
+        c.variant.latent = parseLatentKind(get<std::string>(kv.second, path, field, ""));
+      else if (infra && key == "qa_level")
+        c.variant.qa_level = parseQaLevel(get<std::string>(kv.second, path, field, ""));
+      else if (!infra && key == "integration")
+        c.variant.integration = parseIntegrationKind(get<std::string>(kv.second, path, field, ""));
+      else if (!infra && key == "guidance_latent")
+        c.variant.guidance_latent = parseLatentKind(get<std::string>(kv.second, path, field, ""));
+      else if (!infra && key == "ratio")
+        c.variant.ratio = get<int>(kv.second, path, field, 5);
+      else
+        throw Error(path, field, std::string("unknown key for the ") + roleName(c.role) + " role");
+    }
+    catch (const Error& e)
+    {
+      if (e.file() == path)
+        throw;
+      throw Error(path, field, e.what());
+    }
+  }
+}
+
 std::string resolve(const std::string& source, const std::string& p)
 {
   if (p.empty())
@@ -48,6 +84,52 @@ std::string resolve(const std::string& source, const std::string& p)
 }
 
 }  // namespace
+
+const char* qaLevelName(QaLevel level)
+{
+  switch (level)
+  {
+    case QaLevel::kNone:
+      return "none";
+    case QaLevel::kFundamental:
+      return "fundamental";
+    case QaLevel::kFundamentalEgo:
+      break;
+  }
+  return "fundamental+ego";
+}
+
+QaLevel parseQaLevel(const std::string& name)
+{
+  for (QaLevel l : {QaLevel::kNone, QaLevel::kFundamental, QaLevel::kFundamentalEgo})
+    if (name == qaLevelName(l))
+      return l;
+  throw Error("", "qa_level", "unknown level '" + name + "' (none, fundamental or fundamental+ego)");
+}
+
+bool qaTypeInLevel(const std::string& type, QaLevel level)
+{
+  static const char* const kFundamentalTypes[] = {"scene_description", "traffic_rules", "presence", "counting"};
+  if (level == QaLevel::kNone)
+    return false;
+  if (level == QaLevel::kFundamentalEgo)
+    return true;
+  for (const char* t : kFundamentalTypes)
+    if (type == t)
+      return true;
+  return false;
+}
+
+std::string variantSummary(const DhVlmConfig& c)
+{
+  const VariantConfig& v = c.variant;
+  if (c.role == Role::kInfrastructure)
+    return std::string("infrastructure latent=") + latentKindName(v.latent) +
+           " layers=" + std::to_string(c.hla.layers.size()) + " qa_level=" + qaLevelName(v.qa_level);
+  return std::string("ego integration=") + integrationKindName(v.integration) +
+         " guidance_latent=" + latentKindName(v.guidance_latent) +
+         " guidance_layers=" + std::to_string(c.guidance_layers.size()) + " ratio=" + std::to_string(v.ratio);
+}
 
 std::vector<int64_t> defaultLayerSet(int64_t num_layers, int64_t count)
 {
@@ -82,6 +164,10 @@ void DhVlmConfig::finalize(const std::string& source)
     throw Error(source, "prompt.max_lanes", "negative");
   if (projector_hidden < 0)
     throw Error(source, "projector_hidden", "negative");
+  if (variant.ratio < 1)
+    throw Error(source, "variant.ratio", "must be >= 1");
+  hla.kind = variant.latent;
+  idle.kind = variant.integration;
   try
   {
     if (role == Role::kInfrastructure)
@@ -154,8 +240,24 @@ DhVlmConfig loadDhVlmConfig(const std::string& path)
     c.hla.layers = defaultLayerSet(c.llm.num_hidden_layers);
   else if (layers.IsScalar() && layers.as<std::string>() == "final")
     c.hla.layers = {c.llm.num_hidden_layers - 1};
+  else if (layers.IsScalar())
+  {
+    const int64_t count = get<int64_t>(layers, path, "hla.layers", 0);
+    if (count < 1)
+      throw Error(path, "hla.layers", "a layer count must be >= 1, got " + std::to_string(count));
+    c.hla.layers = count == 1 ? std::vector<int64_t>{c.llm.num_hidden_layers - 1}
+                              : defaultLayerSet(c.llm.num_hidden_layers, count);
+    if (static_cast<int64_t>(c.hla.layers.size()) != count)
+      throw Error(path, "hla.layers",
+                  std::to_string(count) + " layers asked, the backbone has " +
+                      std::to_string(c.llm.num_hidden_layers - 1) + " to choose from");
+  }
   else
     c.hla.layers = get<std::vector<int64_t>>(layers, path, "hla.layers", {});
+  c.hla.mlp_hidden = get<int64_t>(child(hla, "mlp_hidden"), path, "hla.mlp_hidden", 0);
+  readVariant(n["variant"], path, c);
+  if (c.variant.latent == LatentKind::kMlp && c.role == Role::kInfrastructure)
+    c.hla.layers = {c.llm.num_hidden_layers - 1};  // w/o HLA reads the final layer
   c.hla.num_latents = get<int64_t>(child(hla, "latents"), path, "hla.latents", 1);
   const YAML::Node t = n["temporal"];
   c.temporal.window = get<int64_t>(child(t, "window"), path, "temporal.window", 5);
@@ -201,14 +303,22 @@ void saveDhVlmConfig(const DhVlmConfig& c, const std::string& path, const std::s
   e << YAML::Key << "projector_hidden" << YAML::Value << c.projector_hidden;
   if (c.role == Role::kInfrastructure)
   {
+    e << YAML::Key << "variant" << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key << "latent" << YAML::Value
+      << latentKindName(c.variant.latent) << YAML::Key << "qa_level" << YAML::Value << qaLevelName(c.variant.qa_level)
+      << YAML::EndMap;
     e << YAML::Key << "hla" << YAML::Value << YAML::BeginMap << YAML::Key << "layers" << YAML::Value << YAML::Flow
-      << c.hla.layers << YAML::Key << "latents" << YAML::Value << c.hla.num_latents << YAML::EndMap;
+      << c.hla.layers << YAML::Key << "latents" << YAML::Value << c.hla.num_latents << YAML::Key << "mlp_hidden"
+      << YAML::Value << c.hla.mlp_hidden << YAML::EndMap;
     e << YAML::Key << "temporal" << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key << "window" << YAML::Value
       << c.temporal.window << YAML::Key << "max_age" << YAML::Value << c.temporal.max_age << YAML::EndMap;
     e << YAML::Key << "advice_max_tokens" << YAML::Value << c.advice_max_tokens;
   }
   else
   {
+    e << YAML::Key << "variant" << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key << "integration"
+      << YAML::Value << integrationKindName(c.variant.integration) << YAML::Key << "guidance_latent" << YAML::Value
+      << latentKindName(c.variant.guidance_latent) << YAML::Key << "ratio" << YAML::Value << c.variant.ratio
+      << YAML::EndMap;
     e << YAML::Key << "idle" << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key << "heads" << YAML::Value
       << c.idle.num_heads << YAML::Key << "mlp_hidden" << YAML::Value << c.idle.mlp_hidden << YAML::Key
       << "guidance_dim" << YAML::Value << c.idle.infra_hidden << YAML::Key << "guidance_tokens" << YAML::Value

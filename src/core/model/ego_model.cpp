@@ -53,6 +53,14 @@ void EgoModel::setGuidanceSource(const std::string& fingerprint, const std::vect
   config_.guidance_layers = layers;
 }
 
+void EgoModel::setTrainedVariant(LatentKind guidance_latent, int ratio)
+{
+  if (ratio < 1)
+    throw Error(config_.name, "variant.ratio", "must be >= 1");
+  config_.variant.guidance_latent = guidance_latent;
+  config_.variant.ratio = ratio;
+}
+
 GuidanceDecodeResult EgoModel::decode(const LatentGuidance& msg) const
 {
   return decodeGuidance(msg, guidanceExpectation());

@@ -139,8 +139,18 @@ std::string modelFingerprint(const nn::ModelConfig& llm, const Hla& hla, const T
   f.addInt("hla.hidden", hla.config().hidden);
   f.addInts("hla.layers", hla.config().layers);
   f.addInt("hla.num_latents", hla.config().num_latents);
-  f.addTensor("hla.queries", hla.queries());
-  f.addTensor("hla.layer_logits", hla.layerLogits());
+  if (hla.config().kind == LatentKind::kMlp)
+  {
+    // The full method's fields stay exactly as they were, so its fingerprints do not change.
+    f.addText("hla.kind", latentKindName(LatentKind::kMlp));
+    for (const char* name : {"hla.mlp.fc1.weight", "hla.mlp.fc1.bias", "hla.mlp.fc2.weight", "hla.mlp.fc2.bias"})
+      f.addTensor(name, hla.mlpWeight(name));
+  }
+  else
+  {
+    f.addTensor("hla.queries", hla.queries());
+    f.addTensor("hla.layer_logits", hla.layerLogits());
+  }
   f.addInt("temporal.hidden", temporal.config().hidden);
   f.addInt("temporal.window", temporal.config().window);
   f.addInt("temporal.max_age", temporal.config().max_age);

@@ -3,14 +3,34 @@
 
 #include <limits>
 
+#include <torch/nn/functional.h>
+
 #include "dh_vlm/common/error.h"
 
 namespace dh_vlm
 {
 namespace model
 {
+const char* latentKindName(LatentKind kind)
+{
+  return kind == LatentKind::kMlp ? "mlp" : "hla";
+}
+
+LatentKind parseLatentKind(const std::string& name)
+{
+  if (name == "hla")
+    return LatentKind::kHla;
+  if (name == "mlp")
+    return LatentKind::kMlp;
+  throw Error("", "latent", "unknown kind '" + name + "' (hla or mlp)");
+}
+
 void HlaConfig::validate(int64_t num_layers) const
 {
+  if (mlp_hidden < 0)
+    throw Error("", "hla.mlp_hidden", "must be >= 0 (0: the LLM width), got " + std::to_string(mlp_hidden));
+  if (kind == LatentKind::kMlp && layers.size() != 1)
+    throw Error("", "hla.layers", "the MLP latent (w/o HLA) reads one layer, got " + std::to_string(layers.size()));
   if (hidden <= 0)
     throw Error("", "hla.hidden", "must be positive, got " + std::to_string(hidden));
   if (num_latents <= 0)
@@ -32,6 +52,16 @@ void HlaConfig::validate(int64_t num_layers) const
 Hla::Hla(const HlaConfig& config, HeadWeights& weights) : config_(config)
 {
   config_.validate();
+  if (config_.kind == LatentKind::kMlp)
+  {
+    const int64_t h = config_.hidden, d = config_.mlp_hidden > 0 ? config_.mlp_hidden : h,
+                  out = config_.num_latents * h;
+    fc1_w_ = weights.declare("hla.mlp.fc1.weight", {d, h});
+    fc1_b_ = weights.declare("hla.mlp.fc1.bias", {d}, HeadInit::Zeros);
+    fc2_w_ = weights.declare("hla.mlp.fc2.weight", {out, d});
+    fc2_b_ = weights.declare("hla.mlp.fc2.bias", {out}, HeadInit::Zeros);
+    return;
+  }
   // M > 1 queries that start equal pool the same vector, get the same gradient and stay equal:
   // they start as small distinct draws instead (scores ~ 0, so still close to the mean).
   queries_ = weights.declare("hla.queries", {config_.num_latents, config_.hidden},
@@ -41,7 +71,38 @@ Hla::Hla(const HlaConfig& config, HeadWeights& weights) : config_(config)
 
 torch::Tensor Hla::alpha() const
 {
+  if (config_.kind == LatentKind::kMlp)
+    return torch::ones({1});
   return torch::softmax(layer_logits_, 0);
+}
+
+const torch::Tensor& Hla::mlpWeight(const std::string& name) const
+{
+  if (config_.kind == LatentKind::kMlp)
+  {
+    if (name == "hla.mlp.fc1.weight")
+      return fc1_w_;
+    if (name == "hla.mlp.fc1.bias")
+      return fc1_b_;
+    if (name == "hla.mlp.fc2.weight")
+      return fc2_w_;
+    if (name == "hla.mlp.fc2.bias")
+      return fc2_b_;
+  }
+  throw Error("", "hla: " + name, "not a weight of this latent module");
+}
+
+HlaOutput Hla::mlpPool(const torch::Tensor& final_states, const torch::Tensor& valid) const
+{
+  namespace F = torch::nn::functional;
+  const int64_t b = final_states.size(0), t = final_states.size(1);
+  const torch::Tensor w = valid.to(torch::kFloat32);                                      // [B, T]
+  const torch::Tensor beta = w / w.sum(1, true);                                          // [B, T] (rows have a valid token)
+  const torch::Tensor h = torch::where(valid.unsqueeze(-1), final_states, 0.0);          // [B, T, H]: NaN padding cannot leak
+  const torch::Tensor pooled = torch::matmul(beta.unsqueeze(1), h).squeeze(1);           // [B, H]
+  const torch::Tensor z = F::linear(torch::gelu(F::linear(pooled, fc1_w_, fc1_b_)), fc2_w_, fc2_b_);  // [B, M * H]
+  return {z.view({b, config_.num_latents, config_.hidden}), alpha(),
+          beta.view({b, 1, 1, t}).expand({b, 1, config_.num_latents, t}).contiguous()};  // beta [B, 1, M, T]
 }
 
 namespace
@@ -83,6 +144,8 @@ HlaOutput Hla::forward(const torch::Tensor& states, const torch::Tensor& valid) 
     v = torch::ones({states.size(0), states.size(2)}, torch::kBool);
   if (states.size(2) == 0 || !v.any(1).all().item<bool>())
     throw Error("", "hla: valid", "a batch row has no valid token to pool");
+  if (config_.kind == LatentKind::kMlp)
+    return mlpPool(layer_states.front(), v);
   return pool(layer_states, v, queries_, alpha());
 }
 
@@ -109,6 +172,8 @@ HlaOutput Hla::forward(const std::map<int64_t, torch::Tensor>& taps, const torch
     v = torch::ones({b, t}, torch::kBool);
   if (t == 0 || !v.any(1).all().item<bool>())
     throw Error("", "hla: valid", "a batch row has no valid token to pool");
+  if (config_.kind == LatentKind::kMlp)
+    return mlpPool(layer_states.front(), v);
   return pool(layer_states, v, queries_, alpha());
 }
 

@@ -13,6 +13,20 @@ namespace model
 {
 namespace F = torch::nn::functional;
 
+const char* integrationKindName(IntegrationKind kind)
+{
+  return kind == IntegrationKind::kMlp ? "mlp" : "idle";
+}
+
+IntegrationKind parseIntegrationKind(const std::string& name)
+{
+  if (name == "idle")
+    return IntegrationKind::kIdle;
+  if (name == "mlp")
+    return IntegrationKind::kMlp;
+  throw Error("", "integration", "unknown kind '" + name + "' (idle or mlp)");
+}
+
 void IdleConfig::validate() const
 {
   if (ego_hidden <= 0)
@@ -42,10 +56,21 @@ QueryProjectorConfig adapterConfig(const IdleConfig& c)
 }
 }  // namespace
 
-Idle::Idle(const IdleConfig& config, HeadWeights& weights)
-    : config_(config), adapter_(adapterConfig(config), weights, "idle.adapter")
+Idle::Idle(const IdleConfig& config, HeadWeights& weights) : config_(config)
 {
+  config_.validate();
   const int64_t he = config_.ego_hidden, d = config_.mlp_hidden > 0 ? config_.mlp_hidden : he;
+  if (config_.kind == IntegrationKind::kMlp)
+  {
+    mlp_fc1_w_ = weights.declare("idle.mlp.fc1.weight", {d, he + config_.infra_hidden});
+    mlp_fc1_b_ = weights.declare("idle.mlp.fc1.bias", {d}, HeadInit::Zeros);
+    mlp_fc2_w_ = weights.declare("idle.mlp.fc2.weight", {he, d}, HeadInit::Zeros);
+    mlp_fc2_b_ = weights.declare("idle.mlp.fc2.bias", {he}, HeadInit::Zeros);
+    return;
+  }
+  // Declaration order as before the variants (the adapter first): fresh weights are seeded by
+  // declaration order.
+  adapter_ = std::make_shared<const QueryProjector>(adapterConfig(config_), weights, "idle.adapter");
   veh_fc1_w_ = weights.declare("idle.veh_mlp.fc1.weight", {d, he});
   veh_fc1_b_ = weights.declare("idle.veh_mlp.fc1.bias", {d}, HeadInit::Zeros);
   veh_fc2_w_ = weights.declare("idle.veh_mlp.fc2.weight", {he, d});
@@ -68,7 +93,9 @@ torch::Tensor Idle::vehicleLatent(const torch::Tensor& states) const
 
 torch::Tensor Idle::adapt(const torch::Tensor& z_inf) const
 {
-  return adapter_.forward(checkShape(z_inf, "idle", "z_inf", {-1, -1, config_.infra_hidden}));  // [B, M, He]
+  if (!adapter_)
+    throw Error("", "idle", "the MLP integration (w/o IDLE) has no guidance adapter");
+  return adapter_->forward(checkShape(z_inf, "idle", "z_inf", {-1, -1, config_.infra_hidden}));  // [B, M, He]
 }
 
 torch::Tensor Idle::crossAttention(const torch::Tensor& queries, const torch::Tensor& keys,
@@ -102,6 +129,8 @@ torch::Tensor Idle::crossAttention(const torch::Tensor& queries, const torch::Te
 IdleOutput Idle::forward(const torch::Tensor& states, const torch::Tensor& z_inf,
                          const torch::Tensor& guidance_valid) const
 {
+  if (config_.kind == IntegrationKind::kMlp)
+    return mlpForward(states, z_inf, guidance_valid);
   IdleOutput out;
   out.z_veh = vehicleLatent(states);  // [B, P, He]
   out.guidance = adapt(z_inf);        // [B, M, He]
@@ -109,6 +138,29 @@ IdleOutput Idle::forward(const torch::Tensor& states, const torch::Tensor& z_inf
     throw Error("", "idle: z_inf",
                 "batch " + std::to_string(z_inf.size(0)) + ", states have " + std::to_string(states.size(0)));
   out.refined = out.z_veh + crossAttention(out.z_veh, out.guidance, guidance_valid, &out.attention);
+  return out;
+}
+
+IdleOutput Idle::mlpForward(const torch::Tensor& states, const torch::Tensor& z_inf,
+                            const torch::Tensor& guidance_valid) const
+{
+  const torch::Tensor s = checkShape(states, "idle", "states", {-1, -1, config_.ego_hidden});
+  const torch::Tensor g = checkShape(z_inf, "idle", "z_inf", {states.size(0), -1, config_.infra_hidden});
+  const int64_t b = s.size(0), p = s.size(1), m = g.size(1);
+  torch::Tensor valid = guidance_valid;
+  checkMask(valid, "idle", "guidance_valid", b, m);
+  if (!valid.defined())
+    valid = torch::ones({b, m}, torch::kBool);
+  const torch::Tensor w = valid.to(torch::kFloat32);                          // [B, M]
+  const torch::Tensor has = valid.any(1).to(torch::kFloat32);                 // [B]
+  const torch::Tensor count = w.sum(1, true).clamp_min(1.0);                  // [B, 1]
+  const torch::Tensor gz = torch::where(valid.unsqueeze(-1), g, 0.0);         // [B, M, Hi]: masked rows cannot leak
+  const torch::Tensor mean = gz.sum(1) / count;                               // [B, Hi]
+  const torch::Tensor x = torch::cat({s, mean.unsqueeze(1).expand({b, p, config_.infra_hidden})}, -1);  // [B, P, He + Hi]
+  const torch::Tensor delta = F::linear(torch::gelu(F::linear(x, mlp_fc1_w_, mlp_fc1_b_)), mlp_fc2_w_, mlp_fc2_b_);
+  IdleOutput out;
+  out.z_veh = s;
+  out.refined = s + delta * has.view({b, 1, 1});  // [B, P, He]
   return out;
 }
 

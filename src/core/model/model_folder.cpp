@@ -73,6 +73,28 @@ std::unique_ptr<Model> fresh(DhVlmConfig c, const std::string& llm_dir, uint64_t
   return m;
 }
 
+template <typename Model>
+std::unique_ptr<Model> rehead(std::unique_ptr<Model> old, DhVlmConfig c, uint64_t seed)
+{
+  if (c.role != old->config().role)
+    throw Error(c.name, "role", "a re-headed model keeps its role");
+  if (!old->hasWeights())
+    throw Error(c.name, "backbone", "already moved into an inference plan");
+  c.finalize(c.name);
+  text::Tokenizer tok = text::Tokenizer::fromFile(c.tokenizer);
+  auto m = std::make_unique<Model>(std::move(c), std::move(old->weights()), std::move(tok));
+  m->initRandomHeads(seed);
+  torch::NoGradGuard no_grad;
+  const auto& from = old->heads().tensors();
+  for (const auto& [name, t] : m->heads().tensors())
+  {
+    const auto it = from.find(name);
+    if (it != from.end() && it->second.sizes() == t.sizes())
+      t.copy_(it->second);  // the registry's own tensor: the model's members see it
+  }
+  return m;
+}
+
 int64_t setHeads(HeadWeights& h, const std::string& regex, bool on)
 {
   return h.setTrainable(regex, on);
@@ -124,6 +146,16 @@ std::unique_ptr<EgoModel> newEgoModel(DhVlmConfig config, const std::string& llm
                                       torch::ScalarType storage)
 {
   return fresh<EgoModel>(std::move(config), llm_dir, seed, storage);
+}
+
+std::unique_ptr<InfraModel> reheadInfraModel(std::unique_ptr<InfraModel> model, DhVlmConfig config, uint64_t seed)
+{
+  return rehead<InfraModel>(std::move(model), std::move(config), seed);
+}
+
+std::unique_ptr<EgoModel> reheadEgoModel(std::unique_ptr<EgoModel> model, DhVlmConfig config, uint64_t seed)
+{
+  return rehead<EgoModel>(std::move(model), std::move(config), seed);
 }
 
 std::vector<torch::Tensor> applyTrainingStage(TrainingStage stage, InfraModel* infra, EgoModel* ego)

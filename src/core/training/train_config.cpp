@@ -2,6 +2,7 @@
 #include "dh_vlm/training/train_config.h"
 
 #include <cmath>
+#include <filesystem>
 #include <functional>
 #include <map>
 
@@ -55,11 +56,30 @@ void StageConfig::validate(const std::string& source) const
       throw Error(source, b + "qa_repeat." + kv.first, "must be >= 1");
 }
 
-StageConfig loadStageConfig(const std::string& path, int stage)
+namespace
 {
-  StageConfig c;
-  c.stage = stage;
+constexpr int kMaxBaseDepth = 8;  // a chain of base recipes longer than this is taken for a cycle
+
+// The recipe a recipe builds on (its "base" key, relative to it), "" when none.
+std::string baseOf(const YAML::Node& root, const std::string& path, int depth)
+{
+  const YAML::Node b = root["base"];
+  if (!b || b.IsNull())
+    return "";
+  if (!b.IsScalar())
+    throw Error(path, "base", "must be the path of a recipe");
+  if (depth >= kMaxBaseDepth)
+    throw Error(path, "base", "more than " + std::to_string(kMaxBaseDepth) + " nested base recipes (a cycle?)");
+  const std::filesystem::path p(b.as<std::string>());
+  return p.is_absolute() ? p.string() : (std::filesystem::path(path).parent_path() / p).lexically_normal().string();
+}
+
+void readStageBlock(const std::string& path, int stage, StageConfig& c, int depth)
+{
   const YAML::Node root = nn::loadYamlMapping(path);
+  const std::string base = baseOf(root, path, depth);
+  if (!base.empty())
+    readStageBlock(base, stage, c, depth + 1);
   const std::string block = "stage" + std::to_string(stage);
   const YAML::Node n = root[block];
   if (n && !n.IsNull())
@@ -121,8 +141,111 @@ StageConfig loadStageConfig(const std::string& path, int stage)
       }
     }
   }
+}
+
+void readVariantBlock(const std::string& path, RecipeVariant& r, int depth)
+{
+  const YAML::Node root = nn::loadYamlMapping(path);
+  const std::string base = baseOf(root, path, depth);
+  if (!base.empty())
+    readVariantBlock(base, r, depth + 1);
+  const YAML::Node v = root["variant"];
+  if (!v || v.IsNull())
+    return;
+  if (!v.IsMap())
+    throw Error(path, "variant", "must be a mapping");
+  const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  for (const auto& kv : v)
+  {
+    const std::string key = kv.first.as<std::string>();
+    const std::string field = "variant." + key;
+    try
+    {
+      if (!kv.second.IsScalar())
+        throw Error(path, field, "must be a scalar");
+      const std::string value = kv.second.as<std::string>();
+      if (key == "latent")
+        r.latent = model::parseLatentKind(value);
+      else if (key == "integration")
+        r.integration = model::parseIntegrationKind(value);
+      else if (key == "qa_level")
+        r.qa_level = model::parseQaLevel(value);
+      else if (key == "layers")
+      {
+        if (value == "default")
+          r.layers = 0;
+        else if (value == "final")
+          r.layers = 1;
+        else
+        {
+          r.layers = kv.second.as<int64_t>();
+          if (r.layers < 1)
+            throw Error(path, field, "a layer count must be >= 1 (or default, final)");
+        }
+      }
+      else if (key == "infra_model_config" || key == "ego_model_config")
+      {
+        const std::filesystem::path p(value);
+        (key == "infra_model_config" ? r.infra_model_config : r.ego_model_config) =
+            p.is_absolute() ? value : (dir / p).lexically_normal().string();
+      }
+      else
+        throw Error(path, field,
+                    "unknown key (latent, layers, integration, qa_level, infra_model_config, ego_model_config)");
+    }
+    catch (const YAML::Exception& e)
+    {
+      throw Error(path, field, std::string("bad value: ") + e.what());
+    }
+    catch (const Error& e)
+    {
+      if (e.file() == path)
+        throw;
+      throw Error(path, field, e.what());
+    }
+  }
+}
+}  // namespace
+
+StageConfig loadStageConfig(const std::string& path, int stage)
+{
+  StageConfig c;
+  c.stage = stage;
+  readStageBlock(path, stage, c, 0);
   c.validate(path);
   return c;
+}
+
+RecipeVariant loadRecipeVariant(const std::string& path)
+{
+  RecipeVariant r;
+  readVariantBlock(path, r, 0);
+  if (r.latent == model::LatentKind::kMlp && r.layers > 1)
+    throw Error(path, "variant.layers", "the MLP latent (w/o HLA) reads the final layer only");
+  return r;
+}
+
+void applyRecipeVariant(const RecipeVariant& r, model::DhVlmConfig& c, const std::string& source)
+{
+  if (c.role == model::Role::kInfrastructure)
+  {
+    c.variant.latent = r.latent;
+    c.variant.qa_level = r.qa_level;
+    const int64_t n = c.llm.num_hidden_layers;
+    if (r.latent == model::LatentKind::kMlp || r.layers == 1)
+      c.hla.layers = {n - 1};
+    else if (r.layers > 1)
+    {
+      c.hla.layers = model::defaultLayerSet(n, r.layers);
+      if (static_cast<int64_t>(c.hla.layers.size()) != r.layers)
+        throw Error(source, "variant.layers",
+                    std::to_string(r.layers) + " layers asked, the backbone has " + std::to_string(n - 1) +
+                        " to choose from");
+    }
+  }
+  else
+    c.variant.integration = r.integration;
+  c.finalize(source);
 }
 
 double learningRateAt(const StageConfig& c, int64_t step)

@@ -69,6 +69,15 @@ model::DhVlmConfig configFor(const std::string& path, const std::string& tokeniz
   return c;
 }
 
+// The QA pairs of a stage-1 level (model::qaTypeInLevel).
+std::vector<QaItem> qaOfLevel(std::vector<QaItem> items, model::QaLevel level)
+{
+  items.erase(std::remove_if(items.begin(), items.end(),
+                             [&](const QaItem& q) { return !model::qaTypeInLevel(q.type, level); }),
+              items.end());
+  return items;
+}
+
 // The models a stage trains: fresh, from a folder, or (stage 3) both stages' outputs.
 struct StageModels
 {
@@ -76,36 +85,55 @@ struct StageModels
   std::unique_ptr<model::EgoModel> ego;
 };
 
-StageModels stageModels(const TrainDhvlmOptions& o)
+// A fresh model of the recipe's variant.
+model::DhVlmConfig freshConfig(const TrainDhvlmOptions& o, const RecipeVariant& v, const std::string& recipe_config,
+                               const std::string& fallback)
+{
+  model::DhVlmConfig c = configFor(o.model_config.empty() ? recipe_config : o.model_config, o.tokenizer, fallback);
+  applyRecipeVariant(v, c, o.config);
+  return c;
+}
+
+StageModels stageModels(const TrainDhvlmOptions& o, const RecipeVariant& v)
 {
   StageModels m;
   if (o.stage == 1)
     m.infra = o.init.empty()
-                  ? model::newInfraModel(configFor(o.model_config, o.tokenizer, "config/models/dhvlm-infra-tiny.yaml"),
-                                         o.llm, o.seed)
+                  ? model::newInfraModel(freshConfig(o, v, v.infra_model_config, "config/models/dhvlm-infra-tiny.yaml"), o.llm, o.seed)
                   : model::loadInfraModel(o.init);
   else if (o.stage == 2)
-    m.ego = o.init.empty()
-                ? model::newEgoModel(configFor(o.model_config, o.tokenizer, "config/models/dhvlm-ego-tiny.yaml"), o.llm,
-                                     o.seed)
-                : model::loadEgoModel(o.init);
+    m.ego = o.init.empty() ? model::newEgoModel(freshConfig(o, v, v.ego_model_config, "config/models/dhvlm-ego-tiny.yaml"), o.llm, o.seed)
+                           : model::loadEgoModel(o.init);
   else
   {
     if (o.infra_dir.empty() || o.ego_dir.empty())
       throw Error("", "stage 3 models", "stage 3 needs both model folders");
     m.infra = model::loadInfraModel(o.infra_dir);
     m.ego = model::loadEgoModel(o.ego_dir);
+    // The modules stage 3 trains (HLA or its MLP, IDLE or its MLP) are made here as the recipe
+    // says, over the stage-1 / stage-2 backbones and their trained heads: one pair of stage-1 and
+    // stage-2 models serves every latent and integration variant.
+    model::DhVlmConfig ic = m.infra->config();
+    applyRecipeVariant(v, ic, o.config);
+    ic.variant.qa_level = m.infra->config().variant.qa_level;  // what stage 1 trained on
+    if (ic.hla.kind != m.infra->config().hla.kind || ic.hla.layers != m.infra->config().hla.layers)
+      m.infra = model::reheadInfraModel(std::move(m.infra), ic, o.seed);
+    model::DhVlmConfig ec = m.ego->config();
+    applyRecipeVariant(v, ec, o.config);
+    if (ec.idle.kind != m.ego->config().idle.kind)
+      m.ego = model::reheadEgoModel(std::move(m.ego), ec, o.seed);
     initPlanningQuery(*m.ego);
   }
   return m;
 }
 
 // The trained models' folders under OUT.
-void saveModels(const TrainDhvlmOptions& o, const StageModels& m)
+void saveModels(const TrainDhvlmOptions& o, const StageModels& m, const StageConfig& sc)
 {
   if (o.stage == 3)
   {
     m.ego->setGuidanceSource(m.infra->fingerprint(), m.infra->config().hla.layers);
+    m.ego->setTrainedVariant(m.infra->config().variant.latent, sc.ratio);
     model::saveModelFolder(*m.infra, o.out + "/infra");
     model::saveModelFolder(*m.ego, o.out + "/ego");
   }
@@ -129,6 +157,7 @@ TrainDhvlmResult runTrainDhvlm(const TrainDhvlmOptions& o, std::ostream& out, st
   if (o.stage < 1 || o.stage > 3 || o.config.empty() || o.out.empty())
     throw Error("", "stage, config and output folder", "required for training");
   StageConfig sc = loadStageConfig(o.config, o.stage);
+  const RecipeVariant variant = loadRecipeVariant(o.config);
   if (o.steps > 0)
   {
     sc.steps = o.steps;
@@ -141,17 +170,28 @@ TrainDhvlmResult runTrainDhvlm(const TrainDhvlmOptions& o, std::ostream& out, st
   StageInputs in;
   in.train = &train;
   in.val = val.get();
-  if (o.stage == 1)
+  if (o.stage == 1 && variant.qa_level != model::QaLevel::kNone)
   {
     if (o.qa.empty())
       throw Error("", "QA set", "stage 1 needs the QA set");
-    qa_items = loadQa(o.qa, train);
+    qa_items = qaOfLevel(loadQa(o.qa, train), variant.qa_level);
     if (!o.val_qa.empty() && val)
-      val_qa_items = loadQa(o.val_qa, *val);
+      val_qa_items = qaOfLevel(loadQa(o.val_qa, *val), variant.qa_level);
+    if (variant.qa_level != model::QaLevel::kNone && qa_items.empty())
+      throw Error(o.qa, "QA set", std::string("no pair of level ") + model::qaLevelName(variant.qa_level));
     in.qa = &qa_items;
     in.val_qa = &val_qa_items;
   }
-  const StageModels m = stageModels(o);
+  const StageModels m = stageModels(o, variant);
+  if (o.stage == 1 && variant.qa_level == model::QaLevel::kNone)
+  {
+    // Table 3's "no QA": the infrastructure model goes to stage 3 as made, without stage 1.
+    saveModels(o, m, sc);
+    result.complete = true;
+    out << "train_dhvlm: stage 1 with qa_level none trains nothing; wrote the fresh model to " << o.out
+        << "/model\n";
+    return result;
+  }
   std::vector<NamedTensor> params =
       stageParameters(static_cast<model::TrainingStage>(o.stage), m.infra.get(), m.ego.get(), sc.train_planner);
   for (const auto& p : params)
@@ -183,7 +223,7 @@ TrainDhvlmResult runTrainDhvlm(const TrainDhvlmOptions& o, std::ostream& out, st
         << " with a checkpoint in " << o.out << "/checkpoint (continue with --resume)\n";
     return result;
   }
-  saveModels(o, m);
+  saveModels(o, m, sc);
   trainer.writeLossCurve();
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   out << "train_dhvlm: stage " << o.stage << " done at step " << trainer.step() << " in " << result.seconds
