@@ -6,8 +6,10 @@
 # (they are independent), stage 3, then the models are copied into the repository and
 # evaluate_planning scores them on the test split.
 #
-#   scripts/train_default_models.sh [--work DIR] [--models DIR] [--no-eval] [--data-only]
+#   scripts/train_default_models.sh [--work DIR] [--models DIR] [--no-eval] [--data-only] [--recipe FILE]
 #
+# --recipe trains another recipe (config/recipes/*.yaml: the paper's ablation variants) instead of
+# config/training/tiny.yaml; give it its own --work and --models folders.
 # --data-only stops after the data and the tokenizer (to prepare them while code changes).
 #
 # Resumable: every step leaves a DIR/<step>.done marker and is skipped once done; a training
@@ -22,13 +24,15 @@ work=${DH_VLM_TRAIN_DIR:-$HOME/.cache/dh_vlm/train_default}
 models=$root/models
 evaluate=1
 data_only=0
+recipe_arg=
 while [ $# -gt 0 ]; do
   case "$1" in
     --work) work=$2; shift 2 ;;
     --models) models=$2; shift 2 ;;
     --no-eval) evaluate=0; shift ;;
     --data-only) data_only=1; shift ;;
-    -h | --help) sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --recipe) recipe_arg=$(cd "$(dirname "$2")" && pwd)/$(basename "$2"); shift 2 ;;
+    -h | --help) sed -n '2,19p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "train_default_models: unknown argument '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -36,7 +40,7 @@ mkdir -p "$work"
 cd "$work"
 # The tools find config/ and models/ of this checkout (common/package_paths.h).
 export DH_VLM_PACKAGE_DIR=$root
-recipe=$root/config/training/tiny.yaml
+recipe=${recipe_arg:-$root/config/training/tiny.yaml}
 
 if [ -n "${DH_VLM_BIN:-}" ]; then
   run() { "$DH_VLM_BIN/$1" "${@:2}"; }

@@ -109,8 +109,7 @@ protected:
     write(dir_ + "/ego.yaml", "name: variants-ego\nrole: ego\nbackbone: ego-llm.yaml\ntokenizer: " + tok +
                                   "\nprompt: {max_agents: 8, max_lanes: 4}\nidle: {heads: 2, guidance_dim: " +
                                   std::to_string(kWidth) +
-                                  ", guidance_tokens: 1}\nactivation: {x_min_m: -20, y_min_m: -20, size_x_m: 40, "
-                                  "size_y_m: 40, resolution_m: 2.0, channels: 4, upsample_stages: 1}\n");
+                                  ", guidance_tokens: 1}\nactivation: {channels: 4}\n");  // the samples' 100 x 100 grid
     // The base recipe: one step per stage, on the tiny configs above.
     write(dir_ + "/base.yaml",
           "variant: {infra_model_config: infra.yaml, ego_model_config: ego.yaml}\n"
@@ -149,7 +148,7 @@ protected:
   }
 
   // A recipe building on base.yaml with `extra` YAML; stage 3 trained; evaluated (cooperative and
-  // ego-only) on the first samples.
+  // ego-only) on the split.
   static EvaluatePlanningResult stage3AndEvaluate(const std::string& name, const std::string& extra)
   {
     write(dir_ + "/" + name + ".yaml", "base: base.yaml\n" + extra);
@@ -160,7 +159,7 @@ protected:
     o.modes = {Mode::kCooperative, Mode::kEgoOnly};
     o.infra_model = out + "/infra";
     o.ego_model = out + "/ego";
-    o.max_samples = 3;
+    o.max_samples = 0;  // all 20: the first frames precede the roadside stream
     return runEvaluatePlanning(o);
   }
 
