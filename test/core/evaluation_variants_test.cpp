@@ -8,9 +8,9 @@
 #include <unistd.h>
 
 #include <cmath>
-#include <functional>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <sstream>
 #include <string>
@@ -35,7 +35,7 @@ namespace
 {
 namespace fs = std::filesystem;
 
-const int64_t kWidth = 32;      // both tiny backbones' width (H_inf = H_ego)
+const int64_t kWidth = 32;       // both tiny backbones' width (H_inf = H_ego)
 const int64_t kInfraDepth = 17;  // 16 intermediate layers: every |S| of Table 5 fits
 
 std::string tmp(const std::string& name)
@@ -55,8 +55,8 @@ void write(const std::string& path, const std::string& text)
 
 std::string backbone(const std::string& name, int64_t layers)
 {
-  return "name: " + name + "\nhidden_size: " + std::to_string(kWidth) + "\nnum_hidden_layers: " +
-         std::to_string(layers) +
+  return "name: " + name + "\nhidden_size: " + std::to_string(kWidth) +
+         "\nnum_hidden_layers: " + std::to_string(layers) +
          "\nnum_attention_heads: 2\nnum_key_value_heads: 1\nintermediate_size: 64\nvocab_size: 1152\n"
          "rope_theta: 1000000.0\nrms_norm_eps: 1.0e-6\ntie_word_embeddings: true\nmax_position_embeddings: 4096\n";
 }
@@ -102,14 +102,14 @@ protected:
     const std::string tok = packagePath("config/models/dhvlm_tokenizer/tokenizer.json");
     write(dir_ + "/infra-llm.yaml", backbone("variants-infra-llm", kInfraDepth));
     write(dir_ + "/ego-llm.yaml", backbone("variants-ego-llm", 2));
-    write(dir_ + "/infra.yaml", "name: variants-infra\nrole: infrastructure\nbackbone: infra-llm.yaml\ntokenizer: " +
-                                    tok +
-                                    "\nprompt: {max_agents: 8, max_lanes: 4}\nhla: {layers: default, latents: 1}\n"
-                                    "temporal: {window: 5, max_age: 20}\nadvice_max_tokens: 4\n");
-    write(dir_ + "/ego.yaml", "name: variants-ego\nrole: ego\nbackbone: ego-llm.yaml\ntokenizer: " + tok +
-                                  "\nprompt: {max_agents: 8, max_lanes: 4}\nidle: {heads: 2, guidance_dim: " +
-                                  std::to_string(kWidth) +
-                                  ", guidance_tokens: 1}\nactivation: {channels: 4}\n");  // the samples' 100 x 100 grid
+    write(dir_ + "/infra.yaml",
+          "name: variants-infra\nrole: infrastructure\nbackbone: infra-llm.yaml\ntokenizer: " + tok +
+              "\nprompt: {max_agents: 8, max_lanes: 4}\nhla: {layers: default, latents: 1}\n"
+              "temporal: {window: 5, max_age: 20}\nadvice_max_tokens: 4\n");
+    write(dir_ + "/ego.yaml",
+          "name: variants-ego\nrole: ego\nbackbone: ego-llm.yaml\ntokenizer: " + tok +
+              "\nprompt: {max_agents: 8, max_lanes: 4}\nidle: {heads: 2, guidance_dim: " + std::to_string(kWidth) +
+              ", guidance_tokens: 1}\nactivation: {channels: 4}\n");  // the samples' 100 x 100 grid
     // The base recipe: one step per stage, on the tiny configs above.
     write(dir_ + "/base.yaml",
           "variant: {infra_model_config: infra.yaml, ego_model_config: ego.yaml}\n"
@@ -204,8 +204,7 @@ TEST_F(VariantsTest, FullMethodIsHlaOverEightLayersWithIdle)
   const auto infra = model::loadInfraModel(r.info.infra_model);
   const auto ego = model::loadEgoModel(r.info.ego_model);
   expectHeads(infra->heads(), {{"hla.queries", {1, kWidth}}, {"hla.layer_logits", {8}}}, {"hla.mlp.fc1.weight"});
-  expectHeads(ego->heads(),
-              {{"idle.attn.q.weight", {kWidth, kWidth}}, {"idle.veh_mlp.fc1.weight", {kWidth, kWidth}}},
+  expectHeads(ego->heads(), {{"idle.attn.q.weight", {kWidth, kWidth}}, {"idle.veh_mlp.fc1.weight", {kWidth, kWidth}}},
               {"idle.mlp.fc1.weight"});
 }
 
@@ -213,8 +212,8 @@ TEST_F(VariantsTest, LayerSetsOfOneFourAndSixteenLayers)
 {
   for (int64_t n : {1, 4, 16})
   {
-    const EvaluatePlanningResult r = stage3AndEvaluate("layers" + std::to_string(n),
-                                                       "variant: {layers: " + std::to_string(n) + "}\n");
+    const EvaluatePlanningResult r =
+        stage3AndEvaluate("layers" + std::to_string(n), "variant: {layers: " + std::to_string(n) + "}\n");
     expectScored(r);
     const auto infra = model::loadInfraModel(r.info.infra_model);
     // defaultLayerSet over taps 0..15 of paper layers 1..16; |S| = 1 is the final layer, tap 16.
@@ -290,9 +289,8 @@ TEST_F(VariantsTest, RatioScheduleGivesTheAgesOfItsDefinition)
   dataset::SequenceInfo seq;
   for (int i = 0; i < 10; ++i)
     seq.infrastructure_frames.push_back({"f" + std::to_string(i), 100.0 + 0.1 * i});
-  const std::map<int, std::vector<int>> want = {{1, {0, 0, 0, 0, 0, 0, 0, 0, 0, 0}},
-                                                {5, {0, 1, 2, 3, 4, 0, 1, 2, 3, 4}},
-                                                {10, {0, 1, 2, 3, 4, 5, 6, 7, 8, 9}}};
+  const std::map<int, std::vector<int>> want = {
+      {1, {0, 0, 0, 0, 0, 0, 0, 0, 0, 0}}, {5, {0, 1, 2, 3, 4, 0, 1, 2, 3, 4}}, {10, {0, 1, 2, 3, 4, 5, 6, 7, 8, 9}}};
   for (const auto& [ratio, ages] : want)
     for (int k = 0; k < 10; ++k)
     {
@@ -355,6 +353,57 @@ TEST_F(VariantsTest, UnknownVariantKeysAreErrorsNamingFileAndKey)
   write(dir_ + "/bad_recipe.yaml", "variant: {latent: mlp, layers: 8}\n");
   EXPECT_EQ(errorOf([&] { training::loadRecipeVariant(dir_ + "/bad_recipe.yaml"); }),
             dir_ + "/bad_recipe.yaml | variant.layers");
+}
+
+TEST(Recipes, ShippedRecipesAreTheVariantsTheySay)
+{
+  // Every file of config/recipes reads (stage blocks through their base, the variant block).
+  struct Want
+  {
+    model::LatentKind latent;
+    int64_t layers;
+    model::IntegrationKind integration;
+    model::QaLevel qa;
+    int ratio;
+  };
+  using L = model::LatentKind;
+  using I = model::IntegrationKind;
+  using Q = model::QaLevel;
+  const std::map<std::string, Want> want = {{"full", {L::kHla, 0, I::kIdle, Q::kFundamentalEgo, 5}},
+                                            {"hla_1layer", {L::kHla, 1, I::kIdle, Q::kFundamentalEgo, 5}},
+                                            {"hla_4layers", {L::kHla, 4, I::kIdle, Q::kFundamentalEgo, 5}},
+                                            {"hla_16layers", {L::kHla, 16, I::kIdle, Q::kFundamentalEgo, 5}},
+                                            {"no_hla", {L::kMlp, 0, I::kIdle, Q::kFundamentalEgo, 5}},
+                                            {"no_idle", {L::kHla, 0, I::kMlp, Q::kFundamentalEgo, 5}},
+                                            {"no_both", {L::kMlp, 0, I::kMlp, Q::kFundamentalEgo, 5}},
+                                            {"ratio_1", {L::kHla, 0, I::kIdle, Q::kFundamentalEgo, 1}},
+                                            {"ratio_10", {L::kHla, 0, I::kIdle, Q::kFundamentalEgo, 10}},
+                                            {"qa_none", {L::kHla, 0, I::kIdle, Q::kNone, 5}},
+                                            {"qa_fundamental", {L::kHla, 0, I::kIdle, Q::kFundamental, 5}}};
+  std::size_t seen = 0;
+  for (const auto& e : fs::directory_iterator(packagePath("config/recipes")))
+  {
+    const std::string name = e.path().stem().string();
+    ASSERT_TRUE(want.count(name)) << e.path();
+    const Want& w = want.at(name);
+    const training::RecipeVariant v = training::loadRecipeVariant(e.path().string());
+    EXPECT_EQ(v.latent, w.latent) << name;
+    EXPECT_EQ(v.layers, w.layers) << name;
+    EXPECT_EQ(v.integration, w.integration) << name;
+    EXPECT_EQ(v.qa_level, w.qa) << name;
+    EXPECT_EQ(training::loadStageConfig(e.path().string(), 3).ratio, w.ratio) << name;
+    // The base's blocks come through: the shipped recipe's stage-1 step count.
+    EXPECT_EQ(training::loadStageConfig(e.path().string(), 1).steps, 800) << name;
+    if (!v.infra_model_config.empty())
+    {
+      const model::DhVlmConfig c = model::loadDhVlmConfig(v.infra_model_config);
+      model::DhVlmConfig made = c;
+      training::applyRecipeVariant(v, made, e.path().string());
+      EXPECT_EQ(static_cast<int64_t>(made.hla.layers.size()), w.layers) << name;
+    }
+    ++seen;
+  }
+  EXPECT_EQ(seen, want.size());
 }
 
 TEST_F(VariantsTest, FolderWithoutVariantIsTheFullMethod)

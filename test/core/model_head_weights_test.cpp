@@ -33,9 +33,9 @@ struct AllHeads
   explicit AllHeads(std::vector<int64_t> layers = {1, 2, 4}, int64_t window = 5)
       : agents(QueryProjectorConfig{6, 0, 8}, w, "agent_projector"),
         lanes(QueryProjectorConfig{4, 0, 8}, w, "lane_projector"),
-        hla(HlaConfig{8, layers, 1}, w),
+        hla(HlaConfig{LatentKind::kHla, 0, 8, layers, 1}, w),
         temporal(TemporalConfig{8, window, 10}, w),
-        idle(IdleConfig{8, 8, 2, 0}, w),
+        idle(IdleConfig{IntegrationKind::kIdle, 8, 8, 2, 0}, w),
         planner(PlannerConfig{8, 0, 10}, w),
         activation(activationConfig(), w)
   {

@@ -16,7 +16,7 @@ struct Fixture
   HeadWeights weights;
   Hla hla;
   Fixture(int64_t hidden, std::vector<int64_t> layers, int64_t m)
-      : hla(HlaConfig{hidden, std::move(layers), m}, weights)
+      : hla(HlaConfig{LatentKind::kHla, 0, hidden, std::move(layers), m}, weights)
   {
     model_test::fillNormal(weights.at("hla.queries"), 11, 0.5);
     model_test::fillNormal(weights.at("hla.layer_logits"), 12, 1.0);
@@ -138,7 +138,7 @@ TEST(ModelHla, PaddingIsNeverPooled)
 TEST(ModelHla, DefaultInitIsMeanOfValidTokensAveragedOverLayers)
 {
   HeadWeights weights;
-  Hla hla(HlaConfig{4, {2, 7}, 1}, weights);  // q = 0, w = 0
+  Hla hla(HlaConfig{LatentKind::kHla, 0, 4, {2, 7}, 1}, weights);  // q = 0, w = 0
   const torch::Tensor states = model_test::randn({1, 2, 5, 4}, 2);
   torch::Tensor valid = torch::tensor({1, 0, 1, 1, 0}).to(torch::kBool).view({1, 5});
   const torch::Tensor z = hla.forward(states, valid).z;
@@ -152,7 +152,7 @@ TEST(ModelHla, DefaultInitIsMeanOfValidTokensAveragedOverLayers)
 TEST(ModelHla, DefaultInitOfSeveralLatentsBreaksTheSymmetry)
 {
   HeadWeights weights;
-  Hla hla(HlaConfig{16, {0, 1}, 3}, weights);
+  Hla hla(HlaConfig{LatentKind::kHla, 0, 16, {0, 1}, 3}, weights);
   const torch::Tensor q = hla.queries();  // [3, 16]
   EXPECT_LT(q.abs().max().item<float>(), 0.2f);
   for (int64_t a = 0; a < 3; ++a)
@@ -194,10 +194,25 @@ TEST(ModelHla, AcceptsEngineStatesInBfloat16)
 TEST(ModelHla, RejectsBadConfigAndInputs)
 {
   HeadWeights w;
-  EXPECT_NE(errorOf([&] { Hla(HlaConfig{8, {}, 1}, w); }).find("hla.layers"), std::string::npos);
-  EXPECT_NE(errorOf([&] { Hla(HlaConfig{8, {3, 2}, 1}, w); }).find("strictly increasing"), std::string::npos);
-  EXPECT_NE(errorOf([&] { Hla(HlaConfig{8, {1}, 0}, w); }).find("hla.num_latents"), std::string::npos);
-  EXPECT_NE(errorOf([] { HlaConfig{8, {1, 12}, 1}.validate(12); }).find("outside 0..11"), std::string::npos);
+  EXPECT_NE(errorOf([&] { Hla(HlaConfig{LatentKind::kHla, 0, 8, {}, 1}, w); }).find("hla.layers"), std::string::npos);
+  EXPECT_NE(errorOf(
+                [&] {
+                  Hla(HlaConfig{LatentKind::kHla, 0, 8, {3, 2}, 1}, w);
+                })
+                .find("strictly increasing"),
+            std::string::npos);
+  EXPECT_NE(errorOf(
+                [&] {
+                  Hla(HlaConfig{LatentKind::kHla, 0, 8, {1}, 0}, w);
+                })
+                .find("hla.num_latents"),
+            std::string::npos);
+  EXPECT_NE(errorOf(
+                [] {
+                  HlaConfig{LatentKind::kHla, 0, 8, {1, 12}, 1}.validate(12);
+                })
+                .find("outside 0..11"),
+            std::string::npos);
   Fixture f(8, {1, 2}, 1);
   EXPECT_NE(errorOf(
                 [&] {

@@ -127,7 +127,7 @@ std::vector<Vec> reference(const Fixture& f, const torch::Tensor& states, const 
 
 TEST(ModelIdle, MatchesHandWrittenAttention)
 {
-  Fixture f(IdleConfig{8, 6, 2, 5});
+  Fixture f(IdleConfig{IntegrationKind::kIdle, 8, 6, 2, 5});
   const torch::Tensor states = model_test::randn({2, 3, 8}, 1);
   const torch::Tensor z_inf = model_test::randn({2, 4, 6}, 2, 3.0);
   torch::Tensor valid = torch::ones({2, 4}, torch::kBool);
@@ -152,7 +152,7 @@ TEST(ModelIdle, MatchesHandWrittenAttention)
 
 TEST(ModelIdle, SingleGuidanceVectorAndNoGuidance)
 {
-  Fixture f(IdleConfig{8, 4, 4, 0});
+  Fixture f(IdleConfig{IntegrationKind::kIdle, 8, 4, 4, 0});
   const torch::Tensor states = model_test::randn({2, 2, 8}, 3);
   const torch::Tensor z_inf = model_test::randn({2, 1, 4}, 4);
   // Row 1 has no guidance: its refined latent is z_veh exactly.
@@ -168,7 +168,7 @@ TEST(ModelIdle, SingleGuidanceVectorAndNoGuidance)
 
 TEST(ModelIdle, GradientsReachEveryWeightAndTheGuidance)
 {
-  IdleConfig c{8, 6, 2, 0};
+  IdleConfig c{IntegrationKind::kIdle, 8, 6, 2, 0};
   HeadWeights w;
   Idle idle(c, w);
   w.initRandom(5);  // the default init: nothing starts at an exact zero that blocks gradients
@@ -187,8 +187,13 @@ TEST(ModelIdle, GradientsReachEveryWeightAndTheGuidance)
 TEST(ModelIdle, RejectsBadShapes)
 {
   HeadWeights w;
-  EXPECT_NE(errorOf([&] { Idle(IdleConfig{10, 4, 4, 0}, w); }).find("idle.num_heads"), std::string::npos);
-  Fixture f(IdleConfig{8, 6, 2, 0});
+  EXPECT_NE(errorOf(
+                [&] {
+                  Idle(IdleConfig{IntegrationKind::kIdle, 10, 4, 4, 0}, w);
+                })
+                .find("idle.num_heads"),
+            std::string::npos);
+  Fixture f(IdleConfig{IntegrationKind::kIdle, 8, 6, 2, 0});
   EXPECT_NE(errorOf(
                 [&] {
                   f.idle.forward(model_test::randn({1, 2, 7}, 1), model_test::randn({1, 1, 6}, 1));
