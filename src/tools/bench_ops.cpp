@@ -22,13 +22,13 @@
 #include <immintrin.h>
 
 #include "cli.h"
-#include "dh_vlm/nn/cpu_features.h"
 #include "dh_vlm/nn/compute_options.h"
+#include "dh_vlm/nn/cpu_features.h"
 #include "dh_vlm/nn/few_row_kernels.h"
 #include "dh_vlm/nn/fused_ops.h"
 #include "dh_vlm/nn/linear.h"
-#include "dh_vlm/nn/packed_gemm.h"
 #include "dh_vlm/nn/ops.h"
+#include "dh_vlm/nn/packed_gemm.h"
 #include "dh_vlm/nn/runtime.h"
 
 namespace

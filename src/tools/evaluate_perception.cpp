@@ -475,12 +475,18 @@ void printStageTimes(const char* side, const Timing& t)
 
 nlohmann::json stageTimesJson(const Timing& t)
 {
-  return {{"crop_ms", t.perSweep(t.crop_ms)},         {"voxel_ms", t.perSweep(t.voxel_ms)},
-          {"ground_ms", t.perSweep(t.ground_ms)},     {"background_lookup_ms", t.perSweep(t.background_ms)},
-          {"cluster_ms", t.perSweep(t.cluster_ms)},   {"fit_classify_ms", t.perSweep(t.fit_ms)},
-          {"box_ms", t.perSweep(t.box_ms)},           {"features_ms", t.perSweep(t.features_ms)},
-          {"classify_ms", t.perSweep(t.classify_ms)}, {"detect_ms", t.perSweep(t.detect_ms)},
-          {"track_ms", t.perSweep(t.track_ms)},       {"background_learning_ms", t.perSweep(t.learn_ms)},
+  return {{"crop_ms", t.perSweep(t.crop_ms)},
+          {"voxel_ms", t.perSweep(t.voxel_ms)},
+          {"ground_ms", t.perSweep(t.ground_ms)},
+          {"background_lookup_ms", t.perSweep(t.background_ms)},
+          {"cluster_ms", t.perSweep(t.cluster_ms)},
+          {"fit_classify_ms", t.perSweep(t.fit_ms)},
+          {"box_ms", t.perSweep(t.box_ms)},
+          {"features_ms", t.perSweep(t.features_ms)},
+          {"classify_ms", t.perSweep(t.classify_ms)},
+          {"detect_ms", t.perSweep(t.detect_ms)},
+          {"track_ms", t.perSweep(t.track_ms)},
+          {"background_learning_ms", t.perSweep(t.learn_ms)},
           {"sweep_ms", t.mean()}};
 }
 
@@ -1107,9 +1113,9 @@ int main(int argc, char** argv)
         printStageTimes("vehicle", ev.veh_time);
         printStageTimes("infrastructure", ev.inf_time);
       }
-      std::printf("roadside background: %s\n",
-                  g_background.enabled ? (g_background.file.empty() ? "learned online" : g_background.file.c_str())
-                                       : "off");
+      std::printf(
+          "roadside background: %s\n",
+          g_background.enabled ? (g_background.file.empty() ? "learned online" : g_background.file.c_str()) : "off");
       std::printf("fusion: %ld calls, %ld fused, %ld vehicle only, %ld complemented, %ld ego boxes dropped\n",
                   ev.fusion_counters.calls, ev.fusion_counters.fused, ev.fusion_counters.vehicle_only,
                   ev.fusion_counters.complemented, ev.fusion_counters[dh_vlm::fusion::FusionReason::kEgoDropped]);

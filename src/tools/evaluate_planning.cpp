@@ -68,7 +68,8 @@ int main(int argc, char** argv)
       ->capture_default_str();
   app.add_option("--mode", modes_text, "cooperative, ego-only, infra-advice, constant-velocity, all; comma lists")
       ->capture_default_str();
-  app.add_option("--ratio", ratio, "communication ratio: the roadside model runs on every N-th sweep (0: the ratio the ego model "
+  app.add_option("--ratio", ratio,
+                 "communication ratio: the roadside model runs on every N-th sweep (0: the ratio the ego model "
                  "folder was trained at)")
       ->check(dh_vlm::tools::integerIn(0, 1000))
       ->capture_default_str();

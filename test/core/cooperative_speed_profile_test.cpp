@@ -73,8 +73,7 @@ TEST(SpeedProfile, KeepsTheTimeGapToAStandingLead)
   c.time_gap = 1.0;
   c.standstill_gap = 2.0;
   c.comfort_deceleration = 1e6;
-  const SpeedLimitResult r =
-      limitSpeedAlongPath(straight(10.0), kDt, 10.0, {car(30.0, 0.0)}, simpleSafety(), c);
+  const SpeedLimitResult r = limitSpeedAlongPath(straight(10.0), kDt, 10.0, {car(30.0, 0.0)}, simpleSafety(), c);
   ASSERT_TRUE(r.limited);
   EXPECT_NEAR(r.waypoints[0].x(), 5.0, 1e-9);
   EXPECT_NEAR(r.waypoints[1].x(), 10.0, 1e-9);
@@ -87,8 +86,7 @@ TEST(SpeedProfile, KeepsTheTimeGapToAStandingLead)
   EXPECT_EQ(r.lead_step, 2);
   EXPECT_NEAR(r.lead_distance, 26.0 - 10.0, 1e-9);
   // The model's plan drives into the lead (x = 26 at t = 2.6 s); the limited one passes the check.
-  EXPECT_EQ(checkTrajectory(straight(10.0), kDt, 10.0, {car(30.0, 0.0)}, simpleSafety()).issue,
-            SafetyIssue::Collision);
+  EXPECT_EQ(checkTrajectory(straight(10.0), kDt, 10.0, {car(30.0, 0.0)}, simpleSafety()).issue, SafetyIssue::Collision);
   EXPECT_TRUE(checkTrajectory(r.waypoints, kDt, 10.0, {car(30.0, 0.0)}, simpleSafety()).ok());
 }
 

@@ -29,10 +29,10 @@ double relErr(const torch::Tensor& y, const torch::Tensor& ref, const torch::Ten
          (mag.max().item<double>() + 1e-30);
 }
 
-#define SKIP_WITHOUT_AVX2()                                             \
-  do                                                                    \
-  {                                                                     \
-    if (!cpuHasAvx2Fma())                                               \
+#define SKIP_WITHOUT_AVX2()                                                \
+  do                                                                       \
+  {                                                                        \
+    if (!cpuHasAvx2Fma())                                                  \
       GTEST_SKIP() << "no AVX2 + FMA on this CPU (nor any vector kernel)"; \
   } while (false)
 }  // namespace
@@ -76,7 +76,8 @@ TEST(NnAvx2Kernels, ApplyLinearWidensBf16WeightsInTheFewRowKernel)
   KernelChoice c;
   c.one_row = c.few_rows = Kernel::FewRowAvx2;
   c.many_rows = Kernel::Linear;
-  for (int64_t m : {int64_t{1}, int64_t{6}, kAvx2FewRows, kAvx2FewRows + 1, int64_t{40}})  // past kAvx2FewRows: the many-row kernel
+  for (int64_t m :
+       {int64_t{1}, int64_t{6}, kAvx2FewRows, kAvx2FewRows + 1, int64_t{40}})  // past kAvx2FewRows: the many-row kernel
   {
     const torch::Tensor x = torch::randn({1, m, 45});
     const torch::Tensor y = applyLinear(x, w, b, c);
@@ -191,13 +192,14 @@ TEST(NnAvx2Kernels, AttendRowEqualsReference)
         const float scale = 1.0f / std::sqrt(static_cast<float>(d));
         attendRow(q.data_ptr<float>(), k.data_ptr<float>(), ks, v.data_ptr<float>(), vs, visible, s, d, scale,
                   scratch.data(), out.data());
-        attendRowReference(q.data_ptr<float>(), k.data_ptr<float>(), ks, v.data_ptr<float>(), vs, visible, s, d,
-                           scale, scratch.data(), ref.data());
+        attendRowReference(q.data_ptr<float>(), k.data_ptr<float>(), ks, v.data_ptr<float>(), vs, visible, s, d, scale,
+                           scratch.data(), ref.data());
         double worst = 0.0;
         for (int64_t i = 0; i < d; ++i)
         {
           ASSERT_TRUE(std::isfinite(out[static_cast<size_t>(i)]));
-          worst = std::max(worst, static_cast<double>(std::abs(out[static_cast<size_t>(i)] - ref[static_cast<size_t>(i)])));
+          worst =
+              std::max(worst, static_cast<double>(std::abs(out[static_cast<size_t>(i)] - ref[static_cast<size_t>(i)])));
         }
         EXPECT_LT(worst, 2e-5) << "d " << d << " s " << s << " mask " << mask;
       }
@@ -230,8 +232,8 @@ TEST(NnAvx2Kernels, SwigluRowAndExpEqualPlainFormulas)
     }
   }
   // exp on x <= 0 with a ragged tail (13 values), including 0 and the flush below -87.
-  std::vector<float> x = {0.0f, -1e-30f, -0.5f, -1.0f, -2.7f, -10.0f, -33.3f, -60.0f, -86.9f, -87.5f, -100.0f, -1e6f,
-                          -3.0f};
+  std::vector<float> x = {0.0f,   -1e-30f, -0.5f,  -1.0f,   -2.7f, -10.0f, -33.3f,
+                          -60.0f, -86.9f,  -87.5f, -100.0f, -1e6f, -3.0f};
   std::vector<float> y(x.size());
   expNonPositiveRow(x.data(), static_cast<int64_t>(x.size()), y.data());
   for (size_t i = 0; i < x.size(); ++i)

@@ -119,8 +119,9 @@ TEST(NnComputePath, RuleFollowsTheCpuFeatureTable)
   // bf16 weights with fp32 compute: packed (widened) and the widening head kernel.
   const KernelChoice wide = s.choose(w.to(torch::kBFloat16), torch::Tensor());
   EXPECT_EQ(wide.packed, cpuHasAvx512() || avx2);
-  EXPECT_EQ(s.choose(w.to(torch::kBFloat16), torch::Tensor(), true).one_row,
-            cpuHasAvx512() ? Kernel::FewRowF32 : avx2 ? Kernel::FewRowAvx2 : Kernel::Mv);
+  EXPECT_EQ(s.choose(w.to(torch::kBFloat16), torch::Tensor(), true).one_row, cpuHasAvx512() ? Kernel::FewRowF32
+                                                                             : avx2         ? Kernel::FewRowAvx2
+                                                                                            : Kernel::Mv);
   // f16 weights: no panels, torch::linear (converted per call).
   KernelSelector s16(o);
   EXPECT_FALSE(s16.choose(w.to(torch::kFloat16), torch::Tensor()).packed);

@@ -311,9 +311,9 @@ TEST(SuppressDuplicateVehicles, FragmentBesideItsVehicleGoesNeighboursStay)
     d.box.yaw = 0.0;
     return d;
   };
-  std::vector<Detection> d = {det(data::ObjectClass::kCar, 40.0, 1.6, 0.8), det(data::ObjectClass::kCar, 40.0, 0.0, 0.95),
-                              det(data::ObjectClass::kCar, 40.0, 3.5, 0.9),
-                              det(data::ObjectClass::kPedestrian, 40.5, 0.2, 0.7)};
+  std::vector<Detection> d = {
+      det(data::ObjectClass::kCar, 40.0, 1.6, 0.8), det(data::ObjectClass::kCar, 40.0, 0.0, 0.95),
+      det(data::ObjectClass::kCar, 40.0, 3.5, 0.9), det(data::ObjectClass::kPedestrian, 40.5, 0.2, 0.7)};
   const std::vector<Eigen::Vector2d> seen = {{40.0, 0.7}, {40.0, -0.6}, {40.0, 3.0}, {40.5, 0.2}};
   std::vector<Detection> without_seen = d;
   EXPECT_EQ(suppressDuplicateVehicles(without_seen, {}, 0.3), 0);  // the boxes alone keep the fragment

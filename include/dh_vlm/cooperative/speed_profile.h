@@ -50,14 +50,14 @@ namespace cooperative
 struct SpeedLimitConfig
 {
   bool enabled = true;
-  double time_gap = 1.0;             // s, kept to the lead at the ego's own speed
-  double standstill_gap = 2.0;       // m between the footprints (with margin) when stopped behind the lead
-  double max_acceleration = 2.0;     // m/s^2, <= the safety check's
-  double max_deceleration = 7.5;     // m/s^2, the hardest braking the layer plans (< the safety check's)
-  double comfort_deceleration = 3.0; // m/s^2, to stop for a later block
-  double lead_deceleration = 6.0;    // m/s^2, the lead's own braking assumed
-  double path_step = 0.25;           // m, path sampling
-  void validate() const;             // throws dh_vlm::Error("", "speed_limit/<field>", ...)
+  double time_gap = 1.0;              // s, kept to the lead at the ego's own speed
+  double standstill_gap = 2.0;        // m between the footprints (with margin) when stopped behind the lead
+  double max_acceleration = 2.0;      // m/s^2, <= the safety check's
+  double max_deceleration = 7.5;      // m/s^2, the hardest braking the layer plans (< the safety check's)
+  double comfort_deceleration = 3.0;  // m/s^2, to stop for a later block
+  double lead_deceleration = 6.0;     // m/s^2, the lead's own braking assumed
+  double path_step = 0.25;            // m, path sampling
+  void validate() const;              // throws dh_vlm::Error("", "speed_limit/<field>", ...)
 };
 
 // Waypoints moved by less than this (m) count as unchanged by the layer.
@@ -92,8 +92,8 @@ struct PlanDecision
   SafetyResult model_check;    // of the model's waypoints
   SafetyResult limited_check;  // of the speed-limited ones (issue None when not computed)
   bool limited_computed = false;
-  bool fallback_safe = true;   // the braking fallback passes its own check (true when not needed)
-  SpeedLimitResult limit;      // the layer's output (empty when disabled or not finite)
+  bool fallback_safe = true;  // the braking fallback passes its own check (true when not needed)
+  SpeedLimitResult limit;     // the layer's output (empty when disabled or not finite)
 };
 
 PlanDecision planTrajectory(const std::vector<Eigen::Vector2d>& waypoints, double dt, double ego_speed,

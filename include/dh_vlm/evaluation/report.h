@@ -28,10 +28,10 @@ std::vector<ParameterCount> parameterCounts(const model::InfraModel* infra, cons
 // What the run was, for the report's header.
 struct RunInfo
 {
-  std::string source;                  // the SPD root or the sample folder
-  std::string split;                   // test, ...
-  std::string queries;                 // labels | perception
-  std::string infra_model, ego_model;  // folders ("" when not loaded)
+  std::string source;                      // the SPD root or the sample folder
+  std::string split;                       // test, ...
+  std::string queries;                     // labels | perception
+  std::string infra_model, ego_model;      // folders ("" when not loaded)
   std::string infra_storage, ego_storage;  // their plans' weight storage: f32 | bf16 | int8 ("" not loaded)
   // What each folder is (model::variantSummary of its config; "" when not loaded).
   std::string infra_variant, ego_variant;

@@ -69,11 +69,11 @@ bool qaTypeInLevel(const std::string& type, QaLevel level);
 // full method, which is what a folder without the variant block is.
 struct VariantConfig
 {
-  LatentKind latent = LatentKind::kHla;                     // infrastructure
-  QaLevel qa_level = QaLevel::kFundamentalEgo;              // infrastructure
-  IntegrationKind integration = IntegrationKind::kIdle;     // ego
-  LatentKind guidance_latent = LatentKind::kHla;            // ego
-  int ratio = 5;                                            // ego
+  LatentKind latent = LatentKind::kHla;                  // infrastructure
+  QaLevel qa_level = QaLevel::kFundamentalEgo;           // infrastructure
+  IntegrationKind integration = IntegrationKind::kIdle;  // ego
+  LatentKind guidance_latent = LatentKind::kHla;         // ego
+  int ratio = 5;                                         // ego
 };
 
 struct DhVlmConfig

@@ -33,7 +33,7 @@ enum class LatentKind
   kHla,  // attention pooling per layer of S, layer softmax (eq. 2-3)
   kMlp,  // "w/o HLA": MLP on the final layer's mean-pooled state
 };
-const char* latentKindName(LatentKind kind);        // "hla", "mlp"
+const char* latentKindName(LatentKind kind);          // "hla", "mlp"
 LatentKind parseLatentKind(const std::string& name);  // throws Error("", "latent", ...) for another name
 
 struct HlaConfig
@@ -94,8 +94,8 @@ private:
   HlaOutput mlpPool(const torch::Tensor& final_states, const torch::Tensor& valid) const;
 
   HlaConfig config_;
-  torch::Tensor queries_;       // [M, H] (kHla)
-  torch::Tensor layer_logits_;  // [|S|] (kHla)
+  torch::Tensor queries_;                        // [M, H] (kHla)
+  torch::Tensor layer_logits_;                   // [|S|] (kHla)
   torch::Tensor fc1_w_, fc1_b_, fc2_w_, fc2_b_;  // [D, H], [D], [M * H, D], [M * H] (kMlp)
 };
 

@@ -30,7 +30,7 @@ enum class IntegrationKind
   kIdle,  // vehicle latent MLP + adapter + cross-attention (eq. 6-8)
   kMlp,   // "w/o IDLE": MLP on [pass-1 state, guidance] added to the state
 };
-const char* integrationKindName(IntegrationKind kind);             // "idle", "mlp"
+const char* integrationKindName(IntegrationKind kind);          // "idle", "mlp"
 IntegrationKind parseIntegrationKind(const std::string& name);  // throws Error("", "integration", ...)
 
 struct IdleConfig
@@ -86,7 +86,7 @@ private:
 
   IdleConfig config_;
   torch::Tensor veh_fc1_w_, veh_fc1_b_, veh_fc2_w_, veh_fc2_b_;
-  std::shared_ptr<const QueryProjector> adapter_;  // kIdle (shared: Idle stays copyable)
+  std::shared_ptr<const QueryProjector> adapter_;                // kIdle (shared: Idle stays copyable)
   torch::Tensor q_w_, q_b_, k_w_, k_b_, v_w_, v_b_, o_w_, o_b_;  // [He, He], [He]
   torch::Tensor mlp_fc1_w_, mlp_fc1_b_, mlp_fc2_w_, mlp_fc2_b_;  // [D, He + Hi], [D], [He, D], [He] (kMlp)
 };

@@ -1,7 +1,7 @@
 // Row-major GEMMs for a few input rows (1 .. kFewRows): y[m, n] = x[m, k] W[n, k]^T (+ b),
-// each weight row streamed once with AVX-512 (or AVX2 + FMA, fewRowGemmF32Avx2). The layer matrices run the packed-panel GEMM
-// (packed_gemm.h) instead; these serve the vocabulary head, which is never packed because it
-// shares its storage with the token embedding (docs/benchmarks.md has the measurements).
+// each weight row streamed once with AVX-512 (or AVX2 + FMA, fewRowGemmF32Avx2). The layer matrices run the
+// packed-panel GEMM (packed_gemm.h) instead; these serve the vocabulary head, which is never packed because it shares
+// its storage with the token embedding (docs/benchmarks.md has the measurements).
 #pragma once
 
 #include <torch/types.h>

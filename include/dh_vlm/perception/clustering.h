@@ -1,10 +1,10 @@
 // Voxel-grid downsampling and Euclidean clustering (the connected components of the graph that links points closer than
 // a tolerance, as PCL's EuclideanClusterExtraction) on a dense BEV grid of cells as wide as the base tolerance: a point
-// searches the columns within its reach (its own and the 8 adjacent ones near the sensor, more where the tolerance grows
-// with range), so no kd-tree is built. Voxel grid: one point per occupied
-// voxel, the centroid of its points, as PCL's VoxelGrid (voxel index floor(p / leaf) per axis), ordered by voxel (x
-// index, then y, then z), found by a counting sort over BEV columns instead of a comparison sort. The detector's hot
-// path; the *Reference functions are the plain definitions that the tests hold them against.
+// searches the columns within its reach (its own and the 8 adjacent ones near the sensor, more where the tolerance
+// grows with range), so no kd-tree is built. Voxel grid: one point per occupied voxel, the centroid of its points, as
+// PCL's VoxelGrid (voxel index floor(p / leaf) per axis), ordered by voxel (x index, then y, then z), found by a
+// counting sort over BEV columns instead of a comparison sort. The detector's hot path; the *Reference functions are
+// the plain definitions that the tests hold them against.
 #pragma once
 
 #include <Eigen/Core>

@@ -6,9 +6,9 @@
 #pragma once
 
 #include "dh_vlm/data/types.h"
+#include "dh_vlm/perception/background_model.h"
 #include "dh_vlm/perception/cluster_classifier.h"
 #include "dh_vlm/perception/cluster_features.h"
-#include "dh_vlm/perception/background_model.h"
 #include "dh_vlm/perception/detection.h"
 #include "dh_vlm/perception/ground_filter.h"
 #include "dh_vlm/perception/object_fit.h"

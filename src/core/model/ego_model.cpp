@@ -1,8 +1,8 @@
 // Ego model: pass 1, IDLE, pass 2 by prefix reuse, planner and activation heads.
 #include "dh_vlm/model/ego_model.h"
 
-#include "dh_vlm/common/error.h"
 #include <torch/nn/functional.h>
+#include "dh_vlm/common/error.h"
 
 namespace dh_vlm
 {

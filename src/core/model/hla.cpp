@@ -96,10 +96,10 @@ HlaOutput Hla::mlpPool(const torch::Tensor& final_states, const torch::Tensor& v
 {
   namespace F = torch::nn::functional;
   const int64_t b = final_states.size(0), t = final_states.size(1);
-  const torch::Tensor w = valid.to(torch::kFloat32);                                      // [B, T]
-  const torch::Tensor beta = w / w.sum(1, true);                                          // [B, T] (rows have a valid token)
-  const torch::Tensor h = torch::where(valid.unsqueeze(-1), final_states, 0.0);          // [B, T, H]: NaN padding cannot leak
-  const torch::Tensor pooled = torch::matmul(beta.unsqueeze(1), h).squeeze(1);           // [B, H]
+  const torch::Tensor w = valid.to(torch::kFloat32);                             // [B, T]
+  const torch::Tensor beta = w / w.sum(1, true);                                 // [B, T] (rows have a valid token)
+  const torch::Tensor h = torch::where(valid.unsqueeze(-1), final_states, 0.0);  // [B, T, H]: NaN padding cannot leak
+  const torch::Tensor pooled = torch::matmul(beta.unsqueeze(1), h).squeeze(1);   // [B, H]
   const torch::Tensor z = F::linear(torch::gelu(F::linear(pooled, fc1_w_, fc1_b_)), fc2_w_, fc2_b_);  // [B, M * H]
   return {z.view({b, config_.num_latents, config_.hidden}), alpha(),
           beta.view({b, 1, 1, t}).expand({b, 1, config_.num_latents, t}).contiguous()};  // beta [B, 1, M, T]

@@ -4,8 +4,8 @@
 #include <cmath>
 #include <limits>
 
-#include "dh_vlm/common/error.h"
 #include <torch/nn/functional.h>
+#include "dh_vlm/common/error.h"
 
 namespace dh_vlm
 {
@@ -151,12 +151,13 @@ IdleOutput Idle::mlpForward(const torch::Tensor& states, const torch::Tensor& z_
   checkMask(valid, "idle", "guidance_valid", b, m);
   if (!valid.defined())
     valid = torch::ones({b, m}, torch::kBool);
-  const torch::Tensor w = valid.to(torch::kFloat32);                          // [B, M]
-  const torch::Tensor has = valid.any(1).to(torch::kFloat32);                 // [B]
-  const torch::Tensor count = w.sum(1, true).clamp_min(1.0);                  // [B, 1]
-  const torch::Tensor gz = torch::where(valid.unsqueeze(-1), g, 0.0);         // [B, M, Hi]: masked rows cannot leak
-  const torch::Tensor mean = gz.sum(1) / count;                               // [B, Hi]
-  const torch::Tensor x = torch::cat({s, mean.unsqueeze(1).expand({b, p, config_.infra_hidden})}, -1);  // [B, P, He + Hi]
+  const torch::Tensor w = valid.to(torch::kFloat32);                   // [B, M]
+  const torch::Tensor has = valid.any(1).to(torch::kFloat32);          // [B]
+  const torch::Tensor count = w.sum(1, true).clamp_min(1.0);           // [B, 1]
+  const torch::Tensor gz = torch::where(valid.unsqueeze(-1), g, 0.0);  // [B, M, Hi]: masked rows cannot leak
+  const torch::Tensor mean = gz.sum(1) / count;                        // [B, Hi]
+  const torch::Tensor x =
+      torch::cat({s, mean.unsqueeze(1).expand({b, p, config_.infra_hidden})}, -1);  // [B, P, He + Hi]
   const torch::Tensor delta = F::linear(torch::gelu(F::linear(x, mlp_fc1_w_, mlp_fc1_b_)), mlp_fc2_w_, mlp_fc2_b_);
   IdleOutput out;
   out.z_veh = s;

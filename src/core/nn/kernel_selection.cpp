@@ -57,7 +57,7 @@ KernelChoice KernelSelector::choose(const torch::Tensor& weight, const torch::Te
     return it->second;
   // int8 matrices follow the rule under tune too (their kernels need the row scales).
   const KernelChoice c = options_.tune && weight.scalar_type() != torch::kInt8 ? tuned(weight, bias, vocabulary_head)
-                                                                              : rule(weight, vocabulary_head);
+                                                                               : rule(weight, vocabulary_head);
   cache_[key] = c;
   return c;
 }
@@ -167,8 +167,7 @@ KernelChoice KernelSelector::tuned(const torch::Tensor& weight, const torch::Ten
   // packed GEMM took their place (docs/benchmarks.md).
   // Without AVX-512 the AVX2 kernel takes the few-row kernels' place.
   const bool avx2 = !cpuHasAvx512() && cpuHasAvx2Fma();
-  const Kernel few =
-      compute_ == torch::kBFloat16 ? Kernel::FewRowBf16 : avx2 ? Kernel::FewRowAvx2 : Kernel::FewRowF32;
+  const Kernel few = compute_ == torch::kBFloat16 ? Kernel::FewRowBf16 : avx2 ? Kernel::FewRowAvx2 : Kernel::FewRowF32;
   if (vocabulary_head && compute_ == torch::kFloat32 && weight.scalar_type() == torch::kBFloat16 &&
       (cpuHasAvx512() || avx2))
   {

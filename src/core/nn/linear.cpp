@@ -104,8 +104,7 @@ torch::Tensor applyLinear(const torch::Tensor& x, const torch::Tensor& weight, c
     k = Kernel::Linear;
   // 16-bit storage is converted to the compute dtype per call (one matrix at a time), except
   // where the fp32 few-row kernels widen bf16 weights themselves.
-  const bool widened =
-      (k == Kernel::FewRowF32 || k == Kernel::FewRowAvx2) && weight.scalar_type() == torch::kBFloat16;
+  const bool widened = (k == Kernel::FewRowF32 || k == Kernel::FewRowAvx2) && weight.scalar_type() == torch::kBFloat16;
   torch::Tensor w = weight.scalar_type() == choice.compute || widened ? weight : weight.to(choice.compute);
   torch::Tensor b = bias.defined() && bias.scalar_type() != choice.compute ? bias.to(choice.compute) : bias;
   if (x2.scalar_type() != choice.compute)

@@ -178,8 +178,8 @@ __attribute__((target("avx512f"))) void wideMicro(const float* a, int64_t lda, c
 // 128 bytes of a panel row are read in order. No masks in AVX2: partial panels run on a
 // padded tile (runPanelAvx2).
 template <int MR, int NV>
-__attribute__((target("avx2,fma"))) void f32MicroAvx2(const float* a, int64_t lda, const float* b, int64_t kc,
-                                                      float* c, int64_t ldc, const float* bias, bool from_c)
+__attribute__((target("avx2,fma"))) void f32MicroAvx2(const float* a, int64_t lda, const float* b, int64_t kc, float* c,
+                                                      int64_t ldc, const float* bias, bool from_c)
 {
   __m256 acc[MR][NV];
 #pragma GCC unroll 6

@@ -177,8 +177,8 @@ GroundModel GroundFilter::fitPlane(const std::vector<Eigen::Vector3f>& points, b
 {
   GroundModel model;
   double global_min = std::numeric_limits<double>::infinity();
-  std::vector<Eigen::Vector3d> cells = reference ? lowestCellsReference(points, config_, &global_min)
-                                                 : lowestCells(points, config_, &global_min);
+  std::vector<Eigen::Vector3d> cells =
+      reference ? lowestCellsReference(points, config_, &global_min) : lowestCells(points, config_, &global_min);
   if (!std::isfinite(global_min))
   {
     return model;  // no finite point

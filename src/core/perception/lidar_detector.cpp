@@ -40,7 +40,6 @@ bool insideBev(const Eigen::Vector2d& p, const data::Box3d& box, double margin)
          std::abs(-s * d.x() + c * d.y()) <= box.w / 2 + margin;
 }
 
-
 // Wall time of consecutive stages: lap() returns the ms since the previous lap.
 class StageClock
 {
@@ -255,10 +254,9 @@ int suppressDuplicateVehicles(std::vector<Detection>& detections, const std::vec
     {
       const Detection& better = detections[k];
       // Only within a group: a queue merged into one "bus" cluster must not hide its cars.
-      if (classGroup(better.cls) == classGroup(d.cls) &&
-          (insideBev(d.box.center.head<2>(), better.box, margin) ||
-           insideBev(better.box.center.head<2>(), d.box, margin) ||
-           (i < seen.size() && insideBev(seen[i], better.box, margin))))
+      if (classGroup(better.cls) == classGroup(d.cls) && (insideBev(d.box.center.head<2>(), better.box, margin) ||
+                                                          insideBev(better.box.center.head<2>(), d.box, margin) ||
+                                                          (i < seen.size() && insideBev(seen[i], better.box, margin))))
       {
         keep[i] = 0;
         break;
@@ -335,7 +333,7 @@ std::vector<Detection> LidarDetector::detect(const data::PointCloud& cloud, Dete
 }
 
 std::vector<ClusterCandidate> LidarDetector::candidates(const data::PointCloud& cloud, DetectorStats* stats,
-                                                       const BackgroundModel* background) const
+                                                        const BackgroundModel* background) const
 {
   std::vector<ClusterCandidate> out;
   run(cloud, false, nullptr, &out, stats, background);

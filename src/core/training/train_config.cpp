@@ -238,9 +238,9 @@ void applyRecipeVariant(const RecipeVariant& r, model::DhVlmConfig& c, const std
     {
       c.hla.layers = model::defaultLayerSet(n, r.layers);
       if (static_cast<int64_t>(c.hla.layers.size()) != r.layers)
-        throw Error(source, "variant.layers",
-                    std::to_string(r.layers) + " layers asked, the backbone has " + std::to_string(n - 1) +
-                        " to choose from");
+        throw Error(
+            source, "variant.layers",
+            std::to_string(r.layers) + " layers asked, the backbone has " + std::to_string(n - 1) + " to choose from");
     }
   }
   else

@@ -72,9 +72,9 @@ model::DhVlmConfig configFor(const std::string& path, const std::string& tokeniz
 // The QA pairs of a stage-1 level (model::qaTypeInLevel).
 std::vector<QaItem> qaOfLevel(std::vector<QaItem> items, model::QaLevel level)
 {
-  items.erase(std::remove_if(items.begin(), items.end(),
-                             [&](const QaItem& q) { return !model::qaTypeInLevel(q.type, level); }),
-              items.end());
+  items.erase(
+      std::remove_if(items.begin(), items.end(), [&](const QaItem& q) { return !model::qaTypeInLevel(q.type, level); }),
+      items.end());
   return items;
 }
 
@@ -99,11 +99,14 @@ StageModels stageModels(const TrainDhvlmOptions& o, const RecipeVariant& v)
   StageModels m;
   if (o.stage == 1)
     m.infra = o.init.empty()
-                  ? model::newInfraModel(freshConfig(o, v, v.infra_model_config, "config/models/dhvlm-infra-tiny.yaml"), o.llm, o.seed)
+                  ? model::newInfraModel(freshConfig(o, v, v.infra_model_config, "config/models/dhvlm-infra-tiny.yaml"),
+                                         o.llm, o.seed)
                   : model::loadInfraModel(o.init);
   else if (o.stage == 2)
-    m.ego = o.init.empty() ? model::newEgoModel(freshConfig(o, v, v.ego_model_config, "config/models/dhvlm-ego-tiny.yaml"), o.llm, o.seed)
-                           : model::loadEgoModel(o.init);
+    m.ego = o.init.empty()
+                ? model::newEgoModel(freshConfig(o, v, v.ego_model_config, "config/models/dhvlm-ego-tiny.yaml"), o.llm,
+                                     o.seed)
+                : model::loadEgoModel(o.init);
   else
   {
     if (o.infra_dir.empty() || o.ego_dir.empty())
@@ -188,8 +191,7 @@ TrainDhvlmResult runTrainDhvlm(const TrainDhvlmOptions& o, std::ostream& out, st
     // Table 3's "no QA": the infrastructure model goes to stage 3 as made, without stage 1.
     saveModels(o, m, sc);
     result.complete = true;
-    out << "train_dhvlm: stage 1 with qa_level none trains nothing; wrote the fresh model to " << o.out
-        << "/model\n";
+    out << "train_dhvlm: stage 1 with qa_level none trains nothing; wrote the fresh model to " << o.out << "/model\n";
     return result;
   }
   std::vector<NamedTensor> params =
