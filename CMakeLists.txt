@@ -256,6 +256,9 @@ if(CATKIN_ENABLE_TESTING)
     add_test(NAME cli_${tool} COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/tools/cli_test.sh $<TARGET_FILE:${tool}>
                                       ${ARGN})
   endfunction()
+  # The nodelet parameter files against the code: every key read, "optional" ones not required.
+  add_test(NAME config_keys COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/tools/config_keys_test.py
+                                    ${CMAKE_CURRENT_SOURCE_DIR})
   set(DH_VLM_TEST_TOKENIZER_DIR ${DH_VLM_TEST_DATA_DIR}/tokenizer)
   dh_vlm_cli_test(train_dhvlm FLAGS --stage --config --data --val-data --qa --val-qa --out --model-config --init --llm
                   --tokenizer --infra --ego --seed --steps --threads --resume --stop-after --write-corpus
