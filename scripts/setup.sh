@@ -23,6 +23,7 @@ packages=(
   libdiagnostic-updater-dev
   # Python messages of our dependencies: rostopic echo / pub of the dh_vlm messages
   python3-geometry-msgs python3-sensor-msgs python3-nav-msgs python3-visualization-msgs python3-diagnostic-msgs
+  python3-yaml  # test config_keys
   xvfb xauth imagemagick
   ccache
 )
