@@ -182,7 +182,7 @@ TEST_F(EvaluatePlanningRunTest, RefusalsNameTheField)
   EXPECT_EQ(fieldOf(o), "evaluation mode");
   o = cvOptions();
   o.sample_dir = samples_;
-  o.ratio = 0;
+  o.ratio = -1;  // 0 is the ego folder's own ratio
   EXPECT_EQ(fieldOf(o), "ratio");
   o = cvOptions();
   o.sample_dir = samples_;

@@ -210,6 +210,8 @@ EvaluatePlanningResult runEvaluatePlanning(const EvaluatePlanningOptions& o)
     throw Error("", "evaluation mode", "no mode given");
   if (!o.activation_png.empty() && !wants(o, Mode::kCooperative))
     throw Error(o.activation_png, "activation figure", "needs cooperative mode");
+  if (o.ratio < 0)
+    throw Error("", "ratio", "must be at least 1, or 0 for the ego model's own, got " + std::to_string(o.ratio));
   EvaluatePlanningResult result;
   RunInfo& info = result.info;
 
