@@ -133,7 +133,7 @@ headless_run() {
   shown=0
   for _ in $(seq 240); do
     if ! kill -0 "$launch" 2> /dev/null; then break; fi
-    if rostopic info /vehicle/planned_path 2> /dev/null | grep -q "/rviz" &&
+    if rostopic info /vehicle/planning/markers 2> /dev/null | grep -q "/rviz" &&
       rostopic info /vehicle/activation_map 2> /dev/null | grep -q "/rviz"; then
       shown=1
       break
@@ -141,11 +141,11 @@ headless_run() {
     sleep 0.5
   done
   if [ "$shown" -eq 0 ]; then
-    echo "demo: rviz did not subscribe to the planned path and activation map; see $ROS_HOME/roslaunch.out" >&2
+    echo "demo: rviz did not subscribe to the planning markers and activation map; see $ROS_HOME/roslaunch.out" >&2
     stop
     exit 1
   fi
-  timeout 60 rostopic echo -n 3 /vehicle/planned_path/header > /dev/null 2>&1 || true
+  timeout 60 rostopic echo -n 3 /vehicle/trajectory/header > /dev/null 2>&1 || true
   sleep 3
   # rviz is a required node: when it crashes (software GL) roslaunch takes the whole pipeline
   # down with it, recording included, and this try has failed.
