@@ -932,6 +932,90 @@ void evaluateDairV2xC(const std::string& root, const std::string& part, const Pe
   ev.sequences = 1;
 }
 
+// What the report names besides the scores: the command line's choices.
+struct ReportOptions
+{
+  std::string root, format, split, classifier, score_region, dair_part;
+  bool stage_times = false;
+};
+
+nlohmann::json reportJson(const ReportOptions& r, const Evaluation& ev)
+{
+  nlohmann::json j;
+  j["root"] = r.root;
+  j["format"] = r.format;
+  j["split"] = r.split;
+  j["sequences"] = ev.sequences;
+  j["match"] = {{"bev_centre_distance_m", 2.0}, {"car_range_m", kCarRange}, {"pedestrian_range_m", kPedestrianRange}};
+  const char* keys[] = {"vehicle_detections",          "vehicle_tracks",
+                        "infrastructure_detections",   "infrastructure_tracks",
+                        "vehicle_only_vs_cooperative", "fused"};
+  const Scorer* all[] = {&ev.veh_det, &ev.veh_trk, &ev.inf_det, &ev.inf_trk, &ev.veh_only, &ev.fused};
+  for (int k = 0; k < 6; ++k)
+  {
+    if (all[k]->all.frames() > 0)
+    {
+      j[keys[k]] = scorerJson(*all[k]);
+    }
+  }
+  j["per_frame"] = {{"vehicle", countsJson(ev.veh_counts, ev.veh_time)},
+                    {"infrastructure", countsJson(ev.inf_counts, ev.inf_time)}};
+  j["classifier"] = r.classifier;
+  j["score_region"] = r.score_region;
+  j["dair_part"] = r.dair_part;
+  if (r.stage_times)
+  {
+    j["stage_times_ms"] = {{"vehicle", stageTimesJson(ev.veh_time)}, {"infrastructure", stageTimesJson(ev.inf_time)}};
+  }
+  j["timing_ms"] = {{"vehicle_mean", ev.veh_time.mean()},        {"vehicle_max", ev.veh_time.max_ms},
+                    {"infrastructure_mean", ev.inf_time.mean()}, {"infrastructure_max", ev.inf_time.max_ms},
+                    {"fusion_mean", ev.fusion_time.mean()},      {"fusion_max", ev.fusion_time.max_ms}};
+  nlohmann::json reasons = nlohmann::json::object();
+  for (int r = 0; r < dh_vlm::fusion::kNumFusionReasons; ++r)
+  {
+    reasons[dh_vlm::fusion::fusionReasonName(static_cast<dh_vlm::fusion::FusionReason>(r))] =
+        ev.fusion_counters.reasons[r];
+  }
+  j["fusion_counters"] = {{"calls", ev.fusion_counters.calls},
+                          {"fused", ev.fusion_counters.fused},
+                          {"vehicle_only", ev.fusion_counters.vehicle_only},
+                          {"complemented", ev.fusion_counters.complemented},
+                          {"reasons", reasons}};
+  return j;
+}
+
+void printReport(const ReportOptions& r, const Evaluation& ev)
+{
+  std::printf(
+      "evaluate_perception: %s (%s, split %s, %d sequences); match: BEV centre distance <= 2 m, "
+      "same class unless 'any class'\n",
+      r.root.c_str(), r.format.c_str(), r.split.c_str(), ev.sequences);
+  printScorer(ev.veh_det);
+  printScorer(ev.veh_trk);
+  printScorer(ev.inf_det);
+  printScorer(ev.inf_trk);
+  printScorer(ev.veh_only);
+  printScorer(ev.fused);
+  std::printf(
+      "\nper-sweep time (detect + track + queries, this host, loaded): vehicle mean %.1f ms max %.1f ms, "
+      "infrastructure mean %.1f ms max %.1f ms; fusion mean %.3f ms max %.3f ms\n",
+      ev.veh_time.mean(), ev.veh_time.max_ms, ev.inf_time.mean(), ev.inf_time.max_ms, ev.fusion_time.mean(),
+      ev.fusion_time.max_ms);
+  printCounts("vehicle", ev.veh_counts, ev.veh_time);
+  printCounts("infrastructure", ev.inf_counts, ev.inf_time);
+  if (r.stage_times)
+  {
+    printStageTimes("vehicle", ev.veh_time);
+    printStageTimes("infrastructure", ev.inf_time);
+  }
+  std::printf(
+      "roadside background: %s\n",
+      g_background.enabled ? (g_background.file.empty() ? "learned online" : g_background.file.c_str()) : "off");
+  std::printf("fusion: %ld calls, %ld fused, %ld vehicle only, %ld complemented, %ld ego boxes dropped\n",
+              ev.fusion_counters.calls, ev.fusion_counters.fused, ev.fusion_counters.vehicle_only,
+              ev.fusion_counters.complemented, ev.fusion_counters[dh_vlm::fusion::FusionReason::kEgoDropped]);
+}
+
 }  // namespace
 
 int main(int argc, char** argv)
@@ -1043,82 +1127,14 @@ int main(int argc, char** argv)
     {
       evaluateDairV2xC(root, dair_part, po, ev);
     }
+    const ReportOptions report{root, format, split, classifier, score_region, dair_part, stage_times};
     if (json)
     {
-      nlohmann::json j;
-      j["root"] = root;
-      j["format"] = format;
-      j["split"] = split;
-      j["sequences"] = ev.sequences;
-      j["match"] = {
-          {"bev_centre_distance_m", 2.0}, {"car_range_m", kCarRange}, {"pedestrian_range_m", kPedestrianRange}};
-      const char* keys[] = {"vehicle_detections",          "vehicle_tracks",
-                            "infrastructure_detections",   "infrastructure_tracks",
-                            "vehicle_only_vs_cooperative", "fused"};
-      const Scorer* all[] = {&ev.veh_det, &ev.veh_trk, &ev.inf_det, &ev.inf_trk, &ev.veh_only, &ev.fused};
-      for (int k = 0; k < 6; ++k)
-      {
-        if (all[k]->all.frames() > 0)
-        {
-          j[keys[k]] = scorerJson(*all[k]);
-        }
-      }
-      j["per_frame"] = {{"vehicle", countsJson(ev.veh_counts, ev.veh_time)},
-                        {"infrastructure", countsJson(ev.inf_counts, ev.inf_time)}};
-      j["classifier"] = classifier;
-      j["score_region"] = score_region;
-      j["dair_part"] = dair_part;
-      if (stage_times)
-      {
-        j["stage_times_ms"] = {{"vehicle", stageTimesJson(ev.veh_time)},
-                               {"infrastructure", stageTimesJson(ev.inf_time)}};
-      }
-      j["timing_ms"] = {{"vehicle_mean", ev.veh_time.mean()},        {"vehicle_max", ev.veh_time.max_ms},
-                        {"infrastructure_mean", ev.inf_time.mean()}, {"infrastructure_max", ev.inf_time.max_ms},
-                        {"fusion_mean", ev.fusion_time.mean()},      {"fusion_max", ev.fusion_time.max_ms}};
-      nlohmann::json reasons = nlohmann::json::object();
-      for (int r = 0; r < dh_vlm::fusion::kNumFusionReasons; ++r)
-      {
-        reasons[dh_vlm::fusion::fusionReasonName(static_cast<dh_vlm::fusion::FusionReason>(r))] =
-            ev.fusion_counters.reasons[r];
-      }
-      j["fusion_counters"] = {{"calls", ev.fusion_counters.calls},
-                              {"fused", ev.fusion_counters.fused},
-                              {"vehicle_only", ev.fusion_counters.vehicle_only},
-                              {"complemented", ev.fusion_counters.complemented},
-                              {"reasons", reasons}};
-      std::printf("%s\n", j.dump(2).c_str());
+      std::printf("%s\n", reportJson(report, ev).dump(2).c_str());
     }
     else
     {
-      std::printf(
-          "evaluate_perception: %s (%s, split %s, %d sequences); match: BEV centre distance <= 2 m, "
-          "same class unless 'any class'\n",
-          root.c_str(), format.c_str(), split.c_str(), ev.sequences);
-      printScorer(ev.veh_det);
-      printScorer(ev.veh_trk);
-      printScorer(ev.inf_det);
-      printScorer(ev.inf_trk);
-      printScorer(ev.veh_only);
-      printScorer(ev.fused);
-      std::printf(
-          "\nper-sweep time (detect + track + queries, this host, loaded): vehicle mean %.1f ms max %.1f ms, "
-          "infrastructure mean %.1f ms max %.1f ms; fusion mean %.3f ms max %.3f ms\n",
-          ev.veh_time.mean(), ev.veh_time.max_ms, ev.inf_time.mean(), ev.inf_time.max_ms, ev.fusion_time.mean(),
-          ev.fusion_time.max_ms);
-      printCounts("vehicle", ev.veh_counts, ev.veh_time);
-      printCounts("infrastructure", ev.inf_counts, ev.inf_time);
-      if (stage_times)
-      {
-        printStageTimes("vehicle", ev.veh_time);
-        printStageTimes("infrastructure", ev.inf_time);
-      }
-      std::printf(
-          "roadside background: %s\n",
-          g_background.enabled ? (g_background.file.empty() ? "learned online" : g_background.file.c_str()) : "off");
-      std::printf("fusion: %ld calls, %ld fused, %ld vehicle only, %ld complemented, %ld ego boxes dropped\n",
-                  ev.fusion_counters.calls, ev.fusion_counters.fused, ev.fusion_counters.vehicle_only,
-                  ev.fusion_counters.complemented, ev.fusion_counters[dh_vlm::fusion::FusionReason::kEgoDropped]);
+      printReport(report, ev);
     }
   }
   catch (const std::exception& e)
