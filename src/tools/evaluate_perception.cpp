@@ -572,13 +572,12 @@ std::map<std::string, SideResult> runSide(dh_vlm::perception::Side side, const s
   return out;
 }
 
-void evaluateSpd(const std::string& root, const std::string& split, const PerceptionOptions& po, Evaluation& ev,
-                 bool progress)
+// The sequences of `split` (all, or a part of the split file's cooperative_split), in the data
+// set's order.
+std::vector<std::string> splitSequences(const dh_vlm::data::SpdDataset& ds, const std::string& root,
+                                        const std::string& split)
 {
   using namespace dh_vlm;
-  data::DatasetOptions options;
-  options.skip_missing = true;
-  data::SpdDataset ds(root, options);
   std::vector<std::string> sequences = ds.sequenceIds();
   if (split != "all")
   {
@@ -599,6 +598,17 @@ void evaluateSpd(const std::string& root, const std::string& split, const Percep
     }
     sequences = kept;
   }
+  return sequences;
+}
+
+void evaluateSpd(const std::string& root, const std::string& split, const PerceptionOptions& po, Evaluation& ev,
+                 bool progress)
+{
+  using namespace dh_vlm;
+  data::DatasetOptions options;
+  options.skip_missing = true;
+  data::SpdDataset ds(root, options);
+  const std::vector<std::string> sequences = splitSequences(ds, root, split);
   fusion::QueryFusion fusion;
   for (const std::string& seq_id : sequences)
   {
