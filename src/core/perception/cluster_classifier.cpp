@@ -484,9 +484,12 @@ int clusterTarget(const std::vector<Eigen::Vector3f>& points, const std::vector<
   return best_count >= min_fraction * static_cast<double>(points.size()) ? best_target : 0;
 }
 
-ClusterClassifier trainClusterClassifier(const std::vector<ClassifierSample>& samples,
-                                         const ClassifierTrainConfig& config, const std::string& training_json,
-                                         ClassifierTrainLog* log)
+namespace
+{
+// Checks the training set and the configuration; the total sample weight and the weight per
+// output, for the base scores.
+void checkTrainingSet(const std::vector<ClassifierSample>& samples, const ClassifierTrainConfig& config,
+                      double& total_w, std::array<double, kNumClusterOutputs>& class_w)
 {
   if (samples.empty())
   {
@@ -503,8 +506,8 @@ ClusterClassifier trainClusterClassifier(const std::vector<ClassifierSample>& sa
   const std::size_t n = samples.size();
   const int nf = kNumClusterFeatures;
   const int ko = kNumClusterOutputs;
-  double total_w = 0.0;
-  std::array<double, kNumClusterOutputs> class_w{};
+  total_w = 0.0;
+  class_w.fill(0.0);
   for (std::size_t i = 0; i < n; ++i)
   {
     const ClassifierSample& s = samples[i];
@@ -530,35 +533,56 @@ ClusterClassifier trainClusterClassifier(const std::vector<ClassifierSample>& sa
   {
     throw Error("", "samples", "all weights are zero");
   }
+}
 
-  // Quantile bin edges per feature; bin b holds edges[b - 1] < x <= edges[b].
-  std::vector<std::vector<float>> edges(nf);
-  std::vector<std::uint8_t> bins(n * nf);
+// Quantile bin edges per feature (bin b holds edges[b - 1] < x <= edges[b]) and every sample's
+// bin per feature, [n][features].
+void quantileBins(const std::vector<ClassifierSample>& samples, int bin_count, std::vector<std::vector<float>>& edges,
+                  std::vector<std::uint8_t>& bins)
+{
+  const std::size_t n = samples.size();
+  const int nf = kNumClusterFeatures;
+  edges.assign(nf, {});
+  bins.assign(n * nf, 0);
+  std::vector<float> values(n);
+  for (int f = 0; f < nf; ++f)
   {
-    std::vector<float> values(n);
-    for (int f = 0; f < nf; ++f)
+    for (std::size_t i = 0; i < n; ++i)
     {
-      for (std::size_t i = 0; i < n; ++i)
+      values[i] = samples[i].x[f];
+    }
+    std::sort(values.begin(), values.end());
+    std::vector<float>& e = edges[f];
+    for (int b = 1; b < bin_count; ++b)
+    {
+      const float v = values[std::min(n - 1, static_cast<std::size_t>(static_cast<double>(b) * n / bin_count))];
+      // An edge at the largest value would leave its right side empty.
+      if (v < values.back() && (e.empty() || v > e.back()))
       {
-        values[i] = samples[i].x[f];
-      }
-      std::sort(values.begin(), values.end());
-      std::vector<float>& e = edges[f];
-      for (int b = 1; b < config.bins; ++b)
-      {
-        const float v = values[std::min(n - 1, static_cast<std::size_t>(static_cast<double>(b) * n / config.bins))];
-        // An edge at the largest value would leave its right side empty.
-        if (v < values.back() && (e.empty() || v > e.back()))
-        {
-          e.push_back(v);
-        }
-      }
-      for (std::size_t i = 0; i < n; ++i)
-      {
-        bins[i * nf + f] = static_cast<std::uint8_t>(std::lower_bound(e.begin(), e.end(), samples[i].x[f]) - e.begin());
+        e.push_back(v);
       }
     }
+    for (std::size_t i = 0; i < n; ++i)
+    {
+      bins[i * nf + f] = static_cast<std::uint8_t>(std::lower_bound(e.begin(), e.end(), samples[i].x[f]) - e.begin());
+    }
   }
+}
+}  // namespace
+
+ClusterClassifier trainClusterClassifier(const std::vector<ClassifierSample>& samples,
+                                         const ClassifierTrainConfig& config, const std::string& training_json,
+                                         ClassifierTrainLog* log)
+{
+  double total_w = 0.0;
+  std::array<double, kNumClusterOutputs> class_w{};
+  checkTrainingSet(samples, config, total_w, class_w);
+  const std::size_t n = samples.size();
+  const int nf = kNumClusterFeatures;
+  const int ko = kNumClusterOutputs;
+  std::vector<std::vector<float>> edges;
+  std::vector<std::uint8_t> bins;
+  quantileBins(samples, config.bins, edges, bins);
 
   ClusterScores base{};
   for (int k = 0; k < ko; ++k)
