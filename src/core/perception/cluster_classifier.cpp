@@ -568,6 +568,27 @@ void quantileBins(const std::vector<ClassifierSample>& samples, int bin_count, s
     }
   }
 }
+
+// Newton leaf values of one tree from the gradients of the samples of this round that end in
+// each leaf (node_of: their leaf node, numbered after the `nodes` split nodes).
+void fitLeaves(ClassifierTree& tree, const std::vector<int>& node_of, const std::vector<std::uint8_t>& in_round,
+               const std::vector<double>& grad, const std::vector<double>& hess, int nodes,
+               const ClassifierTrainConfig& config)
+{
+  std::vector<double> leaf_g(nodes + 1, 0.0), leaf_h(nodes + 1, 0.0);
+  for (std::size_t i = 0; i < node_of.size(); ++i)
+  {
+    if (in_round[i])
+    {
+      leaf_g[node_of[i] - nodes] += grad[i];
+      leaf_h[node_of[i] - nodes] += hess[i];
+    }
+  }
+  for (int l = 0; l <= nodes; ++l)
+  {
+    tree.leaf[l] = static_cast<float>(-config.learning_rate * leaf_g[l] / (leaf_h[l] + config.l2));
+  }
+}
 }  // namespace
 
 ClusterClassifier trainClusterClassifier(const std::vector<ClassifierSample>& samples,
@@ -701,19 +722,7 @@ ClusterClassifier trainClusterClassifier(const std::vector<ClassifierSample>& sa
           node_of[i] = 2 * node + 1 + (f >= 0 && samples[i].x[f] > tree.threshold[node] ? 1 : 0);
         }
       }
-      std::vector<double> leaf_g(nodes + 1, 0.0), leaf_h(nodes + 1, 0.0);
-      for (std::size_t i = 0; i < n; ++i)
-      {
-        if (in_round[i])
-        {
-          leaf_g[node_of[i] - nodes] += grad[i];
-          leaf_h[node_of[i] - nodes] += hess[i];
-        }
-      }
-      for (int l = 0; l <= nodes; ++l)
-      {
-        tree.leaf[l] = static_cast<float>(-config.learning_rate * leaf_g[l] / (leaf_h[l] + config.l2));
-      }
+      fitLeaves(tree, node_of, in_round, grad, hess, nodes, config);
       for (std::size_t i = 0; i < n; ++i)
       {
         raw[i * ko + k] += tree.leaf[node_of[i] - nodes];
